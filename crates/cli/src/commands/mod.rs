@@ -1,0 +1,3 @@
+//! One module per subcommand: a little glue over library calls.
+
+pub mod info;
