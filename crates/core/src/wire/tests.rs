@@ -1,0 +1,388 @@
+//! Round trips of every message type, and decoding of arbitrary and truncated bytes.
+
+use super::*;
+use crate::image::ImageFrame;
+use crate::points::PointBatch;
+use crate::range::{RangeImage, RangeModel, RayTable};
+use crate::sensor::{CameraModel, SensorKind, SensorModel};
+use nalgebra::{UnitQuaternion, Vector3};
+use proptest::prelude::*;
+
+fn meta(sync: SyncKind) -> Meta {
+    Meta {
+        sensor_id: 7,
+        sequence: 42,
+        stamp: Stamp(1_305_031_102_160_407_000),
+        sync,
+    }
+}
+
+fn arb_sync() -> impl Strategy<Value = SyncKind> {
+    prop_oneof![
+        Just(SyncKind::HSynced),
+        Just(SyncKind::SSynced),
+        Just(SyncKind::Unsynced)
+    ]
+}
+
+fn arb_meta() -> impl Strategy<Value = Meta> {
+    (any::<u32>(), any::<u64>(), any::<i64>(), arb_sync()).prop_map(
+        |(sensor_id, sequence, s, sync)| Meta {
+            sensor_id,
+            sequence,
+            stamp: Stamp(s),
+            sync,
+        },
+    )
+}
+
+fn arb_pose() -> impl Strategy<Value = Pose> {
+    (
+        prop::array::uniform3(-10.0f64..10.0),
+        prop::array::uniform3(-3.1f64..3.1),
+    )
+        .prop_map(|(t, e)| {
+            Pose::new(
+                Vector3::from(t),
+                UnitQuaternion::from_euler_angles(e[0], e[1], e[2]),
+            )
+        })
+}
+
+fn arb_model() -> impl Strategy<Value = (u32, u32, RangeModel)> {
+    prop_oneof![
+        (
+            1u32..8,
+            1u32..8,
+            1.0f64..900.0,
+            1.0f64..900.0,
+            any::<bool>()
+        )
+            .prop_map(|(nu, nv, fx, fy, z)| (
+                nu,
+                nv,
+                RangeModel::Pinhole {
+                    fx,
+                    fy,
+                    cx: nv as f64 / 2.0,
+                    cy: nu as f64 / 2.0,
+                    z_depth: z
+                }
+            )),
+        (1u32..40, -3.0f64..3.0, -0.1f64..0.1).prop_map(|(n, a, s)| (
+            1,
+            n,
+            RangeModel::Polar { angle0: a, step: s }
+        )),
+        (1u32..40, 100.0f64..900.0).prop_map(|(n, fx)| (
+            1,
+            n,
+            RangeModel::LightPlane {
+                fx,
+                cx: n as f64 / 2.0,
+                normal: [0.0, 1.0, 0.4],
+                offset: 0.05
+            }
+        )),
+        (1u32..5, 1u32..5, any::<bool>()).prop_map(|(nu, nv, z)| {
+            let c = (nu * nv) as usize;
+            (
+                nu,
+                nv,
+                RangeModel::RayTable(RayTable {
+                    origins: (0..c).map(|k| [k as f32, 0.5, -1.0]).collect(),
+                    dirs: vec![[0.0, 0.6, 0.8]; c],
+                    z_depth: z,
+                }),
+            )
+        }),
+    ]
+}
+
+fn arb_info() -> impl Strategy<Value = SensorInfo> {
+    let model = prop_oneof![
+        Just(SensorModel::None),
+        arb_model().prop_map(|(nu, nv, model)| SensorModel::Range { nu, nv, model }),
+        (1u32..2000, 1u32..2000).prop_map(|(width, height)| SensorModel::Camera(CameraModel {
+            width,
+            height,
+            fx: 500.0,
+            fy: 501.0,
+            cx: 320.0,
+            cy: 240.0
+        })),
+    ];
+    (
+        "[a-z0-9_]{0,40}",
+        prop_oneof![
+            Just(SensorKind::Range),
+            Just(SensorKind::Pose),
+            Just(SensorKind::Image)
+        ],
+        -1_000_000i64..1_000_000_000,
+        arb_pose(),
+        model,
+    )
+        .prop_map(
+            |(name, kind, latency_ns, local_t_sensor, model)| SensorInfo {
+                id: 0,
+                name,
+                kind,
+                sync: SyncKind::HSynced,
+                latency_ns,
+                local_t_sensor,
+                model,
+            },
+        )
+}
+
+/// An owned message, so strategies can produce them; `as_message` borrows it.
+#[derive(Debug, Clone)]
+enum Owned {
+    Info(SensorInfo),
+    Range(RangeImage),
+    Pose(PoseMsg),
+    Image(ImageFrame),
+    Points(PointBatch),
+    Pulse(SyncPulse),
+    Bytes(Vec<u8>),
+}
+
+impl Owned {
+    fn as_message(&self) -> Message<'_> {
+        match self {
+            Owned::Info(i) => Message::SensorInfo(Cow::Borrowed(i)),
+            Owned::Range(r) => Message::RangeImage(r.view()),
+            Owned::Pose(p) => Message::Pose(*p),
+            Owned::Image(i) => Message::Image(i.view().unwrap()),
+            Owned::Points(p) => Message::PointBatch(p.view()),
+            Owned::Pulse(p) => Message::SyncPulse(*p),
+            Owned::Bytes(b) => Message::Bytes(b),
+        }
+    }
+}
+
+fn arb_owned() -> impl Strategy<Value = Owned> {
+    prop_oneof![
+        arb_info().prop_map(Owned::Info),
+        (0u32..6, 0u32..6).prop_flat_map(|(nu, nv)| prop::collection::vec(
+            prop_oneof![Just(f32::NAN), -1.0f32..100.0],
+            (nu * nv) as usize
+        )
+        .prop_map(move |d| Owned::Range(RangeImage::from_vec(nu, nv, d).unwrap()))),
+        (0.0f32..1.0, arb_pose()).prop_map(|(quality, world_t_local)| Owned::Pose(PoseMsg {
+            quality,
+            world_t_local
+        })),
+        (
+            0u32..9,
+            0u32..9,
+            0u32..3,
+            prop_oneof![
+                Just(PixelFormat::Mono8),
+                Just(PixelFormat::Mono16),
+                Just(PixelFormat::Rgb8),
+                Just(PixelFormat::Bgr8)
+            ]
+        )
+            .prop_flat_map(|(w, h, pad, f)| {
+                let stride = w * f.bytes_per_pixel() as u32 + pad;
+                prop::collection::vec(any::<u8>(), (stride * h) as usize).prop_map(move |data| {
+                    Owned::Image(ImageFrame {
+                        width: w,
+                        height: h,
+                        stride,
+                        format: f,
+                        data,
+                    })
+                })
+            }),
+        (
+            prop::array::uniform3(-5.0f64..5.0),
+            prop::collection::vec(prop::array::uniform3(-5.0f32..5.0), 0..20)
+        )
+            .prop_map(|(origin, points)| Owned::Points(PointBatch { origin, points })),
+        (any::<u64>(), any::<i64>()).prop_map(|(index, t)| Owned::Pulse(SyncPulse {
+            index,
+            global_time: Stamp(t)
+        })),
+        prop::collection::vec(any::<u8>(), 0..64).prop_map(Owned::Bytes),
+    ]
+}
+
+/// Bitwise equality (NaN cells compare equal to NaN).
+fn same(a: &Message<'_>, b: &Message<'_>) -> bool {
+    match (a, b) {
+        (Message::RangeImage(x), Message::RangeImage(y)) => {
+            x.nu() == y.nu()
+                && x.nv() == y.nv()
+                && x.data()
+                    .iter()
+                    .zip(y.data())
+                    .all(|(p, q)| p.to_bits() == q.to_bits())
+        }
+        (Message::Pose(x), Message::Pose(y)) => {
+            x.quality == y.quality
+                && x.world_t_local.distance(&y.world_t_local).0 < 1e-12
+                && x.world_t_local.distance(&y.world_t_local).1 < 1e-7
+        }
+        (Message::SensorInfo(x), Message::SensorInfo(y)) => {
+            x.name == y.name
+                && x.kind == y.kind
+                && x.latency_ns == y.latency_ns
+                && x.model == y.model
+                && x.local_t_sensor.distance(&y.local_t_sensor).0 < 1e-12
+        }
+        _ => a == b,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn every_message_round_trips(owned in arb_owned(), mut m in arb_meta()) {
+        if let Owned::Info(i) = &owned { m.sensor_id = i.id; m.sync = i.sync; }
+        let msg = owned.as_message();
+        let buf = encode_to_buf(&msg, &m).unwrap();
+        prop_assert_eq!(buf.as_slice().len(), msg.encoded_len());
+        prop_assert_eq!(buf.as_slice().len() % 8, 0);
+        let (h, back) = decode(buf.as_slice()).unwrap();
+        prop_assert_eq!(h.meta, m);
+        prop_assert_eq!(h.msg_type, msg.msg_type());
+        prop_assert!(same(&msg, &back), "{:?} != {:?}", msg, back);
+    }
+
+    #[test]
+    fn every_truncation_is_an_error(owned in arb_owned()) {
+        let mut m = meta(SyncKind::HSynced);
+        if let Owned::Info(i) = &owned { m.sensor_id = i.id; m.sync = i.sync; }
+        let msg = owned.as_message();
+        let buf = encode_to_buf(&msg, &m).unwrap();
+        let full = HEADER_LEN + msg.payload_len();
+        for cut in 0..full {
+            let b = AlignedBuf::from_bytes(&buf.as_slice()[..cut]);
+            prop_assert!(decode(b.as_slice()).is_err(), "decoded a message cut to {} of {} bytes", cut, full);
+        }
+    }
+
+    #[test]
+    fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..600)) {
+        let b = AlignedBuf::from_bytes(&bytes);
+        let _ = decode(b.as_slice());
+    }
+
+    #[test]
+    fn corrupted_messages_never_panic(owned in arb_owned(), flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8), fix_crc in any::<bool>()) {
+        let m = if let Owned::Info(i) = &owned { Meta { sensor_id: i.id, sync: i.sync, ..meta(SyncKind::HSynced) } } else { meta(SyncKind::SSynced) };
+        let mut buf = encode_to_buf(&owned.as_message(), &m).unwrap();
+        let len = buf.as_slice().len();
+        for (at, v) in flips {
+            buf.as_mut_slice()[at.index(len)] ^= v;
+        }
+        if fix_crc {
+            // Make the header checksum match so the payload validation is exercised too.
+            let crc = crc32fast::hash(&buf.as_slice()[..44]);
+            buf.as_mut_slice()[44..48].copy_from_slice(&crc.to_le_bytes());
+        }
+        let _ = decode(buf.as_slice());
+    }
+}
+
+#[test]
+fn header_errors_say_what_is_wrong() {
+    let buf = encode_to_buf(&Message::Bytes(b"hello"), &meta(SyncKind::Unsynced)).unwrap();
+    let mut b = buf.clone();
+    b.as_mut_slice()[0] = b'X';
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::BadMagic { .. })
+    ));
+    let mut b = buf.clone();
+    b.as_mut_slice()[4] = 9;
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::UnsupportedVersion { found: 9 })
+    ));
+    let mut b = buf.clone();
+    b.as_mut_slice()[20] ^= 1;
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::HeaderChecksum { .. })
+    ));
+    assert!(matches!(
+        decode(&buf.as_slice()[..10]),
+        Err(DecodeError::Truncated { what: "header", .. })
+    ));
+    let e = decode(&buf.as_slice()[..50]).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "truncated: payload needs 5 bytes, 2 available"
+    );
+}
+
+#[test]
+fn misaligned_input_is_reported_not_ub() {
+    let img = RangeImage::from_vec(2, 2, vec![1.0, 2.0, 3.0, 4.0]).unwrap();
+    let buf = encode_to_buf(&Message::RangeImage(img.view()), &meta(SyncKind::HSynced)).unwrap();
+    let mut shifted = AlignedBuf::zeroed(buf.as_slice().len() + 1);
+    shifted.as_mut_slice()[1..].copy_from_slice(buf.as_slice());
+    assert!(matches!(
+        decode(&shifted.as_slice()[1..]),
+        Err(DecodeError::Misaligned { .. })
+    ));
+}
+
+#[test]
+fn in_place_encoders_match_encode() {
+    let m = meta(SyncKind::HSynced);
+    let img = RangeImage::from_vec(2, 3, vec![1.0, f32::NAN, 3.0, 4.0, 5.0, 6.0]).unwrap();
+    let a = encode_to_buf(&Message::RangeImage(img.view()), &m).unwrap();
+    let mut b = AlignedBuf::zeroed(a.as_slice().len() + 64);
+    let n = encode_range_image_with(&m, 2, 3, b.as_mut_slice(), |cells| {
+        for (k, c) in cells.iter_mut().enumerate() {
+            if k != 1 {
+                *c = (k + 1) as f32;
+            }
+        }
+    })
+    .unwrap();
+    assert_eq!(&b.as_slice()[..n], a.as_slice());
+
+    let frame = ImageFrame {
+        width: 2,
+        height: 2,
+        stride: 7,
+        format: PixelFormat::Rgb8,
+        data: (0..14).collect(),
+    };
+    let a = encode_to_buf(&Message::Image(frame.view().unwrap()), &m).unwrap();
+    let mut b = AlignedBuf::zeroed(a.as_slice().len());
+    let n = encode_image_with(&m, 2, 2, 7, PixelFormat::Rgb8, b.as_mut_slice(), |px| {
+        for (k, p) in px.iter_mut().enumerate() {
+            *p = k as u8;
+        }
+    })
+    .unwrap();
+    assert_eq!(&b.as_slice()[..n], a.as_slice());
+    let mut small = AlignedBuf::zeroed(40);
+    assert!(matches!(
+        encode_range_image_with(&m, 2, 3, small.as_mut_slice(), |_| {}),
+        Err(EncodeError::BufferTooSmall { .. })
+    ));
+}
+
+#[test]
+fn bad_pose_on_the_wire_is_rejected() {
+    let p = PoseMsg {
+        quality: 1.0,
+        world_t_local: Pose::identity(),
+    };
+    let mut buf = encode_to_buf(&Message::Pose(p), &meta(SyncKind::SSynced)).unwrap();
+    // Scale R[0][0] (payload offset 8, the first matrix entry) to 2.
+    buf.as_mut_slice()[HEADER_LEN + 8..HEADER_LEN + 16].copy_from_slice(&2.0f64.to_le_bytes());
+    assert!(matches!(
+        decode(buf.as_slice()),
+        Err(DecodeError::BadPose(PoseError::NotOrthonormal { .. }))
+    ));
+}
