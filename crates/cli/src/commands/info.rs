@@ -12,9 +12,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let version = env!("CARGO_PKG_VERSION");
     if args.json {
-        println!("{}", serde_json::json!({ "version": version }));
+        println!("{}", serde_json::json!({ "version": version, "wire_version": syncscan_core::wire::VERSION }));
     } else {
-        println!("syncscan {version}");
+        println!("syncscan {version} (wire format version {})", syncscan_core::wire::VERSION);
     }
     Ok(())
 }
