@@ -33,10 +33,7 @@ fn bench(c: &mut Criterion) {
     let mut out = vec![[0.0f32; 3]; (nu * nv) as usize];
     let mut g = c.benchmark_group("range_to_world");
     g.throughput(Throughput::Elements((nu * nv) as u64));
-    for (name, z_depth) in [
-        ("pinhole_640x480_zdepth", true),
-        ("pinhole_640x480_along_ray", false),
-    ] {
+    for (name, z_depth) in [("pinhole_640x480_zdepth", true), ("pinhole_640x480_along_ray", false)] {
         let model = RangeModel::Pinhole {
             fx: 517.306408,
             fy: 516.469215,

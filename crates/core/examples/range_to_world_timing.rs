@@ -21,10 +21,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if info.bit_depth != png::BitDepth::Sixteen || info.color_type != png::ColorType::Grayscale {
         return Err(format!("{path}: expected a 16-bit grey PNG").into());
     }
-    let depth: Vec<f32> = buf[..info.buffer_size()].chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]]) as f32 / 5000.0).collect();
+    let depth: Vec<f32> = buf[..info.buffer_size()]
+        .chunks_exact(2)
+        .map(|b| u16::from_be_bytes([b[0], b[1]]) as f32 / 5000.0)
+        .collect();
     let image = RangeImage::from_vec(info.height, info.width, depth)?;
-    let model = RangeModel::Pinhole { fx: 517.306408, fy: 516.469215, cx: 318.643040, cy: 255.313989, z_depth: true };
-    let pose = Pose::new(Vector3::new(1.3, 0.6, 1.6), UnitQuaternion::from_euler_angles(0.4, -0.3, 2.0));
+    let model = RangeModel::Pinhole {
+        fx: 517.306408,
+        fy: 516.469215,
+        cx: 318.643040,
+        cy: 255.313989,
+        z_depth: true,
+    };
+    let pose = Pose::new(
+        Vector3::new(1.3, 0.6, 1.6),
+        UnitQuaternion::from_euler_angles(0.4, -0.3, 2.0),
+    );
     let mut out = vec![[0.0f32; 3]; image.data().len()];
     let mut times = Vec::with_capacity(iters);
     let mut n = 0;
@@ -35,6 +47,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::hint::black_box(&out);
     }
     times.sort_by(f64::total_cmp);
-    println!("{{\"syncscan_ms\": {:.4}, \"median_ms\": {:.4}, \"points\": {n}}}", times[0], times[times.len() / 2]);
+    println!(
+        "{{\"syncscan_ms\": {:.4}, \"median_ms\": {:.4}, \"points\": {n}}}",
+        times[0],
+        times[times.len() / 2]
+    );
     Ok(())
 }

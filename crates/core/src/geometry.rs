@@ -4,9 +4,7 @@
 //! Naming follows the paper: `a_T_b` maps coordinates in frame `b` into frame `a`, so
 //! `world_T_sensor = world_T_local * local_T_sensor`.
 
-use nalgebra::{
-    Isometry3, Matrix3, Matrix4, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::time::Stamp;
 
@@ -25,9 +23,7 @@ pub enum PoseError {
         row: [f64; 4],
     },
     /// The rotation block is not orthonormal within [`ROTATION_TOLERANCE`].
-    #[error(
-        "rotation block is not orthonormal: max |R^T R - I| = {orthogonality_error:e}, det = {det}"
-    )]
+    #[error("rotation block is not orthonormal: max |R^T R - I| = {orthogonality_error:e}, det = {det}")]
     NotOrthonormal {
         /// Largest entry of `|R^T R - I|`.
         orthogonality_error: f64,
@@ -64,10 +60,7 @@ impl Pose {
 
     /// A transform from a translation and a rotation.
     pub fn new(translation: Vector3<f64>, rotation: UnitQuaternion<f64>) -> Pose {
-        Pose(Isometry3::from_parts(
-            Translation3::from(translation),
-            rotation,
-        ))
+        Pose(Isometry3::from_parts(Translation3::from(translation), rotation))
     }
 
     /// A transform from a translation and a quaternion `(qx, qy, qz, qw)`.
@@ -83,10 +76,7 @@ impl Pose {
         if (norm - 1.0).abs() > 1e-3 {
             return Err(PoseError::NotUnitQuaternion { norm });
         }
-        Ok(Pose::new(
-            Vector3::from(t),
-            UnitQuaternion::new_normalize(q),
-        ))
+        Ok(Pose::new(Vector3::from(t), UnitQuaternion::new_normalize(q)))
     }
 
     /// A transform from a 4x4 homogeneous matrix, validated: finite entries, last row
@@ -225,23 +215,14 @@ mod tests {
 
         let mut m = p.to_matrix();
         m[(3, 1)] = 0.5;
-        assert!(matches!(
-            Pose::from_matrix(&m),
-            Err(PoseError::BadLastRow { .. })
-        ));
+        assert!(matches!(Pose::from_matrix(&m), Err(PoseError::BadLastRow { .. })));
         let mut m = p.to_matrix();
         m[(0, 0)] *= 1.01;
-        assert!(matches!(
-            Pose::from_matrix(&m),
-            Err(PoseError::NotOrthonormal { .. })
-        ));
+        assert!(matches!(Pose::from_matrix(&m), Err(PoseError::NotOrthonormal { .. })));
         // A reflection is orthogonal but not a rotation.
         let mut m = Matrix4::identity();
         m[(2, 2)] = -1.0;
-        assert!(matches!(
-            Pose::from_matrix(&m),
-            Err(PoseError::NotOrthonormal { .. })
-        ));
+        assert!(matches!(Pose::from_matrix(&m), Err(PoseError::NotOrthonormal { .. })));
         let mut m = Matrix4::identity();
         m[(0, 3)] = f64::NAN;
         assert_eq!(Pose::from_matrix(&m), Err(PoseError::NonFinite));

@@ -91,12 +91,7 @@ pub enum ImageError {
 }
 
 /// Bytes `stride * height`, checked against the dimensions.
-pub fn image_bytes(
-    width: u32,
-    height: u32,
-    stride: u32,
-    format: PixelFormat,
-) -> Result<usize, ImageError> {
+pub fn image_bytes(width: u32, height: u32, stride: u32, format: PixelFormat) -> Result<usize, ImageError> {
     let bpp = format.bytes_per_pixel();
     if (stride as usize) < width as usize * bpp {
         return Err(ImageError::StrideTooSmall { stride, width, bpp });
@@ -121,13 +116,7 @@ pub struct ImageView<'a> {
 
 impl<'a> ImageView<'a> {
     /// A validated view.
-    pub fn new(
-        width: u32,
-        height: u32,
-        stride: u32,
-        format: PixelFormat,
-        data: &'a [u8],
-    ) -> Result<Self, ImageError> {
+    pub fn new(width: u32, height: u32, stride: u32, format: PixelFormat, data: &'a [u8]) -> Result<Self, ImageError> {
         let needed = image_bytes(width, height, stride, format)?;
         if data.len() < needed {
             return Err(ImageError::DataTooShort {
@@ -199,12 +188,6 @@ impl ImageFrame {
 
     /// The borrowed view (validated).
     pub fn view(&self) -> Result<ImageView<'_>, ImageError> {
-        ImageView::new(
-            self.width,
-            self.height,
-            self.stride,
-            self.format,
-            &self.data,
-        )
+        ImageView::new(self.width, self.height, self.stride, self.format, &self.data)
     }
 }

@@ -59,9 +59,7 @@ impl<'a> RangeImageView<'a> {
     /// The distance at row `i`, column `j`, if inside the image.
     pub fn get(&self, i: u32, j: u32) -> Option<f32> {
         if i < self.nu && j < self.nv {
-            self.data
-                .get(i as usize * self.nv as usize + j as usize)
-                .copied()
+            self.data.get(i as usize * self.nv as usize + j as usize).copied()
         } else {
             None
         }
@@ -263,12 +261,7 @@ impl RangeModel {
                     return Err(MappingError::InvalidModel("polar angles must be finite"));
                 }
             }
-            RangeModel::LightPlane {
-                fx,
-                cx,
-                normal,
-                offset,
-            } => {
+            RangeModel::LightPlane { fx, cx, normal, offset } => {
                 if !finite(&[*fx, *cx, *offset]) || !finite(normal) || *fx == 0.0 {
                     return Err(MappingError::InvalidModel(
                         "light plane needs finite values and a non-zero fx",
@@ -324,12 +317,7 @@ impl RangeModel {
                 let a = angle0 + k * step;
                 Some(([0.0; 3], [a.cos(), a.sin(), 0.0]))
             }
-            RangeModel::LightPlane {
-                fx,
-                cx,
-                normal,
-                offset,
-            } => light_plane_ray(*fx, *cx, *normal, *offset, j),
+            RangeModel::LightPlane { fx, cx, normal, offset } => light_plane_ray(*fx, *cx, *normal, *offset, j),
             RangeModel::RayTable(t) => {
                 let k = i as usize * nv as usize + j as usize;
                 let o = t.origins.get(k)?;
@@ -507,9 +495,7 @@ fn map_with(
             cy,
             z_depth,
         } => map_pinhole(image, [*fx, *fy, *cx, *cy], *z_depth, tf, out),
-        RangeModel::RayTable(t) => {
-            map_rays(image, tf, out, t.z_depth, |k| (t.origins[k], t.dirs[k]))
-        }
+        RangeModel::RayTable(t) => map_rays(image, tf, out, t.z_depth, |k| (t.origins[k], t.dirs[k])),
         _ => {
             // Polar and light-plane rays are cheap but not free (trigonometry, a plane cut):
             // compute the distinct rays once per call. A light plane's rows repeat its columns.
@@ -521,16 +507,11 @@ fn map_with(
             let rays: Vec<([f32; 3], [f32; 3])> = (0..distinct)
                 .map(|k| {
                     let (i, j) = if distinct == cells {
-                        (
-                            (k / nv.max(1) as usize) as u32,
-                            (k % nv.max(1) as usize) as u32,
-                        )
+                        ((k / nv.max(1) as usize) as u32, (k % nv.max(1) as usize) as u32)
                     } else {
                         (0, k as u32)
                     };
-                    let (o, d) = model
-                        .ray(i, j, nv)
-                        .unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
+                    let (o, d) = model.ray(i, j, nv).unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
                     (o.map(|v| v as f32), d.map(|v| v as f32))
                 })
                 .collect();
@@ -543,20 +524,11 @@ fn map_with(
 /// `t + s_ij * d * (x_j c0 + y_i c1 + c2)`, with `s_ij = 1` for z-depth and `1 / |(x, y, 1)|`
 /// otherwise, so the rotation folds into one term per column (`x_j c0`) and one per row
 /// (`y_i c1 + c2`): three multiply-adds per cell.
-fn map_pinhole(
-    image: RangeImageView<'_>,
-    k: [f64; 4],
-    z_depth: bool,
-    tf: &Affine32,
-    out: &mut [[f32; 3]],
-) -> usize {
+fn map_pinhole(image: RangeImageView<'_>, k: [f64; 4], z_depth: bool, tf: &Affine32, out: &mut [[f32; 3]]) -> usize {
     let (nu, nv) = (image.nu as usize, image.nv as usize);
     let [fx, fy, cx, cy] = k;
     let xs: Vec<f32> = (0..nv).map(|j| ((j as f64 - cx) / fx) as f32).collect();
-    let col_terms: Vec<[f32; 3]> = xs
-        .iter()
-        .map(|&x| [x * tf.c0[0], x * tf.c0[1], x * tf.c0[2]])
-        .collect();
+    let col_terms: Vec<[f32; 3]> = xs.iter().map(|&x| [x * tf.c0[0], x * tf.c0[1], x * tf.c0[2]]).collect();
     let mut n = 0;
     for i in 0..nu {
         let y = ((i as f64 - cy) / fy) as f32;
@@ -572,11 +544,7 @@ fn map_pinhole(
             if !is_valid(d) {
                 continue;
             }
-            let s = if z_depth {
-                d
-            } else {
-                d / (xs[j] * xs[j] + y2).sqrt()
-            };
+            let s = if z_depth { d } else { d / (xs[j] * xs[j] + y2).sqrt() };
             let c = &col_terms[j];
             out[n] = [
                 tf.t[0] + s * (c[0] + row[0]),
@@ -635,20 +603,9 @@ mod tests {
     }
 
     /// Independent pinhole back-projection in f64 with nalgebra.
-    fn reference_pinhole(
-        d: f64,
-        i: u32,
-        j: u32,
-        k: [f64; 4],
-        z_depth: bool,
-        pose: &Pose,
-    ) -> Point3<f64> {
+    fn reference_pinhole(d: f64, i: u32, j: u32, k: [f64; 4], z_depth: bool, pose: &Pose) -> Point3<f64> {
         let ray = Vector3::new((j as f64 - k[2]) / k[0], (i as f64 - k[3]) / k[1], 1.0);
-        let p = if z_depth {
-            ray * d
-        } else {
-            ray.normalize() * d
-        };
+        let p = if z_depth { ray * d } else { ray.normalize() * d };
         pose.transform_point(&Point3::from(p))
     }
 
@@ -683,10 +640,8 @@ mod tests {
                     let r = reference_pinhole(d as f64, i, j, k, z_depth, &pose());
                     let p = out[m];
                     m += 1;
-                    let err = ((p[0] as f64 - r.x).powi(2)
-                        + (p[1] as f64 - r.y).powi(2)
-                        + (p[2] as f64 - r.z).powi(2))
-                    .sqrt();
+                    let err = ((p[0] as f64 - r.x).powi(2) + (p[1] as f64 - r.y).powi(2) + (p[2] as f64 - r.z).powi(2))
+                        .sqrt();
                     assert!(err < 2e-6, "cell {i},{j}: error {err}");
                 }
             }
@@ -702,8 +657,7 @@ mod tests {
             cy: 0.0,
             z_depth: true,
         };
-        let img =
-            RangeImage::from_vec(1, 5, vec![1.0, 0.0, -1.0, f32::NAN, f32::INFINITY]).unwrap();
+        let img = RangeImage::from_vec(1, 5, vec![1.0, 0.0, -1.0, f32::NAN, f32::INFINITY]).unwrap();
         let mut out = vec![[0.0; 3]; 5];
         assert_eq!(map_to_sensor(&model, img.view(), &mut out).unwrap(), 1);
         let mut small = vec![[0.0; 3]; 4];
@@ -719,9 +673,7 @@ mod tests {
         let step = std::f64::consts::PI / 180.0;
         let angle0 = -45.0 * step;
         let model = RangeModel::Polar { angle0, step };
-        let img = image(1, 91, |_, j| {
-            (1.0 / (angle0 + j as f64 * step).cos()) as f32
-        });
+        let img = image(1, 91, |_, j| (1.0 / (angle0 + j as f64 * step).cos()) as f32);
         let mut out = vec![[0.0; 3]; 91];
         assert_eq!(map_to_sensor(&model, img.view(), &mut out).unwrap(), 91);
         for (j, p) in out.iter().enumerate() {
@@ -740,12 +692,7 @@ mod tests {
         let normal = [0.0, 1.0, 0.3];
         let offset = 0.05;
         let (fx, cx) = (800.0, 640.0);
-        let model = RangeModel::LightPlane {
-            fx,
-            cx,
-            normal,
-            offset,
-        };
+        let model = RangeModel::LightPlane { fx, cx, normal, offset };
         let img = image(1, 1280, |_, j| 0.3 + 0.0005 * j as f32);
         let mut out = vec![[0.0; 3]; 1280];
         let n = map_to_sensor(&model, img.view(), &mut out).unwrap();

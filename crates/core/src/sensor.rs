@@ -66,10 +66,7 @@ impl CameraModel {
         if p[2] <= 0.0 {
             return None;
         }
-        Some((
-            self.fx * p[0] / p[2] + self.cx,
-            self.fy * p[1] / p[2] + self.cy,
-        ))
+        Some((self.fx * p[0] / p[2] + self.cx, self.fy * p[1] / p[2] + self.cy))
     }
 }
 

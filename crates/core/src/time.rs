@@ -13,19 +13,7 @@ use std::ops::{Add, Sub};
 /// The epoch is the global clock's own (the sync bridge's, or the Unix epoch for replayed data);
 /// ±292 years of range. Arithmetic with [`Duration`](std::time::Duration) is not offered on
 /// purpose: differences are signed, so they are plain `i64` nanoseconds.
-#[derive(
-    Copy,
-    Clone,
-    Debug,
-    Default,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Hash,
-    serde::Serialize,
-    serde::Deserialize,
-)]
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
 #[repr(transparent)]
 #[serde(transparent)]
 pub struct Stamp(pub i64);

@@ -18,7 +18,10 @@ fn read_png16(path: &std::path::Path) -> (u32, u32, Vec<u16>) {
     let info = reader.next_frame(&mut buf).expect("png frame");
     assert_eq!(info.bit_depth, png::BitDepth::Sixteen, "TUM depth is 16-bit");
     assert_eq!(info.color_type, png::ColorType::Grayscale);
-    let values = buf[..info.buffer_size()].chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+    let values = buf[..info.buffer_size()]
+        .chunks_exact(2)
+        .map(|b| u16::from_be_bytes([b[0], b[1]]))
+        .collect();
     (info.width, info.height, values)
 }
 
@@ -30,7 +33,13 @@ fn tum_depth_png_maps_to_points_with_z_equal_depth_over_5000() {
     let depth: Vec<f32> = raw.iter().map(|&v| v as f32 / 5000.0).collect();
     let image = RangeImage::from_vec(h, w, depth).expect("grid");
     let (fx, fy, cx, cy) = (517.306408, 516.469215, 318.643040, 255.313989);
-    let model = RangeModel::Pinhole { fx, fy, cx, cy, z_depth: true };
+    let model = RangeModel::Pinhole {
+        fx,
+        fy,
+        cx,
+        cy,
+        z_depth: true,
+    };
     let mut points = vec![[0.0f32; 3]; (w * h) as usize];
     let n = map_to_sensor(&model, image.view(), &mut points).expect("maps");
 

@@ -12,9 +12,15 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let version = env!("CARGO_PKG_VERSION");
     if args.json {
-        println!("{}", serde_json::json!({ "version": version, "wire_version": syncscan_core::wire::VERSION }));
+        println!(
+            "{}",
+            serde_json::json!({ "version": version, "wire_version": syncscan_core::wire::VERSION })
+        );
     } else {
-        println!("syncscan {version} (wire format version {})", syncscan_core::wire::VERSION);
+        println!(
+            "syncscan {version} (wire format version {})",
+            syncscan_core::wire::VERSION
+        );
     }
     Ok(())
 }

@@ -375,11 +375,10 @@ pub fn encode(msg: &Message<'_>, meta: &Meta, out: &mut [u8]) -> Result<usize, E
             w.bytes(img.data);
         }
         Message::PointBatch(p) => {
-            let count =
-                u32::try_from(p.points.len()).map_err(|_| EncodeError::Unrepresentable {
-                    what: "point count",
-                    detail: p.points.len().to_string(),
-                })?;
+            let count = u32::try_from(p.points.len()).map_err(|_| EncodeError::Unrepresentable {
+                what: "point count",
+                detail: p.points.len().to_string(),
+            })?;
             w.u32(count);
             w.u32(0);
             for v in p.origin {
@@ -416,8 +415,7 @@ pub fn encode_range_image_with(
     w.u32(nu);
     w.u32(nv);
     let cells_bytes = w.reserve(4 * cells);
-    let cells_f32: &mut [f32] =
-        bytemuck::try_cast_slice_mut(cells_bytes).map_err(|_| EncodeError::Misaligned)?;
+    let cells_f32: &mut [f32] = bytemuck::try_cast_slice_mut(cells_bytes).map_err(|_| EncodeError::Misaligned)?;
     cells_f32.fill(f32::NAN);
     fill(cells_f32);
     Ok(w.finish())
@@ -434,11 +432,10 @@ pub fn encode_image_with(
     out: &mut [u8],
     fill: impl FnOnce(&mut [u8]),
 ) -> Result<usize, EncodeError> {
-    let n =
-        image_bytes(width, height, stride, format).map_err(|e| EncodeError::Unrepresentable {
-            what: "image",
-            detail: e.to_string(),
-        })?;
+    let n = image_bytes(width, height, stride, format).map_err(|e| EncodeError::Unrepresentable {
+        what: "image",
+        detail: e.to_string(),
+    })?;
     let mut w = begin(MsgType::Image, meta, 16 + n, out)?;
     w.u32(width);
     w.u32(height);
@@ -450,12 +447,7 @@ pub fn encode_image_with(
     Ok(w.finish())
 }
 
-fn begin<'o>(
-    ty: MsgType,
-    meta: &Meta,
-    payload_len: usize,
-    out: &'o mut [u8],
-) -> Result<Writer<'o>, EncodeError> {
+fn begin<'o>(ty: MsgType, meta: &Meta, payload_len: usize, out: &'o mut [u8]) -> Result<Writer<'o>, EncodeError> {
     let total = pad8(HEADER_LEN + payload_len);
     if out.len() < total {
         return Err(EncodeError::BufferTooSmall {
@@ -615,8 +607,8 @@ pub fn decode(buf: &[u8]) -> Result<(Header, Message<'_>), DecodeError> {
             let origin = [r.f64("origin")?, r.f64("origin")?, r.f64("origin")?];
             expect(32 + 12 * count)?;
             let flat: &[f32] = r.cast_slice(3 * count, "points")?;
-            let points: &[[f32; 3]] = bytemuck::try_cast_slice(flat)
-                .map_err(|_| DecodeError::Misaligned { what: "points" })?;
+            let points: &[[f32; 3]] =
+                bytemuck::try_cast_slice(flat).map_err(|_| DecodeError::Misaligned { what: "points" })?;
             Message::PointBatch(PointBatchView { origin, points })
         }
         MsgType::SyncPulse => {

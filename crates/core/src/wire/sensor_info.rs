@@ -66,12 +66,10 @@ pub(super) fn write(info: &SensorInfo, w: &mut Writer<'_>) -> Result<(), EncodeE
             (5, false, c.width, c.height)
         }
         SensorModel::Range { nu, nv, model } => {
-            model
-                .validate(*nu, *nv)
-                .map_err(|e| EncodeError::Unrepresentable {
-                    what: "range model",
-                    detail: e.to_string(),
-                })?;
+            model.validate(*nu, *nv).map_err(|e| EncodeError::Unrepresentable {
+                what: "range model",
+                detail: e.to_string(),
+            })?;
             match model {
                 RangeModel::Pinhole {
                     fx,
@@ -87,14 +85,8 @@ pub(super) fn write(info: &SensorInfo, w: &mut Writer<'_>) -> Result<(), EncodeE
                     params[..2].copy_from_slice(&[*angle0, *step]);
                     (2, false, *nu, *nv)
                 }
-                RangeModel::LightPlane {
-                    fx,
-                    cx,
-                    normal,
-                    offset,
-                } => {
-                    params[..6]
-                        .copy_from_slice(&[*fx, *cx, normal[0], normal[1], normal[2], *offset]);
+                RangeModel::LightPlane { fx, cx, normal, offset } => {
+                    params[..6].copy_from_slice(&[*fx, *cx, normal[0], normal[1], normal[2], *offset]);
                     (3, false, *nu, *nv)
                 }
                 RangeModel::RayTable(t) => (4, t.z_depth, *nu, *nv),
@@ -203,9 +195,7 @@ pub(super) fn read(r: &mut Reader<'_>, id: u32, sync: SyncKind) -> Result<Sensor
             offset: p[5],
         })?,
         4 => {
-            let grid = (nu as usize)
-                .checked_mul(nv as usize)
-                .filter(|&c| c <= MAX_CELLS);
+            let grid = (nu as usize).checked_mul(nv as usize).filter(|&c| c <= MAX_CELLS);
             if grid != Some(cells) {
                 return Err(DecodeError::BadField {
                     what: "ray table cells",

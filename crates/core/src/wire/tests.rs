@@ -26,14 +26,12 @@ fn arb_sync() -> impl Strategy<Value = SyncKind> {
 }
 
 fn arb_meta() -> impl Strategy<Value = Meta> {
-    (any::<u32>(), any::<u64>(), any::<i64>(), arb_sync()).prop_map(
-        |(sensor_id, sequence, s, sync)| Meta {
-            sensor_id,
-            sequence,
-            stamp: Stamp(s),
-            sync,
-        },
-    )
+    (any::<u32>(), any::<u64>(), any::<i64>(), arb_sync()).prop_map(|(sensor_id, sequence, s, sync)| Meta {
+        sensor_id,
+        sequence,
+        stamp: Stamp(s),
+        sync,
+    })
 }
 
 fn arb_pose() -> impl Strategy<Value = Pose> {
@@ -41,39 +39,23 @@ fn arb_pose() -> impl Strategy<Value = Pose> {
         prop::array::uniform3(-10.0f64..10.0),
         prop::array::uniform3(-3.1f64..3.1),
     )
-        .prop_map(|(t, e)| {
-            Pose::new(
-                Vector3::from(t),
-                UnitQuaternion::from_euler_angles(e[0], e[1], e[2]),
-            )
-        })
+        .prop_map(|(t, e)| Pose::new(Vector3::from(t), UnitQuaternion::from_euler_angles(e[0], e[1], e[2])))
 }
 
 fn arb_model() -> impl Strategy<Value = (u32, u32, RangeModel)> {
     prop_oneof![
-        (
-            1u32..8,
-            1u32..8,
-            1.0f64..900.0,
-            1.0f64..900.0,
-            any::<bool>()
-        )
-            .prop_map(|(nu, nv, fx, fy, z)| (
-                nu,
-                nv,
-                RangeModel::Pinhole {
-                    fx,
-                    fy,
-                    cx: nv as f64 / 2.0,
-                    cy: nu as f64 / 2.0,
-                    z_depth: z
-                }
-            )),
-        (1u32..40, -3.0f64..3.0, -0.1f64..0.1).prop_map(|(n, a, s)| (
-            1,
-            n,
-            RangeModel::Polar { angle0: a, step: s }
+        (1u32..8, 1u32..8, 1.0f64..900.0, 1.0f64..900.0, any::<bool>()).prop_map(|(nu, nv, fx, fy, z)| (
+            nu,
+            nv,
+            RangeModel::Pinhole {
+                fx,
+                fy,
+                cx: nv as f64 / 2.0,
+                cy: nu as f64 / 2.0,
+                z_depth: z
+            }
         )),
+        (1u32..40, -3.0f64..3.0, -0.1f64..0.1).prop_map(|(n, a, s)| (1, n, RangeModel::Polar { angle0: a, step: s })),
         (1u32..40, 100.0f64..900.0).prop_map(|(n, fx)| (
             1,
             n,
@@ -114,26 +96,20 @@ fn arb_info() -> impl Strategy<Value = SensorInfo> {
     ];
     (
         "[a-z0-9_]{0,40}",
-        prop_oneof![
-            Just(SensorKind::Range),
-            Just(SensorKind::Pose),
-            Just(SensorKind::Image)
-        ],
+        prop_oneof![Just(SensorKind::Range), Just(SensorKind::Pose), Just(SensorKind::Image)],
         -1_000_000i64..1_000_000_000,
         arb_pose(),
         model,
     )
-        .prop_map(
-            |(name, kind, latency_ns, local_t_sensor, model)| SensorInfo {
-                id: 0,
-                name,
-                kind,
-                sync: SyncKind::HSynced,
-                latency_ns,
-                local_t_sensor,
-                model,
-            },
-        )
+        .prop_map(|(name, kind, latency_ns, local_t_sensor, model)| SensorInfo {
+            id: 0,
+            name,
+            kind,
+            sync: SyncKind::HSynced,
+            latency_ns,
+            local_t_sensor,
+            model,
+        })
 }
 
 /// An owned message, so strategies can produce them; `as_message` borrows it.
@@ -170,10 +146,7 @@ fn arb_owned() -> impl Strategy<Value = Owned> {
             (nu * nv) as usize
         )
         .prop_map(move |d| Owned::Range(RangeImage::from_vec(nu, nv, d).unwrap()))),
-        (0.0f32..1.0, arb_pose()).prop_map(|(quality, world_t_local)| Owned::Pose(PoseMsg {
-            quality,
-            world_t_local
-        })),
+        (0.0f32..1.0, arb_pose()).prop_map(|(quality, world_t_local)| Owned::Pose(PoseMsg { quality, world_t_local })),
         (
             0u32..9,
             0u32..9,
@@ -216,10 +189,7 @@ fn same(a: &Message<'_>, b: &Message<'_>) -> bool {
         (Message::RangeImage(x), Message::RangeImage(y)) => {
             x.nu() == y.nu()
                 && x.nv() == y.nv()
-                && x.data()
-                    .iter()
-                    .zip(y.data())
-                    .all(|(p, q)| p.to_bits() == q.to_bits())
+                && x.data().iter().zip(y.data()).all(|(p, q)| p.to_bits() == q.to_bits())
         }
         (Message::Pose(x), Message::Pose(y)) => {
             x.quality == y.quality
@@ -294,10 +264,7 @@ fn header_errors_say_what_is_wrong() {
     let buf = encode_to_buf(&Message::Bytes(b"hello"), &meta(SyncKind::Unsynced)).unwrap();
     let mut b = buf.clone();
     b.as_mut_slice()[0] = b'X';
-    assert!(matches!(
-        decode(b.as_slice()),
-        Err(DecodeError::BadMagic { .. })
-    ));
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::BadMagic { .. })));
     let mut b = buf.clone();
     b.as_mut_slice()[4] = 9;
     assert!(matches!(
@@ -306,19 +273,13 @@ fn header_errors_say_what_is_wrong() {
     ));
     let mut b = buf.clone();
     b.as_mut_slice()[20] ^= 1;
-    assert!(matches!(
-        decode(b.as_slice()),
-        Err(DecodeError::HeaderChecksum { .. })
-    ));
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::HeaderChecksum { .. })));
     assert!(matches!(
         decode(&buf.as_slice()[..10]),
         Err(DecodeError::Truncated { what: "header", .. })
     ));
     let e = decode(&buf.as_slice()[..50]).unwrap_err();
-    assert_eq!(
-        e.to_string(),
-        "truncated: payload needs 5 bytes, 2 available"
-    );
+    assert_eq!(e.to_string(), "truncated: payload needs 5 bytes, 2 available");
 }
 
 #[test]
