@@ -33,11 +33,11 @@ step "cargo fmt --check"
 cargo fmt --all -- --check
 
 step "cargo clippy"
-cargo clippy --workspace --all-targets --locked -- -D warnings
+cargo clippy --workspace --all-targets -- -D warnings
 
 step "cargo test"
-cargo test --workspace --locked
+cargo test --workspace
 
 step "pytest"
-cargo build --locked -p syncscan-cli
+cargo build -p syncscan-cli
 SYNCSCAN_BIN="$ROOT/target/debug/syncscan" .venv/bin/python -m pytest -q tests
