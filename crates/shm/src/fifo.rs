@@ -1,0 +1,404 @@
+//! The `fifo` pattern: every entry, in order; zero-copy while the reader keeps up, spilled to
+//! private memory when it falls behind, and counted (never silent) losses beyond a memory bound.
+//!
+//! # How "zero-copy" and "the writer never blocks" fit together
+//! Each entry is born *pending* for every registered fifo reader (one bit per reader in the
+//! slot's `pending` word, set by the writer from the header's `fifo_mask` with one load and one
+//! store: no per-reader work). The writer prefers slots nobody leases and no fifo reader still
+//! needs, so while a fifo reader keeps up its entries stay in shared memory and it reads them
+//! in place ([`Entry::Shared`]).
+//!
+//! When the reader falls half a ring behind, the writer's publish sees a pending slot half a
+//! ring ahead and wakes the reader's *spill thread* (futex `pressure`). The spill thread pins
+//! the oldest entries the consumer has not taken yet, copies them into a private queue
+//! ([`Entry::Owned`]) and drops their pending bit, until the reader is a quarter ring behind.
+//! The consumer then drains the queue before it returns to shared memory, so order is kept.
+//!
+//! The queue is bounded ([`FifoOptions::spill_limit`], in bytes). Beyond it, and if the spill
+//! thread does not get CPU time before the writer laps the whole ring (the writer then takes
+//! the oldest slot: it never waits), entries are lost: each one is counted in
+//! [`FifoReader::dropped`], in the reader table (`syncscan topics`), and logged with a
+//! `tracing` warning.
+
+use crate::error::{ReaderOpenError, RecvError};
+use crate::futex;
+use crate::primitive::Ordering;
+use crate::reader::{open_shared, Lease, Pattern, ReaderShared, WaitMode};
+use crate::tend::WriterStatus;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use syncscan_core::Stamp;
+
+/// Options of a [`FifoReader`].
+#[derive(Debug, Clone, Copy)]
+pub struct FifoOptions {
+    /// How to wait for new entries.
+    pub wait: WaitMode,
+    /// Most bytes of spilled entries held in private memory (default 256 MiB).
+    pub spill_limit: usize,
+    /// Whether to run the spill thread (default true). Without it, a reader that falls a whole
+    /// ring behind loses entries (counted).
+    pub spill: bool,
+}
+
+impl Default for FifoOptions {
+    fn default() -> FifoOptions {
+        FifoOptions {
+            wait: WaitMode::Futex,
+            spill_limit: 256 << 20,
+            spill: true,
+        }
+    }
+}
+
+/// An entry copied out of shared memory by the spill thread.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OwnedEntry {
+    /// Sequence number.
+    pub seq: u64,
+    /// Stamp.
+    pub stamp: Stamp,
+    /// The bytes.
+    pub data: Vec<u8>,
+}
+
+/// An entry delivered by a [`FifoReader`]: in shared memory, or spilled.
+#[derive(Debug)]
+pub enum Entry {
+    /// Zero-copy, in shared memory.
+    Shared(Lease),
+    /// Copied to private memory because the reader was behind.
+    Owned(OwnedEntry),
+}
+
+impl Entry {
+    /// The entry's bytes.
+    pub fn bytes(&self) -> &[u8] {
+        match self {
+            Entry::Shared(l) => l.bytes(),
+            Entry::Owned(o) => &o.data,
+        }
+    }
+
+    /// Sequence number.
+    pub fn seq(&self) -> u64 {
+        match self {
+            Entry::Shared(l) => l.seq(),
+            Entry::Owned(o) => o.seq,
+        }
+    }
+
+    /// Stamp.
+    pub fn stamp(&self) -> Stamp {
+        match self {
+            Entry::Shared(l) => l.stamp(),
+            Entry::Owned(o) => o.stamp,
+        }
+    }
+
+    /// Whether the entry is read in place in shared memory.
+    pub fn is_zero_copy(&self) -> bool {
+        matches!(self, Entry::Shared(_))
+    }
+}
+
+struct Inner {
+    /// Next sequence number to deliver.
+    next: u64,
+    /// First sequence number not yet taken from shared memory
+    /// (`end == next + queue.len() + copying`).
+    end: u64,
+    /// The spill thread is copying entry `end - 1`.
+    copying: bool,
+    /// Spilled entries `next..`, `None` for a lost one (already counted).
+    queue: VecDeque<Option<OwnedEntry>>,
+    /// Bytes held in `queue`.
+    bytes: usize,
+}
+
+struct FifoState {
+    inner: Mutex<Inner>,
+    cv: Condvar,
+    dropped: AtomicU64,
+    spilled: AtomicU64,
+    limit: usize,
+    stop: AtomicBool,
+}
+
+impl FifoState {
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn lost(&self, shared: &ReaderShared, n: u64, why: &str) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let before = self.dropped.fetch_add(n, Relaxed);
+        shared.add_dropped(n);
+        let after = before + n;
+        // Warn on the first loss and then at every power of two.
+        if before == 0 || (after.is_power_of_two() && n > 0) {
+            tracing::warn!(
+                segment = shared.seg.path(),
+                dropped = after,
+                "fifo reader lost entries: {why}"
+            );
+        }
+    }
+}
+
+/// A `fifo` reader: every entry in order, zero-copy while it keeps up (see the module docs).
+pub struct FifoReader {
+    shared: Arc<ReaderShared>,
+    state: Arc<FifoState>,
+    spill: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for FifoReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FifoReader")
+            .field("segment", &self.shared.seg.path())
+            .field("dropped", &self.dropped())
+            .finish()
+    }
+}
+
+fn clear_pending(shared: &ReaderShared, slot: u32) {
+    // Relaxed: `pending` is a hint for the writer's slot choice, not a lease; we hold the
+    // lease on this slot, so the bit still belongs to this entry.
+    shared.seg.slot(slot).pending.fetch_and(!shared.bit, Ordering::Relaxed);
+}
+
+impl FifoReader {
+    /// Attaches to `topic`; the first entry delivered is the first one published after this.
+    pub fn open(topic: &str, options: FifoOptions) -> Result<FifoReader, ReaderOpenError> {
+        let shared = open_shared(topic, Pattern::Fifo, options.wait)?;
+        let h = shared.seg.header();
+        // SeqCst pairs with the SeqCst load of fifo_mask in `Loan::publish`: every entry whose
+        // publish loads the mask after this is born pending for us.
+        h.writer.fifo_mask.fetch_or(shared.bit, Ordering::SeqCst);
+        // SeqCst: ordered after the fetch_or in the single total order, so entries after this
+        // one (all of them but possibly the one being published right now) are pending for us.
+        let next = h.notify.write_seq.load(Ordering::SeqCst) + 1;
+        let state = Arc::new(FifoState {
+            inner: Mutex::new(Inner {
+                next,
+                end: next,
+                copying: false,
+                queue: VecDeque::new(),
+                bytes: 0,
+            }),
+            cv: Condvar::new(),
+            dropped: AtomicU64::new(0),
+            spilled: AtomicU64::new(0),
+            limit: options.spill_limit,
+            stop: AtomicBool::new(false),
+        });
+        let spill = if options.spill {
+            let (sh, st) = (Arc::clone(&shared), Arc::clone(&state));
+            Some(
+                std::thread::Builder::new()
+                    .name("syncscan-spill".into())
+                    .spawn(move || spill_loop(&sh, &st))
+                    .map_err(|e| {
+                        ReaderOpenError::Open(crate::SegmentOpenError::Io {
+                            segment: shared.seg.path().to_owned(),
+                            op: "spawn spill thread",
+                            source: e,
+                        })
+                    })?,
+            )
+        } else {
+            None
+        };
+        Ok(FifoReader { shared, state, spill })
+    }
+
+    /// Non-blocking: the next entry if it has been published.
+    pub fn try_next(&mut self) -> Result<Option<Entry>, RecvError> {
+        let st = &self.state;
+        let mut g = st.lock();
+        loop {
+            if let Some(front) = g.queue.pop_front() {
+                g.next += 1;
+                match front {
+                    Some(e) => {
+                        g.bytes -= e.data.len();
+                        return Ok(Some(Entry::Owned(e)));
+                    }
+                    None => continue,
+                }
+            }
+            if g.copying {
+                g = st.cv.wait(g).unwrap_or_else(|p| p.into_inner());
+                continue;
+            }
+            let s = g.next;
+            let w = self.shared.write_seq();
+            if w < s {
+                return Ok(None);
+            }
+            if w >= 1 << 48 {
+                return Err(self.shared.corrupt(format!("write sequence {w} is out of range")));
+            }
+            // Entries more than a publish log behind are gone for sure: count them at once
+            // instead of failing to pin them one by one.
+            let log_len = u64::from(self.shared.seg.layout().log_len);
+            if w - s >= log_len {
+                let skip = w - s - log_len + 1;
+                g.next += skip;
+                g.end = g.next;
+                st.lost(&self.shared, skip, "the writer lapped the ring");
+                continue;
+            }
+            g.next += 1;
+            g.end = g.next;
+            match self.shared.pin(s) {
+                Ok(Some(lease)) => {
+                    clear_pending(&self.shared, lease.slot());
+                    return Ok(Some(Entry::Shared(lease)));
+                }
+                Ok(None) => st.lost(&self.shared, 1, "the writer lapped the ring"),
+                Err(e) => {
+                    st.lost(&self.shared, 1, "corrupt entry");
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    /// Blocks until the next entry is published, for at most `timeout` (`Ok(None)` on
+    /// timeout). Once every entry of a dead or closed writer is delivered, returns
+    /// [`RecvError::WriterDead`] / [`RecvError::WriterClosed`]; the reader stays attached and
+    /// continues with a restarted writer.
+    pub fn next_timeout(&mut self, timeout: Duration) -> Result<Option<Entry>, RecvError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(e) = self.try_next()? {
+                return Ok(Some(e));
+            }
+            let target = self.state.lock().next;
+            if !self.shared.wait_for(target, Some(deadline))? {
+                return Ok(None);
+            }
+        }
+    }
+
+    /// Entries lost so far (beyond the spill bound, or lapped by the writer).
+    pub fn dropped(&self) -> u64 {
+        self.state.dropped.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Entries copied to private memory so far.
+    pub fn spilled(&self) -> u64 {
+        self.state.spilled.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Bytes of spilled entries held now.
+    pub fn spilled_bytes(&self) -> usize {
+        self.state.lock().bytes
+    }
+
+    /// Sequence number of the next entry this reader will deliver.
+    pub fn next_seq(&self) -> u64 {
+        self.state.lock().next
+    }
+
+    /// The writer's state.
+    pub fn writer_status(&self) -> WriterStatus {
+        self.shared.writer_status()
+    }
+}
+
+impl Drop for FifoReader {
+    fn drop(&mut self) {
+        self.state.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        let h = self.shared.seg.header();
+        if let Some(t) = self.spill.take() {
+            // SeqCst: see `spill_loop`; wakes the spill thread so it sees `stop`.
+            h.notify.pressure.fetch_add(1, Ordering::SeqCst);
+            futex::wake_all(&h.notify.pressure);
+            let _ = t.join();
+        }
+        // SeqCst pairs with the SeqCst load in `Loan::publish`.
+        h.writer.fifo_mask.fetch_and(!self.shared.bit, Ordering::SeqCst);
+        for i in 0..self.shared.seg.layout().slot_count {
+            // Relaxed: a hint, see `clear_pending`. Leases still held by this process's
+            // entries are released when they drop.
+            self.shared
+                .seg
+                .slot(i)
+                .pending
+                .fetch_and(!self.shared.bit, Ordering::Relaxed);
+        }
+    }
+}
+
+fn spill_loop(shared: &Arc<ReaderShared>, st: &FifoState) {
+    let n = u64::from(shared.seg.layout().slot_count);
+    let high = (n / 2).max(1);
+    let low = (n / 4).max(1);
+    let log_len = u64::from(shared.seg.layout().log_len);
+    let notify = &shared.seg.header().notify;
+    let lag = |end: u64| (shared.write_seq() + 1).saturating_sub(end);
+    while !st.stop.load(std::sync::atomic::Ordering::Relaxed) {
+        // SeqCst (load, increment, re-check) pairs with the SeqCst load of pressure_waiters
+        // and increment of pressure in `Loan::publish`: no lost wake-up.
+        let p = notify.pressure.load(Ordering::SeqCst);
+        if lag(st.lock().end) <= high {
+            notify.pressure_waiters.fetch_add(1, Ordering::SeqCst);
+            if lag(st.lock().end) <= high {
+                futex::wait(&notify.pressure, p, Duration::from_millis(20));
+            }
+            notify.pressure_waiters.fetch_sub(1, Ordering::SeqCst);
+        }
+        loop {
+            let (s, held) = {
+                let mut g = st.lock();
+                // Beyond a whole publish log the entries are gone: the consumer counts them
+                // in one step (`try_next`).
+                if lag(g.end) <= low || lag(g.end) > log_len || g.copying {
+                    break;
+                }
+                let s = g.end;
+                g.end += 1;
+                g.copying = true;
+                (s, g.bytes)
+            };
+            let item = match shared.pin(s) {
+                Ok(Some(lease)) => {
+                    let len = lease.bytes().len();
+                    let item = if held + len <= st.limit {
+                        st.spilled.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Some(OwnedEntry {
+                            seq: s,
+                            stamp: lease.stamp(),
+                            data: lease.bytes().to_vec(),
+                        })
+                    } else {
+                        st.lost(shared, 1, "spill memory bound reached");
+                        None
+                    };
+                    clear_pending(shared, lease.slot());
+                    item
+                }
+                Ok(None) => {
+                    st.lost(shared, 1, "the writer lapped the ring");
+                    None
+                }
+                Err(_) => {
+                    st.lost(shared, 1, "corrupt entry");
+                    None
+                }
+            };
+            let mut g = st.lock();
+            g.bytes += item.as_ref().map_or(0, |e| e.data.len());
+            g.queue.push_back(item);
+            g.copying = false;
+            drop(g);
+            st.cv.notify_all();
+        }
+    }
+}

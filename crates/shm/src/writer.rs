@@ -1,0 +1,518 @@
+//! The one writer of a buffer: creates (or takes over) the segment, loans slots and publishes.
+//!
+//! The publishing path does no per-reader work: one CAS to claim a slot (the next one in round
+//! robin order is almost always free), the data copy or in-place encoding, a handful of stores,
+//! and a `FUTEX_WAKE` only when some reader is asleep.
+//!
+//! # Slot choice and fifo readers
+//! The writer takes the next slot in round-robin order that no reader leases and no fifo reader
+//! still needs (`pending == 0`). If every unleased slot is still needed by some fifo reader, the
+//! writer takes the oldest one anyway (it never waits) and counts a *steal*; the fifo reader that
+//! needed the entry finds it gone and counts the loss. Fifo readers avoid this by spilling to
+//! private memory as soon as they fall half a ring behind (see [`crate::FifoReader`]); the writer
+//! signals that moment on the `pressure` futex. If every slot is leased, [`Writer::loan`] fails
+//! with [`LoanError::AllSlotsLeased`] instead of overwriting.
+
+use crate::error::{LoanError, PublishError, SegmentOpenError, WriterOpenError};
+use crate::futex;
+use crate::layout::{
+    Header, Layout, INIT_READY, LAYOUT_VERSION, MAGIC, MAX_READERS, READERS_OFFSET, SLOT_HEADER_SIZE, WRITER_ALIVE,
+    WRITER_CLOSED,
+};
+use crate::liveness::{self, is_alive};
+use crate::primitive::Ordering;
+use crate::protocol::{self, WRITING};
+use crate::segment::{segment_path, Segment};
+use crate::tend;
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use syncscan_core::Stamp;
+
+/// How often the writer's janitor thread releases the leases of dead readers.
+pub const RECLAIM_PERIOD: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// Configuration of a [`Writer`]; validated by [`WriterOptions::create`].
+#[derive(Debug, Clone)]
+pub struct WriterOptions {
+    topic: String,
+    slots: u32,
+    capacity: usize,
+    mode: u32,
+}
+
+impl WriterOptions {
+    /// Options for `topic` with 16 slots of 64 KiB, mode 0600.
+    pub fn new(topic: impl Into<String>) -> WriterOptions {
+        WriterOptions {
+            topic: topic.into(),
+            slots: 16,
+            capacity: 64 * 1024,
+            mode: 0o600,
+        }
+    }
+
+    /// Number of slots (2 to [`crate::MAX_SLOTS`]). It bounds how many entries readers can hold
+    /// at once plus how far a fifo reader may lag before it spills.
+    pub fn slots(mut self, slots: u32) -> WriterOptions {
+        self.slots = slots;
+        self
+    }
+
+    /// Largest entry in bytes (at most [`crate::MAX_CAPACITY`]).
+    pub fn capacity(mut self, bytes: usize) -> WriterOptions {
+        self.capacity = bytes;
+        self
+    }
+
+    /// Lets the owner's group open the segment too (mode 0660 instead of 0600).
+    pub fn group_access(mut self, yes: bool) -> WriterOptions {
+        self.mode = if yes { 0o660 } else { 0o600 };
+        self
+    }
+
+    /// Creates the segment, or takes over the segment of a writer that died or closed.
+    ///
+    /// Taking over keeps the segment (and its write sequence), so readers that stay attached
+    /// continue with the new writer's entries. It needs the same slot count and capacity unless
+    /// no live reader is attached, in which case the segment is recreated.
+    pub fn create(self) -> Result<Writer, WriterOpenError> {
+        let path = segment_path(&self.topic);
+        crate::segment::check_topic(&self.topic)?;
+        let layout = Layout::new(self.slots, self.capacity as u64).ok_or_else(|| WriterOpenError::InvalidConfig {
+            segment: path.clone(),
+            reason: format!(
+                "slots must be {}..={} and capacity 1..={} B (got {} slots of {} B)",
+                crate::MIN_SLOTS,
+                crate::MAX_SLOTS,
+                crate::MAX_CAPACITY,
+                self.slots,
+                self.capacity
+            ),
+        })?;
+        let mut not_ready = 0;
+        loop {
+            match Segment::create(&self.topic, self.mode, layout) {
+                Ok(seg) => return Ok(Writer::start(init_new(seg, self.mode))),
+                Err(SegmentOpenError::Io { source, .. }) if source.raw_os_error() == Some(libc::EEXIST) => {}
+                Err(e) => return Err(e.into()),
+            }
+            let seg = match Segment::open(&self.topic) {
+                Ok(seg) => seg,
+                Err(SegmentOpenError::DoesNotExist { .. }) => continue,
+                Err(SegmentOpenError::NotInitialized { .. }) if not_ready < 50 => {
+                    // Another creator is between shm_open and its Release of `init`.
+                    not_ready += 1;
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            match take_over(&seg, &layout)? {
+                TakeOver::Done => return Ok(Writer::start(seg)),
+                TakeOver::Recreate => {
+                    seg.unlink();
+                    continue;
+                }
+                TakeOver::Retry => continue,
+            }
+        }
+    }
+}
+
+enum TakeOver {
+    Done,
+    Recreate,
+    Retry,
+}
+
+fn take_over(seg: &Segment, layout: &Layout) -> Result<TakeOver, WriterOpenError> {
+    let h = seg.header();
+    // Acquire pairs with the Release stores of a previous writer's identity.
+    let pid = h.writer.pid.load(Ordering::Acquire);
+    let start = h.writer.start_time.load(Ordering::Acquire);
+    if pid != 0 && is_alive(pid, start) {
+        return Err(WriterOpenError::WriterAlive {
+            segment: seg.path().to_owned(),
+            pid,
+        });
+    }
+    tend::reclaim_dead_readers(seg);
+    if seg.layout() != layout {
+        if tend::has_live_readers(seg) {
+            return Err(WriterOpenError::IncompatibleTakeover {
+                segment: seg.path().to_owned(),
+                found_slots: seg.layout().slot_count,
+                found_capacity: seg.layout().capacity,
+                slots: layout.slot_count,
+                capacity: layout.capacity,
+            });
+        }
+        return Ok(TakeOver::Recreate);
+    }
+    let me = liveness::current();
+    // AcqRel: exclusive ownership against a concurrent taker; Acquire pairs with the previous
+    // writer's Release stores, so its slot states are visible below.
+    if h.writer
+        .pid
+        .compare_exchange(pid, u64::from(me.pid), Ordering::AcqRel, Ordering::Relaxed)
+        .is_err()
+    {
+        return Ok(TakeOver::Retry);
+    }
+    // Release pairs with the Acquire loads in `writer_status` / `take_over`.
+    h.writer.start_time.store(me.start_time, Ordering::Release);
+    // Slots the dead writer was filling, or had filled but not announced, hold nothing.
+    // Acquire pairs with the previous writer's SeqCst (release) store in `Loan::publish`.
+    let announced = h.notify.write_seq.load(Ordering::Acquire);
+    for i in 0..seg.layout().slot_count {
+        let s = seg.slot(i);
+        if s.ctl.load(Ordering::Relaxed) & WRITING != 0 {
+            s.seq.store(0, Ordering::Relaxed);
+            // Release pairs with the Acquire CAS in `protocol::pin`.
+            s.ctl.fetch_and(!WRITING, Ordering::Release);
+        } else if s.seq.load(Ordering::Relaxed) > announced {
+            // No reader can pin it for that seq: readers only ask for announced entries.
+            s.seq.store(0, Ordering::Relaxed);
+        }
+    }
+    h.writer.epoch.fetch_add(1, Ordering::Relaxed);
+    // Release pairs with the Acquire load in `writer_status`.
+    h.writer.state.store(WRITER_ALIVE, Ordering::Release);
+    // SeqCst pairs with the readers' SeqCst increments of `waiters` (see `Loan::publish`).
+    h.notify.futex.fetch_add(1, Ordering::SeqCst);
+    futex::wake_all(&h.notify.futex);
+    Ok(TakeOver::Done)
+}
+
+/// Writes the immutable header of a freshly created (zero-filled, exclusively created) segment
+/// and marks it ready.
+fn init_new(seg: Segment, mode: u32) -> Segment {
+    let l = *seg.layout();
+    let me = liveness::current();
+    let h: *const Header = seg.header();
+    let h = h.cast_mut();
+    // SAFETY: we created the segment exclusively (O_EXCL) a moment ago; no opener reads these
+    // plain fields before `init` is INIT_READY (they get NotInitialized), and a concurrent
+    // scribbler could only make us publish a header that openers then reject. The pointer is
+    // valid and aligned (segment base).
+    unsafe {
+        (*h).magic = MAGIC;
+        (*h).version = LAYOUT_VERSION;
+        (*h).header_size = core::mem::size_of::<Header>() as u32;
+        (*h).slot_header_size = SLOT_HEADER_SIZE as u32;
+        (*h).reader_entry_size = core::mem::size_of::<crate::layout::ReaderEntry>() as u32;
+        (*h).slot_count = l.slot_count;
+        (*h).max_readers = MAX_READERS;
+        (*h).log_len = l.log_len;
+        (*h).mode = mode;
+        (*h).capacity = l.capacity;
+        (*h).slot_stride = l.slot_stride;
+        (*h).readers_offset = READERS_OFFSET;
+        (*h).log_offset = l.log_offset;
+        (*h).slots_offset = l.slots_offset;
+        (*h).total_size = l.total_size;
+        (*h).created_unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+    }
+    let h = seg.header();
+    h.writer.pid.store(u64::from(me.pid), Ordering::Relaxed);
+    h.writer.start_time.store(me.start_time, Ordering::Relaxed);
+    h.writer.epoch.store(1, Ordering::Relaxed);
+    h.writer.state.store(WRITER_ALIVE, Ordering::Relaxed);
+    // Release pairs with the Acquire load of `init` in `Layout::read_and_check`: everything
+    // above is visible to an opener that sees INIT_READY.
+    h.init.store(INIT_READY, Ordering::Release);
+    seg
+}
+
+/// The one writer of a buffer.
+///
+/// Created with [`WriterOptions::create`]. [`Writer::loan`] gives a slot to fill in place;
+/// [`Writer::publish_bytes`] copies a ready buffer. Dropping the writer marks the buffer closed
+/// (readers get [`crate::RecvError::WriterClosed`] once drained) and removes the segment name
+/// if no live reader is attached.
+pub struct Writer {
+    seg: Arc<Segment>,
+    cursor: u32,
+    janitor: Option<(mpsc::Sender<()>, JoinHandle<()>)>,
+}
+
+impl std::fmt::Debug for Writer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Writer")
+            .field("segment", &self.seg.path())
+            .field("written", &self.written())
+            .finish()
+    }
+}
+
+impl Writer {
+    fn start(seg: Segment) -> Writer {
+        let seg = Arc::new(seg);
+        let (tx, rx) = mpsc::channel::<()>();
+        let jseg = Arc::clone(&seg);
+        let janitor = std::thread::Builder::new()
+            .name("syncscan-janitor".into())
+            .spawn(move || {
+                while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(RECLAIM_PERIOD) {
+                    tend::reclaim_dead_readers(&jseg);
+                }
+            })
+            .ok()
+            .map(|h| (tx, h));
+        let cursor =
+            (seg.header().notify.write_seq.load(Ordering::Relaxed) % u64::from(seg.layout().slot_count)) as u32;
+        Writer { seg, cursor, janitor }
+    }
+
+    /// The topic.
+    pub fn topic(&self) -> &str {
+        self.seg.topic()
+    }
+
+    /// The segment path in `/dev/shm`.
+    pub fn segment(&self) -> &str {
+        self.seg.path()
+    }
+
+    /// Slot capacity in bytes.
+    pub fn capacity(&self) -> usize {
+        self.seg.layout().capacity as usize
+    }
+
+    /// Number of slots.
+    pub fn slots(&self) -> u32 {
+        self.seg.layout().slot_count
+    }
+
+    /// Sequence number of the newest published entry (entries are numbered from 1, and a
+    /// taken-over segment continues its predecessor's numbering).
+    pub fn written(&self) -> u64 {
+        self.seg.header().notify.write_seq.load(Ordering::Relaxed)
+    }
+
+    /// Writer generation: 1 for the creator, +1 for each takeover.
+    pub fn epoch(&self) -> u64 {
+        self.seg.header().writer.epoch.load(Ordering::Relaxed)
+    }
+
+    /// Entries overwritten while a fifo reader still needed them (it counts them as dropped).
+    pub fn steals(&self) -> u64 {
+        self.seg.header().writer.steals.load(Ordering::Relaxed)
+    }
+
+    /// Slots that are leased or still needed by a fifo reader, out of [`Writer::slots`]
+    /// (a diagnostic scan of every slot; not used on the publishing path).
+    pub fn busy_slots(&self) -> u32 {
+        (0..self.slots())
+            .filter(|&i| {
+                let s = self.seg.slot(i);
+                s.ctl.load(Ordering::Relaxed) != 0 || s.pending.load(Ordering::Relaxed) != 0
+            })
+            .count() as u32
+    }
+
+    /// Releases the leases of dead readers now (the janitor thread also does it periodically).
+    pub fn reclaim_dead_readers(&self) -> u32 {
+        tend::reclaim_dead_readers(&self.seg)
+    }
+
+    /// Loans a free slot to fill in place. Never waits: skips leased slots, and fails with
+    /// [`LoanError::AllSlotsLeased`] if every slot is leased.
+    pub fn loan(&mut self) -> Result<Loan<'_>, LoanError> {
+        let n = self.seg.layout().slot_count;
+        // Pass 1: a slot nobody leases and no fifo reader still needs.
+        for k in 0..n {
+            let i = (self.cursor + k) % n;
+            let s = self.seg.slot(i);
+            if s.ctl.load(Ordering::Relaxed) == 0
+                && s.pending.load(Ordering::Relaxed) == 0
+                && protocol::try_claim(&s.ctl, &s.seq)
+            {
+                return Ok(Loan::new(self, i));
+            }
+        }
+        // Pass 2: the oldest unleased slot, even if a lagging fifo reader still needs it.
+        for k in 0..n {
+            let i = (self.cursor + k) % n;
+            let s = self.seg.slot(i);
+            if s.ctl.load(Ordering::Relaxed) == 0 && protocol::try_claim(&s.ctl, &s.seq) {
+                if s.pending.swap(0, Ordering::Relaxed) != 0 {
+                    self.seg.header().writer.steals.fetch_add(1, Ordering::Relaxed);
+                }
+                return Ok(Loan::new(self, i));
+            }
+        }
+        self.seg.header().writer.refused.fetch_add(1, Ordering::Relaxed);
+        Err(LoanError::AllSlotsLeased {
+            segment: self.seg.path().to_owned(),
+            slots: n,
+        })
+    }
+
+    /// Like [`Writer::loan`], but instead of taking a slot that a lagging fifo reader still
+    /// needs, fails with [`LoanError::FifoReaderBehind`]. For writers that prefer to retry
+    /// later (backpressure chosen by the application) over a counted loss; still never waits.
+    pub fn loan_lossless(&mut self) -> Result<Loan<'_>, LoanError> {
+        let n = self.seg.layout().slot_count;
+        let mut unleased = false;
+        for k in 0..n {
+            let i = (self.cursor + k) % n;
+            let s = self.seg.slot(i);
+            if s.ctl.load(Ordering::Relaxed) == 0 {
+                unleased = true;
+                if s.pending.load(Ordering::Relaxed) == 0 && protocol::try_claim(&s.ctl, &s.seq) {
+                    return Ok(Loan::new(self, i));
+                }
+            }
+        }
+        Err(if unleased {
+            LoanError::FifoReaderBehind {
+                segment: self.seg.path().to_owned(),
+            }
+        } else {
+            LoanError::AllSlotsLeased {
+                segment: self.seg.path().to_owned(),
+                slots: n,
+            }
+        })
+    }
+
+    /// Copies `bytes` into a slot and publishes it; returns its sequence number. Refuses an
+    /// entry larger than the capacity with [`PublishError::TooLarge`].
+    pub fn publish_bytes(&mut self, bytes: &[u8], stamp: Stamp) -> Result<u64, PublishError> {
+        if bytes.len() > self.capacity() {
+            return Err(PublishError::TooLarge {
+                segment: self.seg.path().to_owned(),
+                len: bytes.len(),
+                capacity: self.capacity(),
+            });
+        }
+        let mut loan = self.loan()?;
+        loan.buf_mut()[..bytes.len()].copy_from_slice(bytes);
+        loan.publish(bytes.len(), stamp)
+    }
+}
+
+impl Drop for Writer {
+    fn drop(&mut self) {
+        if let Some((tx, h)) = self.janitor.take() {
+            drop(tx);
+            let _ = h.join();
+        }
+        let h = self.seg.header();
+        // Release pairs with the Acquire load in `writer_status`.
+        h.writer.state.store(WRITER_CLOSED, Ordering::Release);
+        // Release pairs with the Acquire load in `take_over`: our slot states are final.
+        h.writer.pid.store(0, Ordering::Release);
+        // SeqCst: see `Loan::publish`; wakes readers so they notice the close.
+        h.notify.futex.fetch_add(1, Ordering::SeqCst);
+        futex::wake_all(&h.notify.futex);
+        if !tend::has_live_readers(&self.seg) {
+            self.seg.unlink();
+        }
+    }
+}
+
+/// A claimed slot, filled in place and then published. Dropping it without publishing gives
+/// the slot back (nothing is published).
+pub struct Loan<'w> {
+    writer: &'w mut Writer,
+    slot: u32,
+    done: bool,
+}
+
+impl std::fmt::Debug for Loan<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Loan").field("slot", &self.slot).finish()
+    }
+}
+
+impl<'w> Loan<'w> {
+    fn new(writer: &'w mut Writer, slot: u32) -> Loan<'w> {
+        Loan {
+            writer,
+            slot,
+            done: false,
+        }
+    }
+
+    /// Slot capacity in bytes.
+    pub fn capacity(&self) -> usize {
+        self.writer.capacity()
+    }
+
+    /// The sequence number the entry will have once published (there is one writer, so it is
+    /// known in advance and can be encoded into the entry).
+    pub fn seq(&self) -> u64 {
+        self.writer.written() + 1
+    }
+
+    /// The slot's whole data area, to encode the entry into.
+    pub fn buf_mut(&mut self) -> &mut [u8] {
+        let seg = &self.writer.seg;
+        // SAFETY: we hold the slot's WRITING bit (claimed in `loan`), so no cooperating reader
+        // reads it and no other writer exists; the area is `capacity` bytes inside the mapping
+        // (Segment::slot_data), and the borrow is tied to `&mut self`, so it ends before
+        // `publish` or drop.
+        unsafe { core::slice::from_raw_parts_mut(seg.slot_data(self.slot), self.capacity()) }
+    }
+
+    /// Publishes the first `len` bytes of the slot with `stamp`; returns the entry's sequence
+    /// number. A `len` above the capacity is refused and nothing is published.
+    pub fn publish(mut self, len: usize, stamp: Stamp) -> Result<u64, PublishError> {
+        let seg = Arc::clone(&self.writer.seg);
+        if len > self.capacity() {
+            return Err(PublishError::TooLarge {
+                segment: seg.path().to_owned(),
+                len,
+                capacity: self.capacity(),
+            });
+        }
+        let h = seg.header();
+        let n = seg.layout().slot_count;
+        let s = seg.slot(self.slot);
+        // Only this writer stores write_seq.
+        let seq = h.notify.write_seq.load(Ordering::Relaxed) + 1;
+        s.len.store(len as u64, Ordering::Relaxed);
+        s.stamp.store(stamp.nanos(), Ordering::Relaxed);
+        // SeqCst pairs with the SeqCst fetch_or in `FifoReader::open`: a fifo reader whose
+        // registration precedes this load in the single total order gets this entry pending.
+        let mask = h.writer.fifo_mask.load(Ordering::SeqCst);
+        s.pending.store(mask, Ordering::Relaxed);
+        protocol::publish(&s.ctl, &s.seq, seq);
+        // Release pairs with the Acquire load of the log in `ReaderShared::pin`.
+        seg.log(seq)
+            .store((seq << 16) | u64::from(self.slot), Ordering::Release);
+        // SeqCst pairs with the readers' SeqCst loads of write_seq after they announce
+        // themselves in `waiters` (store-load ordering on both sides: no lost wake-up).
+        h.notify.write_seq.store(seq, Ordering::SeqCst);
+        h.notify.futex.fetch_add(1, Ordering::SeqCst);
+        if h.notify.waiters.load(Ordering::SeqCst) > 0 {
+            // One wake-up, not one per reader: each woken reader wakes the next sleeper
+            // (`ReaderShared::wait_for`), so the writer's cost does not grow with readers.
+            futex::wake_one(&h.notify.futex);
+        }
+        // Pressure: the slot half a ring ahead is still needed by a fifo reader, which lags by
+        // half a ring; wake its spill thread (only if one sleeps).
+        let ahead = seg.slot((self.slot + n / 2) % n);
+        if ahead.pending.load(Ordering::Relaxed) != 0 && h.notify.pressure_waiters.load(Ordering::SeqCst) > 0 {
+            // SeqCst pairs with the spill threads' SeqCst increments of pressure_waiters.
+            h.notify.pressure.fetch_add(1, Ordering::SeqCst);
+            futex::wake_all(&h.notify.pressure);
+        }
+        self.writer.cursor = (self.slot + 1) % n;
+        self.done = true;
+        Ok(seq)
+    }
+}
+
+impl Drop for Loan<'_> {
+    fn drop(&mut self) {
+        if !self.done {
+            protocol::abandon(&self.writer.seg.slot(self.slot).ctl);
+        }
+    }
+}
