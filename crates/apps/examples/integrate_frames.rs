@@ -1,0 +1,165 @@
+//! Integrates a recorded depth-frame sequence (`frames.txt`, see
+//! `syncscan_apps::surface::frames`) into a TSDF, times it in-process, meshes, writes a binary
+//! PLY and prints one JSON line: the syncscan side of `bench/peers/surface.py`.
+//!
+//! All PNGs are decoded before the clock starts, so `ms_per_frame` is integration only (what the
+//! peer measures for Open3D: block allocation plus voxel update). `ms_mesh_per_frame` is the
+//! incremental re-mesh after each frame, measured separately, and `ms_final_mesh` the welding of
+//! the current mesh at the end.
+//!
+//! ```text
+//! cargo run --release -p syncscan-apps --example integrate_frames -- --frames DIR/frames.txt \
+//!     --voxel 0.01 --out mesh.ply [--trunc-voxels 4] [--min-weight 1] [--threads N] [--color] [--no-mesh-per-frame]
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use syncscan_apps::surface::frames::FrameSet;
+use syncscan_apps::surface::{ply, Reconstructor, ReconstructorConfig};
+use syncscan_core::{ImageFrame, PixelFormat, RangeImage, RangeModel};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut frames_path = None;
+    let mut voxel = 0.01f32;
+    let mut out = None;
+    let mut trunc = 4.0f32;
+    let mut min_weight = 1.0f32;
+    let mut threads = None;
+    let mut color = false;
+    let mut mesh_per_frame = true;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut val = || args.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--frames" => frames_path = Some(PathBuf::from(val()?)),
+            "--voxel" => voxel = val()?.parse()?,
+            "--out" => out = Some(PathBuf::from(val()?)),
+            "--trunc-voxels" => trunc = val()?.parse()?,
+            "--min-weight" => min_weight = val()?.parse()?,
+            "--threads" => threads = Some(val()?.parse()?),
+            "--color" => color = true,
+            "--no-mesh-per-frame" => mesh_per_frame = false,
+            _ => return Err(format!("unknown argument {a}").into()),
+        }
+    }
+    let frames_path = frames_path.ok_or("--frames FILE is required")?;
+    let dir = frames_path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let set = FrameSet::read(&frames_path)?;
+    let mut cfg = ReconstructorConfig::new(voxel);
+    cfg.tsdf.trunc_voxels = trunc;
+    cfg.tsdf.depth_min = set.depth_range.0 as f32;
+    cfg.tsdf.depth_max = set.depth_range.1 as f32;
+    cfg.min_weight = min_weight;
+    if let Some(t) = threads {
+        cfg.tsdf.threads = t;
+    }
+    let threads = cfg.tsdf.threads;
+    let mut rec = Reconstructor::new(cfg)?;
+    let cam = set.camera;
+    let model = RangeModel::Pinhole {
+        fx: cam.fx,
+        fy: cam.fy,
+        cx: cam.cx,
+        cy: cam.cy,
+        z_depth: true,
+    };
+    let mut depths = Vec::new();
+    let mut images = Vec::new();
+    for k in 0..set.frames.len() {
+        depths.push(read_depth(&set.depth_path(&dir, k), set.depth_scale)?);
+        if color {
+            let rgb = dir.join(set.frames[k].depth.replacen("depth", "rgb", 1));
+            images.push(read_rgb(&rgb).ok());
+        }
+    }
+    let mut integrate_s = Vec::new();
+    let mut mesh_s = 0.0;
+    let mut color_s = 0.0;
+    for (k, d) in depths.iter().enumerate() {
+        let pose = set.frames[k].world_t_camera;
+        let t0 = Instant::now();
+        rec.integrate_range(d.view(), &model, &pose)?;
+        integrate_s.push(t0.elapsed().as_secs_f64());
+        if let Some(Some(img)) = images.get(k) {
+            let t = Instant::now();
+            rec.integrate_camera(img.view()?, &cam, &pose)?;
+            color_s += t.elapsed().as_secs_f64();
+        }
+        if mesh_per_frame {
+            let t = Instant::now();
+            rec.update_mesh();
+            mesh_s += t.elapsed().as_secs_f64();
+        }
+    }
+    let t = Instant::now();
+    let up = rec.update_mesh();
+    let mesh = rec.mesh();
+    let final_mesh_s = t.elapsed().as_secs_f64();
+    if let Some(out) = &out {
+        ply::write_binary(out, &mesh, &rec.ply_comments())?;
+    }
+    let n = integrate_s.len().max(1) as f64;
+    let mut sorted = integrate_s.clone();
+    sorted.sort_by(f64::total_cmp);
+    let json = serde_json::json!({
+        "frames": integrate_s.len(),
+        "voxel_m": voxel,
+        "threads": threads,
+        "ms_per_frame": integrate_s.iter().sum::<f64>() / n * 1e3,
+        "ms_per_frame_median": sorted.get(sorted.len() / 2).copied().unwrap_or(0.0) * 1e3,
+        "ms_mesh_per_frame": mesh_s / n * 1e3,
+        "ms_color_per_frame": color_s / n * 1e3,
+        "ms_final_mesh": final_mesh_s * 1e3,
+        "blocks": rec.grid().block_count(),
+        "vertices": mesh.vertex_count(),
+        "triangles": mesh.triangles.len(),
+        "boundary_edges": mesh.boundary_edges(),
+        "area_m2": mesh.area(),
+        "mesh_blocks": up.blocks_with_surface,
+    });
+    println!("{json}");
+    Ok(())
+}
+
+/// A 16-bit depth PNG as a z-depth range image in metres (0 = invalid).
+fn read_depth(path: &Path, scale: f64) -> Result<RangeImage, Box<dyn std::error::Error>> {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path)?));
+    let mut reader = dec.read_info()?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
+    let info = reader.next_frame(&mut buf)?;
+    if info.bit_depth != png::BitDepth::Sixteen || info.color_type != png::ColorType::Grayscale {
+        return Err(format!("{}: expected a 16-bit grey PNG", path.display()).into());
+    }
+    let data: Vec<f32> = buf[..info.buffer_size()]
+        .chunks_exact(2)
+        .map(|b| {
+            let v = u16::from_be_bytes([b[0], b[1]]);
+            if v == 0 {
+                f32::NAN
+            } else {
+                (v as f64 / scale) as f32
+            }
+        })
+        .collect();
+    Ok(RangeImage::from_vec(info.height, info.width, data)?)
+}
+
+/// An 8-bit RGB PNG.
+fn read_rgb(path: &Path) -> Result<ImageFrame, Box<dyn std::error::Error>> {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path)?));
+    let mut reader = dec.read_info()?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
+    let info = reader.next_frame(&mut buf)?;
+    if info.bit_depth != png::BitDepth::Eight || info.color_type != png::ColorType::Rgb {
+        return Err(format!("{}: expected an 8-bit RGB PNG", path.display()).into());
+    }
+    buf.truncate(info.buffer_size());
+    Ok(ImageFrame {
+        width: info.width,
+        height: info.height,
+        stride: info.width * 3,
+        format: PixelFormat::Rgb8,
+        data: buf,
+    })
+}

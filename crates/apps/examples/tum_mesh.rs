@@ -1,0 +1,157 @@
+//! Surface reconstruction of the real TUM RGB-D data (`../shared/data/tum/...`): the frames and
+//! interpolated ground-truth poses come from `syncscan-fusion`'s TUM replay (depth and motion
+//! capture fused by stamp), the depth images go into the TSDF, the RGB images (paired with the
+//! fused frame nearest in time, within 20 ms) colour it, and the mesh is written as binary PLY.
+//!
+//! There is no ground-truth surface, so the report gives the mesh's *consistency* with the
+//! measurements: for every fused frame, the distance from its points (every 4th pixel) to the
+//! mesh; median, p95 and the share within 2 voxels, over all frames.
+//!
+//! ```text
+//! cargo run --release -p syncscan-apps --example tum_mesh -- [--dir ../shared/data/tum/rgbd_dataset_freiburg1_xyz] [--voxel 0.01] [--out tum.ply]
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use syncscan_apps::surface::{ply, Reconstructor, ReconstructorConfig};
+use syncscan_core::{CameraModel, ImageFrame, PixelFormat};
+use syncscan_fusion::tum;
+use syncscan_scene::{Bvh, TriangleMesh, Vec3};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz");
+    let mut dir = root;
+    let mut voxel = 0.01f32;
+    let mut out: Option<PathBuf> = None;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut val = || args.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--dir" => dir = PathBuf::from(val()?),
+            "--voxel" => voxel = val()?.parse()?,
+            "--out" => out = Some(PathBuf::from(val()?)),
+            _ => return Err(format!("unknown argument {a}").into()),
+        }
+    }
+    let opts = tum::ReplayOptions {
+        keep_cloud: false,
+        ..Default::default()
+    };
+    let report = tum::replay(&dir, &opts)?;
+    let intr = report.intrinsics;
+    let model = intr.model();
+    let camera = CameraModel {
+        width: 640,
+        height: 480,
+        fx: intr.fx,
+        fy: intr.fy,
+        cx: intr.cx,
+        cy: intr.cy,
+    };
+    let mut cfg = ReconstructorConfig::new(voxel);
+    cfg.tsdf.depth_max = 4.0;
+    let mut rec = Reconstructor::new(cfg)?;
+    let mut depths = Vec::new();
+    for f in &report.fused_frames {
+        depths.push(tum::read_depth_png(&dir.join(&f.file))?);
+    }
+    let t0 = Instant::now();
+    for (f, d) in report.fused_frames.iter().zip(&depths) {
+        rec.integrate_range(d.view(), &model, &f.world_t_sensor)?;
+        rec.update_mesh();
+    }
+    let integrate_s = t0.elapsed().as_secs_f64();
+
+    // Colour from the RGB images, each with the pose of the nearest fused frame.
+    let mut colored = 0;
+    if let Ok(index) = tum::read_index(&dir.join("rgb.txt")) {
+        for e in index {
+            let Some(f) = report
+                .fused_frames
+                .iter()
+                .min_by_key(|f| (f.stamp.nanos() - e.stamp.nanos()).abs())
+                .filter(|f| (f.stamp.nanos() - e.stamp.nanos()).abs() < 20_000_000)
+            else {
+                continue;
+            };
+            let Ok(img) = read_rgb(&dir.join(&e.file)) else {
+                continue;
+            };
+            rec.integrate_camera(img.view()?, &camera, &f.world_t_sensor)?;
+            colored += 1;
+        }
+    }
+    rec.update_mesh();
+    let mesh = rec.mesh();
+    if let Some(out) = &out {
+        ply::write_binary(out, &mesh, &rec.ply_comments())?;
+    }
+
+    // Consistency: measured points to the mesh.
+    let tm = TriangleMesh::new(
+        mesh.positions.iter().map(|p| Vec3::from(*p)).collect(),
+        mesh.triangles.clone(),
+    )?;
+    let bvh = Bvh::build(&tm);
+    let mut dists = Vec::new();
+    let mut missing = 0usize;
+    let mut pts = vec![[0f32; 3]; 640 * 480];
+    for (f, d) in report.fused_frames.iter().zip(&depths) {
+        let n = syncscan_core::range::map_to_world(&model, d.view(), &f.world_t_sensor, &mut pts)?;
+        for p in pts[..n].iter().step_by(16) {
+            match bvh.nearest(&Vec3::from(*p), 0.1) {
+                Some((dist, _, _)) => dists.push(dist as f64),
+                None => missing += 1,
+            }
+        }
+    }
+    dists.sort_by(f64::total_cmp);
+    let q = |f: f64| {
+        dists
+            .get(((dists.len() as f64 * f) as usize).min(dists.len().saturating_sub(1)))
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let within =
+        dists.iter().filter(|&&d| d <= 2.0 * voxel as f64).count() as f64 / (dists.len() + missing).max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({
+            "sequence": report.sequence,
+            "frames_fused": report.fused,
+            "frames": report.frames,
+            "rgb_images_used": colored,
+            "voxel_m": voxel,
+            "ms_per_frame_with_mesh": integrate_s / report.fused.max(1) as f64 * 1e3,
+            "vertices": mesh.vertex_count(),
+            "triangles": mesh.triangles.len(),
+            "area_m2": mesh.area(),
+            "consistency_median_mm": q(0.5) * 1e3,
+            "consistency_p95_mm": q(0.95) * 1e3,
+            "points_within_2_voxels": within,
+            "points_beyond_100mm": missing,
+            "fusion_consistency_mm": report.consistency_mm,
+        })
+    );
+    Ok(())
+}
+
+/// An 8-bit RGB PNG.
+fn read_rgb(path: &Path) -> Result<ImageFrame, Box<dyn std::error::Error>> {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path)?));
+    let mut reader = dec.read_info()?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
+    let info = reader.next_frame(&mut buf)?;
+    if info.bit_depth != png::BitDepth::Eight || info.color_type != png::ColorType::Rgb {
+        return Err(format!("{}: expected an 8-bit RGB PNG", path.display()).into());
+    }
+    buf.truncate(info.buffer_size());
+    Ok(ImageFrame {
+        width: info.width,
+        height: info.height,
+        stride: info.width * 3,
+        format: PixelFormat::Rgb8,
+        data: buf,
+    })
+}

@@ -1,0 +1,935 @@
+//! [`VoxelBlockGrid`]: a sparse truncated signed distance field (TSDF) in blocks of 8^3 voxels,
+//! allocated on demand in a hash map, with two ways in.
+//!
+//! - **Projective** ([`VoxelBlockGrid::integrate_depth`] with a pinhole [`RangeModel`]): the
+//!   blocks that the frame's truncation band passes through are collected from the image in
+//!   8x8-pixel tiles (a tile whose depths spread less than a block contributes the blocks of
+//!   its frustum slab `[z_min - trunc, z_max + trunc]`, a conservative superset; a tile across a
+//!   depth edge samples each pixel's band), then every voxel of those blocks is projected into
+//!   the image and updated from the depth at its pixel (Curless and Levoy, "A volumetric method for building complex models from range
+//!   images", SIGGRAPH 1996; the voxel-block hashing of Nießner et al., "Real-time 3D
+//!   reconstruction at scale using voxel hashing", SIGGRAPH Asia 2013, which is also what
+//!   Open3D's `VoxelBlockGrid` does). The signed distance is the depth difference along the
+//!   camera's z axis, as in Open3D.
+//! - **Along the line of sight** ([`VoxelBlockGrid::integrate_points`], and `integrate_depth`
+//!   for every other range model: stripe profilers, scanning lines, ray tables): each point
+//!   updates only the voxels of a thin tube (one voxel in radius) around its ray, within the
+//!   truncation band. A 1 x N stripe has no image to project into, so this is the path that
+//!   makes stripe profiles work. Before that, *density limitation* (the first stage of the
+//!   seed's streaming method) drops a point that lies closer than
+//!   [`TsdfConfig::min_point_spacing`] to the last point kept, so dense stripes cost what their
+//!   footprint in voxels costs, not what their pixel count costs.
+//!
+//! The grid records which blocks changed; [`MeshCache`](super::MeshCache) takes that set and
+//! re-meshes only there.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use syncscan_core::range::is_valid;
+use syncscan_core::{PointBatchView, Pose, RangeImageView, RangeModel};
+
+use super::error::{ConfigError, SurfaceError};
+
+/// Voxels along one edge of a block.
+pub const BLOCK: usize = 8;
+/// Voxels in a block.
+pub const BLOCK_VOXELS: usize = BLOCK * BLOCK * BLOCK;
+
+/// Pixels along one edge of the tiles in which the projective path collects blocks.
+const TILE: usize = 8;
+
+/// Integer coordinates of a block: voxel `g` lies in block `g.div_euclid(8)`.
+pub type BlockKey = [i32; 3];
+
+/// A multiply-shift hasher for block keys (std's SipHash costs more than the voxel work).
+#[derive(Default, Clone, Copy)]
+pub(crate) struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.0 = (self.0.rotate_left(21) ^ (v as u32 as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0 ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 ^= self.0 >> 29;
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+/// A `HashMap` keyed by block keys (or packed voxel keys) with [`KeyHasher`].
+pub(crate) type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<KeyHasher>>;
+
+/// Parameters of a [`VoxelBlockGrid`], checked once by [`TsdfConfig::validate`] (and so by
+/// [`VoxelBlockGrid::new`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TsdfConfig {
+    /// Edge length of a voxel, metres.
+    pub voxel_size: f32,
+    /// Half-width of the truncation band, in voxels (the signed distance is clamped to
+    /// `±trunc_voxels * voxel_size`; voxels further behind the surface are not touched).
+    pub trunc_voxels: f32,
+    /// Cap of the per-voxel weight, so that the field keeps adapting (a moving scene, a
+    /// drifting pose). Each observation adds 1.
+    pub max_weight: f32,
+    /// Measurements nearer than this to the sensor are ignored, metres.
+    pub depth_min: f32,
+    /// Measurements farther than this from the sensor are ignored, metres (depth for the
+    /// projective path, distance along the ray for the line-of-sight path).
+    pub depth_max: f32,
+    /// Density limitation of the line-of-sight path: a point closer than this to the last point
+    /// kept (in batch order) is dropped, metres. 0 keeps every point.
+    pub min_point_spacing: f32,
+    /// Worker threads of the projective path (1 = the calling thread only).
+    pub threads: usize,
+}
+
+impl TsdfConfig {
+    /// Defaults for a voxel size: a band of 4 voxels, weights capped at 64, depths 0.1 to 3 m,
+    /// point spacing a third of a voxel, every available core.
+    pub fn new(voxel_size: f32) -> TsdfConfig {
+        TsdfConfig {
+            voxel_size,
+            trunc_voxels: 4.0,
+            max_weight: 64.0,
+            depth_min: 0.1,
+            depth_max: 3.0,
+            min_point_spacing: voxel_size / 3.0,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+
+    /// The truncation distance, metres.
+    pub fn trunc(&self) -> f32 {
+        self.trunc_voxels * self.voxel_size
+    }
+
+    /// Checks every parameter.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |name: &'static str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::NotPositive { name, value: v as f64 })
+            }
+        };
+        positive("voxel_size", self.voxel_size)?;
+        positive("trunc_voxels", self.trunc_voxels)?;
+        positive("max_weight", self.max_weight)?;
+        positive("depth_max", self.depth_max)?;
+        if !(self.depth_min.is_finite() && self.depth_min >= 0.0 && self.depth_min < self.depth_max) {
+            return Err(ConfigError::DepthRange {
+                min: self.depth_min as f64,
+                max: self.depth_max as f64,
+            });
+        }
+        if !(self.min_point_spacing.is_finite() && self.min_point_spacing >= 0.0) {
+            return Err(ConfigError::NotPositive {
+                name: "min_point_spacing",
+                value: self.min_point_spacing as f64,
+            });
+        }
+        if self.threads == 0 {
+            return Err(ConfigError::NotPositive {
+                name: "threads",
+                value: 0.0,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One voxel: the truncated signed distance in units of the truncation distance (`[-1, 1]`,
+/// positive in front of the surface) and the accumulated weight (0 = never observed).
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub struct Voxel {
+    /// Signed distance / truncation distance.
+    pub tsdf: f32,
+    /// Accumulated weight.
+    pub weight: f32,
+}
+
+/// Colour of a voxel: running mean of RGB (0..255) and its weight.
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub(crate) struct VoxelColor {
+    pub rgb: [f32; 3],
+    pub weight: f32,
+}
+
+/// A block of 8^3 voxels, x fastest: index `x + 8 y + 64 z`.
+#[derive(Clone, Debug)]
+pub(crate) struct Block {
+    pub voxels: Box<[Voxel; BLOCK_VOXELS]>,
+    pub color: Option<Box<[VoxelColor; BLOCK_VOXELS]>>,
+}
+
+impl Block {
+    fn new() -> Block {
+        Block {
+            voxels: Box::new([Voxel::default(); BLOCK_VOXELS]),
+            color: None,
+        }
+    }
+}
+
+/// What one integration call did.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct IntegrationStats {
+    /// Measurements used (valid, in range, kept by density limitation).
+    pub points_used: usize,
+    /// Blocks allocated by this call.
+    pub blocks_allocated: usize,
+    /// Blocks whose voxels this call visited.
+    pub blocks_touched: usize,
+    /// Voxel updates.
+    pub voxel_updates: usize,
+}
+
+/// A sparse TSDF of 8^3-voxel blocks; see the [module docs](self).
+#[derive(Clone, Debug)]
+pub struct VoxelBlockGrid {
+    cfg: TsdfConfig,
+    index: KeyMap<BlockKey, u32>,
+    pub(crate) blocks: Vec<Block>,
+    pub(crate) keys: Vec<BlockKey>,
+    modified: Vec<bool>,
+    modified_list: Vec<u32>,
+    zbuf: Vec<f32>,
+    scratch_points: Vec<[f32; 3]>,
+}
+
+impl VoxelBlockGrid {
+    /// An empty grid.
+    pub fn new(cfg: TsdfConfig) -> Result<VoxelBlockGrid, ConfigError> {
+        cfg.validate()?;
+        Ok(VoxelBlockGrid {
+            cfg,
+            index: KeyMap::default(),
+            blocks: Vec::new(),
+            keys: Vec::new(),
+            modified: Vec::new(),
+            modified_list: Vec::new(),
+            zbuf: Vec::new(),
+            scratch_points: Vec::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TsdfConfig {
+        &self.cfg
+    }
+
+    /// The voxel size, metres.
+    pub fn voxel_size(&self) -> f32 {
+        self.cfg.voxel_size
+    }
+
+    /// Allocated blocks.
+    pub fn block_count(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// The keys of the allocated blocks.
+    pub fn block_keys(&self) -> &[BlockKey] {
+        &self.keys
+    }
+
+    /// The voxel with global integer coordinates `g` (its centre is at `(g + 0.5) * voxel_size`),
+    /// if its block is allocated.
+    pub fn voxel(&self, g: [i32; 3]) -> Option<Voxel> {
+        let (key, local) = split(g);
+        self.index.get(&key).map(|&b| self.blocks[b as usize].voxels[local])
+    }
+
+    /// The id of a block, if allocated.
+    pub(crate) fn block_id(&self, key: &BlockKey) -> Option<usize> {
+        self.index.get(key).map(|&b| b as usize)
+    }
+
+    /// The blocks changed since the last call (voxels or colours), and forgets them.
+    pub fn take_modified(&mut self) -> Vec<BlockKey> {
+        let out = self.modified_list.iter().map(|&b| self.keys[b as usize]).collect();
+        for &b in &self.modified_list {
+            self.modified[b as usize] = false;
+        }
+        self.modified_list.clear();
+        out
+    }
+
+    pub(crate) fn mark_modified(&mut self, id: usize) {
+        if !self.modified[id] {
+            self.modified[id] = true;
+            self.modified_list.push(id as u32);
+        }
+    }
+
+    fn get_or_alloc(&mut self, key: BlockKey, allocated: &mut usize) -> usize {
+        if let Some(&b) = self.index.get(&key) {
+            return b as usize;
+        }
+        let id = self.blocks.len();
+        self.blocks.push(Block::new());
+        self.keys.push(key);
+        self.modified.push(false);
+        self.index.insert(key, id as u32);
+        *allocated += 1;
+        id
+    }
+
+    /// Integrates one range image taken from `world_t_sensor`.
+    ///
+    /// A pinhole model with more than one row takes the projective path; every other model
+    /// (stripe profilers, scanning lines, ray tables, single-row pinholes) is mapped to world
+    /// points and integrated along the line of sight from the sensor origin.
+    pub fn integrate_depth(
+        &mut self,
+        depth: RangeImageView<'_>,
+        model: &RangeModel,
+        world_t_sensor: &Pose,
+    ) -> Result<IntegrationStats, SurfaceError> {
+        model.validate(depth.nu(), depth.nv())?;
+        match model {
+            RangeModel::Pinhole {
+                fx,
+                fy,
+                cx,
+                cy,
+                z_depth,
+            } if depth.nu() > 1 => Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor)),
+            _ => {
+                let mut pts = std::mem::take(&mut self.scratch_points);
+                pts.resize(depth.data().len(), [0.0; 3]);
+                let n = syncscan_core::range::map_to_world(model, depth, world_t_sensor, &mut pts)?;
+                let t = world_t_sensor.translation();
+                let stats = self.integrate_points(PointBatchView {
+                    origin: [t.x, t.y, t.z],
+                    points: &pts[..n],
+                });
+                self.scratch_points = pts;
+                Ok(stats)
+            }
+        }
+    }
+
+    fn integrate_pinhole(
+        &mut self,
+        depth: RangeImageView<'_>,
+        k: [f64; 4],
+        z_depth: bool,
+        pose: &Pose,
+    ) -> IntegrationStats {
+        let (h, w) = (depth.nu() as usize, depth.nv() as usize);
+        let [fx, fy, cx, cy] = k;
+        let cfg = self.cfg.clone();
+        let trunc = cfg.trunc();
+        let vs = cfg.voxel_size;
+
+        // 1. The z-depth image, invalid and out-of-range cells as NaN.
+        let mut zbuf = std::mem::take(&mut self.zbuf);
+        zbuf.clear();
+        zbuf.resize(w * h, f32::NAN);
+        let xs: Vec<f32> = (0..w).map(|j| ((j as f64 - cx) / fx) as f32).collect();
+        let ys: Vec<f32> = (0..h).map(|i| ((i as f64 - cy) / fy) as f32).collect();
+        let mut used = 0;
+        for i in 0..h {
+            let row = &depth.data()[i * w..(i + 1) * w];
+            for j in 0..w {
+                let d = row[j];
+                if !is_valid(d) {
+                    continue;
+                }
+                let z = if z_depth {
+                    d
+                } else {
+                    d / (xs[j] * xs[j] + ys[i] * ys[i] + 1.0).sqrt()
+                };
+                if z >= cfg.depth_min && z <= cfg.depth_max {
+                    zbuf[i * w + j] = z;
+                    used += 1;
+                }
+            }
+        }
+
+        // 2. The blocks that the truncation band passes through, found from the pixels. The world
+        //    point at depth z on pixel (i, j)'s ray is t + z (x_j c0 + y_i c1 + c2).
+        let tf = Frame::new(pose);
+        let block_len = vs * BLOCK as f32;
+        let inv_block = 1.0 / block_len;
+        let threads = cfg.threads.min(h.max(1));
+        // Work is split by rows of tiles.
+        let tile_rows = h.div_ceil(TILE);
+        let rows_per = tile_rows.div_ceil(threads) * TILE;
+        let band_per_rn = 2.0 * trunc / (0.5 * block_len);
+        // A tile whose depths spread less than this is treated as one frustum slab: the slab
+        // is then at most a few blocks deep, so over-allocation stays bounded, and sensor noise
+        // (a few mm) does not push ordinary tiles onto the per-pixel path.
+        let smooth = trunc.max(block_len);
+        let ray = |i: usize, j: usize| -> [f32; 3] {
+            let (x, y) = (xs[j], ys[i]);
+            [
+                x * tf.c0[0] + y * tf.c1[0] + tf.c2[0],
+                x * tf.c0[1] + y * tf.c1[1] + tf.c2[1],
+                x * tf.c0[2] + y * tf.c1[2] + tf.c2[2],
+            ]
+        };
+        let key_of = |r: &[f32; 3], z: f32| -> BlockKey {
+            [
+                floor_i32((tf.t[0] + z * r[0]) * inv_block),
+                floor_i32((tf.t[1] + z * r[1]) * inv_block),
+                floor_i32((tf.t[2] + z * r[2]) * inv_block),
+            ]
+        };
+        let find = |rows: std::ops::Range<usize>| -> Vec<BlockKey> {
+            let mut set: KeyMap<BlockKey, ()> = KeyMap::default();
+            let mut recent = [[i32::MIN; 3]; 16];
+            let mut recent_n = 0usize;
+            let mut insert = |set: &mut KeyMap<BlockKey, ()>, key: BlockKey| {
+                if !recent.contains(&key) {
+                    recent[recent_n % 16] = key;
+                    recent_n += 1;
+                    set.insert(key, ());
+                }
+            };
+            let mut i0 = rows.start;
+            while i0 < rows.end {
+                let i1 = (i0 + TILE).min(rows.end);
+                let mut j0 = 0;
+                while j0 < w {
+                    let j1 = (j0 + TILE).min(w);
+                    let (mut zmin, mut zmax) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for i in i0..i1 {
+                        for &z in &zbuf[i * w + j0..i * w + j1] {
+                            // NaN fails both comparisons.
+                            if z < zmin {
+                                zmin = z;
+                            }
+                            if z > zmax {
+                                zmax = z;
+                            }
+                        }
+                    }
+                    if zmin > zmax {
+                        j0 = j1;
+                        continue;
+                    }
+                    if zmax - zmin <= smooth {
+                        // A smooth tile: every pixel's band lies in the tile's frustum between
+                        // zmin - trunc and zmax + trunc, whose corners are the corner pixels'
+                        // rays; take every block of the corners' bounding box.
+                        let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
+                        let mut lo = [i32::MAX; 3];
+                        let mut hi = [i32::MIN; 3];
+                        for (i, j) in [(i0, j0), (i0, j1 - 1), (i1 - 1, j0), (i1 - 1, j1 - 1)] {
+                            let r = ray(i, j);
+                            for z in [za, zb] {
+                                let k = key_of(&r, z);
+                                for a in 0..3 {
+                                    lo[a] = lo[a].min(k[a]);
+                                    hi[a] = hi[a].max(k[a]);
+                                }
+                            }
+                        }
+                        for kz in lo[2]..=hi[2] {
+                            for ky in lo[1]..=hi[1] {
+                                for kx in lo[0]..=hi[0] {
+                                    insert(&mut set, [kx, ky, kz]);
+                                }
+                            }
+                        }
+                    } else {
+                        // A depth edge: sample each pixel's band, at most half a block apart.
+                        for i in i0..i1 {
+                            for j in j0..j1 {
+                                let z = zbuf[i * w + j];
+                                if z.is_nan() {
+                                    continue;
+                                }
+                                let r = ray(i, j);
+                                let rn = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+                                let steps = ((floor_i32(band_per_rn * rn) + 1).max(1) as usize).min(64);
+                                let z0 = (z - trunc).max(1e-3);
+                                let dz = (z + trunc - z0) / steps as f32;
+                                for s in 0..=steps {
+                                    insert(&mut set, key_of(&r, z0 + dz * s as f32));
+                                }
+                            }
+                        }
+                    }
+                    j0 = j1;
+                }
+                i0 = i1;
+            }
+            set.into_keys().collect()
+        };
+        let found: Vec<Vec<BlockKey>> = if threads <= 1 {
+            vec![find(0..h)]
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|t| {
+                        let rows = (t * rows_per).min(h)..((t + 1) * rows_per).min(h);
+                        let find = &find;
+                        s.spawn(move || find(rows))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("block search thread panicked"))
+                    .collect()
+            })
+        };
+        let mut stats = IntegrationStats {
+            points_used: used,
+            ..Default::default()
+        };
+        let mut touched: Vec<u32> = Vec::new();
+        let mut seen: KeyMap<BlockKey, ()> = KeyMap::default();
+        for keys in found {
+            for key in keys {
+                if seen.insert(key, ()).is_none() {
+                    let id = self.get_or_alloc(key, &mut stats.blocks_allocated);
+                    touched.push(id as u32);
+                }
+            }
+        }
+        touched.sort_unstable();
+        stats.blocks_touched = touched.len();
+
+        // 3. Every voxel of those blocks, projected into the image.
+        let inv = tf.inverse();
+        let proj = Projection {
+            fx: fx as f32,
+            fy: fy as f32,
+            cx: cx as f32,
+            cy: cy as f32,
+            w,
+            h,
+            trunc,
+            max_weight: cfg.max_weight,
+            vs,
+        };
+        let mut work: Vec<(u32, &mut Block)> = Vec::with_capacity(touched.len());
+        {
+            let mut t = touched.iter().peekable();
+            for (id, b) in self.blocks.iter_mut().enumerate() {
+                if t.peek().is_some_and(|&&n| n as usize == id) {
+                    t.next();
+                    work.push((id as u32, b));
+                }
+            }
+        }
+        let keys = &self.keys;
+        let zb = &zbuf;
+        let run = |chunk: &mut [(u32, &mut Block)]| -> (Vec<u32>, usize) {
+            let mut changed = Vec::new();
+            let mut updates = 0;
+            for (id, block) in chunk.iter_mut() {
+                let n = proj.integrate_block(keys[*id as usize], block, &inv, zb);
+                if n > 0 {
+                    changed.push(*id);
+                    updates += n;
+                }
+            }
+            (changed, updates)
+        };
+        let results: Vec<(Vec<u32>, usize)> = if threads <= 1 || work.len() < 16 {
+            vec![run(&mut work)]
+        } else {
+            let per = work.len().div_ceil(threads);
+            std::thread::scope(|s| {
+                let handles: Vec<_> = work
+                    .chunks_mut(per)
+                    .map(|chunk| {
+                        let run = &run;
+                        s.spawn(move || run(chunk))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("integration thread panicked"))
+                    .collect()
+            })
+        };
+        drop(work);
+        for (changed, n) in results {
+            stats.voxel_updates += n;
+            for id in changed {
+                self.mark_modified(id as usize);
+            }
+        }
+        self.zbuf = zbuf;
+        stats
+    }
+
+    /// Integrates world points measured from `batch.origin`, each along its own line of sight;
+    /// see the [module docs](self). Non-finite points are skipped.
+    pub fn integrate_points(&mut self, batch: PointBatchView<'_>) -> IntegrationStats {
+        let cfg = self.cfg.clone();
+        let vs = cfg.voxel_size;
+        let inv_vs = 1.0 / vs;
+        let trunc = cfg.trunc();
+        let o = batch.origin.map(|v| v as f32);
+        let spacing_sq = cfg.min_point_spacing * cfg.min_point_spacing;
+        let mut stats = IntegrationStats::default();
+        let mut last_kept = [f32::INFINITY; 3];
+        let mut recent: [[i32; 3]; 32] = [[i32::MIN; 3]; 32];
+        let mut recent_n;
+        let mut cached: (BlockKey, usize) = ([i32::MIN; 3], 0);
+        let mut touched_blocks: KeyMap<BlockKey, ()> = KeyMap::default();
+        for p in batch.points {
+            if !p.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let dp = sub(*p, last_kept);
+            if dot(dp, dp) < spacing_sq {
+                continue;
+            }
+            let ray = sub(*p, o);
+            let dist = dot(ray, ray).sqrt();
+            if dist < cfg.depth_min || dist > cfg.depth_max {
+                continue;
+            }
+            last_kept = *p;
+            stats.points_used += 1;
+            let dir = ray.map(|v| v / dist);
+            let steps = (2.0 * trunc / vs).ceil() as usize;
+            recent_n = 0;
+            for s in 0..=steps {
+                let t = dist - trunc + s as f32 * vs;
+                if t <= 0.0 {
+                    continue;
+                }
+                let q = [o[0] + t * dir[0], o[1] + t * dir[1], o[2] + t * dir[2]];
+                let base = q.map(|v| floor_i32(v * inv_vs - 0.5));
+                for corner in 0..8 {
+                    let g = [
+                        base[0] + (corner & 1),
+                        base[1] + ((corner >> 1) & 1),
+                        base[2] + ((corner >> 2) & 1),
+                    ];
+                    if recent[..recent_n.min(32)].contains(&g) {
+                        continue;
+                    }
+                    recent[recent_n % 32] = g;
+                    recent_n += 1;
+                    let c = [
+                        (g[0] as f32 + 0.5) * vs,
+                        (g[1] as f32 + 0.5) * vs,
+                        (g[2] as f32 + 0.5) * vs,
+                    ];
+                    let sdf = dist - dot(sub(c, o), dir);
+                    if !(-trunc..=trunc).contains(&sdf) {
+                        continue;
+                    }
+                    let (key, local) = split(g);
+                    let id = if cached.0 == key {
+                        cached.1
+                    } else {
+                        let id = self.get_or_alloc(key, &mut stats.blocks_allocated);
+                        cached = (key, id);
+                        if touched_blocks.insert(key, ()).is_none() {
+                            self.mark_modified(id);
+                        }
+                        id
+                    };
+                    let v = &mut self.blocks[id].voxels[local];
+                    update(v, sdf / trunc, cfg.max_weight);
+                    stats.voxel_updates += 1;
+                }
+            }
+        }
+        stats.blocks_touched = touched_blocks.len();
+        stats
+    }
+}
+
+/// `floor(v)` as an integer without a libm call (the baseline x86-64 target has no `roundss`);
+/// exact for `|v| < 2^31`, saturating beyond.
+#[inline(always)]
+pub(crate) fn floor_i32(v: f32) -> i32 {
+    let i = v as i32;
+    i - ((v < i as f32) as i32)
+}
+
+/// Splits a global voxel coordinate into its block key and the index inside the block.
+#[inline(always)]
+pub(crate) fn split(g: [i32; 3]) -> (BlockKey, usize) {
+    let key = g.map(|v| v.div_euclid(BLOCK as i32));
+    let l = g.map(|v| v.rem_euclid(BLOCK as i32) as usize);
+    (key, l[0] + BLOCK * l[1] + BLOCK * BLOCK * l[2])
+}
+
+#[inline(always)]
+fn update(v: &mut Voxel, tsdf: f32, max_weight: f32) {
+    let w = v.weight;
+    let nw = w + 1.0;
+    v.tsdf = (v.tsdf * w + tsdf) / nw;
+    v.weight = nw.min(max_weight);
+}
+
+#[inline(always)]
+pub(crate) fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline(always)]
+pub(crate) fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// A rigid transform for f32 inner loops: rotation columns `c0 c1 c2` and translation `t`.
+#[derive(Copy, Clone, Debug)]
+pub(crate) struct Frame {
+    pub c0: [f32; 3],
+    pub c1: [f32; 3],
+    pub c2: [f32; 3],
+    pub t: [f32; 3],
+}
+
+impl Frame {
+    pub fn new(pose: &Pose) -> Frame {
+        let r = pose.rotation().to_rotation_matrix();
+        let m = r.matrix();
+        let col = |c: usize| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32];
+        let t = pose.translation();
+        Frame {
+            c0: col(0),
+            c1: col(1),
+            c2: col(2),
+            t: [t.x as f32, t.y as f32, t.z as f32],
+        }
+    }
+
+    pub fn inverse(&self) -> Frame {
+        // R^T: the rows of R become the columns.
+        let c0 = [self.c0[0], self.c1[0], self.c2[0]];
+        let c1 = [self.c0[1], self.c1[1], self.c2[1]];
+        let c2 = [self.c0[2], self.c1[2], self.c2[2]];
+        let t = self.t;
+        let rt = [
+            -(c0[0] * t[0] + c1[0] * t[1] + c2[0] * t[2]),
+            -(c0[1] * t[0] + c1[1] * t[1] + c2[1] * t[2]),
+            -(c0[2] * t[0] + c1[2] * t[1] + c2[2] * t[2]),
+        ];
+        Frame { c0, c1, c2, t: rt }
+    }
+
+    #[inline(always)]
+    pub fn rotate(&self, v: [f32; 3]) -> [f32; 3] {
+        [
+            self.c0[0] * v[0] + self.c1[0] * v[1] + self.c2[0] * v[2],
+            self.c0[1] * v[0] + self.c1[1] * v[1] + self.c2[1] * v[2],
+            self.c0[2] * v[0] + self.c1[2] * v[1] + self.c2[2] * v[2],
+        ]
+    }
+
+    #[inline(always)]
+    pub fn apply(&self, v: [f32; 3]) -> [f32; 3] {
+        let r = self.rotate(v);
+        [r[0] + self.t[0], r[1] + self.t[1], r[2] + self.t[2]]
+    }
+}
+
+/// The per-frame constants of the projective inner loop.
+struct Projection {
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    w: usize,
+    h: usize,
+    trunc: f32,
+    max_weight: f32,
+    vs: f32,
+}
+
+impl Projection {
+    /// Updates the voxels of one block from the z-depth image; returns the number of updates.
+    /// `inv` is `sensor_T_world`. The camera-frame centre of voxel `(x, y, z)` is
+    /// `base + x dx + y dy + z dz`, so the loop adds instead of transforming.
+    #[inline(never)]
+    fn integrate_block(&self, key: BlockKey, block: &mut Block, inv: &Frame, zbuf: &[f32]) -> usize {
+        let vs = self.vs;
+        let origin = [
+            (key[0] * BLOCK as i32) as f32 * vs + 0.5 * vs,
+            (key[1] * BLOCK as i32) as f32 * vs + 0.5 * vs,
+            (key[2] * BLOCK as i32) as f32 * vs + 0.5 * vs,
+        ];
+        let base = inv.apply(origin);
+        let dx = inv.rotate([vs, 0.0, 0.0]);
+        let dy = inv.rotate([0.0, vs, 0.0]);
+        let dz = inv.rotate([0.0, 0.0, vs]);
+        let (wf, hf) = (self.w as f32 - 0.5, self.h as f32 - 0.5);
+        let inv_trunc = 1.0 / self.trunc;
+        let mut n = 0;
+        for z in 0..BLOCK {
+            for y in 0..BLOCK {
+                let row = [
+                    base[0] + y as f32 * dy[0] + z as f32 * dz[0],
+                    base[1] + y as f32 * dy[1] + z as f32 * dz[1],
+                    base[2] + y as f32 * dy[2] + z as f32 * dz[2],
+                ];
+                let idx0 = BLOCK * y + BLOCK * BLOCK * z;
+                for x in 0..BLOCK {
+                    let xf = x as f32;
+                    let c = [row[0] + xf * dx[0], row[1] + xf * dx[1], row[2] + xf * dx[2]];
+                    if c[2] <= 1e-4 {
+                        continue;
+                    }
+                    let iz = 1.0 / c[2];
+                    let u = self.fx * c[0] * iz + self.cx;
+                    let v = self.fy * c[1] * iz + self.cy;
+                    if !(u >= -0.5 && u < wf && v >= -0.5 && v < hf) {
+                        continue;
+                    }
+                    let (ui, vi) = ((u + 0.5) as usize, (v + 0.5) as usize);
+                    let zm = zbuf[vi * self.w + ui];
+                    let sdf = zm - c[2];
+                    // NaN (no measurement) is rejected too: it is not >= -trunc.
+                    if sdf.is_nan() || sdf < -self.trunc {
+                        continue;
+                    }
+                    let vox = &mut block.voxels[idx0 + x];
+                    update(vox, (sdf * inv_trunc).min(1.0), self.max_weight);
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    fn plane_depth(w: u32, h: u32, z: f32) -> syncscan_core::RangeImage {
+        syncscan_core::RangeImage::from_vec(h, w, vec![z; (w * h) as usize]).unwrap()
+    }
+
+    #[test]
+    fn config_validation() {
+        assert!(TsdfConfig::new(0.01).validate().is_ok());
+        let mut c = TsdfConfig::new(0.0);
+        assert!(matches!(
+            c.validate(),
+            Err(ConfigError::NotPositive { name: "voxel_size", .. })
+        ));
+        c = TsdfConfig::new(0.01);
+        c.depth_min = 5.0;
+        assert!(matches!(c.validate(), Err(ConfigError::DepthRange { .. })));
+        c = TsdfConfig::new(0.01);
+        c.threads = 0;
+        assert!(VoxelBlockGrid::new(c).is_err());
+    }
+
+    #[test]
+    fn split_handles_negative_coordinates() {
+        for v in [-2.5f32, -2.0, -0.1, 0.0, 0.3, 1.0, 7.99] {
+            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
+        }
+        assert_eq!(split([-1, 0, 8]), ([-1, 0, 1], 7));
+        assert_eq!(split([-8, -9, 15]).0, [-1, -2, 1]);
+    }
+
+    /// A fronto-parallel wall at z = 1 m seen by a pinhole camera: voxels in front of it are
+    /// positive, behind it negative, and the zero crossing is at the wall.
+    #[test]
+    fn projective_plane_has_zero_crossing_at_the_wall() {
+        for threads in [1, 2] {
+            let mut cfg = TsdfConfig::new(0.01);
+            cfg.threads = threads;
+            let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+            let img = plane_depth(64, 48, 1.0);
+            let model = RangeModel::Pinhole {
+                fx: 60.0,
+                fy: 60.0,
+                cx: 31.5,
+                cy: 23.5,
+                z_depth: true,
+            };
+            let stats = grid.integrate_depth(img.view(), &model, &Pose::identity()).unwrap();
+            assert!(stats.blocks_touched > 0 && stats.voxel_updates > 0);
+            // Voxel centres at z = (g + 0.5) cm: g = 99 is 5 mm in front, g = 100 5 mm behind.
+            let front = grid.voxel([0, 0, 99]).unwrap();
+            let back = grid.voxel([0, 0, 100]).unwrap();
+            let trunc = 0.04;
+            assert!((front.tsdf - 0.005 / trunc).abs() < 1e-3, "{front:?}");
+            assert!((back.tsdf + 0.005 / trunc).abs() < 1e-3, "{back:?}");
+            assert_eq!(front.weight, 1.0);
+            // Far behind the band: never touched.
+            assert!(grid.voxel([0, 0, 110]).is_none_or(|v| v.weight == 0.0));
+            assert!(!grid.take_modified().is_empty());
+            assert!(grid.take_modified().is_empty());
+        }
+    }
+
+    /// The same wall seen by single rays (the stripe path) from a rotated, translated origin.
+    #[test]
+    fn line_of_sight_points_cross_zero_at_the_points() {
+        let mut grid = VoxelBlockGrid::new(TsdfConfig::new(0.01)).unwrap();
+        let origin = [0.3, -0.2, 0.0];
+        // A stripe of points on the plane x = 1.0.
+        let points: Vec<[f32; 3]> = (0..200).map(|k| [1.0, -0.5 + k as f32 * 0.005, 0.1]).collect();
+        let stats = grid.integrate_points(PointBatchView {
+            origin,
+            points: &points,
+        });
+        assert!(stats.points_used > 50 && stats.points_used <= 200);
+        // Voxel column x: centres at (g + 0.5) cm; g = 99 in front, g = 100 behind.
+        let mut found = 0;
+        for gy in -40..40 {
+            if let (Some(a), Some(b)) = (grid.voxel([99, gy, 10]), grid.voxel([100, gy, 10])) {
+                if a.weight > 0.0 && b.weight > 0.0 {
+                    assert!(a.tsdf > 0.0 && b.tsdf < 0.0, "{a:?} {b:?}");
+                    found += 1;
+                }
+            }
+        }
+        assert!(found > 30, "{found}");
+    }
+
+    #[test]
+    fn density_limitation_drops_dense_points() {
+        let mut cfg = TsdfConfig::new(0.01);
+        cfg.min_point_spacing = 0.005;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        let points: Vec<[f32; 3]> = (0..1000).map(|k| [k as f32 * 0.0001, 0.0, 1.0]).collect();
+        let stats = grid.integrate_points(PointBatchView {
+            origin: [0.0; 3],
+            points: &points,
+        });
+        // 0.1 m of points at 5 mm spacing.
+        assert!((19..=21).contains(&stats.points_used), "{stats:?}");
+    }
+
+    #[test]
+    fn stripe_model_goes_through_the_ray_path() {
+        let mut grid = VoxelBlockGrid::new(TsdfConfig::new(0.01)).unwrap();
+        let model = RangeModel::Pinhole {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 50.0,
+            cy: 0.0,
+            z_depth: true,
+        };
+        let img = plane_depth(100, 1, 0.5);
+        let pose = Pose::new(Vector3::new(0.0, 0.0, 0.2), UnitQuaternion::identity());
+        let stats = grid.integrate_depth(img.view(), &model, &pose).unwrap();
+        assert!(stats.points_used > 10);
+        let a = grid.voxel([0, 0, 69]).unwrap();
+        let b = grid.voxel([0, 0, 70]).unwrap();
+        assert!(a.tsdf > 0.0 && b.tsdf < 0.0, "{a:?} {b:?}");
+    }
+}

@@ -1,0 +1,540 @@
+//! Incremental meshing of a [`VoxelBlockGrid`]: [`MeshCache`] keeps one small mesh per block and
+//! rebuilds only the blocks whose voxels (or their neighbours' voxels) changed; [`TriMesh`] is
+//! the welded union, the "current mesh".
+//!
+//! # Method: surface nets
+//! Each cube of 8 voxel centres with an observed sign change on one of its edges (both ends
+//! with weight at least [`MeshCache::min_weight`]) gets one vertex, the mean of the observed
+//! zero crossings on its edges (linear interpolation, as in marching cubes). Each voxel
+//! edge with a sign change gets one quad joining the vertices of the four cubes around it, split
+//! along its shorter diagonal and wound so that the normal points into free space. This is
+//! "naive surface nets" (S. Gibson, "Constrained elastic surface nets", MERL TR-99-24, 1999,
+//! without the relaxation step; see also M. Lysenko's 2012 comparison with marching cubes).
+//! It needs no case tables, makes about half the triangles of marching cubes for the same
+//! surface, and welds across blocks by construction: a vertex is named by the global
+//! coordinates of its cube, so the per-block meshes join into one closed surface.
+//!
+//! An edge whose two ends both sit at the truncation limit (`|tsdf| = 1`, one in front and one
+//! behind) has no observed zero crossing (it is the seam between free space and the unseen
+//! side of an occluding edge) and makes no quad.
+//!
+//! # Ownership of blocks
+//! Block `K` owns the voxel edges that start inside it. Their quads use cubes one voxel into
+//! the neighbours at `-1`, and cube vertices use voxels one into the neighbours at `+1`, so a
+//! block's mesh reads a 10^3 window of voxels and must be rebuilt when any of its 26 neighbours
+//! changes.
+
+use super::grid::{BlockKey, KeyMap, VoxelBlockGrid, BLOCK};
+
+/// A triangle mesh with per-vertex colours.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions, world frame, metres.
+    pub positions: Vec<[f32; 3]>,
+    /// Vertex colours (RGB); grey where no camera image has seen the surface.
+    pub colors: Vec<[u8; 3]>,
+    /// Triangles as vertex indices, counter-clockwise seen from free space.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl TriMesh {
+    /// The number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// The total area, m².
+    pub fn area(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.positions[i as usize]);
+                let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                let x = [
+                    u[1] * v[2] - u[2] * v[1],
+                    u[2] * v[0] - u[0] * v[2],
+                    u[0] * v[1] - u[1] * v[0],
+                ];
+                0.5 * ((x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) as f64).sqrt()
+            })
+            .sum()
+    }
+
+    /// Edges used by exactly one triangle (the mesh's boundary); 0 for a closed surface.
+    pub fn boundary_edges(&self) -> usize {
+        let mut count: KeyMap<u64, u32> = KeyMap::default();
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+                *count.entry(key).or_insert(0) += 1;
+            }
+        }
+        count.values().filter(|&&c| c == 1).count()
+    }
+}
+
+/// The mesh of one block: vertices named by their global cube coordinates (packed).
+#[derive(Clone, Debug, Default)]
+struct BlockMesh {
+    keys: Vec<u64>,
+    positions: Vec<[f32; 3]>,
+    colors: Vec<[u8; 3]>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// What one [`MeshCache::update`] did.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct MeshUpdate {
+    /// Blocks re-meshed.
+    pub blocks_remeshed: usize,
+    /// Blocks with a non-empty mesh after the update.
+    pub blocks_with_surface: usize,
+    /// Triangles in the current mesh.
+    pub triangles: usize,
+}
+
+/// The per-block meshes of a grid, rebuilt incrementally; see the [module docs](self).
+#[derive(Clone, Debug)]
+pub struct MeshCache {
+    min_weight: f32,
+    blocks: KeyMap<BlockKey, BlockMesh>,
+    triangles: usize,
+    version: u64,
+}
+
+const GREY: [u8; 3] = [160, 160, 160];
+const W: usize = BLOCK + 2;
+
+impl MeshCache {
+    /// An empty cache that meshes voxels observed with at least `min_weight` (1 = once).
+    pub fn new(min_weight: f32) -> MeshCache {
+        MeshCache {
+            min_weight,
+            blocks: KeyMap::default(),
+            triangles: 0,
+            version: 0,
+        }
+    }
+
+    /// The weight a voxel needs to take part in the mesh.
+    pub fn min_weight(&self) -> f32 {
+        self.min_weight
+    }
+
+    /// Incremented by every [`update`](Self::update) that changed something.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Triangles in the current mesh.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles
+    }
+
+    /// Re-meshes the blocks that the grid changed since the last update, and their neighbours.
+    pub fn update(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
+        let modified = grid.take_modified();
+        let mut todo: KeyMap<BlockKey, ()> = KeyMap::default();
+        for k in &modified {
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let n = [k[0] + dx, k[1] + dy, k[2] + dz];
+                        if grid.block_id(&n).is_some() {
+                            todo.insert(n, ());
+                        }
+                    }
+                }
+            }
+        }
+        let mut window = Window::new();
+        for key in todo.keys() {
+            let mesh = mesh_block(grid, *key, self.min_weight, &mut window);
+            let old = if mesh.triangles.is_empty() {
+                self.blocks.remove(key)
+            } else {
+                let n = mesh.triangles.len();
+                self.triangles += n;
+                self.blocks.insert(*key, mesh)
+            };
+            if let Some(old) = old {
+                self.triangles -= old.triangles.len();
+            }
+        }
+        if !todo.is_empty() {
+            self.version += 1;
+        }
+        MeshUpdate {
+            blocks_remeshed: todo.len(),
+            blocks_with_surface: self.blocks.len(),
+            triangles: self.triangles,
+        }
+    }
+
+    /// Re-meshes every block (after changing the grid wholesale).
+    pub fn rebuild(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
+        grid.take_modified();
+        self.blocks.clear();
+        self.triangles = 0;
+        let mut window = Window::new();
+        for key in grid.block_keys().to_vec() {
+            let mesh = mesh_block(grid, key, self.min_weight, &mut window);
+            if !mesh.triangles.is_empty() {
+                self.triangles += mesh.triangles.len();
+                self.blocks.insert(key, mesh);
+            }
+        }
+        self.version += 1;
+        MeshUpdate {
+            blocks_remeshed: grid.block_count(),
+            blocks_with_surface: self.blocks.len(),
+            triangles: self.triangles,
+        }
+    }
+
+    /// The current mesh: the per-block meshes welded into one (shared vertices on block seams
+    /// are merged by their cube coordinates). Blocks are visited in key order, so equal grids
+    /// give equal meshes.
+    pub fn assemble(&self) -> TriMesh {
+        let mut keys: Vec<&BlockKey> = self.blocks.keys().collect();
+        keys.sort_unstable();
+        let mut out = TriMesh::default();
+        out.triangles.reserve(self.triangles);
+        let mut ids: KeyMap<u64, u32> = KeyMap::default();
+        let mut local = Vec::new();
+        for key in keys {
+            let m = &self.blocks[key];
+            local.clear();
+            for (k, &vk) in m.keys.iter().enumerate() {
+                let id = *ids.entry(vk).or_insert_with(|| {
+                    out.positions.push(m.positions[k]);
+                    out.colors.push(m.colors[k]);
+                    (out.positions.len() - 1) as u32
+                });
+                local.push(id);
+            }
+            out.triangles
+                .extend(m.triangles.iter().map(|t| t.map(|i| local[i as usize])));
+        }
+        out
+    }
+}
+
+/// Packs global cube coordinates (each within ±2^20) into one key.
+fn pack(g: [i32; 3]) -> u64 {
+    let f = |v: i32| ((v + (1 << 20)) as u64) & 0x1f_ffff;
+    f(g[0]) | (f(g[1]) << 21) | (f(g[2]) << 42)
+}
+
+/// The 10^3 voxels a block's mesh reads: local `l` is global `8 K - 1 + l`.
+struct Window {
+    tsdf: Vec<f32>,
+    rgb: Vec<[f32; 3]>,
+    has_rgb: Vec<bool>,
+}
+
+impl Window {
+    fn new() -> Window {
+        Window {
+            tsdf: vec![f32::NAN; W * W * W],
+            rgb: vec![[0.0; 3]; W * W * W],
+            has_rgb: vec![false; W * W * W],
+        }
+    }
+
+    #[inline(always)]
+    fn at(x: usize, y: usize, z: usize) -> usize {
+        x + W * (y + W * z)
+    }
+
+    /// Copies the voxels of the block and its 26 neighbours; unobserved voxels become NaN.
+    fn fill(&mut self, grid: &VoxelBlockGrid, key: BlockKey, min_weight: f32) {
+        self.tsdf.fill(f32::NAN);
+        self.has_rgb.fill(false);
+        // Per axis offset -1, 0, +1: (first window cell, first cell in that block, count).
+        let span = |d: i32| match d {
+            -1 => (0usize, BLOCK - 1, 1usize),
+            0 => (1, 0, BLOCK),
+            _ => (BLOCK + 1, 0, 1),
+        };
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let n = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    let Some(id) = grid.block_id(&n) else { continue };
+                    let block = &grid.blocks[id];
+                    let (wx, sx, nx) = span(dx);
+                    let (wy, sy, ny) = span(dy);
+                    let (wz, sz, nz) = span(dz);
+                    for z in 0..nz {
+                        for y in 0..ny {
+                            for x in 0..nx {
+                                let src = (sx + x) + BLOCK * ((sy + y) + BLOCK * (sz + z));
+                                let dst = Self::at(wx + x, wy + y, wz + z);
+                                let v = block.voxels[src];
+                                if v.weight >= min_weight {
+                                    self.tsdf[dst] = v.tsdf;
+                                    if let Some(c) = &block.color {
+                                        if c[src].weight > 0.0 {
+                                            self.rgb[dst] = c[src].rgb;
+                                            self.has_rgb[dst] = true;
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The 12 edges of a cube as pairs of corner numbers (corner bits: x = 1, y = 2, z = 4).
+const CUBE_EDGES: [(usize, usize); 12] = [
+    (0, 1),
+    (2, 3),
+    (4, 5),
+    (6, 7),
+    (0, 2),
+    (1, 3),
+    (4, 6),
+    (5, 7),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+];
+
+fn crossing(a: f32, b: f32) -> bool {
+    (a < 0.0) != (b < 0.0) && (a.abs() < 1.0 || b.abs() < 1.0)
+}
+
+fn mesh_block(grid: &VoxelBlockGrid, key: BlockKey, min_weight: f32, win: &mut Window) -> BlockMesh {
+    win.fill(grid, key, min_weight);
+    let vs = grid.voxel_size();
+    let g0 = [
+        key[0] * BLOCK as i32 - 1,
+        key[1] * BLOCK as i32 - 1,
+        key[2] * BLOCK as i32 - 1,
+    ];
+    let mut mesh = BlockMesh::default();
+    // Vertex of cube with local min corner c (0..9 per axis), or u32::MAX (none) / MAX-1 (unset).
+    const UNSET: u32 = u32::MAX - 1;
+    let nc = W - 1;
+    let mut vid = vec![UNSET; nc * nc * nc];
+    let mut cube_vertex = |c: [usize; 3], mesh: &mut BlockMesh| -> u32 {
+        let ci = c[0] + nc * (c[1] + nc * c[2]);
+        if vid[ci] != UNSET {
+            return vid[ci];
+        }
+        let mut val = [0.0f32; 8];
+        let mut idx = [0usize; 8];
+        for (k, (v, i)) in val.iter_mut().zip(idx.iter_mut()).enumerate() {
+            *i = Window::at(c[0] + (k & 1), c[1] + ((k >> 1) & 1), c[2] + ((k >> 2) & 1));
+            *v = win.tsdf[*i];
+        }
+        let mut sum = [0.0f32; 3];
+        let mut rgb = [0.0f32; 3];
+        let mut rgb_n = 0.0f32;
+        let mut n = 0.0f32;
+        for &(a, b) in &CUBE_EDGES {
+            let (va, vb) = (val[a], val[b]);
+            // Unobserved corners (NaN) make no crossing: the cube's vertex is the mean of the
+            // crossings it did observe, so the mesh reaches the edge of the observed region.
+            if va.is_nan() || vb.is_nan() || !crossing(va, vb) {
+                continue;
+            }
+            let t = va / (va - vb);
+            let pa = [(a & 1) as f32, ((a >> 1) & 1) as f32, ((a >> 2) & 1) as f32];
+            let pb = [(b & 1) as f32, ((b >> 1) & 1) as f32, ((b >> 2) & 1) as f32];
+            for k in 0..3 {
+                sum[k] += pa[k] + t * (pb[k] - pa[k]);
+            }
+            n += 1.0;
+            let (ia, ib) = (idx[a], idx[b]);
+            match (win.has_rgb[ia], win.has_rgb[ib]) {
+                (true, true) => {
+                    let (ca, cb) = (win.rgb[ia], win.rgb[ib]);
+                    for (k, c) in rgb.iter_mut().enumerate() {
+                        *c += ca[k] + t * (cb[k] - ca[k]);
+                    }
+                    rgb_n += 1.0;
+                }
+                (true, false) | (false, true) => {
+                    let src = if win.has_rgb[ia] { ia } else { ib };
+                    for (c, v) in rgb.iter_mut().zip(win.rgb[src]) {
+                        *c += v;
+                    }
+                    rgb_n += 1.0;
+                }
+                _ => {}
+            }
+        }
+        if n == 0.0 {
+            vid[ci] = u32::MAX;
+            return u32::MAX;
+        }
+        let g = [g0[0] + c[0] as i32, g0[1] + c[1] as i32, g0[2] + c[2] as i32];
+        // Voxel centres are at (g + 0.5) vs.
+        let p = [
+            (g[0] as f32 + 0.5 + sum[0] / n) * vs,
+            (g[1] as f32 + 0.5 + sum[1] / n) * vs,
+            (g[2] as f32 + 0.5 + sum[2] / n) * vs,
+        ];
+        let color = if rgb_n > 0.0 {
+            rgb.map(|v| (v / rgb_n).round().clamp(0.0, 255.0) as u8)
+        } else {
+            GREY
+        };
+        let id = mesh.positions.len() as u32;
+        mesh.positions.push(p);
+        mesh.colors.push(color);
+        mesh.keys.push(pack(g));
+        vid[ci] = id;
+        id
+    };
+    for z in 1..=BLOCK {
+        for y in 1..=BLOCK {
+            for x in 1..=BLOCK {
+                let l = [x, y, z];
+                let v0 = win.tsdf[Window::at(x, y, z)];
+                if v0.is_nan() {
+                    continue;
+                }
+                for a in 0..3 {
+                    let mut m = l;
+                    m[a] += 1;
+                    let v1 = win.tsdf[Window::at(m[0], m[1], m[2])];
+                    if v1.is_nan() || !crossing(v0, v1) {
+                        continue;
+                    }
+                    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                    let mut q = [0u32; 4];
+                    let mut ok = true;
+                    for (k, (db, dc)) in [(0, 0), (1, 0), (1, 1), (0, 1)].into_iter().enumerate() {
+                        let mut cc = l;
+                        cc[b] -= db;
+                        cc[c] -= dc;
+                        let id = cube_vertex(cc, &mut mesh);
+                        if id == u32::MAX {
+                            ok = false;
+                            break;
+                        }
+                        q[k] = id;
+                    }
+                    if !ok {
+                        continue;
+                    }
+                    // Order q0..q3 has normal +e_a; free space (positive) must be in front.
+                    if v0 >= 0.0 {
+                        q.reverse();
+                    }
+                    let p = |i: u32| mesh.positions[i as usize];
+                    let d = |a: [f32; 3], b: [f32; 3]| {
+                        (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+                    };
+                    if d(p(q[0]), p(q[2])) <= d(p(q[1]), p(q[3])) {
+                        mesh.triangles.push([q[0], q[1], q[2]]);
+                        mesh.triangles.push([q[0], q[2], q[3]]);
+                    } else {
+                        mesh.triangles.push([q[0], q[1], q[3]]);
+                        mesh.triangles.push([q[1], q[2], q[3]]);
+                    }
+                }
+            }
+        }
+    }
+    mesh
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::grid::TsdfConfig;
+    use super::*;
+    use syncscan_core::PointBatchView;
+
+    /// Fills a grid with the exact signed distance of a sphere, through the public ray path:
+    /// rays from many directions towards the centre.
+    fn sphere_grid(r: f32, vs: f32) -> VoxelBlockGrid {
+        let mut cfg = TsdfConfig::new(vs);
+        cfg.min_point_spacing = 0.0;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        let n = 4000;
+        let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+        for k in 0..n {
+            let z = 1.0 - 2.0 * (k as f32 + 0.5) / n as f32;
+            let rr = (1.0 - z * z).sqrt();
+            let th = golden * k as f32;
+            let dir = [rr * th.cos(), rr * th.sin(), z];
+            let origin = dir.map(|v| (v * 1.0) as f64);
+            let p = dir.map(|v| v * r);
+            grid.integrate_points(PointBatchView { origin, points: &[p] });
+        }
+        grid
+    }
+
+    #[test]
+    fn sphere_mesh_is_closed_and_on_the_surface() {
+        let (r, vs) = (0.1f32, 0.01f32);
+        let mut grid = sphere_grid(r, vs);
+        let mut cache = MeshCache::new(1.0);
+        let up = cache.update(&mut grid);
+        assert!(up.triangles > 500, "{up:?}");
+        let mesh = cache.assemble();
+        assert_eq!(mesh.triangles.len(), up.triangles);
+        assert_eq!(mesh.boundary_edges(), 0, "a fully observed sphere gives a closed mesh");
+        for p in &mesh.positions {
+            let d = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((d - r).abs() < 0.3 * vs, "vertex at radius {d}");
+        }
+        let area = mesh.area();
+        let truth = 4.0 * std::f64::consts::PI * (r as f64).powi(2);
+        assert!((area / truth - 1.0).abs() < 0.1, "area {area} vs {truth}");
+        // Normals point outwards (into free space).
+        let mut outward = 0;
+        for t in &mesh.triangles {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let nrm = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            if nrm[0] * a[0] + nrm[1] * a[1] + nrm[2] * a[2] > 0.0 {
+                outward += 1;
+            }
+        }
+        assert_eq!(outward, mesh.triangles.len());
+    }
+
+    #[test]
+    fn incremental_update_equals_full_rebuild() {
+        let mut grid = sphere_grid(0.1, 0.01);
+        let mut inc = MeshCache::new(1.0);
+        inc.update(&mut grid);
+        // A second observation that changes one side only.
+        grid.integrate_points(PointBatchView {
+            origin: [1.0, 0.0, 0.0],
+            points: &[[0.105, 0.0, 0.0], [0.104, 0.01, 0.0]],
+        });
+        let up = inc.update(&mut grid);
+        assert!(up.blocks_remeshed > 0 && up.blocks_remeshed < grid.block_count());
+        let mut full = MeshCache::new(1.0);
+        full.rebuild(&mut grid);
+        assert_eq!(inc.assemble(), full.assemble());
+        // Nothing changed: nothing re-meshed.
+        assert_eq!(inc.update(&mut grid).blocks_remeshed, 0);
+    }
+
+    #[test]
+    fn empty_grid_gives_empty_mesh() {
+        let mut grid = VoxelBlockGrid::new(TsdfConfig::new(0.01)).unwrap();
+        let mut cache = MeshCache::new(1.0);
+        assert_eq!(cache.update(&mut grid).triangles, 0);
+        assert!(cache.assemble().triangles.is_empty());
+    }
+}

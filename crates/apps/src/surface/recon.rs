@@ -1,0 +1,124 @@
+//! [`Reconstructor`]: the grid, the mesh cache and the camera colouring behind one object, fed
+//! from any source (a Multi-Buffer node, a replayed dataset, a benchmark loop).
+
+use syncscan_core::{CameraModel, ImageView, PointBatchView, Pose, RangeImageView, RangeModel};
+
+use super::color::ColorStats;
+use super::error::{ConfigError, SurfaceError};
+use super::grid::{IntegrationStats, TsdfConfig, VoxelBlockGrid};
+use super::mesh::{MeshCache, MeshUpdate, TriMesh};
+
+/// Parameters of a [`Reconstructor`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReconstructorConfig {
+    /// The TSDF.
+    pub tsdf: TsdfConfig,
+    /// Weight a voxel needs to be meshed (1 = observed once).
+    pub min_weight: f32,
+}
+
+impl ReconstructorConfig {
+    /// Defaults for a voxel size (see [`TsdfConfig::new`]); voxels are meshed once observed.
+    pub fn new(voxel_size: f32) -> ReconstructorConfig {
+        ReconstructorConfig {
+            tsdf: TsdfConfig::new(voxel_size),
+            min_weight: 1.0,
+        }
+    }
+}
+
+/// Online surface reconstruction from range frames, point batches and camera images.
+#[derive(Clone, Debug)]
+pub struct Reconstructor {
+    grid: VoxelBlockGrid,
+    cache: MeshCache,
+    frames: u64,
+    images: u64,
+}
+
+impl Reconstructor {
+    /// A reconstructor with an empty model.
+    pub fn new(cfg: ReconstructorConfig) -> Result<Reconstructor, ConfigError> {
+        if !(cfg.min_weight.is_finite() && cfg.min_weight > 0.0) {
+            return Err(ConfigError::NotPositive {
+                name: "min_weight",
+                value: cfg.min_weight as f64,
+            });
+        }
+        Ok(Reconstructor {
+            grid: VoxelBlockGrid::new(cfg.tsdf)?,
+            cache: MeshCache::new(cfg.min_weight),
+            frames: 0,
+            images: 0,
+        })
+    }
+
+    /// Integrates a range image taken at `world_t_sensor` (depth images projectively, stripes
+    /// and scans along the line of sight).
+    pub fn integrate_range(
+        &mut self,
+        image: RangeImageView<'_>,
+        model: &RangeModel,
+        world_t_sensor: &Pose,
+    ) -> Result<IntegrationStats, SurfaceError> {
+        let s = self.grid.integrate_depth(image, model, world_t_sensor)?;
+        self.frames += 1;
+        Ok(s)
+    }
+
+    /// Integrates fused world points with their sensor origin.
+    pub fn integrate_points(&mut self, batch: PointBatchView<'_>) -> IntegrationStats {
+        self.frames += 1;
+        self.grid.integrate_points(batch)
+    }
+
+    /// Colours the model from a camera image taken at `world_t_camera`.
+    pub fn integrate_camera(
+        &mut self,
+        image: ImageView<'_>,
+        camera: &CameraModel,
+        world_t_camera: &Pose,
+    ) -> Result<ColorStats, SurfaceError> {
+        let s = self.grid.integrate_color(image, camera, world_t_camera)?;
+        self.images += 1;
+        Ok(s)
+    }
+
+    /// Re-meshes where the model changed since the last call.
+    pub fn update_mesh(&mut self) -> MeshUpdate {
+        self.cache.update(&mut self.grid)
+    }
+
+    /// The current mesh (as of the last [`update_mesh`](Self::update_mesh)).
+    pub fn mesh(&self) -> TriMesh {
+        self.cache.assemble()
+    }
+
+    /// The mesh cache (version, triangle count).
+    pub fn mesh_cache(&self) -> &MeshCache {
+        &self.cache
+    }
+
+    /// The TSDF.
+    pub fn grid(&self) -> &VoxelBlockGrid {
+        &self.grid
+    }
+
+    /// Range frames and point batches integrated so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Camera images integrated so far.
+    pub fn images(&self) -> u64 {
+        self.images
+    }
+
+    /// The `comment` lines syncscan writes into its PLY files.
+    pub fn ply_comments(&self) -> Vec<String> {
+        vec![
+            format!("syncscan voxel_size {}", self.grid.voxel_size()),
+            format!("syncscan frames {}", self.frames),
+        ]
+    }
+}
