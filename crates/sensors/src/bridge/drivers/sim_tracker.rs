@@ -1,0 +1,133 @@
+//! `sim_tracker`: a simulated optical tracker (s-synced) measuring the rig's `world_T_local`.
+//!
+//! A camera bar at `camera_at` samples at 200 Hz of its own clock (4.2 s behind global time,
+//! 50 ppm slow); it receives the bridge's sync messages on a deterministic bus and stamps each
+//! sample itself, then needs 4 ms of processing before the pose leaves over the default link.
+//! Poses carry Gaussian noise (0.15 mm, 0.02 degrees); when the scene blocks the line of sight
+//! from the camera bar to the rig the sample has quality 0 (not valid).
+
+use std::sync::Arc;
+
+use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
+use syncscan_core::{Pose, SensorInfo, SensorKind, SensorModel, Stamp};
+use syncscan_scene::{Ray, Vec3};
+use syncscan_sync::{DeviceClock, Transport};
+
+use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::sim::noise::noisy_pose;
+use crate::sim::{event_rng, stream_id, SSyncedTiming, SimClock, SimWorld};
+
+/// The registry entry.
+pub const ENTRY: DriverEntry = DriverEntry {
+    name: "sim_tracker",
+    summary: "simulated optical tracker: s-synced 200 Hz rig poses with latency, noise and occlusion",
+    create,
+};
+
+/// Parameters (all optional).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Stream name.
+    pub name: String,
+    /// Sample rate of its own clock, Hz.
+    pub rate_hz: f64,
+    /// Sample to the pose leaving the tracker, ns.
+    pub processing_ns: i64,
+    /// Position noise per axis, metres.
+    pub sigma_t_m: f64,
+    /// Rotation noise per axis, degrees.
+    pub sigma_r_deg: f64,
+    /// Where the camera bar is (world), metres.
+    pub camera_at: [f64; 3],
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            name: "tracker".into(),
+            rate_hz: 200.0,
+            processing_ns: 4_000_000,
+            sigma_t_m: 0.00015,
+            sigma_r_deg: 0.02,
+            camera_at: [0.0, -2.0, 2.4],
+        }
+    }
+}
+
+struct SimTracker {
+    id: u32,
+    params: Params,
+    world: Arc<SimWorld>,
+    timing: SSyncedTiming,
+    pending: Option<(Stamp, u64)>,
+    frames: u64,
+    stream: u64,
+}
+
+fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
+    let params: Params = args.params(ENTRY.name)?;
+    if !positive(params.rate_hz) || params.rate_hz > 10_000.0 || params.processing_ns < 0 || !non_negative(params.sigma_t_m) || !non_negative(params.sigma_r_deg) || params.camera_at.iter().any(|v| !v.is_finite()) {
+        return Err(DriverError::Config {
+            driver: ENTRY.name.into(),
+            detail: "rate_hz must be in (0, 10000], processing_ns and sigmas >= 0, camera_at finite".into(),
+        });
+    }
+    let world = args.world(ENTRY.name)?.clone();
+    let stream = stream_id(&params.name);
+    let clock = DeviceClock::new(-4_200_000_000, -50.0).with_jitter(200.0);
+    let bus = Transport { floor_ns: 20_000, jitter_mean_ns: 1_000.0, long_delay_prob: 0.0, long_delay_ns: 0, loss_prob: 0.0 };
+    let timing = SSyncedTiming::new(&world, params.rate_hz, clock, bus, params.processing_ns, Transport::default(), stream);
+    Ok(Box::new(SimTracker { id: args.id, params, world, timing, pending: None, frames: 0, stream }))
+}
+
+impl Driver for SimTracker {
+    fn describe(&self) -> SensorInfo {
+        SensorInfo {
+            id: self.id,
+            name: self.params.name.clone(),
+            kind: SensorKind::Pose,
+            sync: StampMethod::SSynced.sync_kind(),
+            latency_ns: self.params.processing_ns,
+            local_t_sensor: Pose::identity(),
+            model: SensorModel::None,
+        }
+    }
+
+    fn timing(&self) -> Timing {
+        Timing { nominal_hz: self.params.rate_hz, method: StampMethod::SSynced }
+    }
+
+    fn max_entry_bytes(&self) -> usize {
+        64 + 8 + 128
+    }
+
+    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
+        Ok(())
+    }
+
+    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+        let r = self.timing.next(clock);
+        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
+        self.frames += 1;
+        Ok(Some(r))
+    }
+
+    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
+        self.timing.stamp(reading)
+    }
+
+    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
+        let truth = self.world.rig_pose(acq);
+        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
+        let p = &self.params;
+        let measured = noisy_pose(&truth, p.sigma_t_m, p.sigma_r_deg.to_radians(), &mut rng);
+        let cam = Vec3::new(p.camera_at[0] as f32, p.camera_at[1] as f32, p.camera_at[2] as f32);
+        let t = truth.translation();
+        let to = Vec3::new(t.x as f32, t.y as f32, t.z as f32) - cam;
+        let visible = !self.world.scene.occluded(&Ray::new(cam, to), to.norm() - 0.01);
+        let msg = Message::Pose(PoseMsg { quality: if visible { 1.0 } else { 0.0 }, world_t_local: measured });
+        Ok(encode(&msg, meta, out)?)
+    }
+}

@@ -1,0 +1,16 @@
+//! The protocol bridge: drivers marshal hardware-specific protocols into generic, stamped
+//! sensor events, one Multi-Buffer per stream.
+//!
+//! - [`driver`]: the [`Driver`] trait (describe, open, read, stamp, encode) and what it
+//!   exchanges ([`Reading`], [`DeviceTime`], [`Timing`], [`StampMethod`]).
+//! - [`drivers`]: one file per driver and the registry ([`drivers::REGISTRY`]); adding a sensor
+//!   is its file plus one line there.
+//! - [`host`]: [`ProtocolBridge`], which runs each stream in its own thread into its own
+//!   Multi-Buffer and reports rate, stamp error and CPU per stream.
+
+pub mod driver;
+pub mod drivers;
+pub mod host;
+
+pub use driver::{DeviceTime, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+pub use host::{BridgeError, ProtocolBridge, RunConfig, SinkConfig, StreamReport, SIM_MODELLER};

@@ -1,0 +1,452 @@
+//! Timing models of simulated devices, one per way of tying a device to the global clock.
+//! Each produces the [`Reading`]s a real device of that kind would deliver (arrival time and
+//! what the device reports about time, plus the true acquisition instant) and stamps them with
+//! the matching stamper of `syncscan-sync`:
+//!
+//! | model | device | reports | host stamper |
+//! | --- | --- | --- | --- |
+//! | [`HSyncedTiming`] | triggered by a bridge output | a wrapping trigger counter | [`HSyncStamper`] with the host's sync messages |
+//! | [`SSyncedTiming`] | own clock, sync messages on a bus | a global stamp it made with [`SSyncStamper`] | none: the device's stamp |
+//! | [`ClockTiming`] | own clock | a wrapping tick counter | [`ClockStamper`] with the hull estimator |
+//! | [`ArrivalTiming`] | own crystal, no clock | nothing | [`ArrivalStamper`], smoothed at the nominal rate |
+//!
+//! Readings lost by the link are skipped (the next one is returned), as a host would never see
+//! them.
+
+use syncscan_core::Stamp;
+use syncscan_sync::{
+    ArrivalStamper, ClockStamper, ConfigError, DeviceClock, HSyncConfig, HSyncStamper, HullEstimator, Method,
+    SSyncStamper, SimBridge, TickRate, Transport, Unwrapper,
+};
+
+use super::clock::SimClock;
+use super::timing::{event_rng, HTrigger, SimSyncFeed};
+use super::world::SimWorld;
+use crate::bridge::driver::{DeviceTime, Reading};
+
+const NS: f64 = 1e9;
+
+/// An h-synced device on one output of the world's bridge.
+#[derive(Debug)]
+pub struct HSyncedTiming {
+    trigger: HTrigger,
+    stamper: HSyncStamper,
+    feed: SimSyncFeed,
+    link: Transport,
+    readout_ns: i64,
+    counter_mask: u64,
+    counter: u64,
+    seed: u64,
+    stream: u64,
+    frame: u64,
+}
+
+impl HSyncedTiming {
+    /// A device on `output`, whose reading leaves the device `readout_ns` after its trigger and
+    /// then crosses `link`; its trigger counter has `counter_bits` bits and starts at
+    /// `counter_start` (so it wraps early in a run).
+    pub fn new(
+        world: &SimWorld,
+        output: usize,
+        readout_ns: i64,
+        link: Transport,
+        counter_bits: u32,
+        counter_start: u64,
+        stream: u64,
+    ) -> Result<HSyncedTiming, ConfigError> {
+        let train = world.bridge.train();
+        let mut cfg =
+            HSyncConfig::for_output(train, output, readout_ns + link.floor_ns)?.with_counter_bits(counter_bits);
+        // A slow device (stereo processing) may deliver long after its trigger.
+        cfg.max_delay_ns = cfg
+            .max_delay_ns
+            .max(4 * (readout_ns + link.floor_ns + link.long_delay_ns));
+        let trigger = HTrigger::new(world.bridge.clone(), output).ok_or(ConfigError::OutOfRange {
+            name: "output",
+            value: output.to_string(),
+            expected: "an output of the bridge",
+        })?;
+        Ok(HSyncedTiming {
+            trigger,
+            stamper: HSyncStamper::new(cfg)?,
+            feed: world.sync_feed(),
+            link,
+            readout_ns,
+            counter_mask: if counter_bits >= 64 {
+                u64::MAX
+            } else {
+                (1u64 << counter_bits) - 1
+            },
+            counter: counter_start,
+            seed: world.seed,
+            stream,
+            frame: 0,
+        })
+    }
+
+    /// The trigger rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        self.trigger.rate_hz()
+    }
+
+    /// Waits for the next reading to arrive; returns it (truth = the trigger's true edge).
+    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+        loop {
+            let pulse = self.trigger.next_pulse();
+            let counter = self.counter & self.counter_mask;
+            self.counter = self.counter.wrapping_add(1);
+            let mut rng = event_rng(self.seed, self.stream, self.frame);
+            self.frame += 1;
+            let Some(arrival) = self.link.deliver(pulse.actual + self.readout_ns, &mut rng) else {
+                continue;
+            };
+            let now = clock.wait_until(arrival);
+            for m in self.feed.poll(now) {
+                self.stamper.on_sync(&m);
+            }
+            return Reading {
+                arrival: now,
+                device_time: DeviceTime::Counter(counter),
+                truth: Some(pulse.actual),
+            };
+        }
+    }
+
+    /// The stamp of `r`: the global time of its matched pulse.
+    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+        let DeviceTime::Counter(c) = r.device_time else {
+            return None;
+        };
+        self.stamper.stamp(c, r.arrival).map(|s| s.stamp)
+    }
+}
+
+/// An s-synced device: samples on its own clock, receives the bridge's sync messages on a bus,
+/// stamps each sample itself and sends it after `processing_ns` over a link.
+#[derive(Debug)]
+pub struct SSyncedTiming {
+    clock: DeviceClock,
+    bus: Transport,
+    link: Transport,
+    bridge: SimBridge,
+    stamper: SSyncStamper,
+    period_ns: f64,
+    processing_ns: i64,
+    dev0: i64,
+    sample: u64,
+    next_msg: u64,
+    seed: u64,
+    stream: u64,
+}
+
+impl SSyncedTiming {
+    /// A device sampling at `rate_hz` of its own `clock`.
+    pub fn new(
+        world: &SimWorld,
+        rate_hz: f64,
+        clock: DeviceClock,
+        bus: Transport,
+        processing_ns: i64,
+        link: Transport,
+        stream: u64,
+    ) -> SSyncedTiming {
+        SSyncedTiming {
+            clock,
+            bus,
+            link,
+            bridge: world.bridge.clone(),
+            stamper: SSyncStamper::new(bus.floor_ns),
+            period_ns: NS / rate_hz,
+            processing_ns,
+            dev0: clock.ideal_ns(Stamp(0)),
+            sample: 0,
+            next_msg: 0,
+            seed: world.seed,
+            stream,
+        }
+    }
+
+    /// Waits for the next sample to arrive; the device has stamped it (`DeviceTime::Global`).
+    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+        loop {
+            let k = self.sample;
+            self.sample += 1;
+            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
+            let truth = self.clock.global_at(dev);
+            // Messages the device received up to its sample instant (none is lost on the bus).
+            loop {
+                let p = self.bridge.pulse(self.next_msg);
+                let mut rng = event_rng(self.seed, self.stream ^ 0xB05, self.next_msg);
+                let at = self.bus.deliver(p.actual, &mut rng).unwrap_or(p.actual);
+                let recv = self.clock.read_ns(at, &mut rng);
+                if recv > dev {
+                    break;
+                }
+                self.stamper.on_sync(recv, &self.bridge.train().message(self.next_msg));
+                self.next_msg += 1;
+            }
+            let mut rng = event_rng(self.seed, self.stream, k);
+            let read = self.clock.read_ns(truth, &mut rng);
+            let Some(stamp) = self.stamper.stamp(read) else {
+                continue;
+            };
+            let Some(arrival) = self.link.deliver(truth + self.processing_ns, &mut rng) else {
+                continue;
+            };
+            let now = clock.wait_until(arrival);
+            return Reading {
+                arrival: now,
+                device_time: DeviceTime::Global(stamp),
+                truth: Some(truth),
+            };
+        }
+    }
+
+    /// The device's own stamp.
+    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+        match r.device_time {
+            DeviceTime::Global(s) => Some(s),
+            _ => None,
+        }
+    }
+}
+
+/// An unsynced device with a clock: frames at `rate_hz` of its own clock, stamped mid-exposure
+/// with a wrapping tick counter, delivered `readout_ns` later over a link.
+#[derive(Debug)]
+pub struct ClockTiming {
+    clock: DeviceClock,
+    link: Transport,
+    ticks: TickRate,
+    stamper: ClockStamper<HullEstimator>,
+    period_ns: f64,
+    readout_ns: i64,
+    tick_mask: u64,
+    dev0: i64,
+    frame: u64,
+    seed: u64,
+    stream: u64,
+}
+
+impl ClockTiming {
+    /// A device with `clock`, a `tick_hz` counter of `counter_bits` bits.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        world: &SimWorld,
+        rate_hz: f64,
+        clock: DeviceClock,
+        tick_hz: u64,
+        counter_bits: u32,
+        readout_ns: i64,
+        link: Transport,
+        stream: u64,
+    ) -> Result<ClockTiming, ConfigError> {
+        let ticks = TickRate::hz(tick_hz)?;
+        let stamper = ClockStamper::new(HullEstimator::default(), readout_ns + link.floor_ns)
+            .with_ticks(ticks, Some(Unwrapper::new(counter_bits)?));
+        Ok(ClockTiming {
+            clock,
+            link,
+            ticks,
+            stamper,
+            period_ns: NS / rate_hz,
+            readout_ns,
+            tick_mask: if counter_bits >= 64 {
+                u64::MAX
+            } else {
+                (1u64 << counter_bits) - 1
+            },
+            dev0: clock.ideal_ns(Stamp(0)),
+            frame: 0,
+            seed: world.seed,
+            stream,
+        })
+    }
+
+    /// Waits for the next frame to arrive.
+    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+        loop {
+            let k = self.frame;
+            self.frame += 1;
+            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
+            let truth = self.clock.global_at(dev);
+            let mut rng = event_rng(self.seed, self.stream, k);
+            let read = self.clock.read_ns(truth, &mut rng);
+            let ticks = (self.ticks.ns_to_ticks(read) as u64) & self.tick_mask;
+            let Some(arrival) = self.link.deliver(truth + self.readout_ns, &mut rng) else {
+                continue;
+            };
+            let now = clock.wait_until(arrival);
+            return Reading {
+                arrival: now,
+                device_time: DeviceTime::Ticks(ticks),
+                truth: Some(truth),
+            };
+        }
+    }
+
+    /// The estimated global time of the frame's device stamp.
+    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+        let DeviceTime::Ticks(t) = r.device_time else {
+            return None;
+        };
+        Some(self.stamper.stamp_ticks(t, r.arrival))
+    }
+}
+
+/// An unsynced device without a clock: frames at `rate_hz` of its own crystal, delivered
+/// `latency_ns` after acquisition over a link; stamped by arrival.
+#[derive(Debug)]
+pub struct ArrivalTiming {
+    crystal: DeviceClock,
+    link: Transport,
+    stamper: ArrivalStamper,
+    period_ns: f64,
+    latency_ns: i64,
+    dev0: i64,
+    frame: u64,
+    seed: u64,
+    stream: u64,
+}
+
+impl ArrivalTiming {
+    /// A device whose crystal runs as `crystal` (its offset sets the frame phase).
+    pub fn new(
+        world: &SimWorld,
+        rate_hz: f64,
+        crystal: DeviceClock,
+        latency_ns: i64,
+        link: Transport,
+        stream: u64,
+    ) -> ArrivalTiming {
+        ArrivalTiming {
+            crystal,
+            link,
+            stamper: ArrivalStamper::new(latency_ns + link.floor_ns).with_nominal_rate(rate_hz, Method::Hull),
+            period_ns: NS / rate_hz,
+            latency_ns,
+            dev0: crystal.ideal_ns(Stamp(0)),
+            frame: 0,
+            seed: world.seed,
+            stream,
+        }
+    }
+
+    /// Waits for the next frame to arrive.
+    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+        loop {
+            let k = self.frame;
+            self.frame += 1;
+            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
+            let truth = self.crystal.global_at(dev);
+            let mut rng = event_rng(self.seed, self.stream, k);
+            let Some(arrival) = self.link.deliver(truth + self.latency_ns, &mut rng) else {
+                continue;
+            };
+            let now = clock.wait_until(arrival);
+            return Reading {
+                arrival: now,
+                device_time: DeviceTime::None,
+                truth: Some(truth),
+            };
+        }
+    }
+
+    /// Arrival minus latency, smoothed.
+    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+        Some(self.stamper.stamp(r.arrival))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Motion, Pace};
+
+    fn world() -> SimWorld {
+        SimWorld::builtin("object", Motion::Sweep, 4).unwrap()
+    }
+
+    fn errors(mut next: impl FnMut(&mut SimClock) -> (Reading, Option<Stamp>), n: usize, skip: usize) -> Vec<i64> {
+        let mut clock = SimClock::new(Pace::Virtual);
+        let mut out = Vec::new();
+        for k in 0..n {
+            let (r, s) = next(&mut clock);
+            if k >= skip {
+                if let Some(s) = s {
+                    out.push((s - r.truth.unwrap()).abs());
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    fn p99(v: &[i64]) -> i64 {
+        v[(v.len() * 99 / 100).min(v.len() - 1)]
+    }
+
+    #[test]
+    fn each_timing_model_meets_the_sync_targets() {
+        let w = world();
+        let link = Transport::default();
+        let mut h = HSyncedTiming::new(&w, 0, 2_000_000, link, 16, 65_000, 1).unwrap();
+        let e = errors(
+            |c| {
+                let r = h.next(c);
+                let s = h.stamp(&r);
+                (r, s)
+            },
+            2000,
+            0,
+        );
+        assert!(e.len() >= 1995 && *e.last().unwrap() <= 200, "h-synced: {:?}", e.last());
+
+        let bus = Transport {
+            floor_ns: 20_000,
+            jitter_mean_ns: 1_000.0,
+            long_delay_prob: 0.0,
+            long_delay_ns: 0,
+            loss_prob: 0.0,
+        };
+        let clk = DeviceClock::new(-4_200_000_000, -50.0).with_jitter(200.0);
+        let mut s = SSyncedTiming::new(&w, 200.0, clk, bus, 4_000_000, link, 2);
+        let e = errors(
+            |c| {
+                let r = s.next(c);
+                let st = s.stamp(&r);
+                (r, st)
+            },
+            4000,
+            10,
+        );
+        assert!(p99(&e) <= 20_000, "s-synced p99 {}", p99(&e));
+
+        let clk = DeviceClock::new(7_250_000_000, 50.0).with_jitter(1_000.0);
+        let mut t = ClockTiming::new(&w, 20.0, clk, 10_000_000, 32, 5_000_000, link, 3).unwrap();
+        let e = errors(
+            |c| {
+                let r = t.next(c);
+                let st = t.stamp(&r);
+                (r, st)
+            },
+            600,
+            200,
+        );
+        assert!(p99(&e) <= 100_000, "clock p99 {}", p99(&e));
+
+        let clk = DeviceClock::new(1_234_567, 30.0);
+        let mut a = ArrivalTiming::new(&w, 20.0, clk, 26_000_000, link, 4);
+        let e = errors(
+            |c| {
+                let r = a.next(c);
+                let st = a.stamp(&r);
+                (r, st)
+            },
+            600,
+            200,
+        );
+        // Naive arrival stamping is off by the link's jitter: about 1.5 ms mean, 20 ms at p99.
+        assert!(p99(&e) <= 500_000, "arrival p99 {}", p99(&e));
+    }
+}

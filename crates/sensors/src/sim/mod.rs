@@ -1,0 +1,31 @@
+//! Simulated 3D-Modeller: the physics and timing of simulated devices over a virtual
+//! [`Scene`](syncscan_scene::Scene).
+//!
+//! - [`SimWorld`] ([`world`]): the scene, the rig's and the robot's [`Trajectory`]
+//!   ([`trajectory`]: [`HandSweep`], [`RobotMoves`]), the simulated sync bridge and the seed.
+//! - [`render`]: range images for every [`RangeModel`](syncscan_core::RangeModel) (pinhole,
+//!   light plane, polar) and RGB images, through a [`RangeNoise`] ([`noise`]: noise growing with
+//!   distance, dropouts at grazing angles and on dark surfaces).
+//! - [`devices`]: timing models per sync kind (what a device reports, when it arrives, and
+//!   the host stamper that stamps it).
+//! - [`timing`]: deterministic per-event randomness, the host's sync message feed and h-synced
+//!   trigger schedules; [`clock`]: [`SimClock`] in virtual time (tests) or real time.
+//!
+//! The devices themselves are drivers of the protocol bridge, one file each under
+//! [`crate::bridge::drivers`] (`sim_lsp`, `sim_lrs`, `sim_stereo`, `sim_tof`, `sim_rgb`,
+//! `sim_tracker`, `sim_robot`).
+
+pub mod clock;
+pub mod devices;
+pub mod noise;
+pub mod render;
+pub mod timing;
+pub mod trajectory;
+pub mod world;
+
+pub use clock::{Pace, SimClock};
+pub use devices::{ArrivalTiming, ClockTiming, HSyncedTiming, SSyncedTiming};
+pub use noise::RangeNoise;
+pub use timing::{event_rng, stream_id, HTrigger, SimSyncFeed};
+pub use trajectory::{look_at, Fixed, HandSweep, RobotMoves, Trajectory};
+pub use world::{Motion, SimWorld, WorldError};
