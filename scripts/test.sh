@@ -9,7 +9,7 @@ ROOT=$(pwd)
 step() { printf '\n==> %s\n' "$*"; }
 
 step "Debian packages"
-APT_PKGS=(pkg-config libclang-dev)
+APT_PKGS=(pkg-config libclang-dev chromium chromium-driver)
 missing=()
 for p in "${APT_PKGS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

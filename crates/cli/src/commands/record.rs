@@ -1,0 +1,158 @@
+//! `syncscan record TOPICS --out FILE.mcap`: record Multi-Buffer topics to MCAP with the
+//! Foxglove well-known schemas (see `syncscan_record`), optionally serving them live over the
+//! Foxglove WebSocket protocol (`--live`). Runs until SIGINT/SIGTERM or `--seconds`; the
+//! `--json` document ([`RecordJson`]) is a contract: fields may be added, not renamed.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde::Serialize;
+use syncscan_record::{CaptureOptions, Recorder};
+
+/// Arguments of `syncscan record`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Topics to record (each `T` also records `T.info`, the stream's sensor description, when
+    /// it exists). `--all` records every topic of this machine.
+    #[arg(required_unless_present_any = ["all", "prefix"])]
+    pub topics: Vec<String>,
+    /// Record every Multi-Buffer topic on this machine.
+    #[arg(long)]
+    pub all: bool,
+    /// Also record every topic named `PREFIX.*` that exists when recording starts (e.g. the
+    /// `--prefix` of `syncscan sim sensors`).
+    #[arg(long, value_name = "PREFIX")]
+    pub prefix: Option<String>,
+    /// The MCAP file to write.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Stop after S seconds (default: until SIGINT or SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub seconds: Option<f64>,
+    /// Also serve the topics over the Foxglove WebSocket protocol (`foxglove.sdk.v1`), at
+    /// 127.0.0.1:8765 or at `--live=HOST:PORT`.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// How long to wait for each topic's Multi-Buffer to appear, seconds.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub wait: f64,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One topic in [`RecordJson`].
+#[derive(Debug, Serialize)]
+pub struct TopicJson {
+    /// The Multi-Buffer topic.
+    pub topic: String,
+    /// Entries recorded.
+    pub entries: u64,
+    /// Wire bytes recorded.
+    pub bytes: u64,
+    /// Entries the recorder's reader lost.
+    pub dropped: u64,
+    /// Entries that did not decode (recorded raw only).
+    pub undecodable: u64,
+}
+
+/// The `--json` document of `syncscan record`.
+#[derive(Debug, Serialize)]
+pub struct RecordJson {
+    /// The MCAP file.
+    pub out: PathBuf,
+    /// Its size.
+    pub file_bytes: u64,
+    /// Seconds recorded.
+    pub seconds: f64,
+    /// The live view's port, if served.
+    pub live_port: Option<u16>,
+    /// Per topic.
+    pub topics: Vec<TopicJson>,
+}
+
+/// Runs `syncscan record`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut topics = args.topics.clone();
+    if args.all || args.prefix.is_some() {
+        let prefix = args.prefix.as_ref().map(|p| format!("{p}."));
+        for t in syncscan_shm::admin::list_topics().context("list topics")? {
+            let wanted = args.all || prefix.as_ref().is_some_and(|p| t.starts_with(p.as_str()));
+            if wanted && !topics.contains(&t) {
+                topics.push(t);
+            }
+        }
+    }
+    anyhow::ensure!(!topics.is_empty(), "no topics to record");
+    anyhow::ensure!(
+        args.wait.is_finite() && args.wait >= 0.0,
+        "--wait must be a non-negative number"
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("install signal handler")?;
+    }
+    let options = CaptureOptions {
+        wait_for_segment: Duration::from_secs_f64(args.wait),
+        ..Default::default()
+    };
+    let mut rec = Recorder::create(&args.out).with_context(|| format!("create {}", args.out.display()))?;
+    let live_port = match &args.live {
+        Some(addr) => Some(
+            rec.serve_live(addr)
+                .with_context(|| format!("serve the live view on {addr}"))?,
+        ),
+        None => None,
+    };
+    rec.capture(&topics, &options).context("attach to the topics")?;
+    if let Some(p) = live_port {
+        eprintln!("live view: ws://127.0.0.1:{p} (Foxglove: open connection, Foxglove WebSocket)");
+    }
+    eprintln!(
+        "recording {} topic(s) to {} (Ctrl-C to stop)",
+        topics.len(),
+        args.out.display()
+    );
+    let start = Instant::now();
+    let limit = args.seconds.map(Duration::from_secs_f64);
+    while !stop.load(Ordering::Relaxed) && limit.is_none_or(|l| start.elapsed() < l) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let summary = rec.finish().context("finish the recording")?;
+    let doc = RecordJson {
+        out: summary.path.clone(),
+        file_bytes: summary.file_bytes,
+        seconds,
+        live_port,
+        topics: summary
+            .topics
+            .iter()
+            .map(|t| TopicJson {
+                topic: t.topic.clone(),
+                entries: t.stats.entries,
+                bytes: t.stats.bytes,
+                dropped: t.dropped,
+                undecodable: t.stats.undecodable,
+            })
+            .collect(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!("{:<40} {:>9} {:>12} {:>8}", "topic", "entries", "bytes", "dropped");
+        for t in &doc.topics {
+            println!("{:<40} {:>9} {:>12} {:>8}", t.topic, t.entries, t.bytes, t.dropped);
+        }
+        println!(
+            "wrote {} ({} bytes, {:.1} s)",
+            doc.out.display(),
+            doc.file_bytes,
+            doc.seconds
+        );
+    }
+    Ok(())
+}

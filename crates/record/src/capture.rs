@@ -1,0 +1,258 @@
+//! [`Capture`]: reader threads that feed the entries of Multi-Buffer topics to a [`Logger`].
+//!
+//! Each data topic gets a `fifo` reader on its own thread (every entry, in order; a recorder
+//! that falls behind spills to private memory, and losses beyond that are counted by the reader
+//! and reported in [`CaptureStats::dropped`]). A topic `T` whose bridge also publishes `T.info`
+//! gets that stream's [`SensorInfo`](syncscan_core::SensorInfo) read once, before its first
+//! entry, so that range images become point clouds from the start. Topics named `*.info` that
+//! are listed explicitly are followed with a `latest` reader.
+//!
+//! The log time of an entry is its arrival at the capture thread (wall clock, Unix epoch):
+//! that is the timing a replay reproduces. Acquisition stamps stay inside the wire bytes.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use syncscan_shm::{admin, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
+
+use crate::convert::{BufferShape, Logger};
+use crate::RecordError;
+
+/// Options of a [`Capture`].
+#[derive(Clone, Debug)]
+pub struct CaptureOptions {
+    /// How long to wait for each topic's Multi-Buffer to appear (default 5 s).
+    pub wait_for_segment: Duration,
+    /// How long a reader thread sleeps in one wait before checking the stop flag (default 50 ms).
+    pub poll: Duration,
+}
+
+impl Default for CaptureOptions {
+    fn default() -> Self {
+        CaptureOptions {
+            wait_for_segment: Duration::from_secs(5),
+            poll: Duration::from_millis(50),
+        }
+    }
+}
+
+/// Per-topic totals of a finished capture.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct CaptureStats {
+    /// The topic.
+    pub topic: String,
+    /// Entries captured.
+    pub entries: u64,
+    /// Entries the fifo reader lost (it fell behind by more than its spill bound).
+    pub dropped: u64,
+}
+
+/// Reader threads capturing topics into a [`Logger`] until [`Capture::stop`].
+#[derive(Debug)]
+pub struct Capture {
+    stop: Arc<AtomicBool>,
+    threads: Vec<(String, Arc<AtomicU64>, JoinHandle<u64>)>,
+}
+
+/// Nanoseconds since the Unix epoch, now.
+pub fn unix_nanos_now() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+impl Capture {
+    /// Attaches to every topic (waiting up to [`CaptureOptions::wait_for_segment`] for each)
+    /// and starts capturing. Fails before starting any thread if a topic cannot be opened.
+    pub fn start(logger: Arc<Logger>, topics: &[String], options: &CaptureOptions) -> Result<Capture, RecordError> {
+        if topics.is_empty() {
+            return Err(RecordError::NoTopics);
+        }
+        enum Port {
+            Fifo(FifoReader),
+            Latest(LatestReader, Option<u64>),
+        }
+        let mut ports = Vec::new();
+        for topic in topics {
+            syncscan_shm::wait_for_segment(topic, options.wait_for_segment).map_err(|source| RecordError::Segment {
+                topic: topic.clone(),
+                source,
+            })?;
+            let info = admin::inspect(topic).map_err(|source| RecordError::Segment {
+                topic: topic.clone(),
+                source,
+            })?;
+            logger.declare(
+                topic,
+                BufferShape {
+                    slots: info.slots,
+                    capacity: info.capacity,
+                },
+            )?;
+            let reader_err = |source| RecordError::Reader {
+                topic: topic.clone(),
+                source,
+            };
+            if topic.ends_with(".info") {
+                // Log the current description now, before any data thread starts.
+                let mut r = LatestReader::open(topic, ReaderOptions::default()).map_err(reader_err)?;
+                let mut seen = None;
+                if let Ok(Some(lease)) = r.latest() {
+                    logger.log(topic, lease.bytes(), unix_nanos_now())?;
+                    seen = Some(lease.seq());
+                }
+                ports.push((topic.clone(), Port::Latest(r, seen)));
+                continue;
+            }
+            let info_topic = format!("{topic}.info");
+            if !topics.contains(&info_topic) {
+                if let Ok(shape) = admin::inspect(&info_topic) {
+                    logger.declare(
+                        &info_topic,
+                        BufferShape {
+                            slots: shape.slots,
+                            capacity: shape.capacity,
+                        },
+                    )?;
+                    let mut r = LatestReader::open(&info_topic, ReaderOptions::default()).map_err(|source| {
+                        RecordError::Reader {
+                            topic: info_topic.clone(),
+                            source,
+                        }
+                    })?;
+                    if let Ok(Some(lease)) = r.latest() {
+                        logger.log(&info_topic, lease.bytes(), unix_nanos_now())?;
+                    }
+                }
+            }
+            ports.push((
+                topic.clone(),
+                Port::Fifo(FifoReader::open(topic, FifoOptions::default()).map_err(reader_err)?),
+            ));
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut threads = Vec::new();
+        for (topic, port) in ports {
+            let (stop2, logger2, poll) = (stop.clone(), logger.clone(), options.poll);
+            let dropped = Arc::new(AtomicU64::new(0));
+            let dropped2 = dropped.clone();
+            let name = topic.clone();
+            let spawn = std::thread::Builder::new().name(format!("record-{topic}"));
+            let handle = match port {
+                Port::Fifo(reader) => spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2)),
+                Port::Latest(reader, seen) => {
+                    spawn.spawn(move || latest_loop(&name, reader, seen, &logger2, &stop2, poll))
+                }
+            };
+            match handle {
+                Ok(h) => threads.push((topic, dropped, h)),
+                Err(e) => {
+                    stop.store(true, Ordering::Relaxed);
+                    return Err(RecordError::Spawn(e));
+                }
+            }
+        }
+        Ok(Capture { stop, threads })
+    }
+
+    /// The topics being captured.
+    pub fn topics(&self) -> Vec<String> {
+        self.threads.iter().map(|t| t.0.clone()).collect()
+    }
+
+    /// Stops the threads after they have logged what is already in their buffers (a fifo
+    /// reader drains the entries published before the stop), and returns per-topic totals.
+    pub fn stop(self) -> Vec<CaptureStats> {
+        // Relaxed: the flag carries no data; each thread's results come back through join.
+        self.stop.store(true, Ordering::Relaxed);
+        self.threads
+            .into_iter()
+            .map(|(topic, dropped, h)| {
+                let entries = h.join().unwrap_or(0);
+                CaptureStats {
+                    topic,
+                    entries,
+                    dropped: dropped.load(Ordering::Relaxed),
+                }
+            })
+            .collect()
+    }
+}
+
+fn fifo_loop(
+    topic: &str,
+    mut reader: FifoReader,
+    logger: &Logger,
+    stop: &AtomicBool,
+    poll: Duration,
+    dropped: &AtomicU64,
+) -> u64 {
+    let mut n = 0u64;
+    loop {
+        // After the stop flag is seen, drain without waiting, then leave.
+        let stopping = stop.load(Ordering::Relaxed);
+        let got = if stopping {
+            reader.try_next()
+        } else {
+            reader.next_timeout(poll)
+        };
+        match got {
+            Ok(Some(entry)) => {
+                if let Err(e) = logger.log(topic, entry.bytes(), unix_nanos_now()) {
+                    tracing::error!(topic, error = %e, "cannot log entry; stopping this topic");
+                    break;
+                }
+                n += 1;
+            }
+            Ok(None) if stopping => break,
+            Ok(None) => {}
+            Err(RecvError::WriterClosed { .. } | RecvError::WriterDead { .. }) => {
+                if stopping {
+                    break;
+                }
+                // The reader stays attached and picks up a restarted writer.
+                std::thread::sleep(poll);
+            }
+            Err(e) => {
+                tracing::error!(topic, error = %e, "reader failed; stopping this topic");
+                break;
+            }
+        }
+        dropped.store(reader.dropped(), Ordering::Relaxed);
+    }
+    dropped.store(reader.dropped(), Ordering::Relaxed);
+    n
+}
+
+fn latest_loop(
+    topic: &str,
+    mut reader: LatestReader,
+    seen: Option<u64>,
+    logger: &Logger,
+    stop: &AtomicBool,
+    poll: Duration,
+) -> u64 {
+    let mut n = u64::from(seen.is_some());
+    let mut last_seq = seen;
+    let mut log = |lease: &syncscan_shm::Lease, n: &mut u64| {
+        if last_seq != Some(lease.seq()) {
+            last_seq = Some(lease.seq());
+            if logger.log(topic, lease.bytes(), unix_nanos_now()).is_ok() {
+                *n += 1;
+            }
+        }
+    };
+    if let Ok(Some(lease)) = reader.latest() {
+        log(&lease, &mut n);
+    }
+    while !stop.load(Ordering::Relaxed) {
+        match reader.wait_newer(poll) {
+            Ok(Some(lease)) => log(&lease, &mut n),
+            Ok(None) => {}
+            Err(_) => std::thread::sleep(poll),
+        }
+    }
+    n
+}

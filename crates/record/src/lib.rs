@@ -1,0 +1,69 @@
+//! syncscan-record: recordings of Multi-Buffer topics in MCAP with the Foxglove well-known
+//! schemas, replay of them into Multi-Buffers with the original timing, and a Foxglove
+//! WebSocket live view.
+//!
+//! # Brief overview
+//! - [`Logger`] ([`convert`]) turns syncscan wire entries into Foxglove messages on the channels
+//!   of one Foxglove context: range images become `foxglove.PointCloud` in the sensor frame
+//!   (through the stream's [`SensorInfo`](syncscan_core::SensorInfo) `RangeModel`) and a `32FC1`
+//!   `foxglove.RawImage`; poses become `foxglove.FrameTransform` (on `/tf`, parent `world`) and
+//!   `foxglove.PoseInFrame`; images `foxglove.RawImage`; point batches `foxglove.PointCloud` in
+//!   `world`. Every entry is also kept unchanged on `syncscan/<topic>` (encoding
+//!   [`WIRE_ENCODING`]), which is what a replay publishes.
+//! - [`Recorder`] puts an MCAP file sink on a logger. Feed it in-process with
+//!   [`Recorder::log`], or from Multi-Buffers with [`Recorder::capture`] (a [`Capture`]: one
+//!   `fifo` reader thread per topic). [`Recorder::finish`] returns a [`RecordSummary`].
+//! - [`LiveView`] puts a Foxglove WebSocket server on a logger: [`LiveView::serve`] streams
+//!   topics to Foxglove or Lichtblick at `ws://host:port`.
+//! - [`Replayer`] republishes a recording's wire channels into Multi-Buffers, entry for entry,
+//!   with the recorded inter-arrival times divided by [`ReplayOptions::rate`]. A corrupt file
+//!   is refused with [`ReplayError::Mcap`] before anything is published.
+//!
+//! # Example
+//! ```
+//! use syncscan_core::{wire, Stamp, SyncKind};
+//! use syncscan_record::{Recorder, ReplayOptions, Replayer};
+//! # let dir = std::env::temp_dir().join(format!("syncscan-record-doc-{}", std::process::id()));
+//! # std::fs::create_dir_all(&dir)?;
+//! let path = dir.join("demo.mcap");
+//!
+//! // Record two opaque entries logged in-process, 20 ms apart.
+//! let rec = Recorder::create(&path)?;
+//! for (i, t) in [(0u64, 1_000_000_000u64), (1, 1_020_000_000)] {
+//!     let meta = wire::Meta { sensor_id: 1, sequence: i, stamp: Stamp(t as i64), sync: SyncKind::HSynced };
+//!     let buf = wire::encode_to_buf(&wire::Message::Bytes(b"hello"), &meta)?;
+//!     rec.log("doc.stream", buf.as_slice(), t)?;
+//! }
+//! let summary = rec.finish()?;
+//! assert_eq!(summary.topics[0].stats.entries, 2);
+//!
+//! // Open it for replay (this creates the Multi-Buffer), attach readers, then run.
+//! # let options = ReplayOptions { topic_prefix: format!("doc{}.", std::process::id()), ..Default::default() };
+//! let replayer = Replayer::open(&path, &options)?;
+//! assert_eq!(replayer.topics()[0].entries, 2);
+//! assert_eq!(replayer.recorded_span().as_millis(), 20);
+//! # drop(replayer); std::fs::remove_dir_all(&dir)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//! See `examples/record_replay.rs` for a writer, a recording and a replay in one program.
+//!
+//! # Design
+//! The log time of a captured entry is its arrival at the recorder (wall clock), not its
+//! acquisition stamp: replay reproduces the arrival timing the consumers saw, and the stamps
+//! travel unchanged inside the wire bytes. Chunks are written uncompressed, which keeps the
+//! build free of C code (no zstd or lz4) and the recorder's CPU cost at one copy per entry.
+#![deny(missing_docs)]
+
+pub mod capture;
+pub mod convert;
+mod error;
+mod live;
+mod recorder;
+pub mod replay;
+
+pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats};
+pub use convert::{BufferShape, Logger, TopicStats, WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WORLD_FRAME};
+pub use error::{RecordError, ReplayError};
+pub use live::LiveView;
+pub use recorder::{RecordSummary, Recorder, TopicSummary};
+pub use replay::{replay, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};

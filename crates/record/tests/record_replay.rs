@@ -1,0 +1,342 @@
+//! End to end: Multi-Buffer topics → MCAP with Foxglove schemas → replay into Multi-Buffers.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use foxglove::messages::{FrameTransform, PointCloud, PoseInFrame, RawImage};
+use foxglove::Decode;
+use syncscan_core::wire::{self, Message, Meta, PoseMsg};
+use syncscan_core::{
+    range, ImageView, PixelFormat, Pose, RangeImage, RangeModel, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind,
+};
+use syncscan_record::{CaptureOptions, Recorder, ReplayError, ReplayOptions, Replayer};
+use syncscan_shm::{FifoOptions, FifoReader, Writer, WriterOptions};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("syncscan-record-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn publish(w: &mut Writer, msg: &Message<'_>, meta: Meta) -> Vec<u8> {
+    let buf = wire::encode_to_buf(msg, &meta).unwrap();
+    w.publish_bytes(buf.as_slice(), meta.stamp).unwrap();
+    buf.as_slice().to_vec()
+}
+
+fn range_info(name: &str) -> SensorInfo {
+    SensorInfo {
+        id: 7,
+        name: name.into(),
+        kind: SensorKind::Range,
+        sync: SyncKind::HSynced,
+        latency_ns: 0,
+        local_t_sensor: Pose::identity(),
+        model: SensorModel::Range {
+            nu: 2,
+            nv: 3,
+            model: RangeModel::Pinhole {
+                fx: 2.0,
+                fy: 2.0,
+                cx: 1.0,
+                cy: 0.5,
+                z_depth: true,
+            },
+        },
+    }
+}
+
+/// Waits until `cond` holds; a watchdog (not a timing assertion) turns a hang into a failure.
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !cond() {
+        assert!(Instant::now() < deadline, "watchdog: {what} never happened");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+struct Recorded {
+    path: std::path::PathBuf,
+    range_topic: String,
+    pose_topic: String,
+    image_topic: String,
+    originals: BTreeMap<String, Vec<Vec<u8>>>,
+    model: RangeModel,
+    images: Vec<RangeImage>,
+}
+
+fn record_sample(tag: &str) -> Recorded {
+    let pid = std::process::id();
+    let range_topic = format!("rt{pid}{tag}.lsp");
+    let pose_topic = format!("rt{pid}{tag}.tracker");
+    let image_topic = format!("rt{pid}{tag}.rgb");
+    let info = range_info("lsp");
+    let SensorModel::Range { model, .. } = info.model.clone() else {
+        unreachable!()
+    };
+
+    // The bridge's layout: the stream's SensorInfo on `<topic>.info`, entries on `<topic>`.
+    let mut info_w = WriterOptions::new(format!("{range_topic}.info"))
+        .slots(2)
+        .capacity(4096)
+        .create()
+        .unwrap();
+    let meta0 = Meta {
+        sensor_id: 7,
+        sequence: 0,
+        stamp: Stamp(0),
+        sync: SyncKind::HSynced,
+    };
+    publish(&mut info_w, &Message::SensorInfo(Cow::Borrowed(&info)), meta0);
+    let mut rw = WriterOptions::new(&range_topic)
+        .slots(8)
+        .capacity(4096)
+        .create()
+        .unwrap();
+    let mut pw = WriterOptions::new(&pose_topic)
+        .slots(8)
+        .capacity(4096)
+        .create()
+        .unwrap();
+    let mut iw = WriterOptions::new(&image_topic)
+        .slots(4)
+        .capacity(64 * 1024)
+        .create()
+        .unwrap();
+
+    let path = tmp(&format!("{tag}.mcap"));
+    let topics = vec![range_topic.clone(), pose_topic.clone(), image_topic.clone()];
+    let rec = Recorder::record_topics(&path, &topics, &CaptureOptions::default()).unwrap();
+
+    let mut originals: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    let mut images = Vec::new();
+    let n = 10u64;
+    for i in 0..n {
+        let stamp = Stamp(1_000_000_000 + i as i64 * 10_000_000);
+        let d = vec![1.0, f32::NAN, 2.0 + i as f32, 1.5, 0.0, 3.0];
+        let img = RangeImage::from_vec(2, 3, d).unwrap();
+        let meta = Meta {
+            sensor_id: 7,
+            sequence: i,
+            stamp,
+            sync: SyncKind::HSynced,
+        };
+        originals.entry(range_topic.clone()).or_default().push(publish(
+            &mut rw,
+            &Message::RangeImage(img.view()),
+            meta,
+        ));
+        images.push(img);
+        let pose = Pose::from_translation_quaternion([i as f64, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0]).unwrap();
+        let pm = PoseMsg {
+            quality: 1.0,
+            world_t_local: pose,
+        };
+        let meta = Meta { sensor_id: 3, ..meta };
+        originals
+            .entry(pose_topic.clone())
+            .or_default()
+            .push(publish(&mut pw, &Message::Pose(pm), meta));
+        let pixels: Vec<u8> = (0..16 * 8 * 3).map(|k| (k as u64 + i) as u8).collect();
+        let view = ImageView::new(16, 8, 48, PixelFormat::Rgb8, &pixels).unwrap();
+        let meta = Meta { sensor_id: 4, ..meta };
+        originals
+            .entry(image_topic.clone())
+            .or_default()
+            .push(publish(&mut iw, &Message::Image(view), meta));
+        // Spread arrivals so the recording has inter-arrival times to reproduce.
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    wait_until("the recorder captured every entry", || {
+        topics
+            .iter()
+            .all(|t| rec.logger().stats(t).is_some_and(|s| s.entries == n))
+    });
+    let summary = rec.finish().unwrap();
+    assert!(summary.file_bytes > 0);
+    let lsp = summary.topics.iter().find(|t| t.topic == range_topic).unwrap();
+    assert_eq!((lsp.stats.entries, lsp.stats.without_info, lsp.dropped), (n, 0, 0));
+    Recorded {
+        path,
+        range_topic,
+        pose_topic,
+        image_topic,
+        originals,
+        model,
+        images,
+    }
+}
+
+#[test]
+fn recording_has_foxglove_schemas_and_round_trips_through_replay() {
+    let r = record_sample("a");
+    let data = std::fs::read(&r.path).unwrap();
+
+    // Read the file back with the `mcap` crate, as Foxglove would.
+    let mut by_topic: BTreeMap<String, Vec<(String, String, Vec<u8>)>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+        by_topic.entry(m.channel.topic.clone()).or_default().push((
+            schema,
+            m.channel.message_encoding.clone(),
+            m.data.to_vec(),
+        ));
+    }
+    let lsp = &by_topic[&format!("/{}", r.range_topic)];
+    assert_eq!(lsp.len(), 10);
+    for ((schema, enc, bytes), img) in lsp.iter().zip(&r.images) {
+        assert_eq!((schema.as_str(), enc.as_str()), ("foxglove.PointCloud", "protobuf"));
+        let cloud = PointCloud::decode(bytes.as_slice()).unwrap();
+        assert_eq!(cloud.frame_id, "lsp");
+        let mut expect = vec![[0.0f32; 3]; 6];
+        let k = range::map_to_sensor(&r.model, img.view(), &mut expect).unwrap();
+        assert_eq!(cloud.point_stride, 12);
+        let got: Vec<[f32; 3]> = cloud
+            .data
+            .chunks_exact(12)
+            .map(|c| [0, 4, 8].map(|o| f32::from_le_bytes(c[o..o + 4].try_into().unwrap())))
+            .collect();
+        assert_eq!(got, expect[..k].to_vec());
+    }
+    let range_imgs = &by_topic[&format!("/{}/range", r.range_topic)];
+    let ri = RawImage::decode(range_imgs[0].2.as_slice()).unwrap();
+    assert_eq!((ri.encoding.as_str(), ri.width, ri.height), ("32FC1", 3, 2));
+
+    let poses = &by_topic[&format!("/{}", r.pose_topic)];
+    assert_eq!(poses[0].0, "foxglove.PoseInFrame");
+    let p = PoseInFrame::decode(poses[3].2.as_slice()).unwrap();
+    assert_eq!(p.pose.unwrap().position.unwrap().x, 3.0);
+    let tf: Vec<FrameTransform> = by_topic["/tf"]
+        .iter()
+        .map(|m| FrameTransform::decode(m.2.as_slice()).unwrap())
+        .collect();
+    assert_eq!(tf.len(), 10);
+    assert_eq!(
+        (tf[0].parent_frame_id.as_str(), tf[0].child_frame_id.as_str()),
+        ("world", r.pose_topic.as_str())
+    );
+    let imgs = &by_topic[&format!("/{}", r.image_topic)];
+    let im = RawImage::decode(imgs[2].2.as_slice()).unwrap();
+    assert_eq!(
+        (im.encoding.as_str(), im.width, im.height, im.step, im.data.len()),
+        ("rgb8", 16, 8, 48, 384)
+    );
+    assert_eq!(im.data[0], 2);
+
+    // The raw wire channels hold exactly the published entries.
+    for (topic, orig) in &r.originals {
+        let raw: Vec<Vec<u8>> = by_topic[&format!("syncscan/{topic}")]
+            .iter()
+            .map(|m| m.2.clone())
+            .collect();
+        assert_eq!(&raw, orig, "{topic}");
+        assert_eq!(by_topic[&format!("syncscan/{topic}")][0].1, "syncscan-wire-v1");
+    }
+    assert_eq!(by_topic[&format!("syncscan/{}.info", r.range_topic)].len(), 1);
+
+    // Replay at 4x under a prefix, with readers attached before it starts.
+    let prefix = format!("re{}.", std::process::id());
+    let options = ReplayOptions {
+        rate: 4.0,
+        topic_prefix: prefix.clone(),
+        ..Default::default()
+    };
+    let mut replayer = Replayer::open(&r.path, &options).unwrap();
+    let mut readers: BTreeMap<String, FifoReader> = r
+        .originals
+        .keys()
+        .map(|t| {
+            (
+                t.clone(),
+                FifoReader::open(&format!("{prefix}{t}"), FifoOptions::default()).unwrap(),
+            )
+        })
+        .collect();
+    let span = replayer.recorded_span();
+    assert!(span >= Duration::from_millis(90), "recorded span {span:?}");
+    let summary = replayer.run(&AtomicBool::new(false)).unwrap();
+    // Entries are published no earlier than their scaled recorded offsets: a lower bound only.
+    assert!(summary.elapsed >= span.div_f64(4.0).saturating_sub(Duration::from_millis(1)));
+    assert!(!summary.stopped);
+    for (topic, orig) in &r.originals {
+        let reader = readers.get_mut(topic).unwrap();
+        let mut got = Vec::new();
+        while got.len() < orig.len() {
+            match reader.next_timeout(Duration::from_secs(30)).unwrap() {
+                Some(e) => got.push(e.bytes().to_vec()),
+                None => panic!("watchdog: replayed {topic} stalled after {}", got.len()),
+            }
+        }
+        assert_eq!(&got, orig, "{topic}");
+    }
+    let info_topic = format!("{prefix}{}.info", r.range_topic);
+    assert!(syncscan_shm::admin::inspect(&info_topic).unwrap().written >= 1);
+}
+
+#[test]
+fn corrupt_or_foreign_files_are_clear_errors() {
+    let r = record_sample("b");
+    let good = std::fs::read(&r.path).unwrap();
+    let p = tmp("bad.mcap");
+    let options = ReplayOptions {
+        topic_prefix: format!("bad{}.", std::process::id()),
+        ..Default::default()
+    };
+
+    std::fs::write(&p, b"definitely not mcap").unwrap();
+    assert!(matches!(Replayer::open(&p, &options), Err(ReplayError::Mcap { .. })));
+
+    std::fs::write(&p, &good[..good.len() / 2]).unwrap();
+    let err = Replayer::open(&p, &options).unwrap_err();
+    assert!(
+        matches!(err, ReplayError::Mcap { .. } | ReplayError::Corrupt { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("not a valid MCAP"), "{err}");
+
+    // Flipping bytes anywhere must give an error or a replayable file, never a panic.
+    for k in (8..good.len() - 8).step_by(good.len() / 97 + 1) {
+        let mut bad = good.clone();
+        bad[k] ^= 0x5a;
+        std::fs::write(&p, &bad).unwrap();
+        let _ = Replayer::open(&p, &options);
+    }
+
+    assert!(matches!(
+        Replayer::open(tmp("missing.mcap"), &options),
+        Err(ReplayError::Io { .. })
+    ));
+    let bad_rate = ReplayOptions {
+        rate: 0.0,
+        ..options.clone()
+    };
+    assert!(matches!(
+        Replayer::open(&r.path, &bad_rate),
+        Err(ReplayError::BadRate(_))
+    ));
+
+    // A valid MCAP without syncscan channels.
+    let foreign = tmp("foreign.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&foreign).unwrap())).unwrap();
+        let ch = w.add_channel(0, "/other", "json", &Default::default()).unwrap();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: 0,
+                log_time: 1,
+                publish_time: 1,
+            },
+            b"{}",
+        )
+        .unwrap();
+        w.finish().unwrap();
+    }
+    assert!(matches!(
+        Replayer::open(&foreign, &options),
+        Err(ReplayError::NothingToReplay { .. })
+    ));
+}
