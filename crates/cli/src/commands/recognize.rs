@@ -71,7 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.noise_mm >= 0.0 && args.noise_mm <= 50.0) {
         bail!("--noise-mm must lie in [0, 50]");
     }
-    if !(args.match_mm > 0.0) {
+    if args.match_mm.is_nan() || args.match_mm <= 0.0 {
         bail!("--match-mm must be positive");
     }
     let scene = Scene::builtin(&args.scene)?;
