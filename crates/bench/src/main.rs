@@ -128,15 +128,7 @@ fn wait_all(children: Vec<std::process::Child>, limit: Duration) -> bool {
     ok
 }
 
-fn run_one(
-    n: usize,
-    imp: &str,
-    spin: bool,
-    bytes: usize,
-    readers: usize,
-    touch: bool,
-    quick: bool,
-) -> Row {
+fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch: bool, quick: bool) -> Row {
     let cycles: u64 = match (quick, bytes > 4096) {
         (true, false) => 3000,
         (true, true) => 400,
@@ -283,10 +275,7 @@ fn ipc(json: bool, quick: bool) {
     }
     rows.push(stream);
     if json {
-        println!(
-            "{}",
-            serde_json::Value::Array(rows.iter().map(Row::json).collect())
-        );
+        println!("{}", serde_json::Value::Array(rows.iter().map(Row::json).collect()));
     } else {
         print_ratios(&rows);
     }
@@ -321,14 +310,7 @@ fn print_row(r: &Row) {
     );
 }
 
-fn find<'a>(
-    rows: &'a [Row],
-    imp: &str,
-    pattern: &str,
-    bytes: usize,
-    readers: usize,
-    touch: bool,
-) -> Option<&'a Row> {
+fn find<'a>(rows: &'a [Row], imp: &str, pattern: &str, bytes: usize, readers: usize, touch: bool) -> Option<&'a Row> {
     rows.iter().find(|r| {
         r.mode == "lockstep"
             && r.imp == imp
@@ -373,10 +355,7 @@ fn print_ratios(rows: &[Row]) {
             let eight = find(rows, "syncscan", pattern, bytes, 8, false);
             println!(
                 "  publish cost 8 rd / 1 rd ({pattern}, {bytes} B): wall {}  cpu {}",
-                ratio(
-                    eight.and_then(|r| r.publish_p50),
-                    one.and_then(|r| r.publish_p50)
-                ),
+                ratio(eight.and_then(|r| r.publish_p50), one.and_then(|r| r.publish_p50)),
                 ratio(
                     eight.and_then(|r| r.publish_cpu_p50),
                     one.and_then(|r| r.publish_cpu_p50)

@@ -1,17 +1,17 @@
 //! One module per subcommand: a little glue over library calls.
 
+pub mod bench;
+pub mod bridge;
 pub mod decode;
 pub mod eval;
 pub mod explore;
-pub mod bench;
-pub mod bridge;
 pub mod info;
 pub mod pubsub;
 pub mod recognize;
-pub mod topics;
 pub mod record;
 pub mod replay;
 pub mod replay_mcap;
 pub mod sim;
 pub mod sim_sensors;
 pub mod sync;
+pub mod topics;

@@ -5,8 +5,8 @@ use anyhow::{bail, Context};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use syncscan_shm::{
-    admin, synthetic, FifoOptions, FifoReader, LatestReader, Pattern, ReaderOptions, RecvError,
-    SyncReader, WaitMode, WriterOptions,
+    admin, synthetic, FifoOptions, FifoReader, LatestReader, Pattern, ReaderOptions, RecvError, SyncReader, WaitMode,
+    WriterOptions,
 };
 
 /// Arguments of `syncscan pub`.
@@ -168,11 +168,7 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
     stop_on_signals();
     syncscan_shm::wait_for_segment(&a.topic, Duration::from_secs_f64(a.wait))
         .with_context(|| format!("waiting for topic {}", a.topic))?;
-    let wait = if a.spin {
-        WaitMode::Spin
-    } else {
-        WaitMode::Futex
-    };
+    let wait = if a.spin { WaitMode::Spin } else { WaitMode::Futex };
     let mut r = match a.pattern {
         Pattern::Sync => AnyReader::Sync(SyncReader::open(&a.topic, ReaderOptions { wait })?),
         Pattern::Fifo => AnyReader::Fifo(FifoReader::open(
@@ -189,15 +185,9 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
     let tick = Duration::from_millis(200);
     while !STOP.load(Ordering::Relaxed) && a.count.is_none_or(|c| entries < c) {
         let got = match &mut r {
-            AnyReader::Sync(r) => r
-                .next_timeout(tick)
-                .map(|o| o.map(|l| check(l.seq(), l.bytes()))),
-            AnyReader::Fifo(r) => r
-                .next_timeout(tick)
-                .map(|o| o.map(|e| check(e.seq(), e.bytes()))),
-            AnyReader::Latest(r) => r
-                .wait_newer(tick)
-                .map(|o| o.map(|l| check(l.seq(), l.bytes()))),
+            AnyReader::Sync(r) => r.next_timeout(tick).map(|o| o.map(|l| check(l.seq(), l.bytes()))),
+            AnyReader::Fifo(r) => r.next_timeout(tick).map(|o| o.map(|e| check(e.seq(), e.bytes()))),
+            AnyReader::Latest(r) => r.wait_newer(tick).map(|o| o.map(|l| check(l.seq(), l.bytes()))),
         };
         match got {
             Ok(Some((seq, ok))) => {

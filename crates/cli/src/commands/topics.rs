@@ -115,9 +115,7 @@ pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
             admin::CleanOutcome::Removed => ("removed", String::new()),
             admin::CleanOutcome::RemovedUnreadable { error } => ("removed", error.to_string()),
             admin::CleanOutcome::InUse { reason } => ("kept", reason.clone()),
-            admin::CleanOutcome::Unreadable { error } => {
-                ("kept", format!("{error}; still mapped by a process"))
-            }
+            admin::CleanOutcome::Unreadable { error } => ("kept", format!("{error}; still mapped by a process")),
             _ => ("kept", "unknown".into()),
         };
         if !a.json {
