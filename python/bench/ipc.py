@@ -1,0 +1,187 @@
+"""Python-to-Python IPC latency across two processes: syncscan Multi-Buffers next to iceoryx2.
+
+    python bench/ipc.py [--json] [--iterations N]
+
+Each run is a ping-pong between this process and a child process (`--role echo`): the pinger
+publishes an entry of `payload_bytes`, the echo process receives it and publishes an entry of the
+same size back. One-way latency is half the round trip. Both implementations poll (syncscan:
+`SyncReader(spin=True)`; iceoryx2: `subscriber.receive()` in a loop), copy the payload into a
+loaned shared-memory sample with one memmove, and drop the received sample without copying it.
+`--json` prints one line: a list of rows {"impl", "payload_bytes", "p50_ns", "p99_ns"}.
+This is a benchmark, not a test: it asserts nothing about time.
+"""
+
+import argparse
+import ctypes
+import json
+import os
+import subprocess
+import sys
+import time
+
+SIZES = [16, 1_351_680]
+
+
+def _percentile(samples, q):
+    s = sorted(samples)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+# ---------------------------------------------------------------- syncscan
+
+
+def _syncscan_endpoints(out_topic, in_topic, size):
+    import syncscan
+
+    writer = syncscan.Writer(out_topic, slots=4, capacity=size)
+    syncscan.wait_for_segment(in_topic, 60.0)
+    reader = syncscan.SyncReader(in_topic, spin=True)
+    payload = os.urandom(size)
+
+    def send():
+        writer.publish(payload)
+
+    def recv(timeout):
+        entry = reader.next(timeout)
+        if entry is None:
+            return False
+        entry.release()
+        return True
+
+    def close():
+        writer.close()
+        reader.close()
+
+    return send, recv, close
+
+
+# ---------------------------------------------------------------- iceoryx2
+
+
+def _iceoryx2_endpoints(out_topic, in_topic, size):
+    import iceoryx2 as iox2
+
+    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+
+    def service(name):
+        return (
+            node.service_builder(iox2.ServiceName.new(name))
+            .publish_subscribe(iox2.Slice[ctypes.c_uint8])
+            .open_or_create()
+        )
+
+    out_svc, in_svc = service(out_topic), service(in_topic)
+    publisher = out_svc.publisher_builder().initial_max_slice_len(size).create()
+    subscriber = in_svc.subscriber_builder().create()
+    payload = os.urandom(size)
+
+    def send():
+        sample = publisher.loan_slice_uninit(size)
+        ctypes.memmove(sample.payload().as_ptr(), payload, size)
+        sample.assume_init().send()
+
+    def recv(timeout):
+        deadline = time.monotonic() + timeout
+        while True:
+            sample = subscriber.receive()
+            if sample is not None:
+                del sample
+                return True
+            if time.monotonic() > deadline:
+                return False
+
+    def close():
+        pass
+
+    return send, recv, close, (node, out_svc, in_svc, publisher, subscriber)
+
+
+def endpoints(impl, out_topic, in_topic, size):
+    if impl == "syncscan":
+        return _syncscan_endpoints(out_topic, in_topic, size)
+    send, recv, close, _keep = _iceoryx2_endpoints(out_topic, in_topic, size)
+    endpoints._keep = _keep  # keep the node and ports alive
+    return send, recv, close
+
+
+# ---------------------------------------------------------------- roles
+
+
+def echo(impl, ping, pong, size):
+    send, recv, close = endpoints(impl, pong, ping, size)
+    idle_since = time.monotonic()
+    while time.monotonic() - idle_since < 5.0:
+        try:
+            got = recv(0.5)
+        except Exception:  # the pinger closed its writer
+            break
+        if got:
+            send()
+            idle_since = time.monotonic()
+    close()
+
+
+def ping(impl, size, iterations):
+    tag = f"{os.getpid()}-{impl}-{size}"
+    ping_topic, pong_topic = f"bench-ping-{tag}", f"bench-pong-{tag}"
+    child = subprocess.Popen(
+        [sys.executable, __file__, "--role", "echo", "--impl", impl, "--size", str(size),
+         "--ping", ping_topic, "--pong", pong_topic]
+    )
+    try:
+        send, recv, close = endpoints(impl, ping_topic, pong_topic, size)
+        # Warm up until the echo process answers (it sees only entries sent after it attached).
+        while True:
+            send()
+            if recv(0.2):
+                break
+        time.sleep(0.3)
+        while recv(0.0):
+            pass
+        samples = []
+        for _ in range(iterations):
+            t0 = time.perf_counter_ns()
+            send()
+            if not recv(10.0):
+                raise RuntimeError(f"{impl}: no answer within 10 s")
+            samples.append((time.perf_counter_ns() - t0) // 2)
+        close()
+    finally:
+        child.wait(timeout=60)
+    for path in (f"/dev/shm/syncscan.{ping_topic}", f"/dev/shm/syncscan.{pong_topic}"):
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+    return {"impl": impl, "payload_bytes": size,
+            "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON line")
+    ap.add_argument("--iterations", type=int, default=2000)
+    ap.add_argument("--impl", choices=["syncscan", "iceoryx2"], action="append")
+    ap.add_argument("--role", default="ping", help=argparse.SUPPRESS)
+    ap.add_argument("--size", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--ping", help=argparse.SUPPRESS)
+    ap.add_argument("--pong", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.role == "echo":
+        echo(a.impl[0], a.ping, a.pong, a.size)
+        return
+    impls = a.impl or ["syncscan", "iceoryx2"]
+    rows = []
+    for size in SIZES:
+        for impl in impls:
+            iterations = a.iterations if size <= 4096 else max(50, a.iterations // 10)
+            rows.append(ping(impl, size, iterations))
+            if not a.json:
+                r = rows[-1]
+                print(f"{r['impl']:>9} {r['payload_bytes']:>9} B  p50 {r['p50_ns']:>9} ns  p99 {r['p99_ns']:>9} ns")
+    if a.json:
+        print(json.dumps(rows))
+
+
+if __name__ == "__main__":
+    main()

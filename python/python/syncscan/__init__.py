@@ -1,0 +1,87 @@
+"""syncscan: Multi-Buffers (shared-memory rings with one writer and zero-copy readers) from Python.
+
+Principal types:
+
+- :class:`Writer` creates the segment ``/dev/shm/syncscan.<topic>`` and publishes entries.
+- :class:`SyncReader`, :class:`FifoReader`, :class:`LatestReader` read it with the three patterns.
+- :class:`Entry` is one pinned entry, a context manager::
+
+      with reader.latest() as entry:
+          ranges = entry.range_image(nu, nv)   # (nu, nv) float32, views shared memory
+
+Arrays made from an entry are read-only views of the slot (no copy) and keep the slot pinned as
+long as they live; the slot is released at the end of the ``with`` block when no array escaped.
+An array therefore never changes under a writer that keeps publishing. Copy what you keep long.
+
+Wire messages (the format of every syncscan tool): :func:`encode_range_image`,
+:func:`encode_pose`, :func:`encode_bytes`, :func:`decode_message` and ``Entry.message()``, which
+decodes an entry with its arrays still viewing shared memory.
+
+Fusion: :class:`PoseTrack` (pose lookup at any stamp; ``PoseTrack.from_tum`` reads a TUM
+trajectory).
+
+Every blocking wait releases the GIL. Errors derive from :class:`SyncscanError`, one class per
+Rust error enum.
+"""
+
+from ._syncscan import (
+    MAX_READERS,
+    ClosedError,
+    ConfigError,
+    DecodeError,
+    EncodeError,
+    Entry,
+    FifoReader,
+    LatestReader,
+    LoanError,
+    LookupError,
+    PoseTrack,
+    PublishError,
+    ReaderOpenError,
+    RecvError,
+    SegmentOpenError,
+    SyncReader,
+    SyncscanError,
+    TumError,
+    Writer,
+    WriterOpenError,
+    decode_message,
+    encode_bytes,
+    encode_pose,
+    encode_range_image,
+    segment_path,
+    synthetic_fill,
+    synthetic_verify,
+    wait_for_segment,
+)
+
+__all__ = [
+    "MAX_READERS",
+    "ClosedError",
+    "ConfigError",
+    "DecodeError",
+    "EncodeError",
+    "Entry",
+    "FifoReader",
+    "LatestReader",
+    "LoanError",
+    "LookupError",
+    "PoseTrack",
+    "PublishError",
+    "ReaderOpenError",
+    "RecvError",
+    "SegmentOpenError",
+    "SyncReader",
+    "SyncscanError",
+    "TumError",
+    "Writer",
+    "WriterOpenError",
+    "decode_message",
+    "encode_bytes",
+    "encode_pose",
+    "encode_range_image",
+    "segment_path",
+    "synthetic_fill",
+    "synthetic_verify",
+    "wait_for_segment",
+]

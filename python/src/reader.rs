@@ -1,0 +1,576 @@
+//! The three reader patterns and `Entry`, the context manager over a pinned entry.
+//!
+//! # Lease lifetime and views
+//! A reader returns an [`Entry`]. The lease itself (a `syncscan_shm::Entry`: a shared-memory
+//! lease, or for a fifo reader that fell behind, a private spilled copy) is owned by a [`Pin`],
+//! which exports the bytes through the Python buffer protocol, read-only. Every numpy array made
+//! by `Entry.array`/`range_image`/`image`/`pose` is `numpy.frombuffer(pin)`, so numpy holds a
+//! reference to the `Pin` as the array's base. Leaving the `with` block (or `Entry.release()`)
+//! drops the entry's own reference: when no array escaped, the `Pin` dies there and the slot is
+//! released at once; when an array escaped, the slot stays pinned until the last such array is
+//! garbage collected. An array therefore never shows a slot the writer is overwriting. The cost
+//! of keeping arrays is slots taken from the writer (`LoanError` once all are leased); copy
+//! (`arr.copy()`) what you keep for long.
+
+use crate::error::{closed, ToPyErr};
+use pyo3::exceptions::{PyBufferError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use std::ffi::{c_int, c_void};
+use std::time::{Duration, Instant};
+
+/// Longest single GIL-free wait; between chunks Python signals (Ctrl-C) are checked.
+const WAIT_CHUNK: Duration = Duration::from_millis(100);
+
+/// Owner of one entry's lease; exports the bytes via the buffer protocol (read-only).
+///
+/// Not made directly: `Entry` creates it, numpy arrays keep it alive as their base.
+#[pyclass(module = "syncscan._syncscan", frozen)]
+pub struct Pin {
+    entry: syncscan_shm::Entry,
+}
+
+#[pymethods]
+impl Pin {
+    /// Exports the entry's bytes as a read-only, 1-D, unsigned-byte buffer.
+    ///
+    /// # Safety
+    /// Called by CPython with a valid `view` to fill, per the buffer protocol.
+    unsafe fn __getbuffer__(slf: Bound<'_, Self>, view: *mut pyo3::ffi::Py_buffer, flags: c_int) -> PyResult<()> {
+        if view.is_null() {
+            return Err(PyBufferError::new_err("null view"));
+        }
+        if flags & pyo3::ffi::PyBUF_WRITABLE == pyo3::ffi::PyBUF_WRITABLE {
+            return Err(PyBufferError::new_err("syncscan entries are read-only"));
+        }
+        let bytes = slf.get().entry.bytes();
+        // SAFETY: `view` is non-null and points to a Py_buffer CPython lets us fill. `obj` takes
+        // a strong reference to the Pin, so the lease (and the mapping behind `buf`) lives until
+        // CPython releases the view. `buf`/`len` describe the entry's bytes, which nobody writes
+        // while the lease is held. `shape`/`strides` point into the view itself, as CPython
+        // allows for 1-D buffers; `format` points to a static C string.
+        unsafe {
+            (*view).obj = slf.clone().into_any().into_ptr();
+            (*view).buf = bytes.as_ptr() as *mut c_void;
+            (*view).len = bytes.len() as isize;
+            (*view).readonly = 1;
+            (*view).itemsize = 1;
+            (*view).format = if flags & pyo3::ffi::PyBUF_FORMAT == pyo3::ffi::PyBUF_FORMAT {
+                c"B".as_ptr() as *mut _
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).ndim = 1;
+            (*view).shape = if flags & pyo3::ffi::PyBUF_ND == pyo3::ffi::PyBUF_ND {
+                &mut (*view).len
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).strides = if flags & pyo3::ffi::PyBUF_STRIDES == pyo3::ffi::PyBUF_STRIDES {
+                &mut (*view).itemsize
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).suboffsets = std::ptr::null_mut();
+            (*view).internal = std::ptr::null_mut();
+        }
+        Ok(())
+    }
+
+    /// Nothing to do: the reference in `view.obj` is dropped by CPython.
+    ///
+    /// # Safety
+    /// Called by CPython per the buffer protocol.
+    unsafe fn __releasebuffer__(&self, _view: *mut pyo3::ffi::Py_buffer) {}
+
+    /// Whether the bytes are in shared memory (false for a fifo entry spilled to private memory).
+    #[getter]
+    fn zero_copy(&self) -> bool {
+        self.entry.is_zero_copy()
+    }
+}
+
+/// One entry from a reader: use as `with reader.latest() as entry:`.
+///
+/// `seq`, `stamp_ns`, `len` and `zero_copy` describe it; `array`, `range_image`, `image` and
+/// `pose` return read-only numpy arrays that view its bytes without a copy; `bytes()` copies.
+/// The arrays keep the entry pinned while they live (see the package docs); after the block,
+/// making new arrays raises `ClosedError`.
+#[pyclass(module = "syncscan._syncscan")]
+pub struct Entry {
+    pin: Option<Py<Pin>>,
+    seq: u64,
+    stamp_ns: i64,
+    len: usize,
+    zero_copy: bool,
+}
+
+impl Entry {
+    fn new(py: Python<'_>, entry: syncscan_shm::Entry) -> PyResult<Entry> {
+        let (seq, stamp_ns, len, zero_copy) = (
+            entry.seq(),
+            entry.stamp().nanos(),
+            entry.bytes().len(),
+            entry.is_zero_copy(),
+        );
+        Ok(Entry {
+            pin: Some(Py::new(py, Pin { entry })?),
+            seq,
+            stamp_ns,
+            len,
+            zero_copy,
+        })
+    }
+
+    fn from_lease(py: Python<'_>, lease: syncscan_shm::Lease) -> PyResult<Entry> {
+        Entry::new(py, syncscan_shm::Entry::Shared(lease))
+    }
+
+    fn pin<'py>(&self, py: Python<'py>) -> PyResult<&Bound<'py, Pin>> {
+        self.pin
+            .as_ref()
+            .map(|p| p.bind(py))
+            .ok_or_else(|| closed("entry (its `with` block ended)"))
+    }
+}
+
+#[pymethods]
+impl Entry {
+    /// Sequence number of the entry (0, 1, 2, ... per writer).
+    #[getter]
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// Acquisition stamp, nanoseconds of the global clock.
+    #[getter]
+    fn stamp_ns(&self) -> i64 {
+        self.stamp_ns
+    }
+
+    /// Length of the entry in bytes.
+    #[getter]
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn __len__(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the bytes are viewed in shared memory (false for a spilled fifo entry).
+    #[getter]
+    fn zero_copy(&self) -> bool {
+        self.zero_copy
+    }
+
+    /// Whether the entry was released (its block ended).
+    #[getter]
+    fn released(&self) -> bool {
+        self.pin.is_none()
+    }
+
+    /// A read-only `memoryview` of the bytes (no copy; keeps the entry pinned while it lives).
+    fn memoryview<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let pin = self.pin(py)?;
+        py.import("builtins")?.getattr("memoryview")?.call1((pin,))
+    }
+
+    /// A copy of the bytes.
+    fn bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        let pin = self.pin(py)?;
+        Ok(pyo3::types::PyBytes::new(py, pin.get().entry.bytes()))
+    }
+
+    /// A read-only numpy array of `dtype` and `shape` viewing the bytes from `offset`, no copy.
+    ///
+    /// Raises `ValueError` if the entry is too short for the shape or the offset is not a
+    /// multiple of the dtype's size, `TypeError` for an unknown dtype.
+    #[pyo3(signature = (dtype, shape, offset = 0))]
+    fn array<'py>(
+        &self,
+        py: Python<'py>,
+        dtype: &Bound<'py, PyAny>,
+        shape: Vec<usize>,
+        offset: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let pin = self.pin(py)?;
+        let numpy = py.import("numpy")?;
+        let dtype = numpy.getattr("dtype")?.call1((dtype,))?;
+        let itemsize: usize = dtype.getattr("itemsize")?.extract()?;
+        let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        let needed = count
+            .and_then(|c| c.checked_mul(itemsize))
+            .and_then(|b| b.checked_add(offset));
+        match needed {
+            Some(n) if n <= self.len => {}
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "shape {shape:?} of {dtype} from offset {offset} needs more than the entry's {} bytes",
+                    self.len
+                )))
+            }
+        }
+        if itemsize > 0 && offset % itemsize != 0 {
+            return Err(PyValueError::new_err(format!(
+                "offset {offset} is not a multiple of the item size {itemsize}"
+            )));
+        }
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("dtype", &dtype)?;
+        kwargs.set_item("count", count.unwrap_or(0))?;
+        kwargs.set_item("offset", offset)?;
+        let flat = numpy.getattr("frombuffer")?.call((pin,), Some(&kwargs))?;
+        flat.call_method1("reshape", (PyTuple::new(py, &shape)?,))
+    }
+
+    /// The entry as an `(nu, nv)` float32 range image (metres; NaN = no return), no copy.
+    #[pyo3(signature = (nu, nv, offset = 0))]
+    fn range_image<'py>(&self, py: Python<'py>, nu: usize, nv: usize, offset: usize) -> PyResult<Bound<'py, PyAny>> {
+        self.array(py, &pyo3::types::PyString::new(py, "float32"), vec![nu, nv], offset)
+    }
+
+    /// The entry as an `(h, w, c)` uint8 image, no copy.
+    #[pyo3(signature = (h, w, c = 3, offset = 0))]
+    fn image<'py>(&self, py: Python<'py>, h: usize, w: usize, c: usize, offset: usize) -> PyResult<Bound<'py, PyAny>> {
+        self.array(py, &pyo3::types::PyString::new(py, "uint8"), vec![h, w, c], offset)
+    }
+
+    /// The entry as a 4x4 float64 homogeneous pose (row-major), no copy.
+    #[pyo3(signature = (offset = 0))]
+    fn pose<'py>(&self, py: Python<'py>, offset: usize) -> PyResult<Bound<'py, PyAny>> {
+        self.array(py, &pyo3::types::PyString::new(py, "float64"), vec![4, 4], offset)
+    }
+
+    /// Decodes the entry as a wire message (see `syncscan.decode_message`); array payloads
+    /// (range image cells, image bytes, points) are zero-copy views of the entry.
+    fn message<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let pin = self.pin(py)?;
+        let d = crate::wire::decode_dict(py, pin.get().entry.bytes())?;
+        if let Some(spec) = d.get_item("array")? {
+            let (dtype, shape, offset): (String, Vec<usize>, usize) = spec.extract()?;
+            let dtype = pyo3::types::PyString::new(py, &dtype);
+            d.set_item("array", self.array(py, dtype.as_any(), shape, offset)?)?;
+        }
+        Ok(d)
+    }
+
+    /// Drops this entry's hold on the lease; arrays made from it keep it until they die.
+    fn release(&mut self) {
+        self.pin = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
+        self.release();
+        false
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Entry(seq={}, stamp_ns={}, len={}, zero_copy={}, released={})",
+            self.seq,
+            self.stamp_ns,
+            self.len,
+            self.zero_copy,
+            self.pin.is_none()
+        )
+    }
+}
+
+fn wait_mode(spin: bool) -> syncscan_shm::WaitMode {
+    if spin {
+        syncscan_shm::WaitMode::Spin
+    } else {
+        syncscan_shm::WaitMode::Futex
+    }
+}
+
+fn status(s: syncscan_shm::WriterStatus) -> String {
+    format!("{s:?}")
+}
+
+/// Waits with the GIL released, in chunks so that Ctrl-C is seen: `step(chunk)` returns
+/// `Ok(Some(_))` when done, `Ok(None)` on a chunk's timeout. `timeout=None` waits forever.
+fn blocking<R, T, E>(
+    py: Python<'_>,
+    reader: &mut R,
+    timeout: Option<f64>,
+    step: impl Fn(&mut R, Duration) -> Result<Option<T>, E> + Send + Sync,
+) -> PyResult<Result<Option<T>, E>>
+where
+    R: Send,
+    T: Send,
+    E: Send,
+{
+    if let Some(t) = timeout {
+        if !t.is_finite() || t < 0.0 {
+            return Err(PyValueError::new_err(format!(
+                "timeout must be a finite number >= 0, got {t}"
+            )));
+        }
+    }
+    let deadline = timeout.map(|t| Instant::now() + Duration::from_secs_f64(t));
+    loop {
+        let chunk = match deadline {
+            Some(d) => d.saturating_duration_since(Instant::now()).min(WAIT_CHUNK),
+            None => WAIT_CHUNK,
+        };
+        match py.allow_threads(|| step(reader, chunk)) {
+            Ok(None) => {}
+            other => return Ok(other),
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Ok(Ok(None));
+        }
+        py.check_signals()?;
+    }
+}
+
+/// Reader of the sync pattern: woken for each new entry; entries it was too slow for are
+/// skipped and counted in `missed`.
+#[pyclass(module = "syncscan._syncscan")]
+pub struct SyncReader {
+    inner: Option<syncscan_shm::SyncReader>,
+}
+
+impl SyncReader {
+    fn get(&mut self) -> PyResult<&mut syncscan_shm::SyncReader> {
+        self.inner.as_mut().ok_or_else(|| closed("reader"))
+    }
+}
+
+#[pymethods]
+impl SyncReader {
+    /// Opens a sync reader on `topic` (the segment must exist; see `wait_for_segment`).
+    /// `spin=True` busy-waits instead of sleeping on a futex.
+    #[new]
+    #[pyo3(signature = (topic, spin = false))]
+    fn new(topic: &str, spin: bool) -> PyResult<SyncReader> {
+        let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+        let inner = syncscan_shm::SyncReader::open(topic, options).map_err(ToPyErr::to_py)?;
+        Ok(SyncReader { inner: Some(inner) })
+    }
+
+    /// The next new entry if one is ready, else `None`. Never blocks.
+    fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+        match self.get()?.try_next().map_err(ToPyErr::to_py)? {
+            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
+    /// `None` on timeout. Raises `RecvError` when the writer closed or died.
+    #[pyo3(signature = (timeout = None))]
+    fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        match blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)? {
+            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Entries skipped because this reader was slower than the writer.
+    #[getter]
+    fn missed(&mut self) -> PyResult<u64> {
+        Ok(self.get()?.missed())
+    }
+
+    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
+    #[getter]
+    fn writer_status(&mut self) -> PyResult<String> {
+        Ok(status(self.get()?.writer_status()))
+    }
+
+    /// Closes the reader (entries still held stay valid). Idempotent.
+    fn close(&mut self) {
+        self.inner = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
+        self.close();
+        false
+    }
+}
+
+/// Reader of the fifo pattern: every entry in order; zero-copy while it keeps up, spilled to
+/// private memory (bounded by `spill_limit` bytes) when it falls behind; losses beyond that are
+/// counted in `dropped`.
+#[pyclass(module = "syncscan._syncscan")]
+pub struct FifoReader {
+    inner: Option<syncscan_shm::FifoReader>,
+}
+
+impl FifoReader {
+    fn get(&mut self) -> PyResult<&mut syncscan_shm::FifoReader> {
+        self.inner.as_mut().ok_or_else(|| closed("reader"))
+    }
+}
+
+#[pymethods]
+impl FifoReader {
+    /// Opens a fifo reader on `topic`.
+    #[new]
+    #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20))]
+    fn new(topic: &str, spin: bool, spill: bool, spill_limit: usize) -> PyResult<FifoReader> {
+        let options = syncscan_shm::FifoOptions {
+            wait: wait_mode(spin),
+            spill,
+            spill_limit,
+        };
+        let inner = syncscan_shm::FifoReader::open(topic, options).map_err(ToPyErr::to_py)?;
+        Ok(FifoReader { inner: Some(inner) })
+    }
+
+    /// The next entry in order if one is ready, else `None`. Never blocks.
+    fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+        match self.get()?.try_next().map_err(ToPyErr::to_py)? {
+            Some(entry) => Ok(Some(Entry::new(py, entry)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
+    /// `None` on timeout. Raises `RecvError` when the writer closed or died and all is read.
+    #[pyo3(signature = (timeout = None))]
+    fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        match blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)? {
+            Some(entry) => Ok(Some(Entry::new(py, entry)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Entries lost (the spill bound was exceeded).
+    #[getter]
+    fn dropped(&mut self) -> PyResult<u64> {
+        Ok(self.get()?.dropped())
+    }
+
+    /// Entries copied to private memory because this reader fell behind.
+    #[getter]
+    fn spilled(&mut self) -> PyResult<u64> {
+        Ok(self.get()?.spilled())
+    }
+
+    /// Sequence number of the next entry this reader returns.
+    #[getter]
+    fn next_seq(&mut self) -> PyResult<u64> {
+        Ok(self.get()?.next_seq())
+    }
+
+    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
+    #[getter]
+    fn writer_status(&mut self) -> PyResult<String> {
+        Ok(status(self.get()?.writer_status()))
+    }
+
+    /// Closes the reader. Idempotent.
+    fn close(&mut self) {
+        self.inner = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
+        self.close();
+        false
+    }
+}
+
+/// Reader of the latest pattern: the newest entry on demand, never torn.
+#[pyclass(module = "syncscan._syncscan")]
+pub struct LatestReader {
+    inner: Option<syncscan_shm::LatestReader>,
+}
+
+impl LatestReader {
+    fn get(&mut self) -> PyResult<&mut syncscan_shm::LatestReader> {
+        self.inner.as_mut().ok_or_else(|| closed("reader"))
+    }
+}
+
+#[pymethods]
+impl LatestReader {
+    /// Opens a latest reader on `topic`.
+    #[new]
+    #[pyo3(signature = (topic, spin = false))]
+    fn new(topic: &str, spin: bool) -> PyResult<LatestReader> {
+        let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+        let inner = syncscan_shm::LatestReader::open(topic, options).map_err(ToPyErr::to_py)?;
+        Ok(LatestReader { inner: Some(inner) })
+    }
+
+    /// The newest entry, or `None` if nothing was published yet. Never blocks.
+    fn latest(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+        match self.get()?.latest().map_err(ToPyErr::to_py)? {
+            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for an entry newer than
+    /// the last one returned; `None` on timeout.
+    #[pyo3(signature = (timeout = None))]
+    fn wait_newer(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        match blocking(py, reader, timeout, |r, d| r.wait_newer(d))?.map_err(ToPyErr::to_py)? {
+            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
+    #[getter]
+    fn writer_status(&mut self) -> PyResult<String> {
+        Ok(status(self.get()?.writer_status()))
+    }
+
+    /// Closes the reader. Idempotent.
+    fn close(&mut self) {
+        self.inner = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
+        self.close();
+        false
+    }
+}
+
+/// Waits (GIL released) until `topic`'s segment exists and is initialized, up to `timeout`
+/// seconds; raises `SegmentOpenError` otherwise.
+#[pyfunction]
+#[pyo3(signature = (topic, timeout = 5.0))]
+pub fn wait_for_segment(py: Python<'_>, topic: &str, timeout: f64) -> PyResult<()> {
+    if !timeout.is_finite() || timeout < 0.0 {
+        return Err(PyValueError::new_err(format!(
+            "timeout must be a finite number >= 0, got {timeout}"
+        )));
+    }
+    py.allow_threads(|| syncscan_shm::wait_for_segment(topic, Duration::from_secs_f64(timeout)))
+        .map_err(ToPyErr::to_py)
+}
+
+/// The path of `topic`'s segment (`/dev/shm/syncscan.<topic>`).
+#[pyfunction]
+pub fn segment_path(topic: &str) -> String {
+    syncscan_shm::segment_path(topic)
+}

@@ -1,0 +1,216 @@
+//! Encode and decode of syncscan wire messages (`syncscan_core::wire`), the format every
+//! syncscan tool puts in a Multi-Buffer entry.
+//!
+//! Decoding returns a dict of the header fields and the payload's scalars; arrays are returned
+//! as read-only numpy views of the decoded buffer (an `Entry` or any bytes-like object) at the
+//! payload's offset, so a range image decoded from an entry is still zero-copy.
+
+use crate::error::{DecodeError, EncodeError};
+use pyo3::buffer::{Element, PyBuffer};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use syncscan_core::wire::{self, Message, Meta, PoseMsg};
+use syncscan_core::{Pose, RangeImageView, Stamp, SyncKind};
+
+fn sync_kind(name: &str) -> PyResult<SyncKind> {
+    match name {
+        "hsynced" => Ok(SyncKind::HSynced),
+        "ssynced" => Ok(SyncKind::SSynced),
+        "unsynced" => Ok(SyncKind::Unsynced),
+        _ => Err(PyValueError::new_err(format!(
+            "sync must be hsynced, ssynced or unsynced, got {name:?}"
+        ))),
+    }
+}
+
+fn sync_name(kind: SyncKind) -> &'static str {
+    match kind {
+        SyncKind::HSynced => "hsynced",
+        SyncKind::SSynced => "ssynced",
+        SyncKind::Unsynced => "unsynced",
+    }
+}
+
+fn contiguous<T: Element>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(PyBuffer<T>, Vec<usize>)> {
+    let buffer = PyBuffer::<T>::get(obj)
+        .map_err(|e| PyTypeError::new_err(format!("{what}: wrong dtype or not a buffer ({e})")))?;
+    if !buffer.is_c_contiguous() {
+        return Err(PyValueError::new_err(format!("{what} must be C-contiguous")));
+    }
+    let shape = buffer.shape().to_vec();
+    Ok((buffer, shape))
+}
+
+fn finish<'py>(py: Python<'py>, msg: &Message<'_>, meta: &Meta) -> PyResult<Bound<'py, PyBytes>> {
+    let buf = wire::encode_to_buf(msg, meta).map_err(|e| EncodeError::new_err(e.to_string()))?;
+    Ok(PyBytes::new(py, buf.as_slice()))
+}
+
+/// Encodes an `(nu, nv)` float32 range image (metres, NaN = no return) as a wire message.
+#[pyfunction]
+#[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_range_image<'py>(
+    py: Python<'py>,
+    ranges: &Bound<'py, PyAny>,
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let (buffer, shape) = contiguous::<f32>(ranges, "ranges (float32)")?;
+    let [nu, nv] = shape[..] else {
+        return Err(PyValueError::new_err(format!(
+            "ranges must be 2-D (nu, nv), got shape {shape:?}"
+        )));
+    };
+    let data = buffer.to_vec(py)?;
+    let view = RangeImageView::new(nu as u32, nv as u32, &data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let meta = Meta {
+        sensor_id,
+        sequence,
+        stamp: Stamp::from_nanos(stamp_ns),
+        sync: sync_kind(sync)?,
+    };
+    finish(py, &Message::RangeImage(view), &meta)
+}
+
+/// Encodes a 4x4 float64 homogeneous `world_T_local` pose with its quality in [0, 1].
+#[pyfunction]
+#[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_pose<'py>(
+    py: Python<'py>,
+    matrix: &Bound<'py, PyAny>,
+    quality: f32,
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let (buffer, shape) = contiguous::<f64>(matrix, "pose (float64)")?;
+    if shape != [4, 4] {
+        return Err(PyValueError::new_err(format!("pose must be 4x4, got shape {shape:?}")));
+    }
+    let m: [f64; 16] = buffer.to_vec(py)?.try_into().expect("16 elements");
+    let pose = Pose::from_row_major(&m).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let meta = Meta {
+        sensor_id,
+        sequence,
+        stamp: Stamp::from_nanos(stamp_ns),
+        sync: sync_kind(sync)?,
+    };
+    finish(
+        py,
+        &Message::Pose(PoseMsg {
+            quality,
+            world_t_local: pose,
+        }),
+        &meta,
+    )
+}
+
+/// Encodes opaque bytes as a wire message.
+#[pyfunction]
+#[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_bytes<'py>(
+    py: Python<'py>,
+    data: &Bound<'py, PyAny>,
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let (buffer, _) = contiguous::<u8>(data, "data (bytes)")?;
+    let bytes = buffer.to_vec(py)?;
+    let meta = Meta {
+        sensor_id,
+        sequence,
+        stamp: Stamp::from_nanos(stamp_ns),
+        sync: sync_kind(sync)?,
+    };
+    finish(py, &Message::Bytes(&bytes), &meta)
+}
+
+/// Decodes `bytes` (a whole message) into a dict: header fields (`type`, `sensor_id`,
+/// `sequence`, `stamp_ns`, `sync`, `payload_len`) plus per-type fields. Array payloads are
+/// described by `(dtype, shape, offset)` in `array` for the caller to view (see
+/// `Entry.message()` / `syncscan.decode`). Raises `DecodeError` for a bad message.
+pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, PyDict>> {
+    let (header, msg) = wire::decode(bytes).map_err(|e| DecodeError::new_err(e.to_string()))?;
+    let d = PyDict::new(py);
+    d.set_item("type", header.msg_type.name())?;
+    d.set_item("sensor_id", header.meta.sensor_id)?;
+    d.set_item("sequence", header.meta.sequence)?;
+    d.set_item("stamp_ns", header.meta.stamp.nanos())?;
+    d.set_item("sync", sync_name(header.meta.sync))?;
+    d.set_item("payload_len", header.payload_len)?;
+    let base = bytes.as_ptr() as usize;
+    let offset_of = |p: *const u8| (p as usize) - base;
+    match &msg {
+        Message::RangeImage(r) => {
+            d.set_item("nu", r.nu())?;
+            d.set_item("nv", r.nv())?;
+            let off = offset_of(r.data().as_ptr() as *const u8);
+            d.set_item("array", ("float32", vec![r.nu() as usize, r.nv() as usize], off))?;
+        }
+        Message::Pose(p) => {
+            d.set_item("quality", p.quality)?;
+            d.set_item("matrix", p.world_t_local.to_row_major().to_vec())?;
+        }
+        Message::Image(im) => {
+            d.set_item("width", im.width)?;
+            d.set_item("height", im.height)?;
+            d.set_item("stride", im.stride)?;
+            d.set_item("format", format!("{:?}", im.format))?;
+            d.set_item("array", ("uint8", vec![im.data.len()], offset_of(im.data.as_ptr())))?;
+        }
+        Message::PointBatch(pb) => {
+            d.set_item("origin", pb.origin.to_vec())?;
+            let off = offset_of(pb.points.as_ptr() as *const u8);
+            d.set_item("array", ("float32", vec![pb.points.len(), 3], off))?;
+        }
+        Message::SyncPulse(s) => {
+            d.set_item("index", s.index)?;
+            d.set_item("global_time_ns", s.global_time.nanos())?;
+        }
+        Message::Bytes(b) => {
+            d.set_item("array", ("uint8", vec![b.len()], offset_of(b.as_ptr())))?;
+        }
+        Message::SensorInfo(info) => {
+            d.set_item("id", info.id)?;
+            d.set_item("name", info.name.clone())?;
+            d.set_item("kind", format!("{:?}", info.kind))?;
+            d.set_item("latency_ns", info.latency_ns)?;
+            d.set_item("local_t_sensor", info.local_t_sensor.to_row_major().to_vec())?;
+            d.set_item("model", format!("{:?}", info.model))?;
+        }
+        #[allow(unreachable_patterns)]
+        _ => {}
+    }
+    Ok(d)
+}
+
+/// Decodes a whole message from any bytes-like object (copying it once); see `Entry.message()`
+/// for the zero-copy path on an entry.
+#[pyfunction]
+pub fn decode_message<'py>(py: Python<'py>, data: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    let (buffer, _) = contiguous::<u8>(data, "message (bytes)")?;
+    // Copy into 8-aligned memory: the decoder views arrays in place and needs their alignment.
+    let aligned = wire::AlignedBuf::from_bytes(&buffer.to_vec(py)?);
+    let d = decode_dict(py, aligned.as_slice())?;
+    if let Some(spec) = d.get_item("array")? {
+        let (dtype, shape, offset): (String, Vec<usize>, usize) = spec.extract()?;
+        let numpy = py.import("numpy")?;
+        let bytes = PyBytes::new(py, aligned.as_slice());
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("dtype", &dtype)?;
+        kwargs.set_item("count", shape.iter().product::<usize>())?;
+        kwargs.set_item("offset", offset)?;
+        let flat = numpy.getattr("frombuffer")?.call((bytes,), Some(&kwargs))?;
+        d.set_item(
+            "array",
+            flat.call_method1("reshape", (pyo3::types::PyTuple::new(py, &shape)?,))?,
+        )?;
+    }
+    Ok(d)
+}
