@@ -27,6 +27,7 @@ rustup component add rustfmt clippy >/dev/null 2>&1 || true
 
 step "Python venv"
 if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
+export PATH="$ROOT/.venv/bin:$PATH"   # maturin's build backend calls the maturin binary
 .venv/bin/pip install -q --disable-pip-version-check -r tests/requirements.txt
 
 step "cargo fmt --check"
@@ -38,6 +39,12 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test"
 cargo test --workspace
 
+step "Python package (maturin)"
+.venv/bin/pip install -q --disable-pip-version-check "maturin>=1.5,<2" "numpy>=1.21"
+.venv/bin/pip install -q --disable-pip-version-check --no-build-isolation ./python
+
 step "pytest"
 cargo build -p syncscan-cli
-SYNCSCAN_BIN="$ROOT/target/debug/syncscan" .venv/bin/python -m pytest -q tests
+export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
+.venv/bin/python -m pytest -q tests
+.venv/bin/python -m pytest -q python/tests
