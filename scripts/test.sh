@@ -44,7 +44,7 @@ step "Python package (maturin)"
 .venv/bin/pip install -q --disable-pip-version-check --no-build-isolation ./python
 
 step "pytest"
-cargo build -p syncscan-cli
+cargo build --workspace --bins   # same feature set as the test build: no rebuild
 export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
 .venv/bin/python -m pytest -q tests
 .venv/bin/python -m pytest -q python/tests
