@@ -129,6 +129,9 @@ pub(crate) struct NotifyBlock {
     pub pressure: AtomicU32,
     /// Spill threads sleeping on `pressure`.
     pub pressure_waiters: AtomicU32,
+    /// Newest sequence whose wake-up a reader has relayed to all other sleepers (see
+    /// `ReaderShared::wait_for`). Lives in the block's padding: the layout size is unchanged.
+    pub relayed: AtomicU64,
 }
 
 /// One entry of the reader table.

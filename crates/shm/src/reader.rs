@@ -260,13 +260,17 @@ impl ReaderShared {
                     n.waiters.fetch_add(1, Ordering::SeqCst);
                     if n.write_seq.load(Ordering::SeqCst) < target {
                         futex::wait(&n.futex, f, remaining.min(Duration::from_millis(100)));
-                        // Wake chain: the writer wakes one sleeper per publish; whoever wakes
-                        // to progress passes the wake-up on to the next sleeper. (A reader
-                        // killed mid-chain delays the rest by at most their 100 ms timeout.)
-                        // SeqCst: pairs with the SeqCst increments of sleepers above.
-                        if n.waiters.fetch_sub(1, Ordering::SeqCst) > 1 && n.write_seq.load(Ordering::SeqCst) >= target
-                        {
-                            futex::wake_one(&n.futex);
+                        // Two-level wake-up: the writer wakes one sleeper per publish (its
+                        // cost does not grow with readers); the first reader to wake to a new
+                        // sequence relays it to all other sleepers with one FUTEX_WAKE(all).
+                        // `relayed` makes that one relay per sequence, not one per reader. (A
+                        // reader killed before relaying delays the rest by at most their
+                        // 100 ms timeout.) SeqCst: pairs with the SeqCst increments above.
+                        if n.waiters.fetch_sub(1, Ordering::SeqCst) > 1 {
+                            let seq = n.write_seq.load(Ordering::SeqCst);
+                            if seq >= target && n.relayed.fetch_max(seq, Ordering::SeqCst) < seq {
+                                futex::wake_all(&n.futex);
+                            }
                         }
                         continue;
                     }
