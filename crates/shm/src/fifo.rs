@@ -318,8 +318,8 @@ impl Drop for FifoReader {
         let h = self.shared.seg.header();
         if let Some(t) = self.spill.take() {
             // SeqCst: see `spill_loop`; wakes the spill thread so it sees `stop`.
-            h.notify.pressure.fetch_add(1, Ordering::SeqCst);
-            futex::wake_all(&h.notify.pressure);
+            h.wake.pressure.fetch_add(1, Ordering::SeqCst);
+            futex::wake_all(&h.wake.pressure);
             let _ = t.join();
         }
         // SeqCst pairs with the SeqCst load in `Loan::publish`.
@@ -341,18 +341,18 @@ fn spill_loop(shared: &Arc<ReaderShared>, st: &FifoState) {
     let high = (n / 2).max(1);
     let low = (n / 4).max(1);
     let log_len = u64::from(shared.seg.layout().log_len);
-    let notify = &shared.seg.header().notify;
+    let wake = &shared.seg.header().wake;
     let lag = |end: u64| (shared.write_seq() + 1).saturating_sub(end);
     while !st.stop.load(std::sync::atomic::Ordering::Relaxed) {
         // SeqCst (load, increment, re-check) pairs with the SeqCst load of pressure_waiters
         // and increment of pressure in `Loan::publish`: no lost wake-up.
-        let p = notify.pressure.load(Ordering::SeqCst);
+        let p = wake.pressure.load(Ordering::SeqCst);
         if lag(st.lock().end) <= high {
-            notify.pressure_waiters.fetch_add(1, Ordering::SeqCst);
+            wake.pressure_waiters.fetch_add(1, Ordering::SeqCst);
             if lag(st.lock().end) <= high {
-                futex::wait(&notify.pressure, p, Duration::from_millis(20));
+                futex::wait(&wake.pressure, p, Duration::from_millis(20));
             }
-            notify.pressure_waiters.fetch_sub(1, Ordering::SeqCst);
+            wake.pressure_waiters.fetch_sub(1, Ordering::SeqCst);
         }
         loop {
             let (s, held) = {

@@ -18,7 +18,7 @@ use crate::primitive::{AtomicI64, AtomicU32, AtomicU64};
 /// `b"SYNCSCAN"` as a little-endian u64.
 pub(crate) const MAGIC: u64 = u64::from_le_bytes(*b"SYNCSCAN");
 /// Version of this layout; bumped on every incompatible change.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 /// Readers per buffer: one bit each in a slot's control word (bit 63 is the writer's).
 pub const MAX_READERS: u32 = 63;
 /// Most slots a buffer can have (the publish log packs the slot index in 16 bits).
@@ -92,8 +92,10 @@ pub(crate) struct Header {
     pub _reserved: u32,
     /// Who writes, and the writer's view of the readers.
     pub writer: WriterBlock,
-    /// The write sequence and the futex words readers sleep on.
+    /// The write sequence and the newest entry.
     pub notify: NotifyBlock,
+    /// The futex words readers and spill threads sleep on.
+    pub wake: WakeBlock,
 }
 
 /// Identity of the current writer, on its own cache line.
@@ -116,12 +118,22 @@ pub(crate) struct WriterBlock {
     pub refused: AtomicU64,
 }
 
-/// The write sequence and futex words, on their own cache line.
+/// The write sequence and the newest entry, on their own cache line: a spinning reader polls
+/// only this line, and the writer touches nothing else of it on publish.
 #[repr(C, align(64))]
 pub(crate) struct NotifyBlock {
     /// Sequence number of the newest published entry (0: none yet).
     pub write_seq: AtomicU64,
-    /// Low 32 bits of `write_seq` (or bumped on writer changes): readers futex-wait on it.
+    /// The newest entry as `(seq << 16) | slot` (the publish-log word of `write_seq`), so a
+    /// sync or latest reader finds it without reading the log. Stored before `write_seq`.
+    pub newest: AtomicU64,
+}
+
+/// The futex words, on a cache line of their own (apart from [`NotifyBlock`], so that the
+/// writer's wake-up bookkeeping does not steal the line spinning readers poll).
+#[repr(C, align(64))]
+pub(crate) struct WakeBlock {
+    /// Bumped on every publish (and on writer changes): readers futex-wait on it.
     pub futex: AtomicU32,
     /// Readers sleeping (or about to) on `futex`; the writer calls `FUTEX_WAKE` only if > 0.
     pub waiters: AtomicU32,
@@ -130,7 +142,7 @@ pub(crate) struct NotifyBlock {
     /// Spill threads sleeping on `pressure`.
     pub pressure_waiters: AtomicU32,
     /// Newest sequence whose wake-up a reader has relayed to all other sleepers (see
-    /// `ReaderShared::wait_for`). Lives in the block's padding: the layout size is unchanged.
+    /// `ReaderShared::wait_for`).
     pub relayed: AtomicU64,
 }
 

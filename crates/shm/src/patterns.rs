@@ -45,22 +45,37 @@ impl SyncReader {
 
     /// Non-blocking: the newest entry if one arrived since the last call.
     pub fn try_next(&mut self) -> Result<Option<Lease>, RecvError> {
+        // Fast path: the newest entry straight from the notify line (one cache line to poll).
+        let (s, word) = self.shared.newest();
+        if s > self.last && s <= self.shared.write_seq() + 1 {
+            if let Some(lease) = self.shared.pin_word(s, word)? {
+                self.take(s);
+                return Ok(Some(lease));
+            }
+        } else if self.shared.write_seq() <= self.last {
+            return Ok(None);
+        }
         for _ in 0..PIN_RETRIES {
             let w = self.shared.write_seq();
             if w <= self.last {
                 return Ok(None);
             }
             if let Some(lease) = self.shared.pin(w)? {
-                let skipped = w - self.last - 1;
-                if skipped > 0 {
-                    self.missed += skipped;
-                    self.shared.add_dropped(skipped);
-                }
-                self.last = w;
+                self.take(w);
                 return Ok(Some(lease));
             }
         }
         Ok(None)
+    }
+
+    /// Records that entry `seq` was delivered, counting the entries skipped since the last.
+    fn take(&mut self, seq: u64) {
+        let skipped = seq - self.last - 1;
+        if skipped > 0 {
+            self.missed += skipped;
+            self.shared.add_dropped(skipped);
+        }
+        self.last = seq;
     }
 
     /// Blocks until a new entry arrives, for at most `timeout` (`Ok(None)` on timeout).
@@ -160,6 +175,14 @@ impl LatestReader {
     /// Non-blocking: the newest entry (`None` before the first publish). It may be the same
     /// entry as last time.
     pub fn latest(&mut self) -> Result<Option<Lease>, RecvError> {
+        // Fast path: the newest entry straight from the notify line.
+        let (s, word) = self.shared.newest();
+        if s > 0 && s <= self.shared.write_seq() + 1 {
+            if let Some(lease) = self.shared.pin_word(s, word)? {
+                self.last = s;
+                return Ok(Some(lease));
+            }
+        }
         for _ in 0..PIN_RETRIES {
             let w = self.shared.write_seq();
             if w == 0 {

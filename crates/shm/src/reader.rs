@@ -144,10 +144,26 @@ impl ReaderShared {
         self.seg.header().notify.write_seq.load(Ordering::Acquire)
     }
 
+    /// The newest published entry as `(seq, log word)` from the notify line (one cache line
+    /// for a polling reader, no log read). `seq` is the low 48 bits of the sequence; it is
+    /// untrusted like everything in the segment, and [`ReaderShared::pin_word`] checks it.
+    pub fn newest(&self) -> (u64, u64) {
+        // Acquire pairs with the Release store of `newest` in `Loan::publish`.
+        let word = self.seg.header().notify.newest.load(Ordering::Acquire);
+        (word >> 16, word)
+    }
+
     /// Pins entry `seq` (which must have been announced); `None` if it has been overwritten.
     pub fn pin(self: &Arc<Self>, seq: u64) -> Result<Option<Lease>, RecvError> {
         // Acquire pairs with the Release store of the log in `Loan::publish`.
         let word = self.seg.log(seq).load(Ordering::Acquire);
+        self.pin_word(seq, word)
+    }
+
+    /// Pins entry `seq` in the slot named by `word` (a publish-log word `(seq << 16) | slot`,
+    /// from the log or from [`ReaderShared::newest`]); `None` if the word does not name `seq`
+    /// or the slot has moved on.
+    pub fn pin_word(self: &Arc<Self>, seq: u64, word: u64) -> Result<Option<Lease>, RecvError> {
         if word >> 16 != seq & ((1 << 48) - 1) {
             return Ok(None);
         }
@@ -210,12 +226,13 @@ impl ReaderShared {
     /// timeout; an error if the writer died or closed and nothing at `target` exists.
     pub fn wait_for(&self, target: u64, deadline: Option<Instant>) -> Result<bool, RecvError> {
         let n = &self.seg.header().notify;
+        let w = &self.seg.header().wake;
         let started = Instant::now();
         let mut checked = started;
         loop {
             // SeqCst (both loads): the futex value is read before the sequence, so a publish
             // after the sequence load changes the futex word and our FUTEX_WAIT returns.
-            let f = n.futex.load(Ordering::SeqCst);
+            let f = w.futex.load(Ordering::SeqCst);
             if n.write_seq.load(Ordering::SeqCst) >= target {
                 return Ok(true);
             }
@@ -257,24 +274,24 @@ impl ReaderShared {
                 WaitMode::Futex => {
                     // SeqCst pairs with the SeqCst load of `waiters` in `Loan::publish`: either
                     // the writer sees us waiting and wakes, or we see its new sequence.
-                    n.waiters.fetch_add(1, Ordering::SeqCst);
+                    w.waiters.fetch_add(1, Ordering::SeqCst);
                     if n.write_seq.load(Ordering::SeqCst) < target {
-                        futex::wait(&n.futex, f, remaining.min(Duration::from_millis(100)));
+                        futex::wait(&w.futex, f, remaining.min(Duration::from_millis(100)));
                         // Two-level wake-up: the writer wakes one sleeper per publish (its
                         // cost does not grow with readers); the first reader to wake to a new
                         // sequence relays it to all other sleepers with one FUTEX_WAKE(all).
                         // `relayed` makes that one relay per sequence, not one per reader. (A
                         // reader killed before relaying delays the rest by at most their
                         // 100 ms timeout.) SeqCst: pairs with the SeqCst increments above.
-                        if n.waiters.fetch_sub(1, Ordering::SeqCst) > 1 {
+                        if w.waiters.fetch_sub(1, Ordering::SeqCst) > 1 {
                             let seq = n.write_seq.load(Ordering::SeqCst);
-                            if seq >= target && n.relayed.fetch_max(seq, Ordering::SeqCst) < seq {
-                                futex::wake_all(&n.futex);
+                            if seq >= target && w.relayed.fetch_max(seq, Ordering::SeqCst) < seq {
+                                futex::wake_all(&w.futex);
                             }
                         }
                         continue;
                     }
-                    n.waiters.fetch_sub(1, Ordering::SeqCst);
+                    w.waiters.fetch_sub(1, Ordering::SeqCst);
                 }
             }
         }

@@ -180,8 +180,8 @@ fn take_over(seg: &Segment, layout: &Layout) -> Result<TakeOver, WriterOpenError
     // Release pairs with the Acquire load in `writer_status`.
     h.writer.state.store(WRITER_ALIVE, Ordering::Release);
     // SeqCst pairs with the readers' SeqCst increments of `waiters` (see `Loan::publish`).
-    h.notify.futex.fetch_add(1, Ordering::SeqCst);
-    futex::wake_all(&h.notify.futex);
+    h.wake.futex.fetch_add(1, Ordering::SeqCst);
+    futex::wake_all(&h.wake.futex);
     Ok(TakeOver::Done)
 }
 
@@ -408,8 +408,8 @@ impl Drop for Writer {
         // Release pairs with the Acquire load in `take_over`: our slot states are final.
         h.writer.pid.store(0, Ordering::Release);
         // SeqCst: see `Loan::publish`; wakes readers so they notice the close.
-        h.notify.futex.fetch_add(1, Ordering::SeqCst);
-        futex::wake_all(&h.notify.futex);
+        h.wake.futex.fetch_add(1, Ordering::SeqCst);
+        futex::wake_all(&h.wake.futex);
         if !tend::has_live_readers(&self.seg) {
             self.seg.unlink();
         }
@@ -484,24 +484,26 @@ impl<'w> Loan<'w> {
         s.pending.store(mask, Ordering::Relaxed);
         protocol::publish(&s.ctl, &s.seq, seq);
         // Release pairs with the Acquire load of the log in `ReaderShared::pin`.
-        seg.log(seq)
-            .store((seq << 16) | u64::from(self.slot), Ordering::Release);
+        let word = (seq << 16) | u64::from(self.slot);
+        seg.log(seq).store(word, Ordering::Release);
+        // Release pairs with the Acquire load in `ReaderShared::newest`.
+        h.notify.newest.store(word, Ordering::Release);
         // SeqCst pairs with the readers' SeqCst loads of write_seq after they announce
         // themselves in `waiters` (store-load ordering on both sides: no lost wake-up).
         h.notify.write_seq.store(seq, Ordering::SeqCst);
-        h.notify.futex.fetch_add(1, Ordering::SeqCst);
-        if h.notify.waiters.load(Ordering::SeqCst) > 0 {
+        h.wake.futex.fetch_add(1, Ordering::SeqCst);
+        if h.wake.waiters.load(Ordering::SeqCst) > 0 {
             // One wake-up, not one per reader: each woken reader wakes the next sleeper
             // (`ReaderShared::wait_for`), so the writer's cost does not grow with readers.
-            futex::wake_one(&h.notify.futex);
+            futex::wake_one(&h.wake.futex);
         }
         // Pressure: the slot half a ring ahead is still needed by a fifo reader, which lags by
         // half a ring; wake its spill thread (only if one sleeps).
         let ahead = seg.slot((self.slot + n / 2) % n);
-        if ahead.pending.load(Ordering::Relaxed) != 0 && h.notify.pressure_waiters.load(Ordering::SeqCst) > 0 {
+        if ahead.pending.load(Ordering::Relaxed) != 0 && h.wake.pressure_waiters.load(Ordering::SeqCst) > 0 {
             // SeqCst pairs with the spill threads' SeqCst increments of pressure_waiters.
-            h.notify.pressure.fetch_add(1, Ordering::SeqCst);
-            futex::wake_all(&h.notify.pressure);
+            h.wake.pressure.fetch_add(1, Ordering::SeqCst);
+            futex::wake_all(&h.wake.pressure);
         }
         self.writer.cursor = (self.slot + 1) % n;
         self.done = true;

@@ -147,21 +147,31 @@ fn out_of_range_index_and_length_are_reported() {
     const LOG: u64 = 8128;
     const SLOTS: u64 = 12288;
     const STRIDE: u64 = 320;
+    // The newest-entry word, after the write sequence in the header's third 64-byte line.
+    const NEWEST: u64 = 200;
     let t = topic("index");
     let _c = Cleanup(t.clone());
     let mut w = WriterOptions::new(&t).slots(8).capacity(256).create().unwrap();
     let mut latest = LatestReader::open(&t, ReaderOptions::default()).unwrap();
+    let mut fifo = FifoReader::open(&t, FifoOptions::default()).unwrap();
     let seq = publish_synthetic(&mut w, 200, false);
     let slot = latest.latest().unwrap().unwrap().slot();
-    // The log entry of the newest entry names slot 999 of 8.
-    scribble(&t, LOG + 8 * (seq % 64), &((seq << 16) | 999).to_le_bytes());
-    let err = latest.latest().unwrap_err();
-    assert!(
-        matches!(&err, RecvError::Corrupt { what, .. } if what.contains("slot 999")),
-        "{err}"
-    );
-    // Restore the log entry; now the slot claims a length above its capacity.
-    scribble(&t, LOG + 8 * (seq % 64), &((seq << 16) | u64::from(slot)).to_le_bytes());
+    // The newest-entry word names slot 999 of 8; then (restored) the log entry does.
+    for at in [NEWEST, LOG + 8 * (seq % 64)] {
+        let good = (seq << 16) | u64::from(slot);
+        scribble(&t, at, &((seq << 16) | 999).to_le_bytes());
+        let err = if at == NEWEST {
+            latest.latest().unwrap_err()
+        } else {
+            fifo.try_next().map(|e| e.is_some()).unwrap_err()
+        };
+        assert!(
+            matches!(&err, RecvError::Corrupt { what, .. } if what.contains("slot 999")),
+            "{err}"
+        );
+        scribble(&t, at, &good.to_le_bytes());
+    }
+    // Now the slot claims a length above its capacity.
     scribble(&t, SLOTS + STRIDE * u64::from(slot) + 24, &(1u64 << 40).to_le_bytes());
     let err = latest.latest().unwrap_err();
     assert!(
@@ -169,7 +179,8 @@ fn out_of_range_index_and_length_are_reported() {
         "{err}"
     );
     assert!(err.to_string().contains(&segment_path(&t)), "{err}");
-    // The failed read released its lease: the writer can use every slot.
+    // The failed reads released their leases: the writer can use every slot.
+    drop(fifo);
     assert_eq!(w.busy_slots(), 0);
 }
 
