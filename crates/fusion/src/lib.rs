@@ -27,7 +27,8 @@
 //! sensor origin for each point's line of sight, and [`FusedFrame::world_t_sensor`] when they
 //! need the rays or the image itself ([`FusedFrame::image`]).
 //!
-//! This crate spawns no threads and maps no memory; only [`tum`] and [`ply`] do file I/O.
+//! This crate spawns no threads and maps no memory itself ([`shm_source`] reads Multi-Buffers
+//! through `syncscan-shm`); only [`tum`] and [`ply`] do file I/O.
 //!
 //! # Example
 //! A depth frame arrives before the pose sample after its stamp, waits, and is fused when the
@@ -66,6 +67,7 @@ pub mod cloud;
 mod error;
 pub mod fuser;
 pub mod ply;
+pub mod shm_source;
 mod so3;
 pub mod track;
 pub mod tum;
@@ -76,4 +78,5 @@ pub use error::ConfigError;
 pub use fuser::{
     DropReason, FusedFrame, Fuser, FuserConfig, FuserStats, LocalSource, MessageSource, PoseSource, Routed,
 };
+pub use shm_source::{EntryReader, NewestOnly, ShmSource};
 pub use track::{lerp_pose, Interpolation, Lookup, LookupError, LookupMethod, PoseTrack, PushOutcome, TrackConfig};

@@ -286,6 +286,19 @@ impl FifoReader {
         }
     }
 
+    /// Blocks up to `timeout` until the next entry is available (spilled or published),
+    /// without taking it. `Ok(false)` on timeout; errors as [`FifoReader::next_timeout`].
+    pub fn wait_available(&mut self, timeout: Duration) -> Result<bool, RecvError> {
+        let target = {
+            let g = self.state.lock();
+            if !g.queue.is_empty() {
+                return Ok(true);
+            }
+            g.next
+        };
+        self.shared.wait_for(target, Some(Instant::now() + timeout))
+    }
+
     /// Entries lost so far (beyond the spill bound, or lapped by the writer).
     pub fn dropped(&self) -> u64 {
         self.state.dropped.load(std::sync::atomic::Ordering::Relaxed)

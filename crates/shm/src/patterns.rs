@@ -91,6 +91,12 @@ impl SyncReader {
         }
     }
 
+    /// Blocks up to `timeout` until an entry newer than the last one delivered exists, without
+    /// taking it. `Ok(false)` on timeout.
+    pub fn wait_available(&mut self, timeout: Duration) -> Result<bool, RecvError> {
+        self.shared.wait_for(self.last + 1, Some(Instant::now() + timeout))
+    }
+
     /// Entries published while this reader was busy, which it therefore never saw.
     pub fn missed(&self) -> u64 {
         self.missed
@@ -209,6 +215,12 @@ impl LatestReader {
                 return Ok(None);
             }
         }
+    }
+
+    /// Blocks up to `timeout` until an entry newer than the last one returned exists, without
+    /// taking it. `Ok(false)` on timeout.
+    pub fn wait_available(&mut self, timeout: Duration) -> Result<bool, RecvError> {
+        self.shared.wait_for(self.last + 1, Some(Instant::now() + timeout))
     }
 
     /// The writer's state.
