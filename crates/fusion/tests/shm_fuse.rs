@@ -19,7 +19,11 @@ fn topic(name: &str) -> String {
 }
 
 fn writer(topic: &str) -> Writer {
-    WriterOptions::new(topic).slots(64).capacity(64 * 1024).create().unwrap()
+    WriterOptions::new(topic)
+        .slots(64)
+        .capacity(64 * 1024)
+        .create()
+        .unwrap()
 }
 
 fn publish(w: &mut Writer, msg: &Message<'_>, sensor_id: u32, sequence: u64, ms: i64) {
@@ -76,7 +80,10 @@ fn check_frames(fuser: &mut Fuser) -> usize {
     while let Some(f) = fuser.poll() {
         let ms = f.stamp.0 / MS;
         let x = f.world_t_sensor.translation().x;
-        assert!((x - ms as f64 / 1000.0).abs() < 1e-9, "frame at {ms} ms placed at x = {x}");
+        assert!(
+            (x - ms as f64 / 1000.0).abs() < 1e-9,
+            "frame at {ms} ms placed at x = {x}"
+        );
         assert_eq!(f.points.points.len(), 16);
         // The centre-ish cell (1.5, 1.5) looks straight ahead: z = 1 m, x shifted by the pose.
         let origin = f.points.origin;
@@ -150,7 +157,9 @@ fn sync_range_reader_and_bounded_drains() {
 fn latest_reader_yields_each_newest_entry_once_and_garbage_is_counted() {
     let t = topic("latest");
     let mut w = writer(&t);
-    let mut src = ShmSource::new(NewestOnly::new(LatestReader::open(&t, ReaderOptions::default()).unwrap()));
+    let mut src = ShmSource::new(NewestOnly::new(
+        LatestReader::open(&t, ReaderOptions::default()).unwrap(),
+    ));
     let mut seen = Vec::new();
     let mut sink = |h: &syncscan_core::wire::Header, _: &Message<'_>| seen.push(h.meta.sequence);
     assert_eq!(src.drain(&mut sink).unwrap(), 0);
