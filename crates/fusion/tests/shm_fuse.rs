@@ -43,6 +43,15 @@ fn pose_at(ms: i64) -> Pose {
     Pose::new(Vector3::new(ms as f64 / 1000.0, 0.0, 0.0), UnitQuaternion::identity())
 }
 
+/// Publishes the tracker's pose at `ms`.
+fn publish_pose(w: &mut Writer, sequence: u64, ms: i64) {
+    let p = PoseMsg {
+        quality: 1.0,
+        world_t_local: pose_at(ms),
+    };
+    publish(w, &Message::Pose(p), TRACKER, sequence, ms);
+}
+
 fn model() -> RangeModel {
     RangeModel::Pinhole {
         fx: 2.0,
@@ -62,11 +71,7 @@ fn write_streams(poses: &mut Writer, ranges: &mut Writer) -> usize {
     let img = RangeImage::from_vec(4, 4, vec![1.0; 16]).unwrap();
     let mut frames = 0;
     for (i, ms) in (0..=200).step_by(10).enumerate() {
-        let p = PoseMsg {
-            quality: 1.0,
-            world_t_local: pose_at(ms),
-        };
-        publish(poses, &Message::Pose(p), TRACKER, i as u64, ms);
+        publish_pose(poses, i as u64, ms);
     }
     for (i, ms) in (5..190).step_by(33).enumerate() {
         publish(ranges, &Message::RangeImage(img.view()), RANGE, i as u64, ms);
@@ -125,11 +130,7 @@ fn sync_range_reader_and_bounded_drains() {
     // A sync reader processes each frame as it arrives: publish, wait, pump, one by one.
     let mut frames = 0;
     for (i, ms) in (0..=200).step_by(10).enumerate() {
-        let p = PoseMsg {
-            quality: 1.0,
-            world_t_local: pose_at(ms),
-        };
-        publish(&mut wp, &Message::Pose(p), TRACKER, i as u64, ms);
+        publish_pose(&mut wp, i as u64, ms);
         if ms % 40 == 20 {
             publish(&mut wr, &Message::RangeImage(img.view()), RANGE, frames, ms - 5);
             assert!(ranges.wait(Duration::from_secs(1)).unwrap());
@@ -164,11 +165,7 @@ fn latest_reader_yields_each_newest_entry_once_and_garbage_is_counted() {
     let mut sink = |h: &syncscan_core::wire::Header, _: &Message<'_>| seen.push(h.meta.sequence);
     assert_eq!(src.drain(&mut sink).unwrap(), 0);
     for i in 0..3 {
-        let p = PoseMsg {
-            quality: 1.0,
-            world_t_local: pose_at(i),
-        };
-        publish(&mut w, &Message::Pose(p), TRACKER, i as u64, i);
+        publish_pose(&mut w, i as u64, i);
     }
     // Only the newest of the three, and only once.
     assert_eq!(src.drain(&mut sink).unwrap(), 1);
