@@ -493,7 +493,7 @@ impl<'w> Loan<'w> {
         h.notify.write_seq.store(seq, Ordering::SeqCst);
         h.wake.futex.fetch_add(1, Ordering::SeqCst);
         if h.wake.waiters.load(Ordering::SeqCst) > 0 {
-            // One wake-up, not one per reader: each woken reader wakes the next sleeper
+            // One wake-up, not one per reader: the first woken reader relays it to the others
             // (`ReaderShared::wait_for`), so the writer's cost does not grow with readers.
             futex::wake_one(&h.wake.futex);
         }
