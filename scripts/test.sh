@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up everything the tests need on a fresh machine (Debian packages, a Python venv) and runs
-# every check CI runs: cargo fmt, clippy (-D warnings), cargo test, pytest.
+# every check CI runs: cargo fmt, clippy (-D warnings), cargo test, the loom model, pytest.
 # Usage: scripts/test.sh            (from anywhere; idempotent)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,6 +38,10 @@ cargo clippy --workspace --all-targets -- -D warnings
 
 step "cargo test"
 cargo test --workspace
+
+step "loom: the Multi-Buffer slot protocol, all interleavings"
+RUSTFLAGS="--cfg loom" CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}/loom" \
+  cargo test -q --release -p syncscan-shm --test loom
 
 step "Python package (maturin)"
 .venv/bin/pip install -q --disable-pip-version-check "maturin>=1.5,<2" "numpy>=1.21"
