@@ -2,6 +2,8 @@
 //! stamp targets, a conformance check run for every registry driver, the data landing on the
 //! true surfaces, and bad configurations failing with clear errors.
 
+mod common;
+
 use std::sync::Arc;
 
 use syncscan_core::range::map_to_world_via;
@@ -36,8 +38,26 @@ fn small_params(driver: &str) -> serde_json::Value {
         "sim_stereo" => serde_json::json!({"width": 64, "height": 48, "f": 52.5}),
         "sim_tof" => serde_json::json!({"width": 44, "height": 36, "f": 50.0}),
         "sim_rgb" => serde_json::json!({"width": 32, "height": 24, "f": 26.0}),
+        // The real-device drivers replay the shared captures (they need no world).
+        "natnet" => serde_json::json!({"capture": data("natnet/mocapframe_packet_v3.bin")}),
+        "ouster" => serde_json::json!({
+            "capture": data("lidar/OS-1-32-G_v2.1.1_1024x10.pcap"),
+            "metadata": data("lidar/OS-1-32-G_v2.1.1_1024x10.json"),
+            "replay": "fast",
+        }),
+        "vlp16" => serde_json::json!({"capture": data("lidar/VLI-16-one-packet.pcap")}),
+        "dtrack" => serde_json::json!({"capture": data("dtrack/samples.txt")}),
+        "sick_lms" => serde_json::json!({
+            "capture": concat!(env!("CARGO_MANIFEST_DIR"), "/testdata/sick/measured_values_cm.bin"),
+            "values": 5,
+        }),
         _ => serde_json::Value::Null,
     }
+}
+
+/// A file of the shared data set (`../shared/data` next to the repository).
+fn data(rel: &str) -> String {
+    common::data_dir().join(rel).display().to_string()
 }
 
 /// The simulated 3D-Modeller with [`small_params`].

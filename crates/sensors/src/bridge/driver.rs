@@ -154,6 +154,26 @@ pub trait Driver: Send {
     /// Encodes the last read reading with `meta` into `out` (8-aligned); returns the bytes
     /// written.
     fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError>;
+
+    /// Called by the host before [`Driver::open`] with the global time at which the run ends
+    /// and the run's stop flag. A driver whose `read` waits on the outside world (a socket)
+    /// returns `Ok(None)` once the clock passes `end` or `stop` is set, so a run without data
+    /// still ends. Simulated drivers need neither (the default ignores them).
+    fn bound_run(&mut self, end: Stamp, stop: &std::sync::Arc<std::sync::atomic::AtomicBool>) {
+        let _ = (end, stop);
+    }
+
+    /// The address a network driver is bound to (known after creation, also for port 0), for
+    /// listings and tests; `None` for drivers without a socket.
+    fn local_addr(&self) -> Option<std::net::SocketAddr> {
+        None
+    }
+
+    /// Input the driver received and rejected so far (malformed or foreign datagrams); each was
+    /// logged (rate-limited) and skipped.
+    fn rejected(&self) -> u64 {
+        0
+    }
 }
 
 /// What a driver constructor of the registry gets.

@@ -108,6 +108,8 @@ pub struct StreamReport {
     pub entries: u64,
     /// Readings that could not be stamped (dropped).
     pub unstamped: u64,
+    /// Input the driver rejected (malformed or foreign datagrams; see [`Driver::rejected`]).
+    pub rejected: u64,
     /// Stamp errors (stamp minus truth) after the warm-up.
     pub stamp_err: ErrorStats,
     /// CPU time of the stream's thread, ns.
@@ -190,13 +192,27 @@ impl ProtocolBridge {
         self.streams.iter().map(|s| s.name.clone()).collect()
     }
 
+    /// Each stream's name and the address its driver is bound to (network drivers; `None` for
+    /// the others), in the order they were added.
+    pub fn local_addrs(&self) -> Vec<(String, Option<std::net::SocketAddr>)> {
+        self.streams
+            .iter()
+            .map(|s| (s.name.clone(), s.driver.local_addr()))
+            .collect()
+    }
+
     /// Runs every stream until `cfg.duration_ns` of global time, one thread each, and returns
     /// their reports in the order they were added.
     pub fn run(self, cfg: &RunConfig) -> Result<Vec<StreamReport>, BridgeError> {
+        self.run_until(cfg, Arc::new(AtomicBool::new(false)))
+    }
+
+    /// [`ProtocolBridge::run`] that also ends, with the reports so far, once `stop` is set (a
+    /// signal handler's flag); the bridge sets it itself when a stream fails.
+    pub fn run_until(self, cfg: &RunConfig, stop: Arc<AtomicBool>) -> Result<Vec<StreamReport>, BridgeError> {
         if cfg.duration_ns <= 0 {
             return Err(BridgeError::Config("duration must be positive".into()));
         }
-        let stop = Arc::new(AtomicBool::new(false));
         let handles: Vec<_> = self
             .streams
             .into_iter()
@@ -302,7 +318,7 @@ fn open_sink(
     }
 }
 
-fn run_stream(mut s: Stream, cfg: &RunConfig, stop: &AtomicBool) -> Result<StreamReport, BridgeError> {
+fn run_stream(mut s: Stream, cfg: &RunConfig, stop: &Arc<AtomicBool>) -> Result<StreamReport, BridgeError> {
     let cpu0 = thread_cpu_ns();
     let wall0 = std::time::Instant::now();
     let info = s.driver.describe();
@@ -314,6 +330,7 @@ fn run_stream(mut s: Stream, cfg: &RunConfig, stop: &AtomicBool) -> Result<Strea
     };
     let (mut sink, topic) = open_sink(&cfg.sink, &s.name, &info, capacity)?;
     let mut clock = SimClock::new(cfg.pace);
+    s.driver.bound_run(Stamp(cfg.duration_ns), stop);
     s.driver.open(&mut clock).map_err(drv_err)?;
     let (mut entries, mut unstamped) = (0u64, 0u64);
     let (mut first, mut last) = (None::<Stamp>, None::<Stamp>);
@@ -384,6 +401,7 @@ fn run_stream(mut s: Stream, cfg: &RunConfig, stop: &AtomicBool) -> Result<Strea
         rate_hz,
         entries,
         unstamped,
+        rejected: s.driver.rejected(),
         stamp_err: ErrorStats::of(errors),
         cpu_ns,
         cpu_percent: 100.0 * cpu_ns as f64 / run_ns.max(1.0),

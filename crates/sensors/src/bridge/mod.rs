@@ -7,10 +7,14 @@
 //!   is its file plus one line there.
 //! - [`host`]: [`ProtocolBridge`], which runs each stream in its own thread into its own
 //!   Multi-Buffer and reports rate, stamp error and CPU per stream.
+//! - [`udp_driver`]: what the real-device drivers share (a live UDP socket or a capture
+//!   replay, rejected-datagram accounting); each device file implements only
+//!   [`udp_driver::DatagramDevice`].
 
 pub mod driver;
 pub mod drivers;
 pub mod host;
+pub mod udp_driver;
 
 pub use driver::{DeviceTime, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
 pub use host::{BridgeError, ProtocolBridge, RunConfig, SinkConfig, StreamReport, SIM_MODELLER};

@@ -3,9 +3,17 @@
 
 use std::path::PathBuf;
 
-/// `../shared/data` next to the repository clone.
+/// `../shared/data` next to the repository clone (or next to the folder holding it, for a git
+/// worktree at `wt/<name>`).
 pub fn data_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let here = root.join("../../../shared/data");
+    let worktree = root.join("../../../../shared/data");
+    if !here.exists() && worktree.exists() {
+        worktree
+    } else {
+        here
+    }
 }
 
 /// Reads a file of the shared data set.

@@ -22,6 +22,11 @@ registry! {
     sim_rgb,
     sim_tracker,
     sim_robot,
+    natnet,
+    ouster,
+    vlp16,
+    dtrack,
+    sick_lms,
 }
 
 /// The entry named `name`.
