@@ -293,7 +293,9 @@ impl<D: DatagramDevice + 'static> UdpDriver<D> {
             }
             match &mut self.source {
                 Source::Live(s) => match s.recv() {
-                    Ok(d) => return Ok(Some((d, clock.now()))),
+                    // A live socket receives only what was sent to its port: the destination
+                    // port filters of capture replay (Ouster IMU packets) do not apply.
+                    Ok(d) => return Ok(Some((Datagram { dst: None, ..d }, clock.now()))),
                     Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
                         if self.end.is_some_and(|end| clock.now() > end) {
                             return Ok(None);

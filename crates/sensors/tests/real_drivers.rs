@@ -1,0 +1,643 @@
+//! The real-device drivers across the real protocol bridge into real Multi-Buffers: for each
+//! device, the packets of the shared captures are sent over UDP loopback to a bridge hosting
+//! the driver (bound to `127.0.0.1:0`), read back from the stream's Multi-Buffer with a
+//! `FifoReader`, and checked against the reference decodings (NatNet: `expected_decodings.json`;
+//! Ouster: ouster-sdk's digest of the scan's range field). Garbage datagrams are interleaved:
+//! they are counted as rejected and the next good packet still decodes. Captures are also
+//! replayed directly (fast and with their timing), and bad configurations fail clearly.
+
+mod common;
+
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use md5::{Digest, Md5};
+use serde_json::{json, Value};
+use syncscan_core::wire::{decode, AlignedBuf, Message};
+use syncscan_core::{RangeModel, SensorKind, SensorModel, Stamp, SyncKind};
+use syncscan_sensors::bridge::drivers;
+use syncscan_sensors::bridge::{
+    BridgeError, DriverArgs, DriverError, ProtocolBridge, RunConfig, SinkConfig, StreamReport,
+};
+use syncscan_sensors::decode::capture::read_capture;
+use syncscan_sensors::decode::natnet::{self, NatNetDecoder};
+use syncscan_sensors::decode::ouster::{OusterMeta, ScanBatcher};
+use syncscan_sensors::decode::{sick, vlp16};
+use syncscan_sensors::sim::Pace;
+
+const S: i64 = 1_000_000_000;
+
+fn data_path(rel: &str) -> String {
+    common::data_dir().join(rel).display().to_string()
+}
+
+fn testdata_path(rel: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("testdata")
+        .join(rel)
+        .display()
+        .to_string()
+}
+
+/// A bridge running one live driver into a shared-memory Multi-Buffer, with a fifo reader
+/// attached before anything is sent.
+struct Live {
+    addr: SocketAddr,
+    topic: String,
+    stop: Arc<AtomicBool>,
+    run: JoinHandle<Result<Vec<StreamReport>, BridgeError>>,
+    fifo: syncscan_shm::FifoReader,
+    sender: UdpSocket,
+}
+
+impl Live {
+    /// Starts `driver` with `params` plus `"bind": "127.0.0.1:0"`, running at most `seconds`.
+    fn start(driver: &str, mut params: Value, test: &str, seconds: i64) -> Live {
+        params["bind"] = json!("127.0.0.1:0");
+        let mut b = ProtocolBridge::new();
+        b.add_from_registry(driver, &params, None).unwrap();
+        let (name, addr) = b.local_addrs().remove(0);
+        let addr = addr.expect("a live driver reports its bound address");
+        assert!(addr.port() != 0);
+        let prefix = format!("test-real-{}-{test}", std::process::id());
+        let topic = format!("{prefix}.{name}");
+        let stop = Arc::new(AtomicBool::new(false));
+        let cfg = RunConfig {
+            pace: Pace::real_time_now(),
+            duration_ns: seconds * S,
+            warmup_ns: 0,
+            sink: SinkConfig::Shm { prefix, slots: 16 },
+        };
+        let flag = stop.clone();
+        let run = std::thread::spawn(move || b.run_until(&cfg, flag));
+        syncscan_shm::wait_for_segment(&topic, Duration::from_secs(20)).unwrap();
+        let fifo = syncscan_shm::FifoReader::open(&topic, Default::default()).unwrap();
+        Live {
+            addr,
+            topic,
+            stop,
+            run,
+            fifo,
+            sender: UdpSocket::bind("127.0.0.1:0").unwrap(),
+        }
+    }
+
+    /// Sends one datagram, then leaves the driver a moment (the loopback socket buffer is small).
+    fn send(&self, payload: &[u8]) {
+        self.sender.send_to(payload, self.addr).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    /// Reads `n` entries (copied out of their slots), failing after 30 s.
+    fn read(&mut self, n: usize) -> Vec<AlignedBuf> {
+        let mut out = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while out.len() < n {
+            assert!(
+                Instant::now() < deadline,
+                "{}: only {} of {n} entries",
+                self.topic,
+                out.len()
+            );
+            if let Some(e) = self.fifo.next_timeout(Duration::from_millis(100)).unwrap() {
+                out.push(AlignedBuf::from_bytes(e.bytes()));
+            }
+        }
+        out
+    }
+
+    /// Asserts that nothing more arrives within `ms`.
+    fn assert_quiet(&mut self, ms: u64) {
+        if let Ok(Some(e)) = self.fifo.next_timeout(Duration::from_millis(ms)) {
+            let (h, m) = decode(e.bytes()).unwrap();
+            panic!(
+                "{}: unexpected entry {} ({:?})",
+                self.topic,
+                h.meta.sequence,
+                m.msg_type()
+            );
+        }
+    }
+
+    /// The stream's SensorInfo from its `.info` companion buffer.
+    fn info(&self) -> syncscan_core::SensorInfo {
+        let info_topic = format!("{}.info", self.topic);
+        syncscan_shm::wait_for_segment(&info_topic, Duration::from_secs(20)).unwrap();
+        let mut r = syncscan_shm::LatestReader::open(&info_topic, Default::default()).unwrap();
+        let lease = r.latest().unwrap().expect("the info entry");
+        let (_, msg) = decode(lease.bytes()).unwrap();
+        let Message::SensorInfo(si) = msg else {
+            panic!("not a SensorInfo")
+        };
+        si.into_owned()
+    }
+
+    /// Stops the run (or waits for its end) and returns the stream's report.
+    fn finish(self, stop: bool) -> StreamReport {
+        if stop {
+            self.stop.store(true, Ordering::Relaxed);
+        }
+        self.run.join().unwrap().unwrap().remove(0)
+    }
+}
+
+/// Runs one driver over a capture in virtual time into process memory.
+fn replay(driver: &str, params: Value) -> StreamReport {
+    let mut b = ProtocolBridge::new();
+    b.add_from_registry(driver, &params, None).unwrap();
+    let cfg = RunConfig {
+        pace: Pace::Virtual,
+        duration_ns: 3600 * S,
+        warmup_ns: 0,
+        sink: SinkConfig::Memory { keep: 100 },
+    };
+    b.run(&cfg).unwrap().remove(0)
+}
+
+fn natnet_packet(name: &str) -> Vec<u8> {
+    common::data(&format!("natnet/{name}"))
+}
+
+fn expected() -> Value {
+    serde_json::from_slice(&common::data("natnet/expected_decodings.json")).unwrap()
+}
+
+/// Checks a pose entry against the expected decoding of `mocapframe_packet_v3.bin`.
+fn check_expected_pose(buf: &AlignedBuf) {
+    let exp = &expected()["mocapframe_packet_v3.bin"]["rigid_bodies"][0];
+    let (h, msg) = decode(buf.as_slice()).unwrap();
+    assert_eq!(h.meta.sync, SyncKind::Unsynced);
+    let Message::Pose(p) = msg else {
+        panic!("not a pose: {:?}", msg.msg_type())
+    };
+    assert_eq!(p.quality, 1.0, "tracking_valid");
+    let t = p.world_t_local.translation();
+    for k in 0..3 {
+        common::close("position", t[k], exp["position"][k].as_f64().unwrap(), 1e-6);
+    }
+    let q = p.world_t_local.rotation();
+    let e: Vec<f64> = (0..4).map(|k| exp["orientation_xyzw"][k].as_f64().unwrap()).collect();
+    let dot = q.i * e[0] + q.j * e[1] + q.k * e[2] + q.w * e[3];
+    assert!((dot.abs() - 1.0).abs() < 1e-6, "orientation {q:?} vs {e:?}");
+}
+
+/// The exposure-to-transmit latency of a frame, ns, from the server clock's rate.
+fn frame_latency_ns(frame: &[u8]) -> i64 {
+    let natnet::Message::FrameOfData(f) = NatNetDecoder::default().decode(frame).unwrap() else {
+        panic!()
+    };
+    let hz = expected()["serverinfo_packet_v3.bin"]["high_resolution_clock_frequency"]
+        .as_i64()
+        .unwrap();
+    ((i128::from(f.timing.transmit - f.timing.camera_mid_exposure) * 1_000_000_000) / i128::from(hz)) as i64
+}
+
+#[test]
+fn natnet_live_poses_match_the_expected_decodings() {
+    let mut live = Live::start("natnet", json!({"rigid_body": 2}), "natnet", 60);
+    let frame = natnet_packet("mocapframe_packet_v3.bin");
+    let occluded = natnet_packet("mocapframe_packet_occluded_v3.bin");
+    // How many frames carry body 2, by the decoder directly.
+    let with_body = [&frame, &occluded]
+        .iter()
+        .filter(|p| match NatNetDecoder::default().decode(p).unwrap() {
+            natnet::Message::FrameOfData(f) => f.rigid_bodies.iter().any(|b| b.id == 2),
+            _ => false,
+        })
+        .count();
+    assert!(with_body >= 1);
+    live.send(&natnet_packet("serverinfo_packet_v3.bin"));
+    live.send(&natnet_packet("modeldef_packet_v3.bin"));
+    live.send(b"not natnet at all");
+    live.send(&frame[..frame.len() / 2]);
+    live.send(&frame);
+    live.send(&natnet_packet("echoresponse_packet_v3.bin"));
+    live.send(&[0xff; 3]);
+    live.send(&occluded);
+    let got = live.read(with_body);
+    check_expected_pose(&got[0]);
+    let si = live.info();
+    assert_eq!((si.name.as_str(), si.kind), ("natnet", SensorKind::Pose));
+    live.assert_quiet(300);
+    let r = live.finish(true);
+    assert_eq!(r.entries, with_body as u64);
+    assert_eq!(r.rejected, 3, "garbage, a truncated frame and a 3-byte datagram");
+    // Stamped at the mid-exposure: before the run's clock at the end, and the stamps increase.
+    let stamps: Vec<Stamp> = got.iter().map(|b| decode(b.as_slice()).unwrap().0.meta.stamp).collect();
+    assert!(stamps.windows(2).all(|w| w[1] > w[0]), "{stamps:?}");
+}
+
+/// Writes a pcap of UDP datagrams `(seconds since the first, payload, destination port)`.
+fn write_pcap(path: &std::path::Path, packets: &[(f64, &[u8], u16)]) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut w = pcap_file::pcap::PcapWriter::new(file).unwrap();
+    let t0 = Duration::from_secs(1_600_000_000);
+    for (t, payload, port) in packets {
+        let b = etherparse::PacketBuilder::ethernet2([2, 0, 0, 0, 0, 1], [2, 0, 0, 0, 0, 2])
+            .ipv4([192, 168, 0, 106], [192, 168, 0, 100], 64)
+            .udp(1510, *port);
+        let mut frame = Vec::with_capacity(b.size(payload.len()));
+        b.write(&mut frame, payload).unwrap();
+        let pkt = pcap_file::pcap::PcapPacket::new(t0 + Duration::from_secs_f64(*t), frame.len() as u32, &frame);
+        w.write_packet(&pkt).unwrap();
+    }
+}
+
+fn temp_file(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("syncscan-real-drivers-{}-{name}", std::process::id()))
+}
+
+#[test]
+fn natnet_capture_replay_stamps_at_mid_exposure_with_the_capture_timing() {
+    let info = natnet_packet("serverinfo_packet_v3.bin");
+    let frame = natnet_packet("mocapframe_packet_v3.bin");
+    let path = temp_file("natnet.pcap");
+    write_pcap(
+        &path,
+        &[(0.0, &info, 1511), (0.010, &frame, 1511), (0.300, b"garbage", 1511)],
+    );
+    let capture = path.display().to_string();
+    // Fast: the arrival is the capture time since the first datagram (10 ms); the first
+    // observation of the server clock maps the transmit time to that arrival, so the stamp is
+    // exactly 10 ms minus the frame's exposure-to-transmit latency.
+    let r = replay("natnet", json!({"capture": capture, "replay": "fast"}));
+    assert_eq!((r.entries, r.rejected), (1, 1));
+    check_expected_pose(&r.kept[0]);
+    let (h, _) = decode(r.kept[0].as_slice()).unwrap();
+    assert_eq!(h.meta.stamp, Stamp(10_000_000 - frame_latency_ns(&frame)));
+    // Timed, in real time: the replay takes the capture's 300 ms.
+    let mut b = ProtocolBridge::new();
+    b.add_from_registry("natnet", &json!({"capture": capture}), None)
+        .unwrap();
+    let t = Instant::now();
+    let cfg = RunConfig {
+        pace: Pace::real_time_now(),
+        duration_ns: 60 * S,
+        warmup_ns: 0,
+        sink: SinkConfig::Memory { keep: 10 },
+    };
+    let r2 = b.run(&cfg).unwrap().remove(0);
+    assert!(t.elapsed() >= Duration::from_millis(300), "{:?}", t.elapsed());
+    assert_eq!((r2.entries, r2.rejected), (1, 1));
+    let (h2, _) = decode(r2.kept[0].as_slice()).unwrap();
+    // The same stamp, up to the scheduler's wake-up delay of the 10 ms wait.
+    assert!(h2.meta.stamp >= h.meta.stamp && h2.meta.stamp - h.meta.stamp < 50_000_000);
+    std::fs::remove_file(&path).ok();
+}
+
+fn md5_u32(v: impl IntoIterator<Item = u32>) -> String {
+    let mut h = Md5::new();
+    for x in v {
+        h.update(x.to_le_bytes());
+    }
+    format!("{:x}", h.finalize())
+}
+
+/// Checks a published Ouster scan: dimensions, the first-return range field's md5 against
+/// ouster-sdk's digest, and the valid count and range sum against the decoder's direct output.
+fn check_ouster_scan(stem: &str, buf: &AlignedBuf) {
+    let meta_text = String::from_utf8(common::data(&format!("lidar/{stem}.json"))).unwrap();
+    let meta = OusterMeta::from_json(&meta_text).unwrap();
+    let digest: Value = serde_json::from_slice(&common::data(&format!("lidar/{stem}_digest.json"))).unwrap();
+    let (datagrams, _) = read_capture(&common::data(&format!("lidar/{stem}.pcap"))).unwrap();
+    let mut batcher = ScanBatcher::new(meta.clone());
+    let mut scans = Vec::new();
+    for d in datagrams.iter().filter(|d| d.dst_port() == Some(meta.udp_port_lidar)) {
+        scans.extend(batcher.push(&d.payload, None).unwrap());
+    }
+    scans.extend(batcher.finish());
+    assert_eq!(scans.len(), 1);
+    let direct = &scans[0];
+    let (h, msg) = decode(buf.as_slice()).unwrap();
+    assert_eq!(h.meta.sync, SyncKind::Unsynced);
+    let Message::RangeImage(v) = msg else {
+        panic!("not a range image")
+    };
+    assert_eq!(
+        (v.nu() as usize, v.nv() as usize),
+        (meta.pixels_per_column, meta.columns_per_frame)
+    );
+    let mm: Vec<u32> = v
+        .data()
+        .iter()
+        .map(|&r| {
+            if r.is_nan() {
+                0
+            } else {
+                (f64::from(r) * 1000.0).round() as u32
+            }
+        })
+        .collect();
+    assert_eq!(mm, direct.range, "{stem}: ranges as the decoder's");
+    assert_eq!(
+        md5_u32(mm.iter().copied()),
+        digest["scans"][0]["RANGE"].as_str().unwrap(),
+        "{stem}: RANGE digest"
+    );
+    assert_eq!(v.valid_count(), direct.valid());
+    assert_eq!(mm.iter().map(|&x| u64::from(x)).sum::<u64>(), direct.range_sum_mm());
+}
+
+fn ouster_live(stem: &str, test: &str) {
+    let params = json!({"metadata": data_path(&format!("lidar/{stem}.json")), "name": "lidar"});
+    let mut live = Live::start("ouster", params, test, 60);
+    let meta = OusterMeta::from_json(&String::from_utf8(common::data(&format!("lidar/{stem}.json"))).unwrap()).unwrap();
+    let si = live.info();
+    let SensorModel::Range { nu, nv, model } = &si.model else {
+        panic!("not a range sensor")
+    };
+    assert_eq!(
+        (*nu as usize, *nv as usize),
+        (meta.pixels_per_column, meta.columns_per_frame)
+    );
+    assert_eq!(
+        model,
+        &RangeModel::RayTable(meta.ray_table()),
+        "the beam intrinsics' ray table"
+    );
+    let (datagrams, _) = read_capture(&common::data(&format!("lidar/{stem}.pcap"))).unwrap();
+    let lidar: Vec<_> = datagrams
+        .iter()
+        .filter(|d| d.dst_port() == Some(meta.udp_port_lidar))
+        .collect();
+    assert_eq!(lidar.len(), 64);
+    for (k, d) in lidar.iter().enumerate() {
+        if k == 10 {
+            live.send(&[0x55; 200]);
+            live.send(&d.payload[..d.payload.len() - 7]);
+        }
+        live.send(&d.payload);
+    }
+    // The scan is published on its last column, before any later packet.
+    let got = live.read(1);
+    check_ouster_scan(stem, &got[0]);
+    live.assert_quiet(300);
+    let r = live.finish(true);
+    assert_eq!((r.entries, r.rejected), (1, 2));
+}
+
+#[test]
+fn ouster_legacy_live_scan_matches_the_sdk_digest() {
+    ouster_live("OS-1-32-G_v2.1.1_1024x10", "os1");
+}
+
+#[test]
+fn ouster_dual_return_live_scan_matches_the_sdk_digest() {
+    ouster_live("OS-0-32-U1_v2.2.0_1024x10", "os0");
+}
+
+#[test]
+fn ouster_capture_replay_skips_imu_packets_and_matches_the_digest() {
+    for stem in ["OS-1-32-G_v2.1.1_1024x10", "OS-0-32-U1_v2.2.0_1024x10"] {
+        let r = replay(
+            "ouster",
+            json!({
+                "capture": data_path(&format!("lidar/{stem}.pcap")),
+                "metadata": data_path(&format!("lidar/{stem}.json")),
+                "replay": "fast",
+            }),
+        );
+        assert_eq!((r.entries, r.rejected), (1, 0), "{stem}: one scan, IMU packets ignored");
+        check_ouster_scan(stem, &r.kept[0]);
+        // Stamped at the middle of the scan (about 50 ms into its 98 ms of packets).
+        let (h, _) = decode(r.kept[0].as_slice()).unwrap();
+        assert!(
+            h.meta.stamp > Stamp(0) && h.meta.stamp < Stamp(100_000_000),
+            "{stem}: {:?}",
+            h.meta.stamp
+        );
+    }
+}
+
+/// The shared VLP-16 packet with its block azimuths turned by `turn` hundredths of a degree and
+/// its timestamp moved by `dt_us`.
+fn vlp16_variant(packet: &[u8], turn: u16, dt_us: u32) -> Vec<u8> {
+    let mut p = packet.to_vec();
+    for b in 0..vlp16::BLOCKS {
+        let o = b * 100 + 2;
+        let az = u16::from_le_bytes([p[o], p[o + 1]]);
+        p[o..o + 2].copy_from_slice(&((az + turn) % 36_000).to_le_bytes());
+    }
+    let ts = u32::from_le_bytes(p[1200..1204].try_into().unwrap());
+    p[1200..1204].copy_from_slice(&(ts + dt_us).to_le_bytes());
+    p
+}
+
+/// The binned `16 x columns` image of packets, by the driver's documented rule.
+fn vlp16_expected(packets: &[Vec<u8>], columns: usize) -> Vec<f32> {
+    let mut cells = vec![f32::NAN; vlp16::LASERS * columns];
+    for p in packets {
+        let mut scan = vlp16::Scan::new();
+        scan.push(p, None).unwrap();
+        for (f, az) in scan.azimuths_deg.iter().enumerate() {
+            let j = ((az.rem_euclid(360.0) / 360.0 * columns as f64) as usize).min(columns - 1);
+            for laser in 0..vlp16::LASERS {
+                let d = scan.distances_m[f * vlp16::LASERS + laser];
+                if !d.is_nan() {
+                    cells[laser * columns + j] = d;
+                }
+            }
+        }
+    }
+    cells
+}
+
+fn same_cells(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x.is_nan() && y.is_nan()) || x == y)
+}
+
+#[test]
+fn vlp16_live_revolutions_are_binned_and_flushed_at_the_end() {
+    let (d, _) = read_capture(&common::data("lidar/VLI-16-one-packet.pcap")).unwrap();
+    let real = d[0].payload.clone();
+    // A revolution: the real packet, then the same firings half a turn later; then the real
+    // azimuths again start the next revolution (the azimuth wraps).
+    let p1 = real.clone();
+    let p2 = vlp16_variant(&real, 18_000, 1_327);
+    let p3 = vlp16_variant(&real, 0, 100_000);
+    let columns = 3600;
+    let mut live = Live::start("vlp16", json!({"columns": columns}), "vlp16", 3);
+    live.send(&p1);
+    live.send(b"\x00\x01 short");
+    live.send(&p2);
+    live.send(&p3);
+    let got = live.read(2);
+    let r = live.finish(false);
+    assert_eq!((r.entries, r.rejected), (2, 1));
+    let images: Vec<Vec<f32>> = got
+        .iter()
+        .map(|b| {
+            let (_, m) = decode(b.as_slice()).unwrap();
+            let Message::RangeImage(v) = m else { panic!() };
+            assert_eq!((v.nu(), v.nv()), (16, columns as u32));
+            v.data().to_vec()
+        })
+        .collect();
+    assert!(same_cells(&images[0], &vlp16_expected(&[p1, p2], columns)));
+    assert!(same_cells(&images[1], &vlp16_expected(&[p3], columns)));
+    let valid = images[1].iter().filter(|x| !x.is_nan()).count();
+    let mut direct = vlp16::Scan::new();
+    direct.push(&real, None).unwrap();
+    assert!(valid > 0 && valid <= direct.valid());
+    let stamps: Vec<Stamp> = got.iter().map(|b| decode(b.as_slice()).unwrap().0.meta.stamp).collect();
+    assert!(stamps[1] > stamps[0]);
+}
+
+/// The DTrack frame of the shared sample in its one-record-per-line wire layout.
+fn dtrack_wire() -> String {
+    let text = String::from_utf8(common::data("dtrack/samples.txt")).unwrap();
+    let start = text.find("#BEGIN-WIRE\n").unwrap() + "#BEGIN-WIRE\n".len();
+    let end = text.find("#END-WIRE").unwrap();
+    text[start..end].to_string()
+}
+
+#[test]
+fn dtrack_live_poses_match_the_sample() {
+    let mut live = Live::start("dtrack", json!({"body": 0}), "dtrack", 60);
+    let wire = dtrack_wire();
+    let later = wire
+        .replace("fr 46565", "fr 46566")
+        .replace("ts 9800.056909", "ts 9800.073576");
+    live.send(wire.as_bytes());
+    live.send(b"hello world");
+    live.send(&[0xc3, 0x28, 0xa0]);
+    live.send(later.as_bytes());
+    let got = live.read(2);
+    let r = live.finish(true);
+    assert_eq!((r.entries, r.rejected), (2, 2));
+    let (h, m) = decode(got[0].as_slice()).unwrap();
+    let Message::Pose(p) = m else { panic!() };
+    assert_eq!(p.quality, 1.0);
+    let t = p.world_t_local.translation();
+    for (k, mm) in [2588.621, -280.866, 886.056].iter().enumerate() {
+        common::close("position", t[k], mm * 1e-3, 1e-9);
+    }
+    // DTrack's column-wise matrix: R = [b0 b3 b6; b1 b4 b7; b2 b5 b8].
+    let b = [
+        0.518842, -0.849428, 0.096310, 0.651151, 0.465681, 0.599286, -0.553900, -0.248222, 0.794720,
+    ];
+    let r = p.world_t_local.rotation().to_rotation_matrix();
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!((r[(i, j)] - b[j * 3 + i]).abs() < 1e-5, "R[{i}][{j}]");
+        }
+    }
+    let (h2, _) = decode(got[1].as_slice()).unwrap();
+    assert!(h2.meta.stamp > h.meta.stamp);
+}
+
+#[test]
+fn sick_live_telegrams_span_datagrams_and_become_polar_images() {
+    let mut live = Live::start(
+        "sick_lms",
+        json!({"values": 5, "angle_start_deg": -45.0, "resolution_deg": 1.0}),
+        "sick",
+        60,
+    );
+    let si = live.info();
+    let SensorModel::Range { nu, nv, model } = &si.model else {
+        panic!()
+    };
+    assert_eq!((*nu, *nv), (1, 5));
+    assert_eq!(
+        model,
+        &RangeModel::Polar {
+            angle0: (-45f64).to_radians(),
+            step: 1f64.to_radians()
+        }
+    );
+    let telegram = common::testdata("sick/measured_values_cm.bin");
+    // A reply with 3 values does not fit the configured 5.
+    let mut three = vec![3u8, 0];
+    for v in [100u16, 200, 300] {
+        three.extend_from_slice(&v.to_le_bytes());
+    }
+    three.push(0x10);
+    let wrong = sick::encode(0x80, sick::CMD_MEASURED_VALUES, &three);
+    live.send(&telegram[..7]);
+    live.send(&telegram[7..]);
+    live.send(b"garbage without a start byte");
+    live.send(&wrong);
+    let mut corrupt = telegram.clone();
+    corrupt[8] ^= 0x40;
+    live.send(&corrupt);
+    live.send(&telegram);
+    let got = live.read(2);
+    live.assert_quiet(300);
+    let r = live.finish(true);
+    assert_eq!(r.entries, 2);
+    assert!(r.rejected >= 3, "garbage, a wrong count and a bad CRC: {}", r.rejected);
+    for g in &got {
+        let (_, m) = decode(g.as_slice()).unwrap();
+        let Message::RangeImage(v) = m else { panic!() };
+        // 100 cm, 250 cm, then 0x1fff (error code), 0 (no echo), 8183 (error code).
+        let d = v.data();
+        assert_eq!((d[0], d[1]), (1.0, 2.5));
+        assert!(d[2..].iter().all(|x| x.is_nan()), "{d:?}");
+    }
+}
+
+#[test]
+fn a_live_run_without_data_ends_at_its_duration() {
+    let mut b = ProtocolBridge::new();
+    b.add_from_registry("dtrack", &json!({"bind": "127.0.0.1:0"}), None)
+        .unwrap();
+    let cfg = RunConfig {
+        pace: Pace::real_time_now(),
+        duration_ns: S / 2,
+        warmup_ns: 0,
+        sink: SinkConfig::Memory { keep: 1 },
+    };
+    let r = b.run(&cfg).unwrap().remove(0);
+    assert_eq!((r.entries, r.rejected), (0, 0));
+}
+
+#[test]
+fn bad_configurations_name_what_is_wrong() {
+    let err = |driver: &str, p: Value| -> DriverError {
+        drivers::create(
+            driver,
+            &DriverArgs {
+                id: 1,
+                params: &p,
+                world: None,
+            },
+        )
+        .err()
+        .unwrap_or_else(|| panic!("{driver} {p} should fail"))
+    };
+    let e = err("ouster", json!({"bind": "127.0.0.1:0"}));
+    assert!(e.to_string().contains("metadata"), "{e}");
+    let e = err(
+        "ouster",
+        json!({"bind": "127.0.0.1:0", "metadata": "/nonexistent/m.json"}),
+    );
+    assert!(e.to_string().contains("/nonexistent/m.json"), "{e}");
+    let e = err(
+        "ouster",
+        json!({"bind": "127.0.0.1:0", "metadata": data_path("natnet/expected_decodings.json")}),
+    );
+    assert!(matches!(e, DriverError::Config { .. }), "{e}");
+    let e = err("natnet", Value::Null);
+    assert!(e.to_string().contains("bind"), "{e}");
+    let e = err("natnet", json!({"bind": "127.0.0.1:0", "capture": "x.pcap"}));
+    assert!(e.to_string().contains("not both"), "{e}");
+    let e = err("dtrack", json!({"bind": "127.0.0.1:0", "bodyy": 1}));
+    assert!(e.to_string().contains("bodyy"), "{e}");
+    let e = err("vlp16", json!({"bind": "127.0.0.1:0", "columns": 0}));
+    assert!(matches!(e, DriverError::Config { .. }), "{e}");
+    let e = err("sick_lms", json!({"bind": "no-such-host-name.invalid:1"}));
+    assert!(matches!(e, DriverError::Io { .. }), "{e}");
+    // A port in use is an I/O error naming the address.
+    let taken = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let e = err("natnet", json!({ "bind": addr }));
+    assert!(e.to_string().contains(&addr), "{e}");
+    // A capture that is not there.
+    let e = err("sick_lms", json!({"capture": testdata_path("sick/nope.bin")}));
+    assert!(e.to_string().contains("nope.bin"), "{e}");
+}
