@@ -25,6 +25,7 @@ fn main() {
         cli::Command::Eval(a) => commands::eval::run(a),
         cli::Command::Explore(a) => commands::explore::run(a),
         cli::Command::Recognize(a) => commands::recognize::run(a),
+        cli::Command::Drive(a) => commands::drive::run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

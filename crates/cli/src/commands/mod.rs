@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bridge;
 pub mod decode;
+pub mod drive;
 pub mod eval;
 pub mod explore;
 pub mod info;
