@@ -641,3 +641,54 @@ fn bad_configurations_name_what_is_wrong() {
     let e = err("sick_lms", json!({"capture": testdata_path("sick/nope.bin")}));
     assert!(e.to_string().contains("nope.bin"), "{e}");
 }
+
+/// NatNet's usual set-up: the server multicasts every frame; one driver per rigid body, all
+/// bound to the same port (the drivers set `SO_REUSEADDR` when joining a group).
+#[test]
+fn natnet_drivers_share_a_multicast_port_one_body_each() {
+    let group = "239.255.42.99";
+    let mut b = ProtocolBridge::new();
+    b.add_from_registry(
+        "natnet",
+        &json!({"bind": "0.0.0.0:0", "multicast": group, "name": "body2", "rigid_body": 2}),
+        None,
+    )
+    .unwrap();
+    let port = b.local_addrs()[0].1.unwrap().port();
+    b.add_from_registry(
+        "natnet",
+        &json!({"bind": format!("0.0.0.0:{port}"), "multicast": group, "name": "first"}),
+        None,
+    )
+    .unwrap();
+    let cfg = RunConfig {
+        pace: Pace::real_time_now(),
+        duration_ns: 3 * S / 2,
+        warmup_ns: 0,
+        sink: SinkConfig::Memory { keep: 10 },
+    };
+    let run = std::thread::spawn(move || b.run(&cfg));
+    std::thread::sleep(Duration::from_millis(200));
+    let tx = UdpSocket::bind("0.0.0.0:0").unwrap();
+    let sent = [
+        natnet_packet("serverinfo_packet_v3.bin"),
+        natnet_packet("mocapframe_packet_v3.bin"),
+    ]
+    .iter()
+    .map(|p| {
+        std::thread::sleep(Duration::from_millis(5));
+        tx.send_to(p, (group, port))
+    })
+    .collect::<Result<Vec<_>, _>>();
+    let reports = run.join().unwrap().unwrap();
+    if let Err(e) = sent {
+        // A host without a multicast route (no network at all) cannot run this check.
+        eprintln!("multicast send failed ({e}): no multicast route, nothing checked");
+        return;
+    }
+    assert_eq!(reports.len(), 2);
+    for r in &reports {
+        assert_eq!((r.entries, r.rejected), (1, 0), "{}", r.stream);
+        check_expected_pose(&r.kept[0]);
+    }
+}

@@ -21,7 +21,7 @@
 //!   datagram, when the device flushes what it still holds ([`DatagramDevice::finish`]).
 
 use std::collections::VecDeque;
-use std::net::{Ipv4Addr, SocketAddr};
+use std::net::{Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -31,7 +31,7 @@ use syncscan_core::{SensorInfo, Stamp};
 
 use super::driver::{Driver, DriverArgs, DriverError, Reading, Timing};
 use crate::decode::capture::{is_capture, read_capture, CaptureError, Datagram};
-use crate::decode::udp::UdpSource;
+use crate::decode::udp::MAX_DATAGRAM;
 use crate::sim::SimClock;
 
 /// How a capture is replayed.
@@ -55,6 +55,9 @@ pub struct SourceParams {
     pub multicast: Option<String>,
     /// Live: the interface address for the multicast group (default `0.0.0.0`).
     pub interface: Option<String>,
+    /// Live: the socket's receive buffer, bytes (best effort: the kernel caps it at
+    /// `net.core.rmem_max`); default 4 MiB, a second of Ouster data.
+    pub recv_buffer_bytes: Option<usize>,
     /// Replay: a pcap / pcapng file (any other file is one raw datagram).
     pub capture: Option<String>,
     /// Replay: `timed` (default) or `fast`.
@@ -62,7 +65,14 @@ pub struct SourceParams {
 }
 
 /// The keys [`split_params`] takes for the [`SourceParams`].
-pub const SOURCE_KEYS: [&str; 5] = ["bind", "multicast", "interface", "capture", "replay"];
+pub const SOURCE_KEYS: [&str; 6] = [
+    "bind",
+    "multicast",
+    "interface",
+    "recv_buffer_bytes",
+    "capture",
+    "replay",
+];
 
 /// Splits a real driver's parameters into the source's and the device's own (`T`). Both reject
 /// unknown fields with an error naming the driver; `null` gives the defaults.
@@ -167,7 +177,10 @@ impl WarnLimiter {
 /// A datagram source: a live socket or a capture.
 #[derive(Debug)]
 enum Source {
-    Live(UdpSource),
+    Live {
+        socket: UdpSocket,
+        buf: Vec<u8>,
+    },
     Replay {
         datagrams: VecDeque<Datagram>,
         mode: ReplayMode,
@@ -195,27 +208,39 @@ fn open_source(p: &SourceParams, driver: &str) -> Result<Source, DriverError> {
             "needs `bind` (a UDP address to listen on, e.g. 0.0.0.0:7502) or `capture` (a pcap / pcapng file)".into(),
         )),
         (Some(addr), None) => {
-            let s = UdpSource::bind(addr.as_str()).map_err(|e| io(format!("binding {addr}"), e))?;
-            if let Some(group) = &p.multicast {
-                let g: Ipv4Addr = group
-                    .parse()
-                    .map_err(|e| bad(format!("multicast group {group:?}: {e}")))?;
+            let group = match &p.multicast {
+                Some(g) => Some(
+                    g.parse::<Ipv4Addr>()
+                        .map_err(|e| bad(format!("multicast group {g:?}: {e}")))?,
+                ),
+                None if p.interface.is_some() => return Err(bad("`interface` only applies with `multicast`".into())),
+                None => None,
+            };
+            // Several drivers (one per NatNet rigid body) may share a multicast port.
+            let socket = bind_udp(addr, group.is_some(), p.recv_buffer_bytes.unwrap_or(4 << 20))
+                .map_err(|e| io(format!("binding {addr}"), e))?;
+            if let Some(g) = group {
                 let iface: Ipv4Addr = match &p.interface {
                     Some(i) => i.parse().map_err(|e| bad(format!("interface {i:?}: {e}")))?,
                     None => Ipv4Addr::UNSPECIFIED,
                 };
-                s.join_multicast_v4(g, iface)
+                socket
+                    .join_multicast_v4(&g, &iface)
                     .map_err(|e| io(format!("joining multicast group {g} on {iface}"), e))?;
-            } else if p.interface.is_some() {
-                return Err(bad("`interface` only applies with `multicast`".into()));
             }
-            s.set_read_timeout(Some(POLL))
+            socket
+                .set_read_timeout(Some(POLL))
                 .map_err(|e| io("setting the socket's read timeout".into(), e))?;
-            Ok(Source::Live(s))
+            Ok(Source::Live {
+                socket,
+                buf: vec![0; MAX_DATAGRAM],
+            })
         }
         (None, Some(path)) => {
-            if p.multicast.is_some() || p.interface.is_some() {
-                return Err(bad("`multicast` and `interface` only apply with `bind`".into()));
+            if p.multicast.is_some() || p.interface.is_some() || p.recv_buffer_bytes.is_some() {
+                return Err(bad(
+                    "`multicast`, `interface` and `recv_buffer_bytes` only apply with `bind`".into(),
+                ));
             }
             let bytes = std::fs::read(path).map_err(|e| io(format!("reading capture {path}"), e))?;
             let datagrams = if is_capture(&bytes) {
@@ -243,6 +268,26 @@ fn open_source(p: &SourceParams, driver: &str) -> Result<Source, DriverError> {
             })
         }
     }
+}
+
+/// Binds a UDP socket to the first address of `addr` that binds, with `SO_REUSEADDR` when
+/// `reuse` and a receive buffer of `recv_buffer` bytes (best effort).
+fn bind_udp(addr: &str, reuse: bool, recv_buffer: usize) -> std::io::Result<UdpSocket> {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let mut last = std::io::Error::new(std::io::ErrorKind::InvalidInput, "no address to bind");
+    for a in addr.to_socket_addrs()? {
+        let s = Socket::new(Domain::for_address(a), Type::DGRAM, Some(Protocol::UDP))?;
+        if reuse {
+            s.set_reuse_address(true)?;
+        }
+        // The kernel caps the size; a smaller buffer only means less slack for bursts.
+        let _ = s.set_recv_buffer_size(recv_buffer);
+        match s.bind(&a.into()) {
+            Ok(()) => return Ok(s.into()),
+            Err(e) => last = e,
+        }
+    }
+    Err(last)
 }
 
 /// The [`Driver`] of a [`DatagramDevice`] fed from a socket or a capture.
@@ -292,10 +337,18 @@ impl<D: DatagramDevice + 'static> UdpDriver<D> {
                 return Ok(None);
             }
             match &mut self.source {
-                Source::Live(s) => match s.recv() {
+                Source::Live { socket, buf } => match socket.recv_from(buf) {
                     // A live socket receives only what was sent to its port: the destination
                     // port filters of capture replay (Ouster IMU packets) do not apply.
-                    Ok(d) => return Ok(Some((Datagram { dst: None, ..d }, clock.now()))),
+                    Ok((n, from)) => {
+                        let d = Datagram {
+                            capture_time_ns: None,
+                            src: Some(from),
+                            dst: None,
+                            payload: buf[..n].to_vec(),
+                        };
+                        return Ok(Some((d, clock.now())));
+                    }
                     Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
                         if self.end.is_some_and(|end| clock.now() > end) {
                             return Ok(None);
@@ -423,7 +476,7 @@ impl<D: DatagramDevice + 'static> Driver for UdpDriver<D> {
 
     fn local_addr(&self) -> Option<SocketAddr> {
         match &self.source {
-            Source::Live(s) => s.local_addr().ok(),
+            Source::Live { socket, .. } => socket.local_addr().ok(),
             Source::Replay { .. } => None,
         }
     }
