@@ -6,6 +6,9 @@
 //! `latency_ns` (the network's latency floor, 0) and `clock_hz` (Motive's high-resolution
 //! clock; by default taken from the server info the server sends on connect).
 //!
+//! A stream carries one body, so several bodies are several drivers (distinct `name`s). With
+//! `multicast` the drivers bind with `SO_REUSEADDR` and may all listen on the same port.
+//!
 //! Stamping (unsynced, with a clock): each frame carries the server's camera mid-exposure and
 //! transmit times in clock ticks. The transmit tick and the arrival feed a [`ClockStamper`]
 //! (hull estimator), which maps it to global time; the stamp is that minus the frame's own

@@ -11,7 +11,8 @@
 //! azimuths `[j, j + 1) * 360 / columns` degrees; a firing lands in the bin of its azimuth (the
 //! last firing of a bin wins). The `RayTable` holds the bin centres, so a cell's direction is
 //! off by at most half a bin (0.1 degree by default). A revolution is published when the
-//! azimuth wraps, and at the end of a capture.
+//! azimuth wraps, and at the end of a capture. In dual-return mode the two blocks of a pair
+//! share their azimuths, so the later block of each pair fills the bins.
 //!
 //! Stamping (unsynced, with a clock): each packet's timestamp (microseconds past the hour,
 //! unwrapped across hours) and its arrival feed a [`ClockStamper`] (hull estimator); a
