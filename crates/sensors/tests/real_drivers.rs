@@ -138,10 +138,15 @@ impl Live {
 
     /// Stops the run (or waits for its end) and returns the stream's report.
     fn finish(self, stop: bool) -> StreamReport {
+        let Live {
+            stop: flag, run, fifo, ..
+        } = self;
+        // Detach first, so that the writer removes the segment when the run ends.
+        drop(fifo);
         if stop {
-            self.stop.store(true, Ordering::Relaxed);
+            flag.store(true, Ordering::Relaxed);
         }
-        self.run.join().unwrap().unwrap().remove(0)
+        run.join().unwrap().unwrap().remove(0)
     }
 }
 
