@@ -697,3 +697,107 @@ fn natnet_drivers_share_a_multicast_port_one_body_each() {
         check_expected_pose(&r.kept[0]);
     }
 }
+
+/// The real NatNet frame with its frame number and server times replaced (the timing block
+/// ends the frame: timestamp f64, mid-exposure, data received and transmit u64, params i16 and
+/// a 4-byte end marker). The decoder checks the offsets.
+fn natnet_frame_at(template: &[u8], frame: u32, timestamp_s: f64, mid: u64, transmit: u64) -> Vec<u8> {
+    let mut p = template.to_vec();
+    let n = p.len();
+    p[4..8].copy_from_slice(&frame.to_le_bytes());
+    p[n - 38..n - 30].copy_from_slice(&timestamp_s.to_le_bytes());
+    p[n - 30..n - 22].copy_from_slice(&mid.to_le_bytes());
+    p[n - 22..n - 14].copy_from_slice(&(mid + (transmit - mid) / 2).to_le_bytes());
+    p[n - 14..n - 6].copy_from_slice(&transmit.to_le_bytes());
+    let natnet::Message::FrameOfData(f) = NatNetDecoder::default().decode(&p).unwrap() else {
+        panic!()
+    };
+    assert_eq!(
+        (f.frame, f.timing.camera_mid_exposure, f.timing.transmit),
+        (frame, mid, transmit)
+    );
+    p
+}
+
+/// The stamping requirement for NatNet: 120 Hz frames from a server whose clock is
+/// offset and 40 ppm fast, with 4 to 6 ms of processing between mid-exposure and transmit and a
+/// jittery network (200 us floor, exponential tail, some 15 ms stalls), replayed from a capture:
+/// after two seconds every stamp is within 30 us of the true mid-exposure, where arrival
+/// stamping is off by milliseconds.
+#[test]
+fn natnet_stamps_recover_mid_exposure_through_network_jitter() {
+    use rand::{Rng, SeedableRng};
+    let hz: u64 = 3_312_787;
+    let info = natnet_packet("serverinfo_packet_v3.bin");
+    let template = natnet_packet("mocapframe_packet_v3.bin");
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let server_ticks = |t_ns: i64| ((t_ns as f64 * 1.000_040 + 5e12) * hz as f64 / 1e9) as u64;
+    let mut packets: Vec<(f64, Vec<u8>, u16)> = vec![(0.0, info, 1511)];
+    let mut truth = Vec::new();
+    let mut naive_err = Vec::new();
+    let t_first = 50_000_000i64;
+    for k in 0..1200i64 {
+        let mid_ns = t_first + k * 1_000_000_000 / 120;
+        let processing = rng.random_range(4_000_000..6_000_000);
+        let network = 200_000
+            + (-(1.0 - rng.random::<f64>()).ln() * 1_000_000.0) as i64
+            + if rng.random::<f64>() < 0.02 { 15_000_000 } else { 0 };
+        let arrival = mid_ns + processing + network;
+        let p = natnet_frame_at(
+            &template,
+            k as u32,
+            mid_ns as f64 * 1e-9,
+            server_ticks(mid_ns),
+            server_ticks(mid_ns + processing),
+        );
+        packets.push((arrival as f64 * 1e-9, p, 1511));
+        truth.push(Stamp(mid_ns));
+        naive_err.push((arrival - 200_000 - 5_000_000 - mid_ns).abs());
+    }
+    // A pcap's records are in arrival order.
+    packets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let path = temp_file("natnet-jitter.pcap");
+    let refs: Vec<(f64, &[u8], u16)> = packets.iter().map(|(t, p, port)| (*t, p.as_slice(), *port)).collect();
+    write_pcap(&path, &refs);
+    let mut b = ProtocolBridge::new();
+    b.add_from_registry(
+        "natnet",
+        &json!({"capture": path.display().to_string(), "replay": "fast", "latency_ns": 200_000}),
+        None,
+    )
+    .unwrap();
+    let cfg = RunConfig {
+        pace: Pace::Virtual,
+        duration_ns: 3600 * S,
+        warmup_ns: 0,
+        sink: SinkConfig::Memory { keep: 2000 },
+    };
+    let r = b.run(&cfg).unwrap().remove(0);
+    std::fs::remove_file(&path).ok();
+    assert_eq!(r.entries, 1200);
+    let mut worst = 0i64;
+    let mut seen = 0;
+    // Entries are published in arrival order: entry i is the frame of packets[i + 1] (the
+    // server info arrives first), whose frame number indexes its true mid-exposure.
+    for (buf, (_, packet, _)) in r.kept.iter().zip(&packets[1..]) {
+        let (h, msg) = decode(buf.as_slice()).unwrap();
+        assert!(matches!(msg, Message::Pose(_)));
+        let natnet::Message::FrameOfData(f) = NatNetDecoder::default().decode(packet).unwrap() else {
+            panic!("not a frame")
+        };
+        let t = truth[f.frame as usize];
+        if t.0 > t_first + 2 * S {
+            worst = worst.max((h.meta.stamp - t).abs());
+            seen += 1;
+        }
+    }
+    assert!(seen > 900, "{seen} frames checked");
+    naive_err.sort_unstable();
+    let naive_p99 = naive_err[naive_err.len() * 99 / 100];
+    eprintln!("natnet stamps: worst error {worst} ns over {seen} frames; arrival stamping p99 {naive_p99} ns");
+    assert!(
+        worst < 30_000,
+        "worst stamp error {worst} ns (arrival stamping p99 {naive_p99} ns)"
+    );
+    assert!(naive_p99 > 1_000_000, "the network jitter is real: {naive_p99} ns");
+}
