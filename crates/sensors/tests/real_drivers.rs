@@ -801,3 +801,75 @@ fn natnet_stamps_recover_mid_exposure_through_network_jitter() {
     );
     assert!(naive_p99 > 1_000_000, "the network jitter is real: {naive_p99} ns");
 }
+
+/// Ouster stamps by the sensor clock: 20 scans at 10 Hz made from the real OS-1 capture (each
+/// round moves the column timestamps on by 100 ms and the frame id by one), from a sensor whose
+/// clock is 3 s behind and 30 ppm slow, over a jittery link (100 us floor, exponential tail of
+/// 0.5 ms mean, in order), replayed from a capture. Every scan's stamp after the first second is within
+/// 50 us of the true instant of its middle column.
+#[test]
+fn ouster_stamps_follow_the_sensor_clock_through_network_jitter() {
+    use rand::{Rng, SeedableRng};
+    let stem = "OS-1-32-G_v2.1.1_1024x10";
+    let meta = OusterMeta::from_json(&String::from_utf8(common::data(&format!("lidar/{stem}.json"))).unwrap()).unwrap();
+    let (datagrams, _) = read_capture(&common::data(&format!("lidar/{stem}.pcap"))).unwrap();
+    let lidar: Vec<Vec<u8>> = datagrams
+        .into_iter()
+        .filter(|d| d.dst_port() == Some(meta.udp_port_lidar))
+        .map(|d| d.payload)
+        .collect();
+    let column = meta.packet_size() / meta.columns_per_packet;
+    let col_ts = |p: &[u8], c: usize| u64::from_le_bytes(p[c * column..c * column + 8].try_into().unwrap());
+    let ts0 = col_ts(&lidar[0], 0) as i64;
+    // Global time of a device time: the device clock runs 30 ppm slow, 3 s behind.
+    let global = |dev: i64| ((dev - ts0) as f64 / (1.0 - 30e-6)) as i64 + 3 * S;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let mut packets: Vec<(f64, Vec<u8>, u16)> = Vec::new();
+    let mut truth = Vec::new();
+    let mut prev_arrival = 0i64;
+    for k in 0..20u64 {
+        let (mut lo, mut hi) = (u64::MAX, 0);
+        for p in &lidar {
+            let mut p = p.clone();
+            for c in 0..meta.columns_per_packet {
+                let o = c * column;
+                let ts = col_ts(&p, c) + k * 100_000_000;
+                p[o..o + 8].copy_from_slice(&ts.to_le_bytes());
+                let fid = u16::from_le_bytes([p[o + 10], p[o + 11]]).wrapping_add(k as u16);
+                p[o + 10..o + 12].copy_from_slice(&fid.to_le_bytes());
+                (lo, hi) = (lo.min(ts), hi.max(ts));
+            }
+            let last = col_ts(&p, meta.columns_per_packet - 1) as i64;
+            let delay = 100_000 + (-(1.0 - rng.random::<f64>()).ln() * 500_000.0) as i64;
+            // A link is a queue: it delays packets but does not reorder them.
+            let arrival = (global(last) + delay).max(prev_arrival + 1_000);
+            prev_arrival = arrival;
+            packets.push((arrival as f64 * 1e-9, p, meta.udp_port_lidar));
+        }
+        truth.push(Stamp(global((lo + (hi - lo) / 2) as i64)));
+    }
+    let path = temp_file("ouster-jitter.pcap");
+    let refs: Vec<(f64, &[u8], u16)> = packets.iter().map(|(t, p, port)| (*t, p.as_slice(), *port)).collect();
+    write_pcap(&path, &refs);
+    let r = replay(
+        "ouster",
+        json!({
+            "capture": path.display().to_string(),
+            "metadata": data_path(&format!("lidar/{stem}.json")),
+            "replay": "fast",
+            "latency_ns": 100_000,
+        }),
+    );
+    std::fs::remove_file(&path).ok();
+    assert_eq!((r.entries, r.rejected), (20, 0));
+    // The replay's global time 0 is the first datagram's arrival.
+    let origin = Stamp((packets[0].0 * 1e9).round() as i64);
+    let mut worst = 0;
+    for (k, buf) in r.kept.iter().enumerate().skip(10) {
+        let (h, _) = decode(buf.as_slice()).unwrap();
+        let err = (h.meta.stamp - (truth[k] - origin.0)).abs();
+        worst = worst.max(err);
+    }
+    eprintln!("ouster stamps: worst error {worst} ns over scans 10..20");
+    assert!(worst < 50_000, "worst stamp error {worst} ns");
+}
