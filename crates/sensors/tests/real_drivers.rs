@@ -873,3 +873,83 @@ fn ouster_stamps_follow_the_sensor_clock_through_network_jitter() {
     eprintln!("ouster stamps: worst error {worst} ns over scans 10..20");
     assert!(worst < 50_000, "worst stamp error {worst} ns");
 }
+
+/// Bad input never stops a driver: for every device, a capture of real packets mixed with
+/// random, truncated and bit-flipped ones replays to the end without a panic or an error, and
+/// the real packets after the damage still decode.
+#[test]
+fn damaged_and_random_datagrams_never_stop_a_driver() {
+    use rand::{Rng, SeedableRng};
+    let (vlp, _) = read_capture(&common::data("lidar/VLI-16-one-packet.pcap")).unwrap();
+    let (os1, _) = read_capture(&common::data("lidar/OS-1-32-G_v2.1.1_1024x10.pcap")).unwrap();
+    let os1: Vec<Vec<u8>> = os1.into_iter().map(|d| d.payload).collect();
+    let cases: Vec<(&str, Value, Vec<Vec<u8>>)> = vec![
+        (
+            "natnet",
+            json!({}),
+            vec![
+                natnet_packet("serverinfo_packet_v3.bin"),
+                natnet_packet("mocapframe_packet_v3.bin"),
+            ],
+        ),
+        (
+            "ouster",
+            json!({"metadata": data_path("lidar/OS-1-32-G_v2.1.1_1024x10.json"), "partial_scans": true}),
+            os1,
+        ),
+        ("vlp16", json!({}), vec![vlp[0].payload.clone()]),
+        ("dtrack", json!({}), vec![dtrack_wire().into_bytes()]),
+        (
+            "sick_lms",
+            json!({"values": 5}),
+            vec![common::testdata("sick/measured_values_cm.bin")],
+        ),
+    ];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    for (driver, mut params, good) in cases {
+        let mut packets: Vec<Vec<u8>> = Vec::new();
+        for round in 0..200 {
+            let g = &good[round % good.len()];
+            let bad = match rng.random_range(0..4) {
+                0 => (0..rng.random_range(0..2000)).map(|_| rng.random()).collect(),
+                1 => g[..rng.random_range(0..g.len())].to_vec(),
+                2 => {
+                    let mut b = g.clone();
+                    for _ in 0..rng.random_range(1..8) {
+                        let i = rng.random_range(0..b.len());
+                        b[i] ^= 1 << rng.random_range(0..8);
+                    }
+                    b
+                }
+                _ => (0..g.len()).map(|_| rng.random()).collect(),
+            };
+            packets.push(bad);
+            packets.push(g.clone());
+        }
+        let path = temp_file(&format!("damaged-{driver}.pcap"));
+        let port = if driver == "ouster" { 7502 } else { 5000 };
+        let refs: Vec<(f64, &[u8], u16)> = packets
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (k as f64 * 1e-3, p.as_slice(), port))
+            .collect();
+        write_pcap(&path, &refs);
+        params["capture"] = json!(path.display().to_string());
+        params["replay"] = json!("fast");
+        let r = replay(driver, params);
+        std::fs::remove_file(&path).ok();
+        assert!(r.rejected > 0, "{driver}: nothing rejected");
+        // Every good frame, pose or scan after a bad datagram is still published (an Ouster scan
+        // or a VLP-16 revolution gathers many of them).
+        let least = match driver {
+            "natnet" => 100,
+            "dtrack" | "sick_lms" => 200,
+            _ => 1,
+        };
+        assert!(r.entries >= least, "{driver}: {} entries", r.entries);
+        eprintln!(
+            "{driver}: {} entries, {} rejected of 400 datagrams",
+            r.entries, r.rejected
+        );
+    }
+}
