@@ -1,0 +1,251 @@
+//! `syncscan node bridge`: the protocol bridge of a pipeline. Every driver sensor of the pipeline
+//! file runs in real time on the run's global clock into its Multi-Buffer `<prefix>.<name>`;
+//! at the end (the run's length, or stop) the node writes per stream the rate, entries and the
+//! stamp errors against the simulation's truth.
+//!
+//! Each driver is wrapped in a [`Tap`] that ends its stream when the node is stopped (so the
+//! bridge's threads finish and drop their writers), records every stamp error (for the report's
+//! histograms), and after a restart skips the readings the crashed bridge already published.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use serde::{Deserialize, Serialize};
+use syncscan_core::wire::Meta;
+use syncscan_core::{SensorInfo, Stamp};
+use syncscan_sensors::bridge::{drivers, Driver, DriverArgs, DriverError, ProtocolBridge, Reading, RunConfig, SinkConfig, Timing};
+use syncscan_sensors::sim::{Pace, SimClock};
+
+use super::{write_json_atomic, NodeCtx, NodeError};
+use crate::config::Pipeline;
+
+/// Most stamp errors kept per stream.
+const MAX_ERRORS: usize = 100_000;
+
+/// One stream in the bridge's stats file.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct BridgeStream {
+    /// Stream name.
+    pub stream: String,
+    /// Multi-Buffer topic.
+    pub topic: String,
+    /// `range`, `pose` or `image`.
+    pub kind: String,
+    /// Stamping method (`h_synced`, ...).
+    pub sync: String,
+    /// Nominal rate, Hz.
+    pub nominal_hz: f64,
+    /// Measured rate, Hz.
+    pub rate_hz: f64,
+    /// Entries published.
+    pub entries: u64,
+    /// Readings that could not be stamped.
+    pub unstamped: u64,
+    /// Median absolute stamp error after the warm-up, ns.
+    pub stamp_err_p50_ns: i64,
+    /// 99th percentile absolute stamp error, ns.
+    pub stamp_err_p99_ns: i64,
+    /// Largest absolute stamp error, ns.
+    pub stamp_err_max_ns: i64,
+    /// Signed stamp errors (stamp minus truth) after the warm-up, ns (at most 100 000).
+    pub stamp_errors_ns: Vec<i64>,
+    /// CPU of the stream's thread, percent of one core.
+    pub cpu_percent: f64,
+}
+
+/// The bridge's stats file.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct BridgeReport {
+    /// Its process id.
+    pub pid: u32,
+    /// Whether the run completed (written at the end only).
+    pub finished: bool,
+    /// Global time the bridge started at, ns (0 for the first start, later after a restart).
+    pub started_at_ns: i64,
+    /// Per stream, in pipeline order.
+    pub streams: Vec<BridgeStream>,
+}
+
+/// A driver with a stop switch, a stamp error log and a skip horizon; see the module docs.
+struct Tap {
+    inner: Box<dyn Driver>,
+    stop: Arc<AtomicBool>,
+    skip_before: Stamp,
+    warmup_ns: i64,
+    errors: Arc<Mutex<Vec<i64>>>,
+}
+
+impl Driver for Tap {
+    fn describe(&self) -> SensorInfo {
+        self.inner.describe()
+    }
+    fn timing(&self) -> Timing {
+        self.inner.timing()
+    }
+    fn max_entry_bytes(&self) -> usize {
+        self.inner.max_entry_bytes()
+    }
+    fn open(&mut self, clock: &mut SimClock) -> Result<(), DriverError> {
+        self.inner.open(clock)
+    }
+    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+        loop {
+            // Relaxed: the flag carries no data, it only ends the stream.
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            let Some(r) = self.inner.read(clock)? else {
+                return Ok(None);
+            };
+            if r.arrival >= self.skip_before {
+                return Ok(Some(r));
+            }
+            // Published by the bridge before its restart: keep the stamper's state, skip it.
+            let _ = self.inner.stamp(&r);
+        }
+    }
+    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
+        let s = self.inner.stamp(reading)?;
+        if let Some(truth) = reading.truth {
+            if truth.0 >= self.warmup_ns {
+                let mut e = self.errors.lock().unwrap_or_else(|p| p.into_inner());
+                if e.len() < MAX_ERRORS {
+                    e.push(s - truth);
+                }
+            }
+        }
+        Some(s)
+    }
+    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        self.inner.encode(meta, out)
+    }
+}
+
+fn abs_quantile(errors: &[i64], q: f64) -> i64 {
+    if errors.is_empty() {
+        return 0;
+    }
+    let mut a: Vec<i64> = errors.iter().map(|e| e.saturating_abs()).collect();
+    a.sort_unstable();
+    a[((a.len() as f64 * q).ceil() as usize).clamp(1, a.len()) - 1]
+}
+
+/// Runs the pipeline's driver sensors until the pipeline's length (global time) or stop.
+pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError> {
+    let world = Arc::new(pipeline.world().map_err(NodeError::Config)?);
+    let started_at = ctx.clock.now().0.max(0);
+    // One bridge per slot count (a bridge's buffers share it); sensor ids are pipeline-wide.
+    let mut groups: BTreeMap<u32, ProtocolBridge> = BTreeMap::new();
+    let mut taps: Vec<(String, Arc<Mutex<Vec<i64>>>)> = Vec::new();
+    for (i, (sensor, driver, params)) in pipeline.driver_sensors().enumerate() {
+        let inner = drivers::create(
+            driver,
+            &DriverArgs {
+                id: i as u32 + 1,
+                params,
+                world: Some(&world),
+            },
+        )
+        .map_err(|e| NodeError::Config(format!("sensor {:?}: {e}", sensor.name)))?;
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        taps.push((sensor.name.clone(), errors.clone()));
+        let tap = Tap {
+            inner,
+            stop: ctx.stop.clone(),
+            skip_before: Stamp(started_at),
+            warmup_ns: (pipeline.warmup * 1e9) as i64,
+            errors,
+        };
+        groups
+            .entry(sensor.slots)
+            .or_default()
+            .add(Box::new(tap))
+            .map_err(|e| NodeError::Config(e.to_string()))?;
+    }
+    if taps.is_empty() {
+        return Err(NodeError::Config("the pipeline has no driver sensors".into()));
+    }
+    let pace = Pace::RealTime {
+        start: ctx.clock.start_instant(),
+    };
+    let duration_ns = (pipeline.seconds * 1e9) as i64;
+    let handles: Vec<_> = groups
+        .into_iter()
+        .map(|(slots, bridge)| {
+            let cfg = RunConfig {
+                pace,
+                duration_ns,
+                warmup_ns: (pipeline.warmup * 1e9) as i64,
+                sink: SinkConfig::Shm {
+                    prefix: ctx.prefix.clone(),
+                    slots,
+                },
+            };
+            std::thread::spawn(move || bridge.run(&cfg))
+        })
+        .collect();
+    let mut reports = Vec::new();
+    let mut first_err = None;
+    for h in handles {
+        match h.join() {
+            Ok(Ok(r)) => reports.extend(r),
+            Ok(Err(e)) => {
+                ctx.stop.store(true, Ordering::Relaxed);
+                first_err.get_or_insert(e.to_string());
+            }
+            Err(_) => {
+                ctx.stop.store(true, Ordering::Relaxed);
+                first_err.get_or_insert("a bridge thread panicked".into());
+            }
+        }
+    }
+    if let Some(e) = first_err {
+        return Err(NodeError::App(e));
+    }
+    let mut streams = Vec::new();
+    for (name, errors) in &taps {
+        let Some(r) = reports.iter().find(|r| &r.stream == name) else {
+            continue;
+        };
+        let errors = errors.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        streams.push(BridgeStream {
+            stream: r.stream.clone(),
+            topic: r.topic.clone(),
+            kind: format!("{:?}", r.kind).to_lowercase(),
+            sync: r.method.name().into(),
+            nominal_hz: r.nominal_hz,
+            rate_hz: r.rate_hz,
+            entries: r.entries,
+            unstamped: r.unstamped,
+            stamp_err_p50_ns: abs_quantile(&errors, 0.5),
+            stamp_err_p99_ns: abs_quantile(&errors, 0.99),
+            stamp_err_max_ns: errors.iter().map(|e| e.saturating_abs()).max().unwrap_or(0),
+            stamp_errors_ns: errors,
+            cpu_percent: r.cpu_percent,
+        });
+    }
+    let report = BridgeReport {
+        pid: std::process::id(),
+        finished: true,
+        started_at_ns: started_at,
+        streams,
+    };
+    if let Some(p) = &ctx.stats {
+        write_json_atomic(p, &report)?;
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_of_absolute_errors() {
+        assert_eq!(abs_quantile(&[], 0.5), 0);
+        let e = [-5, 1, 2, -3, 4];
+        assert_eq!(abs_quantile(&e, 0.5), 3);
+        assert_eq!(abs_quantile(&e, 0.99), 5);
+    }
+}

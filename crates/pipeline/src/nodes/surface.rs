@@ -1,0 +1,305 @@
+//! `syncscan node surface`: online surface reconstruction as its own process (issue #8).
+//!
+//! Range streams and the pose stream are read with the **fifo** pattern (nothing lost to slow
+//! meshing); each range stream has its own [`Fuser`] that places its frames in the world with
+//! the pose interpolated at the frame's stamp. The fused point batches go through the node's
+//! own Multi-Buffer `<prefix>.<app>.points` into a [`SurfaceNode`] (from `syncscan-apps`),
+//! which integrates them, colours the model from the camera read with the **latest** pattern,
+//! and publishes the current mesh on the latest-pattern output buffer `<prefix>.mesh`. On stop
+//! (or when every range stream has closed) the node drains its inputs, publishes a last mesh and
+//! writes it as binary PLY.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use syncscan_apps::surface::node::{SurfaceNode, SurfaceNodeConfig};
+use syncscan_apps::surface::ply;
+use syncscan_core::wire::{self, Message, Meta};
+use syncscan_core::{PointBatchView, PoseSample, SensorModel, Stamp, SyncKind};
+use syncscan_fusion::{Fuser, FuserConfig, PoseTrack, TrackConfig};
+use syncscan_shm::{FifoOptions, FifoReader, WriterOptions};
+
+use super::{aligned, is_closed, write_atomic, InputStats, NodeCtx, NodeError, NodeReport, StatsWriter};
+
+/// Arguments of the surface node.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfaceArgs {
+    /// App name (names its points buffer).
+    pub name: String,
+    /// Range streams (fifo).
+    pub range: Vec<String>,
+    /// The pose stream (fifo).
+    pub pose: String,
+    /// The camera stream (latest), if any.
+    pub camera: Option<String>,
+    /// Voxel edge, m.
+    pub voxel: f32,
+    /// Slot capacity of the mesh buffer, bytes.
+    pub mesh_capacity: usize,
+    /// Where to write the final mesh.
+    pub out: Option<PathBuf>,
+}
+
+struct RangeIn {
+    name: String,
+    reader: FifoReader,
+    fuser: Fuser,
+    id: u32,
+    closed: bool,
+}
+
+fn buf_err(topic: &str) -> impl Fn(String) -> NodeError + '_ {
+    move |detail| NodeError::Buffer {
+        topic: topic.to_string(),
+        detail,
+    }
+}
+
+/// Runs the surface node until stop or until every range stream has closed.
+pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
+    if args.range.is_empty() {
+        return Err(NodeError::Config("the surface node needs at least one range stream".into()));
+    }
+    if !(args.voxel.is_finite() && args.voxel > 0.0) {
+        return Err(NodeError::Config(format!("voxel size {} must be positive", args.voxel)));
+    }
+    let pose_info = ctx.sensor_info(&args.pose)?;
+    let pose_topic = ctx.topic(&args.pose);
+    ctx.wait_for(&pose_topic)?;
+    let mut pose_reader =
+        FifoReader::open(&pose_topic, FifoOptions::default()).map_err(|e| buf_err(&pose_topic)(e.to_string()))?;
+    let mut ranges = Vec::new();
+    let mut max_cells = 1usize;
+    for name in &args.range {
+        let info = ctx.sensor_info(name)?;
+        let SensorModel::Range { nu, nv, model } = &info.model else {
+            return Err(NodeError::Stream {
+                topic: ctx.topic(name),
+                detail: "is not a range stream".into(),
+            });
+        };
+        max_cells = max_cells.max(*nu as usize * *nv as usize);
+        let cfg = FuserConfig::new(info.id, model.clone(), pose_info.id, info.local_t_sensor);
+        let fuser = Fuser::new(cfg).map_err(|e| NodeError::Config(format!("fusing {name}: {e}")))?;
+        let topic = ctx.topic(name);
+        ctx.wait_for(&topic)?;
+        let reader = FifoReader::open(&topic, FifoOptions::default()).map_err(|e| buf_err(&topic)(e.to_string()))?;
+        ranges.push(RangeIn {
+            name: name.clone(),
+            reader,
+            fuser,
+            id: info.id,
+            closed: false,
+        });
+    }
+
+    // The fused frames' buffer, read by the SurfaceNode with the fifo pattern.
+    let points_topic = ctx.topic(&format!("{}.points", args.name));
+    let pts = vec![[0f32; 3]; max_cells];
+    let points_len = Message::PointBatch(PointBatchView {
+        origin: [0.0; 3],
+        points: &pts,
+    })
+    .encoded_len();
+    let mut points_writer = WriterOptions::new(&points_topic)
+        .slots(32)
+        .capacity(points_len.next_multiple_of(64))
+        .create()
+        .map_err(|e| buf_err(&points_topic)(e.to_string()))?;
+    drop(pts);
+
+    let mut cfg = SurfaceNodeConfig::new(&ctx.prefix, args.voxel);
+    cfg.points_topic = points_topic.clone();
+    cfg.mesh_topic = ctx.topic("mesh");
+    cfg.mesh_capacity = args.mesh_capacity;
+    cfg.camera_topic = args.camera.as_ref().map(|c| ctx.topic(c));
+    let mut node = SurfaceNode::open(cfg).map_err(|e| NodeError::App(e.to_string()))?;
+    // Camera poses come from the same pose stream (kept in a track shared with the node).
+    let track = Arc::new(Mutex::new(
+        PoseTrack::new(pose_info.id, TrackConfig::default()).map_err(|e| NodeError::Config(e.to_string()))?,
+    ));
+    if let Some(cam) = &args.camera {
+        let info = ctx.sensor_info(cam)?;
+        let SensorModel::Camera(model) = info.model else {
+            return Err(NodeError::Stream {
+                topic: ctx.topic(cam),
+                detail: "is not a camera stream".into(),
+            });
+        };
+        ctx.wait_for(&ctx.topic(cam))?;
+        let t = track.clone();
+        let local_t_camera = info.local_t_sensor;
+        let poses = move |stamp: Stamp| {
+            let t = t.lock().unwrap_or_else(|p| p.into_inner());
+            t.lookup(stamp).ok().map(|l| l.pose.compose(&local_t_camera))
+        };
+        node = node
+            .with_camera(model, Box::new(poses))
+            .map_err(|e| NodeError::App(e.to_string()))?;
+    }
+
+    let mut report = NodeReport::new("surface");
+    for r in &ranges {
+        report.inputs.insert(r.name.clone(), InputStats::new("fifo"));
+    }
+    report.inputs.insert(args.pose.clone(), InputStats::new("fifo"));
+    let mut stats = StatsWriter::new(ctx.stats.clone());
+    let mut seq = 0u64;
+    let mut mesh_lag: Vec<i64> = Vec::new();
+    let mut pose_closed = false;
+    let mut last_progress = Instant::now();
+    loop {
+        let stopping = ctx.stopped();
+        let mut got = 0usize;
+        // Poses first, so that the range frames of this turn find their bracketing samples.
+        if !pose_closed {
+            loop {
+                match pose_reader.try_next() {
+                    Ok(Some(e)) => {
+                        got += 1;
+                        let now = ctx.clock.now();
+                        let b = aligned(e.bytes());
+                        if let Ok((h, Message::Pose(p))) = wire::decode(b.bytes()) {
+                            let s = PoseSample::from_message(&h, &p);
+                            if let Some(st) = report.inputs.get_mut(&args.pose) {
+                                st.consumed(h.meta.stamp, now);
+                            }
+                            track.lock().unwrap_or_else(|p| p.into_inner()).push(s);
+                            for r in &mut ranges {
+                                r.fuser.push_pose(s);
+                            }
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) if is_closed(&e) => {
+                        pose_closed = true;
+                        break;
+                    }
+                    Err(syncscan_shm::RecvError::WriterDead { .. }) => break,
+                    Err(e) => return Err(buf_err(&pose_topic)(e.to_string())),
+                }
+            }
+        }
+        for r in &mut ranges {
+            if r.closed {
+                continue;
+            }
+            loop {
+                match r.reader.try_next() {
+                    Ok(Some(e)) => {
+                        got += 1;
+                        let now = ctx.clock.now();
+                        let b = aligned(e.bytes());
+                        if let Ok((h, Message::RangeImage(view))) = wire::decode(b.bytes()) {
+                            if h.meta.sensor_id == r.id {
+                                r.fuser.push_range(&h.meta, view);
+                                if let Some(st) = report.inputs.get_mut(&r.name) {
+                                    st.consumed(h.meta.stamp, now);
+                                }
+                            }
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) if is_closed(&e) => {
+                        r.closed = true;
+                        break;
+                    }
+                    Err(syncscan_shm::RecvError::WriterDead { .. }) => break,
+                    Err(e) => return Err(buf_err(&ctx.topic(&r.name))(e.to_string())),
+                }
+            }
+            let ended = r.closed || stopping;
+            if ended {
+                r.fuser.finish();
+            }
+            while let Some(frame) = r.fuser.poll() {
+                let meta = Meta {
+                    sensor_id: frame.sensor_id,
+                    sequence: seq,
+                    stamp: frame.stamp,
+                    sync: SyncKind::HSynced,
+                };
+                let msg = Message::PointBatch(frame.points.view());
+                let mut loan = points_writer.loan().map_err(|e| buf_err(&points_topic)(e.to_string()))?;
+                let n = wire::encode(&msg, &meta, loan.buf_mut()).map_err(|e| buf_err(&points_topic)(e.to_string()))?;
+                loan.publish(n, frame.stamp)
+                    .map_err(|e| buf_err(&points_topic)(e.to_string()))?;
+                seq += 1;
+                r.fuser.recycle(frame);
+            }
+        }
+        let all_closed = ranges.iter().all(|r| r.closed);
+        let published = node
+            .step(Duration::from_millis(if got == 0 { 10 } else { 0 }))
+            .map_err(|e| NodeError::App(e.to_string()))?;
+        if published {
+            if let Some(s) = node.stats().published_stamp {
+                mesh_lag.push(ctx.clock.now().0 - s.0);
+            }
+        }
+        let finishing = stopping || all_closed;
+        if finishing {
+            // Integrate what is still in the points buffer, then the last mesh.
+            while node.stats().frames < seq {
+                let before = node.stats().frames;
+                node.step(Duration::from_millis(50))
+                    .map_err(|e| NodeError::App(e.to_string()))?;
+                if node.stats().frames == before {
+                    break;
+                }
+            }
+            node.publish().map_err(|e| NodeError::App(e.to_string()))?;
+        }
+        for r in &ranges {
+            if let Some(st) = report.inputs.get_mut(&r.name) {
+                st.drops = r.reader.dropped();
+            }
+        }
+        if let Some(st) = report.inputs.get_mut(&args.pose) {
+            st.drops = pose_reader.dropped();
+        }
+        report.extra = extra(&node, &ranges, &mesh_lag);
+        if finishing || last_progress.elapsed() >= Duration::from_secs(1) {
+            last_progress = Instant::now();
+            stats.maybe_write(&mut report, finishing)?;
+        }
+        if finishing {
+            break;
+        }
+    }
+    if let Some(out) = &args.out {
+        let rec = node.reconstructor();
+        let mesh = rec.mesh();
+        write_atomic(out, &ply::to_binary(&mesh, &rec.ply_comments()))?;
+    }
+    Ok(report)
+}
+
+fn extra(node: &SurfaceNode, ranges: &[RangeIn], mesh_lag: &[i64]) -> serde_json::Value {
+    let st = node.stats();
+    let mut fusion = BTreeMap::new();
+    for r in ranges {
+        let s = r.fuser.stats();
+        let drops: BTreeMap<&str, u64> = s.drops().map(|(k, n)| (k.name(), n)).collect();
+        fusion.insert(
+            r.name.clone(),
+            json!({"received": s.received, "fused": s.fused, "waited": s.waited, "dropped": drops}),
+        );
+    }
+    let mut lag = mesh_lag.to_vec();
+    lag.sort_unstable();
+    json!({
+        "frames": st.frames,
+        "images": st.images,
+        "published": st.published,
+        "triangles": st.triangles,
+        "points_dropped": st.dropped,
+        "too_large": st.too_large,
+        "fusion": fusion,
+        "mesh_lag_p50_ms": lag.get(lag.len() / 2).map(|x| *x as f64 * 1e-6),
+        "mesh_lag_max_ms": lag.last().map(|x| *x as f64 * 1e-6),
+    })
+}

@@ -1,0 +1,262 @@
+//! The summary of a run: one row per stream (rate, entries, drops, latency from acquisition to
+//! consumption, stamp error against the simulation's truth), the applications' figures and the
+//! supervisor's restarts, gathered from the components' stats files; written as
+//! `summary.json` and rendered into the HTML report.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{NodeKind, Pattern, Pipeline};
+use crate::nodes::bridge::BridgeReport;
+use crate::nodes::{write_json_atomic, NodeReport};
+use crate::run::{model_path, RunFiles};
+use crate::supervisor::RunOutcome;
+
+/// One stream of the summary (a contract of `--json`: fields may be added, not renamed).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct StreamRow {
+    /// Stream name.
+    pub stream: String,
+    /// `range`, `pose` or `image`.
+    pub kind: String,
+    /// Stamping method (`h_synced`, `s_synced`, `unsynced_clock`, `unsynced_arrival`; empty
+    /// for replayed and remote streams).
+    pub sync: String,
+    /// Nominal rate, Hz.
+    pub nominal_hz: f64,
+    /// Measured rate, Hz.
+    pub rate_hz: f64,
+    /// Entries published.
+    pub entries: u64,
+    /// Entries in the recording.
+    pub recorded: Option<u64>,
+    /// Entries lost by fifo readers (the applications' and the recorder's) and unstamped
+    /// readings; latest readers skip by design and are not counted.
+    pub drops: u64,
+    /// Entries lost by the fifo readers alone.
+    pub fifo_drops: u64,
+    /// The consumer whose latency is reported (`surface (fifo)`), preferring fifo consumers.
+    pub latency_from: Option<String>,
+    /// Median latency from acquisition to consumption, ms.
+    pub latency_p50_ms: Option<f64>,
+    /// 99th percentile, ms.
+    pub latency_p99_ms: Option<f64>,
+    /// Median absolute stamp error against the truth, µs (after the warm-up).
+    pub stamp_err_p50_us: Option<f64>,
+    /// 99th percentile, µs.
+    pub stamp_err_p99_us: Option<f64>,
+    /// Largest, µs.
+    pub stamp_err_max_us: Option<f64>,
+}
+
+/// The summary (`summary.json`, and `--json` of `run` and `demo`).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    /// The pipeline's name.
+    pub pipeline: String,
+    /// Seconds the run was to last.
+    pub seconds: f64,
+    /// Whether it was interrupted (SIGINT/SIGTERM).
+    pub interrupted: bool,
+    /// Topic prefix of the run.
+    pub prefix: String,
+    /// Per stream.
+    pub streams: Vec<StreamRow>,
+    /// Per component: restarts.
+    pub restarts: BTreeMap<String, u32>,
+    /// Per component: how it ended.
+    pub exits: BTreeMap<String, String>,
+    /// Per application: its node-specific figures.
+    pub apps: BTreeMap<String, serde_json::Value>,
+    /// Files written (model, recording, report, summary).
+    pub files: BTreeMap<String, PathBuf>,
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
+    let text = std::fs::read(path).ok()?;
+    serde_json::from_slice(&text).ok()
+}
+
+#[derive(Deserialize)]
+struct RecordTopic {
+    topic: String,
+    entries: u64,
+    dropped: u64,
+}
+
+#[derive(Deserialize)]
+struct RecordDoc {
+    topics: Vec<RecordTopic>,
+}
+
+/// Gathers the summary of a finished run, writes `summary.json` and the report.
+pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Summary, String> {
+    let bridge: Option<BridgeReport> = read_json(&files.stats("bridge"));
+    let record: Option<RecordDoc> = read_json(&files.stats("record"));
+    let apps: Vec<(String, NodeKind, Option<NodeReport>)> =
+        p.apps.iter().map(|a| (a.name.clone(), a.node, read_json(&files.stats(&a.name)))).collect();
+    let mut rows = Vec::new();
+    let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    let mut errors: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for (name, kind) in p.streams() {
+        let mut row = StreamRow {
+            stream: name.clone(),
+            kind: kind.name().into(),
+            ..Default::default()
+        };
+        if let Some(b) = bridge.as_ref().and_then(|b| b.streams.iter().find(|s| s.stream == name)) {
+            row.sync = b.sync.clone();
+            row.nominal_hz = b.nominal_hz;
+            row.rate_hz = b.rate_hz;
+            row.entries = b.entries;
+            row.drops += b.unstamped;
+            if !b.stamp_errors_ns.is_empty() {
+                row.stamp_err_p50_us = Some(b.stamp_err_p50_ns as f64 * 1e-3);
+                row.stamp_err_p99_us = Some(b.stamp_err_p99_ns as f64 * 1e-3);
+                row.stamp_err_max_us = Some(b.stamp_err_max_ns as f64 * 1e-3);
+                errors.insert(name.clone(), b.stamp_errors_ns.iter().map(|e| *e as f64 * 1e-3).collect());
+            }
+        }
+        let topic = format!("{}.{name}", outcome.status.prefix);
+        if let Some(r) = record.as_ref().and_then(|r| r.topics.iter().find(|t| t.topic == topic)) {
+            row.recorded = Some(r.entries);
+            row.fifo_drops += r.dropped;
+        }
+        // Latency: a fifo consumer first (it sees every entry), else any.
+        let mut best: Option<(bool, String, &crate::nodes::InputStats)> = None;
+        for (app, _, rep) in &apps {
+            let Some(st) = rep.as_ref().and_then(|r| r.inputs.get(&name)) else {
+                continue;
+            };
+            if st.pattern == Pattern::Fifo.name() {
+                row.fifo_drops += st.drops;
+            }
+            let fifo = st.pattern == Pattern::Fifo.name();
+            if st.entries > 0 && best.as_ref().is_none_or(|(f, _, _)| fifo && !f) {
+                best = Some((fifo, format!("{app} ({})", st.pattern), st));
+            }
+        }
+        if let Some((_, from, st)) = best {
+            row.latency_from = Some(from);
+            row.latency_p50_ms = st.latency_p50_ns.map(|x| x as f64 * 1e-6);
+            row.latency_p99_ms = st.latency_p99_ns.map(|x| x as f64 * 1e-6);
+            series.insert(name.clone(), st.latency_series.clone());
+        }
+        row.drops += row.fifo_drops;
+        rows.push(row);
+    }
+    let mut summary = Summary {
+        pipeline: p.name.clone(),
+        seconds: p.seconds,
+        interrupted: outcome.interrupted,
+        prefix: outcome.status.prefix.clone(),
+        streams: rows,
+        ..Default::default()
+    };
+    for c in &outcome.status.components {
+        summary.restarts.insert(c.name.clone(), c.restarts);
+        summary.exits.insert(c.name.clone(), c.last_exit.clone().unwrap_or_else(|| format!("{:?}", c.state).to_lowercase()));
+    }
+    for (name, _, rep) in &apps {
+        if let Some(r) = rep {
+            summary.apps.insert(name.clone(), r.extra.clone());
+        }
+    }
+    if let Some(rec) = &p.record {
+        summary.files.insert("recording".into(), files.dir.join(&rec.out));
+    }
+    if let Some(a) = p.apps.iter().find(|a| a.node == NodeKind::Surface) {
+        summary.files.insert("model".into(), model_path(p, files, &a.name));
+    }
+    let summary_path = files.dir.join("summary.json");
+    summary.files.insert("summary".into(), summary_path.clone());
+    if let Some(out) = &p.report {
+        let path = files.dir.join(out);
+        write_report(p, &summary, &series, &errors, &path)?;
+        summary.files.insert("report".into(), path);
+    }
+    write_json_atomic(&summary_path, &summary).map_err(|e| e.to_string())?;
+    Ok(summary)
+}
+
+fn write_report(
+    p: &Pipeline,
+    s: &Summary,
+    series: &BTreeMap<String, Vec<(f64, f64)>>,
+    errors: &BTreeMap<String, Vec<f64>>,
+    path: &Path,
+) -> Result<(), String> {
+    let mut r = syncscan_report::Report::new(format!("syncscan {}", p.name));
+    r.summary("pipeline", &p.name);
+    r.summary("duration", format!("{:.1} s{}", s.seconds, if s.interrupted { " (interrupted)" } else { "" }));
+    r.summary("scene", format!("{} ({})", p.scene, p.motion));
+    let restarts: u32 = s.restarts.values().sum();
+    r.summary("restarts", restarts.to_string());
+    for (app, extra) in &s.apps {
+        if let Some(t) = extra.get("triangles").and_then(|v| v.as_u64()) {
+            r.summary(format!("{app}: triangles"), t.to_string());
+        }
+        if let Some(x) = extra.get("explored").and_then(|v| v.as_f64()) {
+            r.summary(format!("{app}: explored"), format!("{:.2} %", 100.0 * x));
+        }
+        if let Some(x) = extra.get("mesh_lag_max_ms").and_then(|v| v.as_f64()) {
+            r.summary(format!("{app}: mesh lag (max)"), format!("{x:.0} ms"));
+        }
+    }
+    for row in &s.streams {
+        r.stream(syncscan_report::StreamReport {
+            name: row.stream.clone(),
+            rate_hz: row.rate_hz,
+            entries: row.entries,
+            drops: row.drops,
+            latency_p50_ms: row.latency_p50_ms,
+            latency_p99_ms: row.latency_p99_ms,
+            stamp_errors_us: errors.get(&row.stream).cloned().unwrap_or_default(),
+            latency_ms: series.get(&row.stream).cloned().unwrap_or_default(),
+        });
+    }
+    if let Some(model) = s.files.get("model") {
+        if model.is_file() {
+            r.model_ply(model).map_err(|e| e.to_string())?;
+        }
+    }
+    r.write(path).map_err(|e| e.to_string())
+}
+
+/// The summary as a table (one line per stream).
+pub fn table(s: &Summary) -> String {
+    let mut out = format!(
+        "{:<10} {:<6} {:<16} {:>8} {:>8} {:>8} {:>6} {:>10} {:>10} {:>12} {:>12}\n",
+        "stream", "kind", "sync", "rate Hz", "entries", "recorded", "drops", "lat p50", "lat p99", "stamp p50", "stamp p99"
+    );
+    let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2} ms"));
+    let us = |x: Option<f64>| {
+        x.map_or("-".to_string(), |v| if v < 1.0 { format!("{:.0} ns", v * 1e3) } else { format!("{v:.1} us") })
+    };
+    for r in &s.streams {
+        out.push_str(&format!(
+            "{:<10} {:<6} {:<16} {:>8.2} {:>8} {:>8} {:>6} {:>10} {:>10} {:>12} {:>12}\n",
+            r.stream,
+            r.kind,
+            r.sync,
+            r.rate_hz,
+            r.entries,
+            r.recorded.map_or("-".into(), |x| x.to_string()),
+            r.drops,
+            ms(r.latency_p50_ms),
+            ms(r.latency_p99_ms),
+            us(r.stamp_err_p50_us),
+            us(r.stamp_err_p99_us),
+        ));
+    }
+    let restarts: Vec<String> = s.restarts.iter().filter(|(_, n)| **n > 0).map(|(c, n)| format!("{c} {n}")).collect();
+    if !restarts.is_empty() {
+        out.push_str(&format!("restarts: {}\n", restarts.join(", ")));
+    }
+    for (k, f) in &s.files {
+        out.push_str(&format!("{k}: {}\n", f.display()));
+    }
+    out
+}
