@@ -52,4 +52,12 @@ pub enum Command {
     /// Object recognition in simulation: bottles and glasses on a table, located in the robot
     /// frame and scored against the ground truth.
     Recognize(crate::commands::recognize::Args),
+    /// The simulated 3D-Modeller end to end (bridge, surface, viewer, exploration, recording,
+    /// report): writes DIR/model.ply, DIR/recording.mcap, DIR/report.html and a summary.
+    Demo(crate::commands::demo::Args),
+    /// Run a pipeline file (sensors, buffers, apps and their patterns, outputs) supervised.
+    Run(crate::commands::run::Args),
+    /// One component of a pipeline as its own process (bridge, surface, explore, recognize,
+    /// view); started by `syncscan run`.
+    Node(crate::commands::node::Args),
 }

@@ -25,6 +25,9 @@ fn main() {
         cli::Command::Eval(a) => commands::eval::run(a),
         cli::Command::Explore(a) => commands::explore::run(a),
         cli::Command::Recognize(a) => commands::recognize::run(a),
+        cli::Command::Demo(a) => commands::demo::run(a),
+        cli::Command::Run(a) => commands::run::run(a),
+        cli::Command::Node(a) => commands::node::run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

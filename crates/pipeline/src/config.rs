@@ -815,7 +815,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             None => match node {
                 NodeKind::View => 200,
                 NodeKind::Explore | NodeKind::Recognize => 500,
-                NodeKind::Surface => 100,
+                NodeKind::Surface => 500,
             },
         };
         let restarts = match &a.restarts {

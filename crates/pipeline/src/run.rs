@@ -275,6 +275,8 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                         (p.mesh_capacity >> 20).to_string(),
                         "--out".into(),
                         model_path(p, &files, &app.name).display().to_string(),
+                        "--publish-ms".into(),
+                        app.interval_ms.to_string(),
                     ]);
                 }
                 NodeKind::Explore | NodeKind::Recognize => {
@@ -322,6 +324,8 @@ fn run_app_in_process(app: &crate::config::App, c: &NodeCtx, model: &Path, mesh_
                 voxel: (app.voxel_mm * 1e-3) as f32,
                 mesh_capacity,
                 out: Some(model.to_owned()),
+                publish_interval: Duration::from_millis(app.interval_ms),
+                drain: Duration::from_secs(5),
             },
             c,
         )

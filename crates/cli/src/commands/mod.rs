@@ -3,14 +3,17 @@
 pub mod bench;
 pub mod bridge;
 pub mod decode;
+pub mod demo;
 pub mod eval;
 pub mod explore;
 pub mod info;
+pub mod node;
 pub mod pubsub;
 pub mod recognize;
 pub mod record;
 pub mod replay;
 pub mod replay_mcap;
+pub mod run;
 pub mod sim;
 pub mod sim_sensors;
 pub mod sync;

@@ -322,13 +322,15 @@ impl StatsWriter {
         }
     }
 
-    /// Writes `report` (with percentiles recomputed) if a second has passed or `force`.
+    /// Writes `report` (with percentiles recomputed) if a second has passed or `force` (the final
+    /// write: marks the report finished).
     pub fn maybe_write(&mut self, report: &mut NodeReport, force: bool) -> Result<(), NodeError> {
         let due = force || self.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(1));
         if !due {
             return Ok(());
         }
         self.last = Some(Instant::now());
+        report.finished = force;
         report.seconds = self.start.elapsed().as_secs_f64();
         for s in report.inputs.values_mut() {
             s.finish();

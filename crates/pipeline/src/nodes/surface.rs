@@ -11,11 +11,12 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use syncscan_apps::surface::node::{SurfaceNode, SurfaceNodeConfig};
+use syncscan_apps::surface::node::{NodeStats, SurfaceNode, SurfaceNodeConfig};
 use syncscan_apps::surface::ply;
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{PointBatchView, PoseSample, SensorModel, Stamp, SyncKind};
@@ -41,6 +42,10 @@ pub struct SurfaceArgs {
     pub mesh_capacity: usize,
     /// Where to write the final mesh.
     pub out: Option<PathBuf>,
+    /// Least time between two mesh publications.
+    pub publish_interval: Duration,
+    /// On stop, at most this long is spent integrating what is still queued.
+    pub drain: Duration,
 }
 
 struct RangeIn {
@@ -115,6 +120,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     cfg.points_topic = points_topic.clone();
     cfg.mesh_topic = ctx.topic("mesh");
     cfg.mesh_capacity = args.mesh_capacity;
+    cfg.publish_interval = args.publish_interval;
     cfg.camera_topic = args.camera.as_ref().map(|c| ctx.topic(c));
     let mut node = SurfaceNode::open(cfg).map_err(|e| NodeError::App(e.to_string()))?;
     // Camera poses come from the same pose stream (kept in a track shared with the node).
@@ -146,13 +152,26 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         report.inputs.insert(r.name.clone(), InputStats::new("fifo"));
     }
     report.inputs.insert(args.pose.clone(), InputStats::new("fifo"));
+
+    // Reconstruction in its own thread, so that the fusion loop below consumes the fifo inputs
+    // as they arrive while a frame is integrated or a mesh is published.
+    let published = Arc::new(AtomicU64::new(0));
+    let done = Arc::new(AtomicBool::new(false));
+    let shared = Arc::new(Mutex::new(RecState::default()));
+    let recon = {
+        let (published, done, shared) = (published.clone(), done.clone(), shared.clone());
+        let (clock, drain, out) = (ctx.clock, args.drain, args.out.clone());
+        std::thread::Builder::new()
+            .name("surface-recon".into())
+            .spawn(move || reconstruct(node, &clock, &published, &done, &shared, drain, out.as_deref()))
+            .map_err(|e| NodeError::App(format!("cannot start the reconstruction thread: {e}")))?
+    };
+
     let mut stats = StatsWriter::new(ctx.stats.clone());
     let mut seq = 0u64;
-    let mut mesh_lag: Vec<i64> = Vec::new();
     let mut pose_closed = false;
-    let mut last_progress = Instant::now();
     loop {
-        let stopping = ctx.stopped();
+        let stopping = ctx.stopped() || recon.is_finished();
         let mut got = 0usize;
         // Poses first, so that the range frames of this turn find their bracketing samples.
         if !pose_closed {
@@ -211,8 +230,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                     Err(e) => return Err(buf_err(&ctx.topic(&r.name))(e.to_string())),
                 }
             }
-            let ended = r.closed || stopping;
-            if ended {
+            if r.closed || stopping {
                 r.fuser.finish();
             }
             while let Some(frame) = r.fuser.poll() {
@@ -228,31 +246,11 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                 loan.publish(n, frame.stamp)
                     .map_err(|e| buf_err(&points_topic)(e.to_string()))?;
                 seq += 1;
+                published.store(seq, Ordering::Release);
                 r.fuser.recycle(frame);
             }
         }
-        let all_closed = ranges.iter().all(|r| r.closed);
-        let published = node
-            .step(Duration::from_millis(if got == 0 { 10 } else { 0 }))
-            .map_err(|e| NodeError::App(e.to_string()))?;
-        if published {
-            if let Some(s) = node.stats().published_stamp {
-                mesh_lag.push(ctx.clock.now().0 - s.0);
-            }
-        }
-        let finishing = stopping || all_closed;
-        if finishing {
-            // Integrate what is still in the points buffer, then the last mesh.
-            while node.stats().frames < seq {
-                let before = node.stats().frames;
-                node.step(Duration::from_millis(50))
-                    .map_err(|e| NodeError::App(e.to_string()))?;
-                if node.stats().frames == before {
-                    break;
-                }
-            }
-            node.publish().map_err(|e| NodeError::App(e.to_string()))?;
-        }
+        let finishing = stopping || ranges.iter().all(|r| r.closed);
         for r in &ranges {
             if let Some(st) = report.inputs.get_mut(&r.name) {
                 st.drops = r.reader.dropped();
@@ -261,25 +259,72 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         if let Some(st) = report.inputs.get_mut(&args.pose) {
             st.drops = pose_reader.dropped();
         }
-        report.extra = extra(&node, &ranges, &mesh_lag);
-        if finishing || last_progress.elapsed() >= Duration::from_secs(1) {
-            last_progress = Instant::now();
-            stats.maybe_write(&mut report, finishing)?;
+        if finishing {
+            done.store(true, Ordering::Release);
+            break;
         }
+        report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges);
+        stats.maybe_write(&mut report, false)?;
+        if got == 0 {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    let result = recon
+        .join()
+        .unwrap_or_else(|_| Err(NodeError::App("the reconstruction thread panicked".into())));
+    report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges);
+    stats.maybe_write(&mut report, true)?;
+    result?;
+    Ok(report)
+}
+
+/// What the reconstruction thread reports.
+#[derive(Clone, Debug, Default)]
+struct RecState {
+    stats: NodeStats,
+    mesh_lag: Vec<i64>,
+}
+
+/// The reconstruction thread: integrates the fused frames, publishes meshes, and when `done`
+/// drains the frames published so far (bounded by `drain`) and writes the PLY.
+fn reconstruct(
+    mut node: SurfaceNode,
+    clock: &super::GlobalClock,
+    published: &AtomicU64,
+    done: &AtomicBool,
+    shared: &Mutex<RecState>,
+    drain: Duration,
+    out: Option<&std::path::Path>,
+) -> Result<(), NodeError> {
+    let app = |e: syncscan_apps::surface::node::NodeError| NodeError::App(e.to_string());
+    loop {
+        let finishing = done.load(Ordering::Acquire);
+        if node.step(Duration::from_millis(20)).map_err(app)? {
+            if let Some(s) = node.stats().published_stamp {
+                shared.lock().unwrap_or_else(|p| p.into_inner()).mesh_lag.push(clock.now().0 - s.0);
+            }
+        }
+        shared.lock().unwrap_or_else(|p| p.into_inner()).stats = node.stats();
         if finishing {
             break;
         }
     }
-    if let Some(out) = &args.out {
-        let rec = node.reconstructor();
-        let mesh = rec.mesh();
-        write_atomic(out, &ply::to_binary(&mesh, &rec.ply_comments()))?;
+    let until = Instant::now() + drain;
+    let target = published.load(Ordering::Acquire);
+    while node.stats().frames + node.stats().skipped < target && Instant::now() < until {
+        node.step(Duration::from_millis(50)).map_err(app)?;
     }
-    Ok(report)
+    node.publish().map_err(app)?;
+    shared.lock().unwrap_or_else(|p| p.into_inner()).stats = node.stats();
+    if let Some(out) = out {
+        let rec = node.reconstructor();
+        write_atomic(out, &ply::to_binary(&rec.mesh(), &rec.ply_comments()))?;
+    }
+    Ok(())
 }
 
-fn extra(node: &SurfaceNode, ranges: &[RangeIn], mesh_lag: &[i64]) -> serde_json::Value {
-    let st = node.stats();
+fn extra(rec: &RecState, ranges: &[RangeIn]) -> serde_json::Value {
+    let st = rec.stats;
     let mut fusion = BTreeMap::new();
     for r in ranges {
         let s = r.fuser.stats();
@@ -289,7 +334,7 @@ fn extra(node: &SurfaceNode, ranges: &[RangeIn], mesh_lag: &[i64]) -> serde_json
             json!({"received": s.received, "fused": s.fused, "waited": s.waited, "dropped": drops}),
         );
     }
-    let mut lag = mesh_lag.to_vec();
+    let mut lag = rec.mesh_lag.clone();
     lag.sort_unstable();
     json!({
         "frames": st.frames,

@@ -1,0 +1,37 @@
+//! `syncscan demo`: the simulated DLR 3D-Modeller end to end, with no configuration: the built-in
+//! pipeline `examples/modeller.toml` (sync bridge; stripe profiler, stereo scanner, RGB camera and
+//! tracker through the protocol bridge; surface reconstruction (fifo), a viewer (latest) and
+//! exploration (latest) as separate processes; the recorder). Writes `DIR/model.ply`,
+//! `DIR/recording.mcap` and `DIR/report.html`, and prints the per-stream summary.
+
+use std::path::{Path, PathBuf};
+
+use syncscan_pipeline::config::MODELLER_TOML;
+use syncscan_pipeline::Pipeline;
+
+/// Arguments of `syncscan demo`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "syncscan-demo")]
+    pub out: PathBuf,
+    /// Seconds to run.
+    #[arg(long, value_name = "S", default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Serve the Foxglove WebSocket live view (at 127.0.0.1:8765 or `--live=HOST:PORT`).
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// Run every component as a thread of this process instead of a child process.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Print the summary as one JSON document on stdout (no progress bar).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `syncscan demo`.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut p = Pipeline::parse(Path::new("<built-in examples/modeller.toml>"), MODELLER_TOML)?;
+    crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
+    crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
+}

@@ -1,0 +1,285 @@
+//! `syncscan node ...`: one component of a pipeline as its own process (what `syncscan run`
+//! starts, one per component). Each attaches to the run's Multi-Buffers by topic name
+//! (`<prefix>.<stream>`), stops cleanly on SIGTERM/SIGINT (drains, flushes its outputs, drops
+//! its readers), and rewrites its statistics as JSON to `--stats` about once a second
+//! (`--json`: the final document on stdout too). See `syncscan_pipeline::nodes`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use syncscan_pipeline::config::Pattern;
+use syncscan_pipeline::nodes::{self, GlobalClock, NodeCtx};
+
+/// Arguments of `syncscan node`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Which node.
+    #[command(subcommand)]
+    pub node: NodeCommand,
+}
+
+/// The nodes.
+#[derive(Debug, clap::Subcommand)]
+pub enum NodeCommand {
+    /// The protocol bridge: every driver sensor of a pipeline file, in real time on the run's
+    /// clock, into its Multi-Buffer; reports rate, entries and stamp errors per stream.
+    Bridge(BridgeArgs),
+    /// Online surface reconstruction: range and pose streams fifo, the camera latest; the
+    /// current mesh on `<prefix>.mesh` (latest), a binary PLY on exit.
+    Surface(SurfaceArgs),
+    /// Exploration: the newest range frame (latest) into an occupancy map, next-best-view
+    /// planning.
+    Explore(ExploreArgs),
+    /// Table-top recognition on the newest range frames (latest).
+    Recognize(RecognizeArgs),
+    /// A viewer: the newest entry of each input (latest, or fifo/sync), a status line per
+    /// second, latency per stream.
+    View(ViewArgs),
+}
+
+/// Flags every node takes.
+#[derive(Debug, clap::Args)]
+pub struct Common {
+    /// Topic prefix of the run (streams are `<prefix>.<stream>`).
+    #[arg(long)]
+    pub prefix: String,
+    /// `CLOCK_MONOTONIC` nanoseconds of the run's global time 0 (given by `syncscan run`).
+    /// Default: now (standalone; latencies then count from the node's start).
+    #[arg(long, value_name = "NS", allow_hyphen_values = true)]
+    pub epoch_ns: Option<i64>,
+    /// Rewrite this JSON file with the node's statistics about once a second and at exit.
+    #[arg(long, value_name = "FILE")]
+    pub stats: Option<PathBuf>,
+    /// Seconds to wait for the input buffers to appear.
+    #[arg(long, value_name = "S", default_value_t = 20.0)]
+    pub wait: f64,
+    /// Print the final statistics as one JSON document on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `syncscan node bridge`.
+#[derive(Debug, clap::Args)]
+pub struct BridgeArgs {
+    /// Shared flags.
+    #[command(flatten)]
+    pub common: Common,
+    /// The pipeline file whose driver sensors to run.
+    #[arg(long)]
+    pub pipeline: PathBuf,
+    /// Seconds of global time to run (default: the pipeline's).
+    #[arg(long, value_name = "S")]
+    pub seconds: Option<f64>,
+}
+
+/// Arguments of `syncscan node surface`.
+#[derive(Debug, clap::Args)]
+pub struct SurfaceArgs {
+    /// Shared flags.
+    #[command(flatten)]
+    pub common: Common,
+    /// The app's name (its points buffer is `<prefix>.<name>.points`).
+    #[arg(long, default_value = "surface")]
+    pub name: String,
+    /// A range stream, read with the fifo pattern (repeatable).
+    #[arg(long, required = true)]
+    pub range: Vec<String>,
+    /// The pose stream, read with the fifo pattern.
+    #[arg(long)]
+    pub pose: String,
+    /// The camera stream, read with the latest pattern (vertex colours).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Voxel edge, mm.
+    #[arg(long, default_value_t = 4.0)]
+    pub voxel_mm: f64,
+    /// Slot capacity of the mesh buffer, MiB.
+    #[arg(long, default_value_t = 64)]
+    pub mesh_capacity_mib: usize,
+    /// Write the final mesh here (binary PLY).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Least time between two mesh publications, ms.
+    #[arg(long, default_value_t = 500)]
+    pub publish_ms: u64,
+    /// On stop, at most this many seconds are spent integrating what is still queued.
+    #[arg(long, default_value_t = 5.0)]
+    pub drain: f64,
+}
+
+/// Arguments of `syncscan node explore`.
+#[derive(Debug, clap::Args)]
+pub struct ExploreArgs {
+    /// Shared flags.
+    #[command(flatten)]
+    pub common: Common,
+    /// The range stream (latest).
+    #[arg(long)]
+    pub range: String,
+    /// The pose stream (latest).
+    #[arg(long)]
+    pub pose: String,
+    /// Map resolution, mm (the work cell is 4 x 4 x 2 m).
+    #[arg(long, default_value_t = 20.0)]
+    pub resolution_mm: f64,
+    /// Least time between two map updates, ms.
+    #[arg(long, default_value_t = 500)]
+    pub interval_ms: u64,
+    /// At most this many points of a frame are inserted (evenly thinned).
+    #[arg(long, default_value_t = 5000)]
+    pub max_points: usize,
+    /// Candidate views scored per plan.
+    #[arg(long, default_value_t = 16)]
+    pub candidates: usize,
+}
+
+/// Arguments of `syncscan node recognize`.
+#[derive(Debug, clap::Args)]
+pub struct RecognizeArgs {
+    /// Shared flags.
+    #[command(flatten)]
+    pub common: Common,
+    /// The range stream (latest).
+    #[arg(long)]
+    pub range: String,
+    /// The pose stream (latest).
+    #[arg(long)]
+    pub pose: String,
+    /// Least time between two recognitions, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub interval_ms: u64,
+    /// Frames whose points one recognition uses.
+    #[arg(long, default_value_t = 3)]
+    pub frames: usize,
+}
+
+/// Arguments of `syncscan node view`.
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// Shared flags.
+    #[command(flatten)]
+    pub common: Common,
+    /// An input `STREAM[:latest|fifo|sync]` (repeatable; default pattern latest).
+    #[arg(long = "input", required = true, value_parser = syncscan_pipeline::run::parse_input)]
+    pub inputs: Vec<(String, Pattern)>,
+    /// Also follow the mesh buffer `<prefix>.mesh`.
+    #[arg(long)]
+    pub mesh: bool,
+    /// Time between two turns, ms.
+    #[arg(long, default_value_t = 200)]
+    pub interval_ms: u64,
+    /// No status line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
+    anyhow::ensure!(
+        c.wait.is_finite() && c.wait >= 0.0,
+        "--wait must be a non-negative number"
+    );
+    anyhow::ensure!(!c.prefix.is_empty(), "--prefix must not be empty");
+    let stop = nodes::stop_on_signals().context("install signal handlers")?;
+    Ok(NodeCtx {
+        prefix: c.prefix.clone(),
+        clock: c.epoch_ns.map_or_else(GlobalClock::starting_now, |epoch_ns| GlobalClock { epoch_ns }),
+        stop,
+        stats: c.stats.clone(),
+        wait: Duration::from_secs_f64(c.wait),
+    })
+}
+
+fn print<T: serde::Serialize>(json: bool, doc: &T) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(doc)?);
+    }
+    Ok(())
+}
+
+/// Runs `syncscan node`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.node {
+        NodeCommand::Bridge(a) => {
+            let c = ctx(&a.common)?;
+            let mut p = syncscan_pipeline::Pipeline::load(&a.pipeline)?;
+            if let Some(s) = a.seconds {
+                anyhow::ensure!(
+                    s.is_finite() && s > 0.0 && s <= 86_400.0,
+                    "--seconds must be a positive number of seconds (at most a day)"
+                );
+                p.seconds = s;
+                p.warmup = p.warmup.min(s / 2.0);
+            }
+            let r = nodes::bridge::run(&p, &c).context("bridge")?;
+            print(a.common.json, &r)
+        }
+        NodeCommand::Surface(a) => {
+            let c = ctx(&a.common)?;
+            anyhow::ensure!(
+                a.voxel_mm.is_finite() && (0.5..=100.0).contains(&a.voxel_mm),
+                "--voxel-mm must lie in [0.5, 100]"
+            );
+            anyhow::ensure!(
+                a.drain.is_finite() && a.drain >= 0.0,
+                "--drain must be a non-negative number of seconds"
+            );
+            anyhow::ensure!(
+                (1..=1024).contains(&a.mesh_capacity_mib),
+                "--mesh-capacity-mib must lie in [1, 1024]"
+            );
+            let args = nodes::surface::SurfaceArgs {
+                name: a.name,
+                range: a.range,
+                pose: a.pose,
+                camera: a.camera,
+                voxel: (a.voxel_mm * 1e-3) as f32,
+                mesh_capacity: a.mesh_capacity_mib << 20,
+                out: a.out,
+                publish_interval: Duration::from_millis(a.publish_ms),
+                drain: Duration::from_secs_f64(a.drain.clamp(0.0, 600.0)),
+            };
+            let r = nodes::surface::run(&args, &c).context("surface")?;
+            print(a.common.json, &r)
+        }
+        NodeCommand::Explore(a) => {
+            let c = ctx(&a.common)?;
+            anyhow::ensure!(
+                a.resolution_mm.is_finite() && (5.0..=500.0).contains(&a.resolution_mm),
+                "--resolution-mm must lie in [5, 500]"
+            );
+            let args = nodes::explore::ExploreArgs {
+                range: a.range,
+                pose: a.pose,
+                resolution: a.resolution_mm * 1e-3,
+                interval: Duration::from_millis(a.interval_ms),
+                max_points: a.max_points.max(1),
+                candidates: a.candidates.max(1),
+            };
+            let r = nodes::explore::run(&args, &c).context("explore")?;
+            print(a.common.json, &r)
+        }
+        NodeCommand::Recognize(a) => {
+            let c = ctx(&a.common)?;
+            let args = nodes::recognize::RecognizeArgs {
+                range: a.range,
+                pose: a.pose,
+                interval: Duration::from_millis(a.interval_ms),
+                frames: a.frames.max(1),
+            };
+            let r = nodes::recognize::run(&args, &c).context("recognize")?;
+            print(a.common.json, &r)
+        }
+        NodeCommand::View(a) => {
+            let c = ctx(&a.common)?;
+            let args = nodes::view::ViewArgs {
+                inputs: a.inputs,
+                mesh: a.mesh,
+                interval: Duration::from_millis(a.interval_ms.max(1)),
+                status: !a.quiet,
+            };
+            let r = nodes::view::run(&args, &c).context("view")?;
+            print(a.common.json, &r)
+        }
+    }
+}
