@@ -96,6 +96,8 @@ def check_report_in_browser(html_path, timeout=60):
             # Watchdog, not a timing assertion: the preview sets data-drawn when it has drawn.
             WebDriverWait(driver, timeout).until(lambda d: d.execute_script(
                 "var c = document.getElementById('view'); return c && c.dataset.drawn;"))
+            # A long report (many streams) puts the canvas below the window: bring it into view.
+            driver.execute_script("arguments[0].scrollIntoView({block: 'center'});", canvases[0])
             fraction = non_background_fraction(canvases[0].screenshot_as_png)
         plots = len(driver.find_elements(By.CSS_SELECTOR, "svg.plot"))
         severe = [e for e in driver.get_log("browser") if e.get("level") == "SEVERE"]

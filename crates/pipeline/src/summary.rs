@@ -79,6 +79,33 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
     serde_json::from_slice(&text).ok()
 }
 
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn preview_of_a_large_grid_is_small_and_keeps_the_extent() {
+        // A 200 x 200 grid of squares: 80 000 triangles on the unit square.
+        let n = 200u32;
+        let pos: Vec<[f32; 3]> = (0..=n)
+            .flat_map(|i| (0..=n).map(move |j| [i as f32 / n as f32, j as f32 / n as f32, 0.0]))
+            .collect();
+        let mut tri = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let a = i * (n + 1) + j;
+                tri.push([a, a + 1, a + n + 1]);
+                tri.push([a + 1, a + n + 2, a + n + 1]);
+            }
+        }
+        let (v, t) = super::preview(&pos, &tri, 10_000);
+        assert!(t.len() <= 10_000 && t.len() > 2_000, "{}", t.len());
+        assert!(t.iter().all(|x| x.iter().all(|&i| (i as usize) < v.len())));
+        let max_x = v.iter().map(|p| p[0]).fold(0.0f32, f32::max);
+        assert!(max_x > 0.95, "{max_x}");
+        let (v2, t2) = super::preview(&pos, &tri, 100_000);
+        assert_eq!((v2.len(), t2.len()), (pos.len(), tri.len()));
+    }
+}
+
 #[derive(Deserialize)]
 struct RecordTopic {
     topic: String,
@@ -189,13 +216,13 @@ fn write_report(
     path: &Path,
 ) -> Result<(), String> {
     let mut r = syncscan_report::Report::new(format!("syncscan {}", p.name));
-    r.summary("pipeline", &p.name);
     r.summary("duration", format!("{:.1} s{}", s.seconds, if s.interrupted { " (interrupted)" } else { "" }));
     r.summary("scene", format!("{} ({})", p.scene, p.motion));
     let restarts: u32 = s.restarts.values().sum();
     r.summary("restarts", restarts.to_string());
     for (app, extra) in &s.apps {
-        if let Some(t) = extra.get("triangles").and_then(|v| v.as_u64()) {
+        let surface = p.apps.iter().any(|a| &a.name == app && a.node == NodeKind::Surface);
+        if let Some(t) = extra.get("triangles").and_then(|v| v.as_u64()).filter(|_| surface) {
             r.summary(format!("{app}: triangles"), t.to_string());
         }
         if let Some(x) = extra.get("explored").and_then(|v| v.as_f64()) {
@@ -219,10 +246,69 @@ fn write_report(
     }
     if let Some(model) = s.files.get("model") {
         if model.is_file() {
-            r.model_ply(model).map_err(|e| e.to_string())?;
+            let bytes = std::fs::read(model).map_err(|e| format!("{}: {e}", model.display()))?;
+            let ply = syncscan_apps::surface::ply::parse(&bytes).map_err(|e| format!("{}: {e}", model.display()))?;
+            let (vertices, triangles) = preview(&ply.mesh.positions, &ply.mesh.triangles, syncscan_report::Report::MAX_PREVIEW_TRIANGLES);
+            r.model(syncscan_report::Model { vertices, triangles });
         }
     }
     r.write(path).map_err(|e| e.to_string())
+}
+
+/// A mesh with at most `max` triangles for the report's preview, by vertex clustering: vertices
+/// are merged per cube of a grid (their mean), and a triangle is kept if its corners fall in
+/// three different cubes; the cube edge doubles until the mesh is small enough. Unlike keeping
+/// every k-th triangle, the surface stays closed, only coarser.
+pub fn preview(positions: &[[f32; 3]], triangles: &[[u32; 3]], max: usize) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    if triangles.len() <= max || positions.is_empty() {
+        return (positions.to_vec(), triangles.to_vec());
+    }
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max).max(1e-6);
+    let mut cell = extent / 512.0;
+    loop {
+        let mut ids: std::collections::HashMap<[i32; 3], u32> = std::collections::HashMap::new();
+        let mut sums: Vec<([f64; 3], u32)> = Vec::new();
+        let map: Vec<u32> = positions
+            .iter()
+            .map(|p| {
+                let key = [0, 1, 2].map(|k| ((p[k] - lo[k]) / cell).floor() as i32);
+                let id = *ids.entry(key).or_insert_with(|| {
+                    sums.push(([0.0; 3], 0));
+                    sums.len() as u32 - 1
+                });
+                let e = &mut sums[id as usize];
+                for k in 0..3 {
+                    e.0[k] += p[k] as f64;
+                }
+                e.1 += 1;
+                id
+            })
+            .collect();
+        let mut seen = std::collections::HashSet::new();
+        let mut tris = Vec::new();
+        for t in triangles {
+            let c = t.map(|i| map.get(i as usize).copied().unwrap_or(0));
+            if c[0] != c[1] && c[1] != c[2] && c[0] != c[2] {
+                let mut key = c;
+                key.sort_unstable();
+                if seen.insert(key) {
+                    tris.push(c);
+                }
+            }
+        }
+        if tris.len() <= max {
+            let verts = sums.iter().map(|(s, n)| [0, 1, 2].map(|k| (s[k] / *n as f64) as f32)).collect();
+            return (verts, tris);
+        }
+        cell *= 1.5;
+    }
 }
 
 /// The summary as a table (one line per stream).

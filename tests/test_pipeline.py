@@ -1,0 +1,201 @@
+"""`syncscan run PIPELINE.toml`: validation errors name the file, line and field; a killed
+application process is restarted (and logged) while the recording of the other streams has no
+gap; SIGTERM shuts the run down cleanly with no stale segments; `--in-process` runs the same
+pipeline in threads.
+"""
+import json
+import os
+import pathlib
+import signal
+import struct
+import subprocess
+import time
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+mcap_reader = pytest.importorskip("mcap.reader")
+
+SMALL = """\
+[pipeline]
+name = "small"
+seconds = 3.0
+
+[[sensors]]
+name = "lsp"
+driver = "sim_lsp"
+
+[[sensors]]
+name = "tracker"
+driver = "sim_tracker"
+
+[[apps]]
+name = "surface"
+node = "surface"
+inputs = [
+  { topic = "lsp", pattern = "fifo" },
+  { topic = "tracker", pattern = "fifo" },
+]
+"""
+
+
+def wait_for(what, cond, watchdog=120.0):
+    """Polls `cond` until it returns a true value; a watchdog turns a hang into a failure."""
+    deadline = time.monotonic() + watchdog
+    while True:
+        v = cond()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"watchdog: {what}")
+        time.sleep(0.05)
+
+
+def read_status(path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+@pytest.mark.parametrize("example", sorted(p.name for p in EXAMPLES.glob("*.toml")))
+def test_examples_are_valid(run, example):
+    proc = run("run", str(EXAMPLES / example), "--check", "--json")
+    doc = json.loads(proc.stdout)
+    assert doc["sensors"] and doc["apps"], doc
+
+
+@pytest.mark.parametrize("old,new,needle,field,message", [
+    ('driver = "sim_lsp"', 'drivr = "sim_lsp"', "drivr", "drivr", "unknown field"),
+    ('{ topic = "lsp", pattern = "fifo" }', '{ topic = "lps", pattern = "fifo" }', "lps",
+     "apps[0].inputs[0].topic", 'no sensor produces "lps"'),
+    ('{ topic = "lsp", pattern = "fifo" }', '{ topic = "lsp", pattern = "latest" }', '"latest"',
+     "apps[0].inputs[0].pattern", "reads range streams with fifo"),
+    ('driver = "sim_lsp"', 'driver = "sim_laser"', "sim_laser", "sensors[0].driver", "no driver"),
+    ('driver = "sim_lsp"', 'driver = "sim_lsp"\nparams = { columns = 0 }', "columns", "sensors[0].params", "columns"),
+    ('seconds = 3.0', 'seconds = -2.0', "seconds", "pipeline.seconds", "positive"),
+    ('node = "surface"', 'node = "mesher"', "mesher", "apps[0].node", "unknown node"),
+])
+def test_errors_name_file_line_and_field(run, tmp_path, old, new, needle, field, message):
+    text = SMALL.replace(old, new)
+    assert text != SMALL
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    line = next(i for i, l in enumerate(text.splitlines(), 1) if needle in l)
+    proc = run("run", str(path), "--check", check=False)
+    assert proc.returncode != 0
+    assert f"{path}:{line}:" in proc.stderr, proc.stderr
+    assert f" {field}: " in proc.stderr, proc.stderr
+    assert message in proc.stderr, proc.stderr
+    assert "panicked" not in proc.stderr
+
+
+def test_a_missing_file_is_a_clear_error(run, tmp_path):
+    proc = run("run", str(tmp_path / "none.toml"), check=False)
+    assert proc.returncode != 0 and "cannot read" in proc.stderr, proc.stderr
+
+
+def wire_sequences(mcap_path, topic):
+    with open(mcap_path, "rb") as f:
+        return [struct.unpack_from("<Q", m.data, 16)[0]
+                for _, ch, m in mcap_reader.make_reader(f).iter_messages(topics=[topic])]
+
+
+def test_a_killed_app_is_restarted_and_the_recording_has_no_gap(syncscan_bin, tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([str(syncscan_bin), "run", str(EXAMPLES / "modeller.toml"), "--out", str(out),
+                             "--seconds", "8", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        status = out / "status.json"
+
+        def surface_running():
+            st = read_status(status)
+            if not st:
+                return None
+            c = {c["name"]: c for c in st["components"]}.get("surface")
+            return c if c and c["state"] == "running" and c["pid"] else None
+
+        victim = wait_for("the surface app runs", surface_running)
+        # Let it consume for a while, then kill it hard (a crash, not a stop).
+        time.sleep(1.5)
+        os.kill(victim["pid"], signal.SIGKILL)
+
+        def restarted():
+            st = read_status(status)
+            c = {c["name"]: c for c in st["components"]}.get("surface") if st else None
+            return c if c and c["restarts"] == 1 and c["state"] == "running" and c["pid"] != victim["pid"] else None
+
+        wait_for("the surface app is restarted", restarted)
+        stdout, stderr = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    st = read_status(out / "status.json")
+    surface = {c["name"]: c for c in st["components"]}["surface"]
+    assert surface["restarts"] == 1 and len(surface["pids"]) == 2 and surface["pids"][0] == victim["pid"]
+    events = [(e["component"], e["event"]) for e in st["events"]]
+    assert ("surface", "crashed") in events and ("surface", "restarting") in events, events
+    crash = next(e for e in st["events"] if e["component"] == "surface" and e["event"] == "crashed")
+    assert crash["detail"] == "signal 9", crash
+    assert "restarting" in stderr and "surface" in stderr  # logged
+    # The other streams went on: the recording has every entry, with consecutive sequences.
+    prefix = summary["prefix"]
+    for stream in ("lsp", "stereo", "rgb", "tracker"):
+        seqs = wire_sequences(out / "recording.mcap", f"syncscan/{prefix}.{stream}")
+        row = next(r for r in summary["streams"] if r["stream"] == stream)
+        assert len(seqs) == row["entries"] > 0, (stream, len(seqs), row)
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), stream
+    # The restarted surface still wrote a model; nothing is left in /dev/shm.
+    assert (out / "model.ply").stat().st_size > 0
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{prefix}.*")) == []
+
+
+def test_sigterm_shuts_down_in_order_and_cleans_up(syncscan_bin, tmp_path):
+    out = tmp_path / "term"
+    proc = subprocess.Popen([str(syncscan_bin), "run", str(EXAMPLES / "modeller.toml"), "--out", str(out),
+                             "--seconds", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        status = out / "status.json"
+
+        def all_running():
+            st = read_status(status)
+            return st if st and st["components"] and all(c["state"] == "running" for c in st["components"]) else None
+
+        st = wait_for("every component runs", all_running)
+        prefix = st["prefix"]
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1 and "interrupted" in stderr, stderr
+    st = read_status(out / "status.json")
+    assert st["done"]
+    stops = [e["component"] for e in st["events"] if e["event"] == "stopping"]
+    assert stops == ["surface", "view", "explore", "record", "bridge"], stops
+    assert all(c["state"] == "stopped" and c["last_exit"] == "ok" for c in st["components"]), st["components"]
+    # Every component flushed its outputs.
+    assert (out / "model.ply").stat().st_size > 0
+    assert (out / "recording.mcap").stat().st_size > 0
+    assert json.loads((out / "summary.json").read_text())["interrupted"] is True
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{prefix}.*")) == []
+
+
+def test_in_process_runs_the_same_pipeline_in_threads(syncscan_bin, tmp_path):
+    out = tmp_path / "threads"
+    proc = subprocess.run([str(syncscan_bin), "demo", "--seconds", "3", "--in-process", "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    st = read_status(out / "status.json")
+    assert all(c["pids"] == [0] for c in st["components"]), st["components"]  # threads
+    rows = {r["stream"]: r for r in summary["streams"]}
+    assert rows["lsp"]["latency_from"] == "surface (fifo)" and rows["lsp"]["fifo_drops"] == 0
+    assert (out / "model.ply").stat().st_size > 0 and (out / "recording.mcap").stat().st_size > 0
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []
