@@ -515,13 +515,21 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         if let Some(s) = &m.seconds {
             seconds = *s.get_ref();
             if !(seconds.is_finite() && seconds > 0.0 && seconds <= 86_400.0) {
-                return Err(cx.err(s.span(), "pipeline.seconds", "must be a positive number of seconds, at most a day"));
+                return Err(cx.err(
+                    s.span(),
+                    "pipeline.seconds",
+                    "must be a positive number of seconds, at most a day",
+                ));
             }
         }
         if let Some(w) = &m.warmup {
             warmup = *w.get_ref();
             if !(warmup.is_finite() && warmup >= 0.0 && warmup < seconds) {
-                return Err(cx.err(w.span(), "pipeline.warmup", "must be at least 0 and shorter than pipeline.seconds"));
+                return Err(cx.err(
+                    w.span(),
+                    "pipeline.warmup",
+                    "must be at least 0 and shorter than pipeline.seconds",
+                ));
             }
         }
         if let Some(s) = &m.seed {
@@ -532,13 +540,21 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         }
         if let Some(s) = &m.scene {
             if syncscan_scene::Scene::builtin(s.get_ref()).is_err() {
-                return Err(cx.err(s.span(), "pipeline.scene", format!("no built-in scene {:?} (object, tabletop, workcell)", s.get_ref())));
+                return Err(cx.err(
+                    s.span(),
+                    "pipeline.scene",
+                    format!("no built-in scene {:?} (object, tabletop, workcell)", s.get_ref()),
+                ));
             }
             scene = s.get_ref().clone();
         }
         if let Some(s) = &m.motion {
             if parse_motion(s.get_ref()).is_none() {
-                return Err(cx.err(s.span(), "pipeline.motion", format!("unknown motion {:?} (sweep or robot)", s.get_ref())));
+                return Err(cx.err(
+                    s.span(),
+                    "pipeline.motion",
+                    format!("unknown motion {:?} (sweep or robot)", s.get_ref()),
+                ));
             }
             motion = s.get_ref().clone();
         }
@@ -549,7 +565,11 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         if let Some(s) = &b.slots {
             default_slots = positive_int(cx, s, "buffers.slots", syncscan_shm::MAX_SLOTS as i64)?;
             if default_slots < syncscan_shm::MIN_SLOTS {
-                return Err(cx.err(s.span(), "buffers.slots", format!("must be at least {}", syncscan_shm::MIN_SLOTS)));
+                return Err(cx.err(
+                    s.span(),
+                    "buffers.slots",
+                    format!("must be at least {}", syncscan_shm::MIN_SLOTS),
+                ));
             }
         }
         if let Some(m) = &b.mesh_capacity_mib {
@@ -580,7 +600,11 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             Some(v) => {
                 let n = positive_int(cx, v, &f("slots"), syncscan_shm::MAX_SLOTS as i64)?;
                 if n < syncscan_shm::MIN_SLOTS {
-                    return Err(cx.err(v.span(), f("slots"), format!("must be at least {}", syncscan_shm::MIN_SLOTS)));
+                    return Err(cx.err(
+                        v.span(),
+                        f("slots"),
+                        format!("must be at least {}", syncscan_shm::MIN_SLOTS),
+                    ));
                 }
                 n
             }
@@ -588,12 +612,20 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         };
         let (source, kind) = match (&s.driver, &s.replay) {
             (Some(_), Some(r)) => {
-                return Err(cx.err(r.span(), f("replay"), "a sensor has either a driver or a replay file, not both"))
+                return Err(cx.err(
+                    r.span(),
+                    f("replay"),
+                    "a sensor has either a driver or a replay file, not both",
+                ))
             }
             (None, None) => return Err(cx.err(s.name.span(), f("driver"), "missing: give a driver or a replay file")),
             (Some(d), None) => {
                 if let Some(k) = &s.kind {
-                    return Err(cx.err(k.span(), f("kind"), "only replayed sensors declare a kind (a driver knows its own)"));
+                    return Err(cx.err(
+                        k.span(),
+                        f("kind"),
+                        "only replayed sensors declare a kind (a driver knows its own)",
+                    ));
                 }
                 if let Some(r) = &s.rate {
                     return Err(cx.err(r.span(), f("rate"), "only replayed sensors have a rate"));
@@ -601,43 +633,75 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                 let driver = d.get_ref();
                 if drivers::find(driver).is_none() {
                     let known: Vec<&str> = drivers::REGISTRY.iter().map(|e| e.name).collect();
-                    return Err(cx.err(d.span(), f("driver"), format!("no driver {driver:?} in the registry (known: {})", known.join(", "))));
+                    return Err(cx.err(
+                        d.span(),
+                        f("driver"),
+                        format!("no driver {driver:?} in the registry (known: {})", known.join(", ")),
+                    ));
                 }
                 let mut params = match &s.params {
-                    Some(p) => serde_json::to_value(p.get_ref()).map_err(|e| cx.err(p.span(), f("params"), e.to_string()))?,
+                    Some(p) => {
+                        serde_json::to_value(p.get_ref()).map_err(|e| cx.err(p.span(), f("params"), e.to_string()))?
+                    }
                     None => serde_json::Value::Null,
                 };
                 // The stream's name is the pipeline's sensor name.
                 if let serde_json::Value::Object(m) = &mut params {
                     if m.contains_key("name") {
                         let span = s.params.as_ref().map_or(s.name.span(), |p| p.span());
-                        return Err(cx.err(span, f("params.name"), "the stream is named by sensors.name, not params.name"));
+                        return Err(cx.err(
+                            span,
+                            f("params.name"),
+                            "the stream is named by sensors.name, not params.name",
+                        ));
                     }
                     m.insert("name".into(), serde_json::Value::String(name.clone()));
                 } else {
                     params = serde_json::json!({ "name": name });
                 }
-                let d_built = drivers::create(driver, &DriverArgs { id: 1, params: &params, world: world.as_ref() })
-                    .map_err(|e| {
-                        let span = s.params.as_ref().map_or(d.span(), |p| p.span());
-                        cx.err(span, f("params"), e.to_string())
-                    })?;
+                let d_built = drivers::create(
+                    driver,
+                    &DriverArgs {
+                        id: 1,
+                        params: &params,
+                        world: world.as_ref(),
+                    },
+                )
+                .map_err(|e| {
+                    let span = s.params.as_ref().map_or(d.span(), |p| p.span());
+                    cx.err(span, f("params"), e.to_string())
+                })?;
                 let kind = match d_built.describe().kind {
                     SensorKind::Range => StreamKind::Range,
                     SensorKind::Pose => StreamKind::Pose,
                     SensorKind::Image => StreamKind::Image,
                 };
-                (Source::Driver { driver: driver.clone(), params }, kind)
+                (
+                    Source::Driver {
+                        driver: driver.clone(),
+                        params,
+                    },
+                    kind,
+                )
             }
             (None, Some(r)) => {
                 if let Some(p) = &s.params {
                     return Err(cx.err(p.span(), f("params"), "a replayed sensor has no driver parameters"));
                 }
                 let Some(k) = &s.kind else {
-                    return Err(cx.err(r.span(), f("kind"), "missing: a replayed sensor declares its kind (range, pose or image)"));
+                    return Err(cx.err(
+                        r.span(),
+                        f("kind"),
+                        "missing: a replayed sensor declares its kind (range, pose or image)",
+                    ));
                 };
-                let kind = StreamKind::parse(k.get_ref())
-                    .ok_or_else(|| cx.err(k.span(), f("kind"), format!("unknown kind {:?} (range, pose or image)", k.get_ref())))?;
+                let kind = StreamKind::parse(k.get_ref()).ok_or_else(|| {
+                    cx.err(
+                        k.span(),
+                        f("kind"),
+                        format!("unknown kind {:?} (range, pose or image)", k.get_ref()),
+                    )
+                })?;
                 let rate = s.rate.as_ref().map_or(Ok(1.0), |v| {
                     let x = *v.get_ref();
                     if x.is_finite() && x > 0.0 {
@@ -653,7 +717,12 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                 (Source::Replay { file, rate }, kind)
             }
         };
-        sensors.push(Sensor { name: name.clone(), source, kind, slots });
+        sensors.push(Sensor {
+            name: name.clone(),
+            source,
+            kind,
+            slots,
+        });
     }
 
     // Remote channels: `in` topics become streams.
@@ -663,7 +732,13 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         let outbound = match r.direction.get_ref().as_str() {
             "out" => true,
             "in" => false,
-            other => return Err(cx.err(r.direction.span(), f("direction"), format!("{other:?}: use \"out\" or \"in\""))),
+            other => {
+                return Err(cx.err(
+                    r.direction.span(),
+                    f("direction"),
+                    format!("{other:?}: use \"out\" or \"in\""),
+                ))
+            }
         };
         if r.topics.get_ref().is_empty() {
             return Err(cx.err(r.topics.span(), f("topics"), "list at least one topic"));
@@ -675,32 +750,56 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             }
             for (j, t) in r.topics.get_ref().iter().enumerate() {
                 if !sensors.iter().any(|s| &s.name == t.get_ref()) {
-                    return Err(cx.err(t.span(), format!("remote[{i}].topics[{j}]"), format!("no sensor produces {:?}", t.get_ref())));
+                    return Err(cx.err(
+                        t.span(),
+                        format!("remote[{i}].topics[{j}]"),
+                        format!("no sensor produces {:?}", t.get_ref()),
+                    ));
                 }
             }
         } else {
             let Some(k) = &r.kinds else {
-                return Err(cx.err(r.topics.span(), f("kinds"), "missing: an `in` channel declares the kind of each topic"));
+                return Err(cx.err(
+                    r.topics.span(),
+                    f("kinds"),
+                    "missing: an `in` channel declares the kind of each topic",
+                ));
             };
             if k.get_ref().len() != r.topics.get_ref().len() {
                 return Err(cx.err(k.span(), f("kinds"), "give one kind per topic"));
             }
             for (j, kk) in k.get_ref().iter().enumerate() {
                 kinds.push(StreamKind::parse(kk.get_ref()).ok_or_else(|| {
-                    cx.err(kk.span(), format!("remote[{i}].kinds[{j}]"), format!("unknown kind {:?} (range, pose or image)", kk.get_ref()))
+                    cx.err(
+                        kk.span(),
+                        format!("remote[{i}].kinds[{j}]"),
+                        format!("unknown kind {:?} (range, pose or image)", kk.get_ref()),
+                    )
                 })?);
             }
             for (j, t) in r.topics.get_ref().iter().enumerate() {
                 if !valid_name(t.get_ref()) {
-                    return Err(cx.err(t.span(), format!("remote[{i}].topics[{j}]"), "use 1-64 of [A-Za-z0-9_.-]"));
+                    return Err(cx.err(
+                        t.span(),
+                        format!("remote[{i}].topics[{j}]"),
+                        "use 1-64 of [A-Za-z0-9_.-]",
+                    ));
                 }
                 if sensors.iter().any(|s| &s.name == t.get_ref()) {
-                    return Err(cx.err(t.span(), format!("remote[{i}].topics[{j}]"), format!("{:?} is also a local sensor", t.get_ref())));
+                    return Err(cx.err(
+                        t.span(),
+                        format!("remote[{i}].topics[{j}]"),
+                        format!("{:?} is also a local sensor", t.get_ref()),
+                    ));
                 }
             }
         }
         if !outbound && r.connect.as_ref().is_none_or(|c| c.is_empty()) {
-            return Err(cx.err(r.direction.span(), f("connect"), "missing: an `in` channel connects to a `bridge out`"));
+            return Err(cx.err(
+                r.direction.span(),
+                f("connect"),
+                "missing: an `in` channel connects to a `bridge out`",
+            ));
         }
         let config = match &r.config {
             Some(c) => {
@@ -735,10 +834,21 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             return Err(cx.err(a.name.span(), f("name"), "use 1-64 of [A-Za-z0-9_.-]"));
         }
         if apps.iter().any(|o| &o.name == name) || name == "bridge" || name == "record" {
-            return Err(cx.err(a.name.span(), f("name"), format!("{name:?} is taken (app names are unique; bridge and record are reserved)")));
+            return Err(cx.err(
+                a.name.span(),
+                f("name"),
+                format!("{name:?} is taken (app names are unique; bridge and record are reserved)"),
+            ));
         }
         let node = NodeKind::parse(a.node.get_ref()).ok_or_else(|| {
-            cx.err(a.node.span(), f("node"), format!("unknown node {:?} (surface, explore, recognize or view)", a.node.get_ref()))
+            cx.err(
+                a.node.span(),
+                f("node"),
+                format!(
+                    "unknown node {:?} (surface, explore, recognize or view)",
+                    a.node.get_ref()
+                ),
+            )
         })?;
         let mut inputs = Vec::new();
         for (j, inp) in a.inputs.get_ref().iter().enumerate() {
@@ -746,13 +856,23 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             let topic = inp.topic.get_ref();
             let Some(kind) = streams.get(topic).copied() else {
                 let known: Vec<&str> = streams.keys().map(String::as_str).collect();
-                return Err(cx.err(inp.topic.span(), fi("topic"), format!("no sensor produces {topic:?} (streams: {})", known.join(", "))));
+                return Err(cx.err(
+                    inp.topic.span(),
+                    fi("topic"),
+                    format!("no sensor produces {topic:?} (streams: {})", known.join(", ")),
+                ));
             };
             let pattern = match inp.pattern.get_ref().as_str() {
                 "sync" => Pattern::Sync,
                 "fifo" => Pattern::Fifo,
                 "latest" => Pattern::Latest,
-                other => return Err(cx.err(inp.pattern.span(), fi("pattern"), format!("unknown pattern {other:?} (sync, fifo or latest)"))),
+                other => {
+                    return Err(cx.err(
+                        inp.pattern.span(),
+                        fi("pattern"),
+                        format!("unknown pattern {other:?} (sync, fifo or latest)"),
+                    ))
+                }
             };
             let ok = node.accepts(kind);
             if !ok.contains(&pattern) {
@@ -760,21 +880,35 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     format!("the {} node does not read {} streams", node.name(), kind.name())
                 } else {
                     let names: Vec<&str> = ok.iter().map(|p| p.name()).collect();
-                    format!("the {} node reads {} streams with {} (not {})", node.name(), kind.name(), names.join(" or "), pattern.name())
+                    format!(
+                        "the {} node reads {} streams with {} (not {})",
+                        node.name(),
+                        kind.name(),
+                        names.join(" or "),
+                        pattern.name()
+                    )
                 };
                 return Err(cx.err(inp.pattern.span(), fi("pattern"), msg));
             }
             if inputs.iter().any(|x: &Input| &x.topic == topic) {
                 return Err(cx.err(inp.topic.span(), fi("topic"), format!("{topic:?} is an input twice")));
             }
-            inputs.push(Input { topic: topic.clone(), pattern, kind });
+            inputs.push(Input {
+                topic: topic.clone(),
+                pattern,
+                kind,
+            });
         }
         let count = |k: StreamKind| inputs.iter().filter(|x| x.kind == k).count();
         let need = |cond: bool, what: &str| {
             if cond {
                 Ok(())
             } else {
-                Err(cx.err(a.inputs.span(), f("inputs"), format!("the {} node needs {what}", node.name())))
+                Err(cx.err(
+                    a.inputs.span(),
+                    f("inputs"),
+                    format!("the {} node needs {what}", node.name()),
+                ))
             }
         };
         match node {
@@ -806,8 +940,18 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             (false, Some(s)) => Err(cx.err(s, f(k), format!("applies to {nodes} nodes only"))),
             _ => Ok(()),
         };
-        only(node == NodeKind::Surface, a.voxel_mm.as_ref().map(|v| v.span()), "voxel_mm", "surface")?;
-        only(node == NodeKind::Explore, a.resolution_mm.as_ref().map(|v| v.span()), "resolution_mm", "explore")?;
+        only(
+            node == NodeKind::Surface,
+            a.voxel_mm.as_ref().map(|v| v.span()),
+            "voxel_mm",
+            "surface",
+        )?;
+        only(
+            node == NodeKind::Explore,
+            a.resolution_mm.as_ref().map(|v| v.span()),
+            "resolution_mm",
+            "explore",
+        )?;
         let voxel_mm = float(&a.voxel_mm, "voxel_mm", 4.0, 0.5, 100.0)?;
         let resolution_mm = float(&a.resolution_mm, "resolution_mm", 20.0, 5.0, 500.0)?;
         let interval_ms = match &a.interval_ms {
@@ -823,7 +967,15 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             Some(v) => positive_int(cx, v, &f("restarts"), 100)?,
             None => 3,
         };
-        apps.push(App { name: name.clone(), node, inputs, voxel_mm, resolution_mm, interval_ms, restarts });
+        apps.push(App {
+            name: name.clone(),
+            node,
+            inputs,
+            voxel_mm,
+            resolution_mm,
+            interval_ms,
+            restarts,
+        });
     }
 
     let record = match &raw.record {
@@ -833,12 +985,20 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     let mut out = Vec::new();
                     for (j, t) in ts.get_ref().iter().enumerate() {
                         if !streams.contains_key(t.get_ref()) {
-                            return Err(cx.err(t.span(), format!("record.topics[{j}]"), format!("no sensor produces {:?}", t.get_ref())));
+                            return Err(cx.err(
+                                t.span(),
+                                format!("record.topics[{j}]"),
+                                format!("no sensor produces {:?}", t.get_ref()),
+                            ));
                         }
                         out.push(t.get_ref().clone());
                     }
                     if out.is_empty() {
-                        return Err(cx.err(ts.span(), "record.topics", "list at least one topic (or leave it out to record every sensor)"));
+                        return Err(cx.err(
+                            ts.span(),
+                            "record.topics",
+                            "list at least one topic (or leave it out to record every sensor)",
+                        ));
                     }
                     out
                 }
@@ -847,17 +1007,28 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             if !r.out.get_ref().ends_with(".mcap") {
                 return Err(cx.err(r.out.span(), "record.out", "the recording is an .mcap file"));
             }
-            Some(RecordSpec { out: PathBuf::from(r.out.get_ref()), topics })
+            Some(RecordSpec {
+                out: PathBuf::from(r.out.get_ref()),
+                topics,
+            })
         }
         None => None,
     };
     let live = match &raw.live {
         Some(l) => {
             if l.addr.get_ref().parse::<std::net::SocketAddr>().is_err() {
-                return Err(cx.err(l.addr.span(), "live.addr", format!("{:?} is not HOST:PORT (e.g. 127.0.0.1:8765)", l.addr.get_ref())));
+                return Err(cx.err(
+                    l.addr.span(),
+                    "live.addr",
+                    format!("{:?} is not HOST:PORT (e.g. 127.0.0.1:8765)", l.addr.get_ref()),
+                ));
             }
             if record.is_none() {
-                return Err(cx.err(l.addr.span(), "live", "the live view is served by the recorder: add a [record] section"));
+                return Err(cx.err(
+                    l.addr.span(),
+                    "live",
+                    "the live view is served by the recorder: add a [record] section",
+                ));
             }
             Some(l.addr.get_ref().clone())
         }
@@ -875,14 +1046,21 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     }
                     Some(PathBuf::from(m.get_ref()))
                 }
-                None => apps.iter().any(|a| a.node == NodeKind::Surface).then(|| PathBuf::from("model.ply")),
+                None => apps
+                    .iter()
+                    .any(|a| a.node == NodeKind::Surface)
+                    .then(|| PathBuf::from("model.ply")),
             };
             (Some(PathBuf::from(r.out.get_ref())), model)
         }
         None => (None, None),
     };
     if sensors.is_empty() && remote.iter().all(|r| r.outbound) {
-        return Err(cx.err(0..0, "sensors", "the pipeline has no sensor and no `in` channel: nothing would run"));
+        return Err(cx.err(
+            0..0,
+            "sensors",
+            "the pipeline has no sensor and no `in` channel: nothing would run",
+        ));
     }
     Ok(Pipeline {
         file: cx.file.to_owned(),

@@ -24,5 +24,5 @@ pub mod summary;
 pub mod supervisor;
 
 pub use config::{ConfigError, Pipeline};
-pub use run::{RunOptions, RunError};
+pub use run::{RunError, RunOptions};
 pub use summary::Summary;

@@ -96,9 +96,15 @@ impl RunFiles {
 
 /// The model file of surface app `name` (the first one writes the pipeline's model).
 pub fn model_path(p: &Pipeline, files: &RunFiles, name: &str) -> PathBuf {
-    let first = p.apps.iter().find(|a| a.node == NodeKind::Surface).map(|a| a.name.as_str());
+    let first = p
+        .apps
+        .iter()
+        .find(|a| a.node == NodeKind::Surface)
+        .map(|a| a.name.as_str());
     if first == Some(name) {
-        files.dir.join(p.report_model.clone().unwrap_or_else(|| PathBuf::from("model.ply")))
+        files
+            .dir
+            .join(p.report_model.clone().unwrap_or_else(|| PathBuf::from("model.ply")))
     } else {
         files.dir.join(format!("{name}.ply"))
     }
@@ -145,7 +151,12 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             });
             Launch::Thread(body)
         } else {
-            let mut a = vec!["node".into(), "bridge".into(), "--pipeline".into(), pipeline_file.display().to_string()];
+            let mut a = vec![
+                "node".into(),
+                "bridge".into(),
+                "--pipeline".into(),
+                pipeline_file.display().to_string(),
+            ];
             a.extend(common("bridge"));
             a.extend(["--seconds".into(), p.seconds.to_string()]);
             process(a, None)
@@ -228,7 +239,13 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
         } else {
             let mut a: Vec<String> = vec!["record".into()];
             a.extend(topics.iter().cloned());
-            a.extend(["--out".into(), mcap.display().to_string(), "--wait".into(), "20".into(), "--json".into()]);
+            a.extend([
+                "--out".into(),
+                mcap.display().to_string(),
+                "--wait".into(),
+                "20".into(),
+                "--json".into(),
+            ]);
             if let Some(l) = &p.live {
                 a.push(format!("--live={l}"));
             }
@@ -244,7 +261,13 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
     }
     // Applications.
     for app in &p.apps {
-        let of = |k: StreamKind| -> Vec<&str> { app.inputs.iter().filter(|i| i.kind == k).map(|i| i.topic.as_str()).collect() };
+        let of = |k: StreamKind| -> Vec<&str> {
+            app.inputs
+                .iter()
+                .filter(|i| i.kind == k)
+                .map(|i| i.topic.as_str())
+                .collect()
+        };
         let launch = if o.in_process {
             let c = ctx(&app.name, Arc::new(AtomicBool::new(false)));
             let app2 = app.clone();
@@ -280,7 +303,12 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                     ]);
                 }
                 NodeKind::Explore | NodeKind::Recognize => {
-                    a.extend(["--range".into(), of(StreamKind::Range)[0].into(), "--pose".into(), of(StreamKind::Pose)[0].into()]);
+                    a.extend([
+                        "--range".into(),
+                        of(StreamKind::Range)[0].into(),
+                        "--pose".into(),
+                        of(StreamKind::Pose)[0].into(),
+                    ]);
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
                         a.extend(["--resolution-mm".into(), app.resolution_mm.to_string()]);
@@ -310,9 +338,25 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
 }
 
 /// Runs one app in this process (for `--in-process`).
-fn run_app_in_process(app: &crate::config::App, c: &NodeCtx, model: &Path, mesh_capacity: usize) -> Result<(), nodes::NodeError> {
-    let of = |k: StreamKind| -> Vec<String> { app.inputs.iter().filter(|i| i.kind == k).map(|i| i.topic.clone()).collect() };
-    let first = |k: StreamKind| of(k).into_iter().next().ok_or_else(|| nodes::NodeError::Config(format!("{}: no {} input", app.name, k.name())));
+fn run_app_in_process(
+    app: &crate::config::App,
+    c: &NodeCtx,
+    model: &Path,
+    mesh_capacity: usize,
+) -> Result<(), nodes::NodeError> {
+    let of = |k: StreamKind| -> Vec<String> {
+        app.inputs
+            .iter()
+            .filter(|i| i.kind == k)
+            .map(|i| i.topic.clone())
+            .collect()
+    };
+    let first = |k: StreamKind| {
+        of(k)
+            .into_iter()
+            .next()
+            .ok_or_else(|| nodes::NodeError::Config(format!("{}: no {} input", app.name, k.name())))
+    };
     let interval = Duration::from_millis(app.interval_ms);
     match app.node {
         NodeKind::Surface => nodes::surface::run(
@@ -366,7 +410,13 @@ fn run_app_in_process(app: &crate::config::App, c: &NodeCtx, model: &Path, mesh_
 }
 
 /// The recorder as a thread: the same document as `syncscan record --json`.
-fn record_thread(topics: &[String], mcap: &Path, live: Option<&str>, stats: &Path, stop: &AtomicBool) -> Result<(), String> {
+fn record_thread(
+    topics: &[String],
+    mcap: &Path,
+    live: Option<&str>,
+    stats: &Path,
+    stop: &AtomicBool,
+) -> Result<(), String> {
     let mut rec = syncscan_record::Recorder::create(mcap).map_err(|e| e.to_string())?;
     if let Some(addr) = live {
         rec.serve_live(addr).map_err(|e| e.to_string())?;
@@ -407,24 +457,42 @@ pub fn remove_segments(prefix: &str) -> usize {
 /// Runs `p` with `o` until its length or `stop`; `tick` gets the global time (s) and the
 /// supervisor status about every 50 ms. Writes the summary and the report and removes the
 /// run's Multi-Buffers.
-pub fn run(p: &Pipeline, o: &RunOptions, stop: &AtomicBool, mut tick: impl FnMut(f64, &Status)) -> Result<(Summary, RunOutcome), RunError> {
+pub fn run(
+    p: &Pipeline,
+    o: &RunOptions,
+    stop: &AtomicBool,
+    mut tick: impl FnMut(f64, &Status),
+) -> Result<(Summary, RunOutcome), RunError> {
     let files = RunFiles { dir: o.out_dir.clone() };
     for d in [files.dir.clone(), files.dir.join("stats"), files.dir.join("logs")] {
-        std::fs::create_dir_all(&d).map_err(|source| RunError::Io { path: d.clone(), source })?;
+        std::fs::create_dir_all(&d).map_err(|source| RunError::Io {
+            path: d.clone(),
+            source,
+        })?;
     }
     // Stale files of an earlier run in the same directory would be mistaken for this one's.
-    for name in std::fs::read_dir(files.dir.join("stats")).into_iter().flatten().flatten() {
+    for name in std::fs::read_dir(files.dir.join("stats"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         let _ = std::fs::remove_file(name.path());
     }
     // What ran, for the record; the bridge process reads the original file when there is one
     // (relative paths in it stay valid) and this copy otherwise (the built-in pipeline).
     let copy = files.pipeline();
     let text = if p.file.is_file() {
-        std::fs::read_to_string(&p.file).map_err(|source| RunError::Io { path: p.file.clone(), source })?
+        std::fs::read_to_string(&p.file).map_err(|source| RunError::Io {
+            path: p.file.clone(),
+            source,
+        })?
     } else {
         crate::config::MODELLER_TOML.to_string()
     };
-    std::fs::write(&copy, text).map_err(|source| RunError::Io { path: copy.clone(), source })?;
+    std::fs::write(&copy, text).map_err(|source| RunError::Io {
+        path: copy.clone(),
+        source,
+    })?;
     let pipeline_file = if p.file.is_file() { p.file.clone() } else { copy };
     let clock = GlobalClock {
         epoch_ns: nodes::mono_ns() + o.lead.as_nanos() as i64,

@@ -122,8 +122,11 @@ struct RecordDoc {
 pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Summary, String> {
     let bridge: Option<BridgeReport> = read_json(&files.stats("bridge"));
     let record: Option<RecordDoc> = read_json(&files.stats("record"));
-    let apps: Vec<(String, NodeKind, Option<NodeReport>)> =
-        p.apps.iter().map(|a| (a.name.clone(), a.node, read_json(&files.stats(&a.name)))).collect();
+    let apps: Vec<(String, NodeKind, Option<NodeReport>)> = p
+        .apps
+        .iter()
+        .map(|a| (a.name.clone(), a.node, read_json(&files.stats(&a.name))))
+        .collect();
     let mut rows = Vec::new();
     let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let mut errors: BTreeMap<String, Vec<f64>> = BTreeMap::new();
@@ -133,7 +136,10 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
             kind: kind.name().into(),
             ..Default::default()
         };
-        if let Some(b) = bridge.as_ref().and_then(|b| b.streams.iter().find(|s| s.stream == name)) {
+        if let Some(b) = bridge
+            .as_ref()
+            .and_then(|b| b.streams.iter().find(|s| s.stream == name))
+        {
             row.sync = b.sync.clone();
             row.nominal_hz = b.nominal_hz;
             row.rate_hz = b.rate_hz;
@@ -143,7 +149,10 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
                 row.stamp_err_p50_us = Some(b.stamp_err_p50_ns as f64 * 1e-3);
                 row.stamp_err_p99_us = Some(b.stamp_err_p99_ns as f64 * 1e-3);
                 row.stamp_err_max_us = Some(b.stamp_err_max_ns as f64 * 1e-3);
-                errors.insert(name.clone(), b.stamp_errors_ns.iter().map(|e| *e as f64 * 1e-3).collect());
+                errors.insert(
+                    name.clone(),
+                    b.stamp_errors_ns.iter().map(|e| *e as f64 * 1e-3).collect(),
+                );
             }
         }
         let topic = format!("{}.{name}", outcome.status.prefix);
@@ -184,7 +193,12 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
     };
     for c in &outcome.status.components {
         summary.restarts.insert(c.name.clone(), c.restarts);
-        summary.exits.insert(c.name.clone(), c.last_exit.clone().unwrap_or_else(|| format!("{:?}", c.state).to_lowercase()));
+        summary.exits.insert(
+            c.name.clone(),
+            c.last_exit
+                .clone()
+                .unwrap_or_else(|| format!("{:?}", c.state).to_lowercase()),
+        );
     }
     for (name, _, rep) in &apps {
         if let Some(r) = rep {
@@ -216,7 +230,14 @@ fn write_report(
     path: &Path,
 ) -> Result<(), String> {
     let mut r = syncscan_report::Report::new(format!("syncscan {}", p.name));
-    r.summary("duration", format!("{:.1} s{}", s.seconds, if s.interrupted { " (interrupted)" } else { "" }));
+    r.summary(
+        "duration",
+        format!(
+            "{:.1} s{}",
+            s.seconds,
+            if s.interrupted { " (interrupted)" } else { "" }
+        ),
+    );
     r.summary("scene", format!("{} ({})", p.scene, p.motion));
     let restarts: u32 = s.restarts.values().sum();
     r.summary("restarts", restarts.to_string());
@@ -248,7 +269,11 @@ fn write_report(
         if model.is_file() {
             let bytes = std::fs::read(model).map_err(|e| format!("{}: {e}", model.display()))?;
             let ply = syncscan_apps::surface::ply::parse(&bytes).map_err(|e| format!("{}: {e}", model.display()))?;
-            let (vertices, triangles) = preview(&ply.mesh.positions, &ply.mesh.triangles, syncscan_report::Report::MAX_PREVIEW_TRIANGLES);
+            let (vertices, triangles) = preview(
+                &ply.mesh.positions,
+                &ply.mesh.triangles,
+                syncscan_report::Report::MAX_PREVIEW_TRIANGLES,
+            );
             r.model(syncscan_report::Model { vertices, triangles });
         }
     }
@@ -284,8 +309,8 @@ pub fn preview(positions: &[[f32; 3]], triangles: &[[u32; 3]], max: usize) -> (V
                     sums.len() as u32 - 1
                 });
                 let e = &mut sums[id as usize];
-                for k in 0..3 {
-                    e.0[k] += p[k] as f64;
+                for (acc, x) in e.0.iter_mut().zip(p) {
+                    *acc += *x as f64;
                 }
                 e.1 += 1;
                 id
@@ -304,7 +329,10 @@ pub fn preview(positions: &[[f32; 3]], triangles: &[[u32; 3]], max: usize) -> (V
             }
         }
         if tris.len() <= max {
-            let verts = sums.iter().map(|(s, n)| [0, 1, 2].map(|k| (s[k] / *n as f64) as f32)).collect();
+            let verts = sums
+                .iter()
+                .map(|(s, n)| [0, 1, 2].map(|k| (s[k] / *n as f64) as f32))
+                .collect();
             return (verts, tris);
         }
         cell *= 1.5;
@@ -315,11 +343,27 @@ pub fn preview(positions: &[[f32; 3]], triangles: &[[u32; 3]], max: usize) -> (V
 pub fn table(s: &Summary) -> String {
     let mut out = format!(
         "{:<10} {:<6} {:<16} {:>8} {:>8} {:>8} {:>6} {:>10} {:>10} {:>12} {:>12}\n",
-        "stream", "kind", "sync", "rate Hz", "entries", "recorded", "drops", "lat p50", "lat p99", "stamp p50", "stamp p99"
+        "stream",
+        "kind",
+        "sync",
+        "rate Hz",
+        "entries",
+        "recorded",
+        "drops",
+        "lat p50",
+        "lat p99",
+        "stamp p50",
+        "stamp p99"
     );
     let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2} ms"));
     let us = |x: Option<f64>| {
-        x.map_or("-".to_string(), |v| if v < 1.0 { format!("{:.0} ns", v * 1e3) } else { format!("{v:.1} us") })
+        x.map_or("-".to_string(), |v| {
+            if v < 1.0 {
+                format!("{:.0} ns", v * 1e3)
+            } else {
+                format!("{v:.1} us")
+            }
+        })
     };
     for r in &s.streams {
         out.push_str(&format!(
@@ -337,7 +381,12 @@ pub fn table(s: &Summary) -> String {
             us(r.stamp_err_p99_us),
         ));
     }
-    let restarts: Vec<String> = s.restarts.iter().filter(|(_, n)| **n > 0).map(|(c, n)| format!("{c} {n}")).collect();
+    let restarts: Vec<String> = s
+        .restarts
+        .iter()
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, n)| format!("{c} {n}"))
+        .collect();
     if !restarts.is_empty() {
         out.push_str(&format!("restarts: {}\n", restarts.join(", ")));
     }

@@ -46,7 +46,11 @@ pub enum Launch {
 impl std::fmt::Debug for Launch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Launch::Process { program, args, .. } => f.debug_struct("Process").field("program", program).field("args", args).finish(),
+            Launch::Process { program, args, .. } => f
+                .debug_struct("Process")
+                .field("program", program)
+                .field("args", args)
+                .finish(),
             Launch::Thread(_) => f.write_str("Thread"),
         }
     }
@@ -222,7 +226,9 @@ pub struct Supervisor {
 
 impl std::fmt::Debug for Supervisor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Supervisor").field("components", &self.slots.len()).finish()
+        f.debug_struct("Supervisor")
+            .field("components", &self.slots.len())
+            .finish()
     }
 }
 
@@ -389,7 +395,11 @@ impl Supervisor {
                     s.restart_at = Some(Instant::now() + delay);
                     s.status.state = State::Backoff;
                     let left = s.spec.max_restarts - n;
-                    self.event(&name, "restarting", format!("in {} ms ({left} restarts left)", delay.as_millis()));
+                    self.event(
+                        &name,
+                        "restarting",
+                        format!("in {} ms ({left} restarts left)", delay.as_millis()),
+                    );
                 } else {
                     s.status.state = State::Failed;
                     let max = s.spec.max_restarts;
@@ -430,7 +440,9 @@ impl Supervisor {
 
     /// Stops every running component of `stage`, waiting up to the grace period.
     fn stop_stage(&mut self, stage: Stage) -> Result<(), SuperviseError> {
-        let idx: Vec<usize> = (0..self.slots.len()).filter(|&i| self.slots[i].spec.stage == stage).collect();
+        let idx: Vec<usize> = (0..self.slots.len())
+            .filter(|&i| self.slots[i].spec.stage == stage)
+            .collect();
         for &i in &idx {
             self.slots[i].restart_at = None;
             if self.slots[i].status.state == State::Backoff || self.slots[i].status.state == State::Pending {
@@ -518,7 +530,9 @@ impl Supervisor {
                     self.handle_exit(i, r, false);
                     changed = true;
                 }
-                if self.slots[i].status.state == State::Backoff && self.slots[i].restart_at.is_some_and(|t| Instant::now() >= t) {
+                if self.slots[i].status.state == State::Backoff
+                    && self.slots[i].restart_at.is_some_and(|t| Instant::now() >= t)
+                {
                     self.slots[i].restart_at = None;
                     self.slots[i].status.restarts += 1;
                     if let Err(detail) = self.start(i) {
@@ -533,7 +547,8 @@ impl Supervisor {
                 self.write_status(false)?;
             }
             let sources_active = self.slots.iter().any(|s| {
-                s.spec.stage == Stage::Source && matches!(s.status.state, State::Running | State::Backoff | State::Pending)
+                s.spec.stage == Stage::Source
+                    && matches!(s.status.state, State::Running | State::Backoff | State::Pending)
             });
             if !sources_active {
                 break;

@@ -183,7 +183,9 @@ fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
     let stop = nodes::stop_on_signals().context("install signal handlers")?;
     Ok(NodeCtx {
         prefix: c.prefix.clone(),
-        clock: c.epoch_ns.map_or_else(GlobalClock::starting_now, |epoch_ns| GlobalClock { epoch_ns }),
+        clock: c
+            .epoch_ns
+            .map_or_else(GlobalClock::starting_now, |epoch_ns| GlobalClock { epoch_ns }),
         stop,
         stats: c.stats.clone(),
         wait: Duration::from_secs_f64(c.wait),

@@ -51,10 +51,7 @@ pub fn apply_overrides(p: &mut Pipeline, seconds: Option<f64>, live: Option<Stri
         p.warmup = p.warmup.min(s / 2.0);
     }
     if let Some(l) = live {
-        anyhow::ensure!(
-            l.parse::<std::net::SocketAddr>().is_ok(),
-            "--live={l} is not HOST:PORT"
-        );
+        anyhow::ensure!(l.parse::<std::net::SocketAddr>().is_ok(), "--live={l} is not HOST:PORT");
         anyhow::ensure!(p.record.is_some(), "--live needs a [record] section in the pipeline");
         p.live = Some(l);
     }
@@ -89,10 +86,7 @@ pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool
         ProgressBar::hidden()
     } else {
         let b = ProgressBar::new((p.seconds * 10.0).round() as u64);
-        b.set_style(
-            ProgressStyle::with_template("{bar:40} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
+        b.set_style(ProgressStyle::with_template("{bar:40} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
         b
     };
     let (summary, _) = syncscan_pipeline::run::run(p, &opts, &stop, |t, st| {

@@ -49,7 +49,15 @@ fn examples_are_valid() {
     let names: Vec<&str> = p.sensors.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(names, ["lsp", "stereo", "rgb", "tracker"]);
     let kinds: Vec<StreamKind> = p.sensors.iter().map(|s| s.kind).collect();
-    assert_eq!(kinds, [StreamKind::Range, StreamKind::Range, StreamKind::Image, StreamKind::Pose]);
+    assert_eq!(
+        kinds,
+        [
+            StreamKind::Range,
+            StreamKind::Range,
+            StreamKind::Image,
+            StreamKind::Pose
+        ]
+    );
     assert_eq!(p.sensors[0].slots, 32);
     assert_eq!(p.sensors[1].slots, 16);
     let nodes: Vec<NodeKind> = p.apps.iter().map(|a| a.node).collect();
@@ -58,7 +66,9 @@ fn examples_are_valid() {
     assert_eq!(p.record.as_ref().unwrap().topics.len(), 4);
     assert_eq!(p.report_model.as_deref(), Some(Path::new("model.ply")));
     // The stream is named by the pipeline, whatever the driver's default.
-    let Source::Driver { params, .. } = &p.sensors[1].source else { panic!() };
+    let Source::Driver { params, .. } = &p.sensors[1].source else {
+        panic!()
+    };
     assert_eq!(params["name"], "stereo");
     assert_eq!(params["width"], 320);
     let tabletop = include_str!("../../../../examples/tabletop.toml");
@@ -84,7 +94,10 @@ fn unknown_fields_name_their_line_and_field() {
 
 #[test]
 fn an_app_reading_a_topic_no_sensor_produces() {
-    let text = SMALL.replace("{ topic = \"lsp\", pattern = \"fifo\" }", "{ topic = \"lps\", pattern = \"fifo\" }");
+    let text = SMALL.replace(
+        "{ topic = \"lsp\", pattern = \"fifo\" }",
+        "{ topic = \"lps\", pattern = \"fifo\" }",
+    );
     let e = err(&text);
     assert_eq!(e.line, line_of(&text, "lps"), "{e}");
     assert_eq!(e.field, "apps[0].inputs[0].topic");
@@ -94,11 +107,21 @@ fn an_app_reading_a_topic_no_sensor_produces() {
 
 #[test]
 fn wrong_patterns_for_a_node() {
-    let text = SMALL.replace("{ topic = \"lsp\", pattern = \"fifo\" }", "{ topic = \"lsp\", pattern = \"latest\" }");
+    let text = SMALL.replace(
+        "{ topic = \"lsp\", pattern = \"fifo\" }",
+        "{ topic = \"lsp\", pattern = \"latest\" }",
+    );
     let e = err(&text);
-    assert_eq!((e.line, e.field.as_str()), (line_of(&text, "\"latest\""), "apps[0].inputs[0].pattern"), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "\"latest\""), "apps[0].inputs[0].pattern"),
+        "{e}"
+    );
     assert!(e.message.contains("reads range streams with fifo"), "{e}");
-    let text = SMALL.replace("pattern = \"fifo\" },\n  { topic = \"tracker\"", "pattern = \"fast\" },\n  { topic = \"tracker\"");
+    let text = SMALL.replace(
+        "pattern = \"fifo\" },\n  { topic = \"tracker\"",
+        "pattern = \"fast\" },\n  { topic = \"tracker\"",
+    );
     let e = err(&text);
     assert!(e.message.contains("unknown pattern \"fast\""), "{e}");
     assert_eq!(e.line, line_of(&text, "fast"));
@@ -108,13 +131,24 @@ fn wrong_patterns_for_a_node() {
 fn unknown_drivers_and_bad_parameters() {
     let text = SMALL.replace("driver = \"sim_lsp\"", "driver = \"sim_laser\"");
     let e = err(&text);
-    assert_eq!((e.line, e.field.as_str()), (line_of(&text, "sim_laser"), "sensors[0].driver"), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "sim_laser"), "sensors[0].driver"),
+        "{e}"
+    );
     assert!(e.message.contains("known: sim_lsp"), "{e}");
     let text = SMALL.replace("driver = \"sim_lsp\"", "driver = \"sim_lsp\"\nparams = { columns = 0 }");
     let e = err(&text);
-    assert_eq!((e.line, e.field.as_str()), (line_of(&text, "columns"), "sensors[0].params"), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "columns"), "sensors[0].params"),
+        "{e}"
+    );
     assert!(e.message.contains("columns"), "{e}");
-    let text = SMALL.replace("driver = \"sim_lsp\"", "driver = \"sim_lsp\"\nparams = { colums = 100 }");
+    let text = SMALL.replace(
+        "driver = \"sim_lsp\"",
+        "driver = \"sim_lsp\"\nparams = { colums = 100 }",
+    );
     let e = err(&text);
     assert!(e.message.contains("colums"), "{e}");
 }
@@ -130,7 +164,11 @@ fn bad_values_and_types() {
     assert_eq!((e.line, e.field.as_str()), (4, "pipeline.scene"), "{e}");
     let text = SMALL.replace("node = \"surface\"", "node = \"mesher\"");
     let e = err(&text);
-    assert_eq!((e.line, e.field.as_str()), (line_of(&text, "mesher"), "apps[0].node"), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "mesher"), "apps[0].node"),
+        "{e}"
+    );
     let text = SMALL.replace("name = \"tracker\"", "name = \"lsp\"");
     let e = err(&text);
     assert!(e.message.contains("a second sensor named"), "{e}");
@@ -146,16 +184,24 @@ fn structural_rules() {
     assert_eq!(e.field, "apps[0].inputs");
     assert!(e.message.contains("exactly one pose input"), "{e}");
     // Recording a stream that does not exist; live without a recorder.
-    let e = err(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\ntopics = [\"lsp\", \"rgb\"]\n"));
+    let e = err(&format!(
+        "{SMALL}\n[record]\nout = \"r.mcap\"\ntopics = [\"lsp\", \"rgb\"]\n"
+    ));
     assert_eq!(e.field, "record.topics[1]", "{e}");
     let e = err(&format!("{SMALL}\n[live]\naddr = \"127.0.0.1:8765\"\n"));
     assert_eq!(e.field, "live", "{e}");
-    let e = err(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\n[live]\naddr = \"localhost\"\n"));
+    let e = err(&format!(
+        "{SMALL}\n[record]\nout = \"r.mcap\"\n[live]\naddr = \"localhost\"\n"
+    ));
     assert_eq!(e.field, "live.addr", "{e}");
     // Remote channels.
-    let e = err(&format!("{SMALL}\n[[remote]]\ndirection = \"out\"\ntopics = [\"stereo\"]\n"));
+    let e = err(&format!(
+        "{SMALL}\n[[remote]]\ndirection = \"out\"\ntopics = [\"stereo\"]\n"
+    ));
     assert_eq!(e.field, "remote[0].topics[0]", "{e}");
-    let e = err(&format!("{SMALL}\n[[remote]]\ndirection = \"in\"\ntopics = [\"far\"]\nconnect = [\"tcp/10.0.0.1:7447\"]\n"));
+    let e = err(&format!(
+        "{SMALL}\n[[remote]]\ndirection = \"in\"\ntopics = [\"far\"]\nconnect = [\"tcp/10.0.0.1:7447\"]\n"
+    ));
     assert_eq!(e.field, "remote[0].kinds", "{e}");
     let ok = parse(&format!(
         "{SMALL}\n[[remote]]\ndirection = \"in\"\ntopics = [\"far\"]\nkinds = [\"range\"]\nconnect = [\"tcp/10.0.0.1:7447\"]\n"

@@ -14,7 +14,9 @@ use std::sync::{Arc, Mutex};
 use serde::{Deserialize, Serialize};
 use syncscan_core::wire::Meta;
 use syncscan_core::{SensorInfo, Stamp};
-use syncscan_sensors::bridge::{drivers, Driver, DriverArgs, DriverError, ProtocolBridge, Reading, RunConfig, SinkConfig, Timing};
+use syncscan_sensors::bridge::{
+    drivers, Driver, DriverArgs, DriverError, ProtocolBridge, Reading, RunConfig, SinkConfig, Timing,
+};
 use syncscan_sensors::sim::{Pace, SimClock};
 
 use super::{write_json_atomic, NodeCtx, NodeError};

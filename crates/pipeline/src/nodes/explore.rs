@@ -7,7 +7,10 @@
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use syncscan_apps::explore::{look_at, Exploration, ExploreConfig, GridSpec, NbvPlanner, OccupancyMap, OccupancyParams, Reach, Strategy, ViewModel};
+use syncscan_apps::explore::{
+    look_at, Exploration, ExploreConfig, GridSpec, NbvPlanner, OccupancyMap, OccupancyParams, Reach, Strategy,
+    ViewModel,
+};
 use syncscan_core::wire::{self, Message};
 use syncscan_core::{range, PointBatch, Pose, PoseSample, RangeModel, SensorModel, Stamp};
 use syncscan_fusion::{PoseTrack, TrackConfig};
@@ -59,7 +62,8 @@ impl LiveFrames {
             pose_name: pose_name.into(),
             range: open(range_name)?,
             pose: open(pose_name)?,
-            track: PoseTrack::new(pose_info.id, TrackConfig::default()).map_err(|e| NodeError::Config(e.to_string()))?,
+            track: PoseTrack::new(pose_info.id, TrackConfig::default())
+                .map_err(|e| NodeError::Config(e.to_string()))?,
             model,
             nu,
             nv,
@@ -105,7 +109,11 @@ impl LiveFrames {
     }
 
     /// The newest range frame in world coordinates, once its pose is known.
-    pub(crate) fn newest(&mut self, ctx: &NodeCtx, report: &mut NodeReport) -> Result<Option<(Stamp, Pose, PointBatch)>, NodeError> {
+    pub(crate) fn newest(
+        &mut self,
+        ctx: &NodeCtx,
+        report: &mut NodeReport,
+    ) -> Result<Option<(Stamp, Pose, PointBatch)>, NodeError> {
         match self.range.latest() {
             Ok(Some(l)) if self.last_range != Some(l.seq()) => {
                 self.last_range = Some(l.seq());
@@ -149,10 +157,12 @@ impl LiveFrames {
         let Some((_, data)) = self.waiting.take() else {
             return Ok(None);
         };
-        let view = syncscan_core::RangeImageView::new(self.nu, self.nv, &data).map_err(|e| NodeError::App(e.to_string()))?;
+        let view =
+            syncscan_core::RangeImageView::new(self.nu, self.nv, &data).map_err(|e| NodeError::App(e.to_string()))?;
         let world_t_sensor = lookup.pose.compose(&self.local_t_sensor);
         self.points.resize(data.len(), [0.0; 3]);
-        let n = range::map_to_world(&self.model, view, &world_t_sensor, &mut self.points).map_err(|e| NodeError::App(e.to_string()))?;
+        let n = range::map_to_world(&self.model, view, &world_t_sensor, &mut self.points)
+            .map_err(|e| NodeError::App(e.to_string()))?;
         let t = world_t_sensor.translation();
         Ok(Some((
             stamp,
@@ -189,11 +199,13 @@ pub struct ExploreArgs {
 /// Runs exploration until stop or until the range stream closes.
 pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let mut live = LiveFrames::open(ctx, &args.range, &args.pose)?;
-    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution).map_err(|e| NodeError::Config(e.to_string()))?;
+    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution)
+        .map_err(|e| NodeError::Config(e.to_string()))?;
     let map = OccupancyMap::new(spec, OccupancyParams::default()).map_err(|e| NodeError::Config(e.to_string()))?;
     let (model, nu, nv) = live.model();
     let stride = (nu.max(nv) / 16).max(1);
-    let view = ViewModel::from_range_model(model, nu, nv, stride, 0.2, 3.0, 0.2).map_err(|e| NodeError::Config(e.to_string()))?;
+    let view = ViewModel::from_range_model(model, nu, nv, stride, 0.2, 3.0, 0.2)
+        .map_err(|e| NodeError::Config(e.to_string()))?;
     let home = look_at([0.0, -0.6, 1.5], [0.0, 0.6, 0.6]).ok_or_else(|| NodeError::Config("home view".into()))?;
     let mut exploration = Exploration::new(
         map,
@@ -227,7 +239,10 @@ pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                     .integrate(pose, None, &batch)
                     .map_err(|e| NodeError::App(e.to_string()))?;
                 explored.push((stamp.0 as f64 * 1e-9, rec.explored));
-                if let Some((next, _)) = exploration.plan(Strategy::NextBestView).map_err(|e| NodeError::App(e.to_string()))? {
+                if let Some((next, _)) = exploration
+                    .plan(Strategy::NextBestView)
+                    .map_err(|e| NodeError::App(e.to_string()))?
+                {
                     let t = next.translation();
                     suggestion = Some([t.x, t.y, t.z]);
                 }

@@ -71,7 +71,7 @@ pub fn mono_ns() -> i64 {
     if rc != 0 {
         return 0;
     }
-    ts.tv_sec as i64 * 1_000_000_000 + ts.tv_nsec as i64
+    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
 }
 
 /// The global clock of a run: global time 0 is the monotonic instant `epoch_ns`, shared by every

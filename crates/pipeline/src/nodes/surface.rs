@@ -66,7 +66,9 @@ fn buf_err(topic: &str) -> impl Fn(String) -> NodeError + '_ {
 /// Runs the surface node until stop or until every range stream has closed.
 pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     if args.range.is_empty() {
-        return Err(NodeError::Config("the surface node needs at least one range stream".into()));
+        return Err(NodeError::Config(
+            "the surface node needs at least one range stream".into(),
+        ));
     }
     if !(args.voxel.is_finite() && args.voxel > 0.0) {
         return Err(NodeError::Config(format!("voxel size {} must be positive", args.voxel)));
@@ -241,7 +243,9 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                     sync: SyncKind::HSynced,
                 };
                 let msg = Message::PointBatch(frame.points.view());
-                let mut loan = points_writer.loan().map_err(|e| buf_err(&points_topic)(e.to_string()))?;
+                let mut loan = points_writer
+                    .loan()
+                    .map_err(|e| buf_err(&points_topic)(e.to_string()))?;
                 let n = wire::encode(&msg, &meta, loan.buf_mut()).map_err(|e| buf_err(&points_topic)(e.to_string()))?;
                 loan.publish(n, frame.stamp)
                     .map_err(|e| buf_err(&points_topic)(e.to_string()))?;
@@ -301,7 +305,11 @@ fn reconstruct(
         let finishing = done.load(Ordering::Acquire);
         if node.step(Duration::from_millis(20)).map_err(app)? {
             if let Some(s) = node.stats().published_stamp {
-                shared.lock().unwrap_or_else(|p| p.into_inner()).mesh_lag.push(clock.now().0 - s.0);
+                shared
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .mesh_lag
+                    .push(clock.now().0 - s.0);
             }
         }
         shared.lock().unwrap_or_else(|p| p.into_inner()).stats = node.stats();

@@ -78,7 +78,10 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
             if i.closed {
                 continue;
             }
-            let st = report.inputs.get_mut(&i.name).ok_or_else(|| NodeError::App("input stats missing".into()))?;
+            let st = report
+                .inputs
+                .get_mut(&i.name)
+                .ok_or_else(|| NodeError::App("input stats missing".into()))?;
             let res = match &mut i.reader {
                 Reader::Latest(r, last) => match r.latest() {
                     Ok(Some(l)) if *last != Some(l.seq()) => {
