@@ -67,7 +67,7 @@ def test_examples_are_valid(run, example):
 
 
 @pytest.mark.parametrize("old,new,needle,field,message", [
-    ('driver = "sim_lsp"', 'drivr = "sim_lsp"', "drivr", "drivr", "unknown field"),
+    ('driver = "sim_lsp"', 'drivr = "sim_lsp"', "drivr", "sensors[0].drivr", "unknown field"),
     ('{ topic = "lsp", pattern = "fifo" }', '{ topic = "lps", pattern = "fifo" }', "lps",
      "apps[0].inputs[0].topic", 'no sensor produces "lps"'),
     ('{ topic = "lsp", pattern = "fifo" }', '{ topic = "lsp", pattern = "latest" }', '"latest"',

@@ -460,28 +460,65 @@ pub fn parse_motion(s: &str) -> Option<Motion> {
     }
 }
 
-/// The key a toml error points at (`sensors[1].drivr`), found from its span.
+/// The table a byte offset lies in, from the headers before it: `pipeline`, `sensors[1]`
+/// (the second `[[sensors]]`), or empty at the top level.
+fn table_path(text: &str, offset: usize) -> String {
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut path = String::new();
+    let mut pos = 0usize;
+    for line in text.split_inclusive('\n') {
+        if pos > offset {
+            break;
+        }
+        pos += line.len();
+        let l = line.trim();
+        if let Some(name) = l
+            .strip_prefix("[[")
+            .and_then(|r| r.split_once("]]"))
+            .map(|(n, _)| n.trim())
+        {
+            let n = counts.entry(name.to_string()).or_insert(0);
+            path = format!("{name}[{}]", *n);
+            *n += 1;
+        } else if let Some(name) = l
+            .strip_prefix('[')
+            .and_then(|r| r.split_once(']'))
+            .map(|(n, _)| n.trim())
+        {
+            // A sub-table of the last array element (`[sensors.params]`) keeps its index.
+            path = match name.split_once('.') {
+                Some((head, rest)) if counts.contains_key(head) => format!("{head}[{}].{rest}", counts[head] - 1),
+                _ => name.to_string(),
+            };
+        }
+    }
+    path
+}
+
+/// The field a toml error points at (`sensors[1].drivr`), from its message and span.
 fn field_of_toml_error(text: &str, e: &toml::de::Error) -> String {
     let msg = e.message();
+    let start = e.span().map(|s| s.start);
+    let qualify = |key: &str| match start.map(|o| table_path(text, o)) {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key.to_string(),
+    };
     // serde's unknown/missing field messages quote the field name.
-    if let Some(rest) = msg.strip_prefix("unknown field `") {
-        if let Some(end) = rest.find('`') {
-            return rest[..end].to_string();
+    for prefix in ["unknown field `", "missing field `"] {
+        if let Some(rest) = msg.strip_prefix(prefix) {
+            if let Some(end) = rest.find('`') {
+                return qualify(&rest[..end]);
+            }
         }
     }
-    if let Some(rest) = msg.strip_prefix("missing field `") {
-        if let Some(end) = rest.find('`') {
-            return rest[..end].to_string();
-        }
-    }
-    match e.span() {
-        Some(span) => {
+    match start {
+        Some(offset) => {
             // The key on the line of the error, if the line is `key = value`.
-            let (line, _) = line_col(text, span.start);
+            let (line, _) = line_col(text, offset);
             let l = text.lines().nth(line - 1).unwrap_or("");
             match l.split_once('=') {
-                Some((k, _)) if !k.trim().is_empty() && !k.contains('[') => k.trim().to_string(),
-                _ => l.trim().to_string(),
+                Some((k, _)) if !k.trim().is_empty() && !k.contains('[') && !k.contains('{') => qualify(k.trim()),
+                _ => "(file)".into(),
             }
         }
         None => "(file)".into(),

@@ -83,13 +83,23 @@ fn unknown_fields_name_their_line_and_field() {
     let text = SMALL.replace("driver = \"sim_lsp\"", "drivr = \"sim_lsp\"");
     let e = err(&text);
     assert_eq!(e.line, line_of(&text, "drivr"), "{e}");
-    assert_eq!(e.field, "drivr", "{e}");
+    assert_eq!(e.field, "sensors[0].drivr", "{e}");
     assert!(e.message.contains("unknown field"), "{e}");
     assert!(e.to_string().starts_with(&format!("test.toml:{}:", e.line)), "{e}");
 
     let text = SMALL.replace("seconds = 3.0", "seconds = 3.0\ncolour = \"red\"");
     let e = err(&text);
-    assert_eq!((e.line, e.field.as_str()), (line_of(&text, "colour"), "colour"), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "colour"), "pipeline.colour"),
+        "{e}"
+    );
+    // In the second sensor, and in a sub-table of it.
+    let text = SMALL.replace("driver = \"sim_tracker\"", "driver = \"sim_tracker\"\nrate_hz = 5");
+    let e = err(&text);
+    assert_eq!(e.field, "sensors[1].rate_hz", "{e}");
+    let text = format!("{SMALL}\n[buffers]\nslot = 4\n");
+    assert_eq!(err(&text).field, "buffers.slot");
 }
 
 #[test]
@@ -213,6 +223,16 @@ fn structural_rules() {
     assert_eq!(e.field, "sensors[0].replay", "{e}");
     let e = err(&SMALL.replace("driver = \"sim_lsp\"", "replay = \"nope.mcap\""));
     assert_eq!(e.field, "sensors[0].kind", "{e}");
+}
+
+#[test]
+fn table_paths_of_offsets() {
+    let text =
+        "[pipeline]\nname = \"x\"\n[[sensors]]\nname = \"a\"\n[[sensors]]\nname = \"b\"\n[sensors.params]\nf = 1\n";
+    assert_eq!(table_path(text, 0), "pipeline");
+    assert_eq!(table_path(text, text.find("\"a\"").unwrap()), "sensors[0]");
+    assert_eq!(table_path(text, text.find("\"b\"").unwrap()), "sensors[1]");
+    assert_eq!(table_path(text, text.find("f = 1").unwrap()), "sensors[1].params");
 }
 
 #[test]
