@@ -199,3 +199,44 @@ def test_in_process_runs_the_same_pipeline_in_threads(syncscan_bin, tmp_path):
     assert rows["lsp"]["latency_from"] == "surface (fifo)" and rows["lsp"]["fifo_drops"] == 0
     assert (out / "model.ply").stat().st_size > 0 and (out / "recording.mcap").stat().st_size > 0
     assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []
+
+
+def test_a_recording_replayed_as_sensors_feeds_the_apps(syncscan_bin, tmp_path):
+    """A pipeline whose sensors are a recording of the demo: the surface app integrates every
+    replayed range frame."""
+    demo = tmp_path / "demo"
+    proc = subprocess.run([str(syncscan_bin), "demo", "--seconds", "3", "--out", str(demo), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    prefix = json.loads(proc.stdout)["prefix"]
+    pipeline = tmp_path / "replay.toml"
+    pipeline.write_text(f"""
+[pipeline]
+name = "replayed"
+
+[[sensors]]
+name = "{prefix}.lsp"
+replay = "demo/recording.mcap"
+kind = "range"
+
+[[sensors]]
+name = "{prefix}.tracker"
+replay = "demo/recording.mcap"
+kind = "pose"
+
+[[apps]]
+name = "surface"
+node = "surface"
+inputs = [ {{ topic = "{prefix}.lsp", pattern = "fifo" }}, {{ topic = "{prefix}.tracker", pattern = "fifo" }} ]
+""")
+    proc = subprocess.run([str(syncscan_bin), "run", str(pipeline), "--out", str(tmp_path / "out"), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    rows = {r["stream"]: r for r in summary["streams"]}
+    lsp = rows[f"{prefix}.lsp"]
+    assert lsp["entries"] == 150 and lsp["fifo_drops"] == 0, lsp
+    assert lsp["latency_p50_ms"] is None  # stamps of the recorded run's clock
+    fusion = summary["apps"]["surface"]["fusion"][f"{prefix}.lsp"]
+    assert fusion["received"] == 150 and fusion["fused"] >= 148, fusion
+    assert (tmp_path / "out" / "model.ply").stat().st_size > 0

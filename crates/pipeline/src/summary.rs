@@ -26,7 +26,7 @@ pub struct StreamRow {
     pub sync: String,
     /// Nominal rate, Hz.
     pub nominal_hz: f64,
-    /// Measured rate, Hz.
+    /// Measured rate, Hz (0 when unknown: replayed and remote streams).
     pub rate_hz: f64,
     /// Entries published.
     pub entries: u64,
@@ -156,6 +156,22 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
             }
         }
         let topic = format!("{}.{name}", outcome.status.prefix);
+        let replayed = p
+            .sensors
+            .iter()
+            .any(|s| s.name == name && matches!(s.source, crate::config::Source::Replay { .. }));
+        if replayed {
+            if let Some(doc) = read_json::<serde_json::Value>(&files.stats(&format!("replay-{name}"))) {
+                let entries = doc["topics"]
+                    .as_array()
+                    .and_then(|ts| ts.iter().find(|t| t["topic"] == topic.as_str()))
+                    .and_then(|t| t["entries"].as_u64())
+                    .unwrap_or(0);
+                // The replay reports the span of the whole recording, not of this stream: the
+                // stream's rate stays unknown (0).
+                row.entries = entries;
+            }
+        }
         if let Some(r) = record.as_ref().and_then(|r| r.topics.iter().find(|t| t.topic == topic)) {
             row.recorded = Some(r.entries);
             row.fifo_drops += r.dropped;
@@ -174,7 +190,8 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
                 best = Some((fifo, format!("{app} ({})", st.pattern), st));
             }
         }
-        if let Some((_, from, st)) = best {
+        // Replayed entries keep the stamps of the recorded run's clock: no latency on this one.
+        if let Some((_, from, st)) = best.filter(|_| !replayed) {
             row.latency_from = Some(from);
             row.latency_p50_ms = st.latency_p50_ns.map(|x| x as f64 * 1e-6);
             row.latency_p99_ms = st.latency_p99_ns.map(|x| x as f64 * 1e-6);
