@@ -240,3 +240,64 @@ inputs = [ {{ topic = "{prefix}.lsp", pattern = "fifo" }}, {{ topic = "{prefix}.
     fusion = summary["apps"]["surface"]["fusion"][f"{prefix}.lsp"]
     assert fusion["received"] == 150 and fusion["fused"] >= 148, fusion
     assert (tmp_path / "out" / "model.ply").stat().st_size > 0
+
+
+def test_remote_channels_between_two_runs(syncscan_bin, tmp_path):
+    """Run A publishes its streams over Zenoh (`[[remote]] direction = "out"`, fixed prefix);
+    run B reads them (`direction = "in"`) and reconstructs from them."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    prefix = f"lab{os.getpid()}"
+    a.write_text(f"""
+[pipeline]
+name = "a"
+prefix = "{prefix}"
+seconds = 5.0
+[[sensors]]
+name = "lsp"
+driver = "sim_lsp"
+[[sensors]]
+name = "tracker"
+driver = "sim_tracker"
+[[remote]]
+direction = "out"
+topics = ["lsp", "tracker"]
+listen = ["tcp/127.0.0.1:{port}"]
+""")
+    b.write_text(f"""
+[pipeline]
+name = "b"
+seconds = 5.0
+[[remote]]
+direction = "in"
+topics = ["{prefix}.lsp", "{prefix}.tracker"]
+kinds = ["range", "pose"]
+connect = ["tcp/127.0.0.1:{port}"]
+[[apps]]
+name = "surface"
+node = "surface"
+inputs = [ {{ topic = "{prefix}.lsp", pattern = "fifo" }}, {{ topic = "{prefix}.tracker", pattern = "fifo" }} ]
+""")
+    pa = subprocess.Popen([str(syncscan_bin), "run", str(a), "--out", str(tmp_path / "ra"), "--json"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        pb = subprocess.run([str(syncscan_bin), "run", str(b), "--out", str(tmp_path / "rb"), "--json"],
+                            capture_output=True, text=True, timeout=300)
+        out_a, err_a = pa.communicate(timeout=300)
+    finally:
+        if pa.poll() is None:
+            pa.kill()
+            pa.wait()
+    assert pa.returncode == 0, err_a
+    assert pb.returncode == 0, pb.stderr
+    sent = {r["stream"]: r for r in json.loads(out_a)["streams"]}
+    got = {r["stream"]: r for r in json.loads(pb.stdout)["streams"]}
+    lsp = got[f"{prefix}.lsp"]
+    # B joined while A ran: it got most of A's stream, and nothing it got was lost.
+    assert 0 < lsp["entries"] <= sent["lsp"]["entries"], (lsp, sent["lsp"])
+    assert lsp["drops"] == 0 and lsp["fifo_drops"] == 0, lsp
+    fusion = json.loads(pb.stdout)["apps"]["surface"]["fusion"][f"{prefix}.lsp"]
+    assert fusion["received"] == lsp["entries"] and fusion["fused"] >= lsp["entries"] - 2, fusion

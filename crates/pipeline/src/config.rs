@@ -43,6 +43,7 @@ type S<T> = Spanned<T>;
 #[serde(deny_unknown_fields)]
 struct RawMeta {
     name: Option<S<String>>,
+    prefix: Option<S<String>>,
     seconds: Option<S<f64>>,
     warmup: Option<S<f64>>,
     scene: Option<S<String>>,
@@ -344,6 +345,9 @@ pub struct Pipeline {
     pub file: PathBuf,
     /// Its name.
     pub name: String,
+    /// Fixed topic prefix (default: `<name>-<pid>`, unique per run); needed when another
+    /// machine reads this pipeline's streams over a remote channel.
+    pub prefix: Option<String>,
     /// Run length, s.
     pub seconds: f64,
     /// Stamp statistics skip this many seconds at the start.
@@ -547,6 +551,11 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         if let Some(n) = &m.name {
             if !valid_name(n.get_ref()) {
                 return Err(cx.err(n.span(), "pipeline.name", "use 1-64 of [A-Za-z0-9_.-]"));
+            }
+        }
+        if let Some(p) = &m.prefix {
+            if !valid_name(p.get_ref()) {
+                return Err(cx.err(p.span(), "pipeline.prefix", "use 1-64 of [A-Za-z0-9_.-]"));
             }
         }
         if let Some(s) = &m.seconds {
@@ -1102,6 +1111,10 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
     Ok(Pipeline {
         file: cx.file.to_owned(),
         name,
+        prefix: meta
+            .as_ref()
+            .and_then(|m| m.prefix.as_ref())
+            .map(|p| p.get_ref().clone()),
         seconds,
         warmup,
         scene,

@@ -34,14 +34,17 @@ pub struct RunOptions {
 }
 
 impl RunOptions {
-    /// Options for a run of `pipeline` into `out_dir` with a fresh topic prefix
-    /// (`<name>-<pid>`) and this executable.
+    /// Options for a run of `pipeline` into `out_dir` with its topic prefix (default a fresh
+    /// `<name>-<pid>`) and this executable.
     pub fn new(pipeline: &Pipeline, out_dir: &Path) -> std::io::Result<RunOptions> {
         Ok(RunOptions {
             out_dir: out_dir.to_owned(),
             in_process: false,
             exe: std::env::current_exe()?,
-            prefix: format!("{}-{}", pipeline.name, std::process::id()),
+            prefix: pipeline
+                .prefix
+                .clone()
+                .unwrap_or_else(|| format!("{}-{}", pipeline.name, std::process::id())),
             lead: Duration::from_millis(1500),
         })
     }
@@ -200,12 +203,24 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
     for (k, r) in p.remote.iter().enumerate() {
         let name = format!("remote-{k}");
         let mut a: Vec<String> = vec!["bridge".into(), if r.outbound { "out" } else { "in" }.into()];
-        let topics: Vec<String> = if r.outbound {
-            r.topics.iter().map(|t| format!("{}.{t}", o.prefix)).collect()
-        } else {
-            r.topics.clone()
-        };
+        // Each stream travels with its sensor description (`<topic>.info`, newest only).
+        let topics: Vec<String> = r
+            .topics
+            .iter()
+            .map(|t| {
+                if r.outbound {
+                    format!("{}.{t}", o.prefix)
+                } else {
+                    t.clone()
+                }
+            })
+            .flat_map(|t| [format!("{t}:fifo"), format!("{t}.info:latest")])
+            .collect();
         a.extend(["--topics".into(), topics.join(",")]);
+        a.extend([
+            "--duration".into(),
+            (p.seconds + o.lead.as_secs_f64() + 5.0).to_string(),
+        ]);
         for l in &r.listen {
             a.extend(["--listen".into(), l.clone()]);
         }

@@ -190,8 +190,27 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
                 best = Some((fifo, format!("{app} ({})", st.pattern), st));
             }
         }
-        // Replayed entries keep the stamps of the recorded run's clock: no latency on this one.
-        if let Some((_, from, st)) = best.filter(|_| !replayed) {
+        // A remote stream: what the `bridge in` wrote, and what it lost on the way.
+        let remote_in = p
+            .remote
+            .iter()
+            .enumerate()
+            .find(|(_, r)| !r.outbound && r.topics.contains(&name));
+        if let Some((k, _)) = remote_in {
+            if let Some(doc) = read_json::<serde_json::Value>(&files.stats(&format!("remote-{k}"))) {
+                if let Some(t) = doc["topics"]
+                    .as_array()
+                    .and_then(|ts| ts.iter().find(|t| t["topic"] == name.as_str()))
+                {
+                    let n = |f: &str| t[f].as_u64().unwrap_or(0);
+                    row.entries = n("written");
+                    row.drops += n("gaps") + n("rejected") + n("too_large");
+                    row.fifo_drops += n("local_fifo_dropped");
+                }
+            }
+        }
+        // Replayed and remote entries carry stamps of another run's clock: no latency on these.
+        if let Some((_, from, st)) = best.filter(|_| !replayed && remote_in.is_none()) {
             row.latency_from = Some(from);
             row.latency_p50_ms = st.latency_p50_ns.map(|x| x as f64 * 1e-6);
             row.latency_p99_ms = st.latency_p99_ns.map(|x| x as f64 * 1e-6);

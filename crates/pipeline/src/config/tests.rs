@@ -182,6 +182,15 @@ fn bad_values_and_types() {
     let text = SMALL.replace("name = \"tracker\"", "name = \"lsp\"");
     let e = err(&text);
     assert!(e.message.contains("a second sensor named"), "{e}");
+    let e = err(&SMALL.replace("name = \"small\"", "name = \"small\"\nprefix = \"a b\""));
+    assert_eq!((e.line, e.field.as_str()), (4, "pipeline.prefix"), "{e}");
+    assert_eq!(
+        parse(&SMALL.replace("name = \"small\"", "name = \"small\"\nprefix = \"lab\""))
+            .unwrap()
+            .prefix
+            .as_deref(),
+        Some("lab")
+    );
     let e = err("[pipeline\nname = 1");
     assert_eq!(e.line, 1, "{e}");
 }
