@@ -301,3 +301,37 @@ inputs = [ {{ topic = "{prefix}.lsp", pattern = "fifo" }}, {{ topic = "{prefix}.
     assert lsp["drops"] == 0 and lsp["fifo_drops"] == 0, lsp
     fusion = json.loads(pb.stdout)["apps"]["surface"]["fusion"][f"{prefix}.lsp"]
     assert fusion["received"] == lsp["entries"] and fusion["fused"] >= lsp["entries"] - 2, fusion
+
+
+def test_a_killed_bridge_is_restarted_and_resumes_on_the_same_clock(syncscan_bin, tmp_path):
+    """The bridge crashes: the restarted one fast-forwards its devices in virtual time to the
+    present and goes on publishing into the same buffers; the apps keep their readers."""
+    out = tmp_path / "bridge"
+    proc = subprocess.Popen([str(syncscan_bin), "run", str(EXAMPLES / "modeller.toml"), "--out", str(out),
+                             "--seconds", "8", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        status = out / "status.json"
+
+        def apps_running():
+            st = read_status(status)
+            if not st or not st["components"] or not all(c["state"] == "running" for c in st["components"]):
+                return None
+            return {c["name"]: c for c in st["components"]}["bridge"]
+
+        bridge = wait_for("every component runs", apps_running)
+        time.sleep(2.0)
+        os.kill(bridge["pid"], signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["restarts"]["bridge"] == 1 and summary["restarts"]["surface"] == 0, summary["restarts"]
+    for r in summary["streams"]:
+        # Stamps after the restart are as good as before (no reading read late and misstamped).
+        limit = {"h_synced": 1.0, "s_synced": 50.0}[r["sync"]]
+        assert r["stamp_err_p99_us"] <= limit, r
+        assert r["recorded"] > 0.5 * r["nominal_hz"] * 8, r
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []

@@ -5,10 +5,11 @@
 //!
 //! Each driver is wrapped in a [`Tap`] that ends its stream when the node is stopped (so the
 //! bridge's threads finish and drop their writers), records every stamp error (for the report's
-//! histograms), and after a restart skips the readings the crashed bridge already published.
+//! histograms), and after a restart runs the device in virtual time through the span the crashed
+//! bridge already published (stamping but not publishing), then on in real time.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
@@ -25,7 +26,8 @@ use crate::config::Pipeline;
 /// Most stamp errors kept per stream.
 const MAX_ERRORS: usize = 100_000;
 
-/// One stream in the bridge's stats file.
+/// One stream in the bridge's stats file (after a restart, counts include the crashed
+/// process's, as far as its last write).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct BridgeStream {
     /// Stream name.
@@ -74,8 +76,11 @@ struct Tap {
     inner: Box<dyn Driver>,
     stop: Arc<AtomicBool>,
     skip_before: Stamp,
+    fast_forward: Option<SimClock>,
+    horizon_set: bool,
     warmup_ns: i64,
     errors: Arc<Mutex<Vec<i64>>>,
+    stamped: Arc<AtomicU64>,
 }
 
 impl Driver for Tap {
@@ -92,23 +97,41 @@ impl Driver for Tap {
         self.inner.open(clock)
     }
     fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        loop {
-            // Relaxed: the flag carries no data, it only ends the stream.
-            if self.stop.load(Ordering::Relaxed) {
-                return Ok(None);
-            }
-            let Some(r) = self.inner.read(clock)? else {
-                return Ok(None);
-            };
-            if r.arrival >= self.skip_before {
-                return Ok(Some(r));
-            }
-            // Published by the bridge before its restart: keep the stamper's state, skip it.
-            let _ = self.inner.stamp(&r);
+        // Relaxed: the flag carries no data, it only ends the stream.
+        if self.stop.load(Ordering::Relaxed) {
+            return Ok(None);
         }
+        if let Some(virtual_clock) = &mut self.fast_forward {
+            // The horizon is when this device resumes, not when the process started: readings
+            // due while the process was starting would be read late and stamped wrongly.
+            // (50 ms leave time for the fast-forward itself.)
+            if !self.horizon_set {
+                self.horizon_set = true;
+                self.skip_before = self.skip_before.max(Stamp(clock.now().0 + 50_000_000));
+            }
+            // After a restart: run the device through the time the crashed bridge already
+            // covered in virtual time (stamping, so the stampers' state is what it would be),
+            // publishing nothing, then continue in real time.
+            loop {
+                if self.stop.load(Ordering::Relaxed) {
+                    return Ok(None);
+                }
+                let Some(r) = self.inner.read(virtual_clock)? else {
+                    return Ok(None);
+                };
+                if r.arrival >= self.skip_before {
+                    self.fast_forward = None;
+                    clock.wait_until(r.arrival);
+                    return Ok(Some(r));
+                }
+                let _ = self.inner.stamp(&r);
+            }
+        }
+        self.inner.read(clock)
     }
     fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
         let s = self.inner.stamp(reading)?;
+        self.stamped.fetch_add(1, Ordering::Relaxed);
         if let Some(truth) = reading.truth {
             if truth.0 >= self.warmup_ns {
                 let mut e = self.errors.lock().unwrap_or_else(|p| p.into_inner());
@@ -139,7 +162,16 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
     let started_at = ctx.clock.now().0.max(0);
     // One bridge per slot count (a bridge's buffers share it); sensor ids are pipeline-wide.
     let mut groups: BTreeMap<u32, ProtocolBridge> = BTreeMap::new();
-    let mut taps: Vec<(String, Arc<Mutex<Vec<i64>>>)> = Vec::new();
+    let mut taps: Vec<(String, Arc<Mutex<Vec<i64>>>, Arc<AtomicU64>)> = Vec::new();
+    // After a restart (global time has begun), carry on the counts of the crashed process.
+    let previous: Vec<BridgeStream> = match (&ctx.stats, started_at > 0) {
+        (Some(p), true) => std::fs::read(p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<BridgeReport>(&b).ok())
+            .map(|r| r.streams)
+            .unwrap_or_default(),
+        _ => Vec::new(),
+    };
     for (i, (sensor, driver, params)) in pipeline.driver_sensors().enumerate() {
         let inner = drivers::create(
             driver,
@@ -151,13 +183,17 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
         )
         .map_err(|e| NodeError::Config(format!("sensor {:?}: {e}", sensor.name)))?;
         let errors = Arc::new(Mutex::new(Vec::new()));
-        taps.push((sensor.name.clone(), errors.clone()));
+        let stamped = Arc::new(AtomicU64::new(0));
+        taps.push((sensor.name.clone(), errors.clone(), stamped.clone()));
         let tap = Tap {
             inner,
             stop: ctx.stop.clone(),
             skip_before: Stamp(started_at),
+            fast_forward: (started_at > 0).then(|| SimClock::new(Pace::Virtual)),
+            horizon_set: false,
             warmup_ns: (pipeline.warmup * 1e9) as i64,
             errors,
+            stamped,
         };
         groups
             .entry(sensor.slots)
@@ -187,6 +223,36 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
             std::thread::spawn(move || bridge.run(&cfg))
         })
         .collect();
+    // While the streams run: their counts so far, once a second (a crash keeps them).
+    let mut last_write = std::time::Instant::now();
+    while !handles.iter().all(|h| h.is_finished()) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        if let (Some(p), true) = (&ctx.stats, last_write.elapsed() >= std::time::Duration::from_secs(1)) {
+            last_write = std::time::Instant::now();
+            let streams = taps
+                .iter()
+                .map(|(name, errors, stamped)| {
+                    let prev = previous.iter().find(|s| &s.stream == name);
+                    let mut e = prev.map(|s| s.stamp_errors_ns.clone()).unwrap_or_default();
+                    e.extend(errors.lock().unwrap_or_else(|p| p.into_inner()).iter());
+                    BridgeStream {
+                        stream: name.clone(),
+                        topic: ctx.topic(name),
+                        entries: prev.map_or(0, |s| s.entries) + stamped.load(Ordering::Relaxed),
+                        stamp_errors_ns: e,
+                        ..Default::default()
+                    }
+                })
+                .collect();
+            let partial = BridgeReport {
+                pid: std::process::id(),
+                finished: false,
+                started_at_ns: started_at,
+                streams,
+            };
+            write_json_atomic(p, &partial)?;
+        }
+    }
     let mut reports = Vec::new();
     let mut first_err = None;
     for h in handles {
@@ -206,11 +272,15 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
         return Err(NodeError::App(e));
     }
     let mut streams = Vec::new();
-    for (name, errors) in &taps {
+    for (name, errors, _) in &taps {
         let Some(r) = reports.iter().find(|r| &r.stream == name) else {
             continue;
         };
-        let errors = errors.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let prev = previous.iter().find(|s| &s.stream == name);
+        let mut all = prev.map(|s| s.stamp_errors_ns.clone()).unwrap_or_default();
+        all.extend(errors.lock().unwrap_or_else(|p| p.into_inner()).iter());
+        all.truncate(MAX_ERRORS);
+        let errors = all;
         streams.push(BridgeStream {
             stream: r.stream.clone(),
             topic: r.topic.clone(),
@@ -218,8 +288,8 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
             sync: r.method.name().into(),
             nominal_hz: r.nominal_hz,
             rate_hz: r.rate_hz,
-            entries: r.entries,
-            unstamped: r.unstamped,
+            entries: prev.map_or(0, |s| s.entries) + r.entries,
+            unstamped: prev.map_or(0, |s| s.unstamped) + r.unstamped,
             stamp_err_p50_ns: abs_quantile(&errors, 0.5),
             stamp_err_p99_ns: abs_quantile(&errors, 0.99),
             stamp_err_max_ns: errors.iter().map(|e| e.saturating_abs()).max().unwrap_or(0),
