@@ -272,7 +272,7 @@ impl Supervisor {
 
     fn event(&mut self, component: &str, event: &str, detail: String) {
         match event {
-            "crashed" | "gave_up" | "killed" => tracing::warn!(component, detail, "{event}"),
+            "crashed" | "restarting" | "gave_up" | "killed" => tracing::warn!(component, detail, "{event}"),
             _ => tracing::info!(component, detail, "{event}"),
         }
         self.events.push(Event {

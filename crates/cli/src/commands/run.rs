@@ -5,6 +5,7 @@
 //! per-stream summary (`--json`: the `summary.json` document, a contract: fields may be added,
 //! not renamed).
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -40,6 +41,20 @@ pub struct Args {
     pub json: bool,
 }
 
+/// Writes log lines to stderr with the progress bar hidden meanwhile.
+struct BarWriter(ProgressBar);
+
+impl std::io::Write for BarWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.suspend(|| std::io::stderr().write_all(buf))?;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stderr().flush()
+    }
+}
+
 /// Applies the command-line overrides to a validated pipeline.
 pub fn apply_overrides(p: &mut Pipeline, seconds: Option<f64>, live: Option<String>) -> anyhow::Result<()> {
     if let Some(s) = seconds {
@@ -60,13 +75,6 @@ pub fn apply_overrides(p: &mut Pipeline, seconds: Option<f64>, live: Option<Stri
 
 /// Runs a validated pipeline with a progress bar and prints the summary.
 pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool) -> anyhow::Result<()> {
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
     let mut opts = RunOptions::new(p, out).context("find the syncscan executable")?;
     opts.in_process = in_process;
     let stop = Arc::new(AtomicBool::new(false));
@@ -89,6 +97,16 @@ pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool
         b.set_style(ProgressStyle::with_template("{bar:40} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
         b
     };
+    // Supervisor events (starts, crashes, restarts, stops) are logged above the bar.
+    let log_bar = bar.clone();
+    let _ = tracing_subscriber::fmt()
+        .with_writer(move || BarWriter(log_bar.clone()))
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
     let (summary, _) = syncscan_pipeline::run::run(p, &opts, &stop, |t, st| {
         bar.set_position((t * 10.0) as u64);
         let running = st

@@ -147,6 +147,9 @@ impl Driver for Tap {
     }
 }
 
+/// A stream's name with its tap's stamp errors and count of stamped readings.
+type TapCounters = (String, Arc<Mutex<Vec<i64>>>, Arc<AtomicU64>);
+
 fn abs_quantile(errors: &[i64], q: f64) -> i64 {
     if errors.is_empty() {
         return 0;
@@ -162,7 +165,7 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
     let started_at = ctx.clock.now().0.max(0);
     // One bridge per slot count (a bridge's buffers share it); sensor ids are pipeline-wide.
     let mut groups: BTreeMap<u32, ProtocolBridge> = BTreeMap::new();
-    let mut taps: Vec<(String, Arc<Mutex<Vec<i64>>>, Arc<AtomicU64>)> = Vec::new();
+    let mut taps: Vec<TapCounters> = Vec::new();
     // After a restart (global time has begun), carry on the counts of the crashed process.
     let previous: Vec<BridgeStream> = match (&ctx.stats, started_at > 0) {
         (Some(p), true) => std::fs::read(p)
