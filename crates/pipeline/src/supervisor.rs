@@ -13,6 +13,7 @@
 
 use std::ffi::OsString;
 use std::fs::File;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -307,6 +308,20 @@ impl Supervisor {
             Launch::Process { program, args, stdout } => {
                 let mut cmd = Command::new(program);
                 cmd.args(args).stdin(Stdio::null());
+                // Own process group: a terminal's Ctrl-C reaches the supervisor only, which then
+                // stops the components in order.
+                cmd.process_group(0);
+                // SAFETY: the closure runs in the child between fork and exec and only calls
+                // prctl(2), which is async-signal-safe and touches no memory of the parent. It
+                // makes the child get SIGTERM if the supervisor dies, so no component outlives it.
+                unsafe {
+                    cmd.pre_exec(|| {
+                        if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                            return Err(std::io::Error::last_os_error());
+                        }
+                        Ok(())
+                    });
+                }
                 let log = match &spec.log {
                     Some(p) => Some(open_append(p)?),
                     None => None,
