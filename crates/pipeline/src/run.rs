@@ -493,6 +493,18 @@ pub fn run(
     {
         let _ = std::fs::remove_file(name.path());
     }
+    let mut outputs = vec![files.status(), files.dir.join("summary.json")];
+    outputs.extend(p.record.as_ref().map(|r| files.dir.join(&r.out)));
+    outputs.extend(p.report.as_ref().map(|r| files.dir.join(r)));
+    outputs.extend(
+        p.apps
+            .iter()
+            .filter(|a| a.node == NodeKind::Surface)
+            .map(|a| model_path(p, &files, &a.name)),
+    );
+    for f in outputs {
+        let _ = std::fs::remove_file(f);
+    }
     // What ran, for the record; the bridge process reads the original file when there is one
     // (relative paths in it stay valid) and this copy otherwise (the built-in pipeline).
     let copy = files.pipeline();
