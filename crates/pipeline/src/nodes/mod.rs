@@ -376,3 +376,65 @@ pub fn aligned(bytes: &[u8]) -> Aligned<'_> {
 pub fn is_closed(e: &syncscan_shm::RecvError) -> bool {
     matches!(e, syncscan_shm::RecvError::WriterClosed { .. })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_percentiles_and_series() {
+        let mut s = InputStats::new("fifo");
+        // 100 entries consumed 10 ms apart, latencies 1..=100 ms.
+        for k in 1..=100i64 {
+            let now = Stamp(k * 10_000_000);
+            s.consumed(Stamp(now.0 - k * 1_000_000), now);
+        }
+        s.finish();
+        assert_eq!(s.entries, 100);
+        assert_eq!(s.latency_p50_ns, Some(50_000_000));
+        assert_eq!(s.latency_p99_ns, Some(99_000_000));
+        assert_eq!(s.latency_max_ns, Some(100_000_000));
+        // At most one series point per 50 ms.
+        assert_eq!(s.latency_series.len(), 20);
+        assert_eq!(s.latency_series[0], (0.01, 1.0));
+        let empty = {
+            let mut e = InputStats::new("latest");
+            e.finish();
+            e
+        };
+        assert_eq!(empty.latency_p50_ns, None);
+    }
+
+    #[test]
+    fn the_global_clock_is_shared_through_its_epoch() {
+        let c = GlobalClock::starting_now();
+        let again = GlobalClock { epoch_ns: c.epoch_ns };
+        let (a, b) = (c.now(), again.now());
+        assert!(a.0 >= 0 && b.0 >= a.0);
+        // A clock whose time 0 is a second ahead starts an instant a second from now.
+        let ahead = GlobalClock {
+            epoch_ns: mono_ns() + 1_000_000_000,
+        };
+        assert!(ahead.now().0 < 0);
+        let wait = ahead.start_instant().saturating_duration_since(Instant::now());
+        assert!(
+            wait > Duration::from_millis(900) && wait <= Duration::from_secs(1),
+            "{wait:?}"
+        );
+    }
+
+    #[test]
+    fn stats_files_are_rewritten_whole() {
+        let path = std::env::temp_dir().join(format!("syncscan-node-stats-{}.json", std::process::id()));
+        let mut w = StatsWriter::new(Some(path.clone()));
+        let mut r = NodeReport::new("view");
+        r.inputs.insert("lsp".into(), InputStats::new("latest"));
+        w.maybe_write(&mut r, false).unwrap();
+        let back: NodeReport = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        assert!(!back.finished && back.inputs.contains_key("lsp"));
+        w.maybe_write(&mut r, true).unwrap();
+        let back: NodeReport = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        assert!(back.finished);
+        std::fs::remove_file(&path).unwrap();
+    }
+}
