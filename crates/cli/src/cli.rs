@@ -55,4 +55,12 @@ pub enum Command {
     /// Run one real device driver of the protocol bridge (natnet, ouster, vlp16, dtrack,
     /// sick_lms) live on a UDP socket or from a capture, into a Multi-Buffer.
     Drive(crate::commands::drive::Args),
+    /// The simulated 3D-Modeller end to end (bridge, surface, viewer, exploration, recording,
+    /// report): writes DIR/model.ply, DIR/recording.mcap, DIR/report.html and a summary.
+    Demo(crate::commands::demo::Args),
+    /// Run a pipeline file (sensors, buffers, apps and their patterns, outputs) supervised.
+    Run(crate::commands::run::Args),
+    /// One component of a pipeline as its own process (bridge, surface, explore, recognize,
+    /// view); started by `syncscan run`.
+    Node(crate::commands::node::Args),
 }
