@@ -5,7 +5,8 @@
 //! All PNGs are decoded before the clock starts, so `ms_per_frame` is integration only (what the
 //! peer measures for Open3D: block allocation plus voxel update). `ms_mesh_per_frame` is the
 //! incremental re-mesh after each frame, measured separately, and `ms_final_mesh` the welding of
-//! the current mesh at the end.
+//! the current mesh at the end. `cpu_ms_per_frame` is the process CPU time of integration (all
+//! threads), the per-core cost to compare when the two sides use different thread counts.
 //!
 //! ```text
 //! cargo run --release -p syncscan-apps --example integrate_frames -- --frames DIR/frames.txt \
@@ -74,13 +75,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let mut integrate_s = Vec::new();
+    let mut cpu_s = 0.0;
+    let mut totals = [0usize; 4];
     let mut mesh_s = 0.0;
     let mut color_s = 0.0;
     for (k, d) in depths.iter().enumerate() {
         let pose = set.frames[k].world_t_camera;
+        let c0 = process_cpu_s();
         let t0 = Instant::now();
-        rec.integrate_range(d.view(), &model, &pose)?;
+        let st = rec.integrate_range(d.view(), &model, &pose)?;
         integrate_s.push(t0.elapsed().as_secs_f64());
+        cpu_s += process_cpu_s() - c0;
+        totals[0] += st.blocks_touched;
+        totals[1] += st.blocks_allocated;
+        totals[2] += st.voxel_updates;
+        totals[3] += st.points_used;
         if let Some(Some(img)) = images.get(k) {
             let t = Instant::now();
             rec.integrate_camera(img.view()?, &cam, &pose)?;
@@ -107,6 +116,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "voxel_m": voxel,
         "threads": threads,
         "ms_per_frame": integrate_s.iter().sum::<f64>() / n * 1e3,
+        "cpu_ms_per_frame": cpu_s / n * 1e3,
+        "blocks_touched_per_frame": totals[0] as f64 / n,
+        "blocks_allocated_per_frame": totals[1] as f64 / n,
+        "voxel_updates_per_frame": totals[2] as f64 / n,
+        "pixels_used_per_frame": totals[3] as f64 / n,
         "ms_per_frame_median": sorted.get(sorted.len() / 2).copied().unwrap_or(0.0) * 1e3,
         "ms_mesh_per_frame": mesh_s / n * 1e3,
         "ms_color_per_frame": color_s / n * 1e3,
@@ -120,6 +134,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     println!("{json}");
     Ok(())
+}
+
+/// CPU time of this process (all threads, including finished ones), seconds.
+fn process_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_PROCESS_CPUTIME_ID is always supported
+    // on Linux, and on failure `ts` stays zero (the figure is then 0, not garbage).
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 /// A 16-bit depth PNG as a z-depth range image in metres (0 = invalid).

@@ -359,6 +359,31 @@ impl VoxelBlockGrid {
                 }
             }
         }
+        // One NaN past the end: the voxel loop reads it for voxels that project outside the
+        // image, so that its gather needs no branch.
+        zbuf.push(f32::NAN);
+
+        // The depth range of every 8x8 tile (min > max: no measurement in the tile).
+        let (tiles_h, tiles_w) = (h.div_ceil(TILE), w.div_ceil(TILE));
+        let mut tile_min = vec![f32::INFINITY; tiles_h * tiles_w];
+        let mut tile_max = vec![f32::NEG_INFINITY; tiles_h * tiles_w];
+        for i in 0..h {
+            let trow = (i / TILE) * tiles_w;
+            for (tj, px) in zbuf[i * w..(i + 1) * w].chunks(TILE).enumerate() {
+                let (mut lo, mut hi) = (tile_min[trow + tj], tile_max[trow + tj]);
+                for &z in px {
+                    // NaN fails both comparisons.
+                    if z < lo {
+                        lo = z;
+                    }
+                    if z > hi {
+                        hi = z;
+                    }
+                }
+                tile_min[trow + tj] = lo;
+                tile_max[trow + tj] = hi;
+            }
+        }
 
         // 2. The blocks that the truncation band passes through, found from the pixels. The world
         //    point at depth z on pixel (i, j)'s ray is t + z (x_j c0 + y_i c1 + c2).
@@ -389,6 +414,58 @@ impl VoxelBlockGrid {
                 floor_i32((tf.t[2] + z * r[2]) * inv_block),
             ]
         };
+        // The candidates above are a superset (a slab's bounding box holds blocks the band misses
+        // when the surface is slanted). A candidate is kept only if the band can reach it: its
+        // corners project onto a pixel rectangle (the projections of its voxel centres lie
+        // inside, perspective keeps convexity in front of the camera), and the block's depth
+        // range must meet [zmin - trunc, zmax + trunc] of the tiles under that rectangle.
+        let inv = tf.inverse();
+        let (wf, hf) = (w as f32, h as f32);
+        let (fxf, fyf, cxf, cyf) = (fx as f32, fy as f32, cx as f32, cy as f32);
+        let band_meets = |key: &BlockKey| -> bool {
+            let o = [
+                key[0] as f32 * block_len,
+                key[1] as f32 * block_len,
+                key[2] as f32 * block_len,
+            ];
+            let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+            let (mut z0, mut z1) = (f32::INFINITY, f32::NEG_INFINITY);
+            for c in 0..8 {
+                let p = [
+                    o[0] + (c & 1) as f32 * block_len,
+                    o[1] + ((c >> 1) & 1) as f32 * block_len,
+                    o[2] + ((c >> 2) & 1) as f32 * block_len,
+                ];
+                let q = inv.apply(p);
+                if q[2] <= 1e-3 {
+                    // Partly behind the camera: no bound from the projection; keep it.
+                    return true;
+                }
+                let (u, v) = (fxf * q[0] / q[2] + cxf, fyf * q[1] / q[2] + cyf);
+                u0 = u0.min(u);
+                u1 = u1.max(u);
+                v0 = v0.min(v);
+                v1 = v1.max(v);
+                z0 = z0.min(q[2]);
+                z1 = z1.max(q[2]);
+            }
+            // Voxel centres go to the pixel floor(u + 0.5); one pixel of margin for rounding.
+            let (j0, j1) = ((u0 - 0.5).max(0.0), (u1 + 1.5).min(wf - 1.0));
+            let (i0, i1) = ((v0 - 0.5).max(0.0), (v1 + 1.5).min(hf - 1.0));
+            if !(j0 <= j1 && i0 <= i1) {
+                return false;
+            }
+            let (tj0, tj1) = (j0 as usize / TILE, j1 as usize / TILE);
+            let (ti0, ti1) = (i0 as usize / TILE, i1 as usize / TILE);
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for ti in ti0..=ti1 {
+                for tj in tj0..=tj1 {
+                    lo = lo.min(tile_min[ti * tiles_w + tj]);
+                    hi = hi.max(tile_max[ti * tiles_w + tj]);
+                }
+            }
+            lo <= hi && z1 >= lo - trunc && z0 <= hi + trunc
+        };
         let find = |rows: std::ops::Range<usize>| -> Vec<BlockKey> {
             let mut set: KeyMap<BlockKey, ()> = KeyMap::default();
             let mut recent = [[i32::MIN; 3]; 16];
@@ -406,18 +483,8 @@ impl VoxelBlockGrid {
                 let mut j0 = 0;
                 while j0 < w {
                     let j1 = (j0 + TILE).min(w);
-                    let (mut zmin, mut zmax) = (f32::INFINITY, f32::NEG_INFINITY);
-                    for i in i0..i1 {
-                        for &z in &zbuf[i * w + j0..i * w + j1] {
-                            // NaN fails both comparisons.
-                            if z < zmin {
-                                zmin = z;
-                            }
-                            if z > zmax {
-                                zmax = z;
-                            }
-                        }
-                    }
+                    let ti = (i0 / TILE) * tiles_w + j0 / TILE;
+                    let (zmin, zmax) = (tile_min[ti], tile_max[ti]);
                     if zmin > zmax {
                         j0 = j1;
                         continue;
@@ -469,7 +536,7 @@ impl VoxelBlockGrid {
                 }
                 i0 = i1;
             }
-            set.into_keys().collect()
+            set.into_keys().filter(|k| band_meets(k)).collect()
         };
         let found: Vec<Vec<BlockKey>> = if threads <= 1 {
             vec![find(0..h)]
@@ -506,7 +573,6 @@ impl VoxelBlockGrid {
         stats.blocks_touched = touched.len();
 
         // 3. Every voxel of those blocks, projected into the image.
-        let inv = tf.inverse();
         let proj = Projection {
             fx: fx as f32,
             fy: fy as f32,
@@ -771,6 +837,8 @@ impl Projection {
         let dz = inv.rotate([0.0, 0.0, vs]);
         let (wf, hf) = (self.w as f32 - 0.5, self.h as f32 - 0.5);
         let inv_trunc = 1.0 / self.trunc;
+        let outside = self.w * self.h;
+        debug_assert!(zbuf.len() > outside && zbuf[outside].is_nan());
         let mut n = 0;
         for z in 0..BLOCK {
             for y in 0..BLOCK {
@@ -780,28 +848,43 @@ impl Projection {
                     base[2] + y as f32 * dy[2] + z as f32 * dz[2],
                 ];
                 let idx0 = BLOCK * y + BLOCK * BLOCK * z;
+                // Three passes over the row of 8 voxels, each without branches: project (the
+                // compiler vectorizes it), gather the depths (a voxel off the image reads the
+                // NaN past the end), update.
+                let mut cz = [0f32; BLOCK];
+                let mut pix = [0usize; BLOCK];
                 for x in 0..BLOCK {
                     let xf = x as f32;
                     let c = [row[0] + xf * dx[0], row[1] + xf * dx[1], row[2] + xf * dx[2]];
-                    if c[2] <= 1e-4 {
-                        continue;
-                    }
                     let iz = 1.0 / c[2];
                     let u = self.fx * c[0] * iz + self.cx;
                     let v = self.fy * c[1] * iz + self.cy;
-                    if !(u >= -0.5 && u < wf && v >= -0.5 && v < hf) {
-                        continue;
-                    }
+                    let inside = c[2] > 1e-4 && u >= -0.5 && u < wf && v >= -0.5 && v < hf;
+                    // Saturating casts; the value is only used when `inside`.
                     let (ui, vi) = ((u + 0.5) as usize, (v + 0.5) as usize);
-                    let zm = zbuf[vi * self.w + ui];
-                    let sdf = zm - c[2];
+                    let at = vi.wrapping_mul(self.w).wrapping_add(ui);
+                    pix[x] = if inside { at } else { outside };
+                    cz[x] = c[2];
+                }
+                let mut zm = [0f32; BLOCK];
+                for x in 0..BLOCK {
+                    zm[x] = zbuf[pix[x]];
+                }
+                let vox = &mut block.voxels[idx0..idx0 + BLOCK];
+                for x in 0..BLOCK {
+                    let sdf = zm[x] - cz[x];
                     // NaN (no measurement) is rejected too: it is not >= -trunc.
-                    if sdf.is_nan() || sdf < -self.trunc {
-                        continue;
-                    }
-                    let vox = &mut block.voxels[idx0 + x];
-                    update(vox, (sdf * inv_trunc).min(1.0), self.max_weight);
-                    n += 1;
+                    let ok = sdf >= -self.trunc;
+                    // `min` returns 1 for NaN, so `t` is finite and `inc * (t - tsdf)` is 0 when
+                    // the voxel is not updated: the update is arithmetic, without a branch. With
+                    // inc = 1 it is `update`: tsdf + (t - tsdf) / (w + 1) = (tsdf w + t) / (w + 1).
+                    let t = (sdf * inv_trunc).min(1.0);
+                    let inc = ok as u32 as f32;
+                    let v = &mut vox[x];
+                    let w = v.weight;
+                    v.tsdf += inc * (t - v.tsdf) / (w + 1.0);
+                    v.weight = (w + inc).min(self.max_weight);
+                    n += ok as usize;
                 }
             }
         }
