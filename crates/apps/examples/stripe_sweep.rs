@@ -4,7 +4,8 @@
 //! - The profiler is `syncscan-sensors`' `sim_lsp` (320 columns, fx 300 px, 8 cm baseline,
 //!   working distance 0.45 m, its default noise and mounting `local_T_sensor`), at its full
 //!   rate (600 Hz sync bridge / 12 = 50 Hz by default). The rig orbits the object once while
-//!   bobbing up and down, so the horizontal stripe sweeps over the object from every side.
+//!   its aim point travels up and down the object (every `--bob-s` seconds), so the horizontal
+//!   stripe sweeps over the whole object from every side (2 mm between profiles at 50 Hz).
 //! - A producer thread publishes each profile, mapped to world points (`PointBatch` with the
 //!   camera centre as origin), on the fifo topic at the profiler's rate; the node integrates,
 //!   re-meshes every `--publish-ms` and publishes the mesh (latest pattern).
@@ -18,7 +19,7 @@
 //!
 //! ```text
 //! cargo run --release -p syncscan-apps --example stripe_sweep -- [--voxel 0.005] [--seconds 40]
-//!     [--rate 50] [--speed 1] [--out DIR] [--scene object]
+//!     [--rate 50] [--speed 1] [--bob-s 4] [--out DIR] [--scene object]
 //! ```
 //! `--speed 4` streams four times faster than the profiler's real rate (a harder lag test).
 
@@ -43,6 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut rate = 50.0f64;
     let mut speed = 1.0f64;
     let mut publish_ms = 100u64;
+    let mut bob_s = 4.0f64;
     let mut out = None;
     let mut scene_name = "object".to_string();
     let mut args = std::env::args().skip(1);
@@ -54,6 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--rate" => rate = val()?.parse()?,
             "--speed" => speed = val()?.parse()?,
             "--publish-ms" => publish_ms = val()?.parse()?,
+            "--bob-s" => bob_s = val()?.parse()?,
             "--out" => out = Some(PathBuf::from(val()?)),
             "--scene" => scene_name = val()?,
             _ => return Err(format!("unknown argument {a}").into()),
@@ -73,13 +76,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Vector3::new(0.0, 0.02, 0.0),
         UnitQuaternion::from_euler_angles(-0.087, 0.0, 0.0),
     );
-    let center = Vector3::new(0.0, 0.0, syncscan_scene::TABLE_HEIGHT + 0.1);
+    // The sweep: the profiler aims at a point that travels up and down the object (period
+    // `--bob-s`) while the rig orbits it once; it looks from 10° above the horizon at the
+    // bottom to 75° at the top, always from its working distance. (A laser plane crosses the
+    // optical axis at the working distance, so the stripe lies on the aim point: aiming at a
+    // fixed centre would scan one band only.)
+    let span = scene
+        .object("blob")
+        .map(|o| o.bounds())
+        .map(|b| (b.min[2] as f64, b.max[2] as f64))
+        .unwrap_or((syncscan_scene::TABLE_HEIGHT, syncscan_scene::TABLE_HEIGHT + 0.2));
+    let wd = params.working_distance_m;
     let rig = |t: f64| -> Pose {
         let az = std::f64::consts::TAU * t / seconds;
-        let h = 0.18 + 0.16 * (std::f64::consts::TAU * t / 3.0).sin();
-        let r = 0.40;
-        let eye = center + Vector3::new(r * az.cos(), r * az.sin(), h);
-        look_at(eye, center, Vector3::z())
+        let s = 0.5 - 0.5 * (std::f64::consts::TAU * t / bob_s).cos();
+        let target = Vector3::new(0.0, 0.0, span.0 + 0.01 + s * (span.1 - span.0 - 0.01));
+        let el = (10.0 + 65.0 * s).to_radians();
+        let eye = target + wd * Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        // The rig pose that puts the profiler itself (mounted at `local_t_sensor`) on this view.
+        look_at(eye, target, Vector3::z()) * local_t_sensor.inverse()
     };
 
     // Render every profile first (the simulation is not what is being timed).
