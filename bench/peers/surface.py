@@ -19,13 +19,17 @@
 
 Prints a table on stderr; with --json one line on stdout:
 {"syncscan": {"ms_per_frame", "accuracy_mm", "completeness", ...}, "open3d": {...same...}, "setup": {...}}
+`ms_per_frame` is wall time per frame; `cpu_ms_per_frame` the process CPU time of the same calls
+(all threads), the per-core cost. Both sides use every core unless --threads is given (Open3D's
+CPU kernels run on OpenMP, which --threads limits through OMP_NUM_THREADS).
 
 Needs: python3 with numpy and open3d (0.20 is what it was written against; Open3D's import needs
 Debian's libusb-1.0-0), and cargo (it builds and runs the syncscan examples and CLI). It installs
 nothing. Set SYNCSCAN_WORKSPACE to run cargo in another checkout of the workspace. Usage:
 
     python3 bench/peers/surface.py [--voxel 0.01] [--scene object] [--frames 60] [--json]
-        [--frames-dir DIR] [--keep DIR] [--trunc-voxels 4] [--weight-threshold 1]
+        [--frames-dir DIR] [--keep DIR] [--trunc-voxels 4] [--weight-threshold 1] [--threads N]
+        [--evaluator cli|example]
 """
 import argparse
 import json
@@ -101,11 +105,16 @@ def run_open3d(index, voxel, trunc_voxels, weight_threshold, out_ply):
         device=device,
     )
     times = []
+    cpu = 0.0
+    blocks = 0
     for d, e in zip(depths, extr):
+        c = time.process_time()
         t = time.perf_counter()
         coords = vbg.compute_unique_block_coordinates(d, K, e, scale, drange[1], trunc_voxels)
         vbg.integrate(coords, d, K, e, scale, drange[1], trunc_voxels)
         times.append(time.perf_counter() - t)
+        cpu += time.process_time() - c
+        blocks += coords.shape[0]
     t = time.perf_counter()
     mesh = vbg.extract_triangle_mesh(weight_threshold=weight_threshold).to_legacy()
     mesh_s = time.perf_counter() - t
@@ -113,6 +122,9 @@ def run_open3d(index, voxel, trunc_voxels, weight_threshold, out_ply):
     return {
         "ms_per_frame": 1e3 * sum(times) / len(times),
         "ms_per_frame_median": 1e3 * sorted(times)[len(times) // 2],
+        "cpu_ms_per_frame": 1e3 * cpu / len(times),
+        "blocks_touched_per_frame": blocks / len(times),
+        "threads": o3d.utility.get_max_threads() if hasattr(o3d.utility, "get_max_threads") else None,
         "ms_final_mesh": 1e3 * mesh_s,
         "triangles": len(mesh.triangles),
         "version": o3d.__version__,
@@ -122,9 +134,13 @@ def run_open3d(index, voxel, trunc_voxels, weight_threshold, out_ply):
 EVALUATOR = {"cmd": None}
 
 
-def pick_evaluator():
+def pick_evaluator(choice):
     """`syncscan eval surface` (the CLI) if it builds, else the `eval_surface` example, which makes
-    the same library call and prints the same fields."""
+    the same library call and prints the same fields (`--evaluator example` skips the CLI)."""
+    if choice == "example":
+        EVALUATOR["cmd"] = ["run", "--quiet", "--release", "-p", "syncscan-apps", "--example", "eval_surface", "--"]
+        EVALUATOR["name"] = "eval_surface example"
+        return
     try:
         cargo(["build", "--quiet", "--release", "-p", "syncscan-cli"])
         EVALUATOR["cmd"] = ["run", "--quiet", "--release", "-p", "syncscan-cli", "--", "eval", "surface"]
@@ -149,8 +165,16 @@ def main():
     ap.add_argument("--keep", type=pathlib.Path, help="write frames and meshes here instead of a temp dir")
     ap.add_argument("--trunc-voxels", type=float, default=4.0)
     ap.add_argument("--weight-threshold", type=float, default=1.0)
+    ap.add_argument("--threads", type=int, help="threads for both: syncscan's --threads and OMP_NUM_THREADS for Open3D "
+                    "(default: each uses every core)")
+    ap.add_argument("--evaluator", choices=["cli", "example"], default="cli",
+                    help="score with `syncscan eval surface` (cli, falls back to the example if it does not build) or "
+                         "the eval_surface example (same library call, no CLI build)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.threads:
+        # Read by Open3D's OpenMP runtime when open3d is first imported (in run_open3d).
+        os.environ["OMP_NUM_THREADS"] = str(args.threads)
 
     tmp = None
     if args.keep:
@@ -161,7 +185,7 @@ def main():
         work = pathlib.Path(tmp.name)
     cargo(["build", "--quiet", "--release", "-p", "syncscan-apps", "--example", "render_frames", "--example", "integrate_frames",
            "--example", "eval_surface"])
-    pick_evaluator()
+    pick_evaluator(args.evaluator)
     if args.frames_dir:
         index = args.frames_dir / "frames.txt"
     else:
@@ -177,7 +201,7 @@ def main():
     s = json.loads(cargo(["run", "--quiet", "--release", "-p", "syncscan-apps", "--example", "integrate_frames", "--",
                           "--frames", str(index), "--voxel", str(args.voxel), "--out", str(s_ply),
                           "--trunc-voxels", str(args.trunc_voxels), "--min-weight", str(args.weight_threshold),
-                          "--no-mesh-per-frame"]).strip().splitlines()[-1])
+                          "--no-mesh-per-frame"] + (["--threads", str(args.threads)] if args.threads else [])).strip().splitlines()[-1])
     o = run_open3d(index, args.voxel, args.trunc_voxels, args.weight_threshold, o_ply)
     se = evaluate(s_ply, args.scene, index, args.voxel)
     oe = evaluate(o_ply, args.scene, index, args.voxel)
@@ -186,17 +210,18 @@ def main():
         return {"ms_per_frame": round(t["ms_per_frame"], 3), "accuracy_mm": round(e["accuracy_mm"], 3),
                 "completeness": round(e["completeness"], 4), "accuracy_p95_mm": round(e["accuracy_p95_mm"], 3),
                 "ms_per_frame_median": round(t["ms_per_frame_median"], 3), "ms_final_mesh": round(t["ms_final_mesh"], 3),
+                "cpu_ms_per_frame": round(t["cpu_ms_per_frame"], 3), "blocks_touched_per_frame": round(t["blocks_touched_per_frame"], 1),
                 "triangles": e["triangles"]}
 
     result = {"syncscan": dict(row(s, se), threads=s["threads"]),
-              "open3d": dict(row(o, oe), version=o["version"]),
+              "open3d": dict(row(o, oe), version=o["version"], threads=o["threads"]),
               "setup": {"voxel_m": args.voxel, "scene": args.scene, "frames": s["frames"], "trunc_voxels": args.trunc_voxels,
                         "weight_threshold": args.weight_threshold, "truth_samples": se["truth_samples"],
                         "evaluator": EVALUATOR["name"],
-                        "cpus": os.cpu_count()}}
+                        "cpus": os.cpu_count(), "loadavg_1min_at_end": round(os.getloadavg()[0], 2)}}
     for name in ("syncscan", "open3d"):
         r = result[name]
-        print(f"{name:9s} {r['ms_per_frame']:8.2f} ms/frame  accuracy {r['accuracy_mm']:6.3f} mm (p95 {r['accuracy_p95_mm']:6.3f})"
+        print(f"{name:9s} {r['ms_per_frame']:8.2f} ms/frame (cpu {r['cpu_ms_per_frame']:6.2f})  accuracy {r['accuracy_mm']:6.3f} mm (p95 {r['accuracy_p95_mm']:6.3f})"
               f"  completeness {r['completeness']:.4f}  triangles {r['triangles']}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))

@@ -39,6 +39,10 @@ pub const BLOCK_VOXELS: usize = BLOCK * BLOCK * BLOCK;
 /// Pixels along one edge of the tiles in which the projective path collects blocks.
 const TILE: usize = 8;
 
+/// Slots (2^SEEN_BITS) of the direct-mapped cache of block keys in the projective block search.
+const SEEN_BITS: u32 = 12;
+const SEEN_SLOTS: usize = 1 << SEEN_BITS;
+
 /// Integer coordinates of a block: voxel `g` lies in block `g.div_euclid(8)`.
 pub type BlockKey = [i32; 3];
 
@@ -305,7 +309,7 @@ impl VoxelBlockGrid {
                 cx,
                 cy,
                 z_depth,
-            } if depth.nu() > 1 => Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor)),
+            } if depth.nu() > 1 && (depth.nu() as u64) * (depth.nv() as u64) < i32::MAX as u64 => Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor)),
             _ => {
                 let mut pts = std::mem::take(&mut self.scratch_points);
                 pts.resize(depth.data().len(), [0.0; 3]);
@@ -337,28 +341,24 @@ impl VoxelBlockGrid {
         // 1. The z-depth image, invalid and out-of-range cells as NaN.
         let mut zbuf = std::mem::take(&mut self.zbuf);
         zbuf.clear();
-        zbuf.resize(w * h, f32::NAN);
+        zbuf.reserve(w * h + 1);
         let xs: Vec<f32> = (0..w).map(|j| ((j as f64 - cx) / fx) as f32).collect();
         let ys: Vec<f32> = (0..h).map(|i| ((i as f64 - cy) / fy) as f32).collect();
-        let mut used = 0;
+        let (dmin, dmax) = (cfg.depth_min, cfg.depth_max);
+        // Valid (finite, > 0) and in range; NaN and infinities fail the comparisons (depth_max
+        // is finite).
+        let keep = |z: f32| if z > 0.0 && z >= dmin && z <= dmax { z } else { f32::NAN };
         for i in 0..h {
             let row = &depth.data()[i * w..(i + 1) * w];
-            for j in 0..w {
-                let d = row[j];
-                if !is_valid(d) {
-                    continue;
-                }
-                let z = if z_depth {
-                    d
-                } else {
-                    d / (xs[j] * xs[j] + ys[i] * ys[i] + 1.0).sqrt()
-                };
-                if z >= cfg.depth_min && z <= cfg.depth_max {
-                    zbuf[i * w + j] = z;
-                    used += 1;
-                }
+            if z_depth {
+                zbuf.extend(row.iter().map(|&d| keep(d)));
+            } else {
+                let y2 = ys[i] * ys[i] + 1.0;
+                zbuf.extend(row.iter().zip(&xs).map(|(&d, &x)| keep(d / (x * x + y2).sqrt())));
             }
         }
+        debug_assert!(zbuf.iter().all(|&z| z.is_nan() || is_valid(z)));
+        let used = zbuf.iter().filter(|z| !z.is_nan()).count();
         // One NaN past the end: the voxel loop reads it for voxels that project outside the
         // image, so that its gather needs no branch.
         zbuf.push(f32::NAN);
@@ -468,13 +468,48 @@ impl VoxelBlockGrid {
         };
         let find = |rows: std::ops::Range<usize>| -> Vec<BlockKey> {
             let mut set: KeyMap<BlockKey, ()> = KeyMap::default();
-            let mut recent = [[i32::MIN; 3]; 16];
-            let mut recent_n = 0usize;
+            // Neighbouring tiles and pixels name the same blocks over and over: a direct-mapped
+            // cache of the keys already inserted skips most of the hash-set inserts.
+            let mut seen = vec![[i32::MIN; 3]; SEEN_SLOTS];
             let mut insert = |set: &mut KeyMap<BlockKey, ()>, key: BlockKey| {
-                if !recent.contains(&key) {
-                    recent[recent_n % 16] = key;
-                    recent_n += 1;
+                let h = (key[0] as u32)
+                    .wrapping_mul(0x9E37_79B1)
+                    .wrapping_add((key[1] as u32).wrapping_mul(0x85EB_CA77))
+                    .wrapping_add((key[2] as u32).wrapping_mul(0xC2B2_AE3D));
+                let slot = (h >> (32 - SEEN_BITS)) as usize;
+                if seen[slot] != key {
+                    seen[slot] = key;
                     set.insert(key, ());
+                }
+            };
+            // The blocks of a smooth patch of pixels (rows i0..i1, columns j0..j1, depths within
+            // [zmin, zmax]): every pixel's band lies in the patch's frustum between zmin - trunc
+            // and zmax + trunc, whose corners are the corner pixels' rays; take every block of
+            // the corners' bounding box.
+            let slab = |set: &mut KeyMap<BlockKey, ()>,
+                        insert: &mut dyn FnMut(&mut KeyMap<BlockKey, ()>, BlockKey),
+                        (i0, i1, j0, j1): (usize, usize, usize, usize),
+                        zmin: f32,
+                        zmax: f32| {
+                let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
+                let mut lo = [i32::MAX; 3];
+                let mut hi = [i32::MIN; 3];
+                for (i, j) in [(i0, j0), (i0, j1 - 1), (i1 - 1, j0), (i1 - 1, j1 - 1)] {
+                    let r = ray(i, j);
+                    for z in [za, zb] {
+                        let k = key_of(&r, z);
+                        for a in 0..3 {
+                            lo[a] = lo[a].min(k[a]);
+                            hi[a] = hi[a].max(k[a]);
+                        }
+                    }
+                }
+                for kz in lo[2]..=hi[2] {
+                    for ky in lo[1]..=hi[1] {
+                        for kx in lo[0]..=hi[0] {
+                            insert(set, [kx, ky, kz]);
+                        }
+                    }
                 }
             };
             let mut i0 = rows.start;
@@ -490,44 +525,50 @@ impl VoxelBlockGrid {
                         continue;
                     }
                     if zmax - zmin <= smooth {
-                        // A smooth tile: every pixel's band lies in the tile's frustum between
-                        // zmin - trunc and zmax + trunc, whose corners are the corner pixels'
-                        // rays; take every block of the corners' bounding box.
-                        let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
-                        let mut lo = [i32::MAX; 3];
-                        let mut hi = [i32::MIN; 3];
-                        for (i, j) in [(i0, j0), (i0, j1 - 1), (i1 - 1, j0), (i1 - 1, j1 - 1)] {
-                            let r = ray(i, j);
-                            for z in [za, zb] {
-                                let k = key_of(&r, z);
-                                for a in 0..3 {
-                                    lo[a] = lo[a].min(k[a]);
-                                    hi[a] = hi[a].max(k[a]);
-                                }
-                            }
-                        }
-                        for kz in lo[2]..=hi[2] {
-                            for ky in lo[1]..=hi[1] {
-                                for kx in lo[0]..=hi[0] {
-                                    insert(&mut set, [kx, ky, kz]);
-                                }
-                            }
-                        }
+                        slab(&mut set, &mut insert, (i0, i1, j0, j1), zmin, zmax);
                     } else {
-                        // A depth edge: sample each pixel's band, at most half a block apart.
-                        for i in i0..i1 {
-                            for j in j0..j1 {
-                                let z = zbuf[i * w + j];
-                                if z.is_nan() {
+                        // A depth edge: each quarter of the tile that is smooth is a slab; in
+                        // the others, sample each pixel's band, at most half a block apart.
+                        let im = (i0 + TILE / 2).min(i1);
+                        let jm = (j0 + TILE / 2).min(j1);
+                        for (qi0, qi1) in [(i0, im), (im, i1)] {
+                            for (qj0, qj1) in [(j0, jm), (jm, j1)] {
+                                if qi0 == qi1 || qj0 == qj1 {
                                     continue;
                                 }
-                                let r = ray(i, j);
-                                let rn = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                                let steps = ((floor_i32(band_per_rn * rn) + 1).max(1) as usize).min(64);
-                                let z0 = (z - trunc).max(1e-3);
-                                let dz = (z + trunc - z0) / steps as f32;
-                                for s in 0..=steps {
-                                    insert(&mut set, key_of(&r, z0 + dz * s as f32));
+                                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                                for i in qi0..qi1 {
+                                    for &z in &zbuf[i * w + qj0..i * w + qj1] {
+                                        if z < lo {
+                                            lo = z;
+                                        }
+                                        if z > hi {
+                                            hi = z;
+                                        }
+                                    }
+                                }
+                                if lo > hi {
+                                    continue;
+                                }
+                                if hi - lo <= smooth {
+                                    slab(&mut set, &mut insert, (qi0, qi1, qj0, qj1), lo, hi);
+                                    continue;
+                                }
+                                for i in qi0..qi1 {
+                                    for j in qj0..qj1 {
+                                        let z = zbuf[i * w + j];
+                                        if z.is_nan() {
+                                            continue;
+                                        }
+                                        let r = ray(i, j);
+                                        let rn = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+                                        let steps = ((floor_i32(band_per_rn * rn) + 1).max(1) as usize).min(64);
+                                        let z0 = (z - trunc).max(1e-3);
+                                        let dz = (z + trunc - z0) / steps as f32;
+                                        for s in 0..=steps {
+                                            insert(&mut set, key_of(&r, z0 + dz * s as f32));
+                                        }
+                                    }
                                 }
                             }
                         }
@@ -574,6 +615,9 @@ impl VoxelBlockGrid {
 
         // 3. Every voxel of those blocks, projected into the image.
         let proj = Projection {
+            tile_min: &tile_min,
+            tile_max: &tile_max,
+            tiles_w,
             fx: fx as f32,
             fy: fy as f32,
             cx: cx as f32,
@@ -807,7 +851,11 @@ impl Frame {
 }
 
 /// The per-frame constants of the projective inner loop.
-struct Projection {
+struct Projection<'a> {
+    /// Depth range of each 8x8 tile of the image (min > max: no measurement).
+    tile_min: &'a [f32],
+    tile_max: &'a [f32],
+    tiles_w: usize,
     fx: f32,
     fy: f32,
     cx: f32,
@@ -819,7 +867,7 @@ struct Projection {
     vs: f32,
 }
 
-impl Projection {
+impl Projection<'_> {
     /// Updates the voxels of one block from the z-depth image; returns the number of updates.
     /// `inv` is `sensor_T_world`. The camera-frame centre of voxel `(x, y, z)` is
     /// `base + x dx + y dy + z dz`, so the loop adds instead of transforming.
@@ -839,56 +887,120 @@ impl Projection {
         let inv_trunc = 1.0 / self.trunc;
         let outside = self.w * self.h;
         debug_assert!(zbuf.len() > outside && zbuf[outside].is_nan());
+        // `integrate_depth` sends only images of fewer than i32::MAX cells here.
+        let (w_i32, outside_i32) = (self.w as i32, outside as i32);
+        // The block in eight sub-blocks of 4^3 voxels: a sub-block whose voxels all lie behind
+        // the band (or project only onto pixels without a measurement) would update nothing
+        // and is skipped. Its voxel centres span `base + [0, 3] d` around its first one; their
+        // projections lie inside the rectangle of the 8 corner projections.
+        const SUB: usize = BLOCK / 2;
+        let corner = |x: f32, y: f32, z: f32| -> [f32; 3] {
+            [
+                base[0] + x * dx[0] + y * dy[0] + z * dz[0],
+                base[1] + x * dx[1] + y * dy[1] + z * dz[1],
+                base[2] + x * dx[2] + y * dy[2] + z * dz[2],
+            ]
+        };
         let mut n = 0;
-        for z in 0..BLOCK {
-            for y in 0..BLOCK {
-                let row = [
-                    base[0] + y as f32 * dy[0] + z as f32 * dz[0],
-                    base[1] + y as f32 * dy[1] + z as f32 * dz[1],
-                    base[2] + y as f32 * dy[2] + z as f32 * dz[2],
-                ];
-                let idx0 = BLOCK * y + BLOCK * BLOCK * z;
-                // Three passes over the row of 8 voxels, each without branches: project (the
-                // compiler vectorizes it), gather the depths (a voxel off the image reads the
-                // NaN past the end), update.
-                let mut cz = [0f32; BLOCK];
-                let mut pix = [0usize; BLOCK];
-                for x in 0..BLOCK {
-                    let xf = x as f32;
-                    let c = [row[0] + xf * dx[0], row[1] + xf * dx[1], row[2] + xf * dx[2]];
-                    let iz = 1.0 / c[2];
-                    let u = self.fx * c[0] * iz + self.cx;
-                    let v = self.fy * c[1] * iz + self.cy;
-                    let inside = c[2] > 1e-4 && u >= -0.5 && u < wf && v >= -0.5 && v < hf;
-                    // Saturating casts; the value is only used when `inside`.
-                    let (ui, vi) = ((u + 0.5) as usize, (v + 0.5) as usize);
-                    let at = vi.wrapping_mul(self.w).wrapping_add(ui);
-                    pix[x] = if inside { at } else { outside };
-                    cz[x] = c[2];
-                }
-                let mut zm = [0f32; BLOCK];
-                for x in 0..BLOCK {
-                    zm[x] = zbuf[pix[x]];
-                }
-                let vox = &mut block.voxels[idx0..idx0 + BLOCK];
-                for x in 0..BLOCK {
-                    let sdf = zm[x] - cz[x];
-                    // NaN (no measurement) is rejected too: it is not >= -trunc.
-                    let ok = sdf >= -self.trunc;
-                    // `min` returns 1 for NaN, so `t` is finite and `inc * (t - tsdf)` is 0 when
-                    // the voxel is not updated: the update is arithmetic, without a branch. With
-                    // inc = 1 it is `update`: tsdf + (t - tsdf) / (w + 1) = (tsdf w + t) / (w + 1).
-                    let t = (sdf * inv_trunc).min(1.0);
-                    let inc = ok as u32 as f32;
-                    let v = &mut vox[x];
-                    let w = v.weight;
-                    v.tsdf += inc * (t - v.tsdf) / (w + 1.0);
-                    v.weight = (w + inc).min(self.max_weight);
-                    n += ok as usize;
+        for sub in 0..8 {
+            let (sx, sy, sz) = ((sub & 1) * SUB, ((sub >> 1) & 1) * SUB, ((sub >> 2) & 1) * SUB);
+            if !self.sub_block_may_update([sx, sy, sz], &corner) {
+                continue;
+            }
+            for z in sz..sz + SUB {
+                for y in sy..sy + SUB {
+                    let row = corner(sx as f32, y as f32, z as f32);
+                    let idx0 = sx + BLOCK * y + BLOCK * BLOCK * z;
+                    // Three passes over the row of 4 voxels, each without branches and lane by
+                    // lane (so that the compiler vectorizes the first and the last): project,
+                    // gather the depths (a voxel off the image reads the NaN past the end),
+                    // update.
+                    let mut cz = [0f32; SUB];
+                    let mut pix = [0i32; SUB];
+                    for x in 0..SUB {
+                        let xf = x as f32;
+                        let c0 = row[0] + xf * dx[0];
+                        let c1 = row[1] + xf * dx[1];
+                        let c2 = row[2] + xf * dx[2];
+                        let iz = 1.0 / c2;
+                        let u = self.fx * c0 * iz + self.cx;
+                        let v = self.fy * c1 * iz + self.cy;
+                        let inside = (c2 > 1e-4) & (u >= -0.5) & (u < wf) & (v >= -0.5) & (v < hf);
+                        // Saturating casts; the value is only used when `inside`, and then
+                        // 0 <= at < w h.
+                        let at = ((v + 0.5) as i32).wrapping_mul(w_i32).wrapping_add((u + 0.5) as i32);
+                        pix[x] = if inside { at } else { outside_i32 };
+                        cz[x] = c2;
+                    }
+                    let mut zm = [0f32; SUB];
+                    for x in 0..SUB {
+                        zm[x] = zbuf[pix[x] as usize];
+                    }
+                    let vox = &mut block.voxels[idx0..idx0 + SUB];
+                    for x in 0..SUB {
+                        let sdf = zm[x] - cz[x];
+                        // NaN (no measurement) is rejected too: it is not >= -trunc.
+                        let ok = sdf >= -self.trunc;
+                        // `min` returns 1 for NaN, so `t` is finite and `inc * (t - tsdf)` is 0
+                        // when the voxel is not updated: the update is arithmetic, without a
+                        // branch. With inc = 1 it is `update`: tsdf + (t - tsdf) / (w + 1) =
+                        // (tsdf w + t) / (w + 1).
+                        let t = (sdf * inv_trunc).min(1.0);
+                        let inc = ok as u32 as f32;
+                        let v = &mut vox[x];
+                        let w = v.weight;
+                        v.tsdf += inc * (t - v.tsdf) / (w + 1.0);
+                        v.weight = (w + inc).min(self.max_weight);
+                        n += ok as usize;
+                    }
                 }
             }
         }
         n
+    }
+
+    /// Whether a voxel of the 4^3 sub-block starting at voxel `s` of a block may be updated:
+    /// some pixel under its projection has a measurement, and the sub-block is not entirely
+    /// behind the band of the farthest one. `corner(x, y, z)` is the camera-frame centre of
+    /// voxel `(x, y, z)` of the block (fractional and out-of-block arguments extrapolate).
+    #[inline(always)]
+    fn sub_block_may_update(&self, s: [usize; 3], corner: &impl Fn(f32, f32, f32) -> [f32; 3]) -> bool {
+        let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        let mut z0 = f32::INFINITY;
+        let span = (BLOCK / 2 - 1) as f32;
+        for c in 0..8 {
+            let q = corner(
+                s[0] as f32 + (c & 1) as f32 * span,
+                s[1] as f32 + ((c >> 1) & 1) as f32 * span,
+                s[2] as f32 + ((c >> 2) & 1) as f32 * span,
+            );
+            if q[2] <= 1e-4 {
+                // Partly behind the camera: no bound from the projection.
+                return true;
+            }
+            let (u, v) = (self.fx * q[0] / q[2] + self.cx, self.fy * q[1] / q[2] + self.cy);
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+            z0 = z0.min(q[2]);
+        }
+        // Voxel centres go to pixel floor(u + 0.5); one pixel of margin for rounding.
+        let (j0, j1) = ((u0 - 0.5).max(0.0), (u1 + 1.5).min(self.w as f32 - 1.0));
+        let (i0, i1) = ((v0 - 0.5).max(0.0), (v1 + 1.5).min(self.h as f32 - 1.0));
+        if !(j0 <= j1 && i0 <= i1) {
+            return false;
+        }
+        let (tj0, tj1) = (j0 as usize / TILE, j1 as usize / TILE);
+        let (ti0, ti1) = (i0 as usize / TILE, i1 as usize / TILE);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for ti in ti0..=ti1 {
+            for tj in tj0..=tj1 {
+                lo = lo.min(self.tile_min[ti * self.tiles_w + tj]);
+                hi = hi.max(self.tile_max[ti * self.tiles_w + tj]);
+            }
+        }
+        lo <= hi && z0 <= hi + self.trunc
     }
 }
 
