@@ -78,7 +78,7 @@ fn object_open_edges(mesh: &TriMesh, b: Aabb, z_min: f32, vs: f32) -> usize {
         .filter(|((a, c), _)| {
             let (p, q) = (mesh.positions[*a as usize], mesh.positions[*c as usize]);
             let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
-            m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] as f32 - vs && m[k] <= b.max[k] as f32 + vs)
+            m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs)
         })
         .count()
 }
@@ -116,10 +116,14 @@ fn stripe_sweep_mesh_is_closed_and_accurate_where_covered() {
     // The stripes reached the whole object: measured points from its bottom to its top.
     let on_blob: Vec<&[f32; 3]> = points
         .iter()
-        .filter(|p| (0..2).all(|k| p[k] >= blob.min[k] as f32 && p[k] <= blob.max[k] as f32))
+        .filter(|p| (0..2).all(|k| p[k] >= blob.min[k] && p[k] <= blob.max[k]))
         .collect();
     let top = on_blob.iter().map(|p| p[2]).fold(f32::MIN, f32::max);
-    assert!(top > blob.max[2] as f32 - VOXEL, "the sweep reaches the top: {top} vs {:?}", blob.max);
+    assert!(
+        top > blob.max[2] - VOXEL,
+        "the sweep reaches the top: {top} vs {:?}",
+        blob.max
+    );
     let open = object_open_edges(&mesh, blob, z_min, VOXEL);
     assert_eq!(open, 0, "open edges on the covered object");
 
@@ -141,5 +145,8 @@ fn stripe_sweep_mesh_is_closed_and_accurate_where_covered() {
     // them.
     let (sparse, _) = reconstruct(&model, &profiles, 15);
     let open_sparse = object_open_edges(&sparse, blob, z_min, VOXEL);
-    assert!(open_sparse > 50, "holes between sparse stripes: {open_sparse} open edges");
+    assert!(
+        open_sparse > 50,
+        "holes between sparse stripes: {open_sparse} open edges"
+    );
 }

@@ -309,7 +309,9 @@ impl VoxelBlockGrid {
                 cx,
                 cy,
                 z_depth,
-            } if depth.nu() > 1 && (depth.nu() as u64) * (depth.nv() as u64) < i32::MAX as u64 => Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor)),
+            } if depth.nu() > 1 && (depth.nu() as u64) * (depth.nv() as u64) < i32::MAX as u64 => {
+                Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor))
+            }
             _ => {
                 let mut pts = std::mem::take(&mut self.scratch_points);
                 pts.resize(depth.data().len(), [0.0; 3]);
@@ -348,12 +350,11 @@ impl VoxelBlockGrid {
         // Valid (finite, > 0) and in range; NaN and infinities fail the comparisons (depth_max
         // is finite).
         let keep = |z: f32| if z > 0.0 && z >= dmin && z <= dmax { z } else { f32::NAN };
-        for i in 0..h {
-            let row = &depth.data()[i * w..(i + 1) * w];
+        for (row, &y) in depth.data().chunks_exact(w).zip(&ys) {
             if z_depth {
                 zbuf.extend(row.iter().map(|&d| keep(d)));
             } else {
-                let y2 = ys[i] * ys[i] + 1.0;
+                let y2 = y * y + 1.0;
                 zbuf.extend(row.iter().zip(&xs).map(|(&d, &x)| keep(d / (x * x + y2).sqrt())));
             }
         }
@@ -394,13 +395,16 @@ impl VoxelBlockGrid {
         // Work is split by rows of tiles.
         let tile_rows = h.div_ceil(TILE);
         let rows_per = tile_rows.div_ceil(threads) * TILE;
-        let band_per_rn = 2.0 * trunc / (0.5 * block_len);
         // A tile whose depths spread less than this is treated as one frustum slab: the slab
         // is then at most a few blocks deep, so over-allocation stays bounded, and sensor noise
         // (a few mm) does not push ordinary tiles onto the per-pixel path.
         let smooth = trunc.max(block_len);
-        let ray = |i: usize, j: usize| -> [f32; 3] {
-            let (x, y) = (xs[j], ys[i]);
+        // The world direction of the camera ray through image point (row v, column u), scaled
+        // to unit camera z: the world point at depth z is t + z r.
+        let (ifx, ify) = ((1.0 / fx) as f32, (1.0 / fy) as f32);
+        let (cxf, cyf) = (cx as f32, cy as f32);
+        let ray_at = |v: f32, u: f32| -> [f32; 3] {
+            let (x, y) = ((u - cxf) * ifx, (v - cyf) * ify);
             [
                 x * tf.c0[0] + y * tf.c1[0] + tf.c2[0],
                 x * tf.c0[1] + y * tf.c1[1] + tf.c2[1],
@@ -421,7 +425,7 @@ impl VoxelBlockGrid {
         // range must meet [zmin - trunc, zmax + trunc] of the tiles under that rectangle.
         let inv = tf.inverse();
         let (wf, hf) = (w as f32, h as f32);
-        let (fxf, fyf, cxf, cyf) = (fx as f32, fy as f32, cx as f32, cy as f32);
+        let (fxf, fyf) = (fx as f32, fy as f32);
         let band_meets = |key: &BlockKey| -> bool {
             let o = [
                 key[0] as f32 * block_len,
@@ -482,10 +486,12 @@ impl VoxelBlockGrid {
                     set.insert(key, ());
                 }
             };
-            // The blocks of a smooth patch of pixels (rows i0..i1, columns j0..j1, depths within
-            // [zmin, zmax]): every pixel's band lies in the patch's frustum between zmin - trunc
-            // and zmax + trunc, whose corners are the corner pixels' rays; take every block of
-            // the corners' bounding box.
+            // The blocks of a patch of pixels (rows i0..i1, columns j0..j1, depths within
+            // [zmin, zmax]): a voxel centre that projects onto one of its pixels and lies in
+            // that pixel's band is inside the patch's frustum (pixel edges included, as a
+            // centre goes to its nearest pixel) between zmin - trunc and zmax + trunc. That
+            // frustum piece is the convex hull of its 8 corners: take every block of their
+            // bounding box.
             let slab = |set: &mut KeyMap<BlockKey, ()>,
                         insert: &mut dyn FnMut(&mut KeyMap<BlockKey, ()>, BlockKey),
                         (i0, i1, j0, j1): (usize, usize, usize, usize),
@@ -494,8 +500,10 @@ impl VoxelBlockGrid {
                 let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
                 let mut lo = [i32::MAX; 3];
                 let mut hi = [i32::MIN; 3];
-                for (i, j) in [(i0, j0), (i0, j1 - 1), (i1 - 1, j0), (i1 - 1, j1 - 1)] {
-                    let r = ray(i, j);
+                let (va, vb) = (i0 as f32 - 0.5, i1 as f32 - 0.5);
+                let (ua, ub) = (j0 as f32 - 0.5, j1 as f32 - 0.5);
+                for (v, u) in [(va, ua), (va, ub), (vb, ua), (vb, ub)] {
+                    let r = ray_at(v, u);
                     for z in [za, zb] {
                         let k = key_of(&r, z);
                         for a in 0..3 {
@@ -527,8 +535,8 @@ impl VoxelBlockGrid {
                     if zmax - zmin <= smooth {
                         slab(&mut set, &mut insert, (i0, i1, j0, j1), zmin, zmax);
                     } else {
-                        // A depth edge: each quarter of the tile that is smooth is a slab; in
-                        // the others, sample each pixel's band, at most half a block apart.
+                        // A depth edge: each quarter of the tile that is smooth is one patch; in
+                        // the others, each pixel is.
                         let im = (i0 + TILE / 2).min(i1);
                         let jm = (j0 + TILE / 2).min(j1);
                         for (qi0, qi1) in [(i0, im), (im, i1)] {
@@ -554,19 +562,12 @@ impl VoxelBlockGrid {
                                     slab(&mut set, &mut insert, (qi0, qi1, qj0, qj1), lo, hi);
                                     continue;
                                 }
+                                // Each pixel alone: its own frustum piece.
                                 for i in qi0..qi1 {
                                     for j in qj0..qj1 {
                                         let z = zbuf[i * w + j];
-                                        if z.is_nan() {
-                                            continue;
-                                        }
-                                        let r = ray(i, j);
-                                        let rn = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                                        let steps = ((floor_i32(band_per_rn * rn) + 1).max(1) as usize).min(64);
-                                        let z0 = (z - trunc).max(1e-3);
-                                        let dz = (z + trunc - z0) / steps as f32;
-                                        for s in 0..=steps {
-                                            insert(&mut set, key_of(&r, z0 + dz * s as f32));
+                                        if !z.is_nan() {
+                                            slab(&mut set, &mut insert, (i, i + 1, j, j + 1), z, z);
                                         }
                                     }
                                 }
@@ -1067,6 +1068,120 @@ mod tests {
             assert!(grid.voxel([0, 0, 110]).is_none_or(|v| v.weight == 0.0));
             assert!(!grid.take_modified().is_empty());
             assert!(grid.take_modified().is_empty());
+        }
+    }
+
+    /// The block search and both culls are conservative: every voxel in the truncation band of
+    /// a frame (its centre projects onto a measured pixel and lies within `trunc` of that depth)
+    /// is updated, on a frame with a slanted wall, a sphere in front of it (depth edges), holes
+    /// and a rotated camera; checked against every voxel of the box around the scene.
+    #[test]
+    fn projective_path_updates_every_voxel_of_the_band() {
+        let (w, h) = (160usize, 120usize);
+        let (fx, cx, cy) = (130.0f32, 79.5f32, 59.5f32);
+        let mut d = vec![0f32; w * h];
+        for i in 0..h {
+            for j in 0..w {
+                let (x, y) = ((j as f32 - cx) / fx, (i as f32 - cy) / fx);
+                // Wall z = 1.2 + 0.6 x (slanted), sphere of radius 0.15 at (0.05, 0, 0.8).
+                let mut z = 1.2 / (1.0 - 0.6 * x);
+                let (a, b, c) = (
+                    x * x + y * y + 1.0,
+                    -2.0 * (0.05 * x + 0.8),
+                    0.05f32 * 0.05 + 0.8 * 0.8 - 0.15 * 0.15,
+                );
+                let disc = b * b - 4.0 * a * c;
+                if disc >= 0.0 {
+                    z = z.min((-b - disc.sqrt()) / (2.0 * a));
+                }
+                // Holes: invalid cells in a checker of 9x9-pixel squares in one corner.
+                if i < 40 && j < 40 && (i / 9 + j / 9) % 2 == 0 {
+                    z = 0.0;
+                }
+                d[i * w + j] = z;
+            }
+        }
+        let img = syncscan_core::RangeImage::from_vec(h as u32, w as u32, d.clone()).unwrap();
+        let model = RangeModel::Pinhole {
+            fx: fx as f64,
+            fy: fx as f64,
+            cx: cx as f64,
+            cy: cy as f64,
+            z_depth: true,
+        };
+        let pose = Pose::new(
+            Vector3::new(0.1, -0.05, 0.02),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 0.7),
+        );
+        for vs in [0.01f32, 0.005] {
+            let mut cfg = TsdfConfig::new(vs);
+            cfg.threads = 1;
+            let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+            let stats = grid.integrate_depth(img.view(), &model, &pose).unwrap();
+            let trunc = grid.config().trunc();
+            let inv = Frame::new(&pose).inverse();
+            let fwd = Frame::new(&pose);
+            // Every band voxel projects onto one pixel and lies in that pixel's frustum between
+            // z - trunc and z + trunc: enumerate, pixel by pixel, the voxels of the bounding
+            // box of that frustum piece (its 8 corners) and keep those that do.
+            let (mut band, mut missed) = (0usize, 0usize);
+            for i in 0..h {
+                for j in 0..w {
+                    let zm = d[i * w + j];
+                    if !(zm > 0.1 && zm <= 3.0) {
+                        continue;
+                    }
+                    let mut lo = [i32::MAX; 3];
+                    let mut hi = [i32::MIN; 3];
+                    for (di, dj, z) in [
+                        (-0.5f32, -0.5f32, zm - trunc),
+                        (-0.5, 0.5, zm - trunc),
+                        (0.5, -0.5, zm - trunc),
+                        (0.5, 0.5, zm - trunc),
+                        (-0.5, -0.5, zm + trunc),
+                        (-0.5, 0.5, zm + trunc),
+                        (0.5, -0.5, zm + trunc),
+                        (0.5, 0.5, zm + trunc),
+                    ] {
+                        let x = (j as f32 + dj - cx) / fx;
+                        let y = (i as f32 + di - cy) / fx;
+                        let p = fwd.apply([x * z, y * z, z]);
+                        for a in 0..3 {
+                            lo[a] = lo[a].min((p[a] / vs).floor() as i32 - 1);
+                            hi[a] = hi[a].max((p[a] / vs).floor() as i32 + 1);
+                        }
+                    }
+                    for gz in lo[2]..=hi[2] {
+                        for gy in lo[1]..=hi[1] {
+                            for gx in lo[0]..=hi[0] {
+                                let p = [(gx as f32 + 0.5) * vs, (gy as f32 + 0.5) * vs, (gz as f32 + 0.5) * vs];
+                                let q = inv.apply(p);
+                                if q[2] <= 1e-3 {
+                                    continue;
+                                }
+                                let (u, v) = (fx * q[0] / q[2] + cx, fx * q[1] / q[2] + cy);
+                                let (ui, vi) = ((u + 0.5).floor(), (v + 0.5).floor());
+                                // This pixel's voxels, clearly inside its band (float rounding
+                                // at the very edge of the band is not the point).
+                                if ui != j as f32 || vi != i as f32 || (zm - q[2]).abs() > 0.999 * trunc {
+                                    continue;
+                                }
+                                band += 1;
+                                if grid.voxel([gx, gy, gz]).is_none_or(|v| v.weight == 0.0) {
+                                    missed += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(band > 10_000, "{band} band voxels at {vs}");
+            assert_eq!(
+                missed, 0,
+                "band voxels not updated at {vs} m ({band} in the band, {stats:?})"
+            );
+            // And the culls did cull: fewer voxels visited than blocks * 512 would be.
+            assert!(stats.voxel_updates < stats.blocks_touched * BLOCK_VOXELS, "{stats:?}");
         }
     }
 
