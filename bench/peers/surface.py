@@ -20,8 +20,9 @@
 Prints a table on stderr; with --json one line on stdout:
 {"syncscan": {"ms_per_frame", "accuracy_mm", "completeness", ...}, "open3d": {...same...}, "setup": {...}}
 `ms_per_frame` is wall time per frame; `cpu_ms_per_frame` the process CPU time of the same calls
-(all threads), the per-core cost. Both sides use every core unless --threads is given (Open3D's
-CPU kernels run on OpenMP, which --threads limits through OMP_NUM_THREADS).
+(all threads), the per-core cost. Both sides use every core unless --threads N is given: then
+syncscan runs with --threads N and Open3D in this process pinned to N cores (its CPU kernels use
+OpenMP and TBB; OMP_NUM_THREADS alone does not bound TBB).
 
 Needs: python3 with numpy and open3d (0.20 is what it was written against; Open3D's import needs
 Debian's libusb-1.0-0), and cargo (it builds and runs the syncscan examples and CLI). It installs
@@ -124,7 +125,7 @@ def run_open3d(index, voxel, trunc_voxels, weight_threshold, out_ply):
         "ms_per_frame_median": 1e3 * sorted(times)[len(times) // 2],
         "cpu_ms_per_frame": 1e3 * cpu / len(times),
         "blocks_touched_per_frame": blocks / len(times),
-        "threads": o3d.utility.get_max_threads() if hasattr(o3d.utility, "get_max_threads") else None,
+        "threads": len(os.sched_getaffinity(0)),
         "ms_final_mesh": 1e3 * mesh_s,
         "triangles": len(mesh.triangles),
         "version": o3d.__version__,
@@ -165,8 +166,8 @@ def main():
     ap.add_argument("--keep", type=pathlib.Path, help="write frames and meshes here instead of a temp dir")
     ap.add_argument("--trunc-voxels", type=float, default=4.0)
     ap.add_argument("--weight-threshold", type=float, default=1.0)
-    ap.add_argument("--threads", type=int, help="threads for both: syncscan's --threads and OMP_NUM_THREADS for Open3D "
-                    "(default: each uses every core)")
+    ap.add_argument("--threads", type=int, help="threads for both: syncscan's --threads; Open3D pinned to that many "
+                    "cores (and OMP_NUM_THREADS) (default: each uses every core)")
     ap.add_argument("--evaluator", choices=["cli", "example"], default="cli",
                     help="score with `syncscan eval surface` (cli, falls back to the example if it does not build) or "
                          "the eval_surface example (same library call, no CLI build)")
@@ -202,6 +203,10 @@ def main():
                           "--frames", str(index), "--voxel", str(args.voxel), "--out", str(s_ply),
                           "--trunc-voxels", str(args.trunc_voxels), "--min-weight", str(args.weight_threshold),
                           "--no-mesh-per-frame"] + (["--threads", str(args.threads)] if args.threads else [])).strip().splitlines()[-1])
+    if args.threads:
+        # Open3D 0.20's CPU kernels run on TBB as well as OpenMP, and TBB ignores OMP_NUM_THREADS:
+        # pin this process (Open3D is imported below, in it) to the first N cores.
+        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[: args.threads])
     o = run_open3d(index, args.voxel, args.trunc_voxels, args.weight_threshold, o_ply)
     se = evaluate(s_ply, args.scene, index, args.voxel)
     oe = evaluate(o_ply, args.scene, index, args.voxel)

@@ -1,11 +1,19 @@
 //! Criterion bench `integrate_frame`: one 640x480 depth frame of a sphere in front of a wall,
 //! integrated into a grid that already holds the previous frames (the steady state of a
-//! sequence), at 10 mm and 5 mm voxels; plus the incremental re-mesh after it.
+//! sequence), at 10 mm and 5 mm voxels; plus the incremental re-mesh after it. And one profile
+//! of the simulated laser stripe profiler (`sim_lsp`: 256 columns, its noise) on the `object`
+//! scene, integrated along its lines of sight into a grid that holds the sweep so far, at 5 mm
+//! and 10 mm.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{UnitQuaternion, Vector3};
+use rand::SeedableRng;
 use syncscan_apps::surface::{MeshCache, TsdfConfig, VoxelBlockGrid};
-use syncscan_core::{Pose, RangeImage, RangeModel};
+use syncscan_core::{Pose, RangeImage, RangeImageView, RangeModel};
+use syncscan_scene::Scene;
+use syncscan_sensors::bridge::drivers::sim_lsp::Params;
+use syncscan_sensors::sim::look_at;
+use syncscan_sensors::sim::render::{render_light_plane, stripe_geometry};
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -78,5 +86,59 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// 100 profiles (2 s at 50 Hz) of a stripe sweeping up the object from one side.
+fn stripe_profiles() -> (RangeModel, Vec<(Pose, Vec<f32>)>) {
+    let scene = Scene::builtin("object").unwrap();
+    let params = Params::default();
+    let nv = params.columns;
+    let (model, laser) = stripe_geometry(
+        params.fx,
+        (nv as f64 - 1.0) / 2.0,
+        params.baseline_m,
+        params.working_distance_m,
+    );
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let b = scene.object("blob").unwrap().bounds();
+    let profiles = (0..100)
+        .map(|k| {
+            let s = k as f64 / 99.0;
+            let target = Vector3::new(0.0, 0.0, b.min[2] as f64 + 0.01 + s * (b.max[2] - b.min[2]) as f64);
+            let el = (10.0f64 + 65.0 * s).to_radians();
+            let az = 0.3 * s;
+            let eye =
+                target + params.working_distance_m * Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+            let pose = look_at(eye, target, Vector3::z());
+            let mut r = vec![0f32; nv as usize];
+            render_light_plane(&scene, &pose, &model, nv, laser, &params.noise, &mut rng, &mut r);
+            (pose, r)
+        })
+        .collect();
+    (model, profiles)
+}
+
+fn bench_stripe(c: &mut Criterion) {
+    let (model, profiles) = stripe_profiles();
+    let mut g = c.benchmark_group("integrate_profile");
+    for vs in [0.005f32, 0.01] {
+        let mut cfg = TsdfConfig::new(vs);
+        cfg.depth_max = 1.2;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        for (pose, r) in &profiles {
+            let img = RangeImageView::new(1, r.len() as u32, r).unwrap();
+            grid.integrate_depth(img, &model, pose).unwrap();
+        }
+        let mut k = 0;
+        g.bench_function(format!("1x256 stripe voxel {} mm", vs * 1e3), |b| {
+            b.iter(|| {
+                k = (k + 1) % profiles.len();
+                let (pose, r) = &profiles[k];
+                let img = RangeImageView::new(1, r.len() as u32, r).unwrap();
+                grid.integrate_depth(img, &model, pose).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, bench_stripe);
 criterion_main!(benches);
