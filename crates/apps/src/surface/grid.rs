@@ -3,14 +3,18 @@
 //!
 //! - **Projective** ([`VoxelBlockGrid::integrate_depth`] with a pinhole [`RangeModel`]): the
 //!   blocks that the frame's truncation band passes through are collected from the image in
-//!   8x8-pixel tiles (a tile whose depths spread less than a block contributes the blocks of
-//!   its frustum slab `[z_min - trunc, z_max + trunc]`, a conservative superset; a tile across a
-//!   depth edge samples each pixel's band), then every voxel of those blocks is projected into
-//!   the image and updated from the depth at its pixel (Curless and Levoy, "A volumetric method for building complex models from range
-//!   images", SIGGRAPH 1996; the voxel-block hashing of Nießner et al., "Real-time 3D
-//!   reconstruction at scale using voxel hashing", SIGGRAPH Asia 2013, which is also what
-//!   Open3D's `VoxelBlockGrid` does). The signed distance is the depth difference along the
-//!   camera's z axis, as in Open3D.
+//!   8x8-pixel tiles: a tile whose depths spread less than a block contributes the blocks of
+//!   the bounding box of its frustum piece `[z_min - trunc, z_max + trunc]` (pixel edges
+//!   included, so it holds every voxel centre that projects onto the tile within its band); a
+//!   tile across a depth edge does the same per smooth quarter, else per pixel. A direct-mapped
+//!   cache of keys spares most hash-set inserts. The candidates are then culled: a block (and,
+//!   inside the voxel loop, a 4^3 sub-block) is visited only if the depth range of the tiles
+//!   under its projection can reach it. Then every voxel of those blocks is projected into the
+//!   image and updated from the depth at its pixel, lane by lane without branches (Curless and
+//!   Levoy, "A volumetric method for building complex models from range images", SIGGRAPH 1996;
+//!   the voxel-block hashing of Nießner et al., "Real-time 3D reconstruction at scale using
+//!   voxel hashing", SIGGRAPH Asia 2013, which is also what Open3D's `VoxelBlockGrid` does).
+//!   The signed distance is the depth difference along the camera's z axis, as in Open3D.
 //! - **Along the line of sight** ([`VoxelBlockGrid::integrate_points`], and `integrate_depth`
 //!   for every other range model: stripe profilers, scanning lines, ray tables): each point
 //!   updates only the voxels of a thin tube (one voxel in radius) around its ray, within the
