@@ -150,8 +150,9 @@ impl MeshCache {
             }
         }
         let mut window = Window::new();
+        let mut signs = vec![SIGNS_UNKNOWN; grid.block_count()];
         for key in todo.keys() {
-            let mesh = mesh_block(grid, *key, self.min_weight, &mut window);
+            let mesh = mesh_block_if_signs(grid, *key, self.min_weight, &mut window, &mut signs);
             let old = if mesh.triangles.is_empty() {
                 self.blocks.remove(key)
             } else {
@@ -179,8 +180,9 @@ impl MeshCache {
         self.blocks.clear();
         self.triangles = 0;
         let mut window = Window::new();
+        let mut signs = vec![SIGNS_UNKNOWN; grid.block_count()];
         for key in grid.block_keys().to_vec() {
-            let mesh = mesh_block(grid, key, self.min_weight, &mut window);
+            let mesh = mesh_block_if_signs(grid, key, self.min_weight, &mut window, &mut signs);
             if !mesh.triangles.is_empty() {
                 self.triangles += mesh.triangles.len();
                 self.blocks.insert(key, mesh);
@@ -270,18 +272,19 @@ impl Window {
                     let (wz, sz, nz) = span(dz);
                     for z in 0..nz {
                         for y in 0..ny {
+                            let src0 = sx + BLOCK * ((sy + y) + BLOCK * (sz + z));
+                            let dst0 = Self::at(wx, wy + y, wz + z);
+                            let src = &block.voxels[src0..src0 + nx];
+                            // Rows without a branch per voxel (the window starts as NaN).
+                            for (d, v) in self.tsdf[dst0..dst0 + nx].iter_mut().zip(src) {
+                                *d = if v.weight >= min_weight { v.tsdf } else { f32::NAN };
+                            }
+                            let Some(c) = &block.color else { continue };
                             for x in 0..nx {
-                                let src = (sx + x) + BLOCK * ((sy + y) + BLOCK * (sz + z));
-                                let dst = Self::at(wx + x, wy + y, wz + z);
-                                let v = block.voxels[src];
-                                if v.weight >= min_weight {
-                                    self.tsdf[dst] = v.tsdf;
-                                    if let Some(c) = &block.color {
-                                        if c[src].weight > 0.0 {
-                                            self.rgb[dst] = c[src].rgb;
-                                            self.has_rgb[dst] = true;
-                                        }
-                                    }
+                                let (s, d) = (src0 + x, dst0 + x);
+                                if block.voxels[s].weight >= min_weight && c[s].weight > 0.0 {
+                                    self.rgb[d] = c[s].rgb;
+                                    self.has_rgb[d] = true;
                                 }
                             }
                         }
@@ -310,6 +313,53 @@ const CUBE_EDGES: [(usize, usize); 12] = [
 
 fn crossing(a: f32, b: f32) -> bool {
     (a < 0.0) != (b < 0.0) && (a.abs() < 1.0 || b.abs() < 1.0)
+}
+
+/// Bit 0 of a block's sign summary: some voxel observed with enough weight is negative; bit 1:
+/// some is not negative. [`SIGNS_UNKNOWN`]: not computed yet.
+const SIGN_NEG: u8 = 1;
+const SIGN_POS: u8 = 2;
+const SIGNS_UNKNOWN: u8 = 0xff;
+
+/// The sign summary of block `id` (see [`SIGN_NEG`]).
+fn block_signs(grid: &VoxelBlockGrid, id: usize, min_weight: f32) -> u8 {
+    let (mut neg, mut pos) = (false, false);
+    for v in grid.blocks[id].voxels.iter() {
+        let seen = v.weight >= min_weight;
+        neg |= seen & (v.tsdf < 0.0);
+        pos |= seen & (v.tsdf >= 0.0);
+    }
+    ((neg as u8) * SIGN_NEG) | ((pos as u8) * SIGN_POS)
+}
+
+/// [`mesh_block`], or an empty mesh without reading the window when the block and its 26
+/// neighbours (a superset of the window) lack either sign: every quad needs an edge whose ends
+/// are observed with opposite signs. `signs` caches the summaries by block id for one update.
+fn mesh_block_if_signs(
+    grid: &VoxelBlockGrid,
+    key: BlockKey,
+    min_weight: f32,
+    win: &mut Window,
+    signs: &mut [u8],
+) -> BlockMesh {
+    let mut all = 0u8;
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let n = [key[0] + dx, key[1] + dy, key[2] + dz];
+                if let Some(id) = grid.block_id(&n) {
+                    if signs[id] == SIGNS_UNKNOWN {
+                        signs[id] = block_signs(grid, id, min_weight);
+                    }
+                    all |= signs[id];
+                }
+            }
+        }
+    }
+    if all != SIGN_NEG | SIGN_POS {
+        return BlockMesh::default();
+    }
+    mesh_block(grid, key, min_weight, win)
 }
 
 fn mesh_block(grid: &VoxelBlockGrid, key: BlockKey, min_weight: f32, win: &mut Window) -> BlockMesh {
@@ -528,6 +578,48 @@ mod tests {
         assert_eq!(inc.assemble(), full.assemble());
         // Nothing changed: nothing re-meshed.
         assert_eq!(inc.update(&mut grid).blocks_remeshed, 0);
+    }
+
+    /// Skipping blocks by their sign summaries changes no block's mesh, and does skip some.
+    #[test]
+    fn sign_summaries_skip_only_empty_blocks() {
+        // A wall seen by a camera with a wide truncation band: blocks far in front of it hold
+        // free space only, blocks at the wall a surface.
+        let mut cfg = TsdfConfig::new(0.01);
+        cfg.trunc_voxels = 24.0;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        let model = syncscan_core::RangeModel::Pinhole {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 31.5,
+            cy: 23.5,
+            z_depth: true,
+        };
+        let depth = syncscan_core::RangeImage::from_vec(48, 64, vec![0.6; 64 * 48]).unwrap();
+        let pose = syncscan_core::Pose::new(
+            nalgebra::Vector3::new(0.0, 0.0, -0.5),
+            nalgebra::UnitQuaternion::identity(),
+        );
+        grid.integrate_depth(depth.view(), &model, &pose).unwrap();
+        let mut win = Window::new();
+        let mut signs = vec![SIGNS_UNKNOWN; grid.block_count()];
+        let (mut skipped, mut surface) = (0, 0);
+        for key in grid.block_keys().to_vec() {
+            let full = mesh_block(&grid, key, 1.0, &mut win);
+            let fast = mesh_block_if_signs(&grid, key, 1.0, &mut win, &mut signs);
+            assert_eq!(full.triangles, fast.triangles, "block {key:?}");
+            assert_eq!(full.keys, fast.keys, "block {key:?}");
+            let mut all = 0;
+            for d in 0..27i32 {
+                let n = [key[0] + d % 3 - 1, key[1] + (d / 3) % 3 - 1, key[2] + d / 9 - 1];
+                if let Some(id) = grid.block_id(&n) {
+                    all |= signs[id];
+                }
+            }
+            skipped += (all != SIGN_NEG | SIGN_POS) as usize;
+            surface += !full.triangles.is_empty() as usize;
+        }
+        assert!(surface > 0 && skipped > 0, "{surface} with surface, {skipped} without");
     }
 
     #[test]
