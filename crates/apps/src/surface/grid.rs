@@ -47,6 +47,10 @@ const TILE: usize = 8;
 const SEEN_BITS: u32 = 12;
 const SEEN_SLOTS: usize = 1 << SEEN_BITS;
 
+/// Slots of the per-point set of updated voxels in the line-of-sight path (at least twice the
+/// 8 (steps + 1) voxels a point can name; more for wide truncation bands).
+const TUBE_SLOTS: usize = 256;
+
 /// Integer coordinates of a block: voxel `g` lies in block `g.div_euclid(8)`.
 pub type BlockKey = [i32; 3];
 
@@ -697,8 +701,12 @@ impl VoxelBlockGrid {
         let spacing_sq = cfg.min_point_spacing * cfg.min_point_spacing;
         let mut stats = IntegrationStats::default();
         let mut last_kept = [f32::INFINITY; 3];
-        let mut recent: [[i32; 3]; 32] = [[i32::MIN; 3]; 32];
-        let mut recent_n;
+        // The voxels this point already updated (its tube's samples overlap): an open-addressing
+        // set stamped with the point's number, so it needs no clearing between points.
+        let steps = (2.0 * trunc / vs).ceil() as usize;
+        let tube_slots = TUBE_SLOTS.max((16 * (steps + 1)).next_power_of_two());
+        let mut done = vec![([0i32; 3], 0u32); tube_slots];
+        let mut point_no = 0u32;
         let mut cached: (BlockKey, usize) = ([i32::MIN; 3], 0);
         let mut touched_blocks: KeyMap<BlockKey, ()> = KeyMap::default();
         for p in batch.points {
@@ -717,8 +725,11 @@ impl VoxelBlockGrid {
             last_kept = *p;
             stats.points_used += 1;
             let dir = ray.map(|v| v / dist);
-            let steps = (2.0 * trunc / vs).ceil() as usize;
-            recent_n = 0;
+            if point_no == u32::MAX {
+                done.fill(([0; 3], 0));
+                point_no = 0;
+            }
+            point_no += 1;
             for s in 0..=steps {
                 let t = dist - trunc + s as f32 * vs;
                 if t <= 0.0 {
@@ -732,11 +743,19 @@ impl VoxelBlockGrid {
                         base[1] + ((corner >> 1) & 1),
                         base[2] + ((corner >> 2) & 1),
                     ];
-                    if recent[..recent_n.min(32)].contains(&g) {
+                    let mut slot = ((g[0] as u32).wrapping_mul(0x9E37_79B1)
+                        ^ (g[1] as u32).wrapping_mul(0x85EB_CA77)
+                        ^ (g[2] as u32).wrapping_mul(0xC2B2_AE3D)) as usize
+                        % tube_slots;
+                    // At most 8 (steps + 1) voxels per point, fewer than the slots: the probe
+                    // ends at a free slot.
+                    while done[slot].1 == point_no && done[slot].0 != g {
+                        slot = (slot + 1) % tube_slots;
+                    }
+                    if done[slot].1 == point_no {
                         continue;
                     }
-                    recent[recent_n % 32] = g;
-                    recent_n += 1;
+                    done[slot] = (g, point_no);
                     let c = [
                         (g[0] as f32 + 0.5) * vs,
                         (g[1] as f32 + 0.5) * vs,
