@@ -78,6 +78,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cpu_s = 0.0;
     let mut totals = [0usize; 4];
     let mut mesh_s = 0.0;
+    let mut mesh_cpu_s = 0.0;
     let mut color_s = 0.0;
     for (k, d) in depths.iter().enumerate() {
         let pose = set.frames[k].world_t_camera;
@@ -96,9 +97,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             color_s += t.elapsed().as_secs_f64();
         }
         if mesh_per_frame {
+            let c = process_cpu_s();
             let t = Instant::now();
             rec.update_mesh();
             mesh_s += t.elapsed().as_secs_f64();
+            mesh_cpu_s += process_cpu_s() - c;
         }
     }
     let t = Instant::now();
@@ -123,6 +126,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "pixels_used_per_frame": totals[3] as f64 / n,
         "ms_per_frame_median": sorted.get(sorted.len() / 2).copied().unwrap_or(0.0) * 1e3,
         "ms_mesh_per_frame": mesh_s / n * 1e3,
+        "cpu_ms_mesh_per_frame": mesh_cpu_s / n * 1e3,
         "ms_color_per_frame": color_s / n * 1e3,
         "ms_final_mesh": final_mesh_s * 1e3,
         "blocks": rec.grid().block_count(),

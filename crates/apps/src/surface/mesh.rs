@@ -151,7 +151,11 @@ impl MeshCache {
         }
         let mut window = Window::new();
         let mut signs = vec![SIGNS_UNKNOWN; grid.block_count()];
-        for key in todo.keys() {
+        // In key order (z, then y, then x): consecutive blocks share most of their neighbours, so
+        // the voxels that `mesh_block` reads are mostly still in cache.
+        let mut todo: Vec<BlockKey> = todo.into_keys().collect();
+        todo.sort_unstable_by_key(|k| [k[2], k[1], k[0]]);
+        for key in &todo {
             let mesh = mesh_block_if_signs(grid, *key, self.min_weight, &mut window, &mut signs);
             let old = if mesh.triangles.is_empty() {
                 self.blocks.remove(key)
