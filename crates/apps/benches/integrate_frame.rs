@@ -1,5 +1,6 @@
-//! Criterion bench `integrate_frame`: one 640x480 depth frame of a sphere in front of a wall,
-//! integrated into a grid that already holds the previous frames (the steady state of a
+//! Criterion bench `integrate_frame`: one 640x480 depth frame of a sphere in front of a wall
+//! (the wall fills the image: about 4x the surface of the peer's `object` frames), integrated on
+//! one thread into a grid that already holds the previous frames (the steady state of a
 //! sequence), at 10 mm and 5 mm voxels; plus the incremental re-mesh after it. And one profile
 //! of the simulated laser stripe profiler (`sim_lsp`: 256 columns, its noise) on the `object`
 //! scene, integrated along its lines of sight into a grid that holds the sweep so far, at 5 mm
@@ -62,7 +63,10 @@ fn bench(c: &mut Criterion) {
                 )
             })
             .collect();
-        let mut grid = VoxelBlockGrid::new(TsdfConfig::new(vs)).unwrap();
+        // One thread: the per-core cost (the default uses every core).
+        let mut cfg = TsdfConfig::new(vs);
+        cfg.threads = 1;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
         for p in &poses {
             grid.integrate_depth(depth.view(), &model(), p).unwrap();
         }
