@@ -1,5 +1,5 @@
 //! Criterion bench `integrate_frame`: one 640x480 depth frame of a sphere in front of a wall
-//! (the wall fills the image: about 4x the surface of the peer's `object` frames), integrated on
+//! (the wall fills the image, more surface than the peer's `object` frames), integrated on
 //! one thread into a grid that already holds the previous frames (the steady state of a
 //! sequence), at 10 mm and 5 mm voxels; plus the incremental re-mesh after it. And one profile
 //! of the simulated laser stripe profiler (`sim_lsp`: 256 columns, its noise) on the `object`
