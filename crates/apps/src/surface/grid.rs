@@ -3,14 +3,18 @@
 //!
 //! - **Projective** ([`VoxelBlockGrid::integrate_depth`] with a pinhole [`RangeModel`]): the
 //!   blocks that the frame's truncation band passes through are collected from the image in
-//!   8x8-pixel tiles (a tile whose depths spread less than a block contributes the blocks of
-//!   its frustum slab `[z_min - trunc, z_max + trunc]`, a conservative superset; a tile across a
-//!   depth edge samples each pixel's band), then every voxel of those blocks is projected into
-//!   the image and updated from the depth at its pixel (Curless and Levoy, "A volumetric method for building complex models from range
-//!   images", SIGGRAPH 1996; the voxel-block hashing of Nießner et al., "Real-time 3D
-//!   reconstruction at scale using voxel hashing", SIGGRAPH Asia 2013, which is also what
-//!   Open3D's `VoxelBlockGrid` does). The signed distance is the depth difference along the
-//!   camera's z axis, as in Open3D.
+//!   8x8-pixel tiles: a tile whose depths spread less than a block contributes the blocks of
+//!   the bounding box of its frustum piece `[z_min - trunc, z_max + trunc]` (pixel edges
+//!   included, so it holds every voxel centre that projects onto the tile within its band); a
+//!   tile across a depth edge does the same per smooth quarter, else per pixel. A direct-mapped
+//!   cache of keys spares most hash-set inserts. The candidates are then culled: a block (and,
+//!   inside the voxel loop, a 4^3 sub-block) is visited only if the depth range of the tiles
+//!   under its projection can reach it. Then every voxel of those blocks is projected into the
+//!   image and updated from the depth at its pixel, lane by lane without branches (Curless and
+//!   Levoy, "A volumetric method for building complex models from range images", SIGGRAPH 1996;
+//!   the voxel-block hashing of Nießner et al., "Real-time 3D reconstruction at scale using
+//!   voxel hashing", SIGGRAPH Asia 2013, which is also what Open3D's `VoxelBlockGrid` does).
+//!   The signed distance is the depth difference along the camera's z axis, as in Open3D.
 //! - **Along the line of sight** ([`VoxelBlockGrid::integrate_points`], and `integrate_depth`
 //!   for every other range model: stripe profilers, scanning lines, ray tables): each point
 //!   updates only the voxels of a thin tube (one voxel in radius) around its ray, within the
@@ -38,6 +42,14 @@ pub const BLOCK_VOXELS: usize = BLOCK * BLOCK * BLOCK;
 
 /// Pixels along one edge of the tiles in which the projective path collects blocks.
 const TILE: usize = 8;
+
+/// Slots (2^SEEN_BITS) of the direct-mapped cache of block keys in the projective block search.
+const SEEN_BITS: u32 = 12;
+const SEEN_SLOTS: usize = 1 << SEEN_BITS;
+
+/// Slots of the per-point set of updated voxels in the line-of-sight path (at least twice the
+/// 8 (steps + 1) voxels a point can name; more for wide truncation bands).
+const TUBE_SLOTS: usize = 256;
 
 /// Integer coordinates of a block: voxel `g` lies in block `g.div_euclid(8)`.
 pub type BlockKey = [i32; 3];
@@ -305,7 +317,9 @@ impl VoxelBlockGrid {
                 cx,
                 cy,
                 z_depth,
-            } if depth.nu() > 1 => Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor)),
+            } if depth.nu() > 1 && (depth.nu() as u64) * (depth.nv() as u64) < i32::MAX as u64 => {
+                Ok(self.integrate_pinhole(depth, [*fx, *fy, *cx, *cy], *z_depth, world_t_sensor))
+            }
             _ => {
                 let mut pts = std::mem::take(&mut self.scratch_points);
                 pts.resize(depth.data().len(), [0.0; 3]);
@@ -337,26 +351,46 @@ impl VoxelBlockGrid {
         // 1. The z-depth image, invalid and out-of-range cells as NaN.
         let mut zbuf = std::mem::take(&mut self.zbuf);
         zbuf.clear();
-        zbuf.resize(w * h, f32::NAN);
+        zbuf.reserve(w * h + 1);
         let xs: Vec<f32> = (0..w).map(|j| ((j as f64 - cx) / fx) as f32).collect();
         let ys: Vec<f32> = (0..h).map(|i| ((i as f64 - cy) / fy) as f32).collect();
-        let mut used = 0;
+        let (dmin, dmax) = (cfg.depth_min, cfg.depth_max);
+        // Valid (finite, > 0) and in range; NaN and infinities fail the comparisons (depth_max
+        // is finite).
+        let keep = |z: f32| if z > 0.0 && z >= dmin && z <= dmax { z } else { f32::NAN };
+        for (row, &y) in depth.data().chunks_exact(w).zip(&ys) {
+            if z_depth {
+                zbuf.extend(row.iter().map(|&d| keep(d)));
+            } else {
+                let y2 = y * y + 1.0;
+                zbuf.extend(row.iter().zip(&xs).map(|(&d, &x)| keep(d / (x * x + y2).sqrt())));
+            }
+        }
+        debug_assert!(zbuf.iter().all(|&z| z.is_nan() || is_valid(z)));
+        let used = zbuf.iter().filter(|z| !z.is_nan()).count();
+        // One NaN past the end: the voxel loop reads it for voxels that project outside the
+        // image, so that its gather needs no branch.
+        zbuf.push(f32::NAN);
+
+        // The depth range of every 8x8 tile (min > max: no measurement in the tile).
+        let (tiles_h, tiles_w) = (h.div_ceil(TILE), w.div_ceil(TILE));
+        let mut tile_min = vec![f32::INFINITY; tiles_h * tiles_w];
+        let mut tile_max = vec![f32::NEG_INFINITY; tiles_h * tiles_w];
         for i in 0..h {
-            let row = &depth.data()[i * w..(i + 1) * w];
-            for j in 0..w {
-                let d = row[j];
-                if !is_valid(d) {
-                    continue;
+            let trow = (i / TILE) * tiles_w;
+            for (tj, px) in zbuf[i * w..(i + 1) * w].chunks(TILE).enumerate() {
+                let (mut lo, mut hi) = (tile_min[trow + tj], tile_max[trow + tj]);
+                for &z in px {
+                    // NaN fails both comparisons.
+                    if z < lo {
+                        lo = z;
+                    }
+                    if z > hi {
+                        hi = z;
+                    }
                 }
-                let z = if z_depth {
-                    d
-                } else {
-                    d / (xs[j] * xs[j] + ys[i] * ys[i] + 1.0).sqrt()
-                };
-                if z >= cfg.depth_min && z <= cfg.depth_max {
-                    zbuf[i * w + j] = z;
-                    used += 1;
-                }
+                tile_min[trow + tj] = lo;
+                tile_max[trow + tj] = hi;
             }
         }
 
@@ -369,13 +403,16 @@ impl VoxelBlockGrid {
         // Work is split by rows of tiles.
         let tile_rows = h.div_ceil(TILE);
         let rows_per = tile_rows.div_ceil(threads) * TILE;
-        let band_per_rn = 2.0 * trunc / (0.5 * block_len);
         // A tile whose depths spread less than this is treated as one frustum slab: the slab
         // is then at most a few blocks deep, so over-allocation stays bounded, and sensor noise
         // (a few mm) does not push ordinary tiles onto the per-pixel path.
         let smooth = trunc.max(block_len);
-        let ray = |i: usize, j: usize| -> [f32; 3] {
-            let (x, y) = (xs[j], ys[i]);
+        // The world direction of the camera ray through image point (row v, column u), scaled
+        // to unit camera z: the world point at depth z is t + z r.
+        let (ifx, ify) = ((1.0 / fx) as f32, (1.0 / fy) as f32);
+        let (cxf, cyf) = (cx as f32, cy as f32);
+        let ray_at = |v: f32, u: f32| -> [f32; 3] {
+            let (x, y) = ((u - cxf) * ifx, (v - cyf) * ify);
             [
                 x * tf.c0[0] + y * tf.c1[0] + tf.c2[0],
                 x * tf.c0[1] + y * tf.c1[1] + tf.c2[1],
@@ -389,15 +426,106 @@ impl VoxelBlockGrid {
                 floor_i32((tf.t[2] + z * r[2]) * inv_block),
             ]
         };
+        // The candidates above are a superset (a slab's bounding box holds blocks the band misses
+        // when the surface is slanted). A candidate is kept only if the band can reach it: its
+        // corners project onto a pixel rectangle (the projections of its voxel centres lie
+        // inside, perspective keeps convexity in front of the camera), and the block's depth
+        // range must meet [zmin - trunc, zmax + trunc] of the tiles under that rectangle.
+        let inv = tf.inverse();
+        let (wf, hf) = (w as f32, h as f32);
+        let (fxf, fyf) = (fx as f32, fy as f32);
+        let band_meets = |key: &BlockKey| -> bool {
+            let o = [
+                key[0] as f32 * block_len,
+                key[1] as f32 * block_len,
+                key[2] as f32 * block_len,
+            ];
+            let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+            let (mut z0, mut z1) = (f32::INFINITY, f32::NEG_INFINITY);
+            for c in 0..8 {
+                let p = [
+                    o[0] + (c & 1) as f32 * block_len,
+                    o[1] + ((c >> 1) & 1) as f32 * block_len,
+                    o[2] + ((c >> 2) & 1) as f32 * block_len,
+                ];
+                let q = inv.apply(p);
+                if q[2] <= 1e-3 {
+                    // Partly behind the camera: no bound from the projection; keep it.
+                    return true;
+                }
+                let (u, v) = (fxf * q[0] / q[2] + cxf, fyf * q[1] / q[2] + cyf);
+                u0 = u0.min(u);
+                u1 = u1.max(u);
+                v0 = v0.min(v);
+                v1 = v1.max(v);
+                z0 = z0.min(q[2]);
+                z1 = z1.max(q[2]);
+            }
+            // Voxel centres go to the pixel floor(u + 0.5); one pixel of margin for rounding.
+            let (j0, j1) = ((u0 - 0.5).max(0.0), (u1 + 1.5).min(wf - 1.0));
+            let (i0, i1) = ((v0 - 0.5).max(0.0), (v1 + 1.5).min(hf - 1.0));
+            if !(j0 <= j1 && i0 <= i1) {
+                return false;
+            }
+            let (tj0, tj1) = (j0 as usize / TILE, j1 as usize / TILE);
+            let (ti0, ti1) = (i0 as usize / TILE, i1 as usize / TILE);
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for ti in ti0..=ti1 {
+                for tj in tj0..=tj1 {
+                    lo = lo.min(tile_min[ti * tiles_w + tj]);
+                    hi = hi.max(tile_max[ti * tiles_w + tj]);
+                }
+            }
+            lo <= hi && z1 >= lo - trunc && z0 <= hi + trunc
+        };
         let find = |rows: std::ops::Range<usize>| -> Vec<BlockKey> {
             let mut set: KeyMap<BlockKey, ()> = KeyMap::default();
-            let mut recent = [[i32::MIN; 3]; 16];
-            let mut recent_n = 0usize;
+            // Neighbouring tiles and pixels name the same blocks over and over: a direct-mapped
+            // cache of the keys already inserted skips most of the hash-set inserts.
+            let mut seen = vec![[i32::MIN; 3]; SEEN_SLOTS];
             let mut insert = |set: &mut KeyMap<BlockKey, ()>, key: BlockKey| {
-                if !recent.contains(&key) {
-                    recent[recent_n % 16] = key;
-                    recent_n += 1;
+                let h = (key[0] as u32)
+                    .wrapping_mul(0x9E37_79B1)
+                    .wrapping_add((key[1] as u32).wrapping_mul(0x85EB_CA77))
+                    .wrapping_add((key[2] as u32).wrapping_mul(0xC2B2_AE3D));
+                let slot = (h >> (32 - SEEN_BITS)) as usize;
+                if seen[slot] != key {
+                    seen[slot] = key;
                     set.insert(key, ());
+                }
+            };
+            // The blocks of a patch of pixels (rows i0..i1, columns j0..j1, depths within
+            // [zmin, zmax]): a voxel centre that projects onto one of its pixels and lies in
+            // that pixel's band is inside the patch's frustum (pixel edges included, as a
+            // centre goes to its nearest pixel) between zmin - trunc and zmax + trunc. That
+            // frustum piece is the convex hull of its 8 corners: take every block of their
+            // bounding box.
+            let slab = |set: &mut KeyMap<BlockKey, ()>,
+                        insert: &mut dyn FnMut(&mut KeyMap<BlockKey, ()>, BlockKey),
+                        (i0, i1, j0, j1): (usize, usize, usize, usize),
+                        zmin: f32,
+                        zmax: f32| {
+                let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
+                let mut lo = [i32::MAX; 3];
+                let mut hi = [i32::MIN; 3];
+                let (va, vb) = (i0 as f32 - 0.5, i1 as f32 - 0.5);
+                let (ua, ub) = (j0 as f32 - 0.5, j1 as f32 - 0.5);
+                for (v, u) in [(va, ua), (va, ub), (vb, ua), (vb, ub)] {
+                    let r = ray_at(v, u);
+                    for z in [za, zb] {
+                        let k = key_of(&r, z);
+                        for a in 0..3 {
+                            lo[a] = lo[a].min(k[a]);
+                            hi[a] = hi[a].max(k[a]);
+                        }
+                    }
+                }
+                for kz in lo[2]..=hi[2] {
+                    for ky in lo[1]..=hi[1] {
+                        for kx in lo[0]..=hi[0] {
+                            insert(set, [kx, ky, kz]);
+                        }
+                    }
                 }
             };
             let mut i0 = rows.start;
@@ -406,61 +534,50 @@ impl VoxelBlockGrid {
                 let mut j0 = 0;
                 while j0 < w {
                     let j1 = (j0 + TILE).min(w);
-                    let (mut zmin, mut zmax) = (f32::INFINITY, f32::NEG_INFINITY);
-                    for i in i0..i1 {
-                        for &z in &zbuf[i * w + j0..i * w + j1] {
-                            // NaN fails both comparisons.
-                            if z < zmin {
-                                zmin = z;
-                            }
-                            if z > zmax {
-                                zmax = z;
-                            }
-                        }
-                    }
+                    let ti = (i0 / TILE) * tiles_w + j0 / TILE;
+                    let (zmin, zmax) = (tile_min[ti], tile_max[ti]);
                     if zmin > zmax {
                         j0 = j1;
                         continue;
                     }
                     if zmax - zmin <= smooth {
-                        // A smooth tile: every pixel's band lies in the tile's frustum between
-                        // zmin - trunc and zmax + trunc, whose corners are the corner pixels'
-                        // rays; take every block of the corners' bounding box.
-                        let (za, zb) = ((zmin - trunc).max(1e-3), zmax + trunc);
-                        let mut lo = [i32::MAX; 3];
-                        let mut hi = [i32::MIN; 3];
-                        for (i, j) in [(i0, j0), (i0, j1 - 1), (i1 - 1, j0), (i1 - 1, j1 - 1)] {
-                            let r = ray(i, j);
-                            for z in [za, zb] {
-                                let k = key_of(&r, z);
-                                for a in 0..3 {
-                                    lo[a] = lo[a].min(k[a]);
-                                    hi[a] = hi[a].max(k[a]);
-                                }
-                            }
-                        }
-                        for kz in lo[2]..=hi[2] {
-                            for ky in lo[1]..=hi[1] {
-                                for kx in lo[0]..=hi[0] {
-                                    insert(&mut set, [kx, ky, kz]);
-                                }
-                            }
-                        }
+                        slab(&mut set, &mut insert, (i0, i1, j0, j1), zmin, zmax);
                     } else {
-                        // A depth edge: sample each pixel's band, at most half a block apart.
-                        for i in i0..i1 {
-                            for j in j0..j1 {
-                                let z = zbuf[i * w + j];
-                                if z.is_nan() {
+                        // A depth edge: each quarter of the tile that is smooth is one patch; in
+                        // the others, each pixel is.
+                        let im = (i0 + TILE / 2).min(i1);
+                        let jm = (j0 + TILE / 2).min(j1);
+                        for (qi0, qi1) in [(i0, im), (im, i1)] {
+                            for (qj0, qj1) in [(j0, jm), (jm, j1)] {
+                                if qi0 == qi1 || qj0 == qj1 {
                                     continue;
                                 }
-                                let r = ray(i, j);
-                                let rn = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                                let steps = ((floor_i32(band_per_rn * rn) + 1).max(1) as usize).min(64);
-                                let z0 = (z - trunc).max(1e-3);
-                                let dz = (z + trunc - z0) / steps as f32;
-                                for s in 0..=steps {
-                                    insert(&mut set, key_of(&r, z0 + dz * s as f32));
+                                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                                for i in qi0..qi1 {
+                                    for &z in &zbuf[i * w + qj0..i * w + qj1] {
+                                        if z < lo {
+                                            lo = z;
+                                        }
+                                        if z > hi {
+                                            hi = z;
+                                        }
+                                    }
+                                }
+                                if lo > hi {
+                                    continue;
+                                }
+                                if hi - lo <= smooth {
+                                    slab(&mut set, &mut insert, (qi0, qi1, qj0, qj1), lo, hi);
+                                    continue;
+                                }
+                                // Each pixel alone: its own frustum piece.
+                                for i in qi0..qi1 {
+                                    for j in qj0..qj1 {
+                                        let z = zbuf[i * w + j];
+                                        if !z.is_nan() {
+                                            slab(&mut set, &mut insert, (i, i + 1, j, j + 1), z, z);
+                                        }
+                                    }
                                 }
                             }
                         }
@@ -469,7 +586,7 @@ impl VoxelBlockGrid {
                 }
                 i0 = i1;
             }
-            set.into_keys().collect()
+            set.into_keys().filter(|k| band_meets(k)).collect()
         };
         let found: Vec<Vec<BlockKey>> = if threads <= 1 {
             vec![find(0..h)]
@@ -506,8 +623,10 @@ impl VoxelBlockGrid {
         stats.blocks_touched = touched.len();
 
         // 3. Every voxel of those blocks, projected into the image.
-        let inv = tf.inverse();
         let proj = Projection {
+            tile_min: &tile_min,
+            tile_max: &tile_max,
+            tiles_w,
             fx: fx as f32,
             fy: fy as f32,
             cx: cx as f32,
@@ -582,8 +701,12 @@ impl VoxelBlockGrid {
         let spacing_sq = cfg.min_point_spacing * cfg.min_point_spacing;
         let mut stats = IntegrationStats::default();
         let mut last_kept = [f32::INFINITY; 3];
-        let mut recent: [[i32; 3]; 32] = [[i32::MIN; 3]; 32];
-        let mut recent_n;
+        // The voxels this point already updated (its tube's samples overlap): an open-addressing
+        // set stamped with the point's number, so it needs no clearing between points.
+        let steps = (2.0 * trunc / vs).ceil() as usize;
+        let tube_slots = TUBE_SLOTS.max((16 * (steps + 1)).next_power_of_two());
+        let mut done = vec![([0i32; 3], 0u32); tube_slots];
+        let mut point_no = 0u32;
         let mut cached: (BlockKey, usize) = ([i32::MIN; 3], 0);
         let mut touched_blocks: KeyMap<BlockKey, ()> = KeyMap::default();
         for p in batch.points {
@@ -602,8 +725,11 @@ impl VoxelBlockGrid {
             last_kept = *p;
             stats.points_used += 1;
             let dir = ray.map(|v| v / dist);
-            let steps = (2.0 * trunc / vs).ceil() as usize;
-            recent_n = 0;
+            if point_no == u32::MAX {
+                done.fill(([0; 3], 0));
+                point_no = 0;
+            }
+            point_no += 1;
             for s in 0..=steps {
                 let t = dist - trunc + s as f32 * vs;
                 if t <= 0.0 {
@@ -617,11 +743,19 @@ impl VoxelBlockGrid {
                         base[1] + ((corner >> 1) & 1),
                         base[2] + ((corner >> 2) & 1),
                     ];
-                    if recent[..recent_n.min(32)].contains(&g) {
+                    let mut slot = ((g[0] as u32).wrapping_mul(0x9E37_79B1)
+                        ^ (g[1] as u32).wrapping_mul(0x85EB_CA77)
+                        ^ (g[2] as u32).wrapping_mul(0xC2B2_AE3D)) as usize
+                        % tube_slots;
+                    // At most 8 (steps + 1) voxels per point, fewer than the slots: the probe
+                    // ends at a free slot.
+                    while done[slot].1 == point_no && done[slot].0 != g {
+                        slot = (slot + 1) % tube_slots;
+                    }
+                    if done[slot].1 == point_no {
                         continue;
                     }
-                    recent[recent_n % 32] = g;
-                    recent_n += 1;
+                    done[slot] = (g, point_no);
                     let c = [
                         (g[0] as f32 + 0.5) * vs,
                         (g[1] as f32 + 0.5) * vs,
@@ -741,7 +875,11 @@ impl Frame {
 }
 
 /// The per-frame constants of the projective inner loop.
-struct Projection {
+struct Projection<'a> {
+    /// Depth range of each 8x8 tile of the image (min > max: no measurement).
+    tile_min: &'a [f32],
+    tile_max: &'a [f32],
+    tiles_w: usize,
     fx: f32,
     fy: f32,
     cx: f32,
@@ -753,7 +891,7 @@ struct Projection {
     vs: f32,
 }
 
-impl Projection {
+impl Projection<'_> {
     /// Updates the voxels of one block from the z-depth image; returns the number of updates.
     /// `inv` is `sensor_T_world`. The camera-frame centre of voxel `(x, y, z)` is
     /// `base + x dx + y dy + z dz`, so the loop adds instead of transforming.
@@ -771,41 +909,122 @@ impl Projection {
         let dz = inv.rotate([0.0, 0.0, vs]);
         let (wf, hf) = (self.w as f32 - 0.5, self.h as f32 - 0.5);
         let inv_trunc = 1.0 / self.trunc;
+        let outside = self.w * self.h;
+        debug_assert!(zbuf.len() > outside && zbuf[outside].is_nan());
+        // `integrate_depth` sends only images of fewer than i32::MAX cells here.
+        let (w_i32, outside_i32) = (self.w as i32, outside as i32);
+        // The block in eight sub-blocks of 4^3 voxels: a sub-block whose voxels all lie behind
+        // the band (or project only onto pixels without a measurement) would update nothing
+        // and is skipped. Its voxel centres span `base + [0, 3] d` around its first one; their
+        // projections lie inside the rectangle of the 8 corner projections.
+        const SUB: usize = BLOCK / 2;
+        let corner = |x: f32, y: f32, z: f32| -> [f32; 3] {
+            [
+                base[0] + x * dx[0] + y * dy[0] + z * dz[0],
+                base[1] + x * dx[1] + y * dy[1] + z * dz[1],
+                base[2] + x * dx[2] + y * dy[2] + z * dz[2],
+            ]
+        };
         let mut n = 0;
-        for z in 0..BLOCK {
-            for y in 0..BLOCK {
-                let row = [
-                    base[0] + y as f32 * dy[0] + z as f32 * dz[0],
-                    base[1] + y as f32 * dy[1] + z as f32 * dz[1],
-                    base[2] + y as f32 * dy[2] + z as f32 * dz[2],
-                ];
-                let idx0 = BLOCK * y + BLOCK * BLOCK * z;
-                for x in 0..BLOCK {
-                    let xf = x as f32;
-                    let c = [row[0] + xf * dx[0], row[1] + xf * dx[1], row[2] + xf * dx[2]];
-                    if c[2] <= 1e-4 {
-                        continue;
+        for sub in 0..8 {
+            let (sx, sy, sz) = ((sub & 1) * SUB, ((sub >> 1) & 1) * SUB, ((sub >> 2) & 1) * SUB);
+            if !self.sub_block_may_update([sx, sy, sz], &corner) {
+                continue;
+            }
+            for z in sz..sz + SUB {
+                for y in sy..sy + SUB {
+                    let row = corner(sx as f32, y as f32, z as f32);
+                    let idx0 = sx + BLOCK * y + BLOCK * BLOCK * z;
+                    // Three passes over the row of 4 voxels, each without branches and lane by
+                    // lane (so that the compiler vectorizes the first and the last): project,
+                    // gather the depths (a voxel off the image reads the NaN past the end),
+                    // update.
+                    let mut cz = [0f32; SUB];
+                    let mut pix = [0i32; SUB];
+                    for x in 0..SUB {
+                        let xf = x as f32;
+                        let c0 = row[0] + xf * dx[0];
+                        let c1 = row[1] + xf * dx[1];
+                        let c2 = row[2] + xf * dx[2];
+                        let iz = 1.0 / c2;
+                        let u = self.fx * c0 * iz + self.cx;
+                        let v = self.fy * c1 * iz + self.cy;
+                        let inside = (c2 > 1e-4) & (u >= -0.5) & (u < wf) & (v >= -0.5) & (v < hf);
+                        // Saturating casts; the value is only used when `inside`, and then
+                        // 0 <= at < w h.
+                        let at = ((v + 0.5) as i32).wrapping_mul(w_i32).wrapping_add((u + 0.5) as i32);
+                        pix[x] = if inside { at } else { outside_i32 };
+                        cz[x] = c2;
                     }
-                    let iz = 1.0 / c[2];
-                    let u = self.fx * c[0] * iz + self.cx;
-                    let v = self.fy * c[1] * iz + self.cy;
-                    if !(u >= -0.5 && u < wf && v >= -0.5 && v < hf) {
-                        continue;
+                    let mut zm = [0f32; SUB];
+                    for x in 0..SUB {
+                        zm[x] = zbuf[pix[x] as usize];
                     }
-                    let (ui, vi) = ((u + 0.5) as usize, (v + 0.5) as usize);
-                    let zm = zbuf[vi * self.w + ui];
-                    let sdf = zm - c[2];
-                    // NaN (no measurement) is rejected too: it is not >= -trunc.
-                    if sdf.is_nan() || sdf < -self.trunc {
-                        continue;
+                    let vox = &mut block.voxels[idx0..idx0 + SUB];
+                    for x in 0..SUB {
+                        let sdf = zm[x] - cz[x];
+                        // NaN (no measurement) is rejected too: it is not >= -trunc.
+                        let ok = sdf >= -self.trunc;
+                        // `min` returns 1 for NaN, so `t` is finite and `inc * (t - tsdf)` is 0
+                        // when the voxel is not updated: the update is arithmetic, without a
+                        // branch. With inc = 1 it is `update`: tsdf + (t - tsdf) / (w + 1) =
+                        // (tsdf w + t) / (w + 1).
+                        let t = (sdf * inv_trunc).min(1.0);
+                        let inc = ok as u32 as f32;
+                        let v = &mut vox[x];
+                        let w = v.weight;
+                        v.tsdf += inc * (t - v.tsdf) / (w + 1.0);
+                        v.weight = (w + inc).min(self.max_weight);
+                        n += ok as usize;
                     }
-                    let vox = &mut block.voxels[idx0 + x];
-                    update(vox, (sdf * inv_trunc).min(1.0), self.max_weight);
-                    n += 1;
                 }
             }
         }
         n
+    }
+
+    /// Whether a voxel of the 4^3 sub-block starting at voxel `s` of a block may be updated:
+    /// some pixel under its projection has a measurement, and the sub-block is not entirely
+    /// behind the band of the farthest one. `corner(x, y, z)` is the camera-frame centre of
+    /// voxel `(x, y, z)` of the block (fractional and out-of-block arguments extrapolate).
+    #[inline(always)]
+    fn sub_block_may_update(&self, s: [usize; 3], corner: &impl Fn(f32, f32, f32) -> [f32; 3]) -> bool {
+        let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        let mut z0 = f32::INFINITY;
+        let span = (BLOCK / 2 - 1) as f32;
+        for c in 0..8 {
+            let q = corner(
+                s[0] as f32 + (c & 1) as f32 * span,
+                s[1] as f32 + ((c >> 1) & 1) as f32 * span,
+                s[2] as f32 + ((c >> 2) & 1) as f32 * span,
+            );
+            if q[2] <= 1e-4 {
+                // Partly behind the camera: no bound from the projection.
+                return true;
+            }
+            let (u, v) = (self.fx * q[0] / q[2] + self.cx, self.fy * q[1] / q[2] + self.cy);
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+            z0 = z0.min(q[2]);
+        }
+        // Voxel centres go to pixel floor(u + 0.5); one pixel of margin for rounding.
+        let (j0, j1) = ((u0 - 0.5).max(0.0), (u1 + 1.5).min(self.w as f32 - 1.0));
+        let (i0, i1) = ((v0 - 0.5).max(0.0), (v1 + 1.5).min(self.h as f32 - 1.0));
+        if !(j0 <= j1 && i0 <= i1) {
+            return false;
+        }
+        let (tj0, tj1) = (j0 as usize / TILE, j1 as usize / TILE);
+        let (ti0, ti1) = (i0 as usize / TILE, i1 as usize / TILE);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for ti in ti0..=ti1 {
+            for tj in tj0..=tj1 {
+                lo = lo.min(self.tile_min[ti * self.tiles_w + tj]);
+                hi = hi.max(self.tile_max[ti * self.tiles_w + tj]);
+            }
+        }
+        lo <= hi && z0 <= hi + self.trunc
     }
 }
 
@@ -872,6 +1091,120 @@ mod tests {
             assert!(grid.voxel([0, 0, 110]).is_none_or(|v| v.weight == 0.0));
             assert!(!grid.take_modified().is_empty());
             assert!(grid.take_modified().is_empty());
+        }
+    }
+
+    /// The block search and both culls are conservative: every voxel in the truncation band of
+    /// a frame (its centre projects onto a measured pixel and lies within `trunc` of that depth)
+    /// is updated, on a frame with a slanted wall, a sphere in front of it (depth edges), holes
+    /// and a rotated camera; checked against every voxel of the box around the scene.
+    #[test]
+    fn projective_path_updates_every_voxel_of_the_band() {
+        let (w, h) = (160usize, 120usize);
+        let (fx, cx, cy) = (130.0f32, 79.5f32, 59.5f32);
+        let mut d = vec![0f32; w * h];
+        for i in 0..h {
+            for j in 0..w {
+                let (x, y) = ((j as f32 - cx) / fx, (i as f32 - cy) / fx);
+                // Wall z = 1.2 + 0.6 x (slanted), sphere of radius 0.15 at (0.05, 0, 0.8).
+                let mut z = 1.2 / (1.0 - 0.6 * x);
+                let (a, b, c) = (
+                    x * x + y * y + 1.0,
+                    -2.0 * (0.05 * x + 0.8),
+                    0.05f32 * 0.05 + 0.8 * 0.8 - 0.15 * 0.15,
+                );
+                let disc = b * b - 4.0 * a * c;
+                if disc >= 0.0 {
+                    z = z.min((-b - disc.sqrt()) / (2.0 * a));
+                }
+                // Holes: invalid cells in a checker of 9x9-pixel squares in one corner.
+                if i < 40 && j < 40 && (i / 9 + j / 9) % 2 == 0 {
+                    z = 0.0;
+                }
+                d[i * w + j] = z;
+            }
+        }
+        let img = syncscan_core::RangeImage::from_vec(h as u32, w as u32, d.clone()).unwrap();
+        let model = RangeModel::Pinhole {
+            fx: fx as f64,
+            fy: fx as f64,
+            cx: cx as f64,
+            cy: cy as f64,
+            z_depth: true,
+        };
+        let pose = Pose::new(
+            Vector3::new(0.1, -0.05, 0.02),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 0.7),
+        );
+        for vs in [0.01f32, 0.005] {
+            let mut cfg = TsdfConfig::new(vs);
+            cfg.threads = 1;
+            let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+            let stats = grid.integrate_depth(img.view(), &model, &pose).unwrap();
+            let trunc = grid.config().trunc();
+            let inv = Frame::new(&pose).inverse();
+            let fwd = Frame::new(&pose);
+            // Every band voxel projects onto one pixel and lies in that pixel's frustum between
+            // z - trunc and z + trunc: enumerate, pixel by pixel, the voxels of the bounding
+            // box of that frustum piece (its 8 corners) and keep those that do.
+            let (mut band, mut missed) = (0usize, 0usize);
+            for i in 0..h {
+                for j in 0..w {
+                    let zm = d[i * w + j];
+                    if !(zm > 0.1 && zm <= 3.0) {
+                        continue;
+                    }
+                    let mut lo = [i32::MAX; 3];
+                    let mut hi = [i32::MIN; 3];
+                    for (di, dj, z) in [
+                        (-0.5f32, -0.5f32, zm - trunc),
+                        (-0.5, 0.5, zm - trunc),
+                        (0.5, -0.5, zm - trunc),
+                        (0.5, 0.5, zm - trunc),
+                        (-0.5, -0.5, zm + trunc),
+                        (-0.5, 0.5, zm + trunc),
+                        (0.5, -0.5, zm + trunc),
+                        (0.5, 0.5, zm + trunc),
+                    ] {
+                        let x = (j as f32 + dj - cx) / fx;
+                        let y = (i as f32 + di - cy) / fx;
+                        let p = fwd.apply([x * z, y * z, z]);
+                        for a in 0..3 {
+                            lo[a] = lo[a].min((p[a] / vs).floor() as i32 - 1);
+                            hi[a] = hi[a].max((p[a] / vs).floor() as i32 + 1);
+                        }
+                    }
+                    for gz in lo[2]..=hi[2] {
+                        for gy in lo[1]..=hi[1] {
+                            for gx in lo[0]..=hi[0] {
+                                let p = [(gx as f32 + 0.5) * vs, (gy as f32 + 0.5) * vs, (gz as f32 + 0.5) * vs];
+                                let q = inv.apply(p);
+                                if q[2] <= 1e-3 {
+                                    continue;
+                                }
+                                let (u, v) = (fx * q[0] / q[2] + cx, fx * q[1] / q[2] + cy);
+                                let (ui, vi) = ((u + 0.5).floor(), (v + 0.5).floor());
+                                // This pixel's voxels, clearly inside its band (float rounding
+                                // at the very edge of the band is not the point).
+                                if ui != j as f32 || vi != i as f32 || (zm - q[2]).abs() > 0.999 * trunc {
+                                    continue;
+                                }
+                                band += 1;
+                                if grid.voxel([gx, gy, gz]).is_none_or(|v| v.weight == 0.0) {
+                                    missed += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(band > 10_000, "{band} band voxels at {vs}");
+            assert_eq!(
+                missed, 0,
+                "band voxels not updated at {vs} m ({band} in the band, {stats:?})"
+            );
+            // And the culls did cull: fewer voxels visited than blocks * 512 would be.
+            assert!(stats.voxel_updates < stats.blocks_touched * BLOCK_VOXELS, "{stats:?}");
         }
     }
 
