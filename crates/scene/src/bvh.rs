@@ -5,42 +5,77 @@
 //! The `bvh` crate is generic over shapes and its traversal returns a `Vec` of candidate shapes
 //! per ray, which allocates and tests every candidate in a second pass: it does not reach the
 //! 5 M rays/s per core this crate promises on a 100k-triangle mesh. The hierarchy here is small
-//! (about 200 lines) and tuned for that one job.
+//! and tuned for that one job: a 4-wide tree whose node tests four child boxes, and whose leaves
+//! test four triangles, in one pass of SSE2 arithmetic (the x86_64 baseline: no `target-cpu`
+//! flag, no nightly; other architectures run the same lane-wise code on plain arrays, see
+//! `f32x4`).
 //!
 //! # Layout
-//! Built top-down with a binned surface-area heuristic (16 bins on the centroid bounds of the
-//! longest axis, leaves of at most [`MAX_LEAF`] triangles). Nodes are 32 bytes, flattened into
-//! one `Vec` with both children of a node stored next to each other, so a node only stores its
-//! first child's index. Triangles are copied in leaf order as `(v0, e1, e2)` for the
-//! Möller–Trumbore test, with the original triangle index beside them. Traversal is iterative
-//! with a fixed stack, visits the nearer child first and prunes by the best hit so far.
+//! Built in two steps. First a binary tree, top-down with a binned surface-area heuristic (32
+//! bins on each of the three axes, a leaf costing one test per group of four triangles, leaves
+//! of at most [`MAX_LEAF`] triangles; see `build`). Then that tree is collapsed into a 4-wide
+//! one: a node takes its two binary children and keeps replacing the inner child of largest
+//! surface area by its two children until it has four (or only leaves are left).
+//!
+//! A 4-wide node is 128 bytes (two cache lines): the child boxes in structure-of-arrays form,
+//! one `[f32; 4]` per axis for the minima and one for the maxima, then per child either an inner
+//! node index or a leaf's first triangle group and group count (unused slots hold an empty box,
+//! which no ray enters). A leaf is one or more groups of four triangles, also structure of
+//! arrays: `v0`, `e1 = v1 - v0` and `e2 = v2 - v0` as one `[f32; 4]` per coordinate (144
+//! bytes), padded with zero triangles that no ray hits; the original triangle indices are in a
+//! parallel array, read only for the final hit.
+//!
+//! Traversal is iterative with an explicit stack, sized at build time to the tree (the deepest
+//! path's pending siblings). A ray precomputes, per axis, which of a box's two planes it enters
+//! through (by the sign of its direction), so the slab test of four boxes is two subtractions and
+//! two multiplications per axis and plane, then a max/min reduction, with no per-lane swaps; the
+//! exit distance is widened by `1 + 3 ε` (Ize, "Robust BVH ray traversal", 2013) so that a hit
+//! exactly on a box face is never culled by rounding. Children that are entered are visited
+//! nearest first (sorted by entry distance); the others wait on the stack with their entry
+//! distance, and a popped entry beyond the best hit so far is skipped. The four-triangle test is
+//! Möller–Trumbore with the same operations, in the same order, as the scalar version, so it
+//! gives bit-identical `t`, `u` and `v`.
+
+mod build;
+mod f32x4;
 
 use crate::math::{Aabb, Ray, Vec3};
 use crate::mesh::TriangleMesh;
+use f32x4::F4;
 
-/// The most triangles a leaf holds.
-pub const MAX_LEAF: usize = 4;
-const BINS: usize = 16;
-const STACK: usize = 64;
+/// The most triangles a leaf holds (two groups of four).
+pub const MAX_LEAF: usize = 8;
 
-/// A node: bounds, and either two children (`count == 0`, children at `first` and `first + 1`)
-/// or a leaf of `count` triangles starting at `first` in leaf order.
+/// Ray-independent widening of a box's exit distance: `1 + 2 γ(3)` rounded up, where
+/// `γ(n) = n u / (1 - n u)` bounds the relative error of the slab arithmetic.
+const ROBUST_EXIT: f32 = 1.0 + 3.0 * f32::EPSILON;
+
+/// `groups` value of an unused child slot.
+const EMPTY: u32 = u32::MAX;
+
+/// Triangle index of a padding lane.
+const PAD: u32 = u32::MAX;
+
+/// A 4-wide node.
 #[derive(Copy, Clone, Debug)]
-#[repr(C, align(32))]
-struct Node {
-    min: [f32; 3],
-    first: u32,
-    max: [f32; 3],
-    count: u32,
+#[repr(C, align(64))]
+struct Node4 {
+    /// `planes[axis][0]` holds the four children's minima on `axis`, `planes[axis][1]` the
+    /// maxima. An unused slot has minimum `+inf` and maximum `-inf`.
+    planes: [[F4; 2]; 3],
+    /// Per child: an inner node index (`groups == 0`) or a leaf's first triangle group.
+    child: [u32; 4],
+    /// Per child: 0 for an inner node, the leaf's number of triangle groups, or [`EMPTY`].
+    groups: [u32; 4],
 }
 
-/// A triangle prepared for intersection.
+/// Four triangles prepared for intersection (structure of arrays; padding lanes are zero).
 #[derive(Copy, Clone, Debug)]
-#[repr(C)]
-struct Tri {
-    v0: [f32; 3],
-    e1: [f32; 3],
-    e2: [f32; 3],
+#[repr(C, align(16))]
+struct Tri4 {
+    v0: [F4; 3],
+    e1: [F4; 3],
+    e2: [F4; 3],
 }
 
 /// The closest intersection of a ray with a mesh.
@@ -59,102 +94,157 @@ pub struct MeshHit {
 /// A bounding volume hierarchy over one mesh's triangles (see the module docs).
 #[derive(Clone, Debug)]
 pub struct Bvh {
-    nodes: Vec<Node>,
-    tris: Vec<Tri>,
-    ids: Vec<u32>,
+    /// 4-wide nodes; the root is node 0.
+    nodes: Vec<Node4>,
+    /// Triangle groups in leaf order.
+    tris: Vec<Tri4>,
+    /// Mesh triangle index of each lane of `tris` ([`PAD`] for padding).
+    ids: Vec<[u32; 4]>,
+    /// Bounds of all triangles.
+    bounds: Aabb,
+    /// The most entries the traversal stack can hold at once.
+    stack_need: usize,
 }
 
-struct BuildTri {
-    bounds: Aabb,
-    centroid: Vec3,
+/// A pending child: what [`Node4::child`] and [`Node4::groups`] say, and its entry distance.
+#[derive(Copy, Clone, Debug, Default)]
+struct Entry {
+    child: u32,
+    groups: u32,
+    t: f32,
+}
+
+/// A ray broadcast to four lanes, with its reciprocal direction and entry planes.
+struct RayData {
+    o: [F4; 3],
+    d: [F4; 3],
+    inv: [F4; 3],
+    /// Per axis: 0 when the ray enters a box through its minimum plane (non-negative
+    /// direction), 1 through its maximum.
+    near: [usize; 3],
+}
+
+impl RayData {
+    #[inline(always)]
+    fn new(ray: &Ray) -> RayData {
+        let inv = crate::math::safe_inv(&ray.dir);
+        let near = [0, 1, 2].map(|a| (inv[a] < 0.0) as usize);
+        RayData {
+            o: [0, 1, 2].map(|a| F4::splat(ray.origin[a])),
+            d: [0, 1, 2].map(|a| F4::splat(ray.dir[a])),
+            inv: [0, 1, 2].map(|a| F4::splat(inv[a])),
+            near,
+        }
+    }
+}
+
+/// Child slots sorted by entry distance, at most four.
+struct Hits {
+    e: [Entry; 4],
+    n: usize,
 }
 
 impl Bvh {
     /// Builds the hierarchy for `mesh`.
     pub fn build(mesh: &TriangleMesh) -> Bvh {
-        let n = mesh.triangles().len();
-        let info: Vec<BuildTri> = (0..n)
-            .map(|k| {
-                let c = mesh.corners(k);
-                let mut b = Aabb::empty();
-                c.iter().for_each(|p| b.grow(p));
-                BuildTri {
-                    bounds: b,
-                    centroid: (c[0] + c[1] + c[2]) / 3.0,
+        let bin = build::build_binary(mesh, MAX_LEAF);
+        let mut bvh = Bvh {
+            nodes: vec![empty_node()],
+            tris: Vec::with_capacity(bin.ids.len().div_ceil(3)),
+            ids: Vec::with_capacity(bin.ids.len().div_ceil(3)),
+            bounds: bin.nodes[0].bounds,
+            stack_need: 0,
+        };
+        // Work list of (binary node, its 4-wide node, stack entries pending above it).
+        let mut work = vec![(0usize, 0usize, 0usize)];
+        while let Some((b, n4, pending)) = work.pop() {
+            let mut kids = [0u32; 4];
+            let mut len = match bin.nodes[b].children {
+                Some((l, r)) => {
+                    kids[0] = l;
+                    kids[1] = r;
+                    2
                 }
-            })
-            .collect();
-        let mut ids: Vec<u32> = (0..n as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * n / MAX_LEAF.max(1) + 1);
-        // The root, then an unused node so that every sibling pair starts at an even index: with
-        // 32-byte aligned nodes (and the allocator's larger alignment for big arrays) a pair then
-        // shares one 64-byte cache line, and one visit loads one line.
-        for _ in 0..2 {
-            nodes.push(Node {
-                min: [0.0; 3],
-                first: 0,
-                max: [0.0; 3],
-                count: 0,
-            });
-        }
-        // Work list of (node index, start, end) into `ids`.
-        let mut work = vec![(0usize, 0usize, n)];
-        while let Some((node, start, end)) = work.pop() {
-            let mut bounds = Aabb::empty();
-            let mut cb = Aabb::empty();
-            for &id in &ids[start..end] {
-                bounds = bounds.union(&info[id as usize].bounds);
-                cb.grow(&info[id as usize].centroid);
-            }
-            nodes[node].min = bounds.min.into();
-            nodes[node].max = bounds.max.into();
-            let count = end - start;
-            let split = if count <= 1 {
-                None
-            } else {
-                sah_split(&info, &mut ids[start..end], &cb, &bounds)
-            };
-            let mid = match split {
-                Some(m) => start + m,
-                None if count > MAX_LEAF => {
-                    // No useful SAH split (all centroids equal, say): halve by index.
-                    start + count / 2
-                }
+                // Only a root can be a leaf here (a mesh of at most MAX_LEAF triangles).
                 None => {
-                    nodes[node].first = start as u32;
-                    nodes[node].count = count as u32;
-                    continue;
+                    kids[0] = b as u32;
+                    1
                 }
             };
-            let left = nodes.len();
-            nodes[node].first = left as u32;
-            nodes[node].count = 0;
-            for _ in 0..2 {
-                nodes.push(Node {
-                    min: [0.0; 3],
-                    first: 0,
-                    max: [0.0; 3],
-                    count: 0,
-                });
+            while len < 4 {
+                let open = (0..len)
+                    .filter(|&i| bin.nodes[kids[i] as usize].children.is_some())
+                    .max_by(|&i, &j| {
+                        let a = bin.nodes[kids[i] as usize].bounds.area();
+                        let b = bin.nodes[kids[j] as usize].bounds.area();
+                        a.total_cmp(&b)
+                    });
+                let Some(i) = open else { break };
+                let (l, r) = bin.nodes[kids[i] as usize].children.expect("filtered on children");
+                kids[i] = l;
+                kids[len] = r;
+                len += 1;
             }
-            work.push((left, start, mid));
-            work.push((left + 1, mid, end));
-        }
-        let tris = ids
-            .iter()
-            .map(|&id| {
-                let [a, b, c] = mesh.corners(id as usize);
-                Tri {
-                    v0: a.into(),
-                    e1: (b - a).into(),
-                    e2: (c - a).into(),
+            let below = pending + len - 1;
+            bvh.stack_need = bvh.stack_need.max(below);
+            let mut lo = [[f32::INFINITY; 4]; 3];
+            let mut hi = [[f32::NEG_INFINITY; 4]; 3];
+            let mut child = [0u32; 4];
+            let mut groups = [EMPTY; 4];
+            for (k, &kid) in kids[..len].iter().enumerate() {
+                let kn = &bin.nodes[kid as usize];
+                for a in 0..3 {
+                    lo[a][k] = kn.bounds.min[a];
+                    hi[a][k] = kn.bounds.max[a];
                 }
-            })
-            .collect();
-        Bvh { nodes, tris, ids }
+                if kn.children.is_some() {
+                    child[k] = bvh.nodes.len() as u32;
+                    groups[k] = 0;
+                    work.push((kid as usize, bvh.nodes.len(), below));
+                    bvh.nodes.push(empty_node());
+                } else {
+                    child[k] = bvh.tris.len() as u32;
+                    let leaf = &bin.ids[kn.start as usize..kn.end as usize];
+                    for chunk in leaf.chunks(4) {
+                        bvh.push_group(mesh, chunk);
+                    }
+                    groups[k] = leaf.len().div_ceil(4) as u32;
+                }
+            }
+            bvh.nodes[n4] = Node4 {
+                planes: [0, 1, 2].map(|a| [F4::from_array(lo[a]), F4::from_array(hi[a])]),
+                child,
+                groups,
+            };
+        }
+        bvh
     }
 
-    /// Tree statistics for diagnostics: `(depth, mean triangles per leaf, leaves)`.
+    /// Appends one group of up to four triangles (mesh indices `chunk`).
+    fn push_group(&mut self, mesh: &TriangleMesh, chunk: &[u32]) {
+        let mut v = [[[0f32; 4]; 3]; 3];
+        let mut ids = [PAD; 4];
+        for (lane, &id) in chunk.iter().enumerate() {
+            let [a, b, c] = mesh.corners(id as usize);
+            let (e1, e2) = (b - a, c - a);
+            for axis in 0..3 {
+                v[0][axis][lane] = a[axis];
+                v[1][axis][lane] = e1[axis];
+                v[2][axis][lane] = e2[axis];
+            }
+            ids[lane] = id;
+        }
+        let f = |k: usize| v[k].map(F4::from_array);
+        self.tris.push(Tri4 {
+            v0: f(0),
+            e1: f(1),
+            e2: f(2),
+        });
+        self.ids.push(ids);
+    }
+
+    /// Tree statistics for diagnostics: `(depth, mean triangles per leaf, leaves)`, where the
+    /// depth counts 4-wide nodes and leaves on the longest path.
     pub fn stats(&self) -> (usize, f64, usize) {
         let mut maxd = 0;
         let mut leaves = 0;
@@ -163,154 +253,186 @@ impl Bvh {
         while let Some((n, d)) = st.pop() {
             maxd = maxd.max(d);
             let node = &self.nodes[n];
-            if node.count > 0 {
-                leaves += 1;
-                tris += node.count as usize;
-            } else {
-                st.push((node.first as usize, d + 1));
-                st.push((node.first as usize + 1, d + 1));
+            for k in 0..4 {
+                match node.groups[k] {
+                    EMPTY => {}
+                    0 => st.push((node.child[k] as usize, d + 1)),
+                    g => {
+                        maxd = maxd.max(d + 1);
+                        leaves += 1;
+                        let first = node.child[k] as usize;
+                        tris += self.ids[first..first + g as usize]
+                            .iter()
+                            .flatten()
+                            .filter(|&&id| id != PAD)
+                            .count();
+                    }
+                }
             }
         }
-        (maxd, tris as f64 / leaves as f64, leaves)
+        (maxd, tris as f64 / leaves.max(1) as f64, leaves)
     }
 
-    /// Number of nodes (for diagnostics).
+    /// Number of (4-wide) nodes, for diagnostics.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }
 
     /// The bounds of everything.
     pub fn bounds(&self) -> Aabb {
-        let n = &self.nodes[0];
-        Aabb {
-            min: n.min.into(),
-            max: n.max.into(),
-        }
+        self.bounds
     }
 
     /// The closest hit of `ray` with `t` in `(0, t_max)`.
     pub fn cast(&self, ray: &Ray, t_max: f32) -> Option<MeshHit> {
-        self.traverse::<false>(ray, t_max)
+        self.with_stack(|stack| self.traverse::<false>(ray, t_max, stack))
     }
 
     /// Whether `ray` hits anything with `t` in `(0, t_max)` (stops at the first hit found).
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
-        self.traverse::<true>(ray, t_max).is_some()
+        self.with_stack(|stack| self.traverse::<true>(ray, t_max, stack))
+            .is_some()
+    }
+
+    /// Runs `f` with a traversal stack of at least [`Bvh::stack_need`] entries: on the machine
+    /// stack for every tree of sensible depth, on the heap for degenerate ones.
+    #[inline(always)]
+    fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
+        if self.stack_need <= 32 {
+            f(&mut [Entry::default(); 32])
+        } else if self.stack_need <= 96 {
+            f(&mut [Entry::default(); 96])
+        } else {
+            f(&mut vec![Entry::default(); self.stack_need])
+        }
     }
 
     #[inline(always)]
-    fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32) -> Option<MeshHit> {
-        let o = [ray.origin.x, ray.origin.y, ray.origin.z];
-        let d = [ray.dir.x, ray.dir.y, ray.dir.z];
-        let inv = crate::math::safe_inv(&ray.dir);
-        let inv = [inv.x, inv.y, inv.z];
-        let oi = [o[0] * inv[0], o[1] * inv[1], o[2] * inv[2]];
+    fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32, stack: &mut [Entry]) -> Option<MeshHit> {
+        // A non-finite ray hits nothing; a finite one keeps every slab value NaN-free (the
+        // reciprocal is capped, see `safe_inv`), which the min/max reductions rely on.
+        if !(t_max > 0.0) || !ray.origin.iter().chain(ray.dir.iter()).all(|c| c.is_finite()) {
+            return None;
+        }
+        let r = RayData::new(ray);
         let mut best = t_max;
-        let mut hit: Option<MeshHit> = None;
-        // Pending far children with their entry distance: a popped node is skipped when a hit
-        // closer than its entry was found meanwhile, without a second slab test.
-        let mut stack = [(0u32, 0f32); STACK];
+        // (group, lane, u, v) of the best hit so far.
+        let mut found: Option<(usize, usize, f32, f32)> = None;
+        let mut cur = Entry::default();
         let mut sp = 0usize;
-        let mut node = 0usize;
-        slab(&self.nodes[0], &oi, &inv, best)?;
-        loop {
-            let n = &self.nodes[node];
-            if n.count > 0 {
-                let first = n.first as usize;
-                for k in first..first + n.count as usize {
-                    if let Some((t, u, v)) = intersect(&self.tris[k], &o, &d, best) {
-                        best = t;
-                        hit = Some(MeshHit {
-                            t,
-                            triangle: self.ids[k],
-                            u,
-                            v,
-                        });
-                        if ANY {
-                            return hit;
-                        }
+        'visit: loop {
+            if cur.groups == 0 {
+                let node = &self.nodes[cur.child as usize];
+                let (mask, tn) = slab4(node, &r, best);
+                if mask != 0 {
+                    if mask & (mask - 1) == 0 {
+                        let k = mask.trailing_zeros() as usize;
+                        cur = Entry {
+                            child: node.child[k],
+                            groups: node.groups[k],
+                            t: 0.0,
+                        };
+                        continue 'visit;
                     }
+                    let hits = sorted_hits(node, mask, tn.to_array());
+                    for e in hits.e[1..hits.n].iter().rev() {
+                        stack[sp] = *e;
+                        sp += 1;
+                    }
+                    cur = hits.e[0];
+                    continue 'visit;
                 }
             } else {
-                let l = n.first as usize;
-                let tl = slab(&self.nodes[l], &oi, &inv, best);
-                let tr = slab(&self.nodes[l + 1], &oi, &inv, best);
-                match (tl, tr) {
-                    (Some(a), Some(b)) => {
-                        let (near, far, t_far) = if a <= b { (l, l + 1, b) } else { (l + 1, l, a) };
-                        // The stack depth is bounded by the tree depth; a degenerate tree deeper
-                        // than the stack falls back to visiting the near side only.
-                        if sp < STACK {
-                            stack[sp] = (far as u32, t_far);
-                            sp += 1;
+                let first = cur.child as usize;
+                for g in first..first + cur.groups as usize {
+                    if let Some((lane, t, u, v)) = intersect4(&self.tris[g], &r, best) {
+                        best = t;
+                        found = Some((g, lane, u, v));
+                        if ANY {
+                            break 'visit;
                         }
-                        node = near;
-                        continue;
                     }
-                    (Some(_), None) => {
-                        node = l;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        node = l + 1;
-                        continue;
-                    }
-                    (None, None) => {}
                 }
             }
-            // Pop the next node that can still hold a closer hit.
+            // Pop the next child that can still hold a closer hit.
             loop {
                 if sp == 0 {
-                    return hit;
+                    break 'visit;
                 }
                 sp -= 1;
-                let (cand, t_entry) = stack[sp];
-                if t_entry <= best {
-                    node = cand as usize;
-                    break;
+                if stack[sp].t <= best {
+                    cur = stack[sp];
+                    continue 'visit;
                 }
             }
         }
+        found.map(|(g, lane, u, v)| MeshHit {
+            t: best,
+            triangle: self.ids[g][lane],
+            u,
+            v,
+        })
     }
 
     /// The nearest point of the mesh to `p` within `max_dist`: `(distance, point, triangle)`.
     pub fn nearest(&self, p: &Vec3, max_dist: f32) -> Option<(f32, Vec3, u32)> {
         let mut best_sq = max_dist * max_dist;
         let mut best: Option<(Vec3, u32)> = None;
-        let mut stack = Vec::with_capacity(STACK);
-        stack.push(0usize);
-        while let Some(node) = stack.pop() {
-            let n = &self.nodes[node];
-            let b = Aabb {
-                min: n.min.into(),
-                max: n.max.into(),
-            };
-            if b.distance_sq(p) > best_sq {
+        let pp = [0, 1, 2].map(|a| F4::splat(p[a]));
+        let zero = F4::splat(0.0);
+        let mut stack = Vec::with_capacity(self.stack_need + 1);
+        stack.push(Entry::default());
+        while let Some(e) = stack.pop() {
+            if e.t > best_sq {
                 continue;
             }
-            if n.count > 0 {
-                let first = n.first as usize;
-                for k in first..first + n.count as usize {
-                    let t = &self.tris[k];
-                    let a: Vec3 = t.v0.into();
-                    let q = closest_on_triangle(p, &a, &(a + Vec3::from(t.e1)), &(a + Vec3::from(t.e2)));
-                    let dsq = (q - p).norm_squared();
-                    if dsq <= best_sq {
-                        best_sq = dsq;
-                        best = Some((q, self.ids[k]));
+            if e.groups == 0 {
+                let node = &self.nodes[e.child as usize];
+                let mut d2 = zero;
+                for a in 0..3 {
+                    let [lo, hi] = node.planes[a];
+                    let d = (lo - pp[a]).max(pp[a] - hi).max(zero);
+                    d2 = d2 + d * d;
+                }
+                let d2 = d2.to_array();
+                let mut kids = [(0usize, 0f32); 4];
+                let mut n = 0;
+                for k in 0..4 {
+                    if node.groups[k] != EMPTY && d2[k] <= best_sq {
+                        kids[n] = (k, d2[k]);
+                        n += 1;
                     }
                 }
+                // Push the farthest first so the nearest is searched first.
+                kids[..n].sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
+                for &(k, d) in &kids[..n] {
+                    stack.push(Entry {
+                        child: node.child[k],
+                        groups: node.groups[k],
+                        t: d,
+                    });
+                }
             } else {
-                let l = n.first as usize;
-                let dl = node_aabb(&self.nodes[l]).distance_sq(p);
-                let dr = node_aabb(&self.nodes[l + 1]).distance_sq(p);
-                // Push the farther first so the nearer is searched first.
-                if dl <= dr {
-                    stack.push(l + 1);
-                    stack.push(l);
-                } else {
-                    stack.push(l);
-                    stack.push(l + 1);
+                let first = e.child as usize;
+                for g in first..first + e.groups as usize {
+                    let t = &self.tris[g];
+                    let lanes = |v: &[F4; 3]| v.map(|c| c.to_array());
+                    let (v0, e1, e2) = (lanes(&t.v0), lanes(&t.e1), lanes(&t.e2));
+                    for lane in 0..4 {
+                        let id = self.ids[g][lane];
+                        if id == PAD {
+                            continue;
+                        }
+                        let a = Vec3::new(v0[0][lane], v0[1][lane], v0[2][lane]);
+                        let b = a + Vec3::new(e1[0][lane], e1[1][lane], e1[2][lane]);
+                        let c = a + Vec3::new(e2[0][lane], e2[1][lane], e2[2][lane]);
+                        let q = closest_on_triangle(p, &a, &b, &c);
+                        let dsq = (q - p).norm_squared();
+                        if dsq <= best_sq {
+                            best_sq = dsq;
+                            best = Some((q, id));
+                        }
+                    }
                 }
             }
         }
@@ -318,122 +440,114 @@ impl Bvh {
     }
 }
 
-fn node_aabb(n: &Node) -> Aabb {
-    Aabb {
-        min: n.min.into(),
-        max: n.max.into(),
+/// A node with four unused slots.
+fn empty_node() -> Node4 {
+    Node4 {
+        planes: [[F4::splat(f32::INFINITY), F4::splat(f32::NEG_INFINITY)]; 3],
+        child: [0; 4],
+        groups: [EMPTY; 4],
     }
 }
 
-/// Finds a binned-SAH split of `ids` (reordering it) over all three axes and returns the size
-/// of the left part, or `None` when a leaf is cheaper (and allowed).
-fn sah_split(info: &[BuildTri], ids: &mut [u32], cb: &Aabb, bounds: &Aabb) -> Option<usize> {
-    let ext = cb.max - cb.min;
-    // (cost, axis, split bin)
-    let mut best = (f32::INFINITY, 0usize, 0usize);
-    for axis in 0..3 {
-        if ext[axis] <= 0.0 {
-            continue;
-        }
-        let scale = BINS as f32 / ext[axis];
-        let mut bin_bounds = [Aabb::empty(); BINS];
-        let mut bin_count = [0usize; BINS];
-        for &id in ids.iter() {
-            let t = &info[id as usize];
-            let b = (((t.centroid[axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
-            bin_bounds[b] = bin_bounds[b].union(&t.bounds);
-            bin_count[b] += 1;
-        }
-        // Sweep: cost of splitting before bin i (left = bins 0..i).
-        let mut left_area = [0f32; BINS];
-        let mut left_count = [0usize; BINS];
-        let mut acc = Aabb::empty();
-        let mut cnt = 0;
-        for i in 0..BINS - 1 {
-            acc = acc.union(&bin_bounds[i]);
-            cnt += bin_count[i];
-            left_area[i + 1] = acc.area();
-            left_count[i + 1] = cnt;
-        }
-        let mut acc = Aabb::empty();
-        let mut cnt = 0;
-        for i in (1..BINS).rev() {
-            acc = acc.union(&bin_bounds[i]);
-            cnt += bin_count[i];
-            let l = left_count[i];
-            if l == 0 || cnt == 0 {
-                continue;
-            }
-            let cost = left_area[i] * l as f32 + acc.area() * cnt as f32;
-            if cost < best.0 {
-                best = (cost, axis, i);
-            }
-        }
+/// Slab test of the ray against the four child boxes of `node` within `[0, t_max]`: the mask of
+/// children entered (bit `k` for child `k`) and their entry distances.
+#[inline(always)]
+fn slab4(node: &Node4, r: &RayData, t_max: f32) -> (u32, F4) {
+    let mut tn = F4::splat(0.0);
+    let mut tf = F4::splat(f32::INFINITY);
+    for a in 0..3 {
+        let near = r.near[a] & 1;
+        let t0 = (node.planes[a][near] - r.o[a]) * r.inv[a];
+        let t1 = (node.planes[a][near ^ 1] - r.o[a]) * r.inv[a];
+        tn = t0.max(tn);
+        tf = t1.min(tf);
     }
-    let n = ids.len();
-    // Traversal costs about one triangle test per node visit; a leaf costs n tests.
-    let leaf_cost = bounds.area() * n as f32;
-    let split_cost = bounds.area() + best.0;
-    if best.0.is_infinite() || (n <= MAX_LEAF && split_cost >= leaf_cost) {
-        return None;
-    }
-    let (_, axis, split_bin) = best;
-    let scale = BINS as f32 / ext[axis];
-    let bin_of = |c: &Vec3| (((c[axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
-    // Partition in place.
-    let mut i = 0;
-    let mut j = n;
-    while i < j {
-        if bin_of(&info[ids[i] as usize].centroid) < split_bin {
-            i += 1;
-        } else {
+    let tf = (tf * F4::splat(ROBUST_EXIT)).min(F4::splat(t_max));
+    (tn.le(tf).bits(), tn)
+}
+
+/// The entered children of `node` (`mask`, at least two), sorted by entry distance `tn`.
+#[inline(always)]
+fn sorted_hits(node: &Node4, mask: u32, tn: [f32; 4]) -> Hits {
+    let mut h = Hits {
+        e: [Entry::default(); 4],
+        n: 0,
+    };
+    let mut m = mask;
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let e = Entry {
+            child: node.child[k],
+            groups: node.groups[k],
+            t: tn[k],
+        };
+        // Insertion sort: at most four entries.
+        let mut j = h.n;
+        while j > 0 && h.e[j - 1].t > e.t {
+            h.e[j] = h.e[j - 1];
             j -= 1;
-            ids.swap(i, j);
         }
+        h.e[j] = e;
+        h.n += 1;
     }
-    (i > 0 && i < n).then_some(i)
+    h
 }
 
+/// Four-wide Möller–Trumbore, two-sided: the lane, `t`, `u` and `v` of the closest of the four
+/// triangles hit with `t` in `(1e-6, t_max)` (the lowest lane among equal `t`). Every lane is
+/// computed exactly as [`intersect`] computes one triangle.
 #[inline(always)]
-fn slab(n: &Node, oi: &[f32; 3], inv: &[f32; 3], t_max: f32) -> Option<f32> {
-    // `oi` is `origin * inv`, so each plane costs one multiply-subtract.
-    let tx1 = n.min[0] * inv[0] - oi[0];
-    let tx2 = n.max[0] * inv[0] - oi[0];
-    let ty1 = n.min[1] * inv[1] - oi[1];
-    let ty2 = n.max[1] * inv[1] - oi[1];
-    let tz1 = n.min[2] * inv[2] - oi[2];
-    let tz2 = n.max[2] * inv[2] - oi[2];
-    let tmin = fmax(fmax(fmin(tx1, tx2), fmin(ty1, ty2)), fmax(fmin(tz1, tz2), 0.0));
-    let tmax = fmin(fmin(fmax(tx1, tx2), fmax(ty1, ty2)), fmin(fmax(tz1, tz2), t_max));
-    (tmin <= tmax).then_some(tmin)
-}
-
-/// `min` without NaN handling (one `minss`): the slab inputs are never NaN (see
-/// [`safe_inv`](crate::math::safe_inv)).
-#[inline(always)]
-fn fmin(a: f32, b: f32) -> f32 {
-    if a < b {
-        a
-    } else {
-        b
-    }
-}
-
-/// `max` without NaN handling (one `maxss`).
-#[inline(always)]
-fn fmax(a: f32, b: f32) -> f32 {
-    if a > b {
-        a
-    } else {
-        b
-    }
-}
-
-/// Möller–Trumbore, two-sided: `(t, u, v)` with `t` in `(eps, t_max)`.
-#[inline(always)]
-fn intersect(tri: &Tri, o: &[f32; 3], d: &[f32; 3], t_max: f32) -> Option<(f32, f32, f32)> {
+fn intersect4(tri: &Tri4, r: &RayData, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    let [dx, dy, dz] = r.d;
     let [e1x, e1y, e1z] = tri.e1;
     let [e2x, e2y, e2z] = tri.e2;
+    let px = dy * e2z - dz * e2y;
+    let py = dz * e2x - dx * e2z;
+    let pz = dx * e2y - dy * e2x;
+    let det = e1x * px + e1y * py + e1z * pz;
+    let one = F4::splat(1.0);
+    let zero = F4::splat(0.0);
+    let ok = F4::splat(1e-12).le(det.abs());
+    let inv = one / det;
+    let tx = r.o[0] - tri.v0[0];
+    let ty = r.o[1] - tri.v0[1];
+    let tz = r.o[2] - tri.v0[2];
+    let u = (tx * px + ty * py + tz * pz) * inv;
+    let ok = ok.and(zero.le(u)).and(u.le(one));
+    let qx = ty * e1z - tz * e1y;
+    let qy = tz * e1x - tx * e1z;
+    let qz = tx * e1y - ty * e1x;
+    let v = (dx * qx + dy * qy + dz * qz) * inv;
+    let ok = ok.and(zero.le(v)).and((u + v).le(one));
+    let t = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    let ok = ok.and(F4::splat(1e-6).lt(t)).and(t.lt(F4::splat(t_max)));
+    let mask = ok.bits();
+    if mask == 0 {
+        return None;
+    }
+    let lane = if mask & (mask - 1) == 0 {
+        mask.trailing_zeros() as usize
+    } else {
+        let tt = F4::select(ok, t, F4::splat(f32::INFINITY));
+        (tt.eq(F4::splat(tt.hmin())).bits() & mask).trailing_zeros() as usize
+    };
+    Some((lane, t.to_array()[lane], u.to_array()[lane], v.to_array()[lane]))
+}
+
+/// Möller–Trumbore for one triangle `(v0, e1, e2)`, two-sided: `(t, u, v)` with `t` in
+/// `(1e-6, t_max)`. The reference that [`intersect4`] matches lane by lane.
+#[cfg_attr(not(test), allow(dead_code))]
+fn intersect(
+    v0: &[f32; 3],
+    e1: &[f32; 3],
+    e2: &[f32; 3],
+    o: &[f32; 3],
+    d: &[f32; 3],
+    t_max: f32,
+) -> Option<(f32, f32, f32)> {
+    let [e1x, e1y, e1z] = *e1;
+    let [e2x, e2y, e2z] = *e2;
     let px = d[1] * e2z - d[2] * e2y;
     let py = d[2] * e2x - d[0] * e2z;
     let pz = d[0] * e2y - d[1] * e2x;
@@ -442,9 +556,9 @@ fn intersect(tri: &Tri, o: &[f32; 3], d: &[f32; 3], t_max: f32) -> Option<(f32, 
         return None;
     }
     let inv = 1.0 / det;
-    let tx = o[0] - tri.v0[0];
-    let ty = o[1] - tri.v0[1];
-    let tz = o[2] - tri.v0[2];
+    let tx = o[0] - v0[0];
+    let ty = o[1] - v0[1];
+    let tz = o[2] - v0[2];
     let u = (tx * px + ty * py + tz * pz) * inv;
     if !(0.0..=1.0).contains(&u) {
         return None;
@@ -503,24 +617,25 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// Brute force closest hit, the reference for the BVH.
-    fn brute(mesh: &TriangleMesh, ray: &Ray) -> Option<(f32, u32)> {
+    /// Brute force closest hit with the scalar test, the reference for the BVH.
+    fn brute(mesh: &TriangleMesh, ray: &Ray, t_max: f32) -> Option<(f32, u32)> {
         let o = ray.origin.into();
         let d = ray.dir.into();
         let mut best: Option<(f32, u32)> = None;
         for k in 0..mesh.triangles().len() {
             let [a, b, c] = mesh.corners(k);
-            let tri = Tri {
-                v0: a.into(),
-                e1: (b - a).into(),
-                e2: (c - a).into(),
-            };
-            let limit = best.map_or(f32::INFINITY, |b| b.0);
-            if let Some((t, _, _)) = intersect(&tri, &o, &d, limit) {
+            let limit = best.map_or(t_max, |b| b.0);
+            if let Some((t, _, _)) = intersect(&a.into(), &(b - a).into(), &(c - a).into(), &o, &d, limit) {
                 best = Some((t, k as u32));
             }
         }
         best
+    }
+
+    fn random_ray(rng: &mut rand::rngs::StdRng, span: f32) -> Ray {
+        let o = Vec3::from_fn(|_, _| rng.random_range(-span..span));
+        let target = Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        Ray::new(o, target - o)
     }
 
     #[test]
@@ -530,22 +645,14 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         let mut hits = 0;
         for _ in 0..2000 {
-            let o = Vec3::new(
-                rng.random_range(-3.0..3.0),
-                rng.random_range(-3.0..3.0),
-                rng.random_range(-3.0..3.0),
-            );
-            let target = Vec3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            let ray = Ray::new(o, target - o);
+            let ray = random_ray(&mut rng, 3.0);
             let a = bvh.cast(&ray, f32::INFINITY).map(|h| (h.t, h.triangle));
-            let b = brute(&mesh, &ray);
+            let b = brute(&mesh, &ray, f32::INFINITY);
             match (a, b) {
                 (Some(a), Some(b)) => {
-                    assert!((a.0 - b.0).abs() < 1e-5, "{a:?} vs {b:?}");
+                    // The same arithmetic: t is bit-identical, and so is the triangle unless two
+                    // triangles tie.
+                    assert_eq!(a.0, b.0, "{a:?} vs {b:?}");
                     hits += 1;
                 }
                 (None, None) => {}
@@ -575,11 +682,7 @@ mod tests {
         let bvh = Bvh::build(&mesh);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         for _ in 0..300 {
-            let p = Vec3::new(
-                rng.random_range(-2.0..2.0),
-                rng.random_range(-2.0..2.0),
-                rng.random_range(-2.0..2.0),
-            );
+            let p = Vec3::from_fn(|_, _| rng.random_range(-2.0..2.0));
             let (d, q, _) = bvh.nearest(&p, f32::INFINITY).unwrap();
             let brute = (0..mesh.triangles().len())
                 .map(|k| {
@@ -592,5 +695,154 @@ mod tests {
         }
         // Beyond max_dist there is nothing.
         assert!(bvh.nearest(&Vec3::new(10.0, 0.0, 0.0), 1.0).is_none());
+    }
+
+    #[test]
+    fn four_wide_test_matches_scalar_lane_by_lane() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            // Triangles near the origin, some of them slivers; rays through the region, some
+            // with zero direction components.
+            let tris: Vec<[Vec3; 3]> = (0..4)
+                .map(|_| {
+                    let a = Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                    let b = a + Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                    let c = if rng.random_bool(0.1) {
+                        a + (b - a) * rng.random_range(0.0..2.0) + Vec3::repeat(1e-7)
+                    } else {
+                        a + Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0))
+                    };
+                    [a, b, c]
+                })
+                .collect();
+            // Aim at a point near one of the triangles (barycentrics a bit beyond [0, 1], so
+            // that edges are crossed both ways), or anywhere.
+            let origin = Vec3::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let [a, b, c] = tris[rng.random_range(0..4)];
+            let (s, t) = (rng.random_range(-0.2..1.2), rng.random_range(-0.2..1.2));
+            let aim = a + (b - a) * s + (c - a) * t;
+            let mut dir = if rng.random_bool(0.8) {
+                aim - origin
+            } else {
+                Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0))
+            };
+            for a in 0..3 {
+                if rng.random_bool(0.2) {
+                    dir[a] = 0.0;
+                }
+            }
+            let ray = Ray::new(origin, dir);
+            let t_max = if rng.random_bool(0.5) { f32::INFINITY } else { rng.random_range(0.1..3.0) };
+            let lanes = rng.random_range(1..=4);
+            let mesh = TriangleMesh::new(
+                tris[..lanes].iter().flatten().copied().collect(),
+                (0..lanes as u32).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect(),
+            );
+            let Ok(mesh) = mesh else { continue };
+            let mut bvh = Bvh::build(&mesh);
+            bvh.tris.clear();
+            bvh.ids.clear();
+            let all: Vec<u32> = (0..mesh.triangles().len() as u32).collect();
+            bvh.push_group(&mesh, &all);
+            let r = RayData::new(&ray);
+            let wide = intersect4(&bvh.tris[0], &r, t_max).map(|(l, t, u, v)| (bvh.ids[0][l], t, u, v));
+            let mut scalar: Option<(u32, f32, f32, f32)> = None;
+            for k in 0..mesh.triangles().len() {
+                let [a, b, c] = mesh.corners(k);
+                let limit = scalar.map_or(t_max, |s| s.1);
+                let h = intersect(&a.into(), &(b - a).into(), &(c - a).into(), &ray.origin.into(), &ray.dir.into(), limit);
+                if let Some((t, u, v)) = h {
+                    scalar = Some((k as u32, t, u, v));
+                }
+            }
+            assert_eq!(wide, scalar, "{ray:?} {tris:?}");
+            hits += wide.is_some() as usize;
+        }
+        assert!(hits > 1000, "{hits}");
+    }
+
+    #[test]
+    fn stack_bound_holds_and_deep_trees_stay_correct() {
+        // Triangles of geometrically growing size along x: binned SAH peels them off one at a
+        // time, the deepest kind of tree it builds; plus 300 copies of one triangle (equal
+        // centroids, split at the median).
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for k in 0..120u32 {
+            let s = 1.15f32.powi(k as i32) * 1e-3;
+            let x = s;
+            vertices.extend([Vec3::new(x, -s, -s), Vec3::new(x, s, -s), Vec3::new(x, 0.0, s)]);
+            triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
+        }
+        let base = vertices.len() as u32;
+        vertices.extend([Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.5, 0.0, 1.0), Vec3::new(0.0, 0.5, 1.0)]);
+        for _ in 0..300 {
+            triangles.push([base, base + 1, base + 2]);
+        }
+        let mesh = TriangleMesh::new(vertices, triangles).unwrap();
+        let bvh = Bvh::build(&mesh);
+        assert!(bvh.stack_need > 3, "{}", bvh.stack_need);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let mut hits = 0;
+        for _ in 0..3000 {
+            let o = Vec3::new(rng.random_range(-1.0..1e3), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+            let target = Vec3::new(rng.random_range(0.0..1e3), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let ray = Ray::new(o, target - o);
+            // A stack of exactly the computed bound: indexing past it would panic.
+            let mut stack = vec![Entry::default(); bvh.stack_need];
+            let a = bvh.traverse::<false>(&ray, f32::INFINITY, &mut stack).map(|h| h.t);
+            let b = brute(&mesh, &ray, f32::INFINITY).map(|h| h.0);
+            assert_eq!(a, b, "{ray:?}");
+            assert_eq!(bvh.cast(&ray, f32::INFINITY).map(|h| h.t), b);
+            hits += b.is_some() as usize;
+        }
+        assert!(hits > 300, "{hits}");
+    }
+
+    #[test]
+    fn non_finite_rays_and_limits_hit_nothing() {
+        let mesh = TriangleMesh::icosphere(1.0, 2);
+        let bvh = Bvh::build(&mesh);
+        let down = Ray::new(Vec3::new(0.1, 0.2, 5.0), -Vec3::z());
+        assert!(bvh.cast(&down, f32::INFINITY).is_some());
+        assert!(bvh.cast(&down, 3.9).is_none(), "t_max before the sphere");
+        assert!(bvh.cast(&down, f32::NAN).is_none());
+        assert!(bvh.cast(&down, -1.0).is_none());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let r = Ray {
+                origin: Vec3::new(bad, 0.0, 5.0),
+                dir: -Vec3::z(),
+            };
+            assert!(bvh.cast(&r, f32::INFINITY).is_none());
+            assert!(!bvh.occluded(&r, f32::INFINITY));
+            let r = Ray {
+                origin: Vec3::new(0.0, 0.0, 5.0),
+                dir: Vec3::new(0.0, bad, -1.0),
+            };
+            assert!(bvh.cast(&r, f32::INFINITY).is_none());
+        }
+        // A zero direction (what `Ray::new` makes of a zero vector) hits nothing.
+        assert!(bvh.cast(&Ray::new(Vec3::zeros(), Vec3::zeros()), f32::INFINITY).is_none());
+    }
+
+    #[test]
+    fn stats_count_every_triangle_once() {
+        let mesh = TriangleMesh::terrain(40, 2.0, 0.3, 1);
+        let bvh = Bvh::build(&mesh);
+        let (depth, mean, leaves) = bvh.stats();
+        assert!((mean * leaves as f64 - mesh.triangles().len() as f64).abs() < 1e-6);
+        assert!(mean <= MAX_LEAF as f64 && depth >= 3, "{depth} {mean} {leaves}");
+        let mut seen: Vec<u32> = bvh.ids.iter().flatten().copied().filter(|&i| i != PAD).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..mesh.triangles().len() as u32).collect::<Vec<_>>());
+        // A mesh of one triangle: a root with one leaf.
+        let one = TriangleMesh::new(vec![Vec3::zeros(), Vec3::x(), Vec3::y()], vec![[0, 1, 2]]).unwrap();
+        let bvh = Bvh::build(&one);
+        assert_eq!(bvh.stats(), (2, 1.0, 1));
+        assert_eq!(bvh.node_count(), 1);
+        let h = bvh.cast(&Ray::new(Vec3::new(0.2, 0.2, 1.0), -Vec3::z()), 2.0).unwrap();
+        assert_eq!((h.t, h.triangle), (1.0, 0));
+        assert!((h.u - 0.2).abs() < 1e-6 && (h.v - 0.2).abs() < 1e-6, "{h:?}");
     }
 }
