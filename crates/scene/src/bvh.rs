@@ -46,9 +46,10 @@ use f32x4::F4;
 /// The most triangles a leaf holds (two groups of four).
 pub const MAX_LEAF: usize = 8;
 
-/// Ray-independent widening of a box's exit distance: `1 + 2 γ(3)` rounded up, where
-/// `γ(n) = n u / (1 - n u)` bounds the relative error of the slab arithmetic.
-const ROBUST_EXIT: f32 = 1.0 + 3.0 * f32::EPSILON;
+/// Ray-independent widening of a box's exit distance: `1 + 2 γ(3)` (where
+/// `γ(n) = n u / (1 - n u)` bounds the relative error of the slab arithmetic), rounded up with
+/// room for the one rounding of folding it into the reciprocal direction.
+const ROBUST_EXIT: f32 = 1.0 + 4.0 * f32::EPSILON;
 
 /// `groups` value of an unused child slot.
 const EMPTY: u32 = u32::MAX;
@@ -63,7 +64,8 @@ struct Node4 {
     /// `planes[axis][0]` holds the four children's minima on `axis`, `planes[axis][1]` the
     /// maxima. An unused slot has minimum `+inf` and maximum `-inf`.
     planes: [[F4; 2]; 3],
-    /// Per child: an inner node index (`groups == 0`) or a leaf's first triangle group.
+    /// Per child: an inner node index (`groups == 0`) or a leaf's first triangle group. Inner
+    /// children come first and are consecutive nodes: `child[k] == child[0] + k` for them.
     child: [u32; 4],
     /// Per child: 0 for an inner node, the leaf's number of triangle groups, or [`EMPTY`].
     groups: [u32; 4],
@@ -118,7 +120,10 @@ struct Entry {
 struct RayData {
     o: [F4; 3],
     d: [F4; 3],
+    /// `1 / d` (capped), for the planes a box is entered through.
     inv: [F4; 3],
+    /// `1 / d` widened by [`ROBUST_EXIT`], for the planes a box is left through.
+    inv_exit: [F4; 3],
     /// Per axis: 0 when the ray enters a box through its minimum plane (non-negative
     /// direction), 1 through its maximum.
     near: [usize; 3],
@@ -133,6 +138,7 @@ impl RayData {
             o: [0, 1, 2].map(|a| F4::splat(ray.origin[a])),
             d: [0, 1, 2].map(|a| F4::splat(ray.dir[a])),
             inv: [0, 1, 2].map(|a| F4::splat(inv[a])),
+            inv_exit: [0, 1, 2].map(|a| F4::splat(inv[a] * ROBUST_EXIT)),
             near,
         }
     }
@@ -185,6 +191,9 @@ impl Bvh {
                 kids[len] = r;
                 len += 1;
             }
+            // Inner children first: they get consecutive node indices, so child `k` of a node
+            // is `child[0] + k` (see `traverse`).
+            kids[..len].sort_by_key(|&kid| bin.nodes[kid as usize].children.is_none());
             let below = pending + len - 1;
             bvh.stack_need = bvh.stack_need.max(below);
             let mut lo = [[f32::INFINITY; 4]; 3];
@@ -318,40 +327,51 @@ impl Bvh {
         let mut best = t_max;
         // (group, lane, u, v) of the best hit so far.
         let mut found: Option<(usize, usize, f32, f32)> = None;
-        let mut cur = Entry::default();
         let mut sp = 0usize;
+        // Tests the triangle groups `first..first + n` of a leaf.
+        macro_rules! leaf {
+            ($first:expr, $n:expr, $done:lifetime) => {
+                let first = $first as usize;
+                for g in first..first + $n as usize {
+                    if let Some((lane, t, u, v)) = intersect4(&self.tris[g], &r, best) {
+                        best = t;
+                        found = Some((g, lane, u, v));
+                        if ANY {
+                            break $done;
+                        }
+                    }
+                }
+            };
+        }
+        // The inner node being visited. The loop is written so that the next inner node's
+        // index is known as soon as the slab mask is: inner children are stored first and
+        // contiguously, so child `k` is `child[0] + k`, and whether it is a leaf is a branch
+        // (predicted) rather than a data dependency.
+        let mut node_index = 0usize;
         'visit: loop {
-            if cur.groups == 0 {
-                let node = &self.nodes[cur.child as usize];
-                let (mask, tn) = slab4(node, &r, best);
-                if mask != 0 {
-                    if mask & (mask - 1) == 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        cur = Entry {
-                            child: node.child[k],
-                            groups: node.groups[k],
-                            t: 0.0,
-                        };
+            let node = &self.nodes[node_index];
+            let (mask, tn) = slab4(node, &r, best);
+            if mask != 0 {
+                if mask & (mask - 1) == 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    let groups = node.groups[k];
+                    if groups == 0 {
+                        node_index = node.child[0] as usize + k;
                         continue 'visit;
                     }
+                    leaf!(node.child[k], groups, 'visit);
+                } else {
                     let hits = sorted_hits(node, mask, tn.to_array());
                     for e in hits.e[1..hits.n].iter().rev() {
                         stack[sp] = *e;
                         sp += 1;
                     }
-                    cur = hits.e[0];
-                    continue 'visit;
-                }
-            } else {
-                let first = cur.child as usize;
-                for g in first..first + cur.groups as usize {
-                    if let Some((lane, t, u, v)) = intersect4(&self.tris[g], &r, best) {
-                        best = t;
-                        found = Some((g, lane, u, v));
-                        if ANY {
-                            break 'visit;
-                        }
+                    let e = hits.e[0];
+                    if e.groups == 0 {
+                        node_index = e.child as usize;
+                        continue 'visit;
                     }
+                    leaf!(e.child, e.groups, 'visit);
                 }
             }
             // Pop the next child that can still hold a closer hit.
@@ -360,9 +380,13 @@ impl Bvh {
                     break 'visit;
                 }
                 sp -= 1;
-                if stack[sp].t <= best {
-                    cur = stack[sp];
-                    continue 'visit;
+                let e = stack[sp];
+                if e.t <= best {
+                    if e.groups == 0 {
+                        node_index = e.child as usize;
+                        continue 'visit;
+                    }
+                    leaf!(e.child, e.groups, 'visit);
                 }
             }
         }
@@ -451,18 +475,16 @@ fn empty_node() -> Node4 {
 
 /// Slab test of the ray against the four child boxes of `node` within `[0, t_max]`: the mask of
 /// children entered (bit `k` for child `k`) and their entry distances.
+///
+/// Successive node tests depend on each other (the next node is read from this one's result),
+/// so the dependency chain is what costs: the reductions are trees of depth two, and the exit
+/// widening is folded into the ray's reciprocal.
 #[inline(always)]
 fn slab4(node: &Node4, r: &RayData, t_max: f32) -> (u32, F4) {
-    let mut tn = F4::splat(0.0);
-    let mut tf = F4::splat(f32::INFINITY);
-    for a in 0..3 {
-        let near = r.near[a] & 1;
-        let t0 = (node.planes[a][near] - r.o[a]) * r.inv[a];
-        let t1 = (node.planes[a][near ^ 1] - r.o[a]) * r.inv[a];
-        tn = t0.max(tn);
-        tf = t1.min(tf);
-    }
-    let tf = (tf * F4::splat(ROBUST_EXIT)).min(F4::splat(t_max));
+    let t0 = [0, 1, 2].map(|a| (node.planes[a][r.near[a] & 1] - r.o[a]) * r.inv[a]);
+    let t1 = [0, 1, 2].map(|a| (node.planes[a][(r.near[a] & 1) ^ 1] - r.o[a]) * r.inv_exit[a]);
+    let tn = t0[0].max(t0[1]).max(t0[2].max(F4::splat(0.0)));
+    let tf = t1[0].min(t1[1]).min(t1[2].min(F4::splat(t_max)));
     (tn.le(tf).bits(), tn)
 }
 
