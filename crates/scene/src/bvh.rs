@@ -120,19 +120,22 @@ struct Entry {
 struct RayData {
     o: [F4; 3],
     d: [F4; 3],
-    /// `1 / d` (capped), for the planes a box is entered through.
+    /// `1 / d`, for the planes a box is entered through (infinite for a zero component).
     inv: [F4; 3],
     /// `1 / d` widened by [`ROBUST_EXIT`], for the planes a box is left through.
     inv_exit: [F4; 3],
     /// Per axis: 0 when the ray enters a box through its minimum plane (non-negative
     /// direction), 1 through its maximum.
     near: [usize; 3],
+    /// Whether some `1 / d` is infinite, so that a slab distance can be `0 * inf = NaN` (the
+    /// ray lying in a box's plane).
+    in_plane: bool,
 }
 
 impl RayData {
     #[inline(always)]
     fn new(ray: &Ray) -> RayData {
-        let inv = crate::math::safe_inv(&ray.dir);
+        let inv = ray.dir.map(|c| 1.0 / c);
         let near = [0, 1, 2].map(|a| (inv[a] < 0.0) as usize);
         RayData {
             o: [0, 1, 2].map(|a| F4::splat(ray.origin[a])),
@@ -140,6 +143,7 @@ impl RayData {
             inv: [0, 1, 2].map(|a| F4::splat(inv[a])),
             inv_exit: [0, 1, 2].map(|a| F4::splat(inv[a] * ROBUST_EXIT)),
             near,
+            in_plane: !inv.iter().all(|c| c.is_finite()),
         }
     }
 }
@@ -318,12 +322,26 @@ impl Bvh {
 
     #[inline(always)]
     fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32, stack: &mut [Entry]) -> Option<MeshHit> {
-        // A non-finite ray hits nothing; a finite one keeps every slab value NaN-free (the
-        // reciprocal is capped, see `safe_inv`), which the min/max reductions rely on.
         if !(t_max > 0.0) || !ray.origin.iter().chain(ray.dir.iter()).all(|c| c.is_finite()) {
+            // A non-finite ray hits nothing.
             return None;
         }
         let r = RayData::new(ray);
+        if r.in_plane {
+            self.walk::<ANY, true>(&r, t_max, stack)
+        } else {
+            self.walk::<ANY, false>(&r, t_max, stack)
+        }
+    }
+
+    /// The traversal proper; `IN_PLANE` is `r.in_plane` (see [`slab4`]).
+    #[inline(always)]
+    fn walk<const ANY: bool, const IN_PLANE: bool>(
+        &self,
+        r: &RayData,
+        t_max: f32,
+        stack: &mut [Entry],
+    ) -> Option<MeshHit> {
         let mut best = t_max;
         // (group, lane, u, v) of the best hit so far.
         let mut found: Option<(usize, usize, f32, f32)> = None;
@@ -333,7 +351,7 @@ impl Bvh {
             ($first:expr, $n:expr, $done:lifetime) => {
                 let first = $first as usize;
                 for g in first..first + $n as usize {
-                    if let Some((lane, t, u, v)) = intersect4(&self.tris[g], &r, best) {
+                    if let Some((lane, t, u, v)) = intersect4(&self.tris[g], r, best) {
                         best = t;
                         found = Some((g, lane, u, v));
                         if ANY {
@@ -350,7 +368,7 @@ impl Bvh {
         let mut node_index = 0usize;
         'visit: loop {
             let node = &self.nodes[node_index];
-            let (mask, tn) = slab4(node, &r, best);
+            let (mask, tn) = slab4::<IN_PLANE>(node, r, best);
             if mask != 0 {
                 if mask & (mask - 1) == 0 {
                     let k = mask.trailing_zeros() as usize;
@@ -476,15 +494,30 @@ fn empty_node() -> Node4 {
 /// Slab test of the ray against the four child boxes of `node` within `[0, t_max]`: the mask of
 /// children entered (bit `k` for child `k`) and their entry distances.
 ///
-/// Successive node tests depend on each other (the next node is read from this one's result),
-/// so the dependency chain is what costs: the reductions are trees of depth two, and the exit
-/// widening is folded into the ray's reciprocal.
+/// Boxes are closed: a ray with a zero direction component that lies exactly in a box's plane
+/// (distance `0 * inf = NaN` on that axis) enters the box if it is within the other slabs, so
+/// that every triangle the ray can hit is tested, also when it touches a box only on a face.
+/// `min`/`max` return their second operand when either is NaN, so with `IN_PLANE` every
+/// distance is a first operand against a NaN-free second one, which ignores NaN distances
+/// (depth-3 reductions); without it, no distance can be NaN and the reductions are trees of
+/// depth two. Successive node tests depend on each other (the next node is read from this one's
+/// result), so that depth is what costs; for the same reason the exit widening is folded into
+/// the ray's reciprocal.
 #[inline(always)]
-fn slab4(node: &Node4, r: &RayData, t_max: f32) -> (u32, F4) {
+fn slab4<const IN_PLANE: bool>(node: &Node4, r: &RayData, t_max: f32) -> (u32, F4) {
     let t0 = [0, 1, 2].map(|a| (node.planes[a][r.near[a] & 1] - r.o[a]) * r.inv[a]);
     let t1 = [0, 1, 2].map(|a| (node.planes[a][(r.near[a] & 1) ^ 1] - r.o[a]) * r.inv_exit[a]);
-    let tn = t0[0].max(t0[1]).max(t0[2].max(F4::splat(0.0)));
-    let tf = t1[0].min(t1[1]).min(t1[2].min(F4::splat(t_max)));
+    let zero = F4::splat(0.0);
+    let best = F4::splat(t_max);
+    let (tn, tf) = if IN_PLANE {
+        let tn = t0[2].max(t0[0].max(zero)).max(t0[1].max(zero));
+        let tf = t1[2].min(t1[0].min(best)).min(t1[1].min(best));
+        (tn, tf)
+    } else {
+        let tn = t0[0].max(t0[1]).max(t0[2].max(zero));
+        let tf = t1[0].min(t1[1]).min(t1[2].min(best));
+        (tn, tf)
+    };
     (tn.le(tf).bits(), tn)
 }
 
