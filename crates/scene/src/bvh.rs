@@ -25,16 +25,27 @@
 //! bytes), padded with zero triangles that no ray hits; the original triangle indices are in a
 //! parallel array, read only for the final hit.
 //!
+//! Inner children are stored first in a node and as consecutive nodes, so the next node's
+//! index is `child[0] + k` as soon as the slab mask says "child `k`".
+//!
 //! Traversal is iterative with an explicit stack, sized at build time to the tree (the deepest
-//! path's pending siblings). A ray precomputes, per axis, which of a box's two planes it enters
-//! through (by the sign of its direction), so the slab test of four boxes is two subtractions and
-//! two multiplications per axis and plane, then a max/min reduction, with no per-lane swaps; the
-//! exit distance is widened by `1 + 3 ε` (Ize, "Robust BVH ray traversal", 2013) so that a hit
-//! exactly on a box face is never culled by rounding. Children that are entered are visited
-//! nearest first (sorted by entry distance); the others wait on the stack with their entry
-//! distance, and a popped entry beyond the best hit so far is skipped. The four-triangle test is
-//! Möller–Trumbore with the same operations, in the same order, as the scalar version, so it
-//! gives bit-identical `t`, `u` and `v`.
+//! path's pending siblings; the machine stack holds it for any tree of sensible depth, and the
+//! build bounds the depth, see `build`). A ray precomputes, per axis, which of a box's two
+//! planes it enters through (by the sign of its direction), so the slab test of four boxes is a
+//! subtraction and a multiplication per axis and plane, then a max/min reduction, with no
+//! per-lane swaps. The exit distances are widened by `1 + 4 ε` (Ize, "Robust BVH ray
+//! traversal", 2013) so that rounding never culls a box the ray touches, and boxes are closed:
+//! a ray with a zero direction component lying exactly in a box's face plane (`0 * inf`) enters
+//! it. Hence every triangle a ray hits is tested, which the brute-force tests in
+//! `tests/bvh_brute_force.rs` check on rays along grid planes and through shared vertices.
+//! Children that are entered are visited nearest first (sorted by entry distance); the others
+//! wait on the stack with their entry distance, and a popped entry beyond the best hit so far
+//! is skipped. The four-triangle test is Möller–Trumbore with the same operations, in the same
+//! order, as the scalar version, so it gives bit-identical `t`, `u` and `v`.
+//!
+//! Measured with `cargo bench -p syncscan-scene --bench raycast` on the 100k-triangle terrain
+//! (one core): about 1.5x the rays per second of the binary tree this replaced for a camera's
+//! coherent rays, 1.7x for random rays (see the bench's doc comment for the numbers).
 
 mod build;
 mod f32x4;
@@ -307,7 +318,7 @@ impl Bvh {
             .is_some()
     }
 
-    /// Runs `f` with a traversal stack of at least [`Bvh::stack_need`] entries: on the machine
+    /// Runs `f` with a traversal stack of at least `stack_need` entries: on the machine
     /// stack for every tree of sensible depth, on the heap for degenerate ones.
     #[inline(always)]
     fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
@@ -322,8 +333,9 @@ impl Bvh {
 
     #[inline(always)]
     fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32, stack: &mut [Entry]) -> Option<MeshHit> {
-        if !(t_max > 0.0) || !ray.origin.iter().chain(ray.dir.iter()).all(|c| c.is_finite()) {
-            // A non-finite ray hits nothing.
+        // A non-finite ray, or a `t_max` that is not positive (or NaN), hits nothing.
+        let positive = t_max > 0.0;
+        if !positive || !ray.origin.iter().chain(ray.dir.iter()).all(|c| c.is_finite()) {
             return None;
         }
         let r = RayData::new(ray);
@@ -431,17 +443,16 @@ impl Bvh {
             if e.groups == 0 {
                 let node = &self.nodes[e.child as usize];
                 let mut d2 = zero;
-                for a in 0..3 {
-                    let [lo, hi] = node.planes[a];
-                    let d = (lo - pp[a]).max(pp[a] - hi).max(zero);
+                for (&[lo, hi], &p) in node.planes.iter().zip(&pp) {
+                    let d = (lo - p).max(p - hi).max(zero);
                     d2 = d2 + d * d;
                 }
                 let d2 = d2.to_array();
                 let mut kids = [(0usize, 0f32); 4];
                 let mut n = 0;
-                for k in 0..4 {
-                    if node.groups[k] != EMPTY && d2[k] <= best_sq {
-                        kids[n] = (k, d2[k]);
+                for (k, (&g, &d)) in node.groups.iter().zip(&d2).enumerate() {
+                    if g != EMPTY && d <= best_sq {
+                        kids[n] = (k, d);
                         n += 1;
                     }
                 }
@@ -788,7 +799,11 @@ mod tests {
                 }
             }
             let ray = Ray::new(origin, dir);
-            let t_max = if rng.random_bool(0.5) { f32::INFINITY } else { rng.random_range(0.1..3.0) };
+            let t_max = if rng.random_bool(0.5) {
+                f32::INFINITY
+            } else {
+                rng.random_range(0.1..3.0)
+            };
             let lanes = rng.random_range(1..=4);
             let mesh = TriangleMesh::new(
                 tris[..lanes].iter().flatten().copied().collect(),
@@ -806,7 +821,14 @@ mod tests {
             for k in 0..mesh.triangles().len() {
                 let [a, b, c] = mesh.corners(k);
                 let limit = scalar.map_or(t_max, |s| s.1);
-                let h = intersect(&a.into(), &(b - a).into(), &(c - a).into(), &ray.origin.into(), &ray.dir.into(), limit);
+                let h = intersect(
+                    &a.into(),
+                    &(b - a).into(),
+                    &(c - a).into(),
+                    &ray.origin.into(),
+                    &ray.dir.into(),
+                    limit,
+                );
                 if let Some((t, u, v)) = h {
                     scalar = Some((k as u32, t, u, v));
                 }
@@ -831,7 +853,11 @@ mod tests {
             triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
         }
         let base = vertices.len() as u32;
-        vertices.extend([Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.5, 0.0, 1.0), Vec3::new(0.0, 0.5, 1.0)]);
+        vertices.extend([
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.5, 0.0, 1.0),
+            Vec3::new(0.0, 0.5, 1.0),
+        ]);
         for _ in 0..300 {
             triangles.push([base, base + 1, base + 2]);
         }
@@ -841,8 +867,16 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let mut hits = 0;
         for _ in 0..3000 {
-            let o = Vec3::new(rng.random_range(-1.0..1e3), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
-            let target = Vec3::new(rng.random_range(0.0..1e3), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let o = Vec3::new(
+                rng.random_range(-1.0..1e3),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+            );
+            let target = Vec3::new(
+                rng.random_range(0.0..1e3),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
             let ray = Ray::new(o, target - o);
             // A stack of exactly the computed bound: indexing past it would panic.
             let mut stack = vec![Entry::default(); bvh.stack_need];
@@ -878,7 +912,9 @@ mod tests {
             assert!(bvh.cast(&r, f32::INFINITY).is_none());
         }
         // A zero direction (what `Ray::new` makes of a zero vector) hits nothing.
-        assert!(bvh.cast(&Ray::new(Vec3::zeros(), Vec3::zeros()), f32::INFINITY).is_none());
+        assert!(bvh
+            .cast(&Ray::new(Vec3::zeros(), Vec3::zeros()), f32::INFINITY)
+            .is_none());
     }
 
     #[test]

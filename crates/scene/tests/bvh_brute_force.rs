@@ -67,9 +67,15 @@ fn check_ray(mesh: &TriangleMesh, bvh: &Bvh, ray: &Ray, t_max: f32, tally: &mut 
     let best = hits.iter().map(|h| h.0).fold(f32::INFINITY, f32::min);
     let got = bvh.cast(ray, t_max);
     match got {
-        None => assert!(hits.is_empty(), "BVH misses, brute force hits {hits:?} for {ray:?} (t_max {t_max})"),
+        None => assert!(
+            hits.is_empty(),
+            "BVH misses, brute force hits {hits:?} for {ray:?} (t_max {t_max})"
+        ),
         Some(h) => {
-            assert!(!hits.is_empty(), "BVH hits {h:?}, brute force misses, for {ray:?} (t_max {t_max})");
+            assert!(
+                !hits.is_empty(),
+                "BVH hits {h:?}, brute force misses, for {ray:?} (t_max {t_max})"
+            );
             assert!(close(h.t, best), "t {} vs brute force {best} for {ray:?}", h.t);
             // The BVH's triangle is hit by brute force at (nearly) the closest t.
             let own = hits.iter().find(|x| x.1 == h.triangle);
@@ -90,12 +96,20 @@ fn check_ray(mesh: &TriangleMesh, bvh: &Bvh, ray: &Ray, t_max: f32, tally: &mut 
             tally.hits += 1;
         }
     }
-    assert_eq!(bvh.occluded(ray, t_max), !hits.is_empty(), "occluded for {ray:?} (t_max {t_max})");
+    assert_eq!(
+        bvh.occluded(ray, t_max),
+        !hits.is_empty(),
+        "occluded for {ray:?} (t_max {t_max})"
+    );
     tally.rays += 1;
 }
 
 fn rand_vec(rng: &mut StdRng, lo: f32, hi: f32) -> Vec3 {
-    Vec3::new(rng.random_range(lo..hi), rng.random_range(lo..hi), rng.random_range(lo..hi))
+    Vec3::new(
+        rng.random_range(lo..hi),
+        rng.random_range(lo..hi),
+        rng.random_range(lo..hi),
+    )
 }
 
 /// A random `t_max`: infinite, or somewhere around the scene's scale.
@@ -155,7 +169,10 @@ fn axis_parallel_rays_in_the_planes_of_grid_vertices() {
             // Horizontal along x in the plane y = grid line.
             3 => (Vec3::new(-1.5 * sign, gy, z), Vec3::new(sign, 0.0, 0.0)),
             // Slanted within the plane x = grid line (one zero component).
-            _ => (Vec3::new(gx, fy, 1.0), Vec3::new(0.0, rng.random_range(-1.0..1.0), -1.0)),
+            _ => (
+                Vec3::new(gx, fy, 1.0),
+                Vec3::new(0.0, rng.random_range(-1.0..1.0), -1.0),
+            ),
         };
         let t_max = rand_t_max(&mut rng);
         check_ray(&mesh, &bvh, &Ray::new(o, d), t_max, &mut tally);
@@ -240,7 +257,10 @@ fn nasty_mesh(rng: &mut StdRng) -> (TriangleMesh, usize) {
     let requested = t.len();
     let mesh = TriangleMesh::new(v, t).expect("a valid soup");
     let kept = mesh.triangles().len();
-    assert!(kept <= requested - degenerate && kept >= requested - 2 * degenerate, "{kept} of {requested}");
+    assert!(
+        kept <= requested - degenerate && kept >= requested - 2 * degenerate,
+        "{kept} of {requested}"
+    );
     (mesh, degenerate)
 }
 
@@ -274,11 +294,19 @@ fn degenerate_sliver_duplicate_and_mixed_size_triangles() {
 fn nearest_matches_brute_force() {
     let mut rng = StdRng::seed_from_u64(14);
     let (soup, _) = nasty_mesh(&mut rng);
-    for mesh in [TriangleMesh::terrain(50, 2.0, 0.3, 6), TriangleMesh::blob(1.0, 2, 0.3, 7), soup] {
+    for mesh in [
+        TriangleMesh::terrain(50, 2.0, 0.3, 6),
+        TriangleMesh::blob(1.0, 2, 0.3, 7),
+        soup,
+    ] {
         let bvh = Bvh::build(&mesh);
         for _ in 0..300 {
             let p = rand_vec(&mut rng, -2.0, 2.0);
-            let max_dist = if rng.random_bool(0.5) { f32::INFINITY } else { rng.random_range(0.01..1.0) };
+            let max_dist = if rng.random_bool(0.5) {
+                f32::INFINITY
+            } else {
+                rng.random_range(0.01..1.0)
+            };
             // Brute force over all triangles, with the closest-point routine's textbook
             // definition: minimize over the triangle's barycentric parameterisation.
             let brute = (0..mesh.triangles().len())
@@ -290,7 +318,10 @@ fn nearest_matches_brute_force() {
                     assert!((d - brute.0).abs() <= 1e-5 * (1.0 + brute.0), "{d} vs {brute:?}");
                     assert!(((q - p).norm() - d).abs() <= 1e-5, "point and distance disagree");
                     let own = closest_point_distance(&mesh.corners(tri as usize), &p);
-                    assert!((own - d).abs() <= 1e-5 * (1.0 + d), "triangle {tri} is at {own}, not {d}");
+                    assert!(
+                        (own - d).abs() <= 1e-5 * (1.0 + d),
+                        "triangle {tri} is at {own}, not {d}"
+                    );
                 }
                 None => assert!(brute.0 > max_dist * (1.0 - 1e-5), "missed {brute:?} within {max_dist}"),
             }

@@ -307,7 +307,9 @@ mod tests {
     }
 
     fn same(a: [f32; 4], b: [f32; 4]) -> bool {
-        a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
     }
 
     #[test]
