@@ -50,6 +50,8 @@
 mod build;
 mod f32x4;
 
+use std::mem::MaybeUninit;
+
 use crate::math::{Aabb, Ray, Vec3};
 use crate::mesh::TriangleMesh;
 use f32x4::F4;
@@ -321,18 +323,18 @@ impl Bvh {
     /// Runs `f` with a traversal stack of at least `stack_need` entries: on the machine
     /// stack for every tree of sensible depth, on the heap for degenerate ones.
     #[inline(always)]
-    fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
+    fn with_stack<R>(&self, f: impl FnOnce(&mut [MaybeUninit<Entry>]) -> R) -> R {
         if self.stack_need <= 32 {
-            f(&mut [Entry::default(); 32])
+            f(&mut [MaybeUninit::uninit(); 32])
         } else if self.stack_need <= 96 {
-            f(&mut [Entry::default(); 96])
+            f(&mut [MaybeUninit::uninit(); 96])
         } else {
-            f(&mut vec![Entry::default(); self.stack_need])
+            f(&mut vec![MaybeUninit::uninit(); self.stack_need])
         }
     }
 
     #[inline(always)]
-    fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32, stack: &mut [Entry]) -> Option<MeshHit> {
+    fn traverse<const ANY: bool>(&self, ray: &Ray, t_max: f32, stack: &mut [MaybeUninit<Entry>]) -> Option<MeshHit> {
         // A non-finite ray, or a `t_max` that is not positive (or NaN), hits nothing.
         let positive = t_max > 0.0;
         if !positive || !ray.origin.iter().chain(ray.dir.iter()).all(|c| c.is_finite()) {
@@ -352,7 +354,7 @@ impl Bvh {
         &self,
         r: &RayData,
         t_max: f32,
-        stack: &mut [Entry],
+        stack: &mut [MaybeUninit<Entry>],
     ) -> Option<MeshHit> {
         let mut best = t_max;
         // (group, lane, u, v) of the best hit so far.
@@ -393,7 +395,7 @@ impl Bvh {
                 } else {
                     let hits = sorted_hits(node, mask, tn.to_array());
                     for e in hits.e[1..hits.n].iter().rev() {
-                        stack[sp] = *e;
+                        stack[sp] = MaybeUninit::new(*e);
                         sp += 1;
                     }
                     let e = hits.e[0];
@@ -410,7 +412,9 @@ impl Bvh {
                     break 'visit;
                 }
                 sp -= 1;
-                let e = stack[sp];
+                // SAFETY: `stack[..sp]` is initialised: `sp` only grows by one right after a write
+                // to `stack[sp]`, and shrinks before a read, so every index below it was written.
+                let e = unsafe { stack[sp].assume_init() };
                 if e.t <= best {
                     if e.groups == 0 {
                         node_index = e.child as usize;
@@ -879,7 +883,7 @@ mod tests {
             );
             let ray = Ray::new(o, target - o);
             // A stack of exactly the computed bound: indexing past it would panic.
-            let mut stack = vec![Entry::default(); bvh.stack_need];
+            let mut stack = vec![MaybeUninit::uninit(); bvh.stack_need];
             let a = bvh.traverse::<false>(&ray, f32::INFINITY, &mut stack).map(|h| h.t);
             let b = brute(&mesh, &ray, f32::INFINITY).map(|h| h.0);
             assert_eq!(a, b, "{ray:?}");
