@@ -43,9 +43,9 @@
 //! is skipped. The four-triangle test is Möller–Trumbore with the same operations, in the same
 //! order, as the scalar version, so it gives bit-identical `t`, `u` and `v`.
 //!
-//! Measured with `cargo bench -p syncscan-scene --bench raycast` on the 100k-triangle terrain
-//! (one core): about 1.5x the rays per second of the binary tree this replaced for a camera's
-//! coherent rays, 1.7x for random rays (see the bench's doc comment for the numbers).
+//! In `benches/raycast.rs` (one core, the 100k-triangle terrain) this tree casts about 1.5
+//! times as many camera rays per second as the binary tree it replaced, and twice as many
+//! random rays.
 
 mod build;
 mod f32x4;
