@@ -84,6 +84,9 @@ struct Node4 {
     groups: [u32; 4],
 }
 
+// The sizes the module docs promise: two cache lines per node, 144 bytes per triangle group.
+const _: () = assert!(std::mem::size_of::<Node4>() == 128 && std::mem::size_of::<Tri4>() == 144);
+
 /// Four triangles prepared for intersection (structure of arrays; padding lanes are zero).
 #[derive(Copy, Clone, Debug)]
 #[repr(C, align(16))]
