@@ -138,7 +138,9 @@ receiver over a burst in which every message must arrive. Targets: syncscan late
 
   --json   print a list of rows {\"impl\": \"syncscan\"|\"zenoh\", \"payload_bytes\", \"p50_ns\",
            \"p99_ns\", \"throughput_bytes_s\"}; syncscan rows add shm_hop_p50_ns, shm_hop_p99_ns
-  --quick  a shorter run (fewer messages)";
+  --quick  a shorter run (fewer messages)
+  --size BYTES           only this payload size
+  --only syncscan|zenoh  only one side (for profiling)";
 
 /// Runs `remote` with the arguments after it.
 pub fn run(args: &[String]) -> Res<()> {
@@ -164,7 +166,7 @@ pub fn run(args: &[String]) -> Res<()> {
         }
     }
     if role.is_none() {
-        if let Some(k) = kv.keys().next() {
+        if let Some(k) = kv.keys().find(|k| !["size", "only"].contains(&k.as_str())) {
             return Err(format!("unknown option --{k} (see --help)").into());
         }
     }
@@ -174,7 +176,18 @@ pub fn run(args: &[String]) -> Res<()> {
         v.parse().map_err(|e| format!("--{k} {v:?}: {e}").into())
     };
     match role.as_deref() {
-        None => coordinate(json, quick),
+        None => {
+            let sizes = match kv.get("size") {
+                None => SIZES.to_vec(),
+                Some(v) => vec![v.parse().map_err(|e| format!("--size {v:?}: {e}"))?],
+            };
+            let only = match kv.get("only").map(String::as_str) {
+                None => None,
+                Some(i @ ("syncscan" | "zenoh")) => Some(i.to_owned()),
+                Some(other) => return Err(format!("--only {other:?}: expected syncscan or zenoh").into()),
+            };
+            coordinate(json, quick, &sizes, only.as_deref())
+        }
         Some("bridge-out") => role_bridge_out(&get("endpoint")?, &get("topic")?),
         Some("bridge-in") => role_bridge_in(&get("endpoint")?, &get("topic")?, &get("prefix")?),
         Some("zenoh-sub") => role_zenoh_sub(&get("endpoint")?, &get("key")?, num("lat")?, num("thr")?),
@@ -182,27 +195,33 @@ pub fn run(args: &[String]) -> Res<()> {
     }
 }
 
-fn coordinate(json: bool, quick: bool) -> Res<()> {
-    let bar = indicatif::ProgressBar::new(3 * SIZES.len() as u64);
+fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>) -> Res<()> {
+    let runs = |imp: &str| only.is_none_or(|o| o == imp);
+    let steps = if runs("syncscan") { 2 } else { 0 } + u64::from(runs("zenoh"));
+    let bar = indicatif::ProgressBar::new(steps * sizes.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ({elapsed})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut rows = Vec::new();
-    for size in SIZES {
+    for &size in sizes {
         let p = plan(size, quick);
-        bar.set_message(format!("shared-memory hop, {size} B"));
-        let hop = bench_shm_hop(size, p).map_err(|e| format!("shm hop, {size} B: {e}"))?;
-        bar.inc(1);
-        bar.set_message(format!("syncscan bridge, {size} B"));
-        let mut s = bench_syncscan(size, p).map_err(|e| format!("syncscan, {size} B: {e}"))?;
-        (s.shm_hop_p50_ns, s.shm_hop_p99_ns) = (Some(hop.0), Some(hop.1));
-        bar.inc(1);
-        bar.set_message(format!("raw zenoh, {size} B"));
-        let z = bench_zenoh(size, p).map_err(|e| format!("raw zenoh, {size} B: {e}"))?;
-        bar.inc(1);
-        rows.push(s);
-        rows.push(z);
+        if runs("syncscan") {
+            bar.set_message(format!("shared-memory hop, {size} B"));
+            let hop = bench_shm_hop(size, p).map_err(|e| format!("shm hop, {size} B: {e}"))?;
+            bar.inc(1);
+            bar.set_message(format!("syncscan bridge, {size} B"));
+            let mut s = bench_syncscan(size, p).map_err(|e| format!("syncscan, {size} B: {e}"))?;
+            (s.shm_hop_p50_ns, s.shm_hop_p99_ns) = (Some(hop.0), Some(hop.1));
+            bar.inc(1);
+            rows.push(s);
+        }
+        if runs("zenoh") {
+            bar.set_message(format!("raw zenoh, {size} B"));
+            let z = bench_zenoh(size, p).map_err(|e| format!("raw zenoh, {size} B: {e}"))?;
+            bar.inc(1);
+            rows.push(z);
+        }
     }
     bar.finish_and_clear();
     if json {
@@ -236,8 +255,13 @@ fn report(rows: &[Row]) -> String {
             r.throughput_bytes_s / 1e6
         );
     }
-    for pair in rows.chunks(2) {
-        let [sy, z] = pair else { continue };
+    for sy in rows.iter().filter(|r| r.imp == "syncscan") {
+        let Some(z) = rows
+            .iter()
+            .find(|z| z.imp == "zenoh" && z.payload_bytes == sy.payload_bytes)
+        else {
+            continue;
+        };
         let hop50 = sy.shm_hop_p50_ns.unwrap_or(0);
         let hop99 = sy.shm_hop_p99_ns.unwrap_or(0);
         let (t50, t99) = (

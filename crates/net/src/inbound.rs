@@ -3,11 +3,14 @@
 //! same three patterns and the same code as local ones.
 //!
 //! # Per sample
-//! The subscriber callback copies the sample straight into a loaned slot of the local writer
-//! (the one copy a network hop needs; no intermediate buffer), validates it there with
+//! A sample is one wire message or, from a batching `bridge out`, several back to back (wire
+//! messages are self-delimiting and 8-byte padded). The subscriber callback first checks that
+//! the sample is exactly whole messages (every header valid, nothing missing, nothing
+//! trailing), then copies each message straight into a loaned slot of the local writer (the one
+//! copy a network hop needs; no intermediate buffer), validates it there with
 //! [`syncscan_core::wire::decode`] (the slot is aligned, so the check is zero-copy), and
-//! publishes it with the message's acquisition stamp. A sample that is not exactly one valid
-//! wire message is rejected and counted ([`InCounters::rejected`]), never written and never a
+//! publishes it with the message's acquisition stamp. A sample that is not whole valid wire
+//! messages is rejected and counted ([`InCounters::rejected`]), never written and never a
 //! crash. The writer never waits, so the callback never stalls the link.
 //!
 //! # Sequence numbers and gaps
@@ -45,6 +48,10 @@ use crate::NetConfig;
 const INFO_RETRY: Duration = Duration::from_millis(250);
 /// How long one description query waits for its reply.
 const INFO_TIMEOUT: Duration = Duration::from_millis(1000);
+/// Samples up to this size are split into the wire messages they hold (a batch of `bridge
+/// out` is at most [`crate::out::BATCH_BYTES`]); larger samples are one message each, copied
+/// from Zenoh's slices straight into a slot.
+const FRAMED_MAX: usize = 64 * 1024;
 
 /// Configuration of a [`BridgeIn`]; validated by [`BridgeInOptions::start`].
 #[derive(Debug, Clone)]
@@ -289,6 +296,20 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The length of the wire message at the start of `bytes` (header checked, the padded message
+/// present in full).
+fn frame(bytes: &[u8]) -> Result<usize, Reject> {
+    let header = wire::decode_header(bytes)?;
+    let n = header.message_len();
+    if n > bytes.len() {
+        return Err(Reject::Length {
+            sample: bytes.len(),
+            message: n,
+        });
+    }
+    Ok(n)
+}
+
 /// Validates that `bytes` is exactly one wire message, payload included.
 pub(crate) fn validate(bytes: &[u8]) -> Result<wire::Header, Reject> {
     let (header, _msg) = wire::decode(bytes)?;
@@ -344,7 +365,8 @@ impl InShared {
         c.last_error.set(format!("rejected sample: {why}"));
     }
 
-    /// The subscriber callback: copy into a slot, validate in place, publish.
+    /// The subscriber callback: split the sample into its messages, copy each into a slot,
+    /// validate it in place, publish.
     fn on_sample(&self, payload: &zenoh::bytes::ZBytes) {
         let c = &self.live;
         c.received.inc();
@@ -355,13 +377,65 @@ impl InShared {
             return;
         };
         let len = payload.len();
-        if len > writer.capacity() {
-            self.reject(&Reject::TooLarge {
-                len,
-                capacity: writer.capacity(),
+        if len > FRAMED_MAX {
+            // One large message, possibly in several slices: straight into the slot.
+            if len > writer.capacity() {
+                self.reject(&Reject::TooLarge {
+                    len,
+                    capacity: writer.capacity(),
+                });
+                return;
+            }
+            self.write(writer, len, |buf| {
+                let mut at = 0;
+                for s in payload.slices() {
+                    buf[at..at + s.len()].copy_from_slice(s);
+                    at += s.len();
+                }
             });
             return;
         }
+        // Small: one message or a batch of them (contiguous unless Zenoh fragmented it).
+        let bytes = payload.to_bytes();
+        let mut at = 0;
+        // At least once: an empty sample is rejected too.
+        while at < len || at == 0 {
+            match frame(&bytes[at..]) {
+                Ok(n) => at += n,
+                Err(why) => {
+                    // Nothing of a sample that is not whole messages is written.
+                    if at == 0 && len > writer.capacity() {
+                        self.reject(&Reject::TooLarge {
+                            len,
+                            capacity: writer.capacity(),
+                        });
+                    } else {
+                        self.reject(&why);
+                    }
+                    return;
+                }
+            }
+        }
+        let mut at = 0;
+        while at < len {
+            let Ok(n) = frame(&bytes[at..]) else { return };
+            let msg = &bytes[at..at + n];
+            at += n;
+            if n > writer.capacity() {
+                self.reject(&Reject::TooLarge {
+                    len: n,
+                    capacity: writer.capacity(),
+                });
+                continue;
+            }
+            self.write(writer, n, |buf| buf.copy_from_slice(msg));
+        }
+    }
+
+    /// Loans a slot, lets `fill` write `len` bytes into it, validates them in place (the slot
+    /// is aligned, so this is zero-copy) and publishes the message with its stamp.
+    fn write(&self, writer: &mut Writer, len: usize, fill: impl FnOnce(&mut [u8])) {
+        let c = &self.live;
         let mut loan = match writer.loan() {
             Ok(l) => l,
             Err(e) => {
@@ -370,13 +444,9 @@ impl InShared {
                 return;
             }
         };
-        let buf = loan.buf_mut();
-        let mut at = 0;
-        for s in payload.slices() {
-            buf[at..at + s.len()].copy_from_slice(s);
-            at += s.len();
-        }
-        let header = match validate(&buf[..len]) {
+        let buf = &mut loan.buf_mut()[..len];
+        fill(buf);
+        let header = match validate(buf) {
             Ok(h) => h,
             Err(why) => {
                 drop(loan);

@@ -1,7 +1,8 @@
 //! The key space and the topic list: which Zenoh keys a topic uses and how it is sent.
 //!
 //! ```text
-//! <prefix>/<topic>          samples: one encoded syncscan wire message each (put)
+//! <prefix>/<topic>          samples: one encoded syncscan wire message each, or several
+//!                           whole messages back to back (a batch of small entries) (put)
 //! <prefix>/<topic>/@info    queryable of `bridge out`: the stream description, for late joiners
 //! <prefix>/<topic>/@out     liveliness token of `bridge out` while it serves the topic
 //! ```

@@ -24,7 +24,10 @@
 //!   out` came back, and the wire sequence numbers count the gap ([`InCounters::gaps`]).
 //!
 //! Only this crate knows Zenoh; samples on the key space are the core wire format
-//! ([`syncscan_core::wire`]), one message per sample.
+//! ([`syncscan_core::wire`]): one message per sample, or, for small entries of fifo topics
+//! that were already waiting together, several whole messages back to back in one sample
+//! (wire messages are self-delimiting and 8-byte padded), which divides Zenoh's per-sample
+//! cost under a stream of small entries without waiting for anything.
 //!
 //! # Example
 //! ```no_run
@@ -103,7 +106,7 @@ pub use out::{BridgeOut, BridgeOutOptions, StreamDesc};
 pub use stats::{InCounters, OutCounters};
 
 /// Checks that `bytes` is exactly one valid syncscan wire message (what `bridge in` requires of
-/// every sample); `bytes` must be 8-byte aligned, as Multi-Buffer slots are.
+/// every message of a sample); `bytes` must be 8-byte aligned, as Multi-Buffer slots are.
 pub fn validate_message(bytes: &[u8]) -> Result<syncscan_core::wire::Header, Reject> {
     inbound::validate(bytes)
 }

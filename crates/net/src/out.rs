@@ -4,9 +4,15 @@
 //! topic's [`Qos`]: a [`FifoReader`] for `fifo` topics (every entry, in order; when the link
 //! pushes back it spills to private memory up to its bound, and counts what it loses beyond),
 //! a [`LatestReader`] for `latest` topics (only the newest entry each time the link is free).
-//! Each entry is checked to be one wire message and handed to Zenoh *without a copy*: the
-//! sample's bytes are the shared-memory lease itself (a `bytes::Bytes` owning the lease), which
-//! Zenoh releases once it has serialized the sample into its transmission batches.
+//! Each entry is checked to be one wire message. A large entry (over [`BATCH_ENTRY_MAX`]) is
+//! handed to Zenoh *without a copy*: the sample's bytes are the shared-memory lease itself (a
+//! `bytes::Bytes` owning the lease), which Zenoh releases once it has serialized the sample into
+//! its transmission batches. Small entries of a fifo topic are *batched*: the entries already
+//! waiting in the buffer when one is taken (never more; the thread does not wait for more, so
+//! batching adds no latency) are copied back to back into one sample of at most
+//! [`BATCH_BYTES`]. Wire messages are self-delimiting and 8-byte padded, so a sample is one or
+//! more whole messages; `bridge in` splits it. Under a stream of small entries this divides
+//! Zenoh's per-sample cost (routing, serialization, the receiver's dispatch) by the batch size.
 //!
 //! For late joiners each topic has a queryable on `<prefix>/<topic>/@info` answering with the
 //! stream description ([`StreamDesc`] as the attachment) and the last `SensorInfo` message seen
@@ -37,6 +43,14 @@ use crate::NetConfig;
 const WRITER_GRACE: Duration = Duration::from_secs(1);
 /// How long a reader call waits before the thread checks for shutdown.
 const POLL: Duration = Duration::from_millis(100);
+/// Entries of a fifo topic up to this size are batched with the entries waiting behind them;
+/// larger ones are sent alone, zero-copy.
+pub(crate) const BATCH_ENTRY_MAX: usize = 4096;
+/// Most bytes of one batched sample: well inside one Zenoh transport batch (64 KiB), so a
+/// batch is never fragmented.
+pub(crate) const BATCH_BYTES: usize = 32 * 1024;
+/// Most entries forwarded in one burst before the thread looks at its stop flag again.
+const BURST_MAX: usize = 4096;
 
 /// The description of a stream that `bridge out` serves to late joiners (JSON, as the
 /// attachment of the `@info` reply).
@@ -254,6 +268,7 @@ struct OutLive {
     attached: Flag,
     sent: Counter,
     sent_bytes: Counter,
+    samples: Counter,
     invalid: Counter,
     local_dropped: Counter,
     send_errors: Counter,
@@ -279,6 +294,7 @@ impl OutShared {
             attached: c.attached.get(),
             sent: c.sent.get(),
             sent_bytes: c.sent_bytes.get(),
+            samples: c.samples.get(),
             invalid: c.invalid.get(),
             local_dropped: c.local_dropped.get(),
             send_errors: c.send_errors.get(),
@@ -358,6 +374,15 @@ impl Source {
         })
     }
 
+    /// The next entry of a fifo topic if one is already waiting; `None` for latest topics.
+    fn try_next(&mut self) -> Option<Held> {
+        match self {
+            // An error is reported by the next blocking call of the thread's loop.
+            Source::Fifo(r) => r.try_next().ok().flatten().map(Held::Entry),
+            Source::Latest(_) => None,
+        }
+    }
+
     fn dropped(&self) -> u64 {
         match self {
             Source::Fifo(r) => r.dropped(),
@@ -404,7 +429,7 @@ fn forward(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, fi
             match source.next(POLL) {
                 Ok(Some(held)) => {
                     writer_gone = None;
-                    send(shared, publisher, held);
+                    forward_burst(shared, publisher, &mut source, held);
                 }
                 Ok(None) => {}
                 Err(RecvError::WriterDead { .. } | RecvError::WriterClosed { .. }) => {
@@ -445,29 +470,99 @@ pub(crate) fn check_local(bytes: &[u8]) -> Result<wire::Header, crate::Reject> {
     Ok(header)
 }
 
-fn send(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, held: Held) {
+/// Forwards `first` and the entries already waiting behind it (fifo topics): small entries
+/// batched into samples of at most [`BATCH_BYTES`], large ones alone and zero-copy.
+fn forward_burst(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, source: &mut Source, first: Held) {
+    let mut batch = Batch::default();
+    let mut next = Some(first);
+    let mut n = 0;
+    while let Some(held) = next.take() {
+        let len = held.as_ref().len();
+        if len > BATCH_ENTRY_MAX || matches!(source, Source::Latest(_)) {
+            batch.flush(shared, publisher);
+            send(shared, publisher, held);
+        } else {
+            if batch.bytes.len() + len > BATCH_BYTES {
+                batch.flush(shared, publisher);
+            }
+            batch.push(shared, held.as_ref());
+        }
+        n += 1;
+        if n < BURST_MAX {
+            next = source.try_next();
+        }
+    }
+    batch.flush(shared, publisher);
+}
+
+/// Small entries copied back to back into one sample.
+#[derive(Default)]
+struct Batch {
+    bytes: Vec<u8>,
+    entries: u64,
+}
+
+impl Batch {
+    fn push(&mut self, shared: &OutShared, entry: &[u8]) {
+        if admit(shared, entry) {
+            self.bytes.extend_from_slice(entry);
+            self.entries += 1;
+        }
+    }
+
+    /// Puts the batch (one sample; the buffer is moved into Zenoh, not copied).
+    fn flush(&mut self, shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>) {
+        if self.entries == 0 {
+            return;
+        }
+        let bytes = std::mem::take(&mut self.bytes);
+        let entries = std::mem::take(&mut self.entries);
+        put(shared, publisher, zenoh::bytes::ZBytes::from(bytes), entries);
+    }
+}
+
+/// Checks a local entry before it is sent (counted as invalid if it is not one wire message)
+/// and keeps the stream's `SensorInfo` for late joiners.
+fn admit(shared: &OutShared, bytes: &[u8]) -> bool {
     let c = &shared.counters;
-    let bytes = held.as_ref();
     let header = match check_local(bytes) {
         Ok(h) => h,
         Err(e) => {
             c.invalid.inc();
             c.last_error.set(format!("local entry is not sent: {e}"));
-            return;
+            return false;
         }
     };
     if header.msg_type == MsgType::SensorInfo {
         *lock(&shared.sensor_info) = Some(bytes.to_vec());
     }
-    let len = bytes.len() as u64;
-    let payload = zenoh::bytes::ZBytes::from(bytes::Bytes::from_owner(held));
+    true
+}
+
+/// Sends one entry alone, zero-copy: the sample owns the lease.
+fn send(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, held: Held) {
+    if !admit(shared, held.as_ref()) {
+        return;
+    }
+    put(
+        shared,
+        publisher,
+        zenoh::bytes::ZBytes::from(bytes::Bytes::from_owner(held)),
+        1,
+    );
+}
+
+fn put(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, payload: zenoh::bytes::ZBytes, entries: u64) {
+    let c = &shared.counters;
+    let len = payload.len() as u64;
     match publisher.put(payload).wait() {
         Ok(()) => {
-            c.sent.inc();
+            c.sent.add(entries);
             c.sent_bytes.add(len);
+            c.samples.inc();
         }
         Err(e) => {
-            c.send_errors.inc();
+            c.send_errors.add(entries);
             c.last_error.set(format!("put: {e}"));
         }
     }

@@ -12,16 +12,18 @@ pub struct OutCounters {
     pub qos: crate::Qos,
     /// Whether the local Multi-Buffer is open.
     pub attached: bool,
-    /// Messages put on Zenoh.
+    /// Messages (local entries) put on Zenoh.
     pub sent: u64,
     /// Bytes put on Zenoh.
     pub sent_bytes: u64,
+    /// Zenoh samples put: fewer than `sent` when small entries were batched.
+    pub samples: u64,
     /// Local entries that are not one syncscan wire message; not sent.
     pub invalid: u64,
     /// Entries the local fifo reader lost (its spill bound exceeded or lapped): the link or the
     /// remote side was slower than the producer for longer than the bound allows.
     pub local_dropped: u64,
-    /// Puts Zenoh refused.
+    /// Messages whose put Zenoh refused.
     pub send_errors: u64,
     /// Stream descriptions served to late joiners.
     pub info_served: u64,

@@ -252,6 +252,86 @@ fn malformed_and_foreign_samples_are_counted_and_rejected() {
 }
 
 #[test]
+fn a_burst_of_small_entries_is_batched_and_arrives_whole_and_in_order() {
+    let f = Fixture::new("burst");
+    let mut writer = WriterOptions::new(&f.topic).slots(4096).capacity(256).create().unwrap();
+    let out = f.out();
+    let deadline = Instant::now() + WATCHDOG;
+    while !out.stats()[0].attached {
+        assert!(Instant::now() < deadline, "bridge out never attached");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let bridge = f.bridge_in(None);
+    let mut reader = FifoReader::open(&f.remote(), FifoOptions::default()).unwrap();
+    // 2000 entries published at once (well inside the ring): bridge out finds them waiting
+    // and sends several per sample; every one arrives, validated, in order.
+    let mut payload = vec![0u8; 40];
+    for seq in 1..=2000 {
+        publish(&mut writer, &synthetic_msg(seq, &mut payload), seq);
+    }
+    let got = read_n(&mut reader, 2000);
+    assert_eq!(got, (1..=2000).map(|s| (s, MsgType::Bytes)).collect::<Vec<_>>());
+    let o = out.stats().remove(0);
+    assert_eq!((o.sent, o.local_dropped, o.invalid), (2000, 0, 0), "{o:?}");
+    assert!(o.samples < o.sent, "no batch was formed: {o:?}");
+    let s = bridge.stats().remove(0);
+    assert_eq!((s.written, s.rejected, s.gaps), (2000, 0, 0), "{s:?}");
+    assert_eq!(s.received, o.samples, "{s:?}");
+}
+
+#[test]
+fn batched_samples_are_split_and_a_bad_batch_is_rejected_whole() {
+    let f = Fixture::new("split");
+    let _writer = WriterOptions::new(&f.topic).slots(64).capacity(4096).create().unwrap();
+    let _out = f.out();
+    let rogue_socket = f.socket.with_extension("rogue");
+    let _ = std::fs::remove_file(&rogue_socket);
+    let rogue_ep = format!("unixsock-stream/{}", rogue_socket.display());
+    let rogue = zenoh::open(NetConfig::new().listen(&rogue_ep).to_zenoh().unwrap())
+        .wait()
+        .unwrap();
+    let bridge = f.bridge_in(Some(rogue_ep));
+    let mut reader = FifoReader::open(&f.remote(), FifoOptions::default()).unwrap();
+    let publisher = rogue.declare_publisher(format!("syncscan/{}", f.topic)).wait().unwrap();
+    let deadline = Instant::now() + WATCHDOG;
+    while !publisher.matching_status().wait().unwrap().matching() {
+        assert!(
+            Instant::now() < deadline,
+            "bridge in never subscribed on the rogue peer"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let encode = |seq: u64, len: usize| {
+        let mut p = vec![0u8; len];
+        let meta = Meta {
+            sensor_id: 3,
+            sequence: seq,
+            stamp: Stamp::from_nanos(seq as i64),
+            sync: SyncKind::SSynced,
+        };
+        wire::encode_to_buf(&synthetic_msg(seq, &mut p), &meta)
+            .unwrap()
+            .as_slice()
+            .to_vec()
+    };
+    // Two whole messages, then a truncated third: nothing of this sample is written.
+    let mut bad = [encode(1, 24), encode(2, 100)].concat();
+    bad.extend_from_slice(&encode(3, 24)[..40]);
+    publisher.put(bad).wait().unwrap();
+    // Three whole messages of different sizes: split, each written in order.
+    let good = [encode(1, 24), encode(2, 100), encode(3, 17)].concat();
+    publisher.put(good).wait().unwrap();
+    let got = read_n(&mut reader, 3);
+    assert_eq!(got, (1..=3).map(|s| (s, MsgType::Bytes)).collect::<Vec<_>>());
+    let s = stats_until(&bridge, "two samples", |s| s.received >= 2);
+    assert_eq!((s.received, s.rejected, s.written, s.gaps), (2, 1, 3, 0), "{s:?}");
+    assert!(reader.next_timeout(Duration::from_millis(200)).unwrap().is_none());
+    drop(publisher);
+    let _ = rogue.close().wait();
+    let _ = std::fs::remove_file(&rogue_socket);
+}
+
+#[test]
 fn access_control_from_the_config_file_is_applied() {
     // bridge in with a config whose ACL denies incoming puts: nothing is written.
     let f = Fixture::new("acl");
