@@ -138,7 +138,9 @@ receiver over a burst in which every message must arrive. Targets: syncscan late
 
   --json   print a list of rows {\"impl\": \"syncscan\"|\"zenoh\", \"payload_bytes\", \"p50_ns\",
            \"p99_ns\", \"throughput_bytes_s\"}; syncscan rows add shm_hop_p50_ns, shm_hop_p99_ns
-  --quick  a shorter run (fewer messages)
+  --quick  a shorter run (fewer messages, one round)
+  --rounds N             rounds, the two sides interleaved; every field is the median over
+                         the rounds (default 3; 1 with --quick)
   --size BYTES           only this payload size
   --only syncscan|zenoh  only one side (for profiling)";
 
@@ -166,7 +168,7 @@ pub fn run(args: &[String]) -> Res<()> {
         }
     }
     if role.is_none() {
-        if let Some(k) = kv.keys().find(|k| !["size", "only"].contains(&k.as_str())) {
+        if let Some(k) = kv.keys().find(|k| !["size", "only", "rounds"].contains(&k.as_str())) {
             return Err(format!("unknown option --{k} (see --help)").into());
         }
     }
@@ -186,7 +188,20 @@ pub fn run(args: &[String]) -> Res<()> {
                 Some(i @ ("syncscan" | "zenoh")) => Some(i.to_owned()),
                 Some(other) => return Err(format!("--only {other:?}: expected syncscan or zenoh").into()),
             };
-            coordinate(json, quick, &sizes, only.as_deref())
+            let rounds = match kv.get("rounds") {
+                None => {
+                    if quick {
+                        1
+                    } else {
+                        3
+                    }
+                }
+                Some(v) => match v.parse::<usize>() {
+                    Ok(n) if n >= 1 => n,
+                    _ => return Err(format!("--rounds {v:?}: expected a whole number of at least 1").into()),
+                },
+            };
+            coordinate(json, quick, &sizes, only.as_deref(), rounds)
         }
         Some("bridge-out") => role_bridge_out(&get("endpoint")?, &get("topic")?),
         Some("bridge-in") => role_bridge_in(&get("endpoint")?, &get("topic")?, &get("prefix")?),
@@ -195,45 +210,83 @@ pub fn run(args: &[String]) -> Res<()> {
     }
 }
 
-fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>) -> Res<()> {
+fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>, rounds: usize) -> Res<()> {
     let runs = |imp: &str| only.is_none_or(|o| o == imp);
     let steps = if runs("syncscan") { 2 } else { 0 } + u64::from(runs("zenoh"));
-    let bar = indicatif::ProgressBar::new(steps * sizes.len() as u64);
+    let bar = indicatif::ProgressBar::new(steps * (sizes.len() * rounds) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ({elapsed})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut rows = Vec::new();
-    for &size in sizes {
-        let p = plan(size, quick);
-        if runs("syncscan") {
-            bar.set_message(format!("shared-memory hop, {size} B"));
-            let hop = bench_shm_hop(size, p).map_err(|e| format!("shm hop, {size} B: {e}"))?;
-            bar.inc(1);
-            bar.set_message(format!("syncscan bridge, {size} B"));
-            let mut s = bench_syncscan(size, p).map_err(|e| format!("syncscan, {size} B: {e}"))?;
-            (s.shm_hop_p50_ns, s.shm_hop_p99_ns) = (Some(hop.0), Some(hop.1));
-            bar.inc(1);
-            rows.push(s);
+    // Rounds interleave the two sides, so that a disturbance of the machine hits both alike.
+    let mut all: Vec<Vec<Row>> = Vec::new();
+    for round in 1..=rounds {
+        let mut rows = Vec::new();
+        for &size in sizes {
+            let p = plan(size, quick);
+            if runs("syncscan") {
+                bar.set_message(format!("round {round}: shared-memory hop, {size} B"));
+                let hop = bench_shm_hop(size, p).map_err(|e| format!("shm hop, {size} B: {e}"))?;
+                bar.inc(1);
+                bar.set_message(format!("round {round}: syncscan bridge, {size} B"));
+                let mut s = bench_syncscan(size, p).map_err(|e| format!("syncscan, {size} B: {e}"))?;
+                (s.shm_hop_p50_ns, s.shm_hop_p99_ns) = (Some(hop.0), Some(hop.1));
+                bar.inc(1);
+                rows.push(s);
+            }
+            if runs("zenoh") {
+                bar.set_message(format!("round {round}: raw zenoh, {size} B"));
+                let z = bench_zenoh(size, p).map_err(|e| format!("raw zenoh, {size} B: {e}"))?;
+                bar.inc(1);
+                rows.push(z);
+            }
         }
-        if runs("zenoh") {
-            bar.set_message(format!("raw zenoh, {size} B"));
-            let z = bench_zenoh(size, p).map_err(|e| format!("raw zenoh, {size} B: {e}"))?;
-            bar.inc(1);
-            rows.push(z);
-        }
+        all.push(rows);
     }
+    let rows = median_rows(&all);
     bar.finish_and_clear();
     if json {
         println!("{}", serde_json::to_string(&rows)?);
         return Ok(());
     }
     print!("{}", report(&rows));
+    println!("(medians of {rounds} interleaved round(s))");
     println!(
         "machine: {} cores; zenoh 1.10 over tcp/127.0.0.1; one-way latency from CLOCK_MONOTONIC stamps",
         cores()
     );
     Ok(())
+}
+
+/// Each field the median over the rounds (rounds hold the same rows in the same order).
+fn median_rows(rounds: &[Vec<Row>]) -> Vec<Row> {
+    let Some(first) = rounds.first() else {
+        return Vec::new();
+    };
+    let med_u = |mut v: Vec<u64>| {
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    (0..first.len())
+        .map(|i| {
+            let col: Vec<&Row> = rounds.iter().map(|r| &r[i]).collect();
+            let mut thr: Vec<f64> = col.iter().map(|r| r.throughput_bytes_s).collect();
+            thr.sort_by(f64::total_cmp);
+            let opt = |f: fn(&Row) -> Option<u64>| {
+                let v: Option<Vec<u64>> = col.iter().map(|r| f(r)).collect();
+                v.map(med_u)
+            };
+            Row {
+                imp: first[i].imp.clone(),
+                payload_bytes: first[i].payload_bytes,
+                p50_ns: med_u(col.iter().map(|r| r.p50_ns).collect()),
+                p99_ns: med_u(col.iter().map(|r| r.p99_ns).collect()),
+                throughput_bytes_s: thr[thr.len() / 2],
+                shm_hop_p50_ns: opt(|r| r.shm_hop_p50_ns),
+                shm_hop_p99_ns: opt(|r| r.shm_hop_p99_ns),
+            }
+        })
+        .collect()
 }
 
 /// The human-readable table and the ratios against the targets.
@@ -1148,6 +1201,29 @@ mod tests {
     }
 
     #[test]
+    fn rounds_give_the_median_of_every_field() {
+        let row = |p50: u64, thr: f64, hop: u64| Row {
+            imp: "syncscan".into(),
+            payload_bytes: 16,
+            p50_ns: p50,
+            p99_ns: p50 + 1,
+            throughput_bytes_s: thr,
+            shm_hop_p50_ns: Some(hop),
+            shm_hop_p99_ns: None,
+        };
+        let m = median_rows(&[vec![row(30, 1.0, 7)], vec![row(10, 3.0, 9)], vec![row(20, 2.0, 8)]]);
+        assert_eq!(
+            m,
+            vec![Row {
+                p99_ns: 21,
+                shm_hop_p99_ns: None,
+                ..row(20, 2.0, 8)
+            }]
+        );
+        assert!(median_rows(&[]).is_empty());
+    }
+
+    #[test]
     fn arguments_are_checked() {
         let args = |a: &[&str]| a.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
         assert!(run(&args(&["--bogus", "1"])).is_err());
@@ -1155,6 +1231,9 @@ mod tests {
         assert!(run(&args(&["--role", "nonsense"])).is_err());
         assert!(run(&args(&["--role", "zenoh-sub", "--endpoint", "tcp/127.0.0.1:1"])).is_err());
         assert!(run(&args(&["--role"])).is_err());
+        assert!(run(&args(&["--rounds", "0"])).is_err());
+        assert!(run(&args(&["--only", "iceoryx2"])).is_err());
+        assert!(run(&args(&["--size", "big"])).is_err());
         assert!(run(&args(&["--help"])).is_ok());
     }
 }
