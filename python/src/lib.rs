@@ -30,6 +30,7 @@ use pyo3::prelude::*;
 fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::register(m)?;
     m.add_class::<writer::Writer>()?;
+    m.add_class::<writer::Loan>()?;
     m.add_class::<reader::Entry>()?;
     m.add_class::<reader::Pin>()?;
     m.add_class::<reader::SyncReader>()?;

@@ -1,24 +1,134 @@
-//! `Writer`: the Python face of `syncscan_shm::Writer`.
+//! `Writer`: the Python face of `syncscan_shm::Writer`, and `Loan`, a slot filled in place.
 
-use crate::error::{closed, ToPyErr};
+use crate::error::{closed, LoanError, PublishError, ToPyErr};
 use pyo3::buffer::PyBuffer;
+use pyo3::exceptions::{PyBufferError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use std::ffi::{c_int, c_void};
+use std::ptr::NonNull;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use syncscan_core::Stamp;
+
+/// The shm writer, boxed and held through a raw pointer so that an open [`OpenLoan`] (which
+/// borrows it for `'static`) and the `Writer` can live side by side in one Python object.
+struct RawWriter(NonNull<syncscan_shm::Writer>);
+
+// SAFETY: `syncscan_shm::Writer` is `Send` (it is moved between threads by the sensors' bridge);
+// `RawWriter` uniquely owns it (made by `Box::into_raw`, freed once in `Writer::free`), so
+// sending the pointer is sending the owned writer.
+unsafe impl Send for RawWriter {}
+
+// SAFETY: a shared `&RawWriter` gives no access to the writer: it is dereferenced only through
+// `&mut Writer` (`Writer::get`, `Writer::loan`, `Writer::free`), so sharing it shares nothing.
+unsafe impl Sync for RawWriter {}
+
+/// What a `Writer` and the `Loan` handle it gave out share (both only touch it holding the GIL).
+#[derive(Default)]
+struct LoanShared {
+    /// The slot is still claimed (not yet published or abandoned): exporting views is allowed.
+    open: AtomicBool,
+    /// The handle object was garbage collected (no view can exist any more).
+    handle_dropped: AtomicBool,
+    /// Buffers of the slot currently exported (memoryviews and numpy arrays alive).
+    exports: AtomicUsize,
+}
+
+/// The slot currently loaned to Python. `loan` borrows the `RawWriter` of the same `Writer`.
+struct OpenLoan {
+    loan: syncscan_shm::Loan<'static>,
+    shared: Arc<LoanShared>,
+}
 
 /// The single writer of a Multi-Buffer `/dev/shm/syncscan.<topic>`.
 ///
 /// `Writer(topic, slots=8, capacity=1<<20)` creates (or takes over) the segment. `publish(data,
 /// stamp_ns)` copies a bytes-like object (any C-contiguous buffer; numpy arrays included) into a
-/// free slot and makes it visible to readers. The writer never waits for a reader. Use as a
-/// context manager or call `close()`; readers then see `RecvError` (writer closed).
+/// free slot and makes it visible to readers; `loan(nbytes, stamp_ns)` gives a slot to fill in
+/// place (no copy) and publishes it at the end of its `with` block. The writer never waits for a
+/// reader. Use as a context manager or call `close()`; readers then see `RecvError`.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Writer {
-    inner: Option<syncscan_shm::Writer>,
+    /// Dropped before `raw` is freed (see [`Writer::free`]): it borrows `*raw`.
+    loan: Option<OpenLoan>,
+    raw: Option<RawWriter>,
+    topic: String,
+    segment: String,
+    capacity: usize,
+    slots: u32,
 }
 
 impl Writer {
+    /// Gives back a loan whose handle died (the slot is abandoned, nothing published).
+    fn reap_loan(&mut self) {
+        if let Some(l) = &self.loan {
+            if l.shared.handle_dropped.load(Ordering::Relaxed) {
+                l.shared.open.store(false, Ordering::Relaxed);
+                self.loan = None;
+            }
+        }
+    }
+
     fn get(&mut self) -> PyResult<&mut syncscan_shm::Writer> {
-        self.inner.as_mut().ok_or_else(|| closed("writer"))
+        self.reap_loan();
+        if let Some(l) = &self.loan {
+            return Err(LoanError::new_err(format!(
+                "{}: a loan of entry {} is open; publish or abandon it first",
+                self.segment,
+                l.loan.seq()
+            )));
+        }
+        let raw = self.raw.as_ref().ok_or_else(|| closed("writer"))?;
+        // SAFETY: `raw` came from `Box::into_raw` and is freed only in `free`, which takes it out
+        // of `self.raw` first; no loan borrows it (checked above), and `&mut self` makes this the
+        // only reference for the returned borrow's lifetime.
+        Ok(unsafe { &mut *raw.0.as_ptr() })
+    }
+
+    /// Abandons an open loan (if its views are gone) and frees the shm writer.
+    fn free(&mut self) -> PyResult<()> {
+        if let Some(l) = &self.loan {
+            let views = l.shared.exports.load(Ordering::Relaxed);
+            if views > 0 && !l.shared.handle_dropped.load(Ordering::Relaxed) {
+                return Err(LoanError::new_err(format!(
+                    "{}: cannot close while {views} view(s) of the loaned slot (entry {}) are alive",
+                    self.segment,
+                    l.loan.seq()
+                )));
+            }
+            l.shared.open.store(false, Ordering::Relaxed);
+        }
+        // The loan borrows the writer: drop it (abandoning the slot) before freeing the writer.
+        self.loan = None;
+        if let Some(raw) = self.raw.take() {
+            // SAFETY: `raw` came from `Box::into_raw` and was just taken out of `self.raw`, so this
+            // is the only release; no loan borrows it any more (dropped above).
+            drop(unsafe { Box::from_raw(raw.0.as_ptr()) });
+        }
+        Ok(())
+    }
+
+    /// Publishes or abandons the loan `shared` names, if it is still the open one.
+    fn finish_loan(&mut self, shared: &Arc<LoanShared>, publish: Option<(usize, Stamp)>) -> PyResult<Option<u64>> {
+        match &self.loan {
+            Some(l) if Arc::ptr_eq(&l.shared, shared) => {}
+            _ => return Err(closed("loan (already published, abandoned or its writer closed)")),
+        }
+        let l = self.loan.take().expect("checked above");
+        l.shared.open.store(false, Ordering::Relaxed);
+        match publish {
+            Some((len, stamp)) => l.loan.publish(len, stamp).map(Some).map_err(ToPyErr::to_py),
+            None => Ok(None),
+        }
+    }
+}
+
+impl Drop for Writer {
+    fn drop(&mut self) {
+        // A view of a loaned slot keeps its handle, and the handle keeps this writer, alive: so
+        // no view exists here and `free` cannot refuse.
+        let _ = self.free();
     }
 }
 
@@ -34,12 +144,20 @@ impl Writer {
             .group_access(group_access);
         // Creation may wait briefly for a takeover; release the GIL meanwhile.
         let inner = py.allow_threads(|| options.create()).map_err(ToPyErr::to_py)?;
-        Ok(Writer { inner: Some(inner) })
+        Ok(Writer {
+            topic: inner.topic().to_owned(),
+            segment: inner.segment().to_owned(),
+            capacity: inner.capacity(),
+            slots: inner.slots(),
+            loan: None,
+            raw: Some(RawWriter(NonNull::from(Box::leak(Box::new(inner))))),
+        })
     }
 
     /// Publishes one entry: copies `data` (a C-contiguous bytes-like object, e.g. `bytes` or a
     /// numpy array) into a slot. Returns the entry's sequence number. Raises `PublishError` if
-    /// `data` is larger than `capacity`, `TypeError`/`ValueError` for a non-contiguous buffer.
+    /// `data` is larger than `capacity`, `TypeError`/`ValueError` for a non-contiguous buffer,
+    /// `LoanError` while a loan is open.
     #[pyo3(signature = (data, stamp_ns = 0))]
     fn publish(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>, stamp_ns: i64) -> PyResult<u64> {
         let writer = self.get()?;
@@ -56,37 +174,89 @@ impl Writer {
             .map_err(ToPyErr::to_py)
     }
 
+    /// Loans a free slot to fill in place: `with writer.loan(nbytes) as buf:` gives `buf`, a
+    /// writable `memoryview` of `nbytes` bytes (default: the capacity) viewing the slot itself
+    /// (no copy); the entry is published at the end of the block (`loan.nbytes` bytes, stamped
+    /// `loan.stamp_ns`) and abandoned if the block raises. See `Loan` for views and errors.
+    /// Raises `PublishError` if `nbytes` exceeds the capacity, `LoanError` if every slot is
+    /// leased or a loan is already open. Never waits.
+    #[pyo3(signature = (nbytes = None, stamp_ns = 0))]
+    fn loan(slf: &Bound<'_, Self>, nbytes: Option<usize>, stamp_ns: i64) -> PyResult<Loan> {
+        let mut this = slf.borrow_mut();
+        let capacity = this.capacity;
+        let nbytes = nbytes.unwrap_or(capacity);
+        if nbytes > capacity {
+            return Err(PublishError::new_err(format!(
+                "{}: a loan of {nbytes} bytes exceeds the slot capacity of {capacity} bytes",
+                this.segment
+            )));
+        }
+        this.get()?;
+        let raw = this.raw.as_ref().ok_or_else(|| closed("writer"))?.0;
+        // SAFETY: `raw` is the live boxed writer (see `get`, which just checked that no loan
+        // borrows it). The `'static` borrow is confined to the `OpenLoan` stored in `this.loan`:
+        // every other access to the writer goes through `get`, which refuses while a loan is open,
+        // and `free` drops the loan before the box, so the borrow never overlaps another use and
+        // never outlives the writer.
+        let writer: &'static mut syncscan_shm::Writer = unsafe { &mut *raw.as_ptr() };
+        let mut loan = writer.loan().map_err(ToPyErr::to_py)?;
+        let seq = loan.seq();
+        let ptr = loan.buf_mut().as_mut_ptr() as usize;
+        let shared = Arc::new(LoanShared::default());
+        shared.open.store(true, Ordering::Relaxed);
+        let segment = this.segment.clone();
+        this.loan = Some(OpenLoan {
+            loan,
+            shared: Arc::clone(&shared),
+        });
+        drop(this);
+        Ok(Loan {
+            writer: slf.clone().unbind(),
+            shared,
+            ptr,
+            capacity,
+            seq,
+            segment,
+            state: Mutex::new(LoanState {
+                nbytes,
+                view_len: nbytes,
+                stamp_ns,
+                view: None,
+            }),
+        })
+    }
+
     /// The topic name.
     #[getter]
-    fn topic(&mut self) -> PyResult<String> {
-        Ok(self.get()?.topic().to_owned())
+    fn topic(&self) -> String {
+        self.topic.clone()
     }
 
     /// The segment path (`/dev/shm/syncscan.<topic>`).
     #[getter]
-    fn segment(&mut self) -> PyResult<String> {
-        Ok(self.get()?.segment().to_owned())
+    fn segment(&self) -> String {
+        self.segment.clone()
     }
 
     /// Bytes per slot: the largest entry.
     #[getter]
-    fn capacity(&mut self) -> PyResult<usize> {
-        Ok(self.get()?.capacity())
+    fn capacity(&self) -> usize {
+        self.capacity
     }
 
     /// Number of slots.
     #[getter]
-    fn slots(&mut self) -> PyResult<u32> {
-        Ok(self.get()?.slots())
+    fn slots(&self) -> u32 {
+        self.slots
     }
 
-    /// Entries published so far.
+    /// Entries published so far (`LoanError` while a loan is open).
     #[getter]
     fn written(&mut self) -> PyResult<u64> {
         Ok(self.get()?.written())
     }
 
-    /// Slots currently leased by readers.
+    /// Slots currently leased by readers (`LoanError` while a loan is open).
     #[getter]
     fn busy_slots(&mut self) -> PyResult<u32> {
         Ok(self.get()?.busy_slots())
@@ -95,12 +265,13 @@ impl Writer {
     /// Whether `close()` was called.
     #[getter]
     fn closed(&self) -> bool {
-        self.inner.is_none()
+        self.raw.is_none()
     }
 
-    /// Closes the writer: readers see the writer closed. Idempotent.
-    fn close(&mut self) {
-        self.inner = None;
+    /// Closes the writer: readers see the writer closed. An open loan is abandoned; raises
+    /// `LoanError` (and stays open) while views of a loaned slot are alive. Idempotent.
+    fn close(&mut self) -> PyResult<()> {
+        self.free()
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -108,21 +279,350 @@ impl Writer {
     }
 
     #[pyo3(signature = (*_args))]
-    fn __exit__(&mut self, _args: &Bound<'_, pyo3::types::PyTuple>) -> bool {
-        self.close();
-        false
+    fn __exit__(&mut self, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+        self.close()?;
+        Ok(false)
     }
 
     fn __repr__(&self) -> String {
-        match &self.inner {
-            Some(w) => format!(
+        match &self.raw {
+            Some(_) => format!(
                 "Writer(topic={:?}, slots={}, capacity={})",
-                w.topic(),
-                w.slots(),
-                w.capacity()
+                self.topic, self.slots, self.capacity
             ),
             None => "Writer(closed)".to_owned(),
         }
+    }
+}
+
+struct LoanState {
+    /// Bytes published at the end of the block.
+    nbytes: usize,
+    /// Length of the `memoryview` given by `__enter__`.
+    view_len: usize,
+    stamp_ns: i64,
+    /// The `memoryview` given by `__enter__`, released (invalidated) when the loan ends.
+    view: Option<Py<PyAny>>,
+}
+
+/// A slot loaned by `Writer.loan()`, filled in place and published at the end of its block.
+///
+/// ```python
+/// with writer.loan(nbytes, stamp_ns=t) as buf:     # buf: writable memoryview of the slot
+///     np.frombuffer(buf, np.float32)[:] = ranges.ravel()
+/// # published here (abandoned if the block raised)
+/// ```
+///
+/// **Views never outlive the loan.** The `memoryview` given by the block is *released* when the
+/// loan ends, so using it afterwards raises `ValueError` (invalidated). Every other view of the
+/// slot (a numpy array made from `buf` or by `loan.array()`, a slice, a memoryview of those)
+/// holds a buffer export of the loan, which is counted: if any is still alive when the block ends
+/// (or at `publish()`/`abandon()`), the loan is **refused**: nothing is published, the slot stays
+/// claimed, and `LoanError` names the number of live views. Delete them and call `publish()` or
+/// `abandon()`; if the handle itself is dropped, the slot is abandoned. While a loan is open the
+/// writer refuses `publish`, `loan` and `written` with `LoanError`.
+#[pyclass(module = "syncscan._syncscan", frozen)]
+pub struct Loan {
+    writer: Py<Writer>,
+    shared: Arc<LoanShared>,
+    /// Address of the slot's data area (valid while `shared.open`).
+    ptr: usize,
+    capacity: usize,
+    seq: u64,
+    segment: String,
+    state: Mutex<LoanState>,
+}
+
+impl Drop for Loan {
+    fn drop(&mut self) {
+        // No view can be alive (views keep the handle alive); the writer abandons the slot the
+        // next time it is used or closed.
+        self.shared.handle_dropped.store(true, Ordering::Relaxed);
+    }
+}
+
+impl Loan {
+    fn state(&self) -> std::sync::MutexGuard<'_, LoanState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn check_open(&self) -> PyResult<()> {
+        if self.shared.open.load(Ordering::Relaxed) {
+            Ok(())
+        } else {
+            Err(closed(&format!(
+                "loan of entry {} on {} (published, abandoned or its writer closed)",
+                self.seq, self.segment
+            )))
+        }
+    }
+
+    /// Releases the block's memoryview and refuses if any view of the slot is still alive.
+    fn end_views(&self, py: Python<'_>) -> PyResult<()> {
+        let view = self.state().view.take();
+        if let Some(v) = view {
+            if let Err(e) = v.bind(py).call_method0("release") {
+                // Something holds an export of the memoryview itself (e.g. ctypes.from_buffer).
+                self.state().view = Some(v);
+                return Err(LoanError::new_err(format!(
+                    "{}: loan of entry {} refused: its memoryview is still exported ({e}); nothing \
+                     was published and the slot stays claimed",
+                    self.segment, self.seq
+                )));
+            }
+        }
+        let views = self.shared.exports.load(Ordering::Relaxed);
+        if views > 0 {
+            return Err(LoanError::new_err(format!(
+                "{}: loan of entry {} refused: {views} view(s) of the slot are still alive; nothing \
+                 was published and the slot stays claimed: delete them, then call publish() or abandon()",
+                self.segment, self.seq
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl Loan {
+    /// Exports the slot's first `capacity` bytes as a writable, 1-D, unsigned-byte buffer.
+    ///
+    /// # Safety
+    /// Called by CPython with a valid `view` to fill, per the buffer protocol.
+    unsafe fn __getbuffer__(slf: Bound<'_, Self>, view: *mut pyo3::ffi::Py_buffer, flags: c_int) -> PyResult<()> {
+        if view.is_null() {
+            return Err(PyBufferError::new_err("null view"));
+        }
+        let this = slf.get();
+        if !this.shared.open.load(Ordering::Relaxed) {
+            return Err(PyBufferError::new_err(format!(
+                "loan of entry {} on {} has ended; its slot cannot be viewed",
+                this.seq, this.segment
+            )));
+        }
+        this.shared.exports.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: `view` is non-null and points to a Py_buffer CPython lets us fill. `obj` takes
+        // a strong reference to the Loan, which keeps the writer (and so the mapping) alive until
+        // CPython releases the view. `buf`/`len` are the claimed slot's data area (`capacity`
+        // bytes inside the mapping); the slot stays claimed while the export count is non-zero
+        // (publish, abandon and close refuse), so no reader sees it and the writer never reuses it
+        // while this view exists. `shape`/`strides` point into the view itself, as CPython allows
+        // for 1-D buffers; `format` points to a static C string.
+        unsafe {
+            (*view).obj = slf.clone().into_any().into_ptr();
+            (*view).buf = this.ptr as *mut c_void;
+            (*view).len = this.capacity as isize;
+            (*view).readonly = 0;
+            (*view).itemsize = 1;
+            (*view).format = if flags & pyo3::ffi::PyBUF_FORMAT == pyo3::ffi::PyBUF_FORMAT {
+                c"B".as_ptr() as *mut _
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).ndim = 1;
+            (*view).shape = if flags & pyo3::ffi::PyBUF_ND == pyo3::ffi::PyBUF_ND {
+                &mut (*view).len
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).strides = if flags & pyo3::ffi::PyBUF_STRIDES == pyo3::ffi::PyBUF_STRIDES {
+                &mut (*view).itemsize
+            } else {
+                std::ptr::null_mut()
+            };
+            (*view).suboffsets = std::ptr::null_mut();
+            (*view).internal = std::ptr::null_mut();
+        }
+        Ok(())
+    }
+
+    /// Counts the export as gone; CPython drops the reference in `view.obj`.
+    ///
+    /// # Safety
+    /// Called by CPython per the buffer protocol, once per successful `__getbuffer__`.
+    unsafe fn __releasebuffer__(&self, _view: *mut pyo3::ffi::Py_buffer) {
+        self.shared.exports.fetch_sub(1, Ordering::Relaxed);
+    }
+
+    /// The writable `memoryview` of the slot's first `nbytes` bytes; released when the loan ends.
+    fn __enter__(slf: &Bound<'_, Self>) -> PyResult<Py<PyAny>> {
+        let py = slf.py();
+        let this = slf.get();
+        this.check_open()?;
+        if let Some(v) = &this.state().view {
+            return Ok(v.clone_ref(py));
+        }
+        let len = this.state().view_len;
+        let full = py.import("builtins")?.getattr("memoryview")?.call1((slf,))?;
+        let view = full.get_item(pyo3::types::PySlice::new(py, 0, len as isize, 1))?;
+        full.call_method0("release")?;
+        this.state().view = Some(view.clone().unbind());
+        Ok(view.unbind())
+    }
+
+    /// Publishes the entry, or abandons it if the block raised (see the class docs for views).
+    #[pyo3(signature = (exc_type = None, _exc = None, _tb = None))]
+    fn __exit__(
+        slf: &Bound<'_, Self>,
+        exc_type: Option<&Bound<'_, PyAny>>,
+        _exc: Option<&Bound<'_, PyAny>>,
+        _tb: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<bool> {
+        let this = slf.get();
+        if !this.shared.open.load(Ordering::Relaxed) {
+            // Published or abandoned inside the block: nothing left to do.
+            return Ok(false);
+        }
+        match exc_type {
+            Some(t) if !t.is_none() => Loan::abandon(slf)?,
+            _ => {
+                Loan::publish(slf, None, None)?;
+            }
+        }
+        Ok(false)
+    }
+
+    /// A writable numpy array of `dtype` and `shape` viewing the slot from `offset` (no copy).
+    /// It counts as a view of the loan (see the class docs): delete it before the block ends.
+    /// Raises `ValueError` if it does not fit the capacity or `offset` is misaligned.
+    #[pyo3(signature = (dtype, shape, offset = 0))]
+    fn array<'py>(
+        slf: &Bound<'py, Self>,
+        dtype: &Bound<'py, PyAny>,
+        shape: Vec<usize>,
+        offset: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let py = slf.py();
+        let this = slf.get();
+        this.check_open()?;
+        let numpy = py.import("numpy")?;
+        let dtype = numpy.getattr("dtype")?.call1((dtype,))?;
+        let itemsize: usize = dtype.getattr("itemsize")?.extract()?;
+        let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        let needed = count
+            .and_then(|c| c.checked_mul(itemsize))
+            .and_then(|b| b.checked_add(offset));
+        match needed {
+            Some(n) if n <= this.capacity => {}
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "shape {shape:?} of {dtype} from offset {offset} does not fit the slot's {} bytes",
+                    this.capacity
+                )))
+            }
+        }
+        if itemsize > 0 && offset % itemsize != 0 {
+            return Err(PyValueError::new_err(format!(
+                "offset {offset} is not a multiple of the item size {itemsize}"
+            )));
+        }
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("dtype", &dtype)?;
+        kwargs.set_item("count", count.unwrap_or(0))?;
+        kwargs.set_item("offset", offset)?;
+        let flat = numpy.getattr("frombuffer")?.call((slf,), Some(&kwargs))?;
+        flat.call_method1("reshape", (PyTuple::new(py, &shape)?,))
+    }
+
+    /// Publishes the first `nbytes` bytes (default `loan.nbytes`) with `stamp_ns` (default
+    /// `loan.stamp_ns`); returns the sequence number. Raises `LoanError` if views are alive
+    /// (nothing published, the loan stays open), `PublishError` if `nbytes` exceeds the capacity.
+    #[pyo3(signature = (nbytes = None, stamp_ns = None))]
+    fn publish(slf: &Bound<'_, Self>, nbytes: Option<usize>, stamp_ns: Option<i64>) -> PyResult<u64> {
+        let py = slf.py();
+        let this = slf.get();
+        this.check_open()?;
+        let (len, stamp) = {
+            let s = this.state();
+            (nbytes.unwrap_or(s.nbytes), stamp_ns.unwrap_or(s.stamp_ns))
+        };
+        if len > this.capacity {
+            return Err(PublishError::new_err(format!(
+                "{}: cannot publish {len} bytes, the slot capacity is {} bytes (the loan stays open)",
+                this.segment, this.capacity
+            )));
+        }
+        this.end_views(py)?;
+        let seq = this
+            .writer
+            .bind(py)
+            .borrow_mut()
+            .finish_loan(&this.shared, Some((len, Stamp::from_nanos(stamp))))?;
+        Ok(seq.unwrap_or(this.seq))
+    }
+
+    /// Gives the slot back without publishing. Raises `LoanError` if views are alive.
+    fn abandon(slf: &Bound<'_, Self>) -> PyResult<()> {
+        let py = slf.py();
+        let this = slf.get();
+        this.check_open()?;
+        this.end_views(py)?;
+        this.writer.bind(py).borrow_mut().finish_loan(&this.shared, None)?;
+        Ok(())
+    }
+
+    /// The sequence number the entry gets when published.
+    #[getter]
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// Slot capacity in bytes (the most `nbytes` can be).
+    #[getter]
+    fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Bytes published at the end of the block (settable, at most `capacity`).
+    #[getter]
+    fn get_nbytes(&self) -> usize {
+        self.state().nbytes
+    }
+
+    #[setter]
+    fn set_nbytes(&self, nbytes: usize) -> PyResult<()> {
+        if nbytes > self.capacity {
+            return Err(PublishError::new_err(format!(
+                "{}: nbytes {nbytes} exceeds the slot capacity of {} bytes",
+                self.segment, self.capacity
+            )));
+        }
+        self.state().nbytes = nbytes;
+        Ok(())
+    }
+
+    /// The entry's stamp, nanoseconds of the global clock (settable).
+    #[getter]
+    fn get_stamp_ns(&self) -> i64 {
+        self.state().stamp_ns
+    }
+
+    #[setter]
+    fn set_stamp_ns(&self, stamp_ns: i64) {
+        self.state().stamp_ns = stamp_ns;
+    }
+
+    /// Whether the slot is still claimed (not yet published or abandoned).
+    #[getter]
+    fn open(&self) -> bool {
+        self.shared.open.load(Ordering::Relaxed)
+    }
+
+    /// Views of the slot currently alive (memoryviews and numpy arrays).
+    #[getter]
+    fn views(&self) -> usize {
+        self.shared.exports.load(Ordering::Relaxed)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Loan(seq={}, capacity={}, nbytes={}, open={}, views={})",
+            self.seq,
+            self.capacity,
+            self.state().nbytes,
+            self.open(),
+            self.views()
+        )
     }
 }
 
