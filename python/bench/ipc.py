@@ -1,12 +1,15 @@
 """Python-to-Python IPC latency across two processes: syncscan Multi-Buffers next to iceoryx2.
 
-    python bench/ipc.py [--json] [--iterations N]
+    python bench/ipc.py [--json] [--iterations N] [--path loan|publish]
 
 Each run is a ping-pong between this process and a child process (`--role echo`): the pinger
 publishes an entry of `payload_bytes`, the echo process receives it and publishes an entry of the
 same size back. One-way latency is half the round trip. Both implementations poll (syncscan:
 `SyncReader(spin=True)`; iceoryx2: `subscriber.receive()` in a loop), copy the payload into a
 loaned shared-memory sample with one memmove, and drop the received sample without copying it.
+syncscan fills its slot through `Writer.loan()` (`--path loan`, the default: `buf[:] = payload`
+into the loaned slot, as iceoryx2's memmove into its loaned sample) or `Writer.publish(payload)`
+(`--path publish`); its rows carry `"path"`.
 `--json` prints one line: a list of rows {"impl", "payload_bytes", "p50_ns", "p99_ns"}.
 This is a benchmark, not a test: it asserts nothing about time.
 """
@@ -30,7 +33,7 @@ def _percentile(samples, q):
 # ---------------------------------------------------------------- syncscan
 
 
-def _syncscan_endpoints(out_topic, in_topic, size):
+def _syncscan_endpoints(out_topic, in_topic, size, path):
     import syncscan
 
     writer = syncscan.Writer(out_topic, slots=4, capacity=size)
@@ -38,8 +41,13 @@ def _syncscan_endpoints(out_topic, in_topic, size):
     reader = syncscan.SyncReader(in_topic, spin=True)
     payload = os.urandom(size)
 
-    def send():
-        writer.publish(payload)
+    if path == "loan":
+        def send():
+            with writer.loan(size) as buf:
+                buf[:] = payload
+    else:
+        def send():
+            writer.publish(payload)
 
     def recv(timeout):
         entry = reader.next(timeout)
@@ -96,9 +104,9 @@ def _iceoryx2_endpoints(out_topic, in_topic, size):
     return send, recv, close, (node, out_svc, in_svc, publisher, subscriber)
 
 
-def endpoints(impl, out_topic, in_topic, size):
+def endpoints(impl, out_topic, in_topic, size, path):
     if impl == "syncscan":
-        return _syncscan_endpoints(out_topic, in_topic, size)
+        return _syncscan_endpoints(out_topic, in_topic, size, path)
     send, recv, close, _keep = _iceoryx2_endpoints(out_topic, in_topic, size)
     endpoints._keep = _keep  # keep the node and ports alive
     return send, recv, close
@@ -107,8 +115,8 @@ def endpoints(impl, out_topic, in_topic, size):
 # ---------------------------------------------------------------- roles
 
 
-def echo(impl, ping, pong, size):
-    send, recv, close = endpoints(impl, pong, ping, size)
+def echo(impl, ping, pong, size, path):
+    send, recv, close = endpoints(impl, pong, ping, size, path)
     idle_since = time.monotonic()
     while time.monotonic() - idle_since < 5.0:
         try:
@@ -121,15 +129,15 @@ def echo(impl, ping, pong, size):
     close()
 
 
-def ping(impl, size, iterations):
+def ping(impl, size, iterations, path):
     tag = f"{os.getpid()}-{impl}-{size}"
     ping_topic, pong_topic = f"bench-ping-{tag}", f"bench-pong-{tag}"
     child = subprocess.Popen(
         [sys.executable, __file__, "--role", "echo", "--impl", impl, "--size", str(size),
-         "--ping", ping_topic, "--pong", pong_topic]
+         "--ping", ping_topic, "--pong", pong_topic, "--path", path]
     )
     try:
-        send, recv, close = endpoints(impl, ping_topic, pong_topic, size)
+        send, recv, close = endpoints(impl, ping_topic, pong_topic, size, path)
         # Warm up until the echo process answers (it sees only entries sent after it attached).
         while True:
             send()
@@ -148,13 +156,16 @@ def ping(impl, size, iterations):
         close()
     finally:
         child.wait(timeout=60)
-    for path in (f"/dev/shm/syncscan.{ping_topic}", f"/dev/shm/syncscan.{pong_topic}"):
+    for seg in (f"/dev/shm/syncscan.{ping_topic}", f"/dev/shm/syncscan.{pong_topic}"):
         try:
-            os.unlink(path)
+            os.unlink(seg)
         except FileNotFoundError:
             pass
-    return {"impl": impl, "payload_bytes": size,
-            "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
+    row = {"impl": impl, "payload_bytes": size,
+           "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
+    if impl == "syncscan":
+        row["path"] = path
+    return row
 
 
 def main():
@@ -162,23 +173,25 @@ def main():
     ap.add_argument("--json", action="store_true", help="print one JSON line")
     ap.add_argument("--iterations", type=int, default=2000)
     ap.add_argument("--impl", choices=["syncscan", "iceoryx2"], action="append")
+    ap.add_argument("--path", choices=["loan", "publish"], default="loan",
+                    help="how syncscan fills its slot (default: loan, in place)")
     ap.add_argument("--role", default="ping", help=argparse.SUPPRESS)
     ap.add_argument("--size", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ping", help=argparse.SUPPRESS)
     ap.add_argument("--pong", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.role == "echo":
-        echo(a.impl[0], a.ping, a.pong, a.size)
+        echo(a.impl[0], a.ping, a.pong, a.size, a.path)
         return
     impls = a.impl or ["syncscan", "iceoryx2"]
     rows = []
     for size in SIZES:
         for impl in impls:
             iterations = a.iterations if size <= 4096 else max(50, a.iterations // 10)
-            rows.append(ping(impl, size, iterations))
+            rows.append(ping(impl, size, iterations, a.path))
             if not a.json:
                 r = rows[-1]
-                print(f"{r['impl']:>9} {r['payload_bytes']:>9} B  p50 {r['p50_ns']:>9} ns  p99 {r['p99_ns']:>9} ns")
+                print(f"{r['impl']:>9} {r.get('path', ''):>7} {r['payload_bytes']:>9} B  p50 {r['p50_ns']:>9} ns  p99 {r['p99_ns']:>9} ns")
     if a.json:
         print(json.dumps(rows))
 
