@@ -17,6 +17,9 @@
 #![deny(missing_docs)]
 
 mod error;
+mod fuse;
+mod model;
+mod np;
 mod reader;
 mod synthetic;
 mod track;
@@ -37,6 +40,12 @@ fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<reader::FifoReader>()?;
     m.add_class::<reader::LatestReader>()?;
     m.add_class::<track::PoseTrack>()?;
+    m.add_class::<model::RangeModel>()?;
+    m.add_class::<model::CameraModel>()?;
+    m.add_class::<model::SensorInfo>()?;
+    m.add_class::<fuse::Fuser>()?;
+    m.add_class::<fuse::FusedFrame>()?;
+    m.add_function(wrap_pyfunction!(fuse::replay_tum, m)?)?;
     m.add_function(wrap_pyfunction!(reader::wait_for_segment, m)?)?;
     m.add_function(wrap_pyfunction!(reader::segment_path, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::synthetic_fill, m)?)?;

@@ -126,6 +126,11 @@ impl Entry {
         Entry::new(py, syncscan_shm::Entry::Shared(lease))
     }
 
+    /// Runs `f` on the entry's bytes (`ClosedError` after its block).
+    pub(crate) fn with_bytes<R>(&self, py: Python<'_>, f: impl FnOnce(&[u8]) -> PyResult<R>) -> PyResult<R> {
+        f(self.pin(py)?.get().entry.bytes())
+    }
+
     fn pin<'py>(&self, py: Python<'py>) -> PyResult<&Bound<'py, Pin>> {
         self.pin
             .as_ref()
@@ -335,7 +340,7 @@ where
 /// skipped and counted in `missed`.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct SyncReader {
-    inner: Option<syncscan_shm::SyncReader>,
+    pub(crate) inner: Option<syncscan_shm::SyncReader>,
 }
 
 impl SyncReader {
@@ -408,7 +413,7 @@ impl SyncReader {
 /// counted in `dropped`.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct FifoReader {
-    inner: Option<syncscan_shm::FifoReader>,
+    pub(crate) inner: Option<syncscan_shm::FifoReader>,
 }
 
 impl FifoReader {
@@ -494,7 +499,7 @@ impl FifoReader {
 /// Reader of the latest pattern: the newest entry on demand, never torn.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct LatestReader {
-    inner: Option<syncscan_shm::LatestReader>,
+    pub(crate) inner: Option<syncscan_shm::LatestReader>,
 }
 
 impl LatestReader {

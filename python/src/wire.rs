@@ -13,7 +13,7 @@ use pyo3::types::{PyBytes, PyDict};
 use syncscan_core::wire::{self, Message, Meta, PoseMsg};
 use syncscan_core::{Pose, RangeImageView, Stamp, SyncKind};
 
-fn sync_kind(name: &str) -> PyResult<SyncKind> {
+pub(crate) fn sync_kind(name: &str) -> PyResult<SyncKind> {
     match name {
         "hsynced" => Ok(SyncKind::HSynced),
         "ssynced" => Ok(SyncKind::SSynced),
@@ -24,7 +24,7 @@ fn sync_kind(name: &str) -> PyResult<SyncKind> {
     }
 }
 
-fn sync_name(kind: SyncKind) -> &'static str {
+pub(crate) fn sync_name(kind: SyncKind) -> &'static str {
     match kind {
         SyncKind::HSynced => "hsynced",
         SyncKind::SSynced => "ssynced",
