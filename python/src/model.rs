@@ -352,8 +352,8 @@ impl CameraModel {
 ///
 /// A stream's `SensorInfo` is published in its companion buffer `<topic>.info`;
 /// `SensorInfo.read(topic)` reads it, `encode()`/`SensorInfo.decode()` give the wire message.
-#[pyclass(module = "syncscan._syncscan", frozen, eq)]
-#[derive(Clone, PartialEq)]
+#[pyclass(module = "syncscan._syncscan", frozen)]
+#[derive(Clone)]
 pub struct SensorInfo {
     pub(crate) inner: syncscan_core::SensorInfo,
 }
@@ -591,6 +591,24 @@ impl SensorInfo {
         let model = self.range_model(ranges)?;
         let wl = np::to_pose(py, world_t_local, "world_t_local")?;
         map_points(py, model, ranges, Some(&wl.compose(&self.inner.local_t_sensor)))
+    }
+
+    /// Equal fields; `local_t_sensor` equal to 1e-9 (m, rad), since the wire carries it as a
+    /// matrix and a round trip may change the last bits of its quaternion.
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        let Ok(other) = other.downcast::<SensorInfo>() else {
+            return false;
+        };
+        let (a, b) = (&self.inner, &other.get().inner);
+        let (dt, dr) = a.local_t_sensor.distance(&b.local_t_sensor);
+        a.id == b.id
+            && a.name == b.name
+            && a.kind == b.kind
+            && a.sync == b.sync
+            && a.latency_ns == b.latency_ns
+            && a.model == b.model
+            && dt < 1e-9
+            && dr < 1e-9
     }
 
     fn __repr__(&self) -> String {

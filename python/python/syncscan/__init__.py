@@ -17,8 +17,19 @@ Wire messages (the format of every syncscan tool): :func:`encode_range_image`,
 :func:`encode_pose`, :func:`encode_bytes`, :func:`decode_message` and ``Entry.message()``, which
 decodes an entry with its arrays still viewing shared memory.
 
+In-place loans: ``with writer.loan(nbytes) as buf:`` gives a writable ``memoryview`` of a slot
+(no copy), published at the end of the block and abandoned if it raises; see :class:`Loan`.
+
+Sensors and geometry: :class:`SensorInfo` (``SensorInfo.read(topic)`` reads a stream's companion
+buffer ``<topic>.info``), :class:`RangeModel` (pinhole, polar, light plane, ray table) with
+``map_to_sensor``/``map_to_world`` returning ``(n, 3)`` float32 points, :class:`CameraModel`.
+
 Fusion: :class:`PoseTrack` (pose lookup at any stamp; ``PoseTrack.from_tum`` reads a TUM
-trajectory).
+trajectory), :class:`Fuser` (range frames + poses from messages, entries or readers ->
+:class:`FusedFrame` with world points), :func:`replay_tum` (``syncscan replay tum --json``).
+
+The command-line tool: :func:`run_cli`, :class:`Process`, :class:`Pipeline` (``syncscan run``)
+and :func:`demo` (``syncscan demo``) in :mod:`syncscan.cli`.
 
 Every blocking wait releases the GIL. Errors derive from :class:`SyncscanError`, one class per
 Rust error enum.
@@ -26,6 +37,13 @@ Rust error enum.
 
 from ._syncscan import (
     MAX_READERS,
+    CameraModel,
+    FusedFrame,
+    Fuser,
+    Loan,
+    RangeModel,
+    SensorInfo,
+    replay_tum,
     ClosedError,
     ConfigError,
     DecodeError,
@@ -54,9 +72,23 @@ from ._syncscan import (
     synthetic_verify,
     wait_for_segment,
 )
+from .cli import CliError, Pipeline, Process, demo, find_binary, run_cli
 
 __all__ = [
     "MAX_READERS",
+    "CameraModel",
+    "CliError",
+    "FusedFrame",
+    "Fuser",
+    "Loan",
+    "Pipeline",
+    "Process",
+    "RangeModel",
+    "SensorInfo",
+    "demo",
+    "find_binary",
+    "replay_tum",
+    "run_cli",
     "ClosedError",
     "ConfigError",
     "DecodeError",
