@@ -24,9 +24,9 @@ import shutil
 import signal
 import subprocess
 import tempfile
-from typing import Any, Optional, Sequence, Union
+from typing import IO, Any, Optional, Sequence, Union
 
-from ._syncscan import SyncscanError
+from ._syncscan import SyncscanError  # type: ignore[import-not-found]  # (stubs: __init__.pyi)
 
 __all__ = ["CliError", "Pipeline", "Process", "demo", "find_binary", "run_cli"]
 
@@ -117,8 +117,8 @@ class Process:
         self._env = env
         self._cwd = cwd
         self._proc: Optional[subprocess.Popen] = None
-        self._out = None
-        self._err = None
+        self._out: Optional[IO[str]] = None
+        self._err: Optional[IO[str]] = None
         if start:
             self.start()
 
@@ -175,8 +175,9 @@ class Process:
                 proc.wait()
         return proc.returncode
 
-    def _read(self, f) -> str:
+    def _read(self, f: Optional[IO[str]]) -> str:
         self._need()
+        assert f is not None  # set together with the process in start()
         f.flush()
         f.seek(0)
         return f.read()
@@ -201,10 +202,9 @@ class Process:
     def __enter__(self) -> "Process":
         return self
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         if self._proc is not None:
             self.stop()
-        return False
 
     def __del__(self):
         proc = getattr(self, "_proc", None)
