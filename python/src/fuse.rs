@@ -2,7 +2,7 @@
 //! interpolated poses) and `replay_tum` (`syncscan_fusion::tum::replay`, the pipeline of
 //! `syncscan replay tum`).
 
-use crate::error::{closed, ConfigError, DecodeError, TumError, ToPyErr};
+use crate::error::{closed, ConfigError, DecodeError, ToPyErr, TumError};
 use crate::model::{RangeModel, SensorInfo};
 use crate::np;
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -273,10 +273,7 @@ impl Fuser {
     ) -> PyResult<Py<Fuser>> {
         let i = &info.get().inner;
         let SensorModel::Range { model, .. } = &i.model else {
-            return Err(PyValueError::new_err(format!(
-                "sensor {:?} has no range model",
-                i.name
-            )));
+            return Err(PyValueError::new_err(format!("sensor {:?} has no range model", i.name)));
         };
         let model = Bound::new(py, RangeModel { inner: model.clone() })?;
         let local = np::pose(py, &i.local_t_sensor)?;
@@ -360,7 +357,8 @@ impl Fuser {
             )));
         };
         let data = buffer.to_vec(py)?;
-        let view = RangeImageView::new(nu as u32, nv as u32, &data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let view =
+            RangeImageView::new(nu as u32, nv as u32, &data).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let meta = Meta {
             sensor_id: self.inner.config().range_sensor,
             sequence,

@@ -49,7 +49,11 @@ fn with_ranges<R>(
     };
     let (nu, nv) = match (u32::try_from(nu), u32::try_from(nv)) {
         (Ok(a), Ok(b)) => (a, b),
-        _ => return Err(PyValueError::new_err(format!("range image of {nu} x {nv} cells is too large"))),
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "range image of {nu} x {nv} cells is too large"
+            )))
+        }
     };
     let _ = py;
     // SAFETY: `PyBuffer::<f32>::get` checked the format, item size and alignment, and the buffer
@@ -107,7 +111,9 @@ fn vec3(v: &[f64]) -> PyResult<[f64; 3]> {
 fn rays(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f32; 3]>> {
     let (buffer, shape) = np::input::<f32>(obj, &format!("{what} (float32)"))?;
     if shape.len() != 2 || shape[1] != 3 {
-        return Err(PyValueError::new_err(format!("{what} must be (n, 3), got shape {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{what} must be (n, 3), got shape {shape:?}"
+        )));
     }
     Ok(buffer.to_vec(py)?.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
@@ -120,7 +126,13 @@ impl RangeModel {
     #[staticmethod]
     #[pyo3(signature = (fx, fy, cx, cy, z_depth = false))]
     fn pinhole(fx: f64, fy: f64, cx: f64, cy: f64, z_depth: bool) -> PyResult<RangeModel> {
-        RangeModel::checked(range::RangeModel::Pinhole { fx, fy, cx, cy, z_depth })
+        RangeModel::checked(range::RangeModel::Pinhole {
+            fx,
+            fy,
+            cx,
+            cy,
+            z_depth,
+        })
     }
 
     /// A scanning line in the sensor's x-y plane: cell `k = i * nv + j` looks along
@@ -183,7 +195,13 @@ impl RangeModel {
     fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         match &self.inner {
-            range::RangeModel::Pinhole { fx, fy, cx, cy, z_depth } => {
+            range::RangeModel::Pinhole {
+                fx,
+                fy,
+                cx,
+                cy,
+                z_depth,
+            } => {
                 d.set_item("fx", fx)?;
                 d.set_item("fy", fy)?;
                 d.set_item("cx", cx)?;
@@ -297,7 +315,14 @@ impl CameraModel {
             ));
         }
         Ok(CameraModel {
-            inner: syncscan_core::CameraModel { width, height, fx, fy, cx, cy },
+            inner: syncscan_core::CameraModel {
+                width,
+                height,
+                fx,
+                fy,
+                cx,
+                cy,
+            },
         })
     }
 
@@ -491,10 +516,9 @@ impl SensorInfo {
         };
         let deadline = Instant::now() + Duration::from_secs_f64(timeout);
         let found = py.allow_threads(|| -> Result<Option<Vec<u8>>, PyErr> {
-            syncscan_shm::wait_for_segment(&info_topic, Duration::from_secs_f64(timeout))
-                .map_err(ToPyErr::to_py)?;
-            let mut reader = syncscan_shm::LatestReader::open(&info_topic, Default::default())
-                .map_err(ToPyErr::to_py)?;
+            syncscan_shm::wait_for_segment(&info_topic, Duration::from_secs_f64(timeout)).map_err(ToPyErr::to_py)?;
+            let mut reader =
+                syncscan_shm::LatestReader::open(&info_topic, Default::default()).map_err(ToPyErr::to_py)?;
             loop {
                 if let Some(lease) = reader.latest().map_err(ToPyErr::to_py)? {
                     return Ok(Some(lease.bytes().to_vec()));
@@ -503,7 +527,10 @@ impl SensorInfo {
                 if left.is_zero() {
                     return Ok(None);
                 }
-                if let Some(lease) = reader.wait_newer(left.min(Duration::from_millis(100))).map_err(ToPyErr::to_py)? {
+                if let Some(lease) = reader
+                    .wait_newer(left.min(Duration::from_millis(100)))
+                    .map_err(ToPyErr::to_py)?
+                {
                     return Ok(Some(lease.bytes().to_vec()));
                 }
             }

@@ -58,7 +58,9 @@ pub fn pose<'py>(py: Python<'py>, pose: &Pose) -> PyResult<Bound<'py, PyAny>> {
 pub fn to_pose(py: Python<'_>, matrix: &Bound<'_, PyAny>, what: &str) -> PyResult<Pose> {
     let (buffer, shape) = input::<f64>(matrix, &format!("{what} (4x4 float64)"))?;
     if shape != [4, 4] {
-        return Err(PyValueError::new_err(format!("{what} must be 4x4, got shape {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{what} must be 4x4, got shape {shape:?}"
+        )));
     }
     let v = buffer.to_vec(py)?;
     let mut m = [0.0; 16];
