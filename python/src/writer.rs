@@ -524,6 +524,59 @@ impl Loan {
         flat.call_method1("reshape", (PyTuple::new(py, &shape)?,))
     }
 
+    /// Encodes a range-image wire message in place: writes the header for an `nu x nv` image
+    /// into the slot, sets `loan.nbytes` to the message's length and returns a writable `(nu, nv)`
+    /// float32 numpy view of its cells (initialised to NaN, "no return") to compute the
+    /// distances into: the zero-copy producer path. `sequence` defaults to the entry's `seq`,
+    /// `stamp_ns` to `loan.stamp_ns` (the wire header and the entry carry the same stamp). The
+    /// view counts as a view of the loan: delete it before the block ends. `EncodeError` if the
+    /// message does not fit the slot, `ValueError` for a bad `sync`.
+    #[pyo3(signature = (nu, nv, sensor_id = 0, sequence = None, stamp_ns = None, sync = "hsynced"))]
+    #[allow(clippy::too_many_arguments)]
+    fn range_image<'py>(
+        slf: &Bound<'py, Self>,
+        nu: u32,
+        nv: u32,
+        sensor_id: u32,
+        sequence: Option<u64>,
+        stamp_ns: Option<i64>,
+        sync: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let py = slf.py();
+        let this = slf.get();
+        this.check_open()?;
+        let stamp = stamp_ns.unwrap_or_else(|| this.state().stamp_ns);
+        let meta = syncscan_core::wire::Meta {
+            sensor_id,
+            sequence: sequence.unwrap_or(this.seq),
+            stamp: Stamp::from_nanos(stamp),
+            sync: crate::wire::sync_kind(sync)?,
+        };
+        // SAFETY: the slot is claimed by this open loan (checked above), so no reader sees it and
+        // the writer does not reuse it; `ptr`/`capacity` are its data area inside the mapping,
+        // which the loan keeps alive. Python views of the slot hold raw pointers only and cannot
+        // run while this call holds the GIL, so this is the only access during the borrow.
+        let out = unsafe { std::slice::from_raw_parts_mut(this.ptr as *mut u8, this.capacity) };
+        let base = this.ptr;
+        let mut cells_at = 0;
+        let len = syncscan_core::wire::encode_range_image_with(&meta, nu, nv, out, |cells| {
+            cells_at = cells.as_ptr() as usize - base;
+        })
+        .map_err(|e| {
+            crate::error::EncodeError::new_err(format!(
+                "{}: range image of {nu} x {nv} cells in a slot of {} bytes: {e}",
+                this.segment, this.capacity
+            ))
+        })?;
+        {
+            let mut st = this.state();
+            st.nbytes = len;
+            st.stamp_ns = stamp;
+        }
+        let dtype = pyo3::types::PyString::new(py, "float32");
+        Loan::array(slf, dtype.as_any(), vec![nu as usize, nv as usize], cells_at)
+    }
+
     /// Publishes the first `nbytes` bytes (default `loan.nbytes`) with `stamp_ns` (default
     /// `loan.stamp_ns`); returns the sequence number. Raises `LoanError` if views are alive
     /// (nothing published, the loan stays open), `PublishError` if `nbytes` exceeds the capacity.

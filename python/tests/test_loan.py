@@ -159,13 +159,86 @@ def test_loan_bad_input(topic):
 
 def test_all_slots_leased_raises(topic):
     with syncscan.Writer(topic, slots=2, capacity=64) as writer:
-        reader = syncscan.FifoReader(topic)
+        r1, r2 = syncscan.LatestReader(topic), syncscan.LatestReader(topic)
         writer.publish(b"a")
+        held = [r1.latest()]
         writer.publish(b"b")
-        held = [reader.next(5.0), reader.next(5.0)]
+        held.append(r2.latest())
+        assert [e.bytes() for e in held] == [b"a", b"b"]
         with pytest.raises(syncscan.LoanError, match="leased"):
             writer.loan()
         for e in held:
             e.release()
         with writer.loan(1) as buf:
             buf[:] = b"c"
+
+
+@pytest.mark.parametrize("pattern", ["sync", "fifo"])
+def test_loaned_entries_to_a_rust_reader(topic, pattern):
+    """Entries filled in place through loans are checked by the Rust `syncscan echo`."""
+    import json
+    import subprocess
+    import time
+
+    from test_crossproc import BIN
+
+    if BIN is None:
+        pytest.skip("syncscan CLI binary not built (set SYNCSCAN_BIN)")
+    count = 30
+    with syncscan.Writer(topic, slots=16, capacity=1024) as writer:
+        echo = subprocess.Popen(
+            [BIN, "echo", topic, "--pattern", pattern, "--json", "--count", str(count), "--wait", "60"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        while echo.poll() is None:
+            loan = writer.loan(1024, stamp_ns=1)
+            with loan as buf:
+                buf[:] = syncscan.synthetic_fill(1024, loan.seq)
+            time.sleep(0.002)
+    out, err = echo.communicate(timeout=120)
+    assert echo.returncode == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["entries"] == count and summary["bad"] == 0, summary
+    if pattern == "fifo":
+        assert summary["gaps"] == 0 and summary["dropped"] == 0, summary
+
+
+def test_range_image_encoded_in_place(topic):
+    with syncscan.Writer(topic, slots=4, capacity=4096) as writer:
+        reader = syncscan.FifoReader(topic)
+        ranges = np.arange(6 * 5, dtype=np.float32).reshape(6, 5) / 10
+        loan = writer.loan(stamp_ns=1234)
+        with loan:
+            cells = loan.range_image(6, 5, sensor_id=3, sequence=17, sync="unsynced")
+            assert cells.shape == (6, 5) and cells.dtype == np.float32 and cells.flags.writeable
+            assert np.isnan(cells).all()  # "no return" until written
+            cells[:] = ranges
+            del cells
+        expect = syncscan.encode_range_image(ranges, sensor_id=3, sequence=17, stamp_ns=1234, sync="unsynced")
+        assert loan.nbytes == len(expect)
+        with reader.next(5.0) as entry:
+            assert entry.bytes() == expect and entry.stamp_ns == 1234
+            msg = entry.message()
+            assert (msg["sensor_id"], msg["sequence"], msg["nu"], msg["nv"]) == (3, 17, 6, 5)
+            np.testing.assert_array_equal(msg["array"], ranges)
+            del msg
+        # defaults: the entry's seq and the loan's stamp
+        loan = writer.loan(stamp_ns=99)
+        with loan:
+            loan.range_image(1, 2)[:] = 1.0
+        with reader.next(5.0) as entry:
+            msg = entry.message()
+            assert msg["sequence"] == loan.seq and msg["stamp_ns"] == 99
+            del msg
+
+
+def test_range_image_in_place_bad_input(topic):
+    with syncscan.Writer(topic, slots=2, capacity=256) as writer:
+        loan = writer.loan()
+        with pytest.raises(syncscan.EncodeError, match="256 bytes"):
+            loan.range_image(100, 100)
+        with pytest.raises(ValueError, match="sync"):
+            loan.range_image(2, 2, sync="gps")
+        loan.abandon()
+        with pytest.raises(syncscan.ClosedError):
+            loan.range_image(2, 2)
