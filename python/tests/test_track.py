@@ -56,9 +56,11 @@ def test_from_tum(tmp_path):
 
 def test_from_tum_real_capture():
     """The freiburg1_xyz ground truth from ../shared/data: a sample's own stamp looks up exactly."""
+    import os
     import pathlib
 
-    path = pathlib.Path(__file__).resolve().parents[3] / "shared/data/tum/rgbd_dataset_freiburg1_xyz/groundtruth.txt"
+    data = os.environ.get("SYNCSCAN_DATA", pathlib.Path(__file__).resolve().parents[3] / "shared/data")
+    path = pathlib.Path(data) / "tum/rgbd_dataset_freiburg1_xyz/groundtruth.txt"
     if not path.exists():
         pytest.skip(f"{path} not present")
     rows = [l.split() for l in path.read_text().splitlines() if l and not l.startswith("#")]
