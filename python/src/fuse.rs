@@ -294,7 +294,7 @@ impl Fuser {
     /// `DecodeError` for a bad message, `ClosedError` for a released entry.
     fn push_message(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<String> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
-            return entry.borrow().with_bytes(py, |b| self.push_bytes(b));
+            return entry.try_borrow()?.with_bytes(py, |b| self.push_bytes(b));
         }
         let (buffer, _) = np::input::<u8>(data, "message (bytes)")?;
         let aligned = wire::AlignedBuf::from_bytes(&buffer.to_vec(py)?);
@@ -309,21 +309,21 @@ impl Fuser {
         let mut taken = 0;
         for r in readers.iter() {
             if let Ok(r) = r.downcast::<crate::reader::FifoReader>() {
-                let mut r = r.borrow_mut();
+                let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
                 while let Some(e) = reader.try_next().map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;
                     taken += 1;
                 }
             } else if let Ok(r) = r.downcast::<crate::reader::SyncReader>() {
-                let mut r = r.borrow_mut();
+                let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
                 while let Some(e) = reader.try_next().map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;
                     taken += 1;
                 }
             } else if let Ok(r) = r.downcast::<crate::reader::LatestReader>() {
-                let mut r = r.borrow_mut();
+                let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
                 if let Some(e) = reader.wait_newer(Duration::ZERO).map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;

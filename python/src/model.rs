@@ -490,7 +490,7 @@ impl SensorInfo {
     #[staticmethod]
     fn decode(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<SensorInfo> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
-            return entry.borrow().with_bytes(py, SensorInfo::from_bytes);
+            return entry.try_borrow()?.with_bytes(py, SensorInfo::from_bytes);
         }
         let (buffer, _) = np::input::<u8>(data, "message (bytes)")?;
         let aligned = wire::AlignedBuf::from_bytes(&buffer.to_vec(py)?);

@@ -182,7 +182,7 @@ impl Writer {
     /// leased or a loan is already open. Never waits.
     #[pyo3(signature = (nbytes = None, stamp_ns = 0))]
     fn loan(slf: &Bound<'_, Self>, nbytes: Option<usize>, stamp_ns: i64) -> PyResult<Loan> {
-        let mut this = slf.borrow_mut();
+        let mut this = slf.try_borrow_mut()?;
         let capacity = this.capacity;
         let nbytes = nbytes.unwrap_or(capacity);
         if nbytes > capacity {
@@ -599,7 +599,7 @@ impl Loan {
         let seq = this
             .writer
             .bind(py)
-            .borrow_mut()
+            .try_borrow_mut()?
             .finish_loan(&this.shared, Some((len, Stamp::from_nanos(stamp))))?;
         Ok(seq.unwrap_or(this.seq))
     }
@@ -610,7 +610,7 @@ impl Loan {
         let this = slf.get();
         this.check_open()?;
         this.end_views(py)?;
-        this.writer.bind(py).borrow_mut().finish_loan(&this.shared, None)?;
+        this.writer.bind(py).try_borrow_mut()?.finish_loan(&this.shared, None)?;
         Ok(())
     }
 
