@@ -53,6 +53,9 @@ fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wire::encode_range_image, m)?)?;
     m.add_function(wrap_pyfunction!(wire::encode_pose, m)?)?;
     m.add_function(wrap_pyfunction!(wire::encode_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_image, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_points, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_sync_pulse, m)?)?;
     m.add_function(wrap_pyfunction!(wire::decode_message, m)?)?;
     m.add("MAX_READERS", syncscan_shm::MAX_READERS)?;
     Ok(())

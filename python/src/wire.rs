@@ -10,8 +10,8 @@ use pyo3::buffer::{Element, PyBuffer};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use syncscan_core::wire::{self, Message, Meta, PoseMsg};
-use syncscan_core::{Pose, RangeImageView, Stamp, SyncKind};
+use syncscan_core::wire::{self, Message, Meta, PoseMsg, SyncPulse};
+use syncscan_core::{ImageView, PixelFormat, PointBatchView, Pose, RangeImageView, Stamp, SyncKind};
 
 pub(crate) fn sync_kind(name: &str) -> PyResult<SyncKind> {
     match name {
@@ -129,6 +129,122 @@ pub fn encode_bytes<'py>(
         sync: sync_kind(sync)?,
     };
     finish(py, &Message::Bytes(&bytes), &meta)
+}
+
+fn meta(sensor_id: u32, sequence: u64, stamp_ns: i64, sync: &str) -> PyResult<Meta> {
+    Ok(Meta {
+        sensor_id,
+        sequence,
+        stamp: Stamp::from_nanos(stamp_ns),
+        sync: sync_kind(sync)?,
+    })
+}
+
+/// Encodes a camera image: `pixels` is `(h, w, 3)` uint8 for `rgb8`/`bgr8`, `(h, w)` (or
+/// `(h, w, 1)`) uint8 for `mono8`, `(h, w)` uint16 for `mono16`; rows are packed (stride = width
+/// times bytes per pixel). `TypeError` for another dtype, `ValueError` for another shape or format.
+#[pyfunction]
+#[pyo3(signature = (pixels, format = "rgb8", sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_image<'py>(
+    py: Python<'py>,
+    pixels: &Bound<'py, PyAny>,
+    format: &str,
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let fmt = match format {
+        "mono8" => PixelFormat::Mono8,
+        "mono16" => PixelFormat::Mono16,
+        "rgb8" => PixelFormat::Rgb8,
+        "bgr8" => PixelFormat::Bgr8,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "format must be mono8, mono16, rgb8 or bgr8, got {other:?}"
+            )))
+        }
+    };
+    let (data, shape): (Vec<u8>, Vec<usize>) = if fmt == PixelFormat::Mono16 {
+        let (b, shape) = contiguous::<u16>(pixels, "pixels (uint16 for mono16)")?;
+        let v = b.to_vec(py)?;
+        (v.iter().flat_map(|p| p.to_le_bytes()).collect(), shape)
+    } else {
+        let (b, shape) = contiguous::<u8>(pixels, "pixels (uint8)")?;
+        (b.to_vec(py)?, shape)
+    };
+    let channels = fmt.channels();
+    let (h, w) = match (&shape[..], channels) {
+        ([h, w], 1) | ([h, w, 1], 1) | ([h, w, 3], 3) => (*h, *w),
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "{format} pixels must be {}, got shape {shape:?}",
+                if channels == 3 { "(h, w, 3)" } else { "(h, w)" }
+            )))
+        }
+    };
+    let too_large = || PyValueError::new_err(format!("image of {w} x {h} pixels is too large"));
+    let (wu, hu) = (
+        u32::try_from(w).map_err(|_| too_large())?,
+        u32::try_from(h).map_err(|_| too_large())?,
+    );
+    let stride = u32::try_from(w * fmt.bytes_per_pixel()).map_err(|_| too_large())?;
+    let view = ImageView::new(wu, hu, stride, fmt, &data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    finish(py, &Message::Image(view), &meta(sensor_id, sequence, stamp_ns, sync)?)
+}
+
+/// Encodes a batch of world points (`(n, 3)` float32) with the sensor origin (3 floats).
+#[pyfunction]
+#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_points<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    origin: (f64, f64, f64),
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let (buffer, shape) = contiguous::<f32>(points, "points (float32)")?;
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "points must be (n, 3), got shape {shape:?}"
+        )));
+    }
+    let flat = buffer.to_vec(py)?;
+    let pts: Vec<[f32; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let batch = PointBatchView {
+        origin: [origin.0, origin.1, origin.2],
+        points: &pts,
+    };
+    finish(
+        py,
+        &Message::PointBatch(batch),
+        &meta(sensor_id, sequence, stamp_ns, sync)?,
+    )
+}
+
+/// Encodes a sync bridge pulse: its index and its instant on the global clock.
+#[pyfunction]
+#[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+pub fn encode_sync_pulse<'py>(
+    py: Python<'py>,
+    index: u64,
+    global_time_ns: i64,
+    sensor_id: u32,
+    sequence: u64,
+    stamp_ns: i64,
+    sync: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let pulse = SyncPulse {
+        index,
+        global_time: Stamp::from_nanos(global_time_ns),
+    };
+    finish(
+        py,
+        &Message::SyncPulse(pulse),
+        &meta(sensor_id, sequence, stamp_ns, sync)?,
+    )
 }
 
 /// Decodes `bytes` (a whole message) into a dict: header fields (`type`, `sensor_id`,

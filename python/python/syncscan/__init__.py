@@ -14,7 +14,8 @@ long as they live; the slot is released at the end of the ``with`` block when no
 An array therefore never changes under a writer that keeps publishing. Copy what you keep long.
 
 Wire messages (the format of every syncscan tool): :func:`encode_range_image`,
-:func:`encode_pose`, :func:`encode_bytes`, :func:`decode_message` and ``Entry.message()``, which
+:func:`encode_pose`, :func:`encode_image`, :func:`encode_points`, :func:`encode_sync_pulse`,
+:func:`encode_bytes`, ``SensorInfo.encode``, :func:`decode_message` and ``Entry.message()``, which
 decodes an entry with its arrays still viewing shared memory.
 
 In-place loans: ``with writer.loan(nbytes) as buf:`` gives a writable ``memoryview`` of a slot
@@ -65,6 +66,9 @@ from ._syncscan import (
     WriterOpenError,
     decode_message,
     encode_bytes,
+    encode_image,
+    encode_points,
+    encode_sync_pulse,
     encode_pose,
     encode_range_image,
     segment_path,
@@ -110,6 +114,9 @@ __all__ = [
     "WriterOpenError",
     "decode_message",
     "encode_bytes",
+    "encode_image",
+    "encode_points",
+    "encode_sync_pulse",
     "encode_pose",
     "encode_range_image",
     "segment_path",

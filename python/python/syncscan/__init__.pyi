@@ -216,6 +216,15 @@ def encode_pose(matrix: npt.NDArray[np.float64], quality: float = 1.0, sensor_id
 def encode_bytes(data: Any, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
     """Encodes opaque bytes as a wire message."""
 
+def encode_image(pixels: npt.NDArray[Any], format: str = "rgb8", sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+    """Encodes a camera image: (h, w, 3) uint8 rgb8/bgr8, (h, w) uint8 mono8 or uint16 mono16."""
+
+def encode_points(points: npt.NDArray[np.float32], origin: tuple[float, float, float] = (0.0, 0.0, 0.0), sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+    """Encodes (n, 3) float32 world points with the sensor origin."""
+
+def encode_sync_pulse(index: int, global_time_ns: int, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+    """Encodes a sync bridge pulse."""
+
 def decode_message(data: Any) -> dict[str, Any]:
     """Decodes a whole wire message into a dict of header and payload fields (arrays as numpy)."""
 
