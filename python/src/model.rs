@@ -515,26 +515,37 @@ impl SensorInfo {
             format!("{topic}.info")
         };
         let deadline = Instant::now() + Duration::from_secs_f64(timeout);
-        let found = py.allow_threads(|| -> Result<Option<Vec<u8>>, PyErr> {
-            syncscan_shm::wait_for_segment(&info_topic, Duration::from_secs_f64(timeout)).map_err(ToPyErr::to_py)?;
-            let mut reader =
-                syncscan_shm::LatestReader::open(&info_topic, Default::default()).map_err(ToPyErr::to_py)?;
-            loop {
-                if let Some(lease) = reader.latest().map_err(ToPyErr::to_py)? {
-                    return Ok(Some(lease.bytes().to_vec()));
-                }
-                let left = deadline.saturating_duration_since(Instant::now());
-                if left.is_zero() {
-                    return Ok(None);
-                }
-                if let Some(lease) = reader
-                    .wait_newer(left.min(Duration::from_millis(100)))
-                    .map_err(ToPyErr::to_py)?
-                {
-                    return Ok(Some(lease.bytes().to_vec()));
-                }
+        // Every wait runs without the GIL, in chunks, checking for Ctrl-C between them.
+        let chunk = Duration::from_millis(100);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match py.allow_threads(|| syncscan_shm::wait_for_segment(&info_topic, left.min(chunk))) {
+                Ok(()) => break,
+                Err(e) if left <= chunk => return Err(e.to_py()),
+                Err(_) => py.check_signals()?,
             }
-        })?;
+        }
+        let mut reader = syncscan_shm::LatestReader::open(&info_topic, Default::default()).map_err(ToPyErr::to_py)?;
+        let found = loop {
+            if let Some(lease) = reader.latest().map_err(ToPyErr::to_py)? {
+                break Some(lease.bytes().to_vec());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break None;
+            }
+            let newer = py
+                .allow_threads(|| {
+                    reader
+                        .wait_newer(left.min(chunk))
+                        .map(|l| l.map(|l| l.bytes().to_vec()))
+                })
+                .map_err(ToPyErr::to_py)?;
+            if newer.is_some() {
+                break newer;
+            }
+            py.check_signals()?;
+        };
         match found {
             Some(bytes) => SensorInfo::from_bytes(wire::AlignedBuf::from_bytes(&bytes).as_slice()),
             None => Err(SegmentOpenError::new_err(format!(
