@@ -210,3 +210,26 @@ def test_sensor_info_read_empty_and_wrong(topic):
         w.publish(syncscan.encode_bytes(b"not an info"))
         with pytest.raises(syncscan.DecodeError, match="sensor_info"):
             syncscan.SensorInfo.read(topic, timeout=1.0)
+
+
+def test_sensor_info_read_releases_the_gil(topic):
+    import threading
+
+    ticks = []
+    stop = threading.Event()
+
+    def count():
+        while not stop.is_set():
+            ticks.append(1)
+            stop.wait(0.01)
+
+    t = threading.Thread(target=count)
+    t.start()
+    try:
+        with pytest.raises(syncscan.SegmentOpenError):
+            syncscan.SensorInfo.read(f"{topic}-never", timeout=0.5)
+        during = len(ticks)
+    finally:
+        stop.set()
+        t.join()
+    assert during >= 10, f"the other thread ran only {during} times during a 0.5 s wait"
