@@ -1,6 +1,6 @@
 """Python-to-Python IPC latency across two processes: syncscan Multi-Buffers next to iceoryx2.
 
-    python bench/ipc.py [--json] [--iterations N] [--path loan|publish]
+    python bench/ipc.py [--json] [--iterations N] [--rounds R] [--path loan|publish]
 
 Each run is a ping-pong between this process and a child process (`--role echo`): the pinger
 publishes an entry of `payload_bytes`, the echo process receives it and publishes an entry of the
@@ -161,11 +161,15 @@ def ping(impl, size, iterations, path):
             os.unlink(seg)
         except FileNotFoundError:
             pass
-    row = {"impl": impl, "payload_bytes": size,
-           "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
+    return samples
+
+
+def row(impl, size, samples, path):
+    r = {"impl": impl, "payload_bytes": size,
+         "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
     if impl == "syncscan":
-        row["path"] = path
-    return row
+        r["path"] = path
+    return r
 
 
 def main():
@@ -173,6 +177,9 @@ def main():
     ap.add_argument("--json", action="store_true", help="print one JSON line")
     ap.add_argument("--iterations", type=int, default=2000)
     ap.add_argument("--impl", choices=["syncscan", "iceoryx2"], action="append")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="alternate the implementations this many times per size and pool the samples "
+                         "(so that both see the same machine load)")
     ap.add_argument("--path", choices=["loan", "publish"], default="loan",
                     help="how syncscan fills its slot (default: loan, in place)")
     ap.add_argument("--role", default="ping", help=argparse.SUPPRESS)
@@ -186,9 +193,13 @@ def main():
     impls = a.impl or ["syncscan", "iceoryx2"]
     rows = []
     for size in SIZES:
+        iterations = a.iterations if size <= 4096 else max(50, a.iterations // 10)
+        pooled = {impl: [] for impl in impls}
+        for _ in range(max(1, a.rounds)):
+            for impl in impls:
+                pooled[impl] += ping(impl, size, iterations, a.path)
         for impl in impls:
-            iterations = a.iterations if size <= 4096 else max(50, a.iterations // 10)
-            rows.append(ping(impl, size, iterations, a.path))
+            rows.append(row(impl, size, pooled[impl], a.path))
             if not a.json:
                 r = rows[-1]
                 print(f"{r['impl']:>9} {r.get('path', ''):>7} {r['payload_bytes']:>9} B  p50 {r['p50_ns']:>9} ns  p99 {r['p99_ns']:>9} ns")
