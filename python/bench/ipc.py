@@ -11,6 +11,9 @@ syncscan fills its slot through `Writer.loan()` (`--path loan`, the default: `bu
 into the loaned slot, as iceoryx2's memmove into its loaned sample) or `Writer.publish(payload)`
 (`--path publish`); its rows carry `"path"`.
 `--json` prints one line: a list of rows {"impl", "payload_bytes", "p50_ns", "p99_ns"}.
+The pinger runs on CPU 0 and the echo process on CPU 1 (`--cpus A,B`; `--cpus none` leaves the
+placement to the scheduler, which on a 2-core machine may put both spinning processes on one core
+and then measures time slices, not IPC).
 This is a benchmark, not a test: it asserts nothing about time.
 """
 
@@ -36,7 +39,7 @@ def _percentile(samples, q):
 def _syncscan_endpoints(out_topic, in_topic, size, path):
     import syncscan
 
-    writer = syncscan.Writer(out_topic, slots=4, capacity=size)
+    writer = syncscan.Writer(out_topic, slots=int(os.environ.get("SYNCSCAN_BENCH_SLOTS", "4")), capacity=size)
     syncscan.wait_for_segment(in_topic, 60.0)
     reader = syncscan.SyncReader(in_topic, spin=True)
     payload = os.urandom(size)
@@ -115,7 +118,13 @@ def endpoints(impl, out_topic, in_topic, size, path):
 # ---------------------------------------------------------------- roles
 
 
-def echo(impl, ping, pong, size, path):
+def pin_cpu(cpu):
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def echo(impl, ping, pong, size, path, cpu):
+    pin_cpu(cpu)
     send, recv, close = endpoints(impl, pong, ping, size, path)
     idle_since = time.monotonic()
     while time.monotonic() - idle_since < 5.0:
@@ -129,13 +138,15 @@ def echo(impl, ping, pong, size, path):
     close()
 
 
-def ping(impl, size, iterations, path):
+def ping(impl, size, iterations, path, cpus):
     tag = f"{os.getpid()}-{impl}-{size}"
     ping_topic, pong_topic = f"bench-ping-{tag}", f"bench-pong-{tag}"
     child = subprocess.Popen(
         [sys.executable, __file__, "--role", "echo", "--impl", impl, "--size", str(size),
-         "--ping", ping_topic, "--pong", pong_topic, "--path", path]
+         "--ping", ping_topic, "--pong", pong_topic, "--path", path,
+         "--cpus", "none" if cpus is None else f"{cpus[1]},{cpus[0]}"]
     )
+    pin_cpu(None if cpus is None else cpus[0])
     try:
         send, recv, close = endpoints(impl, ping_topic, pong_topic, size, path)
         # Warm up until the echo process answers (it sees only entries sent after it attached).
@@ -182,13 +193,18 @@ def main():
                          "(so that both see the same machine load)")
     ap.add_argument("--path", choices=["loan", "publish"], default="loan",
                     help="how syncscan fills its slot (default: loan, in place)")
+    ap.add_argument("--cpus", default="0,1",
+                    help="CPUs of the pinger and the echo process, or 'none' (default: 0,1)")
     ap.add_argument("--role", default="ping", help=argparse.SUPPRESS)
     ap.add_argument("--size", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ping", help=argparse.SUPPRESS)
     ap.add_argument("--pong", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    cpus = None if a.cpus == "none" else tuple(int(c) for c in a.cpus.split(","))
+    if a.role == "ping" and cpus is not None and (len(cpus) != 2 or not set(cpus) <= os.sched_getaffinity(0)):
+        ap.error(f"--cpus {a.cpus}: need two CPUs of {sorted(os.sched_getaffinity(0))}, or 'none'")
     if a.role == "echo":
-        echo(a.impl[0], a.ping, a.pong, a.size, a.path)
+        echo(a.impl[0], a.ping, a.pong, a.size, a.path, None if cpus is None else cpus[0])
         return
     impls = a.impl or ["syncscan", "iceoryx2"]
     rows = []
@@ -197,7 +213,7 @@ def main():
         pooled = {impl: [] for impl in impls}
         for _ in range(max(1, a.rounds)):
             for impl in impls:
-                pooled[impl] += ping(impl, size, iterations, a.path)
+                pooled[impl] += ping(impl, size, iterations, a.path, cpus)
         for impl in impls:
             rows.append(row(impl, size, pooled[impl], a.path))
             if not a.json:
