@@ -14,6 +14,7 @@ into the loaned slot, as iceoryx2's memmove into its loaned sample) or `Writer.p
 The pinger runs on CPU 0 and the echo process on CPU 1 (`--cpus A,B`; `--cpus none` leaves the
 placement to the scheduler, which on a 2-core machine may put both spinning processes on one core
 and then measures time slices, not IPC).
+`SYNCSCAN_BENCH_SLOTS` sets the slots of each syncscan writer (default 4).
 This is a benchmark, not a test: it asserts nothing about time.
 """
 
