@@ -17,6 +17,9 @@
 #![deny(missing_docs)]
 
 mod error;
+mod fuse;
+mod model;
+mod np;
 mod reader;
 mod synthetic;
 mod track;
@@ -30,12 +33,19 @@ use pyo3::prelude::*;
 fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::register(m)?;
     m.add_class::<writer::Writer>()?;
+    m.add_class::<writer::Loan>()?;
     m.add_class::<reader::Entry>()?;
     m.add_class::<reader::Pin>()?;
     m.add_class::<reader::SyncReader>()?;
     m.add_class::<reader::FifoReader>()?;
     m.add_class::<reader::LatestReader>()?;
     m.add_class::<track::PoseTrack>()?;
+    m.add_class::<model::RangeModel>()?;
+    m.add_class::<model::CameraModel>()?;
+    m.add_class::<model::SensorInfo>()?;
+    m.add_class::<fuse::Fuser>()?;
+    m.add_class::<fuse::FusedFrame>()?;
+    m.add_function(wrap_pyfunction!(fuse::replay_tum, m)?)?;
     m.add_function(wrap_pyfunction!(reader::wait_for_segment, m)?)?;
     m.add_function(wrap_pyfunction!(reader::segment_path, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::synthetic_fill, m)?)?;
@@ -43,6 +53,9 @@ fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wire::encode_range_image, m)?)?;
     m.add_function(wrap_pyfunction!(wire::encode_pose, m)?)?;
     m.add_function(wrap_pyfunction!(wire::encode_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_image, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_points, m)?)?;
+    m.add_function(wrap_pyfunction!(wire::encode_sync_pulse, m)?)?;
     m.add_function(wrap_pyfunction!(wire::decode_message, m)?)?;
     m.add("MAX_READERS", syncscan_shm::MAX_READERS)?;
     Ok(())
