@@ -3,8 +3,8 @@
 pub mod bench;
 pub mod bridge;
 pub mod decode;
-pub mod drive;
 pub mod demo;
+pub mod drive;
 pub mod eval;
 pub mod explore;
 pub mod info;
