@@ -18,13 +18,13 @@
 use std::collections::VecDeque;
 
 use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
-use syncscan_core::{Pose, SensorInfo, SensorKind, SensorModel, Stamp};
+use syncscan_core::{SensorInfo, Stamp};
 use syncscan_sync::{ClockStamper, HullEstimator};
 
 use crate::bridge::driver::{
-    non_negative, positive, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing,
+    non_negative, positive, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, Timing,
 };
-use crate::bridge::udp_driver::{split_params, ticks_to_ns, DatagramDevice, UdpDriver};
+use crate::bridge::udp_driver::{pose_entry_bytes, split_params, ticks_to_ns, tracker_info, tracker_timing, DatagramDevice, UdpDriver};
 use crate::decode::capture::Datagram;
 use crate::decode::natnet::{self, NatNetDecoder};
 
@@ -101,30 +101,15 @@ impl DatagramDevice for NatNet {
     type Item = Item;
 
     fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Pose,
-            sync: StampMethod::UnsyncedClock.sync_kind(),
-            latency_ns: self.params.latency_ns,
-            local_t_sensor: Pose::identity(),
-            model: SensorModel::None,
-        }
+        tracker_info(self.id, &self.params.name, self.params.latency_ns)
     }
 
     fn timing(&self) -> Timing {
-        Timing {
-            nominal_hz: self.params.rate_hz,
-            method: StampMethod::UnsyncedClock,
-        }
+        tracker_timing(self.params.rate_hz)
     }
 
     fn max_entry_bytes(&self) -> usize {
-        Message::Pose(PoseMsg {
-            quality: 0.0,
-            world_t_local: Pose::identity(),
-        })
-        .encoded_len()
+        pose_entry_bytes()
     }
 
     fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Item)>) -> Result<(), String> {
