@@ -75,3 +75,44 @@ pub fn to_pose_or_identity(py: Python<'_>, matrix: Option<&Bound<'_, PyAny>>, wh
         _ => Ok(Pose::identity()),
     }
 }
+
+/// A numpy view (`numpy.frombuffer` + `reshape`, no copy) of `shape` items of `dtype` starting
+/// at byte `offset` of the buffer-protocol object `owner`, which holds `available` bytes;
+/// `what` names that memory in the error (`"the slot's"`, `"the entry's"`). The view keeps
+/// `owner` alive as its base.
+pub fn view_of<'py>(
+    owner: &Bound<'py, PyAny>,
+    dtype: &Bound<'py, PyAny>,
+    shape: &[usize],
+    offset: usize,
+    available: usize,
+    what: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let py = owner.py();
+    let numpy = py.import("numpy")?;
+    let dtype = numpy.getattr("dtype")?.call1((dtype,))?;
+    let itemsize: usize = dtype.getattr("itemsize")?.extract()?;
+    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    let needed = count
+        .and_then(|c| c.checked_mul(itemsize))
+        .and_then(|b| b.checked_add(offset));
+    match needed {
+        Some(n) if n <= available => {}
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "shape {shape:?} of {dtype} from offset {offset} does not fit {what} {available} bytes"
+            )))
+        }
+    }
+    if itemsize > 0 && offset % itemsize != 0 {
+        return Err(PyValueError::new_err(format!(
+            "offset {offset} is not a multiple of the item size {itemsize}"
+        )));
+    }
+    let kwargs = pyo3::types::PyDict::new(py);
+    kwargs.set_item("dtype", &dtype)?;
+    kwargs.set_item("count", count.unwrap_or(0))?;
+    kwargs.set_item("offset", offset)?;
+    let flat = numpy.getattr("frombuffer")?.call((owner,), Some(&kwargs))?;
+    flat.call_method1("reshape", (PyTuple::new(py, shape)?,))
+}

@@ -200,33 +200,7 @@ impl Entry {
         offset: usize,
     ) -> PyResult<Bound<'py, PyAny>> {
         let pin = self.pin(py)?;
-        let numpy = py.import("numpy")?;
-        let dtype = numpy.getattr("dtype")?.call1((dtype,))?;
-        let itemsize: usize = dtype.getattr("itemsize")?.extract()?;
-        let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-        let needed = count
-            .and_then(|c| c.checked_mul(itemsize))
-            .and_then(|b| b.checked_add(offset));
-        match needed {
-            Some(n) if n <= self.len => {}
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "shape {shape:?} of {dtype} from offset {offset} needs more than the entry's {} bytes",
-                    self.len
-                )))
-            }
-        }
-        if itemsize > 0 && offset % itemsize != 0 {
-            return Err(PyValueError::new_err(format!(
-                "offset {offset} is not a multiple of the item size {itemsize}"
-            )));
-        }
-        let kwargs = PyDict::new(py);
-        kwargs.set_item("dtype", &dtype)?;
-        kwargs.set_item("count", count.unwrap_or(0))?;
-        kwargs.set_item("offset", offset)?;
-        let flat = numpy.getattr("frombuffer")?.call((pin,), Some(&kwargs))?;
-        flat.call_method1("reshape", (PyTuple::new(py, &shape)?,))
+        crate::np::view_of(pin.as_any(), dtype, &shape, offset, self.len, "the entry's")
     }
 
     /// The entry as an `(nu, nv)` float32 range image (metres; NaN = no return), no copy.

@@ -2,9 +2,8 @@
 
 use crate::error::{closed, LoanError, PublishError, ToPyErr};
 use pyo3::buffer::PyBuffer;
-use pyo3::exceptions::{PyBufferError, PyValueError};
+use pyo3::exceptions::PyBufferError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
 use std::ffi::{c_int, c_void};
 use std::ptr::NonNull;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -492,36 +491,9 @@ impl Loan {
         shape: Vec<usize>,
         offset: usize,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let py = slf.py();
         let this = slf.get();
         this.check_open()?;
-        let numpy = py.import("numpy")?;
-        let dtype = numpy.getattr("dtype")?.call1((dtype,))?;
-        let itemsize: usize = dtype.getattr("itemsize")?.extract()?;
-        let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-        let needed = count
-            .and_then(|c| c.checked_mul(itemsize))
-            .and_then(|b| b.checked_add(offset));
-        match needed {
-            Some(n) if n <= this.capacity => {}
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "shape {shape:?} of {dtype} from offset {offset} does not fit the slot's {} bytes",
-                    this.capacity
-                )))
-            }
-        }
-        if itemsize > 0 && offset % itemsize != 0 {
-            return Err(PyValueError::new_err(format!(
-                "offset {offset} is not a multiple of the item size {itemsize}"
-            )));
-        }
-        let kwargs = PyDict::new(py);
-        kwargs.set_item("dtype", &dtype)?;
-        kwargs.set_item("count", count.unwrap_or(0))?;
-        kwargs.set_item("offset", offset)?;
-        let flat = numpy.getattr("frombuffer")?.call((slf,), Some(&kwargs))?;
-        flat.call_method1("reshape", (PyTuple::new(py, &shape)?,))
+        crate::np::view_of(slf.as_any(), dtype, &shape, offset, this.capacity, "the slot's")
     }
 
     /// Encodes a range-image wire message in place: writes the header for an `nu x nv` image
