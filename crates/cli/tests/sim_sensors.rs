@@ -99,32 +99,65 @@ fn sim_sensors_publishes_every_stream_at_its_rate_with_its_sensor_info() {
     for r in rows {
         let name = r["stream"].as_str().unwrap();
         let (nominal, rate) = (r["nominal_hz"].as_f64().unwrap(), r["rate_hz"].as_f64().unwrap());
+        // Real time on a shared CI machine: only a loose rate check here (no timing
+        // assertions); the 2% target is checked on the virtual-time run below.
         assert!(
-            (rate - nominal).abs() <= 0.02 * nominal + 0.5,
+            (rate - nominal).abs() <= 0.2 * nominal + 0.5,
             "{name}: {rate} Hz against nominal {nominal} Hz"
         );
         let kind = r["kind"].as_str().unwrap();
         assert!(["range", "pose", "image"].contains(&kind), "{name}: kind {kind}");
+        assert!(r["entries"].as_u64().unwrap() > 0);
+        assert!(r["cpu_percent"].as_f64().unwrap() >= 0.0);
+    }
+    let lsp_row = rows.iter().find(|r| r["stream"] == "lsp").unwrap();
+    assert!(lsp_row["entries"].as_u64().unwrap() >= profiles);
+}
+
+#[test]
+fn sim_sensors_in_virtual_time_meets_the_rate_and_stamp_targets() {
+    // Virtual time: the simulated transports (latency, jitter, long delays) decide arrival
+    // times, not this machine's scheduler, so the targets can be asserted.
+    let prefix = format!("test-simvirtual-{}", std::process::id());
+    let out = Command::new(env!("CARGO_BIN_EXE_syncscan"))
+        .args([
+            "sim",
+            "sensors",
+            "--virtual",
+            "--seconds",
+            "14",
+            "--warmup",
+            "10",
+            "--json",
+            "--prefix",
+            &prefix,
+        ])
+        .output()
+        .expect("runs the binary");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
+    for r in rows.as_array().expect("a list of rows") {
+        let name = r["stream"].as_str().unwrap();
+        let (nominal, rate) = (r["nominal_hz"].as_f64().unwrap(), r["rate_hz"].as_f64().unwrap());
+        assert!(
+            (rate - nominal).abs() <= 0.02 * nominal,
+            "{name}: {rate} Hz against nominal {nominal} Hz"
+        );
         let sync = r["sync"].as_str().unwrap();
         let err = r["stamp_err_p99_ns"].as_i64().unwrap();
-        // h-synced stamps are pulse times; s-synced ones are interpolated between sync messages.
-        // Unsynced devices depend on this machine's scheduling in real time (and the clock
-        // estimator has had only 2 s): a loose bound that still catches a wrong offset or an
-        // unestimated device clock (seconds off). The 100 us target after 10 s is checked by the
-        // sync crate's tests in virtual time.
+        // The synchronization issue's targets after 10 s: h-synced stamps are pulse times,
+        // an unsynced device with a clock within 100 us; s-synced ones are interpolated between
+        // sync messages; arrival-only devices are smoothed at their nominal rate.
         let bound = match sync {
             "h_synced" => 1_000,
-            "s_synced" => 100_000,
-            "unsynced_clock" | "unsynced_arrival" => 5_000_000,
+            "s_synced" => 50_000,
+            "unsynced_clock" => 100_000,
+            "unsynced_arrival" => 1_000_000,
             other => panic!("{name}: sync {other}"),
         };
         assert!(
             err.abs() <= bound,
             "{name} ({sync}): stamp error p99 {err} ns > {bound} ns"
         );
-        assert!(r["entries"].as_u64().unwrap() > 0);
-        assert!(r["cpu_percent"].as_f64().unwrap() >= 0.0);
     }
-    let lsp_row = rows.iter().find(|r| r["stream"] == "lsp").unwrap();
-    assert!(lsp_row["entries"].as_u64().unwrap() >= profiles);
 }
