@@ -89,10 +89,16 @@ fn sim_sensors_publishes_every_stream_at_its_rate_with_its_sensor_info() {
     assert!(profiles > 20, "only {profiles} profiles in 2 s");
     assert!(poses_seen > 0);
 
+    // Detach before the writer closes, so that it removes its segments.
+    drop((fifo, latest));
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
     let rows = rows.as_array().expect("a list of rows");
+    for s in ["lsp", "tracker", "lsp.info", "tracker.info"] {
+        let path = format!("/dev/shm/syncscan.{prefix}.{s}");
+        assert!(!std::path::Path::new(&path).exists(), "{path} left behind");
+    }
     let mut streams: Vec<&str> = rows.iter().map(|r| r["stream"].as_str().unwrap()).collect();
     streams.sort();
     assert_eq!(streams, ["lrs", "lsp", "rgb", "robot", "stereo", "tof", "tracker"]);
@@ -160,4 +166,48 @@ fn sim_sensors_in_virtual_time_meets_the_rate_and_stamp_targets() {
             "{name} ({sync}): stamp error p99 {err} ns > {bound} ns"
         );
     }
+}
+
+#[test]
+fn sim_sensors_stops_on_sigterm_and_removes_its_buffers() {
+    let prefix = format!("test-simterm-{}", std::process::id());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_syncscan"))
+        .args([
+            "sim",
+            "sensors",
+            "--seconds",
+            "120",
+            "--warmup",
+            "1",
+            "--json",
+            "--prefix",
+            &prefix,
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("runs the binary");
+    let lsp = format!("{prefix}.lsp");
+    wait_for_segment(&lsp, Duration::from_secs(20)).expect("lsp buffer appears");
+    std::thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill(2) on our own child's pid with a valid signal number.
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) }, 0);
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "SIGTERM did not end `sim sensors`");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    assert!(status.success(), "{status}: {}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("a report of what ran");
+    assert_eq!(rows.as_array().map(Vec::len), Some(7));
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.starts_with(&format!("syncscan.{prefix}.")))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
 }

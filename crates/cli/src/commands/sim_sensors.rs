@@ -105,7 +105,13 @@ pub fn run(a: SensorsArgs) -> anyhow::Result<()> {
             a.prefix
         );
     }
-    let reports = bridge.run(&cfg).context("running the protocol bridge")?;
+    // Ctrl-C or SIGTERM ends the run early: the streams stop, the report covers what ran, and
+    // the Multi-Buffers are removed (their writers close) instead of being left behind.
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("install signal handler")?;
+    }
+    let reports = bridge.run_until(&cfg, stop).context("running the protocol bridge")?;
     let round = |x: f64, k: f64| (x * k).round() / k;
     let rows: Vec<Row> = reports
         .iter()
