@@ -29,6 +29,24 @@ fn recognize_tabletop_finds_every_object_within_5_mm() {
         assert!(["bottle", "glass"].contains(&d["class"].as_str().unwrap()));
     }
     assert_eq!(out["frame"], "robot");
+    // Recognition ran in its own `syncscan node recognize` process on the newest frames.
+    assert_eq!(out["transport"], "separate process, latest pattern");
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.starts_with("syncscan.recognize-"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn recognize_in_process_gives_the_same_objects() {
+    let o = syncscan(&["recognize", "--scene", "tabletop", "--in-process", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).expect("one JSON document");
+    assert_eq!(out["found"], 5);
+    assert_eq!(out["transport"], "in process");
+    assert!(out["max_position_error_mm"].as_f64().unwrap() < 5.0);
 }
 
 #[test]
