@@ -249,6 +249,29 @@ pub fn thread_cpu_ns() -> i64 {
     ts.tv_sec * 1_000_000_000 + ts.tv_nsec
 }
 
+/// What a pose sensor describes: kind pose, its local frame being the sensor frame, stamped by
+/// `method`, with `latency_ns` compensated by the bridge.
+pub fn pose_sensor_info(id: u32, name: &str, method: StampMethod, latency_ns: i64) -> SensorInfo {
+    SensorInfo {
+        id,
+        name: name.to_owned(),
+        kind: syncscan_core::SensorKind::Pose,
+        sync: method.sync_kind(),
+        latency_ns,
+        local_t_sensor: syncscan_core::Pose::identity(),
+        model: syncscan_core::SensorModel::None,
+    }
+}
+
+/// The encoded size of one pose message (the entry size of a pose stream).
+pub fn pose_entry_bytes() -> usize {
+    syncscan_core::wire::Message::Pose(syncscan_core::wire::PoseMsg {
+        quality: 0.0,
+        world_t_local: syncscan_core::Pose::identity(),
+    })
+    .encoded_len()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

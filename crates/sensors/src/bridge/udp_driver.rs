@@ -497,15 +497,7 @@ pub fn ticks_to_ns(ticks: u64, hz: u64) -> Option<i64> {
 /// What a pose tracker with its own clock (NatNet, DTrack) describes: a pose sensor stamped
 /// through its device clock, its local frame being the sensor frame.
 pub fn tracker_info(id: u32, name: &str, latency_ns: i64) -> SensorInfo {
-    SensorInfo {
-        id,
-        name: name.to_owned(),
-        kind: syncscan_core::SensorKind::Pose,
-        sync: super::driver::StampMethod::UnsyncedClock.sync_kind(),
-        latency_ns,
-        local_t_sensor: syncscan_core::Pose::identity(),
-        model: syncscan_core::SensorModel::None,
-    }
+    super::driver::pose_sensor_info(id, name, super::driver::StampMethod::UnsyncedClock, latency_ns)
 }
 
 /// The timing of a tracker stamped through its device clock at `rate_hz`.
@@ -516,14 +508,7 @@ pub fn tracker_timing(rate_hz: f64) -> Timing {
     }
 }
 
-/// The encoded size of one pose message (the entry size of a tracker stream).
-pub fn pose_entry_bytes() -> usize {
-    syncscan_core::wire::Message::Pose(syncscan_core::wire::PoseMsg {
-        quality: 0.0,
-        world_t_local: syncscan_core::Pose::identity(),
-    })
-    .encoded_len()
-}
+pub use super::driver::pose_entry_bytes;
 
 #[cfg(test)]
 mod tests {

@@ -9,11 +9,11 @@
 use std::sync::Arc;
 
 use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
-use syncscan_core::{Pose, SensorInfo, SensorKind, SensorModel, Stamp};
+use syncscan_core::{SensorInfo, Stamp};
 use syncscan_scene::{Ray, Vec3};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
 use crate::sim::noise::noisy_pose;
 use crate::sim::{event_rng, stream_id, SSyncedTiming, SimClock, SimWorld};
 
@@ -83,15 +83,7 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
 
 impl Driver for SimTracker {
     fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Pose,
-            sync: StampMethod::SSynced.sync_kind(),
-            latency_ns: self.params.processing_ns,
-            local_t_sensor: Pose::identity(),
-            model: SensorModel::None,
-        }
+        pose_sensor_info(self.id, &self.params.name, StampMethod::SSynced, self.params.processing_ns)
     }
 
     fn timing(&self) -> Timing {
@@ -99,7 +91,7 @@ impl Driver for SimTracker {
     }
 
     fn max_entry_bytes(&self) -> usize {
-        64 + 8 + 128
+        pose_entry_bytes()
     }
 
     fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
