@@ -1,6 +1,6 @@
 """Python-to-Python IPC latency across two processes: syncscan Multi-Buffers next to iceoryx2.
 
-    python bench/ipc.py [--json] [--iterations N] [--rounds R] [--path loan|publish]
+    python bench/ipc.py [--json] [--iterations N] [--rounds R] [--path loan|publish] [--touch]
 
 Each run is a ping-pong between this process and a child process (`--role echo`): the pinger
 publishes an entry of `payload_bytes`, the echo process receives it and publishes an entry of the
@@ -10,7 +10,10 @@ loaned shared-memory sample with one memmove, and drop the received sample witho
 syncscan fills its slot through `Writer.loan()` (`--path loan`, the default: `buf[:] = payload`
 into the loaned slot, as iceoryx2's memmove into its loaned sample) or `Writer.publish(payload)`
 (`--path publish`); its rows carry `"path"`.
-`--json` prints one line: a list of rows {"impl", "payload_bytes", "p50_ns", "p99_ns"}.
+`--touch`: the echo process reads every byte of each entry it receives (a numpy sum over a
+zero-copy uint64 view of the shared memory, the same code for both) before it answers: the case of
+a consumer that uses the data. Without it the echo process never reads the payload.
+`--json` prints one line: a list of rows {"impl", "payload_bytes", "p50_ns", "p99_ns", "touch"}.
 The pinger runs on CPU 0 and the echo process on CPU 1 (`--cpus A,B`; `--cpus none` leaves the
 placement to the scheduler, which on a 2-core machine may put both spinning processes on one core
 and then measures time slices, not IPC).
@@ -37,7 +40,13 @@ def _percentile(samples, q):
 # ---------------------------------------------------------------- syncscan
 
 
-def _syncscan_endpoints(out_topic, in_topic, size, path):
+def _touch(array):
+    """Reads every byte of a zero-copy uint64 view (the same work for both implementations)."""
+    return int(array.sum())
+
+
+def _syncscan_endpoints(out_topic, in_topic, size, path, touch=False):
+    import numpy as np
     import syncscan
 
     writer = syncscan.Writer(out_topic, slots=int(os.environ.get("SYNCSCAN_BENCH_SLOTS", "4")), capacity=size)
@@ -57,6 +66,10 @@ def _syncscan_endpoints(out_topic, in_topic, size, path):
         entry = reader.next(timeout)
         if entry is None:
             return False
+        if touch:
+            view = entry.array(np.uint64, (size // 8,))
+            _touch(view)
+            del view
         entry.release()
         return True
 
@@ -70,8 +83,9 @@ def _syncscan_endpoints(out_topic, in_topic, size, path):
 # ---------------------------------------------------------------- iceoryx2
 
 
-def _iceoryx2_endpoints(out_topic, in_topic, size):
+def _iceoryx2_endpoints(out_topic, in_topic, size, touch=False):
     import iceoryx2 as iox2
+    import numpy as np
 
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
 
@@ -97,6 +111,11 @@ def _iceoryx2_endpoints(out_topic, in_topic, size):
         while True:
             sample = subscriber.receive()
             if sample is not None:
+                if touch:
+                    ptr = ctypes.cast(sample.payload().as_ptr(), ctypes.POINTER(ctypes.c_uint64))
+                    view = np.ctypeslib.as_array(ptr, (size // 8,))
+                    _touch(view)
+                    del view
                 del sample
                 return True
             if time.monotonic() > deadline:
@@ -108,10 +127,10 @@ def _iceoryx2_endpoints(out_topic, in_topic, size):
     return send, recv, close, (node, out_svc, in_svc, publisher, subscriber)
 
 
-def endpoints(impl, out_topic, in_topic, size, path):
+def endpoints(impl, out_topic, in_topic, size, path, touch=False):
     if impl == "syncscan":
-        return _syncscan_endpoints(out_topic, in_topic, size, path)
-    send, recv, close, _keep = _iceoryx2_endpoints(out_topic, in_topic, size)
+        return _syncscan_endpoints(out_topic, in_topic, size, path, touch)
+    send, recv, close, _keep = _iceoryx2_endpoints(out_topic, in_topic, size, touch)
     endpoints._keep = _keep  # keep the node and ports alive
     return send, recv, close
 
@@ -124,9 +143,9 @@ def pin_cpu(cpu):
         os.sched_setaffinity(0, {cpu})
 
 
-def echo(impl, ping, pong, size, path, cpu):
+def echo(impl, ping, pong, size, path, cpu, touch):
     pin_cpu(cpu)
-    send, recv, close = endpoints(impl, pong, ping, size, path)
+    send, recv, close = endpoints(impl, pong, ping, size, path, touch)
     idle_since = time.monotonic()
     while time.monotonic() - idle_since < 5.0:
         try:
@@ -139,13 +158,13 @@ def echo(impl, ping, pong, size, path, cpu):
     close()
 
 
-def ping(impl, size, iterations, path, cpus):
+def ping(impl, size, iterations, path, cpus, touch=False):
     tag = f"{os.getpid()}-{impl}-{size}"
     ping_topic, pong_topic = f"bench-ping-{tag}", f"bench-pong-{tag}"
     child = subprocess.Popen(
         [sys.executable, __file__, "--role", "echo", "--impl", impl, "--size", str(size),
          "--ping", ping_topic, "--pong", pong_topic, "--path", path,
-         "--cpus", "none" if cpus is None else f"{cpus[1]},{cpus[0]}"]
+         "--cpus", "none" if cpus is None else f"{cpus[1]},{cpus[0]}"] + (["--touch"] if touch else [])
     )
     pin_cpu(None if cpus is None else cpus[0])
     try:
@@ -176,9 +195,9 @@ def ping(impl, size, iterations, path, cpus):
     return samples
 
 
-def row(impl, size, samples, path):
+def row(impl, size, samples, path, touch=False):
     r = {"impl": impl, "payload_bytes": size,
-         "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99)}
+         "p50_ns": _percentile(samples, 0.50), "p99_ns": _percentile(samples, 0.99), "touch": touch}
     if impl == "syncscan":
         r["path"] = path
     return r
@@ -196,6 +215,8 @@ def main():
                     help="how syncscan fills its slot (default: loan, in place)")
     ap.add_argument("--cpus", default="0,1",
                     help="CPUs of the pinger and the echo process, or 'none' (default: 0,1)")
+    ap.add_argument("--touch", action="store_true",
+                    help="the echo process reads every byte of each entry before answering")
     ap.add_argument("--role", default="ping", help=argparse.SUPPRESS)
     ap.add_argument("--size", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ping", help=argparse.SUPPRESS)
@@ -205,7 +226,7 @@ def main():
     if a.role == "ping" and cpus is not None and (len(cpus) != 2 or not set(cpus) <= os.sched_getaffinity(0)):
         ap.error(f"--cpus {a.cpus}: need two CPUs of {sorted(os.sched_getaffinity(0))}, or 'none'")
     if a.role == "echo":
-        echo(a.impl[0], a.ping, a.pong, a.size, a.path, None if cpus is None else cpus[0])
+        echo(a.impl[0], a.ping, a.pong, a.size, a.path, None if cpus is None else cpus[0], a.touch)
         return
     impls = a.impl or ["syncscan", "iceoryx2"]
     rows = []
@@ -214,9 +235,9 @@ def main():
         pooled = {impl: [] for impl in impls}
         for _ in range(max(1, a.rounds)):
             for impl in impls:
-                pooled[impl] += ping(impl, size, iterations, a.path, cpus)
+                pooled[impl] += ping(impl, size, iterations, a.path, cpus, a.touch)
         for impl in impls:
-            rows.append(row(impl, size, pooled[impl], a.path))
+            rows.append(row(impl, size, pooled[impl], a.path, a.touch))
             if not a.json:
                 r = rows[-1]
                 print(f"{r['impl']:>9} {r.get('path', ''):>7} {r['payload_bytes']:>9} B  p50 {r['p50_ns']:>9} ns  p99 {r['p99_ns']:>9} ns")

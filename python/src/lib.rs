@@ -16,6 +16,7 @@
 //! does not copy.
 #![deny(missing_docs)]
 
+mod buffer;
 mod error;
 mod fuse;
 mod model;

@@ -44,35 +44,18 @@ impl Pin {
             return Err(PyBufferError::new_err("syncscan entries are read-only"));
         }
         let bytes = slf.get().entry.bytes();
-        // SAFETY: `view` is non-null and points to a Py_buffer CPython lets us fill. `obj` takes
-        // a strong reference to the Pin, so the lease (and the mapping behind `buf`) lives until
-        // CPython releases the view. `buf`/`len` describe the entry's bytes, which nobody writes
-        // while the lease is held. `shape`/`strides` point into the view itself, as CPython
-        // allows for 1-D buffers; `format` points to a static C string.
+        // SAFETY: `view` is non-null and CPython lets us fill it. The owner is a new strong
+        // reference to the Pin, so the lease (and the mapping behind the bytes) lives until
+        // CPython releases the view, and nobody writes the entry's bytes while the lease is held.
         unsafe {
-            (*view).obj = slf.clone().into_any().into_ptr();
-            (*view).buf = bytes.as_ptr() as *mut c_void;
-            (*view).len = bytes.len() as isize;
-            (*view).readonly = 1;
-            (*view).itemsize = 1;
-            (*view).format = if flags & pyo3::ffi::PyBUF_FORMAT == pyo3::ffi::PyBUF_FORMAT {
-                c"B".as_ptr() as *mut _
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).ndim = 1;
-            (*view).shape = if flags & pyo3::ffi::PyBUF_ND == pyo3::ffi::PyBUF_ND {
-                &mut (*view).len
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).strides = if flags & pyo3::ffi::PyBUF_STRIDES == pyo3::ffi::PyBUF_STRIDES {
-                &mut (*view).itemsize
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).suboffsets = std::ptr::null_mut();
-            (*view).internal = std::ptr::null_mut();
+            crate::buffer::fill_bytes_view(
+                view,
+                slf.clone().into_any().into_ptr(),
+                bytes.as_ptr() as *mut c_void,
+                bytes.len(),
+                true,
+                flags,
+            );
         }
         Ok(())
     }
@@ -310,229 +293,179 @@ where
     }
 }
 
-/// Reader of the sync pattern: woken for each new entry; entries it was too slow for are
-/// skipped and counted in `missed`.
-#[pyclass(module = "syncscan._syncscan")]
-pub struct SyncReader {
-    pub(crate) inner: Option<syncscan_shm::SyncReader>,
+/// Declares a reader class over `syncscan_shm::$inner`: the struct, and with the methods given
+/// the ones every reader has (`writer_status`, `close`, the context manager).
+macro_rules! reader_class {
+    ($(#[$doc:meta])* $name:ident, $inner:ident, { $($methods:tt)* }) => {
+        $(#[$doc])*
+        #[pyclass(module = "syncscan._syncscan")]
+        pub struct $name {
+            pub(crate) inner: Option<syncscan_shm::$inner>,
+        }
+
+        impl $name {
+            fn get(&mut self) -> PyResult<&mut syncscan_shm::$inner> {
+                self.inner.as_mut().ok_or_else(|| closed("reader"))
+            }
+        }
+
+        #[pymethods]
+        impl $name {
+            $($methods)*
+
+            /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
+            #[getter]
+            fn writer_status(&mut self) -> PyResult<String> {
+                Ok(status(self.get()?.writer_status()))
+            }
+
+            /// Closes the reader (entries still held stay valid). Idempotent.
+            fn close(&mut self) {
+                self.inner = None;
+            }
+
+            fn __enter__(slf: Py<Self>) -> Py<Self> {
+                slf
+            }
+
+            #[pyo3(signature = (*_args))]
+            fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
+                self.close();
+                false
+            }
+        }
+    };
 }
 
-impl SyncReader {
-    fn get(&mut self) -> PyResult<&mut syncscan_shm::SyncReader> {
-        self.inner.as_mut().ok_or_else(|| closed("reader"))
-    }
+/// An `Entry` from what a reader returned (`None` stays `None`).
+fn entry_of<T>(py: Python<'_>, got: Option<T>, make: fn(Python<'_>, T) -> PyResult<Entry>) -> PyResult<Option<Entry>> {
+    got.map(|x| make(py, x)).transpose()
 }
 
-#[pymethods]
-impl SyncReader {
-    /// Opens a sync reader on `topic` (the segment must exist; see `wait_for_segment`).
-    /// `spin=True` busy-waits instead of sleeping on a futex.
-    #[new]
-    #[pyo3(signature = (topic, spin = false))]
-    fn new(topic: &str, spin: bool) -> PyResult<SyncReader> {
-        let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
-        let inner = syncscan_shm::SyncReader::open(topic, options).map_err(ToPyErr::to_py)?;
-        Ok(SyncReader { inner: Some(inner) })
-    }
+reader_class!(
+    /// Reader of the sync pattern: woken for each new entry; entries it was too slow for are
+    /// skipped and counted in `missed`.
+    SyncReader,
+    SyncReader,
+    {
+        /// Opens a sync reader on `topic` (the segment must exist; see `wait_for_segment`).
+        /// `spin=True` busy-waits instead of sleeping on a futex.
+        #[new]
+        #[pyo3(signature = (topic, spin = false))]
+        fn new(topic: &str, spin: bool) -> PyResult<SyncReader> {
+            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+            let inner = syncscan_shm::SyncReader::open(topic, options).map_err(ToPyErr::to_py)?;
+            Ok(SyncReader { inner: Some(inner) })
+        }
 
-    /// The next new entry if one is ready, else `None`. Never blocks.
-    fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
-        match self.get()?.try_next().map_err(ToPyErr::to_py)? {
-            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
-            None => Ok(None),
+        /// The next new entry if one is ready, else `None`. Never blocks.
+        fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+            let got = self.get()?.try_next().map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::from_lease)
+        }
+
+        /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
+        /// `None` on timeout. Raises `RecvError` when the writer closed or died.
+        #[pyo3(signature = (timeout = None))]
+        fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+            let reader = self.get()?;
+            let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::from_lease)
+        }
+
+        /// Entries skipped because this reader was slower than the writer.
+        #[getter]
+        fn missed(&mut self) -> PyResult<u64> {
+            Ok(self.get()?.missed())
         }
     }
+);
 
-    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
-    /// `None` on timeout. Raises `RecvError` when the writer closed or died.
-    #[pyo3(signature = (timeout = None))]
-    fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-        let reader = self.get()?;
-        match blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)? {
-            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
-            None => Ok(None),
+reader_class!(
+    /// Reader of the fifo pattern: every entry in order; zero-copy while it keeps up, spilled to
+    /// private memory (bounded by `spill_limit` bytes) when it falls behind; losses beyond that
+    /// are counted in `dropped`.
+    FifoReader,
+    FifoReader,
+    {
+        /// Opens a fifo reader on `topic`.
+        #[new]
+        #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20))]
+        fn new(topic: &str, spin: bool, spill: bool, spill_limit: usize) -> PyResult<FifoReader> {
+            let options = syncscan_shm::FifoOptions {
+                wait: wait_mode(spin),
+                spill,
+                spill_limit,
+            };
+            let inner = syncscan_shm::FifoReader::open(topic, options).map_err(ToPyErr::to_py)?;
+            Ok(FifoReader { inner: Some(inner) })
+        }
+
+        /// The next entry in order if one is ready, else `None`. Never blocks.
+        fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+            let got = self.get()?.try_next().map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::new)
+        }
+
+        /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
+        /// `None` on timeout. Raises `RecvError` when the writer closed or died and all is read.
+        #[pyo3(signature = (timeout = None))]
+        fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+            let reader = self.get()?;
+            let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::new)
+        }
+
+        /// Entries lost (the spill bound was exceeded).
+        #[getter]
+        fn dropped(&mut self) -> PyResult<u64> {
+            Ok(self.get()?.dropped())
+        }
+
+        /// Entries copied to private memory because this reader fell behind.
+        #[getter]
+        fn spilled(&mut self) -> PyResult<u64> {
+            Ok(self.get()?.spilled())
+        }
+
+        /// Sequence number of the next entry this reader returns.
+        #[getter]
+        fn next_seq(&mut self) -> PyResult<u64> {
+            Ok(self.get()?.next_seq())
         }
     }
+);
 
-    /// Entries skipped because this reader was slower than the writer.
-    #[getter]
-    fn missed(&mut self) -> PyResult<u64> {
-        Ok(self.get()?.missed())
-    }
+reader_class!(
+    /// Reader of the latest pattern: the newest entry on demand, never torn.
+    LatestReader,
+    LatestReader,
+    {
+        /// Opens a latest reader on `topic`.
+        #[new]
+        #[pyo3(signature = (topic, spin = false))]
+        fn new(topic: &str, spin: bool) -> PyResult<LatestReader> {
+            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+            let inner = syncscan_shm::LatestReader::open(topic, options).map_err(ToPyErr::to_py)?;
+            Ok(LatestReader { inner: Some(inner) })
+        }
 
-    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
-    #[getter]
-    fn writer_status(&mut self) -> PyResult<String> {
-        Ok(status(self.get()?.writer_status()))
-    }
+        /// The newest entry, or `None` if nothing was published yet. Never blocks.
+        fn latest(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+            let got = self.get()?.latest().map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::from_lease)
+        }
 
-    /// Closes the reader (entries still held stay valid). Idempotent.
-    fn close(&mut self) {
-        self.inner = None;
-    }
-
-    fn __enter__(slf: Py<Self>) -> Py<Self> {
-        slf
-    }
-
-    #[pyo3(signature = (*_args))]
-    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
-        self.close();
-        false
-    }
-}
-
-/// Reader of the fifo pattern: every entry in order; zero-copy while it keeps up, spilled to
-/// private memory (bounded by `spill_limit` bytes) when it falls behind; losses beyond that are
-/// counted in `dropped`.
-#[pyclass(module = "syncscan._syncscan")]
-pub struct FifoReader {
-    pub(crate) inner: Option<syncscan_shm::FifoReader>,
-}
-
-impl FifoReader {
-    fn get(&mut self) -> PyResult<&mut syncscan_shm::FifoReader> {
-        self.inner.as_mut().ok_or_else(|| closed("reader"))
-    }
-}
-
-#[pymethods]
-impl FifoReader {
-    /// Opens a fifo reader on `topic`.
-    #[new]
-    #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20))]
-    fn new(topic: &str, spin: bool, spill: bool, spill_limit: usize) -> PyResult<FifoReader> {
-        let options = syncscan_shm::FifoOptions {
-            wait: wait_mode(spin),
-            spill,
-            spill_limit,
-        };
-        let inner = syncscan_shm::FifoReader::open(topic, options).map_err(ToPyErr::to_py)?;
-        Ok(FifoReader { inner: Some(inner) })
-    }
-
-    /// The next entry in order if one is ready, else `None`. Never blocks.
-    fn try_next(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
-        match self.get()?.try_next().map_err(ToPyErr::to_py)? {
-            Some(entry) => Ok(Some(Entry::new(py, entry)?)),
-            None => Ok(None),
+        /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for an entry newer
+        /// than the last one returned; `None` on timeout.
+        #[pyo3(signature = (timeout = None))]
+        fn wait_newer(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+            let reader = self.get()?;
+            let got = blocking(py, reader, timeout, |r, d| r.wait_newer(d))?.map_err(ToPyErr::to_py)?;
+            entry_of(py, got, Entry::from_lease)
         }
     }
-
-    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for the next entry;
-    /// `None` on timeout. Raises `RecvError` when the writer closed or died and all is read.
-    #[pyo3(signature = (timeout = None))]
-    fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-        let reader = self.get()?;
-        match blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)? {
-            Some(entry) => Ok(Some(Entry::new(py, entry)?)),
-            None => Ok(None),
-        }
-    }
-
-    /// Entries lost (the spill bound was exceeded).
-    #[getter]
-    fn dropped(&mut self) -> PyResult<u64> {
-        Ok(self.get()?.dropped())
-    }
-
-    /// Entries copied to private memory because this reader fell behind.
-    #[getter]
-    fn spilled(&mut self) -> PyResult<u64> {
-        Ok(self.get()?.spilled())
-    }
-
-    /// Sequence number of the next entry this reader returns.
-    #[getter]
-    fn next_seq(&mut self) -> PyResult<u64> {
-        Ok(self.get()?.next_seq())
-    }
-
-    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
-    #[getter]
-    fn writer_status(&mut self) -> PyResult<String> {
-        Ok(status(self.get()?.writer_status()))
-    }
-
-    /// Closes the reader. Idempotent.
-    fn close(&mut self) {
-        self.inner = None;
-    }
-
-    fn __enter__(slf: Py<Self>) -> Py<Self> {
-        slf
-    }
-
-    #[pyo3(signature = (*_args))]
-    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
-        self.close();
-        false
-    }
-}
-
-/// Reader of the latest pattern: the newest entry on demand, never torn.
-#[pyclass(module = "syncscan._syncscan")]
-pub struct LatestReader {
-    pub(crate) inner: Option<syncscan_shm::LatestReader>,
-}
-
-impl LatestReader {
-    fn get(&mut self) -> PyResult<&mut syncscan_shm::LatestReader> {
-        self.inner.as_mut().ok_or_else(|| closed("reader"))
-    }
-}
-
-#[pymethods]
-impl LatestReader {
-    /// Opens a latest reader on `topic`.
-    #[new]
-    #[pyo3(signature = (topic, spin = false))]
-    fn new(topic: &str, spin: bool) -> PyResult<LatestReader> {
-        let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
-        let inner = syncscan_shm::LatestReader::open(topic, options).map_err(ToPyErr::to_py)?;
-        Ok(LatestReader { inner: Some(inner) })
-    }
-
-    /// The newest entry, or `None` if nothing was published yet. Never blocks.
-    fn latest(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
-        match self.get()?.latest().map_err(ToPyErr::to_py)? {
-            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
-            None => Ok(None),
-        }
-    }
-
-    /// Waits (GIL released) up to `timeout` seconds (`None`: forever) for an entry newer than
-    /// the last one returned; `None` on timeout.
-    #[pyo3(signature = (timeout = None))]
-    fn wait_newer(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-        let reader = self.get()?;
-        match blocking(py, reader, timeout, |r, d| r.wait_newer(d))?.map_err(ToPyErr::to_py)? {
-            Some(lease) => Ok(Some(Entry::from_lease(py, lease)?)),
-            None => Ok(None),
-        }
-    }
-
-    /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
-    #[getter]
-    fn writer_status(&mut self) -> PyResult<String> {
-        Ok(status(self.get()?.writer_status()))
-    }
-
-    /// Closes the reader. Idempotent.
-    fn close(&mut self) {
-        self.inner = None;
-    }
-
-    fn __enter__(slf: Py<Self>) -> Py<Self> {
-        slf
-    }
-
-    #[pyo3(signature = (*_args))]
-    fn __exit__(&mut self, _args: &Bound<'_, PyTuple>) -> bool {
-        self.close();
-        false
-    }
-}
+);
 
 /// Waits (GIL released) until `topic`'s segment exists and is initialized, up to `timeout`
 /// seconds; raises `SegmentOpenError` otherwise.

@@ -400,37 +400,20 @@ impl Loan {
             )));
         }
         this.shared.exports.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: `view` is non-null and points to a Py_buffer CPython lets us fill. `obj` takes
-        // a strong reference to the Loan, which keeps the writer (and so the mapping) alive until
-        // CPython releases the view. `buf`/`len` are the claimed slot's data area (`capacity`
-        // bytes inside the mapping); the slot stays claimed while the export count is non-zero
-        // (publish, abandon and close refuse), so no reader sees it and the writer never reuses it
-        // while this view exists. `shape`/`strides` point into the view itself, as CPython allows
-        // for 1-D buffers; `format` points to a static C string.
+        // SAFETY: `view` is non-null and CPython lets us fill it. The owner is a new strong
+        // reference to the Loan, which keeps the writer (and so the mapping) alive until CPython
+        // releases the view. The area is the claimed slot's data (`capacity` bytes inside the
+        // mapping); the slot stays claimed while the export count is non-zero (publish, abandon
+        // and close refuse), so no reader sees it and the writer never reuses it meanwhile.
         unsafe {
-            (*view).obj = slf.clone().into_any().into_ptr();
-            (*view).buf = this.ptr as *mut c_void;
-            (*view).len = this.capacity as isize;
-            (*view).readonly = 0;
-            (*view).itemsize = 1;
-            (*view).format = if flags & pyo3::ffi::PyBUF_FORMAT == pyo3::ffi::PyBUF_FORMAT {
-                c"B".as_ptr() as *mut _
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).ndim = 1;
-            (*view).shape = if flags & pyo3::ffi::PyBUF_ND == pyo3::ffi::PyBUF_ND {
-                &mut (*view).len
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).strides = if flags & pyo3::ffi::PyBUF_STRIDES == pyo3::ffi::PyBUF_STRIDES {
-                &mut (*view).itemsize
-            } else {
-                std::ptr::null_mut()
-            };
-            (*view).suboffsets = std::ptr::null_mut();
-            (*view).internal = std::ptr::null_mut();
+            crate::buffer::fill_bytes_view(
+                view,
+                slf.clone().into_any().into_ptr(),
+                this.ptr as *mut c_void,
+                this.capacity,
+                false,
+                flags,
+            );
         }
         Ok(())
     }

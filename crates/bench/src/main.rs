@@ -41,10 +41,20 @@ fn main() {
         Some("ipc") => {
             let flag = |f: &str| args.iter().any(|a| a == f);
             if flag("--help") || flag("-h") {
-                println!("usage: syncscan bench ipc [--json] [--quick]\n\n{}", HELP);
+                println!(
+                    "usage: syncscan bench ipc [--json] [--quick] [--impl A,B] [--pattern notify|spin] \\
+                     [--bytes N,M] [--readers N,M] [--touch yes|no]\n\n{}",
+                    HELP
+                );
                 return;
             }
-            ipc(flag("--json"), flag("--quick"));
+            match Filter::parse(&args[1..]) {
+                Ok(filter) => ipc(flag("--json"), flag("--quick"), &filter),
+                Err(e) => {
+                    eprintln!("error: bench ipc: {e}");
+                    std::process::exit(2);
+                }
+            }
         }
         _ => {
             eprintln!("usage: syncscan bench ipc|remote [--json] [--quick]\n\n{HELP}");
@@ -56,7 +66,89 @@ fn main() {
 const HELP: &str = "Measures the Multi-Buffer against iceoryx2 (publish-subscribe; event + \
 publish-subscribe when notified) and a shared-memory copy baseline, across processes. \
 --json prints a list of rows {impl, pattern, payload_bytes, readers, touch, p50_ns, p99_ns, \
-rate_hz, publish_p50_ns}; --quick is a shorter run with every row.";
+rate_hz, publish_p50_ns}; --quick is a shorter run with every row. --impl, --pattern, --bytes, \
+--readers and --touch (comma-separated lists) run only the rows they select, e.g. while tuning one \
+case; the fifo streaming row runs only when no filter excludes syncscan notify 16 B 1 reader.";
+
+/// Which rows of the grid `ipc` runs (each `None` means all).
+#[derive(Default)]
+struct Filter {
+    imps: Option<Vec<String>>,
+    patterns: Option<Vec<String>>,
+    bytes: Option<Vec<usize>>,
+    readers: Option<Vec<usize>>,
+    touch: Option<Vec<bool>>,
+}
+
+impl Filter {
+    fn parse(args: &[String]) -> Result<Filter, String> {
+        fn list<T>(v: &str, f: impl Fn(&str) -> Option<T>, what: &str) -> Result<Vec<T>, String> {
+            v.split(',')
+                .map(|x| f(x.trim()).ok_or_else(|| format!("{what}: cannot use {x:?}")))
+                .collect()
+        }
+        let mut out = Filter::default();
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
+            match a.as_str() {
+                "--json" | "--quick" => {}
+                "--impl" => {
+                    let v = value()?;
+                    out.imps = Some(list(
+                        &v,
+                        |x| ["syncscan", "iceoryx2", "copy"].contains(&x).then(|| x.to_string()),
+                        "--impl",
+                    )?);
+                }
+                "--pattern" => {
+                    let v = value()?;
+                    out.patterns = Some(list(
+                        &v,
+                        |x| ["notify", "spin"].contains(&x).then(|| x.to_string()),
+                        "--pattern",
+                    )?);
+                }
+                "--bytes" => {
+                    out.bytes = Some(list(
+                        &value()?,
+                        |x| x.parse().ok().filter(|&b: &usize| b >= 16),
+                        "--bytes (at least 16)",
+                    )?)
+                }
+                "--readers" => {
+                    out.readers = Some(list(
+                        &value()?,
+                        |x| x.parse().ok().filter(|r: &usize| (1..=8).contains(r)),
+                        "--readers (1 to 8)",
+                    )?)
+                }
+                "--touch" => {
+                    out.touch = Some(list(
+                        &value()?,
+                        |x| match x {
+                            "yes" => Some(true),
+                            "no" => Some(false),
+                            _ => None,
+                        },
+                        "--touch (yes or no)",
+                    )?)
+                }
+                other => return Err(format!("unknown option {other:?}")),
+            }
+        }
+        Ok(out)
+    }
+
+    fn keeps(&self, imp: &str, spin: bool, bytes: usize, readers: usize, touch: bool) -> bool {
+        let pattern = if spin { "spin" } else { "notify" };
+        self.imps.as_ref().is_none_or(|v| v.iter().any(|x| x == imp))
+            && self.patterns.as_ref().is_none_or(|v| v.iter().any(|x| x == pattern))
+            && self.bytes.as_ref().is_none_or(|v| v.contains(&bytes))
+            && self.readers.as_ref().is_none_or(|v| v.contains(&readers))
+            && self.touch.as_ref().is_none_or(|v| v.contains(&touch))
+    }
+}
 
 struct Row {
     imp: String,
@@ -249,14 +341,18 @@ fn run_stream(n: usize, quick: bool) -> Row {
     }
 }
 
-fn ipc(json: bool, quick: bool) {
+fn ipc(json: bool, quick: bool, filter: &Filter) {
     let mut rows = Vec::new();
     let mut n = 0;
+    let sizes: Vec<usize> = filter.bytes.clone().unwrap_or(vec![16, FRAME]);
     for touch in [false, true] {
         for spin in [false, true] {
-            for bytes in [16, FRAME] {
+            for &bytes in &sizes {
                 for readers in [1, 2, 4, 8] {
                     for imp in ["syncscan", "iceoryx2", "copy"] {
+                        if !filter.keeps(imp, spin, bytes, readers, touch) {
+                            continue;
+                        }
                         n += 1;
                         let row = run_one(n, imp, spin, bytes, readers, touch, quick);
                         if !json {
@@ -268,12 +364,14 @@ fn ipc(json: bool, quick: bool) {
             }
         }
     }
-    n += 1;
-    let stream = run_stream(n, quick);
-    if !json {
-        print_row(&stream);
+    if filter.keeps("syncscan", false, 16, 1, false) {
+        n += 1;
+        let stream = run_stream(n, quick);
+        if !json {
+            print_row(&stream);
+        }
+        rows.push(stream);
     }
-    rows.push(stream);
     if json {
         println!("{}", serde_json::Value::Array(rows.iter().map(Row::json).collect()));
     } else {
