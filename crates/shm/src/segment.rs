@@ -93,6 +93,8 @@ impl Segment {
     }
 
     fn map(topic: &str, how: Create) -> Result<Segment, SegmentOpenError> {
+        /// Largest mapping a reader pre-faults at open (see below).
+        const POPULATE_READ_LIMIT: usize = 1 << 30;
         check_topic(topic)?;
         let path = segment_path(topic);
         let name = shm_name(topic);
@@ -157,6 +159,13 @@ impl Segment {
             found: size,
             expected: usize::MAX as u64,
         })?;
+        // The writer allocates and maps every page now (MAP_POPULATE), not on first touch: the
+        // first pass through the ring would otherwise take one page fault per 4 KiB (about
+        // 330 for a 1.35 MB frame, half a millisecond) inside `publish`.
+        let populate = match how {
+            Create::New { .. } => libc::MAP_POPULATE,
+            Create::Existing => 0,
+        };
         // SAFETY: mapping `len` bytes of a descriptor we own, shared, read-write; the kernel
         // picks the address. The result is checked against MAP_FAILED.
         let base = unsafe {
@@ -164,7 +173,7 @@ impl Segment {
                 core::ptr::null_mut(),
                 len,
                 libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
+                libc::MAP_SHARED | populate,
                 fd.as_raw_fd(),
                 0,
             )
@@ -187,6 +196,15 @@ impl Segment {
                 }
             }
         };
+        if matches!(how, Create::Existing) && len <= POPULATE_READ_LIMIT {
+            // A reader maps the writer's (already allocated) pages now, for the same reason;
+            // only after the layout checked out, and only up to a bound, so that a foreign
+            // sparse file cannot make us allocate memory. Best effort: kernels before 5.14
+            // answer EINVAL and the pages are then mapped on first touch as before.
+            // SAFETY: `base..base + len` is the mapping made above; MADV_POPULATE_READ only
+            // faults its pages in and changes no contents.
+            unsafe { libc::madvise(base.cast(), len, libc::MADV_POPULATE_READ) };
+        }
         Ok(Segment {
             topic: topic.to_owned(),
             path,

@@ -257,3 +257,47 @@ fn bad_topics_and_configs_are_refused() {
         Err(ReaderOpenError::Open(SegmentOpenError::DoesNotExist { .. }))
     ));
 }
+
+/// Resident size in KiB of every mapping of `path` in this process, from /proc/self/smaps.
+fn resident_kib_of_mappings(path: &str) -> Vec<u64> {
+    let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+    let mut out = Vec::new();
+    let mut inside = false;
+    for line in smaps.lines() {
+        let first = line.split_whitespace().next().unwrap_or("");
+        if first.contains('-') && first.chars().all(|c| c.is_ascii_hexdigit() || c == '-') {
+            inside = line.trim_end().ends_with(path);
+        } else if inside && first == "Rss:" {
+            out.push(line.split_whitespace().nth(1).unwrap().parse().unwrap());
+        }
+    }
+    out
+}
+
+#[test]
+fn writer_and_reader_map_every_page_at_open() {
+    // Page faults in the first pass through the ring would cost ~0.5 ms per 1.35 MB entry:
+    // the writer populates its mapping at creation, a reader maps the pages when it attaches.
+    let t = topic("populate");
+    let _c = Cleanup(t.clone());
+    let (slots, capacity) = (4u32, 1_351_680usize);
+    let w = WriterOptions::new(&t).slots(slots).capacity(capacity).create().unwrap();
+    let data_kib = (slots as u64 * capacity as u64) / 1024;
+    let path = segment_path(&t);
+    let before = resident_kib_of_mappings(&path);
+    assert_eq!(before.len(), 1, "one mapping (the writer's): {before:?}");
+    assert!(
+        before[0] >= data_kib,
+        "writer mapping resident {} KiB < slots {data_kib} KiB",
+        before[0]
+    );
+    let r = LatestReader::open(&t, ReaderOptions::default()).unwrap();
+    let both = resident_kib_of_mappings(&path);
+    assert_eq!(both.len(), 2, "writer and reader mappings: {both:?}");
+    assert!(
+        both.iter().all(|&k| k >= data_kib),
+        "resident KiB {both:?} < slots {data_kib} KiB"
+    );
+    drop(r);
+    drop(w);
+}
