@@ -68,7 +68,10 @@ publish-subscribe when notified) and a shared-memory copy baseline, across proce
 --json prints a list of rows {impl, pattern, payload_bytes, readers, touch, p50_ns, p99_ns, \
 rate_hz, publish_p50_ns}; --quick is a shorter run with every row. --impl, --pattern, --bytes, \
 --readers and --touch (comma-separated lists) run only the rows they select, e.g. while tuning one \
-case; the fifo streaming row runs only when no filter excludes syncscan notify 16 B 1 reader.";
+case; the fifo streaming row runs only when no filter excludes syncscan notify 16 B 1 reader. \
+With SYNCSCAN_BENCH_RANKS=1 in the environment, each run with several readers also prints to \
+stderr the median latency of the fastest, second fastest, ... reader of a cycle (the profile of \
+the wake-up order).";
 
 /// Which rows of the grid `ipc` runs (each `None` means all).
 #[derive(Default)]
@@ -266,6 +269,32 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
         .filter(|&v| v > 0)
         .collect();
     lats.sort_unstable();
+    if std::env::var_os("SYNCSCAN_BENCH_RANKS").is_some() && readers > 1 {
+        // Diagnostic: the median over cycles of the k-th fastest reader's latency (the wake-up
+        // order's profile), printed to stderr.
+        let mut by_rank: Vec<Vec<u64>> = vec![Vec::new(); readers];
+        for i in 0..n_samples {
+            let mut c: Vec<u64> = (0..readers).map(|r| ctl.sample(1 + r, i).load(SeqCst)).collect();
+            if c.iter().all(|&v| v > 0) {
+                c.sort_unstable();
+                for (k, v) in c.into_iter().enumerate() {
+                    by_rank[k].push(v);
+                }
+            }
+        }
+        let med: Vec<String> = by_rank
+            .iter_mut()
+            .map(|v| {
+                v.sort_unstable();
+                percentile(v, 0.5).map_or("-".into(), |x| format!("{:.1}", x as f64 / 1e3))
+            })
+            .collect();
+        eprintln!(
+            "ranks {imp} {} {bytes} B {readers} rd: median us by rank [{}]",
+            if spin { "spin" } else { "notify" },
+            med.join(", ")
+        );
+    }
     drop(ctl);
     let _ = std::fs::remove_file(&s.ctl);
     let _ = syncscan_shm::admin::remove(&s.topic);
