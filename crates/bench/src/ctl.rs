@@ -15,6 +15,8 @@ pub const RECEIVED: usize = 7;
 pub const READER_ELAPSED_NS: usize = 8;
 pub const LAST_LATENCY: usize = 9;
 pub const RATE_CYCLES: usize = 10;
+/// Latency cycles published while some reader was not yet asleep (see `peers::writer_loop`).
+pub const AWAKE_CYCLES: usize = 11;
 const ACKS: usize = 16; // one per reader, 8 words apart (own cache line)
 const FUTEX_BYTE: usize = 1024;
 const SAMPLES_BYTE: usize = 2048;
@@ -103,6 +105,11 @@ impl Ctl {
     /// Reader `r`'s acknowledged cycle.
     pub fn ack(&self, r: usize) -> &AtomicU64 {
         self.u64_at((ACKS + r * 8) * 8)
+    }
+
+    /// Reader `r`'s process id (0 until it is ready), on the line of its acknowledgement.
+    pub fn reader_pid(&self, r: usize) -> &AtomicU64 {
+        self.u64_at((ACKS + r * 8 + 1) * 8)
     }
 
     /// The futex word readers bump after acknowledging (the writer sleeps on it).

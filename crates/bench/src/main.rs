@@ -167,6 +167,8 @@ struct Row {
     cycles: u64,
     mode: &'static str,
     dropped: Option<u64>,
+    /// Latency cycles published while a reader was not asleep (notified runs only).
+    awake: Option<u64>,
 }
 
 impl Row {
@@ -177,6 +179,7 @@ impl Row {
             "p99_ns": self.p99, "rate_hz": self.rate, "publish_p50_ns": self.publish_p50,
             "publish_cpu_p50_ns": self.publish_cpu_p50,
             "cycles": self.cycles, "mode": self.mode, "dropped": self.dropped,
+            "awake_cycles": self.awake,
         })
     }
 }
@@ -251,6 +254,7 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
     let ok = wait_all(kids, Duration::from_secs_f64(secs + 60.0));
     let done = ctl.word(ctl::CYCLES).load(SeqCst);
     let rate_cycles = ctl.word(ctl::RATE_CYCLES).load(SeqCst);
+    let awake = ctl.word(ctl::AWAKE_CYCLES).load(SeqCst);
     let elapsed = ctl.word(ctl::ELAPSED_NS).load(SeqCst);
     let n_samples = (done as usize).min(cap);
     let mut pubs: Vec<u64> = (0..n_samples)
@@ -322,6 +326,7 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
         cycles: done,
         mode: "lockstep",
         dropped: None,
+        awake: (!spin).then_some(awake),
     }
 }
 
@@ -367,6 +372,7 @@ fn run_stream(n: usize, quick: bool) -> Row {
         cycles: got,
         mode: "fifo_stream",
         dropped: Some(dropped),
+        awake: None,
     }
 }
 
@@ -435,6 +441,9 @@ fn print_row(r: &Row) {
         r.mode,
         r.dropped.map_or(String::new(), |d| format!(", dropped {d}")),
     );
+    if let Some(a) = r.awake.filter(|&a| a > 0) {
+        println!("          ({a} latency cycles published before every reader was asleep)");
+    }
 }
 
 fn find<'a>(rows: &'a [Row], imp: &str, pattern: &str, bytes: usize, readers: usize, touch: bool) -> Option<&'a Row> {

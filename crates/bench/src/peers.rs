@@ -96,6 +96,34 @@ fn wait_word(ctl: &Ctl, w: usize, at_least: u64) {
 /// Pause before each latency-phase cycle of notified runs, so that every reader is asleep
 /// when the entry arrives (a true wake-up latency, and a publish that always has to wake).
 const SETTLE: Duration = Duration::from_micros(50);
+/// Longest wait, after [`SETTLE`], for every reader process to be asleep.
+const ASLEEP_LIMIT: Duration = Duration::from_millis(5);
+
+/// Whether process `pid` is in interruptible sleep (`S` in /proc/PID/stat): for a notified
+/// reader, blocked in its implementation's wait for the next entry, the only place it sleeps.
+fn asleep(pid: u64) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|st| st.rsplit_once(')').map(|(_, rest)| rest.trim_start().starts_with('S')))
+        .unwrap_or(false)
+}
+
+/// Waits up to [`ASLEEP_LIMIT`] until every reader sleeps; false if one never did. A spin of
+/// [`SETTLE`] alone is not enough: when the kernel packs the writer and its readers onto one
+/// CPU, the readers are still runnable (not asleep) after it, and the entry is then received
+/// without any wake-up.
+fn wait_readers_asleep(ctl: &Ctl, readers: usize) -> bool {
+    let t = Instant::now();
+    loop {
+        if (0..readers).all(|r| asleep(ctl.reader_pid(r).load(SeqCst))) {
+            return true;
+        }
+        if t.elapsed() > ASLEEP_LIMIT {
+            return false;
+        }
+        std::thread::yield_now();
+    }
+}
 
 /// The writer side of the lockstep: publish cycle c, wait until every reader acknowledged it.
 ///
@@ -119,6 +147,9 @@ fn writer_loop(ctl: &Ctl, s: &Spec, mut publish: impl FnMut(u64)) {
             let t = Instant::now();
             while t.elapsed() < SETTLE {
                 std::hint::spin_loop();
+            }
+            if !wait_readers_asleep(ctl, s.readers) {
+                ctl.word(ctl::AWAKE_CYCLES).fetch_add(1, SeqCst);
             }
         }
         let (cpu0, t0) = (ctl::thread_cpu_ns(), now_ns());
@@ -178,6 +209,7 @@ fn writer_loop(ctl: &Ctl, s: &Spec, mut publish: impl FnMut(u64)) {
 /// The reader side: `recv` hands each received payload to the closure it is given and
 /// returns whether it received one.
 fn reader_loop(ctl: &Ctl, s: &Spec, idx: usize, mut recv: impl FnMut(&mut dyn FnMut(&[u8])) -> bool) {
+    ctl.reader_pid(idx).store(u64::from(std::process::id()), SeqCst);
     ctl.word(ctl::READERS_READY).fetch_add(1, SeqCst);
     let mut private = if s.imp == "copy" {
         vec![0u8; s.bytes]
