@@ -88,7 +88,6 @@ proptest! {
     ))]
 
     #[test]
-    #[ignore = "known counterexample: h_synced_counterexample_from_ci (run with --ignored)"]
     fn h_synced_stamps_are_the_pulse_times(seed in any::<u64>(), rate in prop::sample::select(vec![200u32, 500, 1000]), div in 1u32..4, bits in 8u32..33, start in any::<u64>()) {
         let train = PulseTrain::new(rate, &[div]).unwrap().with_epoch(Stamp(1_000_000_007));
         let period = 1e9 * div as f64 / rate as f64;
@@ -232,10 +231,12 @@ fn smoothed_arrival_counterexample_from_ci() {
 }
 
 /// A counter-example of `h_synced_stamps_are_the_pulse_times` (proptest's minimal failing
-/// input with `PROPTEST_RNG_SEED=2`): an 8-bit trigger counter at 1000 Hz starting at 0 gets one
-/// stamp after the first matched to the wrong pulse. A known bug, kept so that it is fixed.
+/// input with `PROPTEST_RNG_SEED=2`): an 8-bit trigger counter at 1000 Hz starting at 0 got one
+/// stamp matched 20 pulses late. Readings 580, 591 and 592 were 20 ms late and arrived after the
+/// last on-time one, so nothing broke the streak of late readings: they were taken for a counter
+/// reset, and (with that fixed) for a missed pulse. Fixed in `HSyncStamper`: a late reading that
+/// fills a gap in the counts is evidence of neither.
 #[test]
-#[ignore = "known bug: one h-synced stamp off (see the doc comment)"]
 fn h_synced_counterexample_from_ci() {
     let (seed, rate, div, bits, start) = (5465988812610761437u64, 1000u32, 1u32, 8u32, 0u64);
     let train = PulseTrain::new(rate, &[div]).unwrap().with_epoch(Stamp(1_000_000_007));

@@ -72,6 +72,85 @@ pub struct HSyncStamp {
     pub realigned: bool,
 }
 
+/// The counts seen among the latest ones of an epoch (a bitmap indexed by the count modulo the
+/// window), to tell a late reading, which fills a gap, from a reading after a counter reset,
+/// which repeats a count already seen (or goes below the epoch's first).
+#[derive(Clone, Debug)]
+struct SeenCounts {
+    bits: Vec<u64>,
+    /// The highest count seen, and the first one of the epoch: counts below it are not gaps.
+    top: Option<i64>,
+    bottom: i64,
+}
+
+impl SeenCounts {
+    /// Room for `counts` counts (rounded up to 64, at least 64, at most 2^16).
+    fn new(counts: f64) -> SeenCounts {
+        let words = if counts.is_finite() {
+            (counts / 64.0).ceil().clamp(1.0, 1024.0) as usize
+        } else {
+            1024
+        };
+        SeenCounts {
+            bits: vec![0; words],
+            top: None,
+            bottom: 0,
+        }
+    }
+
+    fn window(&self) -> i64 {
+        self.bits.len() as i64 * 64
+    }
+
+    fn slot(&self, c: i64) -> (usize, u64) {
+        let i = c.rem_euclid(self.window());
+        ((i / 64) as usize, 1u64 << (i % 64))
+    }
+
+    /// Forgets every count.
+    fn clear(&mut self) {
+        self.bits.iter_mut().for_each(|w| *w = 0);
+        self.top = None;
+    }
+
+    /// Whether `c` fills a gap: it is below the highest count, not below the epoch's first, within the
+    /// window, and was not seen. A count too old for the window is not known to be a gap.
+    fn is_gap(&self, c: i64) -> bool {
+        let Some(top) = self.top else { return false };
+        if c > top || c < self.bottom || top.saturating_sub(c) >= self.window() {
+            return false;
+        }
+        let (w, b) = self.slot(c);
+        self.bits[w] & b == 0
+    }
+
+    /// Records `c`, sliding the window up when it is a new highest count.
+    fn insert(&mut self, c: i64) {
+        match self.top {
+            Some(top) if c > top => {
+                if c.saturating_sub(top) >= self.window() {
+                    self.bits.iter_mut().for_each(|w| *w = 0);
+                } else {
+                    // Forget the counts the window slides past (they share slots with the new ones).
+                    for x in top + 1..=c {
+                        let (w, b) = self.slot(x);
+                        self.bits[w] &= !b;
+                    }
+                }
+                self.top = Some(c);
+            }
+            Some(top) if top.saturating_sub(c) >= self.window() => return,
+            Some(_) => {}
+            None => {
+                self.top = Some(c);
+                self.bottom = c;
+            }
+        }
+        let (w, b) = self.slot(c);
+        self.bits[w] |= b;
+    }
+}
+
 /// Matches an h-synced device's trigger counter to the bridge's pulses.
 ///
 /// The device counts the triggers it received; reading `c` was triggered by channel pulse
@@ -85,9 +164,11 @@ pub struct HSyncStamp {
 ///   since one late message (a long delay) proposes a later pulse too.
 ///
 /// A reading that arrives after a later one (its counter is not above the highest seen) is a
-/// late one, and proposes a later pulse like any late reading; `confirm` such readings in a row,
-/// or one older than `max_delay_ns`, are a counter reset to a value a little below the last one,
-/// and the match is acquired again. Counter wrap-around is unwrapped ([`Unwrapper`]). With no pulse missed, every stamp is exactly
+/// late one. A late reading fills a gap (its count was not seen before) and is stamped with the
+/// current match; it neither moves the match later nor confirms a move. `confirm` readings in a
+/// row that repeat counts already seen (or go below the first one), or one older than
+/// `max_delay_ns`, are a counter reset to a value a little below the last one, and the match is
+/// acquired again. Counter wrap-around is unwrapped ([`Unwrapper`]). With no pulse missed, every stamp is exactly
 /// the global time the bridge stated for the pulse.
 #[derive(Clone, Debug)]
 pub struct HSyncStamper {
@@ -99,6 +180,8 @@ pub struct HSyncStamper {
     late_streak: u32,
     /// The highest count seen in this epoch: a reading not above it is late (or a reset).
     max_count: Option<i64>,
+    /// The counts seen recently in this epoch, to tell a late reading from a reset.
+    seen: SeenCounts,
     realignments: u64,
 }
 
@@ -128,6 +211,8 @@ impl HSyncStamper {
             pending: None,
             late_streak: 0,
             max_count: None,
+            // Twice the counts of the longest delay: a reading older than that is reset anyway.
+            seen: SeenCounts::new(2.0 * cfg.max_delay_ns as f64 / (cfg.base_period_ns * cfg.divider as f64)),
             realignments: 0,
         })
     }
@@ -207,13 +292,23 @@ impl HSyncStamper {
         }
         let d = self.cfg.divider as i64;
         let ph = self.cfg.phase as i64;
-        // A reordered reading is rare; several in a row, or one implausibly old, is a reset to a
-        // value a little below the last one.
-        self.late_streak = if ev == CounterEvent::Late {
-            self.late_streak + 1
-        } else {
-            0
-        };
+        // A reordered reading is rare; several in a row that repeat counts already seen, or one
+        // implausibly old, are a reset to a value a little below the last one.
+        //
+        // Root cause of a former bug (a CI counterexample, `h_synced_counterexample_from_ci`):
+        // this streak used to count every reading below the highest count. At the end of a
+        // stream no on-time reading follows the reordered ones to break the streak, so `confirm`
+        // late readings in a row (two consecutive ones 20 ms late plus an earlier one) were taken
+        // for a reset and the last was re-matched to the pulse before its arrival: 20 pulses off.
+        // A late reading fills a gap, its count was never seen; the readings after a reset
+        // repeat counts that were. Only those are evidence of a reset now; a gap-filling reading
+        // neither extends nor breaks the streak.
+        let gap_filling = ev == CounterEvent::Late && self.seen.is_gap(c);
+        match ev {
+            CounterEvent::Late if gap_filling => {}
+            CounterEvent::Late => self.late_streak = self.late_streak.saturating_add(1),
+            _ => self.late_streak = 0,
+        }
         if ev == CounterEvent::Late {
             let implied = self
                 .align
@@ -231,12 +326,21 @@ impl HSyncStamper {
             self.align = None;
             self.pending = None;
             self.max_count = None;
+            self.seen.clear();
         }
         self.max_count = Some(self.max_count.map_or(c, |m| m.max(c)));
+        self.seen.insert(c);
         let j_latest = self.pulse_at_or_before(arrival - self.cfg.min_latency_ns)?;
         let proposal = (j_latest - ph).div_euclid(d).saturating_sub(c);
         let mut realigned = false;
         match self.align {
+            // The same bug had a second half: the reordered readings at the end of a stream all
+            // proposed the same later pulse (they were all 20 ms late), and `confirm` of them
+            // moved the match there as if a pulse had been missed. A missed pulse shows in the
+            // newest counts; a gap-filling reading was delayed by an unknown amount, so a later
+            // pulse is what it proposes anyway: it neither confirms nor cancels a pending move.
+            // (An earlier proposal is still a proof, whatever the delay.)
+            Some(k) if gap_filling && proposal >= k => {}
             None => {
                 realigned = self.realignments > 0 || ev == CounterEvent::Reset;
                 self.align = Some(proposal);
@@ -373,6 +477,62 @@ mod tests {
             ]),
             &[10, 12, 40, 42],
         );
+    }
+
+    #[test]
+    fn late_readings_after_the_last_on_time_one_are_not_a_reset() {
+        // Counts 15, 18 and 19 arrive 12..21 ms late, after count 20: three late readings in a
+        // row with no on-time one between them, but each fills a gap, so none is a reset.
+        let mut v: Vec<(u64, u64, i64)> = (7..=20)
+            .filter(|c| ![15, 18, 19].contains(c))
+            .map(|c| (2 * c - 4, c, 300_000))
+            .collect();
+        v.extend([(26, 15, 12_000_000), (32, 18, 21_000_000), (34, 19, 20_500_000)]);
+        let expected: Vec<u64> = v.iter().map(|s| s.0).collect();
+        check(&steps(&v), &expected);
+    }
+
+    #[test]
+    fn reset_to_a_little_below_is_confirmed_by_repeated_counts() {
+        // Counts 100..=110, then the device restarts at 103: counts already seen. The first two
+        // look like late readings; the third repeated count in a row confirms the reset.
+        let mut v: Vec<(u64, u64, i64)> = (100..=110).map(|c| (2 * c - 190, c, 300_000)).collect();
+        v.extend((0..4).map(|i| (32 + 2 * i, 103 + i, 300_000)));
+        let mut expected: Vec<u64> = (10..=30).step_by(2).collect();
+        expected.extend([16, 18, 36, 38]);
+        check(&steps(&v), &expected);
+    }
+
+    #[test]
+    fn reset_below_the_first_count_is_confirmed() {
+        // Counts 100..=105, then a restart at 95: below every count seen, so not gaps either.
+        let mut v: Vec<(u64, u64, i64)> = (100..=105).map(|c| (2 * c - 190, c, 300_000)).collect();
+        v.extend((0..4).map(|i| (22 + 2 * i, 95 + i, 300_000)));
+        check(&steps(&v), &[10, 12, 14, 16, 18, 20, 0, 2, 26, 28]);
+    }
+
+    #[test]
+    fn seen_counts_slide_with_the_highest() {
+        let mut s = SeenCounts::new(100.0); // two words: 128 counts
+        assert_eq!(s.window(), 128);
+        assert!(!s.is_gap(5));
+        s.insert(5);
+        s.insert(8);
+        assert!(s.is_gap(6) && s.is_gap(7));
+        assert!(!s.is_gap(5) && !s.is_gap(8) && !s.is_gap(4) && !s.is_gap(9));
+        s.insert(7);
+        assert!(s.is_gap(6) && !s.is_gap(7));
+        s.insert(5 + 127);
+        assert!(s.is_gap(6) && !s.is_gap(5) && !s.is_gap(5 + 126 - 128));
+        s.insert(5 + 128);
+        assert!(!s.is_gap(5) && s.is_gap(6) && s.is_gap(9) && !s.is_gap(8));
+        s.insert(i64::MAX);
+        s.insert(i64::MIN);
+        assert!(!s.is_gap(i64::MIN) && s.is_gap(i64::MAX - 1) && !s.is_gap(5 + 128));
+        s.clear();
+        assert!(!s.is_gap(i64::MAX - 1));
+        assert_eq!(SeenCounts::new(f64::NAN).window(), 65_536);
+        assert_eq!(SeenCounts::new(-3.0).window(), 64);
     }
 
     #[test]
