@@ -119,7 +119,6 @@ proptest! {
     }
 
     #[test]
-    #[ignore = "known counterexample: smoothed_arrival_counterexample_from_ci (run with --ignored)"]
     fn stamps_are_never_worse_than_arrival_stamping(seed in any::<u64>(), drift in -100.0f64..100.0, offset_s in -100.0f64..100.0, method in prop::sample::select(Method::ALL.to_vec())) {
         let mut s = SyncScenario::default();
         s.tof.clock.drift_ppm = drift;
@@ -201,24 +200,40 @@ proptest! {
 }
 
 /// A counter-example the property above found in CI (proptest's minimal failing input): the
-/// webcam's arrival stamps smoothed at the nominal rate (hull) reach a p99 error of 28.0 ms
-/// against 12.2 ms for naive arrival stamping, i.e. the smoother loses the frame index by about
-/// one period for some frames. A known bug, kept here so that it is fixed, not forgotten:
-/// `cargo test -p syncscan-sync --test properties -- --ignored`.
+/// webcam's arrival stamps smoothed at the nominal rate (hull) reached a p99 error of 28.0 ms
+/// against 12.2 ms for naive arrival stamping: the first arrival was 9 ms late, the estimate
+/// started from it stayed too high (early arrivals were not learnt from), and 16 frames slipped
+/// by one period before the smoothing restarted. Fixed in `ArrivalStamper` (robust acquisition,
+/// and a restart after two early arrivals in a row).
 #[test]
-#[ignore = "known bug: arrival smoothing can slip one frame (see the doc comment)"]
 fn smoothed_arrival_counterexample_from_ci() {
-    let drift = -14.788971062935927;
+    assert_never_worse_than_arrival_stamping(17965534939484457614, -14.788971062935927, 0.0, Method::Passive);
+}
+
+/// A counter-example the property found with `PROPTEST_RNG_SEED=2` while the fix above was
+/// under way (a first version of robust acquisition): p99 11.6 ms against 9.8 ms naive. The
+/// 64th arrival was 23 ms late, and choosing the frame phase as the start of the half period
+/// holding the most arrival phases took that late one (its half period wraps around onto the
+/// cluster of on-time phases), so every on-time frame was labelled one frame late and the line
+/// ended up 500 ppm steep. The phase is now the one implying the least summed delay.
+#[test]
+fn smoothed_arrival_counterexample_late_64th_arrival() {
+    assert_never_worse_than_arrival_stamping(3561896520812661864, -42.35532246643407, 0.0, Method::Passive);
+}
+
+/// The body of `stamps_are_never_worse_than_arrival_stamping` for one input, panicking.
+fn assert_never_worse_than_arrival_stamping(seed: u64, drift: f64, offset_s: f64, method: Method) {
     let mut s = SyncScenario::default();
     s.tof.clock.drift_ppm = drift;
-    s.tof.clock.offset_ns = 0;
+    s.tof.clock.offset_ns = (offset_s * 1e9) as i64;
     s.tracker.clock.drift_ppm = -drift;
     s.webcam.clock.drift_ppm = drift / 2.0;
-    s.tof.method = Method::Passive;
+    s.tof.method = method;
     s.warmup_ns = 5_000_000_000;
-    let r = s.run(20_000_000_000, 17965534939484457614).unwrap();
+    let r = s.run(20_000_000_000, seed).unwrap();
     for d in &r.devices {
         let (e, n) = (d.errors(), d.naive_errors());
+        assert!(e.count > 50, "{}: {} stamps", d.name, e.count);
         assert!(
             e.p99_ns <= n.p99_ns,
             "{} ({}): p99 {} ns vs naive {} ns",
