@@ -8,7 +8,8 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use std::hint::black_box;
 use syncscan_sync::{
-    ClockEstimator, ClockStamper, DeviceClock, HSyncConfig, HSyncStamper, Method, PulseTrain, Stamp, Transport,
+    ArrivalStamper, ClockEstimator, ClockStamper, DeviceClock, HSyncConfig, HSyncStamper, Method, PulseTrain, Stamp,
+    Transport,
 };
 
 const N: usize = 10_000;
@@ -76,5 +77,26 @@ fn hsync(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, estimators, hsync);
+/// Smoothed arrival stamping at the nominal 100 Hz: a whole run (one acquisition of 64 arrivals,
+/// then tracking), and the acquisition alone (its per-arrival cost grows with the arrivals).
+fn arrival(c: &mut Criterion) {
+    let arrivals: Vec<Stamp> = data().into_iter().map(|(_, a)| a).collect();
+    let mut g = c.benchmark_group("arrival stamp");
+    for (name, n) in [("smoothed (hull)", arrivals.len()), ("acquisition, 64 arrivals", 64)] {
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut st = ArrivalStamper::new(0).with_nominal_rate(100.0, Method::Hull);
+                let mut acc = 0i64;
+                for &a in &arrivals[..n] {
+                    acc = acc.wrapping_add(st.stamp(black_box(a)).0);
+                }
+                black_box(acc)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, estimators, hsync, arrival);
 criterion_main!(benches);

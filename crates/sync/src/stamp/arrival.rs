@@ -98,18 +98,23 @@ impl Smoother {
     /// The frame phase is taken as the arrival phase that minimizes the summed delays it implies:
     /// with most delays short, that is the lower edge of the arrivals' cluster of phases (a late
     /// arrival, or one just inside the cluster, would make the arrivals below it almost a period
-    /// late). Each arrival is labelled with the last frame at or before it. O(n^2) in the (at
-    /// most 64) arrivals.
+    /// late). Each arrival is labelled with the last frame at or before it. O(n log n) in the
+    /// (at most 64) arrivals.
     fn label(&self, arrivals: &[Stamp]) -> Vec<i64> {
         let p = self.period_ns;
         let b0 = arrivals.first().copied().unwrap_or(Stamp(0));
         let rel: Vec<f64> = arrivals.iter().map(|b| b.0.saturating_sub(b0.0) as f64).collect();
         let phase: Vec<f64> = rel.iter().map(|r| r.rem_euclid(p)).collect();
-        // The summed delays if frame times had phase `from`.
-        let delays = |from: f64| phase.iter().map(|&q| (q - from).rem_euclid(p)).sum::<f64>();
+        // The summed delays if frame times had phase `q`: arrivals of a phase below `q` are
+        // taken for the period before, so over the sorted phases, `q_j` implies
+        // `sum_i q_i - n q_j + j P` (the first of equal phases has the right `j`).
+        let mut sorted = phase.clone();
+        sorted.sort_by(f64::total_cmp);
+        let total: f64 = sorted.iter().sum();
+        let count = sorted.len() as f64;
         let mut best = (f64::INFINITY, 0.0);
-        for &q in &phase {
-            let d = delays(q);
+        for (j, &q) in sorted.iter().enumerate() {
+            let d = total - count * q + j as f64 * p;
             if d < best.0 {
                 best = (d, q);
             }
@@ -394,6 +399,41 @@ mod tests {
         for k in 0..300i64 {
             let arrival = Stamp(k * 33_000_000 + (k * 7_919 % 5_000_000));
             assert!(s.stamp(arrival) <= arrival - 500_000);
+        }
+    }
+
+    #[test]
+    fn labels_imply_the_least_summed_delay() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let st = ArrivalStamper::new(0).with_nominal_rate(30.0, Method::Hull);
+        let s = st.smoother.as_ref().unwrap();
+        let p = s.period_ns;
+        for _ in 0..200 {
+            let n = rng.random_range(1..=ACQUIRE);
+            let mut t = 1_000_000_000i64;
+            let arrivals: Vec<Stamp> = (0..n)
+                .map(|_| {
+                    t += rng.random_range(0..80_000_000);
+                    Stamp(t)
+                })
+                .collect();
+            let labels = s.label(&arrivals);
+            // Every arrival is at most a period after its frame, all frames on one phase.
+            let rel: Vec<f64> = arrivals.iter().map(|b| (b.0 - arrivals[0].0) as f64).collect();
+            let delay: Vec<f64> = rel.iter().zip(&labels).map(|(r, &m)| r - m as f64 * p).collect();
+            let phase = delay.iter().cloned().fold(f64::INFINITY, f64::min);
+            assert!(
+                delay.iter().all(|d| (0.0..p + 1e-3).contains(&(d - phase))),
+                "{delay:?}"
+            );
+            // And no arrival's phase implies less delay in total (brute force).
+            let summed: f64 = delay.iter().map(|d| d - phase).sum();
+            let brute = rel
+                .iter()
+                .map(|q| rel.iter().map(|r| (r - q).rem_euclid(p)).sum::<f64>())
+                .fold(f64::INFINITY, f64::min);
+            assert!((summed - brute).abs() < 1e-3 * n as f64, "{summed} vs {brute}");
         }
     }
 }

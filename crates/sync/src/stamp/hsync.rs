@@ -113,8 +113,9 @@ impl SeenCounts {
         self.top = None;
     }
 
-    /// Whether `c` fills a gap: it is below the highest count, not below the epoch's first, within the
-    /// window, and was not seen. A count too old for the window is not known to be a gap.
+    /// Whether `c` fills a gap: it is below the highest count, not below the epoch's first,
+    /// within the window, and was not seen. A count too old for the window is not known to be a
+    /// gap.
     fn is_gap(&self, c: i64) -> bool {
         let Some(top) = self.top else { return false };
         if c > top || c < self.bottom || top.saturating_sub(c) >= self.window() {
@@ -168,8 +169,8 @@ impl SeenCounts {
 /// current match; it neither moves the match later nor confirms a move. `confirm` readings in a
 /// row that repeat counts already seen (or go below the first one), or one older than
 /// `max_delay_ns`, are a counter reset to a value a little below the last one, and the match is
-/// acquired again. Counter wrap-around is unwrapped ([`Unwrapper`]). With no pulse missed, every stamp is exactly
-/// the global time the bridge stated for the pulse.
+/// acquired again. Counter wrap-around is unwrapped ([`Unwrapper`]). With no pulse missed, every
+/// stamp is exactly the global time the bridge stated for the pulse.
 #[derive(Clone, Debug)]
 pub struct HSyncStamper {
     cfg: HSyncConfig,
