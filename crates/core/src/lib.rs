@@ -6,6 +6,7 @@
 //! - [`RangeImage`] and [`RangeModel`] ([`range`]): calibrated range images and the one
 //!   mapping `p_ij = o_ij + d_ij * r_ij` to 3D points that covers every range sensor.
 //! - [`ImageFrame`] ([`image`]), [`PointBatch`] ([`points`]) and [`SensorInfo`] ([`sensor`]).
+//! - [`ply`]: the PLY mesh and point-cloud format, read and written for every crate.
 //! - [`wire`]: the only definition of the wire format, with encoding into caller-provided
 //!   buffers and zero-copy decoding into views.
 //!
@@ -37,6 +38,7 @@ compile_error!("syncscan's wire format and zero-copy views assume a little-endia
 
 pub mod geometry;
 pub mod image;
+pub mod ply;
 pub mod points;
 pub mod range;
 pub mod sensor;

@@ -50,24 +50,10 @@ pub enum PlyError {
         #[source]
         source: std::io::Error,
     },
-    /// The header is malformed or uses something this reader does not support.
-    #[error("PLY header line {line}: {detail}")]
-    Header {
-        /// 1-based header line.
-        line: usize,
-        /// What is wrong.
-        detail: String,
-    },
-    /// The body is shorter than the header says, or holds a bad value.
-    #[error("PLY body ({element} {index}): {detail}")]
-    Body {
-        /// The element being read.
-        element: String,
-        /// Its index.
-        index: usize,
-        /// What is wrong.
-        detail: String,
-    },
+    /// The bytes are not a PLY file the reader handles (the header line or element record is
+    /// named).
+    #[error(transparent)]
+    Format(#[from] syncscan_core::ply::PlyError),
 }
 
 /// Why an evaluation could not be made.

@@ -272,6 +272,39 @@ pub fn pose_entry_bytes() -> usize {
     .encoded_len()
 }
 
+/// What a range sensor describes: an `nu x nv` range image of `model`, stamped by `method`,
+/// with `latency_ns` compensated by the bridge.
+#[allow(clippy::too_many_arguments)]
+pub fn range_sensor_info(
+    id: u32,
+    name: &str,
+    method: StampMethod,
+    latency_ns: i64,
+    local_t_sensor: syncscan_core::Pose,
+    nu: u32,
+    nv: u32,
+    model: &syncscan_core::RangeModel,
+) -> SensorInfo {
+    SensorInfo {
+        id,
+        name: name.to_owned(),
+        kind: syncscan_core::SensorKind::Range,
+        sync: method.sync_kind(),
+        latency_ns,
+        local_t_sensor,
+        model: syncscan_core::SensorModel::Range {
+            nu,
+            nv,
+            model: model.clone(),
+        },
+    }
+}
+
+/// The largest encoded range image of `cells` cells (the entry size of a range stream).
+pub fn range_entry_bytes(cells: usize) -> usize {
+    64 + 8 + 4 * cells
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

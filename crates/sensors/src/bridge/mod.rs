@@ -14,6 +14,7 @@
 pub mod driver;
 pub mod drivers;
 pub mod host;
+pub mod sim_driver;
 pub mod udp_driver;
 
 pub use driver::{DeviceTime, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};

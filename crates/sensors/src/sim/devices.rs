@@ -19,12 +19,83 @@ use syncscan_sync::{
     SSyncStamper, SimBridge, TickRate, Transport, Unwrapper,
 };
 
+use rand::rngs::SmallRng;
+
 use super::clock::SimClock;
 use super::timing::{event_rng, HTrigger, SimSyncFeed};
 use super::world::SimWorld;
-use crate::bridge::driver::{DeviceTime, Reading};
+use crate::bridge::driver::{DeviceTime, Reading, StampMethod};
 
 const NS: f64 = 1e9;
+
+/// A timing model: the readings of a simulated device and the host's stamps for them.
+pub trait SimTiming: Send {
+    /// How the host stamps this model's readings.
+    const METHOD: StampMethod;
+
+    /// Waits for the next reading to arrive (on `clock`) and returns it; readings the link
+    /// loses are skipped.
+    fn next(&mut self, clock: &mut SimClock) -> Reading;
+
+    /// The global stamp of `r`, or `None` while the stamper cannot stamp it.
+    fn stamp(&mut self, r: &Reading) -> Option<Stamp>;
+}
+
+/// The mask of a wrapping counter of `bits` bits.
+fn counter_mask(bits: u32) -> u64 {
+    if bits >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << bits) - 1
+    }
+}
+
+/// Frames at a fixed rate of a device's own clock: frame `k` is taken at device time
+/// `dev0 + round(k * period)`, `dev0` being the device's reading at global time 0.
+#[derive(Debug)]
+struct FrameSchedule {
+    clock: DeviceClock,
+    period_ns: f64,
+    dev0: i64,
+    next: u64,
+}
+
+impl FrameSchedule {
+    fn new(clock: DeviceClock, rate_hz: f64) -> FrameSchedule {
+        FrameSchedule {
+            clock,
+            period_ns: NS / rate_hz,
+            dev0: clock.ideal_ns(Stamp(0)),
+            next: 0,
+        }
+    }
+
+    /// The next frame: its index, its device time and its true global instant.
+    fn next(&mut self) -> (u64, i64, Stamp) {
+        let k = self.next;
+        self.next += 1;
+        let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
+        (k, dev, self.clock.global_at(dev))
+    }
+}
+
+/// A reading taken at `truth` that leaves the device at `leaves` over `link`: `None` when the
+/// link loses it, else the reading once it has arrived on `clock`.
+fn arrive(
+    link: &Transport,
+    leaves: Stamp,
+    rng: &mut SmallRng,
+    clock: &mut SimClock,
+    device_time: DeviceTime,
+    truth: Stamp,
+) -> Option<Reading> {
+    let arrival = link.deliver(leaves, rng)?;
+    Some(Reading {
+        arrival: clock.wait_until(arrival),
+        device_time,
+        truth: Some(truth),
+    })
+}
 
 /// An h-synced device on one output of the world's bridge.
 #[derive(Debug)]
@@ -72,11 +143,7 @@ impl HSyncedTiming {
             feed: world.sync_feed(),
             link,
             readout_ns,
-            counter_mask: if counter_bits >= 64 {
-                u64::MAX
-            } else {
-                (1u64 << counter_bits) - 1
-            },
+            counter_mask: counter_mask(counter_bits),
             counter: counter_start,
             seed: world.seed,
             stream,
@@ -89,31 +156,31 @@ impl HSyncedTiming {
         self.trigger.rate_hz()
     }
 
-    /// Waits for the next reading to arrive; returns it (truth = the trigger's true edge).
-    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+}
+
+/// Truth is the trigger's true edge; the stamp is the global time of the matched pulse.
+impl SimTiming for HSyncedTiming {
+    const METHOD: StampMethod = StampMethod::HSynced;
+
+    fn next(&mut self, clock: &mut SimClock) -> Reading {
         loop {
             let pulse = self.trigger.next_pulse();
             let counter = self.counter & self.counter_mask;
             self.counter = self.counter.wrapping_add(1);
             let mut rng = event_rng(self.seed, self.stream, self.frame);
             self.frame += 1;
-            let Some(arrival) = self.link.deliver(pulse.actual + self.readout_ns, &mut rng) else {
-                continue;
-            };
-            let now = clock.wait_until(arrival);
-            for m in self.feed.poll(now) {
-                self.stamper.on_sync(&m);
+            let leaves = pulse.actual + self.readout_ns;
+            let device_time = DeviceTime::Counter(counter);
+            if let Some(r) = arrive(&self.link, leaves, &mut rng, clock, device_time, pulse.actual) {
+                for m in self.feed.poll(r.arrival) {
+                    self.stamper.on_sync(&m);
+                }
+                return r;
             }
-            return Reading {
-                arrival: now,
-                device_time: DeviceTime::Counter(counter),
-                truth: Some(pulse.actual),
-            };
         }
     }
 
-    /// The stamp of `r`: the global time of its matched pulse.
-    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+    fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
         let DeviceTime::Counter(c) = r.device_time else {
             return None;
         };
@@ -125,15 +192,12 @@ impl HSyncedTiming {
 /// stamps each sample itself and sends it after `processing_ns` over a link.
 #[derive(Debug)]
 pub struct SSyncedTiming {
-    clock: DeviceClock,
+    samples: FrameSchedule,
     bus: Transport,
     link: Transport,
     bridge: SimBridge,
     stamper: SSyncStamper,
-    period_ns: f64,
     processing_ns: i64,
-    dev0: i64,
-    sample: u64,
     next_msg: u64,
     seed: u64,
     stream: u64,
@@ -151,34 +215,34 @@ impl SSyncedTiming {
         stream: u64,
     ) -> SSyncedTiming {
         SSyncedTiming {
-            clock,
+            samples: FrameSchedule::new(clock, rate_hz),
             bus,
             link,
             bridge: world.bridge.clone(),
             stamper: SSyncStamper::new(bus.floor_ns),
-            period_ns: NS / rate_hz,
             processing_ns,
-            dev0: clock.ideal_ns(Stamp(0)),
-            sample: 0,
             next_msg: 0,
             seed: world.seed,
             stream,
         }
     }
 
-    /// Waits for the next sample to arrive; the device has stamped it (`DeviceTime::Global`).
-    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+}
+
+/// The device has stamped each sample itself (`DeviceTime::Global`); the host keeps that stamp.
+impl SimTiming for SSyncedTiming {
+    const METHOD: StampMethod = StampMethod::SSynced;
+
+    fn next(&mut self, clock: &mut SimClock) -> Reading {
         loop {
-            let k = self.sample;
-            self.sample += 1;
-            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
-            let truth = self.clock.global_at(dev);
+            let (k, dev, truth) = self.samples.next();
+            let device = self.samples.clock;
             // Messages the device received up to its sample instant (none is lost on the bus).
             loop {
                 let p = self.bridge.pulse(self.next_msg);
                 let mut rng = event_rng(self.seed, self.stream ^ 0xB05, self.next_msg);
                 let at = self.bus.deliver(p.actual, &mut rng).unwrap_or(p.actual);
-                let recv = self.clock.read_ns(at, &mut rng);
+                let recv = device.read_ns(at, &mut rng);
                 if recv > dev {
                     break;
                 }
@@ -186,24 +250,18 @@ impl SSyncedTiming {
                 self.next_msg += 1;
             }
             let mut rng = event_rng(self.seed, self.stream, k);
-            let read = self.clock.read_ns(truth, &mut rng);
+            let read = device.read_ns(truth, &mut rng);
             let Some(stamp) = self.stamper.stamp(read) else {
                 continue;
             };
-            let Some(arrival) = self.link.deliver(truth + self.processing_ns, &mut rng) else {
-                continue;
-            };
-            let now = clock.wait_until(arrival);
-            return Reading {
-                arrival: now,
-                device_time: DeviceTime::Global(stamp),
-                truth: Some(truth),
-            };
+            let leaves = truth + self.processing_ns;
+            if let Some(r) = arrive(&self.link, leaves, &mut rng, clock, DeviceTime::Global(stamp), truth) {
+                return r;
+            }
         }
     }
 
-    /// The device's own stamp.
-    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+    fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
         match r.device_time {
             DeviceTime::Global(s) => Some(s),
             _ => None,
@@ -215,15 +273,12 @@ impl SSyncedTiming {
 /// with a wrapping tick counter, delivered `readout_ns` later over a link.
 #[derive(Debug)]
 pub struct ClockTiming {
-    clock: DeviceClock,
+    frames: FrameSchedule,
     link: Transport,
     ticks: TickRate,
     stamper: ClockStamper<HullEstimator>,
-    period_ns: f64,
     readout_ns: i64,
     tick_mask: u64,
-    dev0: i64,
-    frame: u64,
     seed: u64,
     stream: u64,
 }
@@ -245,48 +300,37 @@ impl ClockTiming {
         let stamper = ClockStamper::new(HullEstimator::default(), readout_ns + link.floor_ns)
             .with_ticks(ticks, Some(Unwrapper::new(counter_bits)?));
         Ok(ClockTiming {
-            clock,
+            frames: FrameSchedule::new(clock, rate_hz),
             link,
             ticks,
             stamper,
-            period_ns: NS / rate_hz,
             readout_ns,
-            tick_mask: if counter_bits >= 64 {
-                u64::MAX
-            } else {
-                (1u64 << counter_bits) - 1
-            },
-            dev0: clock.ideal_ns(Stamp(0)),
-            frame: 0,
+            tick_mask: counter_mask(counter_bits),
             seed: world.seed,
             stream,
         })
     }
 
-    /// Waits for the next frame to arrive.
-    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+}
+
+/// The stamp is the estimated global time of the frame's device tick count.
+impl SimTiming for ClockTiming {
+    const METHOD: StampMethod = StampMethod::UnsyncedClock;
+
+    fn next(&mut self, clock: &mut SimClock) -> Reading {
         loop {
-            let k = self.frame;
-            self.frame += 1;
-            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
-            let truth = self.clock.global_at(dev);
+            let (k, _, truth) = self.frames.next();
             let mut rng = event_rng(self.seed, self.stream, k);
-            let read = self.clock.read_ns(truth, &mut rng);
+            let read = self.frames.clock.read_ns(truth, &mut rng);
             let ticks = (self.ticks.ns_to_ticks(read) as u64) & self.tick_mask;
-            let Some(arrival) = self.link.deliver(truth + self.readout_ns, &mut rng) else {
-                continue;
-            };
-            let now = clock.wait_until(arrival);
-            return Reading {
-                arrival: now,
-                device_time: DeviceTime::Ticks(ticks),
-                truth: Some(truth),
-            };
+            let leaves = truth + self.readout_ns;
+            if let Some(r) = arrive(&self.link, leaves, &mut rng, clock, DeviceTime::Ticks(ticks), truth) {
+                return r;
+            }
         }
     }
 
-    /// The estimated global time of the frame's device stamp.
-    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+    fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
         let DeviceTime::Ticks(t) = r.device_time else {
             return None;
         };
@@ -298,13 +342,10 @@ impl ClockTiming {
 /// `latency_ns` after acquisition over a link; stamped by arrival.
 #[derive(Debug)]
 pub struct ArrivalTiming {
-    crystal: DeviceClock,
+    frames: FrameSchedule,
     link: Transport,
     stamper: ArrivalStamper,
-    period_ns: f64,
     latency_ns: i64,
-    dev0: i64,
-    frame: u64,
     seed: u64,
     stream: u64,
 }
@@ -320,40 +361,33 @@ impl ArrivalTiming {
         stream: u64,
     ) -> ArrivalTiming {
         ArrivalTiming {
-            crystal,
+            frames: FrameSchedule::new(crystal, rate_hz),
             link,
             stamper: ArrivalStamper::new(latency_ns + link.floor_ns).with_nominal_rate(rate_hz, Method::Hull),
-            period_ns: NS / rate_hz,
             latency_ns,
-            dev0: crystal.ideal_ns(Stamp(0)),
-            frame: 0,
             seed: world.seed,
             stream,
         }
     }
 
-    /// Waits for the next frame to arrive.
-    pub fn next(&mut self, clock: &mut SimClock) -> Reading {
+}
+
+/// The stamp is arrival minus latency, smoothed at the nominal rate.
+impl SimTiming for ArrivalTiming {
+    const METHOD: StampMethod = StampMethod::UnsyncedArrival;
+
+    fn next(&mut self, clock: &mut SimClock) -> Reading {
         loop {
-            let k = self.frame;
-            self.frame += 1;
-            let dev = self.dev0 + (k as f64 * self.period_ns).round() as i64;
-            let truth = self.crystal.global_at(dev);
+            let (k, _, truth) = self.frames.next();
             let mut rng = event_rng(self.seed, self.stream, k);
-            let Some(arrival) = self.link.deliver(truth + self.latency_ns, &mut rng) else {
-                continue;
-            };
-            let now = clock.wait_until(arrival);
-            return Reading {
-                arrival: now,
-                device_time: DeviceTime::None,
-                truth: Some(truth),
-            };
+            let leaves = truth + self.latency_ns;
+            if let Some(r) = arrive(&self.link, leaves, &mut rng, clock, DeviceTime::None, truth) {
+                return r;
+            }
         }
     }
 
-    /// Arrival minus latency, smoothed.
-    pub fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
+    fn stamp(&mut self, r: &Reading) -> Option<Stamp> {
         Some(self.stamper.stamp(r.arrival))
     }
 }

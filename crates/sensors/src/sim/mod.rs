@@ -24,7 +24,7 @@ pub mod trajectory;
 pub mod world;
 
 pub use clock::{Pace, SimClock};
-pub use devices::{ArrivalTiming, ClockTiming, HSyncedTiming, SSyncedTiming};
+pub use devices::{ArrivalTiming, ClockTiming, HSyncedTiming, SSyncedTiming, SimTiming};
 pub use noise::RangeNoise;
 pub use timing::{event_rng, stream_id, HTrigger, SimSyncFeed};
 pub use trajectory::{look_at, Fixed, HandSweep, RobotMoves, Trajectory};

@@ -19,10 +19,10 @@
 use std::collections::VecDeque;
 
 use syncscan_core::wire::{encode_range_image_with, Meta};
-use syncscan_core::{Pose, RangeModel, SensorInfo, SensorKind, SensorModel, Stamp};
+use syncscan_core::{Pose, RangeModel, SensorInfo, Stamp};
 use syncscan_sync::{ClockEstimator, ClockStamper, HullEstimator};
 
-use crate::bridge::driver::{positive, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
 use crate::bridge::udp_driver::{split_params, DatagramDevice, UdpDriver};
 use crate::decode::capture::Datagram;
 use crate::decode::ouster::{OusterMeta, Packet, Scan, ScanBatcher};
@@ -138,19 +138,9 @@ impl DatagramDevice for Ouster {
 
     fn describe(&self) -> SensorInfo {
         let m = self.batcher.meta();
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Range,
-            sync: StampMethod::UnsyncedClock.sync_kind(),
-            latency_ns: self.params.latency_ns,
-            local_t_sensor: Pose::identity(),
-            model: SensorModel::Range {
-                nu: m.pixels_per_column as u32,
-                nv: m.columns_per_frame as u32,
-                model: self.model.clone(),
-            },
-        }
+        let (nu, nv) = (m.pixels_per_column as u32, m.columns_per_frame as u32);
+        let method = StampMethod::UnsyncedClock;
+        range_sensor_info(self.id, &self.params.name, method, self.params.latency_ns, Pose::identity(), nu, nv, &self.model)
     }
 
     fn timing(&self) -> Timing {
@@ -162,7 +152,7 @@ impl DatagramDevice for Ouster {
 
     fn max_entry_bytes(&self) -> usize {
         let m = self.batcher.meta();
-        64 + 8 + 4 * m.pixels_per_column * m.columns_per_frame
+        range_entry_bytes(m.pixels_per_column * m.columns_per_frame)
     }
 
     fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Scan)>) -> Result<(), String> {

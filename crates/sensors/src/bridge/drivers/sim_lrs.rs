@@ -8,16 +8,16 @@
 //! stamps by arrival minus the calibrated latency (half a revolution plus 1 ms of processing
 //! plus the link floor), smoothed at the nominal rate.
 
-use std::sync::Arc;
-
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use syncscan_core::wire::{encode_range_image_with, Meta};
-use syncscan_core::{Pose, RangeModel, SensorInfo, SensorKind, SensorModel, Stamp};
+use rand::rngs::SmallRng;
+use syncscan_core::{Pose, RangeModel, SensorInfo, Stamp};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::render::render_polar;
-use crate::sim::{event_rng, stream_id, ArrivalTiming, RangeNoise, SimClock, SimWorld};
+use crate::sim::{stream_id, ArrivalTiming, RangeNoise, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -64,16 +64,10 @@ impl Default for Params {
 }
 
 struct SimLrs {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
     model: RangeModel,
     local_t_sensor: Pose,
     latency_ns: i64,
-    timing: ArrivalTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -94,53 +88,30 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     let stream = stream_id(&params.name);
     let crystal = DeviceClock::new(12_345_678, 30.0);
     let timing = ArrivalTiming::new(&world, params.rate_hz, crystal, latency_ns, Transport::default(), stream);
-    Ok(Box::new(SimLrs { id: args.id, params, world, model, local_t_sensor, latency_ns, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimLrs { params, model, local_t_sensor, latency_ns }))
 }
 
-impl Driver for SimLrs {
-    fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Range,
-            sync: StampMethod::UnsyncedArrival.sync_kind(),
-            latency_ns: self.latency_ns + Transport::default().floor_ns,
-            local_t_sensor: self.local_t_sensor,
-            model: SensorModel::Range { nu: 1, nv: self.params.cells, model: self.model.clone() },
-        }
+impl SimDevice for SimLrs {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = ArrivalTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
+        let latency_ns = self.latency_ns + Transport::default().floor_ns;
+        range_sensor_info(id, &self.params.name, method, latency_ns, self.local_t_sensor, 1, self.params.cells, &self.model)
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.params.rate_hz, method: StampMethod::UnsyncedArrival }
+    fn nominal_hz(&self, _timing: &ArrivalTiming) -> f64 {
+        self.params.rate_hz
     }
 
     fn max_entry_bytes(&self) -> usize {
-        64 + 8 + 4 * self.params.cells as usize
+        range_entry_bytes(self.params.cells as usize)
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let pose = self.world.rig_pose(acq) * self.local_t_sensor;
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let pose = world.rig_pose(acq) * self.local_t_sensor;
         let n = self.params.cells;
-        let (scene, model, noise) = (&self.world.scene, &self.model, &self.params.noise);
-        Ok(encode_range_image_with(meta, 1, n, out, |cells| {
-            render_polar(scene, &pose, model, 1, n, noise, &mut rng, cells)
-        })?)
+        let (scene, model, noise) = (&world.scene, &self.model, &self.params.noise);
+        Ok(encode_range_image_with(meta, 1, n, out, |cells| render_polar(scene, &pose, model, 1, n, noise, rng, cells))?)
     }
 }

@@ -7,17 +7,17 @@
 //! Noise grows with the square of the distance (triangulation); cells drop out where the camera
 //! or the laser is occluded, at grazing angles and on dark surfaces.
 
-use std::sync::Arc;
-
 use nalgebra::{UnitQuaternion, Vector3};
 use syncscan_core::wire::{encode_range_image_with, Meta};
-use syncscan_core::{Pose, RangeModel, SensorInfo, SensorKind, SensorModel, Stamp};
+use rand::rngs::SmallRng;
+use syncscan_core::{Pose, RangeModel, SensorInfo, Stamp};
 use syncscan_sync::Transport;
 
-use crate::bridge::driver::{positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::render::{render_light_plane, stripe_geometry};
 use crate::sim::world::OUTPUT_LSP;
-use crate::sim::{event_rng, stream_id, HSyncedTiming, RangeNoise, SimClock, SimWorld};
+use crate::sim::{stream_id, HSyncedTiming, RangeNoise, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -70,16 +70,10 @@ impl Default for Params {
 }
 
 struct SimLsp {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
     model: RangeModel,
     laser: [f64; 3],
     local_t_sensor: Pose,
-    timing: HSyncedTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -96,52 +90,31 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
         .map_err(|e| bad(e.to_string()))?;
     // The profiler's camera sits 2 cm below the rig's origin, tilted 5 degrees down.
     let local_t_sensor = Pose::new(Vector3::new(0.0, 0.02, 0.0), UnitQuaternion::from_euler_angles(-0.087, 0.0, 0.0));
-    Ok(Box::new(SimLsp { id: args.id, params, world, model, laser, local_t_sensor, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimLsp { params, model, laser, local_t_sensor }))
 }
 
-impl Driver for SimLsp {
-    fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Range,
-            sync: StampMethod::HSynced.sync_kind(),
-            latency_ns: self.params.readout_ns,
-            local_t_sensor: self.local_t_sensor,
-            model: SensorModel::Range { nu: 1, nv: self.params.columns, model: self.model.clone() },
-        }
+impl SimDevice for SimLsp {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = HSyncedTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
+        let p = &self.params;
+        range_sensor_info(id, &p.name, method, p.readout_ns, self.local_t_sensor, 1, p.columns, &self.model)
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.timing.rate_hz(), method: StampMethod::HSynced }
+    fn nominal_hz(&self, timing: &HSyncedTiming) -> f64 {
+        timing.rate_hz()
     }
 
     fn max_entry_bytes(&self) -> usize {
-        64 + 8 + 4 * self.params.columns as usize
+        range_entry_bytes(self.params.columns as usize)
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let pose = self.world.rig_pose(acq) * self.local_t_sensor;
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
-        let (scene, model, laser, noise, nv) = (&self.world.scene, &self.model, self.laser, &self.params.noise, self.params.columns);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let pose = world.rig_pose(acq) * self.local_t_sensor;
+        let (scene, model, laser, noise, nv) = (&world.scene, &self.model, self.laser, &self.params.noise, self.params.columns);
         Ok(encode_range_image_with(meta, 1, nv, out, |cells| {
-            render_light_plane(scene, &pose, model, nv, laser, noise, &mut rng, cells)
+            render_light_plane(scene, &pose, model, nv, laser, noise, rng, cells)
         })?)
     }
 }

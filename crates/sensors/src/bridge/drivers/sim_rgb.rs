@@ -5,17 +5,17 @@
 //! Pixels are the surfaces' colours with Lambertian shading from a light at the camera and a
 //! little sensor noise.
 
-use std::sync::Arc;
-
 use nalgebra::{UnitQuaternion, Vector3};
 use syncscan_core::wire::{encode_image_with, Meta};
+use rand::rngs::SmallRng;
 use syncscan_core::{CameraModel, PixelFormat, Pose, SensorInfo, SensorKind, SensorModel, Stamp};
 use syncscan_sync::Transport;
 
-use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::render::render_rgb;
 use crate::sim::world::OUTPUT_RGB;
-use crate::sim::{event_rng, stream_id, HSyncedTiming, SimClock, SimWorld};
+use crate::sim::{stream_id, HSyncedTiming, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -49,15 +49,9 @@ impl Default for Params {
 }
 
 struct SimRgb {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
     camera: CameraModel,
     local_t_sensor: Pose,
-    timing: HSyncedTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -80,53 +74,39 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
         .map_err(|e| bad(e.to_string()))?;
     // 3 cm right of the rig's origin.
     let local_t_sensor = Pose::new(Vector3::new(0.03, 0.0, 0.0), UnitQuaternion::identity());
-    Ok(Box::new(SimRgb { id: args.id, params, world, camera, local_t_sensor, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimRgb { params, camera, local_t_sensor }))
 }
 
-impl Driver for SimRgb {
-    fn describe(&self) -> SensorInfo {
+impl SimDevice for SimRgb {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = HSyncedTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
         SensorInfo {
-            id: self.id,
+            id,
             name: self.params.name.clone(),
             kind: SensorKind::Image,
-            sync: StampMethod::HSynced.sync_kind(),
+            sync: method.sync_kind(),
             latency_ns: self.params.readout_ns,
             local_t_sensor: self.local_t_sensor,
             model: SensorModel::Camera(self.camera),
         }
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.timing.rate_hz(), method: StampMethod::HSynced }
+    fn nominal_hz(&self, timing: &HSyncedTiming) -> f64 {
+        timing.rate_hz()
     }
 
     fn max_entry_bytes(&self) -> usize {
         64 + 16 + 3 * (self.params.width * self.params.height) as usize
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let pose = self.world.rig_pose(acq) * self.local_t_sensor;
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let pose = world.rig_pose(acq) * self.local_t_sensor;
         let (w, h) = (self.params.width, self.params.height);
-        let (scene, cam, noise) = (&self.world.scene, &self.camera, self.params.noise_dn);
+        let (scene, cam, noise) = (&world.scene, &self.camera, self.params.noise_dn);
         Ok(encode_image_with(meta, w, h, w * 3, PixelFormat::Rgb8, out, |px| {
-            render_rgb(scene, &pose, cam, noise, &mut rng, px)
+            render_rgb(scene, &pose, cam, noise, rng, px)
         })?)
     }
 }

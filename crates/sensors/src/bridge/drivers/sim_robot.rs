@@ -6,15 +6,15 @@
 //! flange follows the world's commanded moves; its repeatability gives 0.02 mm, 0.005 degrees
 //! of noise.
 
-use std::sync::Arc;
-
+use rand::rngs::SmallRng;
 use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
 use syncscan_core::{SensorInfo, Stamp};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::noise::noisy_pose;
-use crate::sim::{event_rng, stream_id, SSyncedTiming, SimClock, SimWorld};
+use crate::sim::{stream_id, SSyncedTiming, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -46,13 +46,7 @@ impl Default for Params {
 }
 
 struct SimRobot {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
-    timing: SSyncedTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -68,42 +62,28 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     let clock = DeviceClock::new(1_500_000_000, 20.0).with_jitter(100.0);
     let bus = Transport { floor_ns: 10_000, jitter_mean_ns: 500.0, long_delay_prob: 0.0, long_delay_ns: 0, loss_prob: 0.0 };
     let timing = SSyncedTiming::new(&world, params.rate_hz, clock, bus, params.processing_ns, Transport::default(), stream);
-    Ok(Box::new(SimRobot { id: args.id, params, world, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimRobot { params }))
 }
 
-impl Driver for SimRobot {
-    fn describe(&self) -> SensorInfo {
-        pose_sensor_info(self.id, &self.params.name, StampMethod::SSynced, self.params.processing_ns)
+impl SimDevice for SimRobot {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = SSyncedTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
+        pose_sensor_info(id, &self.params.name, method, self.params.processing_ns)
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.params.rate_hz, method: StampMethod::SSynced }
+    fn nominal_hz(&self, _timing: &SSyncedTiming) -> f64 {
+        self.params.rate_hz
     }
 
     fn max_entry_bytes(&self) -> usize {
         pose_entry_bytes()
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let truth = self.world.robot.pose_at(acq);
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
-        let measured = noisy_pose(&truth, self.params.sigma_t_m, self.params.sigma_r_deg.to_radians(), &mut rng);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let truth = world.robot.pose_at(acq);
+        let measured = noisy_pose(&truth, self.params.sigma_t_m, self.params.sigma_r_deg.to_radians(), rng);
         Ok(encode(&Message::Pose(PoseMsg { quality: 1.0, world_t_local: measured }), meta, out)?)
     }
 }

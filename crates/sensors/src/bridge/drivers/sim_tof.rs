@@ -6,16 +6,16 @@
 //! the default link; the host maps ticks to global time with the hull estimator. Noise grows
 //! linearly with distance; weak returns (dark, steep) drop out.
 
-use std::sync::Arc;
-
 use nalgebra::{UnitQuaternion, Vector3};
 use syncscan_core::wire::{encode_range_image_with, Meta};
-use syncscan_core::{Pose, RangeModel, SensorInfo, SensorKind, SensorModel, Stamp};
+use rand::rngs::SmallRng;
+use syncscan_core::{Pose, RangeModel, SensorInfo, Stamp};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::render::render_pinhole;
-use crate::sim::{event_rng, stream_id, ClockTiming, RangeNoise, SimClock, SimWorld};
+use crate::sim::{stream_id, ClockTiming, RangeNoise, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -68,15 +68,9 @@ impl Default for Params {
 }
 
 struct SimTof {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
     model: RangeModel,
     local_t_sensor: Pose,
-    timing: ClockTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -100,53 +94,30 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
         .map_err(|e| bad(e.to_string()))?;
     // 4 cm above the rig's origin, looking along it.
     let local_t_sensor = Pose::new(Vector3::new(0.0, -0.04, 0.0), UnitQuaternion::identity());
-    Ok(Box::new(SimTof { id: args.id, params, world, model, local_t_sensor, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimTof { params, model, local_t_sensor }))
 }
 
-impl Driver for SimTof {
-    fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Range,
-            sync: StampMethod::UnsyncedClock.sync_kind(),
-            latency_ns: self.params.readout_ns,
-            local_t_sensor: self.local_t_sensor,
-            model: SensorModel::Range { nu: self.params.height, nv: self.params.width, model: self.model.clone() },
-        }
+impl SimDevice for SimTof {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = ClockTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
+        let (h, w) = (self.params.height, self.params.width);
+        range_sensor_info(id, &self.params.name, method, self.params.readout_ns, self.local_t_sensor, h, w, &self.model)
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.params.rate_hz, method: StampMethod::UnsyncedClock }
+    fn nominal_hz(&self, _timing: &ClockTiming) -> f64 {
+        self.params.rate_hz
     }
 
     fn max_entry_bytes(&self) -> usize {
-        64 + 8 + 4 * (self.params.width * self.params.height) as usize
+        range_entry_bytes((self.params.width * self.params.height) as usize)
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let pose = self.world.rig_pose(acq) * self.local_t_sensor;
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let pose = world.rig_pose(acq) * self.local_t_sensor;
         let (w, h) = (self.params.width, self.params.height);
-        let (scene, model, noise) = (&self.world.scene, &self.model, &self.params.noise);
-        Ok(encode_range_image_with(meta, h, w, out, |cells| {
-            render_pinhole(scene, &pose, model, h, w, noise, &mut rng, cells)
-        })?)
+        let (scene, model, noise) = (&world.scene, &self.model, &self.params.noise);
+        Ok(encode_range_image_with(meta, h, w, out, |cells| render_pinhole(scene, &pose, model, h, w, noise, rng, cells))?)
     }
 }

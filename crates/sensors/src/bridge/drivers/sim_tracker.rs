@@ -6,16 +6,16 @@
 //! Poses carry Gaussian noise (0.15 mm, 0.02 degrees); when the scene blocks the line of sight
 //! from the camera bar to the rig the sample has quality 0 (not valid).
 
-use std::sync::Arc;
-
+use rand::rngs::SmallRng;
 use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
 use syncscan_core::{SensorInfo, Stamp};
 use syncscan_scene::{Ray, Vec3};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
+use crate::bridge::sim_driver::{SimDevice, SimDriver};
 use crate::sim::noise::noisy_pose;
-use crate::sim::{event_rng, stream_id, SSyncedTiming, SimClock, SimWorld};
+use crate::sim::{stream_id, SSyncedTiming, SimWorld};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -56,13 +56,7 @@ impl Default for Params {
 }
 
 struct SimTracker {
-    id: u32,
     params: Params,
-    world: Arc<SimWorld>,
-    timing: SSyncedTiming,
-    pending: Option<(Stamp, u64)>,
-    frames: u64,
-    stream: u64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -78,47 +72,33 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     let clock = DeviceClock::new(-4_200_000_000, -50.0).with_jitter(200.0);
     let bus = Transport { floor_ns: 20_000, jitter_mean_ns: 1_000.0, long_delay_prob: 0.0, long_delay_ns: 0, loss_prob: 0.0 };
     let timing = SSyncedTiming::new(&world, params.rate_hz, clock, bus, params.processing_ns, Transport::default(), stream);
-    Ok(Box::new(SimTracker { id: args.id, params, world, timing, pending: None, frames: 0, stream }))
+    Ok(SimDriver::boxed(args.id, world, stream, timing, SimTracker { params }))
 }
 
-impl Driver for SimTracker {
-    fn describe(&self) -> SensorInfo {
-        pose_sensor_info(self.id, &self.params.name, StampMethod::SSynced, self.params.processing_ns)
+impl SimDevice for SimTracker {
+    const NAME: &'static str = ENTRY.name;
+    type Timing = SSyncedTiming;
+
+    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
+        pose_sensor_info(id, &self.params.name, method, self.params.processing_ns)
     }
 
-    fn timing(&self) -> Timing {
-        Timing { nominal_hz: self.params.rate_hz, method: StampMethod::SSynced }
+    fn nominal_hz(&self, _timing: &SSyncedTiming) -> f64 {
+        self.params.rate_hz
     }
 
     fn max_entry_bytes(&self) -> usize {
         pose_entry_bytes()
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
-        Ok(())
-    }
-
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
-        let r = self.timing.next(clock);
-        self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
-        self.frames += 1;
-        Ok(Some(r))
-    }
-
-    fn stamp(&mut self, reading: &Reading) -> Option<Stamp> {
-        self.timing.stamp(reading)
-    }
-
-    fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(ENTRY.name.into()))?;
-        let truth = self.world.rig_pose(acq);
-        let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
+    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+        let truth = world.rig_pose(acq);
         let p = &self.params;
-        let measured = noisy_pose(&truth, p.sigma_t_m, p.sigma_r_deg.to_radians(), &mut rng);
+        let measured = noisy_pose(&truth, p.sigma_t_m, p.sigma_r_deg.to_radians(), rng);
         let cam = Vec3::new(p.camera_at[0] as f32, p.camera_at[1] as f32, p.camera_at[2] as f32);
         let t = truth.translation();
         let to = Vec3::new(t.x as f32, t.y as f32, t.z as f32) - cam;
-        let visible = !self.world.scene.occluded(&Ray::new(cam, to), to.norm() - 0.01);
+        let visible = !world.scene.occluded(&Ray::new(cam, to), to.norm() - 0.01);
         let msg = Message::Pose(PoseMsg { quality: if visible { 1.0 } else { 0.0 }, world_t_local: measured });
         Ok(encode(&msg, meta, out)?)
     }

@@ -21,10 +21,10 @@
 use std::collections::VecDeque;
 
 use syncscan_core::wire::{encode_range_image_with, Meta};
-use syncscan_core::{Pose, RangeModel, RayTable, SensorInfo, SensorKind, SensorModel, Stamp};
+use syncscan_core::{Pose, RangeModel, RayTable, SensorInfo, Stamp};
 use syncscan_sync::{ClockEstimator, ClockStamper, HullEstimator};
 
-use crate::bridge::driver::{positive, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
+use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
 use crate::bridge::udp_driver::{split_params, DatagramDevice, UdpDriver};
 use crate::decode::capture::Datagram;
 use crate::decode::vlp16::{Packet, DISTANCE_UNIT_M, LASERS, LASER_ELEVATION_DEG};
@@ -157,19 +157,9 @@ impl DatagramDevice for Vlp16 {
     type Item = Revolution;
 
     fn describe(&self) -> SensorInfo {
-        SensorInfo {
-            id: self.id,
-            name: self.params.name.clone(),
-            kind: SensorKind::Range,
-            sync: StampMethod::UnsyncedClock.sync_kind(),
-            latency_ns: self.params.latency_ns,
-            local_t_sensor: Pose::identity(),
-            model: SensorModel::Range {
-                nu: LASERS as u32,
-                nv: self.params.columns,
-                model: self.model.clone(),
-            },
-        }
+        let (nu, nv) = (LASERS as u32, self.params.columns);
+        let method = StampMethod::UnsyncedClock;
+        range_sensor_info(self.id, &self.params.name, method, self.params.latency_ns, Pose::identity(), nu, nv, &self.model)
     }
 
     fn timing(&self) -> Timing {
@@ -180,7 +170,7 @@ impl DatagramDevice for Vlp16 {
     }
 
     fn max_entry_bytes(&self) -> usize {
-        64 + 8 + 4 * LASERS * self.params.columns as usize
+        range_entry_bytes(LASERS * self.params.columns as usize)
     }
 
     fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Revolution)>) -> Result<(), String> {
