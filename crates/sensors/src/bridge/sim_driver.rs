@@ -100,7 +100,10 @@ impl<D: SimDevice> Driver for SimDriver<D> {
     }
 
     fn encode(&mut self, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
-        let (acq, frame) = self.pending.take().ok_or_else(|| DriverError::NoReading(D::NAME.into()))?;
+        let (acq, frame) = self
+            .pending
+            .take()
+            .ok_or_else(|| DriverError::NoReading(D::NAME.into()))?;
         let mut rng = event_rng(self.world.seed, self.stream ^ 0xF00D, frame);
         self.device.encode(&self.world, acq, &mut rng, meta, out)
     }

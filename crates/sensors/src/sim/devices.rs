@@ -155,7 +155,6 @@ impl HSyncedTiming {
     pub fn rate_hz(&self) -> f64 {
         self.trigger.rate_hz()
     }
-
 }
 
 /// Truth is the trigger's true edge; the stamp is the global time of the matched pulse.
@@ -226,7 +225,6 @@ impl SSyncedTiming {
             stream,
         }
     }
-
 }
 
 /// The device has stamped each sample itself (`DeviceTime::Global`); the host keeps that stamp.
@@ -310,7 +308,6 @@ impl ClockTiming {
             stream,
         })
     }
-
 }
 
 /// The stamp is the estimated global time of the frame's device tick count.
@@ -369,7 +366,6 @@ impl ArrivalTiming {
             stream,
         }
     }
-
 }
 
 /// The stamp is arrival minus latency, smoothed at the nominal rate.
