@@ -18,7 +18,10 @@ use std::time::Instant;
 
 use syncscan_apps::surface::frames::FrameSet;
 use syncscan_apps::surface::{ply, Reconstructor, ReconstructorConfig};
-use syncscan_core::{ImageFrame, PixelFormat, RangeImage, RangeModel};
+use syncscan_core::{RangeImage, RangeModel};
+
+mod common;
+use common::read_rgb;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut frames_path = None;
@@ -170,23 +173,4 @@ fn read_depth(path: &Path, scale: f64) -> Result<RangeImage, Box<dyn std::error:
         })
         .collect();
     Ok(RangeImage::from_vec(info.height, info.width, data)?)
-}
-
-/// An 8-bit RGB PNG.
-fn read_rgb(path: &Path) -> Result<ImageFrame, Box<dyn std::error::Error>> {
-    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path)?));
-    let mut reader = dec.read_info()?;
-    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
-    let info = reader.next_frame(&mut buf)?;
-    if info.bit_depth != png::BitDepth::Eight || info.color_type != png::ColorType::Rgb {
-        return Err(format!("{}: expected an 8-bit RGB PNG", path.display()).into());
-    }
-    buf.truncate(info.buffer_size());
-    Ok(ImageFrame {
-        width: info.width,
-        height: info.height,
-        stride: info.width * 3,
-        format: PixelFormat::Rgb8,
-        data: buf,
-    })
 }

@@ -261,20 +261,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// Open edges whose midpoint lies on the object: inside its bounds grown by a voxel and above
 /// `z_min` (so the seam with the table top does not count).
 fn object_boundary_edges(mesh: &TriMesh, b: syncscan_scene::Aabb, z_min: f32, vs: f32) -> usize {
-    let mut count = std::collections::HashMap::new();
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, c) = (t[k], t[(k + 1) % 3]);
-            *count.entry((a.min(c), a.max(c))).or_insert(0u32) += 1;
-        }
-    }
-    count
-        .iter()
-        .filter(|(_, &c)| c == 1)
-        .filter(|((a, c), _)| {
-            let (p, q) = (mesh.positions[*a as usize], mesh.positions[*c as usize]);
-            let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
-            m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs)
-        })
-        .count()
+    mesh.boundary_edges_where(|m| m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs))
 }

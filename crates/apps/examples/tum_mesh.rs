@@ -15,9 +15,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use syncscan_apps::surface::{ply, Reconstructor, ReconstructorConfig};
-use syncscan_core::{CameraModel, ImageFrame, PixelFormat};
+use syncscan_core::CameraModel;
 use syncscan_fusion::tum;
 use syncscan_scene::{Bvh, TriangleMesh, Vec3};
+
+mod common;
+use common::read_rgb;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz");
@@ -135,23 +138,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
     );
     Ok(())
-}
-
-/// An 8-bit RGB PNG.
-fn read_rgb(path: &Path) -> Result<ImageFrame, Box<dyn std::error::Error>> {
-    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path)?));
-    let mut reader = dec.read_info()?;
-    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
-    let info = reader.next_frame(&mut buf)?;
-    if info.bit_depth != png::BitDepth::Eight || info.color_type != png::ColorType::Rgb {
-        return Err(format!("{}: expected an 8-bit RGB PNG", path.display()).into());
-    }
-    buf.truncate(info.buffer_size());
-    Ok(ImageFrame {
-        width: info.width,
-        height: info.height,
-        stride: info.width * 3,
-        format: PixelFormat::Rgb8,
-        data: buf,
-    })
 }

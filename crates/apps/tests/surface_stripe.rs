@@ -9,8 +9,6 @@
 //! deliberately sparse sweep (stripes 3 cm apart, wider than the voxel tube around each ray)
 //! must find the holes between the stripes, so the check is able to fail.
 
-use std::collections::HashMap;
-
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use syncscan_apps::surface::eval::{evaluate, Coverage, EvalOptions, SceneTruth};
@@ -65,22 +63,7 @@ fn sweep(scene: &Scene, seconds: f64, bob_s: f64) -> (RangeModel, Vec<Profile>) 
 /// Open edges whose midpoint lies on the object: inside its bounds grown by a voxel, above
 /// `z_min` (the seam with the table top does not count).
 fn object_open_edges(mesh: &TriMesh, b: Aabb, z_min: f32, vs: f32) -> usize {
-    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, c) = (t[k], t[(k + 1) % 3]);
-            *count.entry((a.min(c), a.max(c))).or_insert(0) += 1;
-        }
-    }
-    count
-        .iter()
-        .filter(|(_, &c)| c == 1)
-        .filter(|((a, c), _)| {
-            let (p, q) = (mesh.positions[*a as usize], mesh.positions[*c as usize]);
-            let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
-            m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs)
-        })
-        .count()
+    mesh.boundary_edges_where(|m| m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs))
 }
 
 /// Integrates every `step`-th profile; returns the mesh and the measured world points.

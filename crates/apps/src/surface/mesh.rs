@@ -63,6 +63,28 @@ impl TriMesh {
 
     /// Edges used by exactly one triangle (the mesh's boundary); 0 for a closed surface.
     pub fn boundary_edges(&self) -> usize {
+        self.edge_uses().values().filter(|&&c| c == 1).count()
+    }
+
+    /// The boundary edges (see [`TriMesh::boundary_edges`]) whose midpoint satisfies `keep`,
+    /// e.g. lies on one object of a scene; an edge with a vertex index past `positions` does
+    /// not count.
+    pub fn boundary_edges_where(&self, keep: impl Fn([f32; 3]) -> bool) -> usize {
+        self.edge_uses()
+            .iter()
+            .filter(|(_, &c)| c == 1)
+            .filter(|(&key, _)| {
+                let (a, b) = ((key >> 32) as usize, (key & u64::from(u32::MAX)) as usize);
+                let (Some(p), Some(q)) = (self.positions.get(a), self.positions.get(b)) else {
+                    return false;
+                };
+                keep([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0])
+            })
+            .count()
+    }
+
+    /// How many triangles use each edge, keyed by its vertex pair (smaller index high).
+    fn edge_uses(&self) -> KeyMap<u64, u32> {
         let mut count: KeyMap<u64, u32> = KeyMap::default();
         for t in &self.triangles {
             for k in 0..3 {
@@ -71,7 +93,7 @@ impl TriMesh {
                 *count.entry(key).or_insert(0) += 1;
             }
         }
-        count.values().filter(|&&c| c == 1).count()
+        count
     }
 }
 
