@@ -14,7 +14,7 @@ use syncscan_core::{Pose, RangeImage, RangeImageView, RangeModel};
 use syncscan_scene::Scene;
 use syncscan_sensors::bridge::drivers::sim_lsp::Params;
 use syncscan_sensors::sim::look_at;
-use syncscan_sensors::sim::render::{render_light_plane, stripe_geometry};
+use syncscan_sensors::sim::render::render_light_plane;
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -95,12 +95,7 @@ fn stripe_profiles() -> (RangeModel, Vec<(Pose, Vec<f32>)>) {
     let scene = Scene::builtin("object").unwrap();
     let params = Params::default();
     let nv = params.columns;
-    let (model, laser) = stripe_geometry(
-        params.fx,
-        (nv as f64 - 1.0) / 2.0,
-        params.baseline_m,
-        params.working_distance_m,
-    );
+    let (model, laser) = params.geometry();
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
     let b = scene.object("blob").unwrap().bounds();
     let profiles = (0..100)

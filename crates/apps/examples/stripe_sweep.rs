@@ -35,7 +35,7 @@ use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{PointBatchView, Pose, Stamp, SyncKind};
 use syncscan_scene::Scene;
 use syncscan_sensors::sim::look_at;
-use syncscan_sensors::sim::render::{render_light_plane, stripe_geometry};
+use syncscan_sensors::sim::render::render_light_plane;
 use syncscan_shm::WriterOptions;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -65,12 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = Arc::new(Scene::builtin(&scene_name)?);
     let params = syncscan_sensors::bridge::drivers::sim_lsp::Params::default();
     let nv = params.columns;
-    let (model, laser) = stripe_geometry(
-        params.fx,
-        (nv as f64 - 1.0) / 2.0,
-        params.baseline_m,
-        params.working_distance_m,
-    );
+    let (model, laser) = params.geometry();
     // The profiler's mounting on the rig, as in the sim_lsp driver.
     let local_t_sensor = Pose::new(
         Vector3::new(0.0, 0.02, 0.0),

@@ -18,7 +18,7 @@ use syncscan_core::{Pose, RangeImageView, RangeModel};
 use syncscan_scene::{Aabb, Scene, TABLE_HEIGHT};
 use syncscan_sensors::bridge::drivers::sim_lsp::Params;
 use syncscan_sensors::sim::look_at;
-use syncscan_sensors::sim::render::{render_light_plane, stripe_geometry};
+use syncscan_sensors::sim::render::render_light_plane;
 
 const VOXEL: f32 = 0.01;
 
@@ -34,12 +34,7 @@ struct Profile {
 fn sweep(scene: &Scene, seconds: f64, bob_s: f64) -> (RangeModel, Vec<Profile>) {
     let params = Params::default();
     let nv = params.columns;
-    let (model, laser) = stripe_geometry(
-        params.fx,
-        (nv as f64 - 1.0) / 2.0,
-        params.baseline_m,
-        params.working_distance_m,
-    );
+    let (model, laser) = params.geometry();
     let b = scene.object("blob").expect("the object scene has a blob").bounds();
     let (z0, z1) = (b.min[2] as f64, b.max[2] as f64);
     let rate = 50.0;

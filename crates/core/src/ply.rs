@@ -551,7 +551,10 @@ impl Source<'_> {
 mod tests {
     use super::*;
 
-    fn square() -> (Vec<[f32; 3]>, Vec<[u8; 3]>, Vec<[u32; 3]>) {
+    /// Positions, colours and triangles.
+    type Mesh = (Vec<[f32; 3]>, Vec<[u8; 3]>, Vec<[u32; 3]>);
+
+    fn square() -> Mesh {
         (
             vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.5]],
             vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [1, 2, 3]],

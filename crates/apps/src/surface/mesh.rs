@@ -553,6 +553,27 @@ mod tests {
     }
 
     #[test]
+    fn boundary_edges_where_counts_open_edges_by_their_midpoint() {
+        // Two triangles of a unit square: four open edges (midpoints at x = 0, x = 1, y = 0,
+        // y = 1) and the shared diagonal, which is not open.
+        let square = TriMesh {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            colors: vec![[0; 3]; 4],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        };
+        assert_eq!(square.boundary_edges(), 4);
+        assert_eq!(square.boundary_edges_where(|_| true), 4);
+        assert_eq!(square.boundary_edges_where(|m| m[0] > 0.75), 1);
+        assert_eq!(square.boundary_edges_where(|m| m[1] < 0.25 || m[0] < 0.25), 2);
+        // An index past the vertices is an open edge for the count, but has no midpoint.
+        let broken = TriMesh {
+            triangles: vec![[0, 1, 9]],
+            ..square
+        };
+        assert_eq!((broken.boundary_edges(), broken.boundary_edges_where(|_| true)), (3, 1));
+    }
+
+    #[test]
     fn sphere_mesh_is_closed_and_on_the_surface() {
         let (r, vs) = (0.1f32, 0.01f32);
         let mut grid = sphere_grid(r, vs);

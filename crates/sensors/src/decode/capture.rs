@@ -108,97 +108,76 @@ pub fn is_capture(bytes: &[u8]) -> bool {
     )
 }
 
-fn read_pcap(bytes: &[u8]) -> Result<(Vec<Datagram>, CaptureStats), CaptureError> {
+/// Runs `read` over fresh outputs; a parser error becomes [`CaptureError::Damaged`] with what was
+/// read before it.
+fn collect(
+    read: impl FnOnce(&mut Vec<Datagram>, &mut CaptureStats) -> Result<(), pcap_file::PcapError>,
+) -> Result<(Vec<Datagram>, CaptureStats), CaptureError> {
     let mut out = Vec::new();
     let mut stats = CaptureStats::default();
-    let mut reader = match PcapReader::new(bytes) {
-        Ok(r) => r,
-        Err(source) => {
-            return Err(CaptureError::Damaged {
-                source,
-                datagrams: out,
-                stats,
-            })
-        }
-    };
-    let link = reader.header().datalink;
-    while let Some(packet) = reader.next_packet() {
-        match packet {
-            Ok(p) => {
-                stats.frames += 1;
-                if (p.data.len() as u64) < u64::from(p.orig_len) {
-                    stats.snapped += 1;
-                    continue;
-                }
-                push_frame(link, duration_ns(p.timestamp), &p.data, &mut out, &mut stats);
-            }
-            Err(source) => {
-                return Err(CaptureError::Damaged {
-                    source,
-                    datagrams: out,
-                    stats,
-                })
-            }
-        }
+    match read(&mut out, &mut stats) {
+        Ok(()) => Ok((out, stats)),
+        Err(source) => Err(CaptureError::Damaged {
+            source,
+            datagrams: out,
+            stats,
+        }),
     }
-    Ok((out, stats))
+}
+
+fn read_pcap(bytes: &[u8]) -> Result<(Vec<Datagram>, CaptureStats), CaptureError> {
+    collect(|out, stats| {
+        let mut reader = PcapReader::new(bytes)?;
+        let link = reader.header().datalink;
+        while let Some(packet) = reader.next_packet() {
+            let p = packet?;
+            stats.frames += 1;
+            if (p.data.len() as u64) < u64::from(p.orig_len) {
+                stats.snapped += 1;
+                continue;
+            }
+            push_frame(link, duration_ns(p.timestamp), &p.data, out, stats);
+        }
+        Ok(())
+    })
 }
 
 fn read_pcapng(bytes: &[u8]) -> Result<(Vec<Datagram>, CaptureStats), CaptureError> {
-    let mut out = Vec::new();
-    let mut stats = CaptureStats::default();
-    let mut reader = match PcapNgReader::new(bytes) {
-        Ok(r) => r,
-        Err(source) => {
-            return Err(CaptureError::Damaged {
-                source,
-                datagrams: out,
-                stats,
-            })
-        }
-    };
-    while let Some(block) = reader.next_block() {
-        let block = match block {
-            Ok(b) => b,
-            Err(source) => {
-                return Err(CaptureError::Damaged {
-                    source,
-                    datagrams: out,
-                    stats,
-                })
+    collect(|out, stats| {
+        let mut reader = PcapNgReader::new(bytes)?;
+        while let Some(block) = reader.next_block() {
+            let (iface, ts, orig_len, data): (u32, Option<i64>, u32, Vec<u8>) = match block? {
+                Block::EnhancedPacket(p) => (
+                    p.interface_id,
+                    Some(duration_ns(p.timestamp)),
+                    p.original_len,
+                    p.data.into_owned(),
+                ),
+                Block::SimplePacket(p) => (0, None, p.original_len, p.data.into_owned()),
+                _ => continue,
+            };
+            stats.frames += 1;
+            if (data.len() as u64) < u64::from(orig_len) {
+                stats.snapped += 1;
+                continue;
             }
-        };
-        let (iface, ts, orig_len, data): (u32, Option<i64>, u32, Vec<u8>) = match block {
-            Block::EnhancedPacket(p) => (
-                p.interface_id,
-                Some(duration_ns(p.timestamp)),
-                p.original_len,
-                p.data.into_owned(),
-            ),
-            Block::SimplePacket(p) => (0, None, p.original_len, p.data.into_owned()),
-            _ => continue,
-        };
-        stats.frames += 1;
-        if (data.len() as u64) < u64::from(orig_len) {
-            stats.snapped += 1;
-            continue;
-        }
-        let Some(link) = reader.interfaces().get(iface as usize).map(|i| i.linktype) else {
-            stats.unsupported_link += 1;
-            continue;
-        };
-        match ts {
-            Some(ts) => push_frame(link, ts, &data, &mut out, &mut stats),
-            None => {
-                let before = out.len();
-                push_frame(link, 0, &data, &mut out, &mut stats);
-                if let Some(d) = out.get_mut(before) {
-                    d.capture_time_ns = None;
+            let Some(link) = reader.interfaces().get(iface as usize).map(|i| i.linktype) else {
+                stats.unsupported_link += 1;
+                continue;
+            };
+            match ts {
+                Some(ts) => push_frame(link, ts, &data, out, stats),
+                None => {
+                    let before = out.len();
+                    push_frame(link, 0, &data, out, stats);
+                    if let Some(d) = out.get_mut(before) {
+                        d.capture_time_ns = None;
+                    }
                 }
             }
         }
-    }
-    Ok((out, stats))
+        Ok(())
+    })
 }
 
 fn duration_ns(d: std::time::Duration) -> i64 {

@@ -46,6 +46,15 @@ pub struct Params {
     pub noise: RangeNoise,
 }
 
+impl Params {
+    /// The profile's light-plane model and the laser emitter's position (sensor frame), from
+    /// the camera's focal length, the column count (principal point in the middle), the
+    /// baseline and the working distance.
+    pub fn geometry(&self) -> (RangeModel, [f64; 3]) {
+        stripe_geometry(self.fx, (self.columns as f64 - 1.0) / 2.0, self.baseline_m, self.working_distance_m)
+    }
+}
+
 impl Default for Params {
     fn default() -> Self {
         Params {
@@ -84,7 +93,7 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     }
     params.noise.validate().map_err(|e| bad(e.to_string()))?;
     let world = args.world(ENTRY.name)?.clone();
-    let (model, laser) = stripe_geometry(params.fx, (params.columns as f64 - 1.0) / 2.0, params.baseline_m, params.working_distance_m);
+    let (model, laser) = params.geometry();
     let stream = stream_id(&params.name);
     let timing = HSyncedTiming::new(&world, OUTPUT_LSP, params.readout_ns, Transport::default(), 16, 65_000, stream)
         .map_err(|e| bad(e.to_string()))?;
