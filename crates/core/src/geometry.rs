@@ -196,10 +196,102 @@ pub struct PoseSample {
     pub world_t_local: Pose,
 }
 
+/// A rigid transform prepared for f32 inner loops: the rotation's columns `c0 c1 c2` and the
+/// translation `t`, so `apply(p) = c0 p.x + c1 p.y + c2 p.z + t`.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Affine32 {
+    /// First column of the rotation.
+    pub c0: [f32; 3],
+    /// Second column of the rotation.
+    pub c1: [f32; 3],
+    /// Third column of the rotation.
+    pub c2: [f32; 3],
+    /// The translation.
+    pub t: [f32; 3],
+}
+
+impl Affine32 {
+    /// `pose` in f32.
+    pub fn new(pose: &Pose) -> Self {
+        let r = pose.rotation().to_rotation_matrix();
+        let m = r.matrix();
+        let col = |c: usize| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32];
+        let t = pose.translation();
+        Affine32 {
+            c0: col(0),
+            c1: col(1),
+            c2: col(2),
+            t: [t.x as f32, t.y as f32, t.z as f32],
+        }
+    }
+
+    /// The identity.
+    pub fn identity() -> Self {
+        Affine32 {
+            c0: [1.0, 0.0, 0.0],
+            c1: [0.0, 1.0, 0.0],
+            c2: [0.0, 0.0, 1.0],
+            t: [0.0; 3],
+        }
+    }
+
+    /// The inverse transform (`R^T`, `-R^T t`).
+    pub fn inverse(&self) -> Self {
+        // R^T: the rows of R become the columns.
+        let c0 = [self.c0[0], self.c1[0], self.c2[0]];
+        let c1 = [self.c0[1], self.c1[1], self.c2[1]];
+        let c2 = [self.c0[2], self.c1[2], self.c2[2]];
+        let t = self.t;
+        let rt = [
+            -(c0[0] * t[0] + c1[0] * t[1] + c2[0] * t[2]),
+            -(c0[1] * t[0] + c1[1] * t[1] + c2[1] * t[2]),
+            -(c0[2] * t[0] + c1[2] * t[1] + c2[2] * t[2]),
+        ];
+        Affine32 { c0, c1, c2, t: rt }
+    }
+
+    /// The rotation of `v` (a direction).
+    #[inline(always)]
+    pub fn rotate(&self, v: [f32; 3]) -> [f32; 3] {
+        [
+            self.c0[0] * v[0] + self.c1[0] * v[1] + self.c2[0] * v[2],
+            self.c0[1] * v[0] + self.c1[1] * v[1] + self.c2[1] * v[2],
+            self.c0[2] * v[0] + self.c1[2] * v[1] + self.c2[2] * v[2],
+        ]
+    }
+
+    /// The transform of `v` (a point).
+    #[inline(always)]
+    pub fn apply(&self, v: [f32; 3]) -> [f32; 3] {
+        let r = self.rotate(v);
+        [r[0] + self.t[0], r[1] + self.t[1], r[2] + self.t[2]]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::Vector3;
+
+    #[test]
+    fn affine32_applies_the_pose_and_its_inverse() {
+        let p = Pose::new(
+            Vector3::new(1.0, -2.0, 3.0),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        let a = Affine32::new(&p);
+        let x = [0.5f32, -0.25, 2.0];
+        let want = p.transform_point(&Point3::new(0.5, -0.25, 2.0));
+        let got = a.apply(x);
+        for k in 0..3 {
+            assert!((got[k] as f64 - want[k]).abs() < 1e-5, "{got:?} vs {want:?}");
+        }
+        let back = a.inverse().apply(got);
+        assert!((0..3).all(|k| (back[k] - x[k]).abs() < 1e-5), "{back:?}");
+        let d = a.rotate([1.0, 0.0, 0.0]);
+        assert_eq!(d, a.c0);
+        assert_eq!(Affine32::identity().apply(x), x);
+    }
 
     #[test]
     fn matrix_round_trip_and_validation() {

@@ -45,7 +45,7 @@ pub mod sensor;
 pub mod time;
 pub mod wire;
 
-pub use geometry::{Pose, PoseError, PoseSample};
+pub use geometry::{Affine32, Pose, PoseError, PoseSample};
 pub use image::{ImageFrame, ImageView, PixelFormat};
 pub use points::{PointBatch, PointBatchView};
 pub use range::{MappingError, RangeImage, RangeImageView, RangeModel, RayTable};

@@ -17,7 +17,7 @@
 //! Index convention: `i` is the row (`0..nu`, the image's `y`), `j` the column (`0..nv`, the
 //! image's `x`); a stripe profiler is `1 x N`, a touch probe `1 x 1`.
 
-use crate::geometry::Pose;
+use crate::geometry::{Affine32, Pose};
 
 /// A borrowed range image: `nu` rows of `nv` distances in metres, row-major.
 #[derive(Copy, Clone, Debug, PartialEq)]
@@ -388,54 +388,6 @@ fn light_plane_ray(fx: f64, cx: f64, n: [f64; 3], c: f64, j: u32) -> Option<([f6
         alpha * m[2] + beta * n[2],
     ];
     Some((origin, dir))
-}
-
-/// A rigid transform prepared for the f32 inner loops: rotation columns and translation.
-#[derive(Copy, Clone, Debug)]
-struct Affine32 {
-    c0: [f32; 3],
-    c1: [f32; 3],
-    c2: [f32; 3],
-    t: [f32; 3],
-}
-
-impl Affine32 {
-    fn new(pose: &Pose) -> Self {
-        let r = pose.rotation().to_rotation_matrix();
-        let m = r.matrix();
-        let col = |c: usize| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32];
-        let t = pose.translation();
-        Affine32 {
-            c0: col(0),
-            c1: col(1),
-            c2: col(2),
-            t: [t.x as f32, t.y as f32, t.z as f32],
-        }
-    }
-
-    fn identity() -> Self {
-        Affine32 {
-            c0: [1.0, 0.0, 0.0],
-            c1: [0.0, 1.0, 0.0],
-            c2: [0.0, 0.0, 1.0],
-            t: [0.0; 3],
-        }
-    }
-
-    #[inline(always)]
-    fn rotate(&self, v: [f32; 3]) -> [f32; 3] {
-        [
-            self.c0[0] * v[0] + self.c1[0] * v[1] + self.c2[0] * v[2],
-            self.c0[1] * v[0] + self.c1[1] * v[1] + self.c2[1] * v[2],
-            self.c0[2] * v[0] + self.c1[2] * v[1] + self.c2[2] * v[2],
-        ]
-    }
-
-    #[inline(always)]
-    fn apply(&self, v: [f32; 3]) -> [f32; 3] {
-        let r = self.rotate(v);
-        [r[0] + self.t[0], r[1] + self.t[1], r[2] + self.t[2]]
-    }
 }
 
 /// Maps the valid cells of `image` to points in the sensor frame, in row-major order, into

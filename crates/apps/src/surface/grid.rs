@@ -821,58 +821,8 @@ pub(crate) fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// A rigid transform for f32 inner loops: rotation columns `c0 c1 c2` and translation `t`.
-#[derive(Copy, Clone, Debug)]
-pub(crate) struct Frame {
-    pub c0: [f32; 3],
-    pub c1: [f32; 3],
-    pub c2: [f32; 3],
-    pub t: [f32; 3],
-}
-
-impl Frame {
-    pub fn new(pose: &Pose) -> Frame {
-        let r = pose.rotation().to_rotation_matrix();
-        let m = r.matrix();
-        let col = |c: usize| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32];
-        let t = pose.translation();
-        Frame {
-            c0: col(0),
-            c1: col(1),
-            c2: col(2),
-            t: [t.x as f32, t.y as f32, t.z as f32],
-        }
-    }
-
-    pub fn inverse(&self) -> Frame {
-        // R^T: the rows of R become the columns.
-        let c0 = [self.c0[0], self.c1[0], self.c2[0]];
-        let c1 = [self.c0[1], self.c1[1], self.c2[1]];
-        let c2 = [self.c0[2], self.c1[2], self.c2[2]];
-        let t = self.t;
-        let rt = [
-            -(c0[0] * t[0] + c1[0] * t[1] + c2[0] * t[2]),
-            -(c0[1] * t[0] + c1[1] * t[1] + c2[1] * t[2]),
-            -(c0[2] * t[0] + c1[2] * t[1] + c2[2] * t[2]),
-        ];
-        Frame { c0, c1, c2, t: rt }
-    }
-
-    #[inline(always)]
-    pub fn rotate(&self, v: [f32; 3]) -> [f32; 3] {
-        [
-            self.c0[0] * v[0] + self.c1[0] * v[1] + self.c2[0] * v[2],
-            self.c0[1] * v[0] + self.c1[1] * v[1] + self.c2[1] * v[2],
-            self.c0[2] * v[0] + self.c1[2] * v[1] + self.c2[2] * v[2],
-        ]
-    }
-
-    #[inline(always)]
-    pub fn apply(&self, v: [f32; 3]) -> [f32; 3] {
-        let r = self.rotate(v);
-        [r[0] + self.t[0], r[1] + self.t[1], r[2] + self.t[2]]
-    }
-}
+// The rigid transform of the f32 inner loops (rotation columns `c0 c1 c2`, translation `t`).
+pub(crate) use syncscan_core::geometry::Affine32 as Frame;
 
 /// The per-frame constants of the projective inner loop.
 struct Projection<'a> {
