@@ -7,12 +7,12 @@
 //! of noise.
 
 use rand::rngs::SmallRng;
-use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
-use syncscan_core::{SensorInfo, Stamp};
+use syncscan_core::wire::PoseMsg;
+use syncscan_core::Stamp;
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
-use crate::bridge::sim_driver::{SimDevice, SimDriver};
+use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError};
+use crate::bridge::sim_driver::{PoseSource, SimDriver, SimPose};
 use crate::sim::noise::noisy_pose;
 use crate::sim::{stream_id, SSyncedTiming, SimWorld};
 
@@ -45,8 +45,10 @@ impl Default for Params {
     }
 }
 
-struct SimRobot {
-    params: Params,
+/// The flange pose of the world's robot, with the arm's repeatability as noise.
+struct Flange {
+    sigma_t_m: f64,
+    sigma_r_deg: f64,
 }
 
 fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
@@ -62,28 +64,18 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     let clock = DeviceClock::new(1_500_000_000, 20.0).with_jitter(100.0);
     let bus = Transport { floor_ns: 10_000, jitter_mean_ns: 500.0, long_delay_prob: 0.0, long_delay_ns: 0, loss_prob: 0.0 };
     let timing = SSyncedTiming::new(&world, params.rate_hz, clock, bus, params.processing_ns, Transport::default(), stream);
-    Ok(SimDriver::boxed(args.id, world, stream, timing, SimRobot { params }))
+    let source = Flange { sigma_t_m: params.sigma_t_m, sigma_r_deg: params.sigma_r_deg };
+    let device = SimPose { name: params.name, rate_hz: params.rate_hz, latency_ns: params.processing_ns, source };
+    Ok(SimDriver::boxed(args.id, world, stream, timing, device))
 }
 
-impl SimDevice for SimRobot {
+impl PoseSource for Flange {
     const NAME: &'static str = ENTRY.name;
     type Timing = SSyncedTiming;
 
-    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
-        pose_sensor_info(id, &self.params.name, method, self.params.processing_ns)
-    }
-
-    fn nominal_hz(&self, _timing: &SSyncedTiming) -> f64 {
-        self.params.rate_hz
-    }
-
-    fn max_entry_bytes(&self) -> usize {
-        pose_entry_bytes()
-    }
-
-    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+    fn measure(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng) -> PoseMsg {
         let truth = world.robot.pose_at(acq);
-        let measured = noisy_pose(&truth, self.params.sigma_t_m, self.params.sigma_r_deg.to_radians(), rng);
-        Ok(encode(&Message::Pose(PoseMsg { quality: 1.0, world_t_local: measured }), meta, out)?)
+        let measured = noisy_pose(&truth, self.sigma_t_m, self.sigma_r_deg.to_radians(), rng);
+        PoseMsg { quality: 1.0, world_t_local: measured }
     }
 }

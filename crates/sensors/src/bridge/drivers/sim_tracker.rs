@@ -7,13 +7,13 @@
 //! from the camera bar to the rig the sample has quality 0 (not valid).
 
 use rand::rngs::SmallRng;
-use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
-use syncscan_core::{SensorInfo, Stamp};
+use syncscan_core::wire::PoseMsg;
+use syncscan_core::Stamp;
 use syncscan_scene::{Ray, Vec3};
 use syncscan_sync::{DeviceClock, Transport};
 
-use crate::bridge::driver::{pose_entry_bytes, pose_sensor_info, non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError, StampMethod};
-use crate::bridge::sim_driver::{SimDevice, SimDriver};
+use crate::bridge::driver::{non_negative, positive, Driver, DriverArgs, DriverEntry, DriverError};
+use crate::bridge::sim_driver::{PoseSource, SimDriver, SimPose};
 use crate::sim::noise::noisy_pose;
 use crate::sim::{stream_id, SSyncedTiming, SimWorld};
 
@@ -55,7 +55,9 @@ impl Default for Params {
     }
 }
 
-struct SimTracker {
+/// The rig's pose seen from the camera bar: noisy, and not valid when the scene blocks the
+/// line of sight.
+struct RigSighting {
     params: Params,
 }
 
@@ -72,26 +74,16 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     let clock = DeviceClock::new(-4_200_000_000, -50.0).with_jitter(200.0);
     let bus = Transport { floor_ns: 20_000, jitter_mean_ns: 1_000.0, long_delay_prob: 0.0, long_delay_ns: 0, loss_prob: 0.0 };
     let timing = SSyncedTiming::new(&world, params.rate_hz, clock, bus, params.processing_ns, Transport::default(), stream);
-    Ok(SimDriver::boxed(args.id, world, stream, timing, SimTracker { params }))
+    let (name, rate_hz, latency_ns) = (params.name.clone(), params.rate_hz, params.processing_ns);
+    let device = SimPose { name, rate_hz, latency_ns, source: RigSighting { params } };
+    Ok(SimDriver::boxed(args.id, world, stream, timing, device))
 }
 
-impl SimDevice for SimTracker {
+impl PoseSource for RigSighting {
     const NAME: &'static str = ENTRY.name;
     type Timing = SSyncedTiming;
 
-    fn describe(&self, id: u32, method: StampMethod) -> SensorInfo {
-        pose_sensor_info(id, &self.params.name, method, self.params.processing_ns)
-    }
-
-    fn nominal_hz(&self, _timing: &SSyncedTiming) -> f64 {
-        self.params.rate_hz
-    }
-
-    fn max_entry_bytes(&self) -> usize {
-        pose_entry_bytes()
-    }
-
-    fn encode(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng, meta: &Meta, out: &mut [u8]) -> Result<usize, DriverError> {
+    fn measure(&self, world: &SimWorld, acq: Stamp, rng: &mut SmallRng) -> PoseMsg {
         let truth = world.rig_pose(acq);
         let p = &self.params;
         let measured = noisy_pose(&truth, p.sigma_t_m, p.sigma_r_deg.to_radians(), rng);
@@ -99,7 +91,6 @@ impl SimDevice for SimTracker {
         let t = truth.translation();
         let to = Vec3::new(t.x as f32, t.y as f32, t.z as f32) - cam;
         let visible = !world.scene.occluded(&Ray::new(cam, to), to.norm() - 0.01);
-        let msg = Message::Pose(PoseMsg { quality: if visible { 1.0 } else { 0.0 }, world_t_local: measured });
-        Ok(encode(&msg, meta, out)?)
+        PoseMsg { quality: if visible { 1.0 } else { 0.0 }, world_t_local: measured }
     }
 }
