@@ -7,6 +7,7 @@
 //! with any scalar types: the `x y z` (and `red green blue`, if all three are there) of the
 //! `vertex` element and the `vertex_indices` (or `vertex_index`) lists of the `face` element,
 //! polygons fanned into triangles; every other element and property is read and skipped.
+//! [`parse_points`] reads only as far as the vertices.
 //!
 //! Pure bytes in, bytes out (no I/O, like the rest of this crate). Malformed input is a
 //! [`PlyError`] naming the header line or the element record, never a panic: element counts of
@@ -165,6 +166,16 @@ pub fn parse(bytes: &[u8]) -> Result<PlyData, PlyError> {
 
 /// Parses PLY bytes, treating bad faces as `bad_faces` says.
 pub fn parse_with(bytes: &[u8], bad_faces: BadFaces) -> Result<PlyData, PlyError> {
+    parse_elements(bytes, bad_faces, false)
+}
+
+/// The vertex positions of PLY bytes (a point cloud, or the vertices of a mesh): the elements
+/// after `vertex` (a mesh's faces) are neither read nor checked.
+pub fn parse_points(bytes: &[u8]) -> Result<Vec<[f32; 3]>, PlyError> {
+    Ok(parse_elements(bytes, BadFaces::Reject, true)?.positions)
+}
+
+fn parse_elements(bytes: &[u8], bad_faces: BadFaces, points_only: bool) -> Result<PlyData, PlyError> {
     let header = Header::parse(bytes)?;
     let mut src = Source {
         format: header.format,
@@ -182,6 +193,9 @@ pub fn parse_with(bytes: &[u8], bad_faces: BadFaces) -> Result<PlyData, PlyError
         .map_or(0, |e| e.count);
     for el in &header.elements {
         read_element(el, &mut src, vertex_count, bad_faces, &mut data)?;
+        if points_only && el.name == "vertex" {
+            break;
+        }
     }
     Ok(data)
 }
@@ -420,6 +434,9 @@ fn read_element(
             data.colors = Some(Vec::with_capacity(el.count));
         }
     }
+    if src.format != Format::Ascii && el.props.iter().all(|p| matches!(p, Property::Scalar(..))) {
+        return read_fixed_records(el, src, is_vertex.then_some(xyz), colored.then_some(rgb), data);
+    }
     let mut values = vec![0f64; el.props.len()];
     let mut face: Vec<f64> = Vec::new();
     for index in 0..el.count {
@@ -460,6 +477,85 @@ fn read_element(
     Ok(())
 }
 
+/// Binary records of scalars only have one size, so only the values wanted are decoded: the
+/// vertex positions `xyz` (and colours `rgb`) by property index; other elements are skipped.
+fn read_fixed_records(
+    el: &Element,
+    src: &mut Source<'_>,
+    xyz: Option<[usize; 3]>,
+    rgb: Option<[usize; 3]>,
+    data: &mut PlyData,
+) -> Result<(), PlyError> {
+    let mut layout = Vec::with_capacity(el.props.len());
+    let mut stride = 0;
+    for p in &el.props {
+        if let Property::Scalar(_, t) = p {
+            layout.push((stride, *t));
+            stride += t.size();
+        }
+    }
+    let records = el
+        .count
+        .checked_mul(stride)
+        .and_then(|n| src.body.get(src.pos..src.pos.checked_add(n)?))
+        .ok_or_else(|| {
+            let index = src.remaining() / stride.max(1);
+            body_err(
+                &el.name,
+                index,
+                format!("unexpected end of data at body byte {}", src.body.len()),
+            )
+        })?;
+    src.pos += records.len();
+    let Some(xyz) = xyz else {
+        return Ok(());
+    };
+    let big = src.format == Format::Big;
+    let value = |rec: &[u8], k: usize| {
+        let (offset, t) = layout[k];
+        match (t, big) {
+            // The common case (every tool's float coordinates), without the general path's copy.
+            (Scalar::F32, false) => {
+                f32::from_le_bytes([rec[offset], rec[offset + 1], rec[offset + 2], rec[offset + 3]]) as f64
+            }
+            _ => decode_binary(t, &rec[offset..offset + t.size()], big),
+        }
+    };
+    for (index, rec) in records.chunks_exact(stride.max(1)).enumerate() {
+        let p = xyz.map(|k| value(rec, k) as f32);
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(body_err(&el.name, index, format!("non-finite coordinate {p:?}")));
+        }
+        data.positions.push(p);
+        if let (Some(colors), Some(rgb)) = (&mut data.colors, rgb) {
+            colors.push(rgb.map(|k| value(rec, k).clamp(0.0, 255.0) as u8));
+        }
+    }
+    Ok(())
+}
+
+/// The value of the binary scalar `b` (exactly `t.size()` bytes, in the file's byte order).
+#[inline]
+fn decode_binary(t: Scalar, b: &[u8], big: bool) -> f64 {
+    let mut a = [0u8; 8];
+    let n = t.size().min(b.len());
+    a[..n].copy_from_slice(&b[..n]);
+    if big {
+        a[..n].reverse();
+    }
+    let [b0, b1, b2, b3, ..] = a;
+    match t {
+        Scalar::I8 => b0 as i8 as f64,
+        Scalar::U8 => b0 as f64,
+        Scalar::I16 => i16::from_le_bytes([b0, b1]) as f64,
+        Scalar::U16 => u16::from_le_bytes([b0, b1]) as f64,
+        Scalar::I32 => i32::from_le_bytes([b0, b1, b2, b3]) as f64,
+        Scalar::U32 => u32::from_le_bytes([b0, b1, b2, b3]) as f64,
+        Scalar::F32 => f32::from_le_bytes([b0, b1, b2, b3]) as f64,
+        Scalar::F64 => f64::from_le_bytes(a),
+    }
+}
+
 /// Fans the polygon `face` into triangles of `data`, or refuses it.
 fn push_face(face: &[f64], vertex_count: usize, bad_faces: BadFaces, data: &mut PlyData) -> Result<(), String> {
     let problem = if face.len() < 3 {
@@ -476,9 +572,9 @@ fn push_face(face: &[f64], vertex_count: usize, bad_faces: BadFaces, data: &mut 
             Ok(())
         }
         (None, _) => {
-            let f: Vec<u32> = face.iter().map(|&i| i as u32).collect();
-            for k in 1..f.len() - 1 {
-                data.triangles.push([f[0], f[k], f[k + 1]]);
+            let i = |k: usize| face[k] as u32;
+            for k in 1..face.len() - 1 {
+                data.triangles.push([i(0), i(k), i(k + 1)]);
             }
             Ok(())
         }
@@ -526,22 +622,7 @@ impl Source<'_> {
                     .get(self.pos..self.pos + n)
                     .ok_or_else(|| format!("unexpected end of data at body byte {}", self.pos))?;
                 self.pos += n;
-                let mut a = [0u8; 8];
-                a[..n].copy_from_slice(b);
-                if self.format == Format::Big {
-                    a[..n].reverse();
-                }
-                let [b0, b1, b2, b3, ..] = a;
-                Ok(match t {
-                    Scalar::I8 => b0 as i8 as f64,
-                    Scalar::U8 => b0 as f64,
-                    Scalar::I16 => i16::from_le_bytes([b0, b1]) as f64,
-                    Scalar::U16 => u16::from_le_bytes([b0, b1]) as f64,
-                    Scalar::I32 => i32::from_le_bytes([b0, b1, b2, b3]) as f64,
-                    Scalar::U32 => u32::from_le_bytes([b0, b1, b2, b3]) as f64,
-                    Scalar::F32 => f32::from_le_bytes([b0, b1, b2, b3]) as f64,
-                    Scalar::F64 => f64::from_le_bytes(a),
-                })
+                Ok(decode_binary(t, b, self.format == Format::Big))
             }
         }
     }
@@ -659,6 +740,22 @@ property float y\nproperty float z\nelement face 1\nproperty list ushort int ver
     }
 
     #[test]
+    fn points_are_read_without_the_faces_after_them() {
+        let mut bytes = square_bytes(Encoding::BinaryLittleEndian, true, true);
+        let (p, _, _) = square();
+        assert_eq!(parse_points(&bytes).unwrap(), p);
+        // A damaged face section is no concern of a point reader, but of a mesh reader.
+        bytes.truncate(bytes.len() - 3);
+        assert_eq!(parse_points(&bytes).unwrap(), p);
+        assert!(parse(&bytes).is_err());
+        // Elements before the vertices are still read.
+        let ascii = b"ply\nformat ascii 1.0\nelement camera 1\nproperty float f\nelement vertex 1\n\
+property float x\nproperty float y\nproperty float z\nend_header\n500\n1 2 3\n";
+        assert_eq!(parse_points(ascii).unwrap(), vec![[1.0, 2.0, 3.0]]);
+        assert!(parse_points(b"ply\nformat ascii 1.0\nelement camera 1\nproperty float f\nend_header\nx\n").is_err());
+    }
+
+    #[test]
     fn bad_faces_are_rejected_or_dropped_as_asked() {
         let ply = |faces: &str| {
             format!(
@@ -747,6 +844,21 @@ property float y\nproperty float z\nelement face 1\nproperty list ushort int ver
         let bin = b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\n\
 property float y\nproperty float z\nend_header\n\0\0\0\0";
         body(bin, "room for");
+        let mut nan = b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+property float z\nend_header\n"
+            .to_vec();
+        for v in [0.0f32, 0.0, 0.0, 1.0, f32::NAN, 0.0] {
+            nan.extend_from_slice(&v.to_le_bytes());
+        }
+        match parse(&nan) {
+            Err(PlyError::Body { index: 1, detail, .. }) => assert!(detail.contains("non-finite"), "{detail}"),
+            other => panic!("{other:?}"),
+        }
+        nan.truncate(nan.len() - 1);
+        match parse(&nan) {
+            Err(PlyError::Body { index: 1, detail, .. }) => assert!(detail.contains("end of data"), "{detail}"),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! Point clouds as PLY, on [`syncscan_core::ply`]: [`write_points`] writes binary
 //! little-endian `x y z` floats (what every viewer reads: MeshLab, CloudCompare, Open3D);
 //! [`read_points`] reads the vertex positions of any PLY file that reader handles (ASCII or
-//! binary of either endianness, any scalar types, other elements and properties skipped).
+//! binary of either endianness, any scalar types, other properties skipped, a mesh's faces not
+//! read).
 //! Malformed input is a [`PlyError`] naming the header line or the element record.
 
 use std::io::{self, Read, Write};
@@ -32,11 +33,11 @@ pub fn write_points<W: Write>(mut out: W, points: &[[f32; 3]]) -> io::Result<()>
     out.flush()
 }
 
-/// Reads the `x y z` of every vertex of a PLY file.
+/// Reads the `x y z` of every vertex of a PLY file (see [`ply::parse_points`]).
 pub fn read_points<R: Read>(mut input: R) -> Result<Vec<[f32; 3]>, PlyError> {
     let mut bytes = Vec::new();
     input.read_to_end(&mut bytes)?;
-    Ok(ply::parse(&bytes)?.positions)
+    Ok(ply::parse_points(&bytes)?)
 }
 
 #[cfg(test)]
