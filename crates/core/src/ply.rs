@@ -513,13 +513,7 @@ fn read_fixed_records(
     let big = src.format == Format::Big;
     let value = |rec: &[u8], k: usize| {
         let (offset, t) = layout[k];
-        match (t, big) {
-            // The common case (every tool's float coordinates), without the general path's copy.
-            (Scalar::F32, false) => {
-                f32::from_le_bytes([rec[offset], rec[offset + 1], rec[offset + 2], rec[offset + 3]]) as f64
-            }
-            _ => decode_binary(t, &rec[offset..offset + t.size()], big),
-        }
+        decode_binary(t, rec.get(offset..).unwrap_or_default(), big)
     };
     for (index, rec) in records.chunks_exact(stride.max(1)).enumerate() {
         let p = xyz.map(|k| value(rec, k) as f32);
@@ -534,25 +528,30 @@ fn read_fixed_records(
     Ok(())
 }
 
-/// The value of the binary scalar `b` (exactly `t.size()` bytes, in the file's byte order).
+/// The value of the binary scalar at the start of `b` (in the file's byte order); NaN when `b`
+/// is shorter than the scalar (callers pass at least `t.size()` bytes).
 #[inline]
 fn decode_binary(t: Scalar, b: &[u8], big: bool) -> f64 {
-    let mut a = [0u8; 8];
-    let n = t.size().min(b.len());
-    a[..n].copy_from_slice(&b[..n]);
-    if big {
-        a[..n].reverse();
+    macro_rules! num {
+        ($ty:ty, $n:literal) => {
+            b.first_chunk::<$n>().map_or(f64::NAN, |a| {
+                if big {
+                    <$ty>::from_be_bytes(*a) as f64
+                } else {
+                    <$ty>::from_le_bytes(*a) as f64
+                }
+            })
+        };
     }
-    let [b0, b1, b2, b3, ..] = a;
     match t {
-        Scalar::I8 => b0 as i8 as f64,
-        Scalar::U8 => b0 as f64,
-        Scalar::I16 => i16::from_le_bytes([b0, b1]) as f64,
-        Scalar::U16 => u16::from_le_bytes([b0, b1]) as f64,
-        Scalar::I32 => i32::from_le_bytes([b0, b1, b2, b3]) as f64,
-        Scalar::U32 => u32::from_le_bytes([b0, b1, b2, b3]) as f64,
-        Scalar::F32 => f32::from_le_bytes([b0, b1, b2, b3]) as f64,
-        Scalar::F64 => f64::from_le_bytes(a),
+        Scalar::I8 => num!(i8, 1),
+        Scalar::U8 => num!(u8, 1),
+        Scalar::I16 => num!(i16, 2),
+        Scalar::U16 => num!(u16, 2),
+        Scalar::I32 => num!(i32, 4),
+        Scalar::U32 => num!(u32, 4),
+        Scalar::F32 => num!(f32, 4),
+        Scalar::F64 => num!(f64, 8),
     }
 }
 
