@@ -192,7 +192,7 @@ fn parse_elements(bytes: &[u8], bad_faces: BadFaces, points_only: bool) -> Resul
         .find(|e| e.name == "vertex")
         .map_or(0, |e| e.count);
     for el in &header.elements {
-        read_element(el, &mut src, vertex_count, bad_faces, &mut data)?;
+        read_element(el, &mut src, vertex_count, bad_faces, !points_only, &mut data)?;
         if points_only && el.name == "vertex" {
             break;
         }
@@ -396,6 +396,7 @@ fn read_element(
     src: &mut Source<'_>,
     vertex_count: usize,
     bad_faces: BadFaces,
+    want_colors: bool,
     data: &mut PlyData,
 ) -> Result<(), PlyError> {
     // Every record takes at least its scalars and list lengths (binary) or one character and a
@@ -426,7 +427,7 @@ fn read_element(
     let is_face = el.name == "face";
     let xyz = ["x", "y", "z"].map(|n| el.scalar(n).unwrap_or(0));
     let rgb = ["red", "green", "blue"].map(|n| el.scalar(n));
-    let colored = is_vertex && rgb.iter().all(Option::is_some);
+    let colored = want_colors && is_vertex && rgb.iter().all(Option::is_some);
     let rgb = rgb.map(|i| i.unwrap_or(0));
     if is_vertex {
         data.positions.reserve(el.count);
