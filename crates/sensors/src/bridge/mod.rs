@@ -7,6 +7,8 @@
 //!   is its file plus one line there.
 //! - [`host`]: [`ProtocolBridge`], which runs each stream in its own thread into its own
 //!   Multi-Buffer and reports rate, stamp error and CPU per stream.
+//! - [`sim_driver`]: what the simulated drivers share ([`sim_driver::SimDriver`] runs a
+//!   [`sim_driver::SimDevice`] on its timing model); each `sim_*` file keeps only its device.
 //! - [`udp_driver`]: what the real-device drivers share (a live UDP socket or a capture
 //!   replay, rejected-datagram accounting); each device file implements only
 //!   [`udp_driver::DatagramDevice`].
