@@ -35,7 +35,7 @@ use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{PointBatchView, Pose, Stamp, SyncKind};
 use syncscan_scene::Scene;
 use syncscan_sensors::sim::look_at;
-use syncscan_sensors::sim::render::{render_light_plane, stripe_geometry};
+use syncscan_sensors::sim::render::render_light_plane;
 use syncscan_shm::WriterOptions;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -65,12 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = Arc::new(Scene::builtin(&scene_name)?);
     let params = syncscan_sensors::bridge::drivers::sim_lsp::Params::default();
     let nv = params.columns;
-    let (model, laser) = stripe_geometry(
-        params.fx,
-        (nv as f64 - 1.0) / 2.0,
-        params.baseline_m,
-        params.working_distance_m,
-    );
+    let (model, laser) = params.geometry();
     // The profiler's mounting on the rig, as in the sim_lsp driver.
     let local_t_sensor = Pose::new(
         Vector3::new(0.0, 0.02, 0.0),
@@ -261,20 +256,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// Open edges whose midpoint lies on the object: inside its bounds grown by a voxel and above
 /// `z_min` (so the seam with the table top does not count).
 fn object_boundary_edges(mesh: &TriMesh, b: syncscan_scene::Aabb, z_min: f32, vs: f32) -> usize {
-    let mut count = std::collections::HashMap::new();
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, c) = (t[k], t[(k + 1) % 3]);
-            *count.entry((a.min(c), a.max(c))).or_insert(0u32) += 1;
-        }
-    }
-    count
-        .iter()
-        .filter(|(_, &c)| c == 1)
-        .filter(|((a, c), _)| {
-            let (p, q) = (mesh.positions[*a as usize], mesh.positions[*c as usize]);
-            let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
-            m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs)
-        })
-        .count()
+    mesh.boundary_edges_where(|m| m[2] > z_min && (0..3).all(|k| m[k] >= b.min[k] - vs && m[k] <= b.max[k] + vs))
 }

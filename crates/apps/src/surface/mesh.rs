@@ -63,6 +63,28 @@ impl TriMesh {
 
     /// Edges used by exactly one triangle (the mesh's boundary); 0 for a closed surface.
     pub fn boundary_edges(&self) -> usize {
+        self.edge_uses().values().filter(|&&c| c == 1).count()
+    }
+
+    /// The boundary edges (see [`TriMesh::boundary_edges`]) whose midpoint satisfies `keep`,
+    /// e.g. lies on one object of a scene; an edge with a vertex index past `positions` does
+    /// not count.
+    pub fn boundary_edges_where(&self, keep: impl Fn([f32; 3]) -> bool) -> usize {
+        self.edge_uses()
+            .iter()
+            .filter(|(_, &c)| c == 1)
+            .filter(|(&key, _)| {
+                let (a, b) = ((key >> 32) as usize, (key & u64::from(u32::MAX)) as usize);
+                let (Some(p), Some(q)) = (self.positions.get(a), self.positions.get(b)) else {
+                    return false;
+                };
+                keep([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0])
+            })
+            .count()
+    }
+
+    /// How many triangles use each edge, keyed by its vertex pair (smaller index high).
+    fn edge_uses(&self) -> KeyMap<u64, u32> {
         let mut count: KeyMap<u64, u32> = KeyMap::default();
         for t in &self.triangles {
             for k in 0..3 {
@@ -71,7 +93,7 @@ impl TriMesh {
                 *count.entry(key).or_insert(0) += 1;
             }
         }
-        count.values().filter(|&&c| c == 1).count()
+        count
     }
 }
 
@@ -528,6 +550,27 @@ mod tests {
             grid.integrate_points(PointBatchView { origin, points: &[p] });
         }
         grid
+    }
+
+    #[test]
+    fn boundary_edges_where_counts_open_edges_by_their_midpoint() {
+        // Two triangles of a unit square: four open edges (midpoints at x = 0, x = 1, y = 0,
+        // y = 1) and the shared diagonal, which is not open.
+        let square = TriMesh {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            colors: vec![[0; 3]; 4],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        };
+        assert_eq!(square.boundary_edges(), 4);
+        assert_eq!(square.boundary_edges_where(|_| true), 4);
+        assert_eq!(square.boundary_edges_where(|m| m[0] > 0.75), 1);
+        assert_eq!(square.boundary_edges_where(|m| m[1] < 0.25 || m[0] < 0.25), 2);
+        // An index past the vertices is an open edge for the count, but has no midpoint.
+        let broken = TriMesh {
+            triangles: vec![[0, 1, 9]],
+            ..square
+        };
+        assert_eq!((broken.boundary_edges(), broken.boundary_edges_where(|_| true)), (3, 1));
     }
 
     #[test]
