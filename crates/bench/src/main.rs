@@ -42,14 +42,14 @@ fn main() {
             let flag = |f: &str| args.iter().any(|a| a == f);
             if flag("--help") || flag("-h") {
                 println!(
-                    "usage: syncscan bench ipc [--json] [--quick] [--impl A,B] [--pattern notify|spin] \\
-                     [--bytes N,M] [--readers N,M] [--touch yes|no]\n\n{}",
+                    "usage: syncscan bench ipc [--json] [--quick] [--pin] [--impl A,B] \
+                     [--pattern notify|spin] [--bytes N,M] [--readers N,M] [--touch yes|no]\n\n{}",
                     HELP
                 );
                 return;
             }
             match Filter::parse(&args[1..]) {
-                Ok(filter) => ipc(flag("--json"), flag("--quick"), &filter),
+                Ok(filter) => ipc(flag("--json"), flag("--quick"), flag("--pin"), &filter),
                 Err(e) => {
                     eprintln!("error: bench ipc: {e}");
                     std::process::exit(2);
@@ -66,7 +66,9 @@ fn main() {
 const HELP: &str = "Measures the Multi-Buffer against iceoryx2 (publish-subscribe; event + \
 publish-subscribe when notified) and a shared-memory copy baseline, across processes. \
 --json prints a list of rows {impl, pattern, payload_bytes, readers, touch, p50_ns, p99_ns, \
-rate_hz, publish_p50_ns}; --quick is a shorter run with every row. --impl, --pattern, --bytes, \
+rate_hz, publish_p50_ns}; --quick is a shorter run with every row. --pin pins each process to one \
+CPU (the writer to the first, reader i to the (1 + i)-th modulo the CPU count), the same for every \
+implementation; by default the scheduler places (and may pack) them, as it would in use. --impl, --pattern, --bytes, \
 --readers and --touch (comma-separated lists) run only the rows they select, e.g. while tuning one \
 case; the fifo streaming row runs only when no filter excludes syncscan notify 16 B 1 reader. \
 With SYNCSCAN_BENCH_RANKS=1 in the environment, each run with several readers also prints to \
@@ -95,7 +97,7 @@ impl Filter {
         while let Some(a) = it.next() {
             let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
             match a.as_str() {
-                "--json" | "--quick" => {}
+                "--json" | "--quick" | "--pin" => {}
                 "--impl" => {
                     let v = value()?;
                     out.imps = Some(list(
@@ -226,7 +228,8 @@ fn wait_all(children: Vec<std::process::Child>, limit: Duration) -> bool {
     ok
 }
 
-fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch: bool, quick: bool) -> Row {
+#[allow(clippy::too_many_arguments)]
+fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch: bool, quick: bool, pin: bool) -> Row {
     let cycles: u64 = match (quick, bytes > 4096) {
         (true, false) => 3000,
         (true, true) => 400,
@@ -247,6 +250,7 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
         topic: format!("bench-{pid}-{n}"),
         cycles,
         secs,
+        pin,
     };
     let ctl = Ctl::create(&s.ctl, cap).expect("control file");
     let mut kids = vec![spawn("writer", 0, &s)];
@@ -330,7 +334,7 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
     }
 }
 
-fn run_stream(n: usize, quick: bool) -> Row {
+fn run_stream(n: usize, quick: bool, pin: bool) -> Row {
     let pid = std::process::id();
     let s = Spec {
         imp: "syncscan".into(),
@@ -343,6 +347,7 @@ fn run_stream(n: usize, quick: bool) -> Row {
         topic: format!("bench-{pid}-{n}"),
         cycles: 0,
         secs: if quick { 1.0 } else { 3.0 },
+        pin,
     };
     let ctl = Ctl::create(&s.ctl, 1).expect("control file");
     let kids = vec![spawn("stream-writer", 0, &s), spawn("stream-reader", 0, &s)];
@@ -376,7 +381,7 @@ fn run_stream(n: usize, quick: bool) -> Row {
     }
 }
 
-fn ipc(json: bool, quick: bool, filter: &Filter) {
+fn ipc(json: bool, quick: bool, pin: bool, filter: &Filter) {
     let mut rows = Vec::new();
     let mut n = 0;
     let sizes: Vec<usize> = filter.bytes.clone().unwrap_or(vec![16, FRAME]);
@@ -389,7 +394,7 @@ fn ipc(json: bool, quick: bool, filter: &Filter) {
                             continue;
                         }
                         n += 1;
-                        let row = run_one(n, imp, spin, bytes, readers, touch, quick);
+                        let row = run_one(n, imp, spin, bytes, readers, touch, quick, pin);
                         if !json {
                             print_row(&row);
                         }
@@ -401,7 +406,7 @@ fn ipc(json: bool, quick: bool, filter: &Filter) {
     }
     if filter.keeps("syncscan", false, 16, 1, false) {
         n += 1;
-        let stream = run_stream(n, quick);
+        let stream = run_stream(n, quick, pin);
         if !json {
             print_row(&stream);
         }

@@ -27,6 +27,8 @@ pub struct Spec {
     pub topic: String,
     pub cycles: u64,
     pub secs: f64,
+    /// Pin each process to one CPU (see [`pin_to_cpu`]).
+    pub pin: bool,
 }
 
 impl Spec {
@@ -42,6 +44,7 @@ impl Spec {
             self.topic.clone(),
             self.cycles.to_string(),
             self.secs.to_string(),
+            u8::from(self.pin).to_string(),
         ]
     }
 
@@ -57,6 +60,7 @@ impl Spec {
             topic: a[7].clone(),
             cycles: a[8].parse().unwrap(),
             secs: a[9].parse().unwrap(),
+            pin: a[10] == "1",
         }
     }
 }
@@ -255,8 +259,38 @@ fn reader_loop(ctl: &Ctl, s: &Spec, idx: usize, mut recv: impl FnMut(&mut dyn Fn
     std::hint::black_box(sink);
 }
 
+/// Pins this process to one of the CPUs it may run on: the writer to the first, reader `i` to
+/// the `(1 + i)`-th modulo their number (on 2 CPUs: one reader alone on the second CPU, eight
+/// readers four and four). The same placement for every implementation, so that a run does not
+/// depend on where the scheduler happens to put (or pack) the processes.
+fn pin_to_cpu(role: &str, idx: usize) {
+    // SAFETY: an all-zero cpu_set_t is the empty set; sched_getaffinity fills it.
+    let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+    // SAFETY: `set` is a valid out-buffer of the size passed.
+    if unsafe { libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+        return;
+    }
+    // SAFETY: CPU_ISSET reads the set we own, for indices below CPU_SETSIZE.
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect();
+    if cpus.is_empty() {
+        return;
+    }
+    let k = if role.ends_with("writer") { 0 } else { 1 + idx };
+    // SAFETY: as above, an empty set filled with one allowed CPU.
+    let mut one: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+    // SAFETY: the index is one of the CPUs the kernel listed, below CPU_SETSIZE.
+    unsafe { libc::CPU_SET(cpus[k % cpus.len()], &mut one) };
+    // SAFETY: `one` is a valid set of the size passed; failure leaves the placement as it was.
+    unsafe { libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &one) };
+}
+
 /// Runs one peer process.
 pub fn run_peer(role: &str, idx: usize, s: &Spec) {
+    if s.pin {
+        pin_to_cpu(role, idx);
+    }
     let ctl = Ctl::open(&s.ctl, s.cap).expect("control file");
     match (role, s.imp.as_str()) {
         ("writer", "syncscan" | "copy") => syncscan_writer(&ctl, s),
