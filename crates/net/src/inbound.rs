@@ -11,7 +11,10 @@
 //! [`syncscan_core::wire::decode`] (the slot is aligned, so the check is zero-copy), and
 //! publishes it with the message's acquisition stamp. A sample that is not whole valid wire
 //! messages is rejected and counted ([`InCounters::rejected`]), never written and never a
-//! crash. The writer never waits, so the callback never stalls the link.
+//! crash. The writer never waits, so the callback never stalls the link. The messages of a
+//! sample are published without waking the local readers one by one
+//! ([`syncscan_shm::Loan::publish_quiet`]) and woken once at the end of the sample, so a batch
+//! of small entries costs one wake-up system call, not one each.
 //!
 //! # Sequence numbers and gaps
 //! The wire header's sequence number gives loss accounting: a jump forward counts the missing
@@ -117,6 +120,7 @@ impl BridgeInOptions {
                 local_topic: local,
                 writer: Mutex::new(None),
                 last_seq: Mutex::new(None),
+                frames: Mutex::new(Vec::new()),
                 last_info: Mutex::new(None),
                 need_info: Flag::default(),
                 live: InLive::default(),
@@ -286,6 +290,8 @@ struct InShared {
     writer: Mutex<Option<Writer>>,
     /// Wire sequence number of the last message written.
     last_seq: Mutex<Option<u64>>,
+    /// Lengths of the messages of the sample being written (kept to reuse the allocation).
+    frames: Mutex<Vec<usize>>,
     /// The `SensorInfo` message last written from a stream description.
     last_info: Mutex<Option<Vec<u8>>>,
     need_info: Flag,
@@ -366,7 +372,7 @@ impl InShared {
     }
 
     /// The subscriber callback: split the sample into its messages, copy each into a slot,
-    /// validate it in place, publish.
+    /// validate it in place, publish; wake the local readers once per sample.
     fn on_sample(&self, payload: &zenoh::bytes::ZBytes) {
         let c = &self.live;
         c.received.inc();
@@ -376,6 +382,7 @@ impl InShared {
             self.need_info.set(true);
             return;
         };
+        let mut last_seq = lock(&self.last_seq);
         let len = payload.len();
         if len > FRAMED_MAX {
             // One large message, possibly in several slices: straight into the slot.
@@ -386,22 +393,28 @@ impl InShared {
                 });
                 return;
             }
-            self.write(writer, len, |buf| {
+            self.write(writer, &mut last_seq, len, |buf| {
                 let mut at = 0;
                 for s in payload.slices() {
                     buf[at..at + s.len()].copy_from_slice(s);
                     at += s.len();
                 }
             });
+            writer.wake_readers();
             return;
         }
         // Small: one message or a batch of them (contiguous unless Zenoh fragmented it).
         let bytes = payload.to_bytes();
+        let mut frames = lock(&self.frames);
+        frames.clear();
         let mut at = 0;
         // At least once: an empty sample is rejected too.
         while at < len || at == 0 {
             match frame(&bytes[at..]) {
-                Ok(n) => at += n,
+                Ok(n) => {
+                    frames.push(n);
+                    at += n;
+                }
                 Err(why) => {
                     // Nothing of a sample that is not whole messages is written.
                     if at == 0 && len > writer.capacity() {
@@ -417,8 +430,7 @@ impl InShared {
             }
         }
         let mut at = 0;
-        while at < len {
-            let Ok(n) = frame(&bytes[at..]) else { return };
+        for &n in frames.iter() {
             let msg = &bytes[at..at + n];
             at += n;
             if n > writer.capacity() {
@@ -428,13 +440,16 @@ impl InShared {
                 });
                 continue;
             }
-            self.write(writer, n, |buf| buf.copy_from_slice(msg));
+            self.write(writer, &mut last_seq, n, |buf| buf.copy_from_slice(msg));
         }
+        // One wake-up for the whole batch (the entries are visible to polling readers at once).
+        writer.wake_readers();
     }
 
     /// Loans a slot, lets `fill` write `len` bytes into it, validates them in place (the slot
-    /// is aligned, so this is zero-copy) and publishes the message with its stamp.
-    fn write(&self, writer: &mut Writer, len: usize, fill: impl FnOnce(&mut [u8])) {
+    /// is aligned, so this is zero-copy) and publishes the message with its stamp, without
+    /// waking sleeping readers (the caller does, once per sample).
+    fn write(&self, writer: &mut Writer, last_seq: &mut Option<u64>, len: usize, fill: impl FnOnce(&mut [u8])) {
         let c = &self.live;
         let mut loan = match writer.loan() {
             Ok(l) => l,
@@ -454,18 +469,17 @@ impl InShared {
                 return;
             }
         };
-        match loan.publish(len, header.meta.stamp) {
+        match loan.publish_quiet(len, header.meta.stamp) {
             Ok(_) => {
                 c.written.inc();
                 c.written_bytes.add(len as u64);
-                self.track(header.meta.sequence);
+                self.track(last_seq, header.meta.sequence);
             }
             Err(e) => c.last_error.set(e.to_string()),
         }
     }
 
-    fn track(&self, seq: u64) {
-        let mut last = lock(&self.last_seq);
+    fn track(&self, last: &mut Option<u64>, seq: u64) {
         if let Some(l) = *last {
             if seq > l.saturating_add(1) {
                 self.live.gaps.add(seq - l - 1);

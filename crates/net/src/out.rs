@@ -14,6 +14,11 @@
 //! more whole messages; `bridge in` splits it. Under a stream of small entries this divides
 //! Zenoh's per-sample cost (routing, serialization, the receiver's dispatch) by the batch size.
 //!
+//! After forwarding, a thread keeps polling its input for a short while
+//! ([`BridgeOutOptions::spin`], 50 us by default) before it sleeps on the futex: while the input
+//! is busy the next entry is taken without a wake-up (and the producer's publish makes no
+//! `FUTEX_WAKE` call); an idle input costs at most that much CPU after its last entry.
+//!
 //! For late joiners each topic has a queryable on `<prefix>/<topic>/@info` answering with the
 //! stream description ([`StreamDesc`] as the attachment) and the last `SensorInfo` message seen
 //! in the stream (or given with [`BridgeOutOptions::sensor_info`]) as the payload; a liveliness
@@ -51,6 +56,11 @@ pub(crate) const BATCH_ENTRY_MAX: usize = 4096;
 pub(crate) const BATCH_BYTES: usize = 32 * 1024;
 /// Most entries forwarded in one burst before the thread looks at its stop flag again.
 const BURST_MAX: usize = 4096;
+/// How long a topic thread polls its input after forwarding a burst before it sleeps on the
+/// futex (the default of [`BridgeOutOptions::spin`]).
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
+/// Spin-loop hints between two polls of the input while spinning.
+const SPIN_HINTS: u32 = 64;
 
 /// The description of a stream that `bridge out` serves to late joiners (JSON, as the
 /// attachment of the `@info` reply).
@@ -73,6 +83,7 @@ pub struct BridgeOutOptions {
     topics: Vec<TopicSpec>,
     keys: KeySpace,
     wait: WaitMode,
+    spin: Duration,
     spill_limit: usize,
     infos: Vec<(String, SensorInfo)>,
 }
@@ -85,6 +96,7 @@ impl BridgeOutOptions {
             topics,
             keys: KeySpace::default(),
             wait: WaitMode::Futex,
+            spin: DEFAULT_SPIN,
             spill_limit: FifoOptions::default().spill_limit,
             infos: Vec::new(),
         }
@@ -100,6 +112,16 @@ impl BridgeOutOptions {
     /// core per topic).
     pub fn wait_mode(mut self, wait: WaitMode) -> BridgeOutOptions {
         self.wait = wait;
+        self
+    }
+
+    /// How long a topic thread keeps polling its input after it forwarded something, before it
+    /// sleeps on the futex (default [`DEFAULT_SPIN`]; zero: sleep at once). While entries keep
+    /// coming (a busy input), the thread then takes each one without a wake-up, and the
+    /// producer's publish makes no `FUTEX_WAKE` system call; an idle input costs at most this
+    /// much CPU time after its last entry, never more. With [`WaitMode::Spin`] it does not matter.
+    pub fn spin(mut self, spin: Duration) -> BridgeOutOptions {
+        self.spin = spin;
         self
     }
 
@@ -188,9 +210,10 @@ impl BridgeOutOptions {
                 spill_limit: self.spill_limit,
                 spill: true,
             };
+            let spin = self.spin;
             let thread = std::thread::Builder::new()
                 .name(name.clone())
-                .spawn(move || forward(&tshared, &publisher, fifo, &tstop))
+                .spawn(move || forward(&tshared, &publisher, fifo, spin, &tstop))
                 .map_err(|source| NetError::Spawn { name, source })?;
             topics.push(OutTopic {
                 shared,
@@ -374,6 +397,35 @@ impl Source {
         })
     }
 
+    /// The next entry if there is one now (fifo: the next in order; latest: the newest, if
+    /// newer than the last taken), without sleeping.
+    fn poll(&mut self) -> Result<Option<Held>, RecvError> {
+        Ok(match self {
+            Source::Fifo(r) => r.try_next()?.map(Held::Entry),
+            Source::Latest(r) => r.wait_newer(Duration::ZERO)?.map(Held::Lease),
+        })
+    }
+
+    /// Like [`Source::next`], but first polls for up to `spin` (busy, with spin-loop hints):
+    /// an entry that comes within `spin` is taken without sleeping and without a wake-up.
+    fn next_spinning(&mut self, spin: Duration, timeout: Duration) -> Result<Option<Held>, RecvError> {
+        if !spin.is_zero() {
+            let until = Instant::now() + spin;
+            loop {
+                if let Some(held) = self.poll()? {
+                    return Ok(Some(held));
+                }
+                if Instant::now() >= until {
+                    break;
+                }
+                for _ in 0..SPIN_HINTS {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        self.next(timeout)
+    }
+
     /// The next entry of a fifo topic if one is already waiting; `None` for latest topics.
     fn try_next(&mut self) -> Option<Held> {
         match self {
@@ -399,7 +451,13 @@ impl Source {
 }
 
 /// The thread of one topic: attach, forward, and re-attach after the producer went away.
-fn forward(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, fifo: FifoOptions, stop: &AtomicBool) {
+fn forward(
+    shared: &OutShared,
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    fifo: FifoOptions,
+    spin: Duration,
+    stop: &AtomicBool,
+) {
     let topic = shared.spec.name.as_str();
     let c = &shared.counters;
     // Losses of readers this thread dropped, so that `local_dropped` never goes backwards.
@@ -425,8 +483,12 @@ fn forward(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, fi
         }
         c.attached.set(true);
         let mut writer_gone: Option<Instant> = None;
+        // Spin only right after forwarding (the input is busy); an idle input sleeps at once.
+        let mut busy = false;
         while !stop.load(Relaxed) {
-            match source.next(POLL) {
+            let next = source.next_spinning(if busy { spin } else { Duration::ZERO }, POLL);
+            busy = matches!(next, Ok(Some(_)));
+            match next {
                 Ok(Some(held)) => {
                     writer_gone = None;
                     forward_burst(shared, publisher, &mut source, held);

@@ -43,6 +43,16 @@ impl Fixture {
             .start()
             .expect("bridge out")
     }
+    /// Starts a bridge out with `options` and waits until it is attached to the local buffer.
+    fn out_with(&self, options: BridgeOutOptions) -> BridgeOut {
+        let out = options.start().expect("bridge out");
+        let deadline = Instant::now() + WATCHDOG;
+        while !out.stats()[0].attached {
+            assert!(Instant::now() < deadline, "bridge out never attached");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        out
+    }
     fn bridge_in(&self, extra_connect: Option<String>) -> BridgeIn {
         let mut net = NetConfig::new().connect(self.endpoint());
         if let Some(e) = extra_connect {
@@ -380,4 +390,40 @@ fn the_documented_tls_and_acl_example_config_parses() {
     assert_eq!(cfg.get_json("access_control/default_permission").unwrap(), "\"deny\"");
     assert_eq!(cfg.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
     assert_eq!(cfg.get_json("scouting/multicast/enabled").unwrap(), "false");
+}
+
+#[test]
+fn every_entry_arrives_in_order_whether_bridge_out_sleeps_at_once_or_spins_long() {
+    for (name, spin) in [("nospin", Duration::ZERO), ("longspin", Duration::from_millis(20))] {
+        let f = Fixture::new(name);
+        let mut writer = WriterOptions::new(&f.topic).slots(1024).capacity(256).create().unwrap();
+        let out = f.out_with(BridgeOutOptions::new(NetConfig::new().listen(f.endpoint()), vec![f.spec()]).spin(spin));
+        let bridge = f.bridge_in(None);
+        let mut reader = FifoReader::open(&f.remote(), FifoOptions::default()).unwrap();
+        let mut payload = vec![0u8; 40];
+        // Paced entries (each may find the thread asleep or still spinning), then a burst.
+        for seq in 1..=100 {
+            publish(&mut writer, &synthetic_msg(seq, &mut payload), seq);
+            if seq % 10 == 0 {
+                pace();
+            }
+        }
+        for seq in 101..=400 {
+            publish(&mut writer, &synthetic_msg(seq, &mut payload), seq);
+        }
+        let got = read_n(&mut reader, 400);
+        assert_eq!(
+            got,
+            (1..=400).map(|s| (s, MsgType::Bytes)).collect::<Vec<_>>(),
+            "spin {spin:?}"
+        );
+        let o = out.stats().remove(0);
+        assert_eq!(
+            (o.sent, o.local_dropped, o.invalid),
+            (400, 0, 0),
+            "spin {spin:?}: {o:?}"
+        );
+        let s = bridge.stats().remove(0);
+        assert_eq!((s.written, s.rejected, s.gaps), (400, 0, 0), "spin {spin:?}: {s:?}");
+    }
 }

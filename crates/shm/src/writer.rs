@@ -380,6 +380,21 @@ impl Writer {
         })
     }
 
+    /// Wakes the readers sleeping on the futex, if any (what every [`Loan::publish`] does; needed
+    /// only after [`Loan::publish_quiet`]).
+    pub fn wake_readers(&self) {
+        let h = self.seg.header();
+        // SeqCst pairs with the readers' SeqCst loads of write_seq after they announce
+        // themselves in `waiters` (store-load ordering on both sides: no lost wake-up); the
+        // write_seq store it orders after is the SeqCst store of the last publish.
+        h.wake.futex.fetch_add(1, Ordering::SeqCst);
+        if h.wake.waiters.load(Ordering::SeqCst) > 0 {
+            // One wake-up, not one per reader: the first woken reader relays it to the others
+            // (`ReaderShared::wait_for`), so the writer's cost does not grow with readers.
+            futex::wake_one(&h.wake.futex);
+        }
+    }
+
     /// Copies `bytes` into a slot and publishes it; returns its sequence number. Refuses an
     /// entry larger than the capacity with [`PublishError::TooLarge`].
     pub fn publish_bytes(&mut self, bytes: &[u8], stamp: Stamp) -> Result<u64, PublishError> {
@@ -462,7 +477,20 @@ impl<'w> Loan<'w> {
 
     /// Publishes the first `len` bytes of the slot with `stamp`; returns the entry's sequence
     /// number. A `len` above the capacity is refused and nothing is published.
-    pub fn publish(mut self, len: usize, stamp: Stamp) -> Result<u64, PublishError> {
+    pub fn publish(self, len: usize, stamp: Stamp) -> Result<u64, PublishError> {
+        self.publish_with(len, stamp, true)
+    }
+
+    /// Like [`Loan::publish`], but does not wake readers that sleep on the futex: the entry is
+    /// visible at once to every reader that looks, and sleeping readers see it at the next
+    /// [`Writer::wake_readers`] (or the next `publish`). For a writer that publishes several
+    /// entries at once: one wake-up system call for all of them instead of one each. Call
+    /// `wake_readers` after the last, or sleeping readers wait up to their timeout.
+    pub fn publish_quiet(self, len: usize, stamp: Stamp) -> Result<u64, PublishError> {
+        self.publish_with(len, stamp, false)
+    }
+
+    fn publish_with(mut self, len: usize, stamp: Stamp, wake: bool) -> Result<u64, PublishError> {
         let seg = Arc::clone(&self.writer.seg);
         if len > self.capacity() {
             return Err(PublishError::TooLarge {
@@ -491,11 +519,8 @@ impl<'w> Loan<'w> {
         // SeqCst pairs with the readers' SeqCst loads of write_seq after they announce
         // themselves in `waiters` (store-load ordering on both sides: no lost wake-up).
         h.notify.write_seq.store(seq, Ordering::SeqCst);
-        h.wake.futex.fetch_add(1, Ordering::SeqCst);
-        if h.wake.waiters.load(Ordering::SeqCst) > 0 {
-            // One wake-up, not one per reader: the first woken reader relays it to the others
-            // (`ReaderShared::wait_for`), so the writer's cost does not grow with readers.
-            futex::wake_one(&h.wake.futex);
+        if wake {
+            self.writer.wake_readers();
         }
         // Pressure: the slot half a ring ahead is still needed by a fifo reader, which lags by
         // half a ring; wake its spill thread (only if one sleeps).
