@@ -14,10 +14,13 @@
 //! more whole messages; `bridge in` splits it. Under a stream of small entries this divides
 //! Zenoh's per-sample cost (routing, serialization, the receiver's dispatch) by the batch size.
 //!
-//! After forwarding, a thread keeps polling its input for a short while
-//! ([`BridgeOutOptions::spin`], 50 us by default) before it sleeps on the futex: while the input
-//! is busy the next entry is taken without a wake-up (and the producer's publish makes no
-//! `FUTEX_WAKE` call); an idle input costs at most that much CPU after its last entry.
+//! While its input is busy (an entry came within [`BridgeOutOptions::spin`], 50 us by default,
+//! of the end of the burst before), a thread keeps polling the input for that long after
+//! forwarding before it sleeps on the futex: the next entry is taken without a wake-up (and the
+//! producer's publish makes no `FUTEX_WAKE` call). A paced stream (entries further apart) finds
+//! the thread asleep and never spins: on a machine with few cores, a spinning thread right
+//! after a put would take the CPU that the entry's own path (Zenoh's threads, the remote
+//! bridge) needs next.
 //!
 //! For late joiners each topic has a queryable on `<prefix>/<topic>/@info` answering with the
 //! stream description ([`StreamDesc`] as the attachment) and the last `SensorInfo` message seen
@@ -115,11 +118,13 @@ impl BridgeOutOptions {
         self
     }
 
-    /// How long a topic thread keeps polling its input after it forwarded something, before it
-    /// sleeps on the futex (default [`DEFAULT_SPIN`]; zero: sleep at once). While entries keep
-    /// coming (a busy input), the thread then takes each one without a wake-up, and the
-    /// producer's publish makes no `FUTEX_WAKE` system call; an idle input costs at most this
-    /// much CPU time after its last entry, never more. With [`WaitMode::Spin`] it does not matter.
+    /// How long a topic thread keeps polling its busy input after it forwarded something, before
+    /// it sleeps on the futex (default [`DEFAULT_SPIN`]; zero: sleep at once). The input counts
+    /// as busy when its last entry came within this time of the end of the burst before; then
+    /// the thread takes the next one without a wake-up, and the producer's publish makes no
+    /// `FUTEX_WAKE` system call. A paced or idle input is not polled (it costs at most this
+    /// much CPU time after the last entry of a busy spell). With [`WaitMode::Spin`] it does
+    /// not matter.
     pub fn spin(mut self, spin: Duration) -> BridgeOutOptions {
         self.spin = spin;
         self
@@ -483,17 +488,22 @@ fn forward(
         }
         c.attached.set(true);
         let mut writer_gone: Option<Instant> = None;
-        // Spin only right after forwarding (the input is busy); an idle input sleeps at once.
+        // When the last burst was forwarded, and whether to spin before sleeping: only while
+        // the input is busy, i.e. its last entry came within `spin` of the burst before. An
+        // entry after a longer pause (a paced stream) finds the thread asleep and leaves the
+        // CPU free at once for the rest of its path (Zenoh's threads, the remote side).
+        let mut last_burst: Option<Instant> = None;
         let mut busy = false;
         while !stop.load(Relaxed) {
             let next = source.next_spinning(if busy { spin } else { Duration::ZERO }, POLL);
-            busy = matches!(next, Ok(Some(_)));
             match next {
                 Ok(Some(held)) => {
                     writer_gone = None;
+                    busy = last_burst.is_some_and(|t| t.elapsed() <= spin);
                     forward_burst(shared, publisher, &mut source, held);
+                    last_burst = Some(Instant::now());
                 }
-                Ok(None) => {}
+                Ok(None) => busy = false,
                 Err(RecvError::WriterDead { .. } | RecvError::WriterClosed { .. }) => {
                     let since = *writer_gone.get_or_insert_with(Instant::now);
                     if since.elapsed() >= WRITER_GRACE {

@@ -417,7 +417,13 @@ fn every_entry_arrives_in_order_whether_bridge_out_sleeps_at_once_or_spins_long(
             (1..=400).map(|s| (s, MsgType::Bytes)).collect::<Vec<_>>(),
             "spin {spin:?}"
         );
-        let o = out.stats().remove(0);
+        // The counters follow the put, which may return after the remote side has written.
+        let deadline = Instant::now() + WATCHDOG;
+        let mut o = out.stats().remove(0);
+        while o.sent < 400 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+            o = out.stats().remove(0);
+        }
         assert_eq!(
             (o.sent, o.local_dropped, o.invalid),
             (400, 0, 0),
