@@ -102,7 +102,7 @@ pub use config::{Mode, NetConfig};
 pub use error::{ConfigError, NetError, Reject, ZenohError};
 pub use inbound::{BridgeIn, BridgeInOptions};
 pub use keys::{parse_topics, KeySpace, Qos, TopicSpec};
-pub use out::{BridgeOut, BridgeOutOptions, StreamDesc};
+pub use out::{BridgeOut, BridgeOutOptions, StreamDesc, DEFAULT_SPIN};
 pub use stats::{InCounters, OutCounters};
 
 /// Checks that `bytes` is exactly one valid syncscan wire message (what `bridge in` requires of
