@@ -14,6 +14,14 @@
 //! more whole messages; `bridge in` splits it. Under a stream of small entries this divides
 //! Zenoh's per-sample cost (routing, serialization, the receiver's dispatch) by the batch size.
 //!
+//! While its input is busy (an entry came within [`BridgeOutOptions::spin`], 50 us by default,
+//! of the end of the burst before), a thread keeps polling the input for that long after
+//! forwarding before it sleeps on the futex: the next entry is taken without a wake-up (and the
+//! producer's publish makes no `FUTEX_WAKE` call). A paced stream (entries further apart) finds
+//! the thread asleep and never spins: on a machine with few cores, a spinning thread right
+//! after a put would take the CPU that the entry's own path (Zenoh's threads, the remote
+//! bridge) needs next.
+//!
 //! For late joiners each topic has a queryable on `<prefix>/<topic>/@info` answering with the
 //! stream description ([`StreamDesc`] as the attachment) and the last `SensorInfo` message seen
 //! in the stream (or given with [`BridgeOutOptions::sensor_info`]) as the payload; a liveliness
@@ -51,6 +59,11 @@ pub(crate) const BATCH_ENTRY_MAX: usize = 4096;
 pub(crate) const BATCH_BYTES: usize = 32 * 1024;
 /// Most entries forwarded in one burst before the thread looks at its stop flag again.
 const BURST_MAX: usize = 4096;
+/// How long a topic thread polls its input after forwarding a burst before it sleeps on the
+/// futex (the default of [`BridgeOutOptions::spin`]).
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
+/// Spin-loop hints between two polls of the input while spinning.
+const SPIN_HINTS: u32 = 64;
 
 /// The description of a stream that `bridge out` serves to late joiners (JSON, as the
 /// attachment of the `@info` reply).
@@ -73,6 +86,7 @@ pub struct BridgeOutOptions {
     topics: Vec<TopicSpec>,
     keys: KeySpace,
     wait: WaitMode,
+    spin: Duration,
     spill_limit: usize,
     infos: Vec<(String, SensorInfo)>,
 }
@@ -85,6 +99,7 @@ impl BridgeOutOptions {
             topics,
             keys: KeySpace::default(),
             wait: WaitMode::Futex,
+            spin: DEFAULT_SPIN,
             spill_limit: FifoOptions::default().spill_limit,
             infos: Vec::new(),
         }
@@ -100,6 +115,18 @@ impl BridgeOutOptions {
     /// core per topic).
     pub fn wait_mode(mut self, wait: WaitMode) -> BridgeOutOptions {
         self.wait = wait;
+        self
+    }
+
+    /// How long a topic thread keeps polling its busy input after it forwarded something, before
+    /// it sleeps on the futex (default [`DEFAULT_SPIN`]; zero: sleep at once). The input counts
+    /// as busy when its last entry came within this time of the end of the burst before; then
+    /// the thread takes the next one without a wake-up, and the producer's publish makes no
+    /// `FUTEX_WAKE` system call. A paced or idle input is not polled (it costs at most this
+    /// much CPU time after the last entry of a busy spell). With [`WaitMode::Spin`] it does
+    /// not matter.
+    pub fn spin(mut self, spin: Duration) -> BridgeOutOptions {
+        self.spin = spin;
         self
     }
 
@@ -188,9 +215,10 @@ impl BridgeOutOptions {
                 spill_limit: self.spill_limit,
                 spill: true,
             };
+            let spin = self.spin;
             let thread = std::thread::Builder::new()
                 .name(name.clone())
-                .spawn(move || forward(&tshared, &publisher, fifo, &tstop))
+                .spawn(move || forward(&tshared, &publisher, fifo, spin, &tstop))
                 .map_err(|source| NetError::Spawn { name, source })?;
             topics.push(OutTopic {
                 shared,
@@ -374,6 +402,35 @@ impl Source {
         })
     }
 
+    /// The next entry if there is one now (fifo: the next in order; latest: the newest, if
+    /// newer than the last taken), without sleeping.
+    fn poll(&mut self) -> Result<Option<Held>, RecvError> {
+        Ok(match self {
+            Source::Fifo(r) => r.try_next()?.map(Held::Entry),
+            Source::Latest(r) => r.wait_newer(Duration::ZERO)?.map(Held::Lease),
+        })
+    }
+
+    /// Like [`Source::next`], but first polls for up to `spin` (busy, with spin-loop hints):
+    /// an entry that comes within `spin` is taken without sleeping and without a wake-up.
+    fn next_spinning(&mut self, spin: Duration, timeout: Duration) -> Result<Option<Held>, RecvError> {
+        if !spin.is_zero() {
+            let until = Instant::now() + spin;
+            loop {
+                if let Some(held) = self.poll()? {
+                    return Ok(Some(held));
+                }
+                if Instant::now() >= until {
+                    break;
+                }
+                for _ in 0..SPIN_HINTS {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        self.next(timeout)
+    }
+
     /// The next entry of a fifo topic if one is already waiting; `None` for latest topics.
     fn try_next(&mut self) -> Option<Held> {
         match self {
@@ -399,7 +456,13 @@ impl Source {
 }
 
 /// The thread of one topic: attach, forward, and re-attach after the producer went away.
-fn forward(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, fifo: FifoOptions, stop: &AtomicBool) {
+fn forward(
+    shared: &OutShared,
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    fifo: FifoOptions,
+    spin: Duration,
+    stop: &AtomicBool,
+) {
     let topic = shared.spec.name.as_str();
     let c = &shared.counters;
     // Losses of readers this thread dropped, so that `local_dropped` never goes backwards.
@@ -425,13 +488,22 @@ fn forward(shared: &OutShared, publisher: &zenoh::pubsub::Publisher<'static>, fi
         }
         c.attached.set(true);
         let mut writer_gone: Option<Instant> = None;
+        // When the last burst was forwarded, and whether to spin before sleeping: only while
+        // the input is busy, i.e. its last entry came within `spin` of the burst before. An
+        // entry after a longer pause (a paced stream) finds the thread asleep and leaves the
+        // CPU free at once for the rest of its path (Zenoh's threads, the remote side).
+        let mut last_burst: Option<Instant> = None;
+        let mut busy = false;
         while !stop.load(Relaxed) {
-            match source.next(POLL) {
+            let next = source.next_spinning(if busy { spin } else { Duration::ZERO }, POLL);
+            match next {
                 Ok(Some(held)) => {
                     writer_gone = None;
+                    busy = last_burst.is_some_and(|t| t.elapsed() <= spin);
                     forward_burst(shared, publisher, &mut source, held);
+                    last_burst = Some(Instant::now());
                 }
-                Ok(None) => {}
+                Ok(None) => busy = false,
                 Err(RecvError::WriterDead { .. } | RecvError::WriterClosed { .. }) => {
                     let since = *writer_gone.get_or_insert_with(Instant::now);
                     if since.elapsed() >= WRITER_GRACE {
