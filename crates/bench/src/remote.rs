@@ -21,7 +21,7 @@
 //! Latency is one-way, the receive instant minus that stamp, for messages sent at a fixed pace.
 //! Throughput is sustained, at the receiver, over a burst in which every entry must arrive:
 //! `(n - 1) * payload_bytes / (t_last - t_first)`. Raw Zenoh is paced by its own back-pressure;
-//! the syncscan producer keeps at most a quarter of its ring in flight end to end (a real
+//! the syncscan producer keeps at most half of its ring in flight end to end (a real
 //! sensor has a rate; the bridge must not be measured losing entries) and sleeps, without
 //! spinning, until half of that has arrived.
 //!
@@ -114,7 +114,7 @@ fn plan(size: usize, quick: bool) -> Plan {
             lat_interval: Duration::from_millis(1),
             thr_count: 100_000 / div,
             slots: 4096,
-            window: 1024,
+            window: 2048,
         }
     } else {
         Plan {
