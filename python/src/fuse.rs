@@ -341,7 +341,7 @@ impl Fuser {
 
     /// Adds a range frame of the range sensor: `ranges` is `(nu, nv)` float32 (copied only if
     /// the frame has to wait). `TypeError`/`ValueError` for a wrong dtype or shape.
-    #[pyo3(signature = (ranges, stamp_ns, sequence = 0, sync = "hsynced"))]
+    #[pyo3(signature = (ranges, stamp_ns, sequence = 0, sync = "h_synced"))]
     fn push_range(
         &mut self,
         py: Python<'_>,

@@ -416,7 +416,7 @@ impl SensorInfo {
     /// transform (default identity). `ValueError` for bad values (a name over 255 bytes, a model
     /// that does not fit the grid, a non-rigid transform), `TypeError` for a wrong model type.
     #[new]
-    #[pyo3(signature = (id, name, kind, sync = "hsynced", latency_ns = 0, local_t_sensor = None, model = None, nu = None, nv = None))]
+    #[pyo3(signature = (id, name, kind, sync = "h_synced", latency_ns = 0, local_t_sensor = None, model = None, nu = None, nv = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -509,10 +509,10 @@ impl SensorInfo {
                 "timeout must be a finite number >= 0, got {timeout}"
             )));
         }
-        let info_topic = if topic.ends_with(".info") {
+        let info_topic = if syncscan_core::info_parent(topic).is_some() {
             topic.to_owned()
         } else {
-            format!("{topic}.info")
+            syncscan_core::info_topic(topic)
         };
         let deadline = Instant::now() + Duration::from_secs_f64(timeout);
         // Every wait runs without the GIL, in chunks, checking for Ctrl-C between them.
@@ -570,7 +570,7 @@ impl SensorInfo {
     fn kind(&self) -> &'static str {
         self.inner.kind.name()
     }
-    /// `hsynced`, `ssynced` or `unsynced`.
+    /// `h_synced`, `s_synced` or `unsynced`.
     #[getter]
     fn sync(&self) -> &'static str {
         crate::wire::sync_name(self.inner.sync)

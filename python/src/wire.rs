@@ -14,22 +14,12 @@ use syncscan_core::wire::{self, Message, Meta, PoseMsg, SyncPulse};
 use syncscan_core::{ImageView, PixelFormat, PointBatchView, Pose, RangeImageView, Stamp, SyncKind};
 
 pub(crate) fn sync_kind(name: &str) -> PyResult<SyncKind> {
-    match name {
-        "hsynced" => Ok(SyncKind::HSynced),
-        "ssynced" => Ok(SyncKind::SSynced),
-        "unsynced" => Ok(SyncKind::Unsynced),
-        _ => Err(PyValueError::new_err(format!(
-            "sync must be hsynced, ssynced or unsynced, got {name:?}"
-        ))),
-    }
+    SyncKind::from_name(name)
+        .ok_or_else(|| PyValueError::new_err(format!("sync must be h_synced, s_synced or unsynced, got {name:?}")))
 }
 
 pub(crate) fn sync_name(kind: SyncKind) -> &'static str {
-    match kind {
-        SyncKind::HSynced => "hsynced",
-        SyncKind::SSynced => "ssynced",
-        SyncKind::Unsynced => "unsynced",
-    }
+    kind.name()
 }
 
 fn contiguous<T: Element>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(PyBuffer<T>, Vec<usize>)> {
@@ -49,7 +39,7 @@ fn finish<'py>(py: Python<'py>, msg: &Message<'_>, meta: &Meta) -> PyResult<Boun
 
 /// Encodes an `(nu, nv)` float32 range image (metres, NaN = no return) as a wire message.
 #[pyfunction]
-#[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_range_image<'py>(
     py: Python<'py>,
     ranges: &Bound<'py, PyAny>,
@@ -77,7 +67,7 @@ pub fn encode_range_image<'py>(
 
 /// Encodes a 4x4 float64 homogeneous `world_T_local` pose with its quality in [0, 1].
 #[pyfunction]
-#[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_pose<'py>(
     py: Python<'py>,
     matrix: &Bound<'py, PyAny>,
@@ -111,7 +101,7 @@ pub fn encode_pose<'py>(
 
 /// Encodes opaque bytes as a wire message.
 #[pyfunction]
-#[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_bytes<'py>(
     py: Python<'py>,
     data: &Bound<'py, PyAny>,
@@ -144,7 +134,7 @@ fn meta(sensor_id: u32, sequence: u64, stamp_ns: i64, sync: &str) -> PyResult<Me
 /// `(h, w, 1)`) uint8 for `mono8`, `(h, w)` uint16 for `mono16`; rows are packed (stride = width
 /// times bytes per pixel). `TypeError` for another dtype, `ValueError` for another shape or format.
 #[pyfunction]
-#[pyo3(signature = (pixels, format = "rgb8", sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (pixels, format = "rgb8", sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_image<'py>(
     py: Python<'py>,
     pixels: &Bound<'py, PyAny>,
@@ -195,7 +185,7 @@ pub fn encode_image<'py>(
 
 /// Encodes a batch of world points (`(n, 3)` float32) with the sensor origin (3 floats).
 #[pyfunction]
-#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_points<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,
@@ -226,7 +216,7 @@ pub fn encode_points<'py>(
 
 /// Encodes a sync bridge pulse: its index and its instant on the global clock.
 #[pyfunction]
-#[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "hsynced"))]
+#[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_sync_pulse<'py>(
     py: Python<'py>,
     index: u64,

@@ -486,7 +486,7 @@ impl Loan {
     /// `stamp_ns` to `loan.stamp_ns` (the wire header and the entry carry the same stamp). The
     /// view counts as a view of the loan: delete it before the block ends. `EncodeError` if the
     /// message does not fit the slot, `ValueError` for a bad `sync`.
-    #[pyo3(signature = (nu, nv, sensor_id = 0, sequence = None, stamp_ns = None, sync = "hsynced"))]
+    #[pyo3(signature = (nu, nv, sensor_id = 0, sequence = None, stamp_ns = None, sync = "h_synced"))]
     #[allow(clippy::too_many_arguments)]
     fn range_image<'py>(
         slf: &Bound<'py, Self>,

@@ -126,7 +126,7 @@ def infos():
         syncscan.SensorInfo(1, "tof", "range", sync="unsynced", latency_ns=1200, local_t_sensor=rigid(),
                             model=pin, nu=3, nv=3),
         syncscan.SensorInfo(2, "lrs", "range", model=syncscan.RangeModel.polar(0.0, 0.01), nu=1, nv=181),
-        syncscan.SensorInfo(3, "lsp", "range", sync="ssynced",
+        syncscan.SensorInfo(3, "lsp", "range", sync="s_synced",
                             model=syncscan.RangeModel.light_plane(800.0, 320.0, [0, -1, 1], 0.2), nu=1, nv=640),
         syncscan.SensorInfo(4, "table", "range", model=pin.to_ray_table(3, 3), nu=3, nv=3),
         syncscan.SensorInfo(5, "rgb", "image", model=syncscan.CameraModel(320, 240, 260.0, 260.0, 160.0, 120.0)),

@@ -11,12 +11,23 @@ def test_range_image_roundtrip():
     ranges = np.full((5, 7), np.nan, dtype=np.float32)
     ranges[2, 3] = 1.5
     msg = syncscan.decode_message(
-        syncscan.encode_range_image(ranges, sensor_id=7, sequence=3, stamp_ns=99, sync="ssynced")
+        syncscan.encode_range_image(ranges, sensor_id=7, sequence=3, stamp_ns=99, sync="s_synced")
     )
     assert (msg["type"], msg["sensor_id"], msg["sequence"], msg["stamp_ns"], msg["sync"]) == (
-        "range_image", 7, 3, 99, "ssynced")
+        "range_image", 7, 3, 99, "s_synced")
     assert (msg["nu"], msg["nv"]) == (5, 7)
     np.testing.assert_array_equal(msg["array"], ranges)
+
+
+def test_sync_names_match_the_cli_and_json():
+    """The sync kinds are spelt as `syncscan` prints them (h_synced, ...), in and out."""
+    for name in ("h_synced", "s_synced", "unsynced"):
+        msg = syncscan.decode_message(syncscan.encode_bytes(b"x", sync=name))
+        assert msg["sync"] == name
+    # The older spelling is still read, and answered in the one spelling.
+    assert syncscan.decode_message(syncscan.encode_bytes(b"x", sync="hsynced"))["sync"] == "h_synced"
+    with pytest.raises(ValueError, match="h_synced, s_synced or unsynced"):
+        syncscan.encode_bytes(b"x", sync="hardware")
 
 
 def test_pose_and_bytes_roundtrip():

@@ -80,13 +80,7 @@ impl Bridge {
         let child = Command::new(env!("CARGO_BIN_EXE_syncscan"))
             .arg("bridge")
             .args(args)
-            .args([
-                "--stats-file",
-                stats.to_str().unwrap(),
-                "--stats-interval",
-                "0.1",
-                "--json",
-            ])
+            .args(["--stats", stats.to_str().unwrap(), "--stats-interval", "0.1", "--json"])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())

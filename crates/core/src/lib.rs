@@ -49,5 +49,5 @@ pub use geometry::{Affine32, Pose, PoseError, PoseSample};
 pub use image::{ImageFrame, ImageView, PixelFormat};
 pub use points::{PointBatch, PointBatchView};
 pub use range::{MappingError, RangeImage, RangeImageView, RangeModel, RayTable};
-pub use sensor::{CameraModel, SensorInfo, SensorKind, SensorModel};
+pub use sensor::{info_parent, info_topic, CameraModel, SensorInfo, SensorKind, SensorModel, INFO_SUFFIX};
 pub use time::{Stamp, SyncKind};

@@ -33,6 +33,16 @@ impl SensorKind {
         }
     }
 
+    /// The kind named `range`, `pose` or `image` ([`SensorKind::name`]).
+    pub fn from_name(name: &str) -> Option<SensorKind> {
+        match name {
+            "range" => Some(SensorKind::Range),
+            "pose" => Some(SensorKind::Pose),
+            "image" => Some(SensorKind::Image),
+            _ => None,
+        }
+    }
+
     /// `range`, `pose` or `image`.
     pub const fn name(self) -> &'static str {
         match self {
@@ -87,6 +97,19 @@ pub enum SensorModel {
     },
     /// A camera's intrinsics.
     Camera(CameraModel),
+}
+
+/// The suffix of a stream's companion topic that holds its [`SensorInfo`].
+pub const INFO_SUFFIX: &str = ".info";
+
+/// The companion topic holding the [`SensorInfo`] of the stream on `topic` (`<topic>.info`).
+pub fn info_topic(topic: &str) -> String {
+    format!("{topic}{INFO_SUFFIX}")
+}
+
+/// The stream whose [`SensorInfo`] `topic` holds, if `topic` is a companion `.info` topic.
+pub fn info_parent(topic: &str) -> Option<&str> {
+    topic.strip_suffix(INFO_SUFFIX).filter(|p| !p.is_empty())
 }
 
 /// Everything a consumer must know about the sensor behind a stream.

@@ -114,6 +114,17 @@ impl SyncKind {
         }
     }
 
+    /// The kind named `name`: [`SyncKind::name`]'s spelling (`h_synced`, `s_synced`,
+    /// `unsynced`); the older `hsynced` and `ssynced` are still accepted.
+    pub fn from_name(name: &str) -> Option<SyncKind> {
+        match name {
+            "h_synced" | "hsynced" => Some(SyncKind::HSynced),
+            "s_synced" | "ssynced" => Some(SyncKind::SSynced),
+            "unsynced" => Some(SyncKind::Unsynced),
+            _ => None,
+        }
+    }
+
     /// The short snake-case name used on the command line and in JSON (`h_synced`, ...).
     pub const fn name(self) -> &'static str {
         match self {
@@ -127,6 +138,15 @@ impl SyncKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sync_kind_names_round_trip() {
+        for k in [SyncKind::HSynced, SyncKind::SSynced, SyncKind::Unsynced] {
+            assert_eq!(SyncKind::from_name(k.name()), Some(k));
+        }
+        assert_eq!(SyncKind::from_name("hsynced"), Some(SyncKind::HSynced));
+        assert_eq!(SyncKind::from_name("H_SYNCED"), None);
+    }
 
     #[test]
     fn display_handles_negative_stamps() {

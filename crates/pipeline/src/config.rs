@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde::Deserialize;
-use syncscan_core::SensorKind;
 use syncscan_sensors::bridge::drivers;
 use syncscan_sensors::bridge::DriverArgs;
 use syncscan_sensors::sim::{Motion, SimWorld};
@@ -145,60 +144,11 @@ struct RawPipeline {
     remote: Vec<RawRemote>,
 }
 
-/// How an application couples to a stream.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Pattern {
-    /// Every entry, in order, with the writer's pace (sync reader).
-    Sync,
-    /// Every entry, nothing lost to slow processing (fifo reader with spill).
-    Fifo,
-    /// The newest entry on demand.
-    Latest,
-}
+pub use syncscan_core::SensorKind;
+pub use syncscan_shm::Pattern;
 
-impl Pattern {
-    /// `sync`, `fifo` or `latest`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Pattern::Sync => "sync",
-            Pattern::Fifo => "fifo",
-            Pattern::Latest => "latest",
-        }
-    }
-}
-
-/// What a stream carries (from its driver, or declared for replayed and remote streams).
-#[derive(Copy, Clone, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StreamKind {
-    /// Range images.
-    Range,
-    /// Pose samples.
-    Pose,
-    /// Camera images.
-    Image,
-}
-
-impl StreamKind {
-    fn parse(s: &str) -> Option<StreamKind> {
-        match s {
-            "range" => Some(StreamKind::Range),
-            "pose" => Some(StreamKind::Pose),
-            "image" => Some(StreamKind::Image),
-            _ => None,
-        }
-    }
-
-    /// `range`, `pose` or `image`.
-    pub fn name(self) -> &'static str {
-        match self {
-            StreamKind::Range => "range",
-            StreamKind::Pose => "pose",
-            StreamKind::Image => "image",
-        }
-    }
-}
+/// The former name of [`SensorKind`] in this crate (one concept, one type: use `SensorKind`).
+pub type StreamKind = SensorKind;
 
 /// Where a sensor stream comes from.
 #[derive(Clone, Debug, PartialEq)]
@@ -227,7 +177,7 @@ pub struct Sensor {
     /// Where it comes from.
     pub source: Source,
     /// What it carries.
-    pub kind: StreamKind,
+    pub kind: SensorKind,
     /// Slots of its buffer.
     pub slots: u32,
 }
@@ -270,13 +220,13 @@ impl NodeKind {
     /// The patterns this node accepts for an input of `kind` (empty: it does not read that
     /// kind), as the seed prescribes: surface reads range and pose lossless and the camera on
     /// demand; exploration and recognition read the newest data; the viewer reads anything.
-    pub fn accepts(self, kind: StreamKind) -> &'static [Pattern] {
+    pub fn accepts(self, kind: SensorKind) -> &'static [Pattern] {
         use Pattern::*;
         match (self, kind) {
-            (NodeKind::Surface, StreamKind::Range | StreamKind::Pose) => &[Fifo],
-            (NodeKind::Surface, StreamKind::Image) => &[Latest],
-            (NodeKind::Explore | NodeKind::Recognize, StreamKind::Range | StreamKind::Pose) => &[Latest],
-            (NodeKind::Explore | NodeKind::Recognize, StreamKind::Image) => &[],
+            (NodeKind::Surface, SensorKind::Range | SensorKind::Pose) => &[Fifo],
+            (NodeKind::Surface, SensorKind::Image) => &[Latest],
+            (NodeKind::Explore | NodeKind::Recognize, SensorKind::Range | SensorKind::Pose) => &[Latest],
+            (NodeKind::Explore | NodeKind::Recognize, SensorKind::Image) => &[],
             (NodeKind::View, _) => &[Latest, Fifo, Sync],
         }
     }
@@ -290,7 +240,7 @@ pub struct Input {
     /// The coupling pattern.
     pub pattern: Pattern,
     /// What the stream carries.
-    pub kind: StreamKind,
+    pub kind: SensorKind,
 }
 
 /// One application.
@@ -329,7 +279,7 @@ pub struct Remote {
     /// Stream names.
     pub topics: Vec<String>,
     /// For `in`: what each topic carries.
-    pub kinds: Vec<StreamKind>,
+    pub kinds: Vec<SensorKind>,
     /// Endpoints to listen on.
     pub listen: Vec<String>,
     /// Endpoints to connect to.
@@ -432,8 +382,8 @@ impl Pipeline {
     }
 
     /// Every stream an application may read: sensors and remote-in topics, with their kinds.
-    pub fn streams(&self) -> Vec<(String, StreamKind)> {
-        let mut out: Vec<(String, StreamKind)> = self.sensors.iter().map(|s| (s.name.clone(), s.kind)).collect();
+    pub fn streams(&self) -> Vec<(String, SensorKind)> {
+        let mut out: Vec<(String, SensorKind)> = self.sensors.iter().map(|s| (s.name.clone(), s.kind)).collect();
         for r in self.remote.iter().filter(|r| !r.outbound) {
             out.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
         }
@@ -717,11 +667,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     let span = s.params.as_ref().map_or(d.span(), |p| p.span());
                     cx.err(span, f("params"), e.to_string())
                 })?;
-                let kind = match d_built.describe().kind {
-                    SensorKind::Range => StreamKind::Range,
-                    SensorKind::Pose => StreamKind::Pose,
-                    SensorKind::Image => StreamKind::Image,
-                };
+                let kind = d_built.describe().kind;
                 (
                     Source::Driver {
                         driver: driver.clone(),
@@ -741,7 +687,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                         "missing: a replayed sensor declares its kind (range, pose or image)",
                     ));
                 };
-                let kind = StreamKind::parse(k.get_ref()).ok_or_else(|| {
+                let kind = SensorKind::from_name(k.get_ref()).ok_or_else(|| {
                     cx.err(
                         k.span(),
                         f("kind"),
@@ -815,7 +761,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                 return Err(cx.err(k.span(), f("kinds"), "give one kind per topic"));
             }
             for (j, kk) in k.get_ref().iter().enumerate() {
-                kinds.push(StreamKind::parse(kk.get_ref()).ok_or_else(|| {
+                kinds.push(SensorKind::from_name(kk.get_ref()).ok_or_else(|| {
                     cx.err(
                         kk.span(),
                         format!("remote[{i}].kinds[{j}]"),
@@ -866,7 +812,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             config,
         });
     }
-    let mut streams: BTreeMap<String, StreamKind> = sensors.iter().map(|s| (s.name.clone(), s.kind)).collect();
+    let mut streams: BTreeMap<String, SensorKind> = sensors.iter().map(|s| (s.name.clone(), s.kind)).collect();
     for r in remote.iter().filter(|r| !r.outbound) {
         streams.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
     }
@@ -908,18 +854,11 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     format!("no sensor produces {topic:?} (streams: {})", known.join(", ")),
                 ));
             };
-            let pattern = match inp.pattern.get_ref().as_str() {
-                "sync" => Pattern::Sync,
-                "fifo" => Pattern::Fifo,
-                "latest" => Pattern::Latest,
-                other => {
-                    return Err(cx.err(
-                        inp.pattern.span(),
-                        fi("pattern"),
-                        format!("unknown pattern {other:?} (sync, fifo or latest)"),
-                    ))
-                }
-            };
+            let pattern: Pattern = inp
+                .pattern
+                .get_ref()
+                .parse()
+                .map_err(|e: String| cx.err(inp.pattern.span(), fi("pattern"), e))?;
             let ok = node.accepts(kind);
             if !ok.contains(&pattern) {
                 let msg = if ok.is_empty() {
@@ -945,7 +884,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                 kind,
             });
         }
-        let count = |k: StreamKind| inputs.iter().filter(|x| x.kind == k).count();
+        let count = |k: SensorKind| inputs.iter().filter(|x| x.kind == k).count();
         let need = |cond: bool, what: &str| {
             if cond {
                 Ok(())
@@ -959,13 +898,13 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         };
         match node {
             NodeKind::Surface => {
-                need(count(StreamKind::Range) >= 1, "at least one range input")?;
-                need(count(StreamKind::Pose) == 1, "exactly one pose input")?;
-                need(count(StreamKind::Image) <= 1, "at most one camera input")?;
+                need(count(SensorKind::Range) >= 1, "at least one range input")?;
+                need(count(SensorKind::Pose) == 1, "exactly one pose input")?;
+                need(count(SensorKind::Image) <= 1, "at most one camera input")?;
             }
             NodeKind::Explore | NodeKind::Recognize => {
-                need(count(StreamKind::Range) == 1, "exactly one range input")?;
-                need(count(StreamKind::Pose) == 1, "exactly one pose input")?;
+                need(count(SensorKind::Range) == 1, "exactly one range input")?;
+                need(count(SensorKind::Pose) == 1, "exactly one pose input")?;
             }
             NodeKind::View => need(!inputs.is_empty(), "at least one input")?,
         }

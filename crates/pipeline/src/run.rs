@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::config::{NodeKind, Pattern, Pipeline, Source, StreamKind};
+use crate::config::{NodeKind, Pattern, Pipeline, SensorKind, Source};
 use crate::nodes::{self, GlobalClock, NodeCtx};
 use crate::summary::{self, Summary};
 use crate::supervisor::{ComponentSpec, Launch, RunOutcome, Stage, Status, Supervisor, SupervisorOptions, ThreadBody};
@@ -184,7 +184,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 "--topic".into(),
                 s.name.clone(),
                 "--topic".into(),
-                format!("{}.info", s.name),
+                syncscan_core::info_topic(&s.name),
                 "--prefix".into(),
                 format!("{}.", o.prefix),
                 "--start-delay".into(),
@@ -217,10 +217,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             .flat_map(|t| [format!("{t}:fifo"), format!("{t}.info:latest")])
             .collect();
         a.extend(["--topics".into(), topics.join(",")]);
-        a.extend([
-            "--duration".into(),
-            (p.seconds + o.lead.as_secs_f64() + 5.0).to_string(),
-        ]);
+        a.extend(["--seconds".into(), (p.seconds + o.lead.as_secs_f64() + 5.0).to_string()]);
         for l in &r.listen {
             a.extend(["--listen".into(), l.clone()]);
         }
@@ -233,7 +230,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
         if !r.outbound {
             a.extend(["--local-prefix".into(), format!("{}.", o.prefix)]);
         }
-        a.extend(["--stats-file".into(), files.stats(&name).display().to_string()]);
+        a.extend(["--stats".into(), files.stats(&name).display().to_string()]);
         // An outbound channel follows the run; an inbound one is a source of its own.
         out.push(ComponentSpec {
             name: name.clone(),
@@ -276,7 +273,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
     }
     // Applications.
     for app in &p.apps {
-        let of = |k: StreamKind| -> Vec<&str> {
+        let of = |k: SensorKind| -> Vec<&str> {
             app.inputs
                 .iter()
                 .filter(|i| i.kind == k)
@@ -299,11 +296,11 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             match app.node {
                 NodeKind::Surface => {
                     a.extend(["--name".into(), app.name.clone()]);
-                    for r in of(StreamKind::Range) {
+                    for r in of(SensorKind::Range) {
                         a.extend(["--range".into(), r.into()]);
                     }
-                    a.extend(["--pose".into(), of(StreamKind::Pose)[0].into()]);
-                    if let Some(c) = of(StreamKind::Image).first() {
+                    a.extend(["--pose".into(), of(SensorKind::Pose)[0].into()]);
+                    if let Some(c) = of(SensorKind::Image).first() {
                         a.extend(["--camera".into(), (*c).into()]);
                     }
                     a.extend([
@@ -320,9 +317,9 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 NodeKind::Explore | NodeKind::Recognize => {
                     a.extend([
                         "--range".into(),
-                        of(StreamKind::Range)[0].into(),
+                        of(SensorKind::Range)[0].into(),
                         "--pose".into(),
-                        of(StreamKind::Pose)[0].into(),
+                        of(SensorKind::Pose)[0].into(),
                     ]);
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
@@ -359,14 +356,14 @@ fn run_app_in_process(
     model: &Path,
     mesh_capacity: usize,
 ) -> Result<(), nodes::NodeError> {
-    let of = |k: StreamKind| -> Vec<String> {
+    let of = |k: SensorKind| -> Vec<String> {
         app.inputs
             .iter()
             .filter(|i| i.kind == k)
             .map(|i| i.topic.clone())
             .collect()
     };
-    let first = |k: StreamKind| {
+    let first = |k: SensorKind| {
         of(k)
             .into_iter()
             .next()
@@ -377,9 +374,9 @@ fn run_app_in_process(
         NodeKind::Surface => nodes::surface::run(
             &nodes::surface::SurfaceArgs {
                 name: app.name.clone(),
-                range: of(StreamKind::Range),
-                pose: first(StreamKind::Pose)?,
-                camera: of(StreamKind::Image).into_iter().next(),
+                range: of(SensorKind::Range),
+                pose: first(SensorKind::Pose)?,
+                camera: of(SensorKind::Image).into_iter().next(),
                 voxel: (app.voxel_mm * 1e-3) as f32,
                 mesh_capacity,
                 out: Some(model.to_owned()),
@@ -391,8 +388,8 @@ fn run_app_in_process(
         .map(|_| ()),
         NodeKind::Explore => nodes::explore::run(
             &nodes::explore::ExploreArgs {
-                range: first(StreamKind::Range)?,
-                pose: first(StreamKind::Pose)?,
+                range: first(SensorKind::Range)?,
+                pose: first(SensorKind::Pose)?,
                 resolution: app.resolution_mm * 1e-3,
                 interval,
                 max_points: 5000,
@@ -403,8 +400,8 @@ fn run_app_in_process(
         .map(|_| ()),
         NodeKind::Recognize => nodes::recognize::run(
             &nodes::recognize::RecognizeArgs {
-                range: first(StreamKind::Range)?,
-                pose: first(StreamKind::Pose)?,
+                range: first(SensorKind::Range)?,
+                pose: first(SensorKind::Pose)?,
                 interval,
                 frames: 3,
             },
@@ -554,12 +551,7 @@ pub fn run(
 /// The patterns of an input list as `name:pattern` arguments (for `syncscan node view`).
 pub fn parse_input(s: &str) -> Result<(String, Pattern), String> {
     let (name, pat) = s.split_once(':').unwrap_or((s, "latest"));
-    let pattern = match pat {
-        "latest" => Pattern::Latest,
-        "fifo" => Pattern::Fifo,
-        "sync" => Pattern::Sync,
-        other => return Err(format!("unknown pattern {other:?} (latest, fifo or sync)")),
-    };
+    let pattern: Pattern = pat.parse()?;
     if name.is_empty() {
         return Err("empty stream name".into());
     }

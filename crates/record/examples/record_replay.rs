@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             },
         },
     };
-    let mut info_w = WriterOptions::new(format!("{topic}.info"))
+    let mut info_w = WriterOptions::new(syncscan_core::info_topic(&topic))
         .slots(2)
         .capacity(4096)
         .create()?;

@@ -95,7 +95,7 @@ impl Capture {
                 topic: topic.clone(),
                 source,
             };
-            if topic.ends_with(".info") {
+            if syncscan_core::info_parent(topic).is_some() {
                 // Log the current description now, before any data thread starts.
                 let mut r = LatestReader::open(topic, ReaderOptions::default()).map_err(reader_err)?;
                 let mut seen = None;
@@ -106,7 +106,7 @@ impl Capture {
                 ports.push((topic.clone(), Port::Latest(r, seen)));
                 continue;
             }
-            let info_topic = format!("{topic}.info");
+            let info_topic = syncscan_core::info_topic(topic);
             if !topics.contains(&info_topic) {
                 if let Ok(shape) = admin::inspect(&info_topic) {
                     logger.declare(

@@ -146,7 +146,7 @@ impl Logger {
                 match msg {
                     Message::SensorInfo(info) => {
                         let info = info.into_owned();
-                        if let Some(parent) = topic.strip_suffix(".info") {
+                        if let Some(parent) = syncscan_core::info_parent(topic) {
                             self.set_info(parent, info.clone())?;
                         }
                         *ch.info.lock().unwrap_or_else(|p| p.into_inner()) = Some(info);

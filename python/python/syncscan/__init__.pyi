@@ -207,22 +207,22 @@ def synthetic_fill(length: int, seq: int) -> bytes:
 def synthetic_verify(data: Any) -> int:
     """Checks a synthetic payload and returns its seq; ValueError if torn or corrupt."""
 
-def encode_range_image(ranges: npt.NDArray[np.float32], sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_range_image(ranges: npt.NDArray[np.float32], sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes an (nu, nv) float32 range image as a wire message."""
 
-def encode_pose(matrix: npt.NDArray[np.float64], quality: float = 1.0, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_pose(matrix: npt.NDArray[np.float64], quality: float = 1.0, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes a 4x4 float64 world_T_local pose as a wire message."""
 
-def encode_bytes(data: Any, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_bytes(data: Any, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes opaque bytes as a wire message."""
 
-def encode_image(pixels: npt.NDArray[Any], format: str = "rgb8", sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_image(pixels: npt.NDArray[Any], format: str = "rgb8", sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes a camera image: (h, w, 3) uint8 rgb8/bgr8, (h, w) uint8 mono8 or uint16 mono16."""
 
-def encode_points(points: npt.NDArray[np.float32], origin: tuple[float, float, float] = (0.0, 0.0, 0.0), sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_points(points: npt.NDArray[np.float32], origin: tuple[float, float, float] = (0.0, 0.0, 0.0), sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes (n, 3) float32 world points with the sensor origin."""
 
-def encode_sync_pulse(index: int, global_time_ns: int, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "hsynced") -> bytes:
+def encode_sync_pulse(index: int, global_time_ns: int, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: str = "h_synced") -> bytes:
     """Encodes a sync bridge pulse."""
 
 def decode_message(data: Any) -> dict[str, Any]:
@@ -304,7 +304,7 @@ class CameraModel:
 
 class SensorInfo:
     """What a stream's consumers must know about its sensor; published in ``<topic>.info``."""
-    def __init__(self, id: int, name: str, kind: str, sync: str = "hsynced", latency_ns: int = 0,
+    def __init__(self, id: int, name: str, kind: str, sync: str = "h_synced", latency_ns: int = 0,
                  local_t_sensor: Optional[_Matrix4] = None, model: Union[RangeModel, CameraModel, None] = None,
                  nu: Optional[int] = None, nv: Optional[int] = None) -> None:
         """kind: range, pose or image; a RangeModel needs nu and nv. ValueError/TypeError for bad input."""
@@ -388,7 +388,7 @@ class Fuser:
         """Routes a wire message (Entry or bytes-like): 'range', 'pose:<outcome>' or 'ignored'."""
     def pump(self, *readers: Union[SyncReader, FifoReader, LatestReader]) -> int:
         """Pushes every entry ready on the readers (never blocks); returns how many."""
-    def push_range(self, ranges: npt.NDArray[np.float32], stamp_ns: int, sequence: int = 0, sync: str = "hsynced") -> None: ...
+    def push_range(self, ranges: npt.NDArray[np.float32], stamp_ns: int, sequence: int = 0, sync: str = "h_synced") -> None: ...
     def push_pose(self, stamp_ns: int, matrix: _Matrix4, sensor_id: Optional[int] = None, quality: float = 1.0) -> str: ...
     def advance(self, stamp_ns: int) -> None: ...
     def poll(self) -> Optional[FusedFrame]: ...

@@ -1,7 +1,7 @@
 //! `syncscan bridge out|in`: remote channels over Zenoh (glue over `syncscan-net`).
 //!
-//! Both sides run until SIGINT/SIGTERM or `--duration`, then close cleanly (local readers of
-//! `bridge in` see their buffers closed, not a dead writer). `--stats-file` is rewritten
+//! Both sides run until SIGINT/SIGTERM or `--seconds`, then close cleanly (local readers of
+//! `bridge in` see their buffers closed, not a dead writer). `--stats` is rewritten
 //! atomically every `--stats-interval` with the same JSON document that `--json` prints at the
 //! end.
 
@@ -51,11 +51,11 @@ pub struct Common {
     #[arg(long)]
     pub multicast_scouting: bool,
     /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long, value_name = "SECS")]
-    pub duration: Option<f64>,
+    #[arg(long, value_name = "SECS", alias = "duration")]
+    pub seconds: Option<f64>,
     /// Rewrite this file with the JSON statistics every `--stats-interval`.
-    #[arg(long, value_name = "PATH")]
-    pub stats_file: Option<PathBuf>,
+    #[arg(long, value_name = "PATH", alias = "stats-file")]
+    pub stats: Option<PathBuf>,
     /// Seconds between statistics updates (file and, without --json, stderr).
     #[arg(long, default_value_t = 1.0, value_name = "SECS")]
     pub stats_interval: f64,
@@ -217,7 +217,7 @@ fn supervise(common: &Common, report: impl Fn() -> anyhow::Result<String>) -> an
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("install signal handler")?;
     }
     let started = Instant::now();
-    let end = common.duration.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
+    let end = common.seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let interval = Duration::from_secs_f64(common.stats_interval.max(0.01));
     let mut next_stats = started + interval;
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
@@ -225,7 +225,7 @@ fn supervise(common: &Common, report: impl Fn() -> anyhow::Result<String>) -> an
         if Instant::now() >= next_stats {
             next_stats += interval;
             let doc = report()?;
-            if let Some(path) = &common.stats_file {
+            if let Some(path) = &common.stats {
                 write_atomic(path, &doc)?;
             }
             if !common.json {
@@ -234,7 +234,7 @@ fn supervise(common: &Common, report: impl Fn() -> anyhow::Result<String>) -> an
         }
     }
     let doc = report()?;
-    if let Some(path) = &common.stats_file {
+    if let Some(path) = &common.stats {
         write_atomic(path, &doc)?;
     }
     if common.json {

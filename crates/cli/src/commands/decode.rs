@@ -24,7 +24,8 @@ pub enum Format {
     Vlp16,
     /// ART DTrack2/3 ASCII output.
     Dtrack,
-    /// SICK LMS2xx binary telegrams.
+    /// SICK LMS2xx binary telegrams (`sick_lms`, the driver's name, is the same).
+    #[value(alias = "sick_lms")]
     SickLms,
 }
 

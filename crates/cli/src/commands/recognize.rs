@@ -231,7 +231,10 @@ fn recognize_in_node(rig: &TabletopRig, fused: &[FusedFrame]) -> anyhow::Result<
     let mut infos = Vec::new();
     for info in [&range_info, &pose_info] {
         let msg = Message::SensorInfo(std::borrow::Cow::Borrowed(info));
-        let mut w = writer(format!("{prefix}.{}.info", info.name), msg.encoded_len())?;
+        let mut w = writer(
+            syncscan_core::info_topic(&format!("{prefix}.{}", info.name)),
+            msg.encoded_len(),
+        )?;
         publish(&mut w, &msg, &meta(info.id, 0, Stamp::from_nanos(0)))?;
         infos.push(w);
     }

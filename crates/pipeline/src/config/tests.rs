@@ -48,14 +48,14 @@ fn examples_are_valid() {
     assert_eq!(p.name, "modeller");
     let names: Vec<&str> = p.sensors.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(names, ["lsp", "stereo", "rgb", "tracker"]);
-    let kinds: Vec<StreamKind> = p.sensors.iter().map(|s| s.kind).collect();
+    let kinds: Vec<SensorKind> = p.sensors.iter().map(|s| s.kind).collect();
     assert_eq!(
         kinds,
         [
-            StreamKind::Range,
-            StreamKind::Range,
-            StreamKind::Image,
-            StreamKind::Pose
+            SensorKind::Range,
+            SensorKind::Range,
+            SensorKind::Image,
+            SensorKind::Pose
         ]
     );
     assert_eq!(p.sensors[0].slots, 32);
@@ -226,7 +226,7 @@ fn structural_rules() {
         "{SMALL}\n[[remote]]\ndirection = \"in\"\ntopics = [\"far\"]\nkinds = [\"range\"]\nconnect = [\"tcp/10.0.0.1:7447\"]\n"
     ))
     .unwrap();
-    assert!(ok.streams().contains(&("far".to_string(), StreamKind::Range)));
+    assert!(ok.streams().contains(&("far".to_string(), SensorKind::Range)));
     // A replayed sensor needs a file that exists and a kind.
     let e = err(&SMALL.replace("driver = \"sim_lsp\"", "replay = \"nope.mcap\"\nkind = \"range\""));
     assert_eq!(e.field, "sensors[0].replay", "{e}");

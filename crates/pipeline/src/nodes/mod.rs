@@ -152,7 +152,7 @@ impl NodeCtx {
 
     /// Reads the stream's [`SensorInfo`] from its companion buffer `<topic>.info`.
     pub fn sensor_info(&self, stream: &str) -> Result<SensorInfo, NodeError> {
-        let topic = format!("{}.info", self.topic(stream));
+        let topic = syncscan_core::info_topic(&self.topic(stream));
         self.wait_for(&topic)?;
         let err = |detail: String| NodeError::Buffer {
             topic: topic.clone(),

@@ -285,7 +285,7 @@ fn open_sink(
                 detail,
             };
             let msg = Message::SensorInfo(std::borrow::Cow::Borrowed(info));
-            let info_topic = format!("{topic}.info");
+            let info_topic = syncscan_core::info_topic(&topic);
             let mut info_writer = syncscan_shm::WriterOptions::new(&info_topic)
                 .slots(2)
                 .capacity(msg.encoded_len().max(64))

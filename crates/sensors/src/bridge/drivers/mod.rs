@@ -29,9 +29,17 @@ registry! {
     sick_lms,
 }
 
-/// The entry named `name`.
+/// The entry named `name`. Registry names are snake case (`sick_lms`); the command line's
+/// kebab case (`sick-lms`, as in `syncscan decode sick-lms`) names the same driver.
 pub fn find(name: &str) -> Option<&'static DriverEntry> {
-    REGISTRY.iter().find(|e| e.name == name)
+    let same = |e: &&DriverEntry| {
+        e.name.len() == name.len()
+            && e.name
+                .bytes()
+                .zip(name.bytes())
+                .all(|(a, b)| a == b || (a == b'_' && b == b'-'))
+    };
+    REGISTRY.iter().find(same)
 }
 
 /// Builds the driver named `name`.
@@ -64,5 +72,13 @@ mod tests {
         }
         // Simulated drivers need a world.
         assert!(matches!(create("sim_lsp", &args), Err(DriverError::NeedsWorld(_))));
+    }
+
+    #[test]
+    fn kebab_case_names_the_same_driver() {
+        assert_eq!(find("sick-lms").map(|e| e.name), Some("sick_lms"));
+        assert_eq!(find("sim-lsp").map(|e| e.name), Some("sim_lsp"));
+        assert!(find("sick_lm").is_none());
+        assert!(find("sick lms").is_none());
     }
 }
