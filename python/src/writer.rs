@@ -5,23 +5,9 @@ use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::PyBufferError;
 use pyo3::prelude::*;
 use std::ffi::{c_int, c_void};
-use std::ptr::NonNull;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use syncscan_core::Stamp;
-
-/// The shm writer, boxed and held through a raw pointer so that an open [`OpenLoan`] (which
-/// borrows it for `'static`) and the `Writer` can live side by side in one Python object.
-struct RawWriter(NonNull<syncscan_shm::Writer>);
-
-// SAFETY: `syncscan_shm::Writer` is `Send` (it is moved between threads by the sensors' bridge);
-// `RawWriter` uniquely owns it (made by `Box::into_raw`, freed once in `Writer::free`), so
-// sending the pointer is sending the owned writer.
-unsafe impl Send for RawWriter {}
-
-// SAFETY: a shared `&RawWriter` gives no access to the writer: it is dereferenced only through
-// `&mut Writer` (`Writer::get`, `Writer::loan`, `Writer::free`), so sharing it shares nothing.
-unsafe impl Sync for RawWriter {}
 
 /// What a `Writer` and the `Loan` handle it gave out share (both only touch it holding the GIL).
 #[derive(Default)]
@@ -34,10 +20,20 @@ struct LoanShared {
     exports: AtomicUsize,
 }
 
-/// The slot currently loaned to Python. `loan` borrows the `RawWriter` of the same `Writer`.
+/// The slot currently loaned to Python; the shm loan owns the writer until it ends.
 struct OpenLoan {
-    loan: syncscan_shm::Loan<'static>,
+    loan: syncscan_shm::OwnedLoan,
     shared: Arc<LoanShared>,
+}
+
+/// Where the shm writer is: ready, inside the open loan, or gone.
+enum State {
+    /// No loan is open.
+    Idle(syncscan_shm::Writer),
+    /// A loan is open; it holds the writer.
+    Loaned(OpenLoan),
+    /// `close()` was called.
+    Closed,
 }
 
 /// The single writer of a Multi-Buffer `/dev/shm/syncscan.<topic>`.
@@ -49,9 +45,7 @@ struct OpenLoan {
 /// reader. Use as a context manager or call `close()`; readers then see `RecvError`.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Writer {
-    /// Dropped before `raw` is freed (see [`Writer::free`]): it borrows `*raw`.
-    loan: Option<OpenLoan>,
-    raw: Option<RawWriter>,
+    state: State,
     topic: String,
     segment: String,
     capacity: usize,
@@ -61,33 +55,30 @@ pub struct Writer {
 impl Writer {
     /// Gives back a loan whose handle died (the slot is abandoned, nothing published).
     fn reap_loan(&mut self) {
-        if let Some(l) = &self.loan {
-            if l.shared.handle_dropped.load(Ordering::Relaxed) {
+        if matches!(&self.state, State::Loaned(l) if l.shared.handle_dropped.load(Ordering::Relaxed)) {
+            if let State::Loaned(l) = std::mem::replace(&mut self.state, State::Closed) {
                 l.shared.open.store(false, Ordering::Relaxed);
-                self.loan = None;
+                self.state = State::Idle(l.loan.abandon());
             }
         }
     }
 
     fn get(&mut self) -> PyResult<&mut syncscan_shm::Writer> {
         self.reap_loan();
-        if let Some(l) = &self.loan {
-            return Err(LoanError::new_err(format!(
+        match &mut self.state {
+            State::Idle(w) => Ok(w),
+            State::Loaned(l) => Err(LoanError::new_err(format!(
                 "{}: a loan of entry {} is open; publish or abandon it first",
                 self.segment,
                 l.loan.seq()
-            )));
+            ))),
+            State::Closed => Err(closed("writer")),
         }
-        let raw = self.raw.as_ref().ok_or_else(|| closed("writer"))?;
-        // SAFETY: `raw` came from `Box::into_raw` and is freed only in `free`, which takes it out
-        // of `self.raw` first; no loan borrows it (checked above), and `&mut self` makes this the
-        // only reference for the returned borrow's lifetime.
-        Ok(unsafe { &mut *raw.0.as_ptr() })
     }
 
-    /// Abandons an open loan (if its views are gone) and frees the shm writer.
+    /// Abandons an open loan (if its views are gone) and closes the shm writer.
     fn free(&mut self) -> PyResult<()> {
-        if let Some(l) = &self.loan {
+        if let State::Loaned(l) = &self.state {
             let views = l.shared.exports.load(Ordering::Relaxed);
             if views > 0 && !l.shared.handle_dropped.load(Ordering::Relaxed) {
                 return Err(LoanError::new_err(format!(
@@ -98,27 +89,30 @@ impl Writer {
             }
             l.shared.open.store(false, Ordering::Relaxed);
         }
-        // The loan borrows the writer: drop it (abandoning the slot) before freeing the writer.
-        self.loan = None;
-        if let Some(raw) = self.raw.take() {
-            // SAFETY: `raw` came from `Box::into_raw` and was just taken out of `self.raw`, so this
-            // is the only release; no loan borrows it any more (dropped above).
-            drop(unsafe { Box::from_raw(raw.0.as_ptr()) });
-        }
+        // Dropping an open shm loan abandons its slot, then closes the writer it owns.
+        self.state = State::Closed;
         Ok(())
     }
 
     /// Publishes or abandons the loan `shared` names, if it is still the open one.
     fn finish_loan(&mut self, shared: &Arc<LoanShared>, publish: Option<(usize, Stamp)>) -> PyResult<Option<u64>> {
-        match &self.loan {
-            Some(l) if Arc::ptr_eq(&l.shared, shared) => {}
-            _ => return Err(closed("loan (already published, abandoned or its writer closed)")),
+        if !matches!(&self.state, State::Loaned(l) if Arc::ptr_eq(&l.shared, shared)) {
+            return Err(closed("loan (already published, abandoned or its writer closed)"));
         }
-        let l = self.loan.take().expect("checked above");
+        let State::Loaned(l) = std::mem::replace(&mut self.state, State::Closed) else {
+            return Err(closed("loan (already published, abandoned or its writer closed)"));
+        };
         l.shared.open.store(false, Ordering::Relaxed);
         match publish {
-            Some((len, stamp)) => l.loan.publish(len, stamp).map(Some).map_err(ToPyErr::to_py),
-            None => Ok(None),
+            Some((len, stamp)) => {
+                let (writer, result) = l.loan.publish(len, stamp);
+                self.state = State::Idle(writer);
+                result.map(Some).map_err(ToPyErr::to_py)
+            }
+            None => {
+                self.state = State::Idle(l.loan.abandon());
+                Ok(None)
+            }
         }
     }
 }
@@ -148,8 +142,7 @@ impl Writer {
             segment: inner.segment().to_owned(),
             capacity: inner.capacity(),
             slots: inner.slots(),
-            loan: None,
-            raw: Some(RawWriter(NonNull::from(Box::leak(Box::new(inner))))),
+            state: State::Idle(inner),
         })
     }
 
@@ -191,20 +184,22 @@ impl Writer {
             )));
         }
         this.get()?;
-        let raw = this.raw.as_ref().ok_or_else(|| closed("writer"))?.0;
-        // SAFETY: `raw` is the live boxed writer (see `get`, which just checked that no loan
-        // borrows it). The `'static` borrow is confined to the `OpenLoan` stored in `this.loan`:
-        // every other access to the writer goes through `get`, which refuses while a loan is open,
-        // and `free` drops the loan before the box, so the borrow never overlaps another use and
-        // never outlives the writer.
-        let writer: &'static mut syncscan_shm::Writer = unsafe { &mut *raw.as_ptr() };
-        let mut loan = writer.loan().map_err(ToPyErr::to_py)?;
+        let State::Idle(writer) = std::mem::replace(&mut this.state, State::Closed) else {
+            return Err(closed("writer"));
+        };
+        let mut loan = match writer.into_loan() {
+            Ok(loan) => loan,
+            Err((writer, e)) => {
+                this.state = State::Idle(writer);
+                return Err(e.to_py());
+            }
+        };
         let seq = loan.seq();
         let ptr = loan.buf_mut().as_mut_ptr() as usize;
         let shared = Arc::new(LoanShared::default());
         shared.open.store(true, Ordering::Relaxed);
         let segment = this.segment.clone();
-        this.loan = Some(OpenLoan {
+        this.state = State::Loaned(OpenLoan {
             loan,
             shared: Arc::clone(&shared),
         });
@@ -264,7 +259,7 @@ impl Writer {
     /// Whether `close()` was called.
     #[getter]
     fn closed(&self) -> bool {
-        self.raw.is_none()
+        matches!(self.state, State::Closed)
     }
 
     /// Closes the writer: readers see the writer closed. An open loan is abandoned; raises
@@ -284,12 +279,12 @@ impl Writer {
     }
 
     fn __repr__(&self) -> String {
-        match &self.raw {
-            Some(_) => format!(
+        match &self.state {
+            State::Closed => "Writer(closed)".to_owned(),
+            _ => format!(
                 "Writer(topic={:?}, slots={}, capacity={})",
                 self.topic, self.slots, self.capacity
             ),
-            None => "Writer(closed)".to_owned(),
         }
     }
 }

@@ -99,4 +99,4 @@ pub use segment::{segment_path, SEGMENT_PREFIX};
 #[cfg(not(loom))]
 pub use tend::{ReaderInfo, WriterStatus};
 #[cfg(not(loom))]
-pub use writer::{Loan, Writer, WriterOptions, RECLAIM_PERIOD};
+pub use writer::{Loan, OwnedLoan, Writer, WriterOptions, RECLAIM_PERIOD};

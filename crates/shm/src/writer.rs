@@ -352,6 +352,29 @@ impl Writer {
         })
     }
 
+    /// Like [`Writer::loan`], but the loan owns the writer: for holders that cannot keep a
+    /// borrow (a handle given to another language, a loan stored next to its writer). The writer
+    /// comes back from [`OwnedLoan::publish`] or [`OwnedLoan::abandon`]; on error it comes back
+    /// with the error. Owning the writer, rather than sharing its segment, keeps the one-writer
+    /// rule by construction: nothing else can publish while the loan is open, so the publishing
+    /// path needs no lock.
+    pub fn into_loan(mut self) -> Result<OwnedLoan, (Writer, LoanError)> {
+        let claimed = match self.loan() {
+            Ok(mut loan) => {
+                // The slot stays claimed; `OwnedLoan` takes over the duty to publish or abandon.
+                loan.done = true;
+                Ok(loan.slot)
+            }
+            Err(e) => Err(e),
+        };
+        match claimed {
+            Ok(slot) => Ok(OwnedLoan {
+                inner: Some((self, slot)),
+            }),
+            Err(e) => Err((self, e)),
+        }
+    }
+
     /// Like [`Writer::loan`], but instead of taking a slot that a lagging fifo reader still
     /// needs, fails with [`LoanError::FifoReaderBehind`]. For writers that prefer to retry
     /// later (backpressure chosen by the application) over a counted loss; still never waits.
@@ -540,6 +563,90 @@ impl Drop for Loan<'_> {
     fn drop(&mut self) {
         if !self.done {
             protocol::abandon(&self.writer.seg.slot(self.slot).ctl);
+        }
+    }
+}
+
+/// A claimed slot that owns its [`Writer`] ([`Writer::into_loan`]): filled in place, then
+/// published or abandoned, which gives the writer back. Dropping it abandons the slot and drops
+/// the writer (closing the buffer, as dropping a writer does).
+pub struct OwnedLoan {
+    /// The writer and the claimed slot; `None` only inside the consuming methods.
+    inner: Option<(Writer, u32)>,
+}
+
+impl std::fmt::Debug for OwnedLoan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OwnedLoan")
+            .field("slot", &self.inner.as_ref().map(|(_, s)| *s))
+            .finish()
+    }
+}
+
+impl OwnedLoan {
+    /// The writer and slot. Every method that takes them out consumes `self`, so they are
+    /// present whenever a method runs.
+    fn parts(&self) -> (&Writer, u32) {
+        match &self.inner {
+            Some((w, slot)) => (w, *slot),
+            None => unreachable!("an OwnedLoan is emptied only by a method that consumes it"),
+        }
+    }
+
+    /// Takes the writer and the claimed slot out; the caller publishes or abandons the slot.
+    fn into_borrowed(mut self) -> (Writer, u32) {
+        match self.inner.take() {
+            Some(parts) => parts,
+            None => unreachable!("an OwnedLoan is emptied only by a method that consumes it"),
+        }
+    }
+
+    /// Slot capacity in bytes.
+    pub fn capacity(&self) -> usize {
+        self.parts().0.capacity()
+    }
+
+    /// The sequence number the entry will have once published.
+    pub fn seq(&self) -> u64 {
+        self.parts().0.written() + 1
+    }
+
+    /// The topic of the writer.
+    pub fn topic(&self) -> &str {
+        self.parts().0.topic()
+    }
+
+    /// The slot's whole data area, to encode the entry into.
+    pub fn buf_mut(&mut self) -> &mut [u8] {
+        let (w, slot) = self.parts();
+        let seg = &w.seg;
+        // SAFETY: as in `Loan::buf_mut`: we hold the slot's WRITING bit (claimed in `into_loan`)
+        // and own the only writer, the area is `capacity` bytes inside the mapping, which the
+        // owned writer keeps alive, and the borrow is tied to `&mut self`, so it ends before
+        // `publish`, `abandon` or drop.
+        unsafe { core::slice::from_raw_parts_mut(seg.slot_data(slot), w.capacity()) }
+    }
+
+    /// Publishes the first `len` bytes with `stamp` (as [`Loan::publish`]) and gives the writer
+    /// back with the entry's sequence number, or with the error (the slot is then abandoned).
+    pub fn publish(self, len: usize, stamp: Stamp) -> (Writer, Result<u64, PublishError>) {
+        let (mut writer, slot) = self.into_borrowed();
+        let result = Loan::new(&mut writer, slot).publish(len, stamp);
+        (writer, result)
+    }
+
+    /// Gives the slot back unpublished and returns the writer.
+    pub fn abandon(self) -> Writer {
+        let (mut writer, slot) = self.into_borrowed();
+        drop(Loan::new(&mut writer, slot));
+        writer
+    }
+}
+
+impl Drop for OwnedLoan {
+    fn drop(&mut self) {
+        if let Some((mut writer, slot)) = self.inner.take() {
+            drop(Loan::new(&mut writer, slot));
         }
     }
 }

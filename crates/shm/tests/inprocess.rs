@@ -301,3 +301,41 @@ fn writer_and_reader_map_every_page_at_open() {
     drop(r);
     drop(w);
 }
+
+#[test]
+fn owned_loan_publishes_abandons_and_gives_the_writer_back() {
+    let t = topic("owned");
+    let _c = Cleanup(t.clone());
+    let w = WriterOptions::new(&t).slots(2).capacity(64).create().unwrap();
+    let mut r = FifoReader::open(&t, FifoOptions::default()).unwrap();
+
+    // Published: the reader gets the bytes, the writer comes back and continues the sequence.
+    let mut loan = w.into_loan().unwrap();
+    assert_eq!((loan.seq(), loan.capacity()), (1, 64));
+    loan.buf_mut()[..5].copy_from_slice(b"hello");
+    let (w, seq) = loan.publish(5, syncscan_core::Stamp(7));
+    assert_eq!(seq.unwrap(), 1);
+    let e = r.next_timeout(T).unwrap().unwrap();
+    assert_eq!(
+        (e.seq(), e.bytes(), e.stamp()),
+        (1, &b"hello"[..], syncscan_core::Stamp(7))
+    );
+    drop(e);
+
+    // Abandoned: nothing is published, and the slot is free again (2 slots, 3 loans).
+    let mut loan = w.into_loan().unwrap();
+    loan.buf_mut()[0] = 1;
+    let w = loan.abandon();
+    assert_eq!(w.written(), 1);
+    let loan = w.into_loan().unwrap();
+    // Too large: refused, the writer comes back, nothing published.
+    let (w, err) = loan.publish(65, syncscan_core::Stamp(8));
+    assert!(matches!(err, Err(PublishError::TooLarge { len: 65, .. })), "{err:?}");
+    assert_eq!(w.written(), 1);
+    assert!(r.try_next().unwrap().is_none());
+
+    // Dropping an open loan abandons its slot and closes the writer.
+    let loan = w.into_loan().unwrap();
+    drop(loan);
+    assert!(matches!(r.next_timeout(T), Err(RecvError::WriterClosed { .. })));
+}
