@@ -29,6 +29,9 @@
 //! - `PointBatch`: `count: u32, reserved: u32, origin: [f64; 3]`, then `count` `[f32; 3]`.
 //! - `SyncPulse`: `index: u64, global_time: i64`.
 //! - `Bytes`: opaque bytes.
+//! - `MeshChunk`: `key: [i32; 3], flags, vertex count V, triangle count T: u32`, then V u64
+//!   weld keys, V `[f32; 3]` positions, T `[u32; 3]` triangles, V `[u8; 3]` colours (see
+//!   [`mesh_chunk`]); V = T = 0 removes the chunk.
 //! - `SensorInfo`: a 224-byte fixed part (see [`sensor_info`]), the name padded to 8, and for
 //!   ray-table models the origins and then the directions, each padded to 8.
 //!
@@ -41,6 +44,7 @@
 //! decoding never panics.
 
 mod cursor;
+pub mod mesh_chunk;
 pub mod sensor_info;
 
 use std::borrow::Cow;
@@ -52,6 +56,7 @@ use crate::range::{MappingError, RangeImageView, MAX_CELLS};
 use crate::sensor::SensorInfo;
 use crate::time::{Stamp, SyncKind};
 use cursor::{pad8, Reader, Writer};
+pub use mesh_chunk::MeshChunkView;
 
 /// The magic number, the bytes `SSCN`.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"SSCN");
@@ -81,6 +86,8 @@ pub enum MsgType {
     SyncPulse = 6,
     /// Opaque bytes.
     Bytes = 7,
+    /// One chunk of an incremental surface mesh (or its removal).
+    MeshChunk = 8,
 }
 
 impl MsgType {
@@ -94,6 +101,7 @@ impl MsgType {
             5 => MsgType::PointBatch,
             6 => MsgType::SyncPulse,
             7 => MsgType::Bytes,
+            8 => MsgType::MeshChunk,
             _ => return None,
         })
     }
@@ -108,6 +116,7 @@ impl MsgType {
             MsgType::PointBatch => "point_batch",
             MsgType::SyncPulse => "sync_pulse",
             MsgType::Bytes => "bytes",
+            MsgType::MeshChunk => "mesh_chunk",
         }
     }
 }
@@ -179,6 +188,8 @@ pub enum Message<'a> {
     SyncPulse(SyncPulse),
     /// Opaque bytes.
     Bytes(&'a [u8]),
+    /// One chunk of an incremental surface mesh (or its removal).
+    MeshChunk(MeshChunkView<'a>),
 }
 
 impl Message<'_> {
@@ -192,6 +203,7 @@ impl Message<'_> {
             Message::PointBatch(_) => MsgType::PointBatch,
             Message::SyncPulse(_) => MsgType::SyncPulse,
             Message::Bytes(_) => MsgType::Bytes,
+            Message::MeshChunk(_) => MsgType::MeshChunk,
         }
     }
 
@@ -205,6 +217,7 @@ impl Message<'_> {
             Message::PointBatch(p) => 32 + 12 * p.points.len(),
             Message::SyncPulse(_) => 16,
             Message::Bytes(b) => b.len(),
+            Message::MeshChunk(c) => c.payload_len(),
         }
     }
 
@@ -391,6 +404,7 @@ pub fn encode(msg: &Message<'_>, meta: &Meta, out: &mut [u8]) -> Result<usize, E
             w.i64(s.global_time.nanos());
         }
         Message::Bytes(b) => w.bytes(b),
+        Message::MeshChunk(c) => mesh_chunk::write(c, &mut w)?,
     }
     Ok(w.finish())
 }
@@ -619,6 +633,7 @@ pub fn decode(buf: &[u8]) -> Result<(Header, Message<'_>), DecodeError> {
             })
         }
         MsgType::Bytes => Message::Bytes(payload),
+        MsgType::MeshChunk => Message::MeshChunk(mesh_chunk::read(&mut r, header.payload_len)?),
     };
     Ok((header, msg))
 }

@@ -122,6 +122,55 @@ enum Owned {
     Points(PointBatch),
     Pulse(SyncPulse),
     Bytes(Vec<u8>),
+    Chunk(OwnedChunk),
+}
+
+#[derive(Clone, Debug)]
+struct OwnedChunk {
+    key: [i32; 3],
+    refresh: bool,
+    weld_keys: Vec<u64>,
+    positions: Vec<[f32; 3]>,
+    colors: Vec<[u8; 3]>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl OwnedChunk {
+    fn view(&self) -> MeshChunkView<'_> {
+        MeshChunkView {
+            key: self.key,
+            refresh: self.refresh,
+            weld_keys: &self.weld_keys,
+            positions: &self.positions,
+            colors: &self.colors,
+            triangles: &self.triangles,
+        }
+    }
+}
+
+fn arb_chunk() -> impl Strategy<Value = OwnedChunk> {
+    (
+        prop::array::uniform3(-mesh_chunk::MAX_CHUNK_COORD..=mesh_chunk::MAX_CHUNK_COORD),
+        any::<bool>(),
+        0usize..7,
+    )
+        .prop_flat_map(|(key, refresh, v)| {
+            let t = if v == 0 { 0..1 } else { 1..9 };
+            (
+                prop::collection::vec(any::<u64>(), v),
+                prop::collection::vec(prop::array::uniform3(-5.0f32..5.0), v),
+                prop::collection::vec(prop::array::uniform3(any::<u8>()), v),
+                prop::collection::vec(prop::array::uniform3(0..v.max(1) as u32), t),
+            )
+                .prop_map(move |(weld_keys, positions, colors, triangles)| OwnedChunk {
+                    key,
+                    refresh,
+                    weld_keys,
+                    positions,
+                    colors,
+                    triangles,
+                })
+        })
 }
 
 impl Owned {
@@ -134,6 +183,7 @@ impl Owned {
             Owned::Points(p) => Message::PointBatch(p.view()),
             Owned::Pulse(p) => Message::SyncPulse(*p),
             Owned::Bytes(b) => Message::Bytes(b),
+            Owned::Chunk(c) => Message::MeshChunk(c.view()),
         }
     }
 }
@@ -180,6 +230,7 @@ fn arb_owned() -> impl Strategy<Value = Owned> {
             global_time: Stamp(t)
         })),
         prop::collection::vec(any::<u8>(), 0..64).prop_map(Owned::Bytes),
+        arb_chunk().prop_map(Owned::Chunk),
     ]
 }
 
@@ -346,4 +397,80 @@ fn bad_pose_on_the_wire_is_rejected() {
         decode(buf.as_slice()),
         Err(DecodeError::BadPose(PoseError::NotOrthonormal { .. }))
     ));
+}
+
+fn chunk_bytes() -> AlignedBuf {
+    let c = OwnedChunk {
+        key: [3, -4, 5],
+        refresh: false,
+        weld_keys: vec![10, 11, 12],
+        positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        colors: vec![[1, 2, 3]; 3],
+        triangles: vec![[0, 1, 2]],
+    };
+    encode_to_buf(&Message::MeshChunk(c.view()), &meta(SyncKind::Unsynced)).unwrap()
+}
+
+/// Rewrites a payload word of an encoded message and fixes nothing else (the header CRC
+/// covers the header only).
+fn poke(buf: &mut AlignedBuf, payload_offset: usize, v: u32) {
+    buf.as_mut_slice()[HEADER_LEN + payload_offset..HEADER_LEN + payload_offset + 4].copy_from_slice(&v.to_le_bytes());
+}
+
+#[test]
+fn mesh_chunk_validation_names_what_is_wrong() {
+    let good = chunk_bytes();
+    let (_, m) = decode(good.as_slice()).unwrap();
+    let Message::MeshChunk(c) = m else { panic!("{m:?}") };
+    assert_eq!((c.key, c.triangles, c.is_removal()), ([3, -4, 5], &[[0, 1, 2]][..], false));
+
+    // A chunk at absurd coordinates.
+    let mut b = good.clone();
+    poke(&mut b, 4, 1 << 30);
+    let e = decode(b.as_slice()).unwrap_err();
+    assert!(e.to_string().contains("mesh chunk key"), "{e}");
+
+    // A vertex count past the end of the payload.
+    let mut b = good.clone();
+    poke(&mut b, 16, 1000);
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::PayloadLength { msg: "mesh_chunk", .. })));
+    let mut b = good.clone();
+    poke(&mut b, 20, u32::MAX);
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::BadField { .. })));
+
+    // A vertex index out of range (the first triangle index, after 3 keys and 3 positions).
+    let mut b = good.clone();
+    poke(&mut b, 24 + 3 * 8 + 3 * 12, 3);
+    let e = decode(b.as_slice()).unwrap_err();
+    assert!(e.to_string().contains("vertex index"), "{e}");
+
+    // Unknown flags, a non-finite position.
+    let mut b = good.clone();
+    poke(&mut b, 12, 2);
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::BadField { what: "mesh chunk flags", .. })));
+    let mut b = good.clone();
+    poke(&mut b, 24 + 3 * 8, f32::NAN.to_bits());
+    assert!(decode(b.as_slice()).unwrap_err().to_string().contains("not finite"));
+
+    // Truncated: every cut is an error.
+    for cut in 0..HEADER_LEN + mesh_chunk::payload_len(3, 1) {
+        let b = AlignedBuf::from_bytes(&good.as_slice()[..cut]);
+        assert!(decode(b.as_slice()).is_err(), "cut at {cut}");
+    }
+
+    // The encoder refuses what the decoder would.
+    let tri = [[0u32, 1, 5]];
+    let bad = MeshChunkView {
+        triangles: &tri,
+        positions: &[[0.0; 3]; 3],
+        weld_keys: &[1, 2, 3],
+        colors: &[[0; 3]; 3],
+        ..MeshChunkView::removal([0; 3])
+    };
+    assert!(encode_to_buf(&Message::MeshChunk(bad), &meta(SyncKind::Unsynced)).is_err());
+    let far = MeshChunkView::removal([0, i32::MIN, 0]);
+    assert!(encode_to_buf(&Message::MeshChunk(far), &meta(SyncKind::Unsynced)).is_err());
+    let gone = encode_to_buf(&Message::MeshChunk(MeshChunkView::removal([1, 2, 3])), &meta(SyncKind::Unsynced)).unwrap();
+    assert_eq!(gone.as_slice().len(), HEADER_LEN + 24);
+    assert!(matches!(decode(gone.as_slice()), Ok((_, Message::MeshChunk(c))) if c.is_removal() && c.key == [1, 2, 3]));
 }
