@@ -23,8 +23,141 @@
 //! the neighbours at `-1`, and cube vertices use voxels one into the neighbours at `+1`, so a
 //! block's mesh reads a 10^3 window of voxels and must be rebuilt when any of its 26 neighbours
 //! changes.
+//!
+//! # Chunks: what a delta carries
+//! For publication, blocks are grouped into chunks of [`CHUNK_BLOCKS`]^3 blocks (keyed by
+//! [`chunk_of`]). The cache remembers which chunks' meshes changed since the last
+//! [`MeshCache::take_dirty_chunks`] (a re-meshed block whose mesh came out identical does not
+//! count), and [`MeshCache::chunk_mesh`] gives one chunk's complete triangles, welded inside the
+//! chunk, with each vertex's weld key (its packed global cube coordinates): a receiver that
+//! keeps the newest mesh of every chunk ([`ChunkModel`]) and welds by those keys has exactly
+//! the current mesh. The cost of both is bounded by the chunk, not by the model.
+
+use std::collections::BTreeMap;
+
+use syncscan_core::wire::MeshChunkView;
 
 use super::grid::{BlockKey, KeyMap, VoxelBlockGrid, BLOCK};
+
+/// Blocks per chunk edge: a chunk spans `CHUNK_BLOCKS * 8` voxels per axis.
+pub const CHUNK_BLOCKS: i32 = 4;
+
+/// Coordinates of a chunk (block coordinates divided by [`CHUNK_BLOCKS`], rounded down).
+pub type ChunkKey = [i32; 3];
+
+/// The chunk that holds block `block`.
+pub fn chunk_of(block: BlockKey) -> ChunkKey {
+    block.map(|v| v.div_euclid(CHUNK_BLOCKS))
+}
+
+/// Most vertices a chunk's mesh can have: one per cube of the `(8 CHUNK_BLOCKS + 2)^3` cubes
+/// its blocks' meshes reach.
+pub const MAX_CHUNK_VERTICES: usize = (8 * CHUNK_BLOCKS as usize + 2).pow(3);
+/// Most triangles a chunk's mesh can have: two per voxel edge it owns (three per voxel).
+pub const MAX_CHUNK_TRIANGLES: usize = 6 * (8 * CHUNK_BLOCKS as usize).pow(3);
+
+/// One chunk's mesh, welded inside the chunk, with the weld key of every vertex.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChunkMesh {
+    /// Weld key of each vertex (packed global cube coordinates): equal keys in two chunks are
+    /// the same vertex.
+    pub weld_keys: Vec<u64>,
+    /// Vertex positions, world frame, metres.
+    pub positions: Vec<[f32; 3]>,
+    /// Vertex colours.
+    pub colors: Vec<[u8; 3]>,
+    /// Triangles as indices into this chunk's vertices.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl ChunkMesh {
+    /// The wire view of this chunk at `key` (a removal if it has no triangles).
+    pub fn view(&self, key: ChunkKey, refresh: bool) -> MeshChunkView<'_> {
+        MeshChunkView {
+            key,
+            refresh,
+            weld_keys: &self.weld_keys,
+            positions: &self.positions,
+            colors: &self.colors,
+            triangles: &self.triangles,
+        }
+    }
+
+    /// An owned copy of a wire view.
+    pub fn from_view(v: &MeshChunkView<'_>) -> ChunkMesh {
+        ChunkMesh {
+            weld_keys: v.weld_keys.to_vec(),
+            positions: v.positions.to_vec(),
+            colors: v.colors.to_vec(),
+            triangles: v.triangles.to_vec(),
+        }
+    }
+}
+
+/// A receiver's model: the newest mesh of every chunk, from a stream of chunk deltas (removals
+/// included). [`ChunkModel::assemble`] welds them into the current mesh by weld keys.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChunkModel {
+    chunks: BTreeMap<ChunkKey, ChunkMesh>,
+    triangles: usize,
+}
+
+impl ChunkModel {
+    /// An empty model.
+    pub fn new() -> ChunkModel {
+        ChunkModel::default()
+    }
+
+    /// Applies one delta: replaces the chunk's mesh, or removes the chunk.
+    pub fn apply(&mut self, delta: &MeshChunkView<'_>) {
+        let old = if delta.is_removal() {
+            self.chunks.remove(&delta.key)
+        } else {
+            self.triangles += delta.triangles.len();
+            self.chunks.insert(delta.key, ChunkMesh::from_view(delta))
+        };
+        if let Some(old) = old {
+            self.triangles -= old.triangles.len();
+        }
+    }
+
+    /// Chunks with a surface.
+    pub fn chunk_count(&self) -> usize {
+        self.chunks.len()
+    }
+
+    /// Triangles of all chunks.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles
+    }
+
+    /// The chunks, in key order.
+    pub fn chunks(&self) -> impl Iterator<Item = (&ChunkKey, &ChunkMesh)> {
+        self.chunks.iter()
+    }
+
+    /// The current mesh: the chunks welded by their weld keys (in chunk key order).
+    pub fn assemble(&self) -> TriMesh {
+        let mut out = TriMesh::default();
+        out.triangles.reserve(self.triangles);
+        let mut ids: KeyMap<u64, u32> = KeyMap::default();
+        let mut local = Vec::new();
+        for m in self.chunks.values() {
+            local.clear();
+            for (k, &vk) in m.weld_keys.iter().enumerate() {
+                let id = *ids.entry(vk).or_insert_with(|| {
+                    out.positions.push(m.positions[k]);
+                    out.colors.push(m.colors[k]);
+                    (out.positions.len() - 1) as u32
+                });
+                local.push(id);
+            }
+            out.triangles
+                .extend(m.triangles.iter().map(|t| t.map(|i| local[i as usize])));
+        }
+        out
+    }
+}
 
 /// A triangle mesh with per-vertex colours.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -98,7 +231,7 @@ impl TriMesh {
 }
 
 /// The mesh of one block: vertices named by their global cube coordinates (packed).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 struct BlockMesh {
     keys: Vec<u64>,
     positions: Vec<[f32; 3]>,
@@ -124,6 +257,12 @@ pub struct MeshCache {
     blocks: KeyMap<BlockKey, BlockMesh>,
     triangles: usize,
     version: u64,
+    /// Blocks with a surface per chunk.
+    chunks: BTreeMap<ChunkKey, u32>,
+    /// Chunks whose mesh changed since the last `take_dirty_chunks`.
+    dirty: KeyMap<ChunkKey, ()>,
+    /// Sign summaries by block id, valid for one update (kept to reuse the allocation).
+    signs: Vec<u8>,
 }
 
 const GREY: [u8; 3] = [160, 160, 160];
@@ -137,7 +276,92 @@ impl MeshCache {
             blocks: KeyMap::default(),
             triangles: 0,
             version: 0,
+            chunks: BTreeMap::new(),
+            dirty: KeyMap::default(),
+            signs: Vec::new(),
         }
+    }
+
+    /// Records that block `key` changed, from having a surface (`had`) or not to `has`.
+    fn account(&mut self, key: BlockKey, had: bool, has: bool, changed: bool) {
+        let c = chunk_of(key);
+        if changed {
+            self.dirty.insert(c, ());
+        }
+        match (had, has) {
+            (false, true) => *self.chunks.entry(c).or_insert(0) += 1,
+            (true, false) => {
+                if let Some(n) = self.chunks.get_mut(&c) {
+                    *n -= 1;
+                    if *n == 0 {
+                        self.chunks.remove(&c);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The chunks whose mesh changed since the last call (sorted), forgetting them. A chunk
+    /// that lost its surface is among them ([`MeshCache::chunk_mesh`] is then empty).
+    pub fn take_dirty_chunks(&mut self) -> Vec<ChunkKey> {
+        let mut v: Vec<ChunkKey> = self.dirty.drain().map(|(k, ())| k).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// Chunks with a surface now.
+    pub fn chunk_count(&self) -> usize {
+        self.chunks.len()
+    }
+
+    /// Up to `n` chunks with a surface, in key order, starting after `after` (from the first
+    /// chunk if `None`) and wrapping around: a rolling re-send of the whole model.
+    pub fn chunks_after(&self, after: Option<ChunkKey>, n: usize) -> Vec<ChunkKey> {
+        use std::ops::Bound::{Excluded, Unbounded};
+        let n = n.min(self.chunks.len());
+        let start = after.map_or(Unbounded, Excluded);
+        let mut out: Vec<ChunkKey> = self.chunks.range((start, Unbounded)).map(|(k, _)| *k).take(n).collect();
+        // The wrapped part holds keys up to `after`, the first part keys past it: with
+        // `n <= len` they do not overlap.
+        let more = n - out.len();
+        out.extend(self.chunks.keys().take(more).copied());
+        out
+    }
+
+    /// The mesh of chunk `c`: its blocks' meshes (in block key order, as
+    /// [`assemble`](Self::assemble)) welded by their cube coordinates. Empty if the chunk has no
+    /// surface.
+    pub fn chunk_mesh(&self, c: ChunkKey) -> ChunkMesh {
+        let mut out = ChunkMesh::default();
+        if !self.chunks.contains_key(&c) {
+            return out;
+        }
+        let mut ids: KeyMap<u64, u32> = KeyMap::default();
+        let mut local = Vec::new();
+        let b0 = c.map(|v| v * CHUNK_BLOCKS);
+        for x in 0..CHUNK_BLOCKS {
+            for y in 0..CHUNK_BLOCKS {
+                for z in 0..CHUNK_BLOCKS {
+                    let Some(m) = self.blocks.get(&[b0[0] + x, b0[1] + y, b0[2] + z]) else {
+                        continue;
+                    };
+                    local.clear();
+                    for (k, &vk) in m.keys.iter().enumerate() {
+                        let id = *ids.entry(vk).or_insert_with(|| {
+                            out.weld_keys.push(vk);
+                            out.positions.push(m.positions[k]);
+                            out.colors.push(m.colors[k]);
+                            (out.positions.len() - 1) as u32
+                        });
+                        local.push(id);
+                    }
+                    out.triangles
+                        .extend(m.triangles.iter().map(|t| t.map(|i| local[i as usize])));
+                }
+            }
+        }
+        out
     }
 
     /// The weight a voxel needs to take part in the mesh.
@@ -172,24 +396,40 @@ impl MeshCache {
             }
         }
         let mut window = Window::new();
-        let mut signs = vec![SIGNS_UNKNOWN; grid.block_count()];
+        // The summaries of the blocks this update reads, reset afterwards: the cost follows the
+        // update, not the grid.
+        let mut signs = std::mem::take(&mut self.signs);
+        signs.resize(grid.block_count(), SIGNS_UNKNOWN);
+        let mut touched_ids = Vec::new();
         // In key order (z, then y, then x): consecutive blocks share most of their neighbours, so
         // the voxels that `mesh_block` reads are mostly still in cache.
         let mut todo: Vec<BlockKey> = todo.into_keys().collect();
         todo.sort_unstable_by_key(|k| [k[2], k[1], k[0]]);
         for key in &todo {
-            let mesh = mesh_block_if_signs(grid, *key, self.min_weight, &mut window, &mut signs);
-            let old = if mesh.triangles.is_empty() {
-                self.blocks.remove(key)
-            } else {
-                let n = mesh.triangles.len();
-                self.triangles += n;
+            let mesh = mesh_block_if_signs_tracked(grid, *key, self.min_weight, &mut window, &mut signs, &mut touched_ids);
+            let has = !mesh.triangles.is_empty();
+            let (had, changed) = match self.blocks.get(key) {
+                Some(old) => (true, *old != mesh),
+                None => (false, has),
+            };
+            if !changed {
+                continue;
+            }
+            let old = if has {
+                self.triangles += mesh.triangles.len();
                 self.blocks.insert(*key, mesh)
+            } else {
+                self.blocks.remove(key)
             };
             if let Some(old) = old {
                 self.triangles -= old.triangles.len();
             }
+            self.account(*key, had, has, true);
         }
+        for id in touched_ids {
+            signs[id] = SIGNS_UNKNOWN;
+        }
+        self.signs = signs;
         if !todo.is_empty() {
             self.version += 1;
         }
@@ -203,6 +443,10 @@ impl MeshCache {
     /// Re-meshes every block (after changing the grid wholesale).
     pub fn rebuild(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
         grid.take_modified();
+        for c in self.chunks.keys() {
+            self.dirty.insert(*c, ());
+        }
+        self.chunks.clear();
         self.blocks.clear();
         self.triangles = 0;
         let mut window = Window::new();
@@ -212,6 +456,7 @@ impl MeshCache {
             if !mesh.triangles.is_empty() {
                 self.triangles += mesh.triangles.len();
                 self.blocks.insert(key, mesh);
+                self.account(key, false, true, true);
             }
         }
         self.version += 1;
@@ -223,11 +468,12 @@ impl MeshCache {
     }
 
     /// The current mesh: the per-block meshes welded into one (shared vertices on block seams
-    /// are merged by their cube coordinates). Blocks are visited in key order, so equal grids
-    /// give equal meshes.
+    /// are merged by their cube coordinates). Blocks are visited in chunk order, then in key
+    /// order inside a chunk, so equal grids give equal meshes, and a [`ChunkModel`] holding every
+    /// [`chunk_mesh`](Self::chunk_mesh) assembles to exactly this mesh.
     pub fn assemble(&self) -> TriMesh {
         let mut keys: Vec<&BlockKey> = self.blocks.keys().collect();
-        keys.sort_unstable();
+        keys.sort_unstable_by_key(|k| (chunk_of(**k), **k));
         let mut out = TriMesh::default();
         out.triangles.reserve(self.triangles);
         let mut ids: KeyMap<u64, u32> = KeyMap::default();
@@ -356,6 +602,29 @@ fn block_signs(grid: &VoxelBlockGrid, id: usize, min_weight: f32) -> u8 {
         pos |= seen & (v.tsdf >= 0.0);
     }
     ((neg as u8) * SIGN_NEG) | ((pos as u8) * SIGN_POS)
+}
+
+/// [`mesh_block_if_signs`] that also records the ids whose summary it computed in `touched`.
+fn mesh_block_if_signs_tracked(
+    grid: &VoxelBlockGrid,
+    key: BlockKey,
+    min_weight: f32,
+    win: &mut Window,
+    signs: &mut [u8],
+    touched: &mut Vec<usize>,
+) -> BlockMesh {
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if let Some(id) = grid.block_id(&[key[0] + dx, key[1] + dy, key[2] + dz]) {
+                    if signs[id] == SIGNS_UNKNOWN {
+                        touched.push(id);
+                    }
+                }
+            }
+        }
+    }
+    mesh_block_if_signs(grid, key, min_weight, win, signs)
 }
 
 /// [`mesh_block`], or an empty mesh without reading the window when the block and its 26

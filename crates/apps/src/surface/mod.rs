@@ -14,7 +14,8 @@
 //!   camera image with its pose and intrinsics; vertex colours are interpolated from them.
 //! - [`Reconstructor`] ([`recon`]) bundles the three behind one object that takes range frames,
 //!   point batches and camera images from any source; [`node`] wires it to Multi-Buffers (fifo
-//!   for range data, latest for the camera, a latest-pattern output buffer of the mesh).
+//!   for range data, latest for the camera, and mesh deltas out: one `MeshChunk` entry per
+//!   changed chunk of [`CHUNK_BLOCKS`]^3 blocks, which a [`ChunkModel`] turns back into the mesh).
 //! - [`ply`]: binary PLY out (with vertex colours), any PLY in. [`eval`]: accuracy and
 //!   completeness against a ground truth ([`eval::SceneTruth`] for a virtual scene).
 //!   [`frames`]: the on-disk depth-frame sequences used by comparative runs.
@@ -52,6 +53,7 @@ pub mod error;
 pub mod eval;
 pub mod frames;
 pub mod grid;
+pub mod hist;
 pub mod mesh;
 pub mod node;
 pub mod ply;
@@ -60,6 +62,7 @@ pub mod recon;
 pub use color::ColorStats;
 pub use error::{ConfigError, EvalError, FramesError, PlyError, SurfaceError};
 pub use grid::{BlockKey, IntegrationStats, TsdfConfig, Voxel, VoxelBlockGrid};
-pub use mesh::{MeshCache, MeshUpdate, TriMesh};
-pub use node::{CameraPoses, NodeError, NodeStats, SurfaceNode, SurfaceNodeConfig};
+pub use hist::Histogram;
+pub use mesh::{chunk_of, ChunkKey, ChunkMesh, ChunkModel, MeshCache, MeshUpdate, TriMesh, CHUNK_BLOCKS};
+pub use node::{CameraPoses, DeltaError, NodeError, NodeStats, SurfaceNode, SurfaceNodeConfig};
 pub use recon::{Reconstructor, ReconstructorConfig};

@@ -8,19 +8,37 @@
 //! - **Camera in, latest pattern**: camera images (`Image` messages) are read with a
 //!   [`LatestReader`], skipping images when the node is busy. An image's pose comes from a
 //!   [`CameraPoses`] lookup by stamp (local synchronization is the fusion stage's job).
-//! - **Mesh out, latest pattern**: every [`SurfaceNodeConfig::publish_interval`] the node
-//!   re-meshes the changed blocks and publishes the current mesh as one `Bytes` wire message
-//!   holding a binary PLY (stamp = the newest range stamp it contains) on a [`Writer`];
-//!   viewers read it with a `LatestReader` and always get the newest mesh.
+//! - **Mesh out, deltas, fifo pattern**: every [`SurfaceNodeConfig::publish_interval`] (after
+//!   an integration step) the node re-meshes the changed blocks and publishes each chunk whose
+//!   mesh changed as one `MeshChunk` wire message (its complete triangles, or a removal) on a
+//!   [`Writer`]; stamp = the newest range stamp integrated. Consumers read them with a
+//!   [`FifoReader`] into a [`ChunkModel`]. The cost of a publication follows what changed, and
+//!   every entry is bounded by one chunk ([`max_chunk_message`]), so no model is too large.
+//! - **Late joiners**: besides the deltas, the node re-sends the chunks of the whole model in
+//!   key order, [`SurfaceNodeConfig::refresh_per_second`] chunks per second (flag `refresh`):
+//!   a consumer that attaches late holds the complete model after one cycle
+//!   (`chunks / refresh_per_second` seconds), plus the deltas since it attached.
+//! - **Backpressure**: deltas are loaned with [`Writer::loan_lossless`]: when a fifo reader
+//!   (the recorder) is half a ring behind, the node keeps the changed chunks pending (one entry
+//!   per chunk however often it changes) and sends them at the next turn, instead of
+//!   overwriting entries the reader has not taken.
 
+use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{CameraModel, Pose, Stamp, SyncKind};
-use syncscan_shm::{FifoOptions, FifoReader, LatestReader, ReaderOptions, Writer, WriterOptions};
+use syncscan_shm::{FifoOptions, FifoReader, LatestReader, LoanError, ReaderOptions, Writer, WriterOptions};
 
-use super::ply;
+use super::hist::Histogram;
+use super::mesh::{ChunkKey, ChunkModel, MAX_CHUNK_TRIANGLES, MAX_CHUNK_VERTICES};
 use super::recon::{Reconstructor, ReconstructorConfig};
+
+/// The encoded length of the largest possible chunk message: the least slot capacity of the
+/// mesh buffer.
+pub fn max_chunk_message() -> usize {
+    (wire::HEADER_LEN + wire::mesh_chunk::payload_len(MAX_CHUNK_VERTICES, MAX_CHUNK_TRIANGLES)).next_multiple_of(8)
+}
 
 /// Why the node failed.
 #[derive(Debug, thiserror::Error)]
@@ -80,26 +98,32 @@ pub struct SurfaceNodeConfig {
     pub points_topic: String,
     /// Topic of the camera images, if any.
     pub camera_topic: Option<String>,
-    /// Topic of the mesh output.
+    /// Topic of the mesh deltas (`MeshChunk` messages).
     pub mesh_topic: String,
-    /// Slot capacity of the mesh buffer, bytes (the largest mesh it can publish).
+    /// Slot capacity of the mesh buffer, bytes; raised to [`max_chunk_message`] if smaller.
     pub mesh_capacity: usize,
+    /// Slots of the mesh buffer.
+    pub mesh_slots: u32,
     /// Least time between two mesh publications.
     pub publish_interval: Duration,
+    /// Unchanged chunks re-sent per second for late joiners (0: none).
+    pub refresh_per_second: f64,
     /// The reconstruction.
     pub recon: ReconstructorConfig,
 }
 
 impl SurfaceNodeConfig {
-    /// Topics `<prefix>.points`, `<prefix>.mesh` (no camera), 64 MiB mesh slots, 100 ms
-    /// between publications.
+    /// Topics `<prefix>.points`, `<prefix>.mesh` (no camera), slots of one chunk, 32 of them,
+    /// 50 ms between publications, 20 chunks re-sent per second.
     pub fn new(prefix: &str, voxel_size: f32) -> SurfaceNodeConfig {
         SurfaceNodeConfig {
             points_topic: format!("{prefix}.points"),
             camera_topic: None,
             mesh_topic: format!("{prefix}.mesh"),
-            mesh_capacity: 64 << 20,
-            publish_interval: Duration::from_millis(100),
+            mesh_capacity: max_chunk_message(),
+            mesh_slots: 32,
+            publish_interval: Duration::from_millis(50),
+            refresh_per_second: 20.0,
             recon: ReconstructorConfig::new(voxel_size),
         }
     }
@@ -116,14 +140,33 @@ pub struct NodeStats {
     pub dropped: u64,
     /// Camera images integrated.
     pub images: u64,
-    /// Meshes published.
+    /// Publications (turns that sent at least one delta).
     pub published: u64,
-    /// Meshes too large for a slot (not published).
+    /// Delta entries sent (changes, removals and refreshes).
+    pub deltas: u64,
+    /// Of [`deltas`](Self::deltas): removals of chunks that lost their surface.
+    pub removals: u64,
+    /// Of [`deltas`](Self::deltas): re-sends of unchanged chunks for late joiners.
+    pub refreshes: u64,
+    /// Bytes of all delta entries.
+    pub delta_bytes: u64,
+    /// Chunks too large for a slot (not published; 0 by construction of the capacity).
     pub too_large: u64,
-    /// Stamp of the newest range frame in the last published mesh.
+    /// Turns that left chunks pending because a fifo reader was behind.
+    pub backpressure: u64,
+    /// Changed chunks not yet published.
+    pub pending: usize,
+    /// Chunks with a surface.
+    pub chunks: usize,
+    /// Stamp of the newest range frame in the last publication.
     pub published_stamp: Option<Stamp>,
-    /// Triangles of the last published mesh.
+    /// Triangles of the current mesh.
     pub triangles: usize,
+}
+
+enum Sent {
+    Ok,
+    Behind,
 }
 
 /// The surface reconstruction process; see the [module docs](self).
@@ -139,6 +182,16 @@ pub struct SurfaceNode {
     dirty: bool,
     stats: NodeStats,
     seq: u64,
+    pending: BTreeSet<ChunkKey>,
+    refresh_cursor: Option<ChunkKey>,
+    refresh_budget: f64,
+    /// Stamps of range frames integrated since the last mesh update.
+    integrated: Vec<Stamp>,
+    /// Stamps of frames whose update has deltas not published yet.
+    awaiting: Vec<Stamp>,
+    /// Stamps of frames whose first delta has been published (drained by the caller).
+    delivered: Vec<Stamp>,
+    delta_sizes: Histogram,
 }
 
 impl std::fmt::Debug for SurfaceNode {
@@ -155,9 +208,15 @@ impl SurfaceNode {
     /// [`syncscan_shm::wait_for_segment`]).
     pub fn open(cfg: SurfaceNodeConfig) -> Result<SurfaceNode, NodeError> {
         let rec = Reconstructor::new(cfg.recon.clone())?;
+        if !(cfg.refresh_per_second.is_finite() && cfg.refresh_per_second >= 0.0) {
+            return Err(NodeError::Publish(format!(
+                "refresh_per_second {} must be finite and not negative",
+                cfg.refresh_per_second
+            )));
+        }
         let mesh = WriterOptions::new(&cfg.mesh_topic)
-            .slots(4)
-            .capacity(cfg.mesh_capacity)
+            .slots(cfg.mesh_slots.max(2))
+            .capacity(cfg.mesh_capacity.max(max_chunk_message()))
             .create()
             .map_err(|source| NodeError::Writer {
                 topic: cfg.mesh_topic.clone(),
@@ -180,6 +239,13 @@ impl SurfaceNode {
             dirty: false,
             stats: NodeStats::default(),
             seq: 0,
+            pending: BTreeSet::new(),
+            refresh_cursor: None,
+            refresh_budget: 0.0,
+            integrated: Vec::new(),
+            awaiting: Vec::new(),
+            delivered: Vec::new(),
+            delta_sizes: Histogram::new(),
         })
     }
 
@@ -208,13 +274,29 @@ impl SurfaceNode {
     pub fn stats(&self) -> NodeStats {
         NodeStats {
             dropped: self.points.dropped(),
+            pending: self.pending.len(),
+            chunks: self.rec.mesh_cache().chunk_count(),
+            triangles: self.rec.mesh_cache().triangle_count(),
             ..self.stats
         }
     }
 
+    /// The sizes of the delta entries sent, bytes.
+    pub fn delta_sizes(&self) -> &Histogram {
+        &self.delta_sizes
+    }
+
+    /// The acquisition stamps of the range frames whose first delta was published since the
+    /// last call (for the mesh lag: publication time minus stamp). A frame that changed no
+    /// chunk has no delta and never appears.
+    pub fn take_delivered(&mut self) -> Vec<Stamp> {
+        std::mem::take(&mut self.delivered)
+    }
+
     /// One turn of the loop: waits up to `timeout` for range data, integrates every range frame
-    /// available, the newest camera image if it is new, and publishes the mesh if the interval
-    /// has passed and the model changed. Returns whether a mesh was published.
+    /// available, the newest camera image if it is new, and publishes the changed chunks if the
+    /// interval has passed and the model changed (and re-sends some unchanged ones). Returns
+    /// whether a delta was published.
     pub fn step(&mut self, timeout: Duration) -> Result<bool, NodeError> {
         let recv = |topic: &str, source| NodeError::Recv {
             topic: topic.to_string(),
@@ -248,9 +330,8 @@ impl SurfaceNode {
         let due = self
             .last_publish
             .is_none_or(|t| t.elapsed() >= self.cfg.publish_interval);
-        if due && self.dirty {
-            self.publish()?;
-            return Ok(true);
+        if due && (self.dirty || !self.pending.is_empty() || self.cfg.refresh_per_second > 0.0) {
+            return self.publish();
         }
         Ok(false)
     }
@@ -269,49 +350,151 @@ impl SurfaceNode {
                 self.rec.integrate_points(batch);
                 self.stats.frames += 1;
                 self.newest_stamp = Some(self.newest_stamp.map_or(h.meta.stamp, |s| s.max(h.meta.stamp)));
+                self.integrated.push(h.meta.stamp);
                 self.dirty = true;
             }
             _ => self.stats.skipped += 1,
         }
     }
 
-    /// Re-meshes and publishes the current mesh now.
-    pub fn publish(&mut self) -> Result<(), NodeError> {
-        self.rec.update_mesh();
-        let mesh = self.rec.mesh();
-        let bytes = ply::to_binary(&mesh, &self.rec.ply_comments());
+    /// Re-meshes the changed blocks and publishes the changed chunks now (those a lagging fifo
+    /// reader has no room for stay pending), then re-sends unchanged chunks as the refresh rate
+    /// allows. Returns whether a delta was published.
+    pub fn publish(&mut self) -> Result<bool, NodeError> {
+        let now = Instant::now();
+        let dt = self.last_publish.map_or(0.0, |t| now.duration_since(t).as_secs_f64());
+        self.last_publish = Some(now);
+        if self.dirty {
+            self.dirty = false;
+            self.rec.update_mesh();
+            let changed = self.rec.take_dirty_chunks();
+            let frames = std::mem::take(&mut self.integrated);
+            if changed.is_empty() && self.pending.is_empty() {
+                // Nothing visible changed: these frames have no delta.
+            } else {
+                self.awaiting.extend(frames);
+            }
+            self.pending.extend(changed);
+        }
+        let mut sent_any = false;
+        let mut behind = false;
+        while let Some(c) = self.pending.pop_first() {
+            match self.send(c, false)? {
+                Sent::Ok => {
+                    if !sent_any {
+                        sent_any = true;
+                        self.delivered.append(&mut self.awaiting);
+                    }
+                }
+                Sent::Behind => {
+                    self.pending.insert(c);
+                    self.stats.backpressure += 1;
+                    behind = true;
+                    break;
+                }
+            }
+        }
+        // The rolling refresh, at a bounded rate (a budget that does not pile up while the
+        // node is busy or a reader is behind).
+        let rate = self.cfg.refresh_per_second;
+        self.refresh_budget = (self.refresh_budget + dt * rate).min(rate.max(1.0));
+        if !behind && self.refresh_budget >= 1.0 {
+            let n = self.refresh_budget as usize;
+            let keys = self.rec.mesh_cache().chunks_after(self.refresh_cursor, n);
+            for c in keys {
+                match self.send(c, true)? {
+                    Sent::Ok => {
+                        sent_any = true;
+                        self.refresh_budget -= 1.0;
+                        self.refresh_cursor = Some(c);
+                    }
+                    Sent::Behind => break,
+                }
+            }
+        }
+        if sent_any {
+            self.stats.published += 1;
+            self.stats.published_stamp = self.newest_stamp;
+        }
+        Ok(sent_any)
+    }
+
+    /// Publishes until no changed chunk is pending (every integrated frame re-meshed), for at
+    /// most `timeout`. Returns whether nothing is left pending.
+    pub fn flush(&mut self, timeout: Duration) -> Result<bool, NodeError> {
+        let until = Instant::now() + timeout;
+        self.dirty |= !self.integrated.is_empty();
+        loop {
+            self.publish()?;
+            if self.pending.is_empty() || Instant::now() >= until {
+                return Ok(self.pending.is_empty());
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    fn send(&mut self, c: ChunkKey, refresh: bool) -> Result<Sent, NodeError> {
+        let chunk = self.rec.mesh_cache().chunk_mesh(c);
+        let msg = Message::MeshChunk(chunk.view(c, refresh));
+        let len = msg.encoded_len();
+        if len > self.mesh.capacity() {
+            self.stats.too_large += 1;
+            return Ok(Sent::Ok);
+        }
         let stamp = self.newest_stamp.unwrap_or(Stamp::from_nanos(0));
-        let msg = Message::Bytes(&bytes);
         let meta = Meta {
             sensor_id: 0,
             sequence: self.seq,
             stamp,
             sync: SyncKind::Unsynced,
         };
-        self.last_publish = Some(Instant::now());
-        self.dirty = false;
-        if msg.encoded_len() > self.mesh.capacity() {
-            self.stats.too_large += 1;
-            return Ok(());
-        }
-        let mut loan = self.mesh.loan().map_err(|e| NodeError::Publish(e.to_string()))?;
+        let mut loan = match self.mesh.loan_lossless() {
+            Ok(l) => l,
+            Err(LoanError::FifoReaderBehind { .. } | LoanError::AllSlotsLeased { .. }) => return Ok(Sent::Behind),
+            Err(e) => return Err(NodeError::Publish(e.to_string())),
+        };
         let n = wire::encode(&msg, &meta, loan.buf_mut()).map_err(|e| NodeError::Publish(e.to_string()))?;
         loan.publish(n, stamp).map_err(|e| NodeError::Publish(e.to_string()))?;
         self.seq += 1;
-        self.stats.published += 1;
-        self.stats.published_stamp = Some(stamp);
-        self.stats.triangles = mesh.triangles.len();
-        Ok(())
+        self.stats.deltas += 1;
+        self.stats.delta_bytes += n as u64;
+        self.stats.removals += chunk.triangles.is_empty() as u64;
+        self.stats.refreshes += refresh as u64;
+        self.delta_sizes.record(n as u64);
+        Ok(Sent::Ok)
     }
 }
 
-/// Decodes a mesh entry published by a [`SurfaceNode`] (a `Bytes` message holding a PLY).
-pub fn decode_mesh(entry: &[u8]) -> Result<(Stamp, ply::PlyData), String> {
-    let aligned = wire::AlignedBuf::from_bytes(entry);
-    match wire::decode(aligned.as_slice()) {
-        Ok((h, Message::Bytes(b))) => ply::parse(b).map(|d| (h.meta.stamp, d)).map_err(|e| e.to_string()),
-        Ok((h, _)) => Err(format!("expected a bytes message, got {}", h.msg_type.name())),
-        Err(e) => Err(e.to_string()),
+/// Why a mesh delta entry could not be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DeltaError {
+    /// The entry is not a valid wire message (truncated, absurd chunk key, index out of range).
+    #[error("mesh delta: {0}")]
+    Decode(#[from] wire::DecodeError),
+    /// The entry is a valid message of another type.
+    #[error("mesh delta: expected a mesh_chunk message, got {0}")]
+    NotAChunk(&'static str),
+}
+
+impl ChunkModel {
+    /// Decodes one entry of a mesh delta stream and applies it; returns its stamp and chunk
+    /// key. A bad entry changes nothing.
+    pub fn apply_entry(&mut self, entry: &[u8]) -> Result<(Stamp, ChunkKey), DeltaError> {
+        let owned;
+        let bytes = if entry.as_ptr().align_offset(wire::ALIGN) == 0 {
+            entry
+        } else {
+            owned = wire::AlignedBuf::from_bytes(entry);
+            owned.as_slice()
+        };
+        match wire::decode(bytes)? {
+            (h, Message::MeshChunk(c)) => {
+                self.apply(&c);
+                Ok((h.meta.stamp, c.key))
+            }
+            (h, _) => Err(DeltaError::NotAChunk(h.msg_type.name())),
+        }
     }
 }
 
@@ -320,25 +503,38 @@ mod tests {
     use super::*;
     use syncscan_core::PointBatchView;
 
-    /// A writer of point batches, the node between, and a latest reader of meshes: the mesh
-    /// arrives and holds the wall.
-    #[test]
-    fn points_in_mesh_out_over_shared_memory() {
-        let prefix = format!("surface-test-{}", std::process::id());
-        let mut cfg = SurfaceNodeConfig::new(&prefix, 0.01);
-        cfg.mesh_capacity = 8 << 20;
-        cfg.publish_interval = Duration::ZERO;
-        let mut writer = WriterOptions::new(&cfg.points_topic)
-            .slots(32)
-            .capacity(1 << 20)
-            .create()
-            .unwrap();
-        let mut node = SurfaceNode::open(cfg.clone()).unwrap();
-        let mut viewer = LatestReader::open(&cfg.mesh_topic, ReaderOptions::default()).unwrap();
-        // A wall at x = 1 seen from the origin, as 20 stripes of 100 points.
-        for k in 0..20 {
+    struct Rig {
+        writer: Writer,
+        node: SurfaceNode,
+        cfg: SurfaceNodeConfig,
+        seq: u64,
+    }
+
+    impl Rig {
+        fn new(what: &str, refresh_per_second: f64) -> Rig {
+            let prefix = format!("test-{what}-{}", std::process::id());
+            let mut cfg = SurfaceNodeConfig::new(&prefix, 0.01);
+            cfg.publish_interval = Duration::ZERO;
+            cfg.refresh_per_second = refresh_per_second;
+            cfg.mesh_slots = 8;
+            let writer = WriterOptions::new(&cfg.points_topic)
+                .slots(32)
+                .capacity(1 << 20)
+                .create()
+                .unwrap();
+            let node = SurfaceNode::open(cfg.clone()).unwrap();
+            Rig { writer, node, cfg, seq: 0 }
+        }
+
+        /// A stripe of 100 points on a wavy surface near x = 1 + 0.2 k / 20, seen from the
+        /// origin: each stripe changes a few chunks, and the model spans many.
+        fn stripe(&mut self, k: u64) {
             let pts: Vec<[f32; 3]> = (0..100)
-                .map(|j| [1.0, -0.25 + j as f32 * 0.005, -0.1 + k as f32 * 0.01])
+                .map(|j| {
+                    let y = -0.3 + j as f32 * 0.006;
+                    let z = -0.4 + (k % 40) as f32 * 0.02;
+                    [1.0 + 0.05 * (y * 9.0).sin() + 0.001 * (k / 40) as f32, y, z]
+                })
                 .collect();
             let msg = Message::PointBatch(PointBatchView {
                 origin: [0.0; 3],
@@ -346,30 +542,133 @@ mod tests {
             });
             let meta = Meta {
                 sensor_id: 1,
-                sequence: k,
-                stamp: Stamp::from_nanos(k as i64 * 1000),
+                sequence: self.seq,
+                stamp: Stamp::from_nanos(self.seq as i64 * 1000),
                 sync: SyncKind::HSynced,
             };
-            let mut loan = writer.loan().unwrap();
+            self.seq += 1;
+            let mut loan = self.writer.loan().unwrap();
             let n = wire::encode(&msg, &meta, loan.buf_mut()).unwrap();
             loan.publish(n, meta.stamp).unwrap();
         }
-        let mut published = false;
-        for _ in 0..50 {
-            published |= node.step(Duration::from_millis(20)).unwrap();
-            if node.stats().frames == 20 && published {
-                break;
+
+        /// Feeds `n` stripes, one node step after each, handing every delta to `viewers`.
+        fn run(&mut self, from: u64, n: u64, viewers: &mut [(&mut FifoReader, &mut ChunkModel)]) {
+            for k in from..from + n {
+                self.stripe(k);
+                self.node.step(Duration::from_millis(50)).unwrap();
+                drain(viewers);
             }
         }
-        let st = node.stats();
-        assert_eq!((st.frames, st.skipped, st.dropped), (20, 0, 0), "{st:?}");
-        assert!(published && st.triangles > 0);
-        let lease = viewer.latest().unwrap().expect("a mesh was published");
-        let (stamp, data) = decode_mesh(lease.bytes()).unwrap();
-        assert_eq!(stamp, Stamp::from_nanos(19_000));
-        assert_eq!(data.mesh.triangles.len(), st.triangles);
-        assert_eq!(data.voxel_size(), Some(0.01));
-        assert!(data.mesh.positions.iter().all(|p| (p[0] - 1.0).abs() < 0.01));
-        assert!(decode_mesh(b"garbage").is_err());
+    }
+
+    fn drain(viewers: &mut [(&mut FifoReader, &mut ChunkModel)]) {
+        for (r, m) in viewers.iter_mut() {
+            while let Some(e) = r.try_next().unwrap() {
+                m.apply_entry(e.bytes()).unwrap();
+            }
+        }
+    }
+
+    impl Drop for Rig {
+        fn drop(&mut self) {
+            let _ = syncscan_shm::admin::remove(&self.cfg.points_topic);
+            let _ = syncscan_shm::admin::remove(&self.cfg.mesh_topic);
+        }
+    }
+
+    /// The delta stream replayed into an empty model gives exactly the node's mesh, the one
+    /// written as PLY at exit (same vertices, same triangles, same order).
+    #[test]
+    fn deltas_replayed_into_an_empty_model_give_the_exit_mesh() {
+        let mut rig = Rig::new("delta-replay", 0.0);
+        let mut r = FifoReader::open(&rig.cfg.mesh_topic, FifoOptions::default()).unwrap();
+        let mut model = ChunkModel::new();
+        rig.run(0, 120, &mut [(&mut r, &mut model)]);
+        assert!(rig.node.flush(Duration::from_secs(5)).unwrap());
+        drain(&mut [(&mut r, &mut model)]);
+        let st = rig.node.stats();
+        assert_eq!((st.frames, st.skipped, st.dropped, st.too_large), (120, 0, 0, 0), "{st:?}");
+        let exit = rig.node.reconstructor().mesh();
+        assert!(exit.triangles.len() > 1000 && st.chunks > 4, "{st:?}");
+        assert_eq!(model.assemble(), exit);
+        // Through the PLY file format as well.
+        let ply = super::super::ply::parse(&super::super::ply::to_binary(&exit, &[])).unwrap();
+        assert_eq!(model.assemble().triangles, ply.mesh.triangles);
+        assert_eq!(model.assemble().positions, ply.mesh.positions);
+        // Deltas were sent for changes only, each bounded by a chunk, and every frame's lag is
+        // known.
+        assert!(st.deltas > st.chunks as u64 && st.refreshes == 0, "{st:?}");
+        assert_eq!(rig.node.take_delivered().len(), 120);
+        assert!(rig.node.delta_sizes().max().unwrap() < max_chunk_message() as u64);
+    }
+
+    /// A viewer that attaches after K steps holds, one refresh cycle later, the same model as
+    /// one that watched from the start.
+    #[test]
+    fn a_late_viewer_reconstructs_the_same_model() {
+        let mut rig = Rig::new("delta-late", 1000.0);
+        let mut early_r = FifoReader::open(&rig.cfg.mesh_topic, FifoOptions::default()).unwrap();
+        let mut early = ChunkModel::new();
+        rig.run(0, 80, &mut [(&mut early_r, &mut early)]);
+        let chunks = rig.node.stats().chunks;
+        assert!(chunks > 4);
+        let mut late_r = FifoReader::open(&rig.cfg.mesh_topic, FifoOptions::default()).unwrap();
+        let mut late = ChunkModel::new();
+        // The refresh budget caps at one second's worth per turn: steps of at least 1 ms
+        // re-send every chunk within a few turns; more stripes change some chunks meanwhile.
+        rig.run(80, 40, &mut [(&mut early_r, &mut early), (&mut late_r, &mut late)]);
+        for _ in 0..5 {
+            std::thread::sleep(Duration::from_millis(5));
+            rig.node.step(Duration::ZERO).unwrap();
+            drain(&mut [(&mut early_r, &mut early), (&mut late_r, &mut late)]);
+        }
+        let st = rig.node.stats();
+        assert!(st.refreshes >= chunks as u64, "{st:?}");
+        assert_eq!(late.chunk_count(), st.chunks);
+        assert_eq!(late.assemble(), early.assemble());
+        assert_eq!(early.assemble(), rig.node.reconstructor().mesh());
+    }
+
+    /// A chunk at absurd coordinates, a truncated delta, another message type: clear errors,
+    /// the model unchanged, and the next good delta applies.
+    #[test]
+    fn bad_deltas_are_errors_and_lose_nothing_else() {
+        let mut model = ChunkModel::new();
+        let meta = Meta {
+            sensor_id: 0,
+            sequence: 0,
+            stamp: Stamp::from_nanos(5),
+            sync: SyncKind::Unsynced,
+        };
+        let keys = [1u64, 2, 3];
+        let pos = [[0.0f32; 3], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]];
+        let col = [[9u8; 3]; 3];
+        let tri = [[0u32, 1, 2]];
+        let chunk = wire::MeshChunkView {
+            key: [1, 2, 3],
+            refresh: false,
+            weld_keys: &keys,
+            positions: &pos,
+            colors: &col,
+            triangles: &tri,
+        };
+        let good = wire::encode_to_buf(&Message::MeshChunk(chunk), &meta).unwrap();
+        let mut far = good.clone();
+        far.as_mut_slice()[wire::HEADER_LEN..wire::HEADER_LEN + 4].copy_from_slice(&(1i32 << 28).to_le_bytes());
+        let e = model.apply_entry(far.as_slice()).unwrap_err();
+        assert!(e.to_string().contains("mesh chunk key"), "{e}");
+        let cut = &good.as_slice()[..good.as_slice().len() - 16];
+        let e = model.apply_entry(cut).unwrap_err();
+        assert!(e.to_string().contains("truncated"), "{e}");
+        let other = wire::encode_to_buf(&Message::Bytes(b"x"), &meta).unwrap();
+        assert_eq!(model.apply_entry(other.as_slice()), Err(DeltaError::NotAChunk("bytes")));
+        assert_eq!(model.chunk_count(), 0);
+        assert_eq!(model.apply_entry(good.as_slice()), Ok((Stamp::from_nanos(5), [1, 2, 3])));
+        assert_eq!((model.chunk_count(), model.triangle_count()), (1, 1));
+        let gone =
+            wire::encode_to_buf(&Message::MeshChunk(wire::MeshChunkView::removal([1, 2, 3])), &meta).unwrap();
+        model.apply_entry(gone.as_slice()).unwrap();
+        assert_eq!((model.chunk_count(), model.triangle_count()), (0, 0));
     }
 }

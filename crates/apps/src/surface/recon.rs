@@ -89,6 +89,12 @@ impl Reconstructor {
         self.cache.update(&mut self.grid)
     }
 
+    /// The chunks whose mesh changed since the last call (see
+    /// [`MeshCache::take_dirty_chunks`]).
+    pub fn take_dirty_chunks(&mut self) -> Vec<super::mesh::ChunkKey> {
+        self.cache.take_dirty_chunks()
+    }
+
     /// The current mesh (as of the last [`update_mesh`](Self::update_mesh)).
     pub fn mesh(&self) -> TriMesh {
         self.cache.assemble()
