@@ -606,7 +606,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         }
     }
     let mut default_slots = 16u32;
-    let mut mesh_capacity = 64usize << 20;
+    let mut mesh_capacity = 4usize << 20;
     if let Some(b) = &raw.buffers {
         if let Some(s) = &b.slots {
             default_slots = positive_int(cx, s, "buffers.slots", syncscan_shm::MAX_SLOTS as i64)?;
@@ -1005,7 +1005,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             None => match node {
                 NodeKind::View => 200,
                 NodeKind::Explore | NodeKind::Recognize => 500,
-                NodeKind::Surface => 500,
+                NodeKind::Surface => 50,
             },
         };
         let restarts = match &a.restarts {

@@ -245,7 +245,12 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
     }
     // The recorder.
     if let Some(rec) = &p.record {
-        let topics: Vec<String> = rec.topics.iter().map(|t| format!("{}.{t}", o.prefix)).collect();
+        let mut topics: Vec<String> = rec.topics.iter().map(|t| format!("{}.{t}", o.prefix)).collect();
+        // The mesh deltas of a surface app (a `foxglove.SceneUpdate` channel), last: the
+        // capture waits for the app to create the buffer once the sensor readers are attached.
+        if p.apps.iter().any(|a| a.node == NodeKind::Surface) {
+            topics.push(format!("{}.mesh", o.prefix));
+        }
         let mcap = files.dir.join(&rec.out);
         let launch = if o.in_process {
             let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));

@@ -10,6 +10,10 @@
 //!   images as `foxglove.RawImage`, point batches as `foxglove.PointCloud` in `world`.
 //! - `/T/range`: range images as a `32FC1` `foxglove.RawImage` (metres, NaN = invalid).
 //! - `/tf`: poses as `foxglove.FrameTransform` (parent `world`, child = the sensor name).
+//! - `/T` for mesh deltas (`MeshChunk` messages): `foxglove.SceneUpdate` in `world`, one
+//!   entity per chunk (id `chunk X,Y,Z`, one `TriangleListPrimitive` with vertex colours) that
+//!   each delta replaces, and a `SceneEntityDeletion` for a chunk that lost its surface: the
+//!   model grows on screen live and in a replay.
 //!
 //! Foxglove timestamps are unsigned: an acquisition stamp before the epoch is written as 0.
 
@@ -19,11 +23,11 @@ use std::sync::{Arc, Mutex, OnceLock};
 use foxglove::bytes::Bytes;
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{
-    FrameTransform, PackedElementField, PointCloud, Pose as FxPose, PoseInFrame, Quaternion, RawImage, Timestamp,
-    Vector3,
+    scene_entity_deletion, Color, FrameTransform, PackedElementField, Point3, PointCloud, Pose as FxPose, PoseInFrame,
+    Quaternion, RawImage, SceneEntity, SceneEntityDeletion, SceneUpdate, Timestamp, TriangleListPrimitive, Vector3,
 };
 use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel};
-use syncscan_core::wire::{self, Message};
+use syncscan_core::wire::{self, Message, MeshChunkView};
 use syncscan_core::{range, PixelFormat, Pose, SensorInfo, SensorModel, Stamp};
 
 use crate::RecordError;
@@ -64,6 +68,7 @@ struct TopicChannels {
     range_image: OnceLock<Channel<RawImage>>,
     image: OnceLock<Channel<RawImage>>,
     pose: OnceLock<Channel<PoseInFrame>>,
+    scene: OnceLock<Channel<SceneUpdate>>,
     stats: Mutex<TopicStats>,
     scratch: Mutex<Vec<[f32; 3]>>,
 }
@@ -243,6 +248,11 @@ impl Logger {
                             .get_or_init(|| self.typed(&main_name(topic)))
                             .log_with_meta(&cloud, meta);
                     }
+                    Message::MeshChunk(chunk) => {
+                        ch.scene
+                            .get_or_init(|| self.typed(&main_name(topic)))
+                            .log_with_meta(&scene_update(stamp, &chunk), meta);
+                    }
                     // Sync pulses, opaque bytes and future kinds are kept raw only.
                     _ => {}
                 }
@@ -290,6 +300,7 @@ impl Logger {
             range_image: OnceLock::new(),
             image: OnceLock::new(),
             pose: OnceLock::new(),
+            scene: OnceLock::new(),
             stats: Mutex::new(TopicStats::default()),
             scratch: Mutex::new(Vec::new()),
         });
@@ -365,5 +376,69 @@ fn point_cloud(stamp: Timestamp, frame_id: String, pose: Option<FxPose>, points:
         point_stride: 12,
         fields: vec![field("x", 0), field("y", 4), field("z", 8)],
         data: Bytes::from(data),
+    }
+}
+
+/// The Foxglove entity id of a mesh chunk.
+pub fn chunk_entity_id(key: [i32; 3]) -> String {
+    format!("chunk {},{},{}", key[0], key[1], key[2])
+}
+
+/// A mesh delta as a `foxglove.SceneUpdate`: the chunk's entity (replacing the previous one of
+/// the same id), or its deletion.
+pub fn scene_update(stamp: Timestamp, chunk: &MeshChunkView<'_>) -> SceneUpdate {
+    let id = chunk_entity_id(chunk.key);
+    if chunk.is_removal() {
+        return SceneUpdate {
+            deletions: vec![SceneEntityDeletion {
+                timestamp: Some(stamp),
+                r#type: scene_entity_deletion::Type::MatchingId as i32,
+                id,
+            }],
+            entities: Vec::new(),
+        };
+    }
+    let tri = TriangleListPrimitive {
+        pose: Some(FxPose {
+            position: Some(Vector3 { x: 0.0, y: 0.0, z: 0.0 }),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
+        }),
+        points: chunk
+            .positions
+            .iter()
+            .map(|p| Point3 {
+                x: p[0] as f64,
+                y: p[1] as f64,
+                z: p[2] as f64,
+            })
+            .collect(),
+        color: None,
+        colors: chunk
+            .colors
+            .iter()
+            .map(|c| Color {
+                r: c[0] as f64 / 255.0,
+                g: c[1] as f64 / 255.0,
+                b: c[2] as f64 / 255.0,
+                a: 1.0,
+            })
+            .collect(),
+        indices: chunk.triangles.iter().flatten().copied().collect(),
+    };
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: WORLD_FRAME.into(),
+            id,
+            frame_locked: false,
+            triangles: vec![tri],
+            ..Default::default()
+        }],
     }
 }

@@ -8,7 +8,8 @@
 //!   (through the stream's [`SensorInfo`](syncscan_core::SensorInfo) `RangeModel`) and a `32FC1`
 //!   `foxglove.RawImage`; poses become `foxglove.FrameTransform` (on `/tf`, parent `world`) and
 //!   `foxglove.PoseInFrame`; images `foxglove.RawImage`; point batches `foxglove.PointCloud` in
-//!   `world`. Every entry is also kept unchanged on `syncscan/<topic>` (encoding
+//!   `world`; mesh deltas `foxglove.SceneUpdate` (one entity per chunk, deleted when the chunk
+//!   loses its surface). Every entry is also kept unchanged on `syncscan/<topic>` (encoding
 //!   [`WIRE_ENCODING`]), which is what a replay publishes.
 //! - [`Recorder`] puts an MCAP file sink on a logger. Feed it in-process with
 //!   [`Recorder::log`], or from Multi-Buffers with [`Recorder::capture`] (a [`Capture`]: one

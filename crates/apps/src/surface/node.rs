@@ -113,7 +113,7 @@ pub struct SurfaceNodeConfig {
 }
 
 impl SurfaceNodeConfig {
-    /// Topics `<prefix>.points`, `<prefix>.mesh` (no camera), slots of one chunk, 32 of them,
+    /// Topics `<prefix>.points`, `<prefix>.mesh` (no camera), slots of one chunk, 16 of them,
     /// 50 ms between publications, 20 chunks re-sent per second.
     pub fn new(prefix: &str, voxel_size: f32) -> SurfaceNodeConfig {
         SurfaceNodeConfig {
@@ -121,7 +121,7 @@ impl SurfaceNodeConfig {
             camera_topic: None,
             mesh_topic: format!("{prefix}.mesh"),
             mesh_capacity: max_chunk_message(),
-            mesh_slots: 32,
+            mesh_slots: 16,
             publish_interval: Duration::from_millis(50),
             refresh_per_second: 20.0,
             recon: ReconstructorConfig::new(voxel_size),

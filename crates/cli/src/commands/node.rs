@@ -25,8 +25,9 @@ pub enum NodeCommand {
     /// The protocol bridge: every driver sensor of a pipeline file, in real time on the run's
     /// clock, into its Multi-Buffer; reports rate, entries and stamp errors per stream.
     Bridge(BridgeArgs),
-    /// Online surface reconstruction: range and pose streams fifo, the camera latest; the
-    /// current mesh on `<prefix>.mesh` (latest), a binary PLY on exit.
+    /// Online surface reconstruction: range and pose streams fifo, the camera latest; mesh
+    /// deltas (one `mesh_chunk` entry per changed chunk) on `<prefix>.mesh`, read fifo; a
+    /// binary PLY of the whole mesh on exit.
     Surface(SurfaceArgs),
     /// Exploration: the newest range frame (latest) into an occupancy map, next-best-view
     /// planning.
@@ -94,14 +95,15 @@ pub struct SurfaceArgs {
     /// Voxel edge, mm.
     #[arg(long, default_value_t = 4.0)]
     pub voxel_mm: f64,
-    /// Slot capacity of the mesh buffer, MiB.
-    #[arg(long, default_value_t = 64)]
+    /// Slot capacity of the mesh buffer, MiB (raised to the largest possible chunk, about
+    /// 3.2 MiB, if smaller).
+    #[arg(long, default_value_t = 4)]
     pub mesh_capacity_mib: usize,
     /// Write the final mesh here (binary PLY).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Least time between two mesh publications, ms.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 50)]
     pub publish_ms: u64,
     /// On stop, at most this many seconds are spent integrating what is still queued.
     #[arg(long, default_value_t = 5.0)]

@@ -208,13 +208,19 @@ pub struct InputStats {
     pub latency_p99_ns: Option<i64>,
     /// Largest.
     pub latency_max_ns: Option<i64>,
-    /// (global seconds of consumption, latency ms), at most one point per 50 ms.
+    /// (global seconds of consumption, latency ms), at most one point per 50 ms; in long runs
+    /// at most [`MAX_SERIES`] points (the spacing doubles each time the series fills up).
     pub latency_series: Vec<(f64, f64)>,
     #[serde(skip)]
     samples: Vec<i64>,
     #[serde(skip)]
     last_series_ns: Option<i64>,
+    #[serde(skip)]
+    series_step_ns: i64,
 }
+
+/// Most points of a latency series (its memory and the stats file stay bounded in long runs).
+pub const MAX_SERIES: usize = 4000;
 
 impl InputStats {
     /// Empty statistics for an input read with `pattern`.
@@ -232,9 +238,19 @@ impl InputStats {
         if self.samples.len() < MAX_SAMPLES {
             self.samples.push(lat);
         }
-        if self.last_series_ns.is_none_or(|t| now.0 - t >= 50_000_000) {
+        let step = self.series_step_ns.max(50_000_000);
+        if self.last_series_ns.is_none_or(|t| now.0 - t >= step) {
             self.last_series_ns = Some(now.0);
             self.latency_series.push((now.0 as f64 * 1e-9, lat as f64 * 1e-6));
+            if self.latency_series.len() >= MAX_SERIES {
+                // Keep every other point, and from now on half as many.
+                let mut k = 0;
+                self.latency_series.retain(|_| {
+                    k += 1;
+                    k % 2 == 1
+                });
+                self.series_step_ns = 2 * step;
+            }
         }
     }
 
@@ -320,6 +336,12 @@ impl StatsWriter {
             last: None,
             start: Instant::now(),
         }
+    }
+
+    /// Whether the next [`maybe_write`](Self::maybe_write) without `force` writes (a second has
+    /// passed): callers skip assembling the report otherwise.
+    pub fn due(&self) -> bool {
+        self.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
     }
 
     /// Writes `report` (with percentiles recomputed) if a second has passed or `force` (the final

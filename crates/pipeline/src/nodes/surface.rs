@@ -5,9 +5,14 @@
 //! the pose interpolated at the frame's stamp. The fused point batches go through the node's
 //! own Multi-Buffer `<prefix>.<app>.points` into a [`SurfaceNode`] (from `syncscan-apps`),
 //! which integrates them, colours the model from the camera read with the **latest** pattern,
-//! and publishes the current mesh on the latest-pattern output buffer `<prefix>.mesh`. On stop
-//! (or when every range stream has closed) the node drains its inputs, publishes a last mesh and
-//! writes it as binary PLY.
+//! and publishes mesh deltas (one `MeshChunk` entry per changed chunk, read with the **fifo**
+//! pattern) on `<prefix>.mesh`. On stop (or when every range stream has closed) the node drains
+//! its inputs, publishes the last deltas and writes the whole mesh as binary PLY.
+//!
+//! Its `extra` figures: `mesh_lag_p50_ms` / `_p99_ms` / `_max_ms` (from a range frame's stamp
+//! to the publication of the first delta of the update that integrated it), `deltas`,
+//! `delta_bytes_p99`, `too_large` (0: every entry is one chunk), and the node's resident memory
+//! over time (`rss_mb_over_time`, every 10 s).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -17,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use syncscan_apps::surface::node::{NodeStats, SurfaceNode, SurfaceNodeConfig};
-use syncscan_apps::surface::ply;
+use syncscan_apps::surface::{ply, Histogram};
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{PointBatchView, PoseSample, SensorModel, Stamp, SyncKind};
 use syncscan_fusion::{Fuser, FuserConfig, PoseTrack, TrackConfig};
@@ -170,6 +175,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     };
 
     let mut stats = StatsWriter::new(ctx.stats.clone());
+    let mut rss = RssSeries::default();
     let mut seq = 0u64;
     let mut pose_closed = false;
     loop {
@@ -267,8 +273,11 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
             done.store(true, Ordering::Release);
             break;
         }
-        report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges);
-        stats.maybe_write(&mut report, false)?;
+        if stats.due() {
+            rss.sample(ctx.clock.now());
+            report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges, &rss);
+            stats.maybe_write(&mut report, false)?;
+        }
         if got == 0 {
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -276,7 +285,8 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let result = recon
         .join()
         .unwrap_or_else(|_| Err(NodeError::App("the reconstruction thread panicked".into())));
-    report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges);
+    rss.sample(ctx.clock.now());
+    report.extra = extra(&shared.lock().unwrap_or_else(|p| p.into_inner()), &ranges, &rss);
     stats.maybe_write(&mut report, true)?;
     result?;
     Ok(report)
@@ -286,7 +296,55 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
 #[derive(Clone, Debug, Default)]
 struct RecState {
     stats: NodeStats,
-    mesh_lag: Vec<i64>,
+    /// Mesh lag, ns (constant memory however long the run).
+    mesh_lag: Histogram,
+    delta_bytes_p99: Option<u64>,
+    delta_bytes_max: Option<u64>,
+}
+
+/// The process's resident memory every 10 s (at most [`RssSeries::MAX`] points: the spacing
+/// doubles when it fills up).
+#[derive(Clone, Debug, Default)]
+struct RssSeries {
+    points: Vec<(f64, f64)>,
+    last: Option<i64>,
+    step_ns: i64,
+}
+
+impl RssSeries {
+    const MAX: usize = 720;
+
+    fn sample(&mut self, now: Stamp) {
+        let step = self.step_ns.max(10_000_000_000);
+        if self.last.is_some_and(|t| now.0 - t < step) {
+            return;
+        }
+        let Some(mb) = rss_mb() else { return };
+        self.last = Some(now.0);
+        self.points.push((now.0 as f64 * 1e-9, mb));
+        if self.points.len() >= Self::MAX {
+            let mut k = 0;
+            self.points.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            self.step_ns = 2 * step;
+        }
+    }
+}
+
+/// `VmRSS` of this process, MB (Linux; `None` elsewhere).
+fn rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
 }
 
 /// The reconstruction thread: integrates the fused frames, publishes meshes, and when `done`
@@ -301,18 +359,21 @@ fn reconstruct(
     out: Option<&std::path::Path>,
 ) -> Result<(), NodeError> {
     let app = |e: syncscan_apps::surface::node::NodeError| NodeError::App(e.to_string());
+    let report = |node: &mut SurfaceNode| {
+        let delivered = node.take_delivered();
+        let now = clock.now();
+        let mut st = shared.lock().unwrap_or_else(|p| p.into_inner());
+        for s in delivered {
+            st.mesh_lag.record((now.0 - s.0).max(0) as u64);
+        }
+        st.stats = node.stats();
+        st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
+        st.delta_bytes_max = node.delta_sizes().max();
+    };
     loop {
         let finishing = done.load(Ordering::Acquire);
-        if node.step(Duration::from_millis(20)).map_err(app)? {
-            if let Some(s) = node.stats().published_stamp {
-                shared
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .mesh_lag
-                    .push(clock.now().0 - s.0);
-            }
-        }
-        shared.lock().unwrap_or_else(|p| p.into_inner()).stats = node.stats();
+        node.step(Duration::from_millis(20)).map_err(app)?;
+        report(&mut node);
         if finishing {
             break;
         }
@@ -321,9 +382,11 @@ fn reconstruct(
     let target = published.load(Ordering::Acquire);
     while node.stats().frames + node.stats().skipped < target && Instant::now() < until {
         node.step(Duration::from_millis(50)).map_err(app)?;
+        report(&mut node);
     }
-    node.publish().map_err(app)?;
-    shared.lock().unwrap_or_else(|p| p.into_inner()).stats = node.stats();
+    node.flush(until.saturating_duration_since(Instant::now()).max(Duration::from_secs(1)))
+        .map_err(app)?;
+    report(&mut node);
     if let Some(out) = out {
         let rec = node.reconstructor();
         write_atomic(out, &ply::to_binary(&rec.mesh(), &rec.ply_comments()))?;
@@ -331,7 +394,7 @@ fn reconstruct(
     Ok(())
 }
 
-fn extra(rec: &RecState, ranges: &[RangeIn]) -> serde_json::Value {
+fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Value {
     let st = rec.stats;
     let mut fusion = BTreeMap::new();
     for r in ranges {
@@ -342,17 +405,28 @@ fn extra(rec: &RecState, ranges: &[RangeIn]) -> serde_json::Value {
             json!({"received": s.received, "fused": s.fused, "waited": s.waited, "dropped": drops}),
         );
     }
-    let mut lag = rec.mesh_lag.clone();
-    lag.sort_unstable();
+    let ms = |x: Option<u64>| x.map(|x| x as f64 * 1e-6);
     json!({
         "frames": st.frames,
         "images": st.images,
         "published": st.published,
         "triangles": st.triangles,
+        "chunks": st.chunks,
         "points_dropped": st.dropped,
+        "deltas": st.deltas,
+        "delta_removals": st.removals,
+        "delta_refreshes": st.refreshes,
+        "delta_bytes": st.delta_bytes,
+        "delta_bytes_p99": rec.delta_bytes_p99,
+        "delta_bytes_max": rec.delta_bytes_max,
+        "deltas_pending": st.pending,
+        "backpressure": st.backpressure,
         "too_large": st.too_large,
         "fusion": fusion,
-        "mesh_lag_p50_ms": lag.get(lag.len() / 2).map(|x| *x as f64 * 1e-6),
-        "mesh_lag_max_ms": lag.last().map(|x| *x as f64 * 1e-6),
+        "mesh_lag_p50_ms": ms(rec.mesh_lag.quantile(0.5)),
+        "mesh_lag_p99_ms": ms(rec.mesh_lag.quantile(0.99)),
+        "mesh_lag_max_ms": ms(rec.mesh_lag.max()),
+        "rss_mb": rss.points.last().map(|p| p.1),
+        "rss_mb_over_time": rss.points,
     })
 }

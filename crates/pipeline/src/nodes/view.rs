@@ -1,12 +1,13 @@
 //! `syncscan node view`: a viewer as its own process. It reads each input with its pattern
 //! (normally **latest**: the newest entry each turn, skipping the rest), measures the latency
-//! from acquisition to consumption, watches the mesh buffer if there is one, and prints a status
-//! line about once a second (rate and latency per stream, triangles of the newest mesh).
+//! from acquisition to consumption, follows the mesh deltas if there are any (fifo, into a
+//! [`ChunkModel`]: the model a live viewer shows), and prints a status line about once a second
+//! (rate and latency per stream, triangles and chunks of the model).
 
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use syncscan_core::wire;
+use syncscan_apps::surface::ChunkModel;
 use syncscan_shm::{FifoOptions, FifoReader, LatestReader, ReaderOptions, SyncReader};
 
 use super::{is_closed, InputStats, NodeCtx, NodeError, NodeReport, StatsWriter};
@@ -17,7 +18,7 @@ use crate::config::Pattern;
 pub struct ViewArgs {
     /// Inputs: stream name and pattern.
     pub inputs: Vec<(String, Pattern)>,
-    /// Also show the newest mesh of `<prefix>.mesh` (if it appears).
+    /// Also follow the mesh deltas of `<prefix>.mesh` (if it appears).
     pub mesh: bool,
     /// Time between two turns.
     pub interval: Duration,
@@ -66,10 +67,9 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         });
     }
     let mesh_topic = ctx.topic("mesh");
-    let mut mesh: Option<LatestReader> = None;
-    let mut mesh_seq = None;
-    let mut triangles = 0usize;
-    let mut meshes = 0u64;
+    let mut mesh: Option<FifoReader> = None;
+    let mut model = ChunkModel::new();
+    let (mut deltas, mut bad_deltas) = (0u64, 0u64);
     let mut stats = StatsWriter::new(ctx.stats.clone());
     let mut last_line = Instant::now();
     loop {
@@ -134,16 +134,17 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         }
         if args.mesh {
             if mesh.is_none() && syncscan_shm::wait_for_segment(&mesh_topic, Duration::ZERO).is_ok() {
-                mesh = LatestReader::open(&mesh_topic, ReaderOptions::default()).ok();
+                mesh = FifoReader::open(&mesh_topic, FifoOptions::default()).ok();
             }
             if let Some(m) = &mut mesh {
-                if let Ok(Some(l)) = m.latest() {
-                    if mesh_seq != Some(l.seq()) {
-                        mesh_seq = Some(l.seq());
-                        meshes += 1;
-                        let b = wire::AlignedBuf::from_bytes(l.bytes());
-                        if let Ok((_, wire::Message::Bytes(ply))) = wire::decode(b.as_slice()) {
-                            triangles = ply_faces(ply).unwrap_or(triangles);
+                // Every delta (a late start is healed by the node's rolling refresh); a bad one
+                // is counted and skipped.
+                while let Ok(Some(e)) = m.try_next() {
+                    deltas += 1;
+                    if let Err(err) = model.apply_entry(e.bytes()) {
+                        bad_deltas += 1;
+                        if bad_deltas <= 3 {
+                            eprintln!("view: {err}");
                         }
                     }
                 }
@@ -164,11 +165,21 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                 i.window = 0;
             }
             if args.mesh {
-                line.push_str(&format!("  mesh {triangles} tris"));
+                line.push_str(&format!(
+                    "  mesh {} tris in {} chunks",
+                    model.triangle_count(),
+                    model.chunk_count()
+                ));
             }
             eprintln!("{line}");
         }
-        report.extra = json!({"meshes_seen": meshes, "triangles": triangles});
+        report.extra = json!({
+            "deltas_seen": deltas,
+            "bad_deltas": bad_deltas,
+            "mesh_dropped": mesh.as_ref().map_or(0, |m| m.dropped()),
+            "triangles": model.triangle_count(),
+            "chunks": model.chunk_count(),
+        });
         stats.maybe_write(&mut report, finishing)?;
         if finishing {
             break;
@@ -176,24 +187,4 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         std::thread::sleep(args.interval);
     }
     Ok(report)
-}
-
-/// The face count of a PLY header (`element face N`).
-fn ply_faces(ply: &[u8]) -> Option<usize> {
-    let end = ply.windows(10).position(|w| w == b"end_header")?;
-    let header = std::str::from_utf8(&ply[..end]).ok()?;
-    header
-        .lines()
-        .find_map(|l| l.strip_prefix("element face "))
-        .and_then(|n| n.trim().parse().ok())
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn face_count_from_a_header() {
-        let ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nelement face 7\nend_header\n\0\0";
-        assert_eq!(super::ply_faces(ply), Some(7));
-        assert_eq!(super::ply_faces(b"garbage"), None);
-    }
 }
