@@ -27,7 +27,7 @@ use foxglove::messages::{
     Quaternion, RawImage, SceneEntity, SceneEntityDeletion, SceneUpdate, Timestamp, TriangleListPrimitive, Vector3,
 };
 use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel};
-use syncscan_core::wire::{self, Message, MeshChunkView};
+use syncscan_core::wire::{self, MeshChunkView, Message};
 use syncscan_core::{range, PixelFormat, Pose, SensorInfo, SensorModel, Stamp};
 
 use crate::RecordError;

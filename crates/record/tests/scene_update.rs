@@ -4,7 +4,7 @@
 
 use foxglove::messages::{scene_entity_deletion, SceneUpdate};
 use foxglove::Decode;
-use syncscan_core::wire::{self, Message, Meta, MeshChunkView};
+use syncscan_core::wire::{self, MeshChunkView, Message, Meta};
 use syncscan_core::{Stamp, SyncKind};
 use syncscan_record::Recorder;
 
@@ -20,7 +20,12 @@ fn mesh_deltas_become_scene_updates_with_deletions() {
         sync: SyncKind::Unsynced,
     };
     let keys = [7u64, 8, 9, 10];
-    let pos = [[0.0f32, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.01, 0.01, 0.0]];
+    let pos = [
+        [0.0f32, 0.0, 0.0],
+        [0.01, 0.0, 0.0],
+        [0.0, 0.01, 0.0],
+        [0.01, 0.01, 0.0],
+    ];
     let col = [[255u8, 0, 0], [0, 255, 0], [0, 0, 255], [51, 51, 51]];
     let tri = [[0u32, 1, 2], [1, 3, 2]];
     let chunk = MeshChunkView {
@@ -50,7 +55,10 @@ fn mesh_deltas_become_scene_updates_with_deletions() {
         let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
         match m.channel.topic.as_str() {
             "/run.mesh" => {
-                assert_eq!((schema.as_str(), m.channel.message_encoding.as_str()), ("foxglove.SceneUpdate", "protobuf"));
+                assert_eq!(
+                    (schema.as_str(), m.channel.message_encoding.as_str()),
+                    ("foxglove.SceneUpdate", "protobuf")
+                );
                 scene.push(SceneUpdate::decode(&m.data[..]).unwrap());
             }
             "syncscan/run.mesh" => raw += 1,
@@ -67,7 +75,10 @@ fn mesh_deltas_become_scene_updates_with_deletions() {
     assert_eq!(t.points.len(), 4);
     assert!((t.points[3].x - 0.01).abs() < 1e-9 && (t.points[3].y - 0.01).abs() < 1e-9);
     assert_eq!(t.colors.len(), 4);
-    assert_eq!((t.colors[0].r, t.colors[0].g, t.colors[3].b, t.colors[3].a), (1.0, 0.0, 0.2, 1.0));
+    assert_eq!(
+        (t.colors[0].r, t.colors[0].g, t.colors[3].b, t.colors[3].a),
+        (1.0, 0.0, 0.2, 1.0)
+    );
     let del = &scene[1];
     assert!(del.entities.is_empty());
     assert_eq!(del.deletions[0].id, "chunk 2,-1,0");

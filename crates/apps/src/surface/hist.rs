@@ -106,6 +106,9 @@ mod tests {
         let p99 = h.quantile(0.99).unwrap() as f64;
         assert!((p50 / 5000.0 - 1.0).abs() < 0.04, "{p50}");
         assert!((p99 / 9900.0 - 1.0).abs() < 0.04, "{p99}");
-        assert_eq!((h.max(), h.count(), h.quantile(1.0)), (Some(10_000), 10_000, Some(10_000)));
+        assert_eq!(
+            (h.max(), h.count(), h.quantile(1.0)),
+            (Some(10_000), 10_000, Some(10_000))
+        );
     }
 }

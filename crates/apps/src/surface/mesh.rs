@@ -406,7 +406,8 @@ impl MeshCache {
         let mut todo: Vec<BlockKey> = todo.into_keys().collect();
         todo.sort_unstable_by_key(|k| [k[2], k[1], k[0]]);
         for key in &todo {
-            let mesh = mesh_block_if_signs_tracked(grid, *key, self.min_weight, &mut window, &mut signs, &mut touched_ids);
+            let mesh =
+                mesh_block_if_signs_tracked(grid, *key, self.min_weight, &mut window, &mut signs, &mut touched_ids);
             let has = !mesh.triangles.is_empty();
             let (had, changed) = match self.blocks.get(key) {
                 Some(old) => (true, *old != mesh),

@@ -523,7 +523,12 @@ mod tests {
                 .create()
                 .unwrap();
             let node = SurfaceNode::open(cfg.clone()).unwrap();
-            Rig { writer, node, cfg, seq: 0 }
+            Rig {
+                writer,
+                node,
+                cfg,
+                seq: 0,
+            }
         }
 
         /// A stripe of 100 points on a wavy surface near x = 1 + 0.2 k / 20, seen from the
@@ -588,7 +593,11 @@ mod tests {
         assert!(rig.node.flush(Duration::from_secs(5)).unwrap());
         drain(&mut [(&mut r, &mut model)]);
         let st = rig.node.stats();
-        assert_eq!((st.frames, st.skipped, st.dropped, st.too_large), (120, 0, 0, 0), "{st:?}");
+        assert_eq!(
+            (st.frames, st.skipped, st.dropped, st.too_large),
+            (120, 0, 0, 0),
+            "{st:?}"
+        );
         let exit = rig.node.reconstructor().mesh();
         assert!(exit.triangles.len() > 1000 && st.chunks > 4, "{st:?}");
         assert_eq!(model.assemble(), exit);
@@ -664,10 +673,12 @@ mod tests {
         let other = wire::encode_to_buf(&Message::Bytes(b"x"), &meta).unwrap();
         assert_eq!(model.apply_entry(other.as_slice()), Err(DeltaError::NotAChunk("bytes")));
         assert_eq!(model.chunk_count(), 0);
-        assert_eq!(model.apply_entry(good.as_slice()), Ok((Stamp::from_nanos(5), [1, 2, 3])));
+        assert_eq!(
+            model.apply_entry(good.as_slice()),
+            Ok((Stamp::from_nanos(5), [1, 2, 3]))
+        );
         assert_eq!((model.chunk_count(), model.triangle_count()), (1, 1));
-        let gone =
-            wire::encode_to_buf(&Message::MeshChunk(wire::MeshChunkView::removal([1, 2, 3])), &meta).unwrap();
+        let gone = wire::encode_to_buf(&Message::MeshChunk(wire::MeshChunkView::removal([1, 2, 3])), &meta).unwrap();
         model.apply_entry(gone.as_slice()).unwrap();
         assert_eq!((model.chunk_count(), model.triangle_count()), (0, 0));
     }

@@ -384,8 +384,12 @@ fn reconstruct(
         node.step(Duration::from_millis(50)).map_err(app)?;
         report(&mut node);
     }
-    node.flush(until.saturating_duration_since(Instant::now()).max(Duration::from_secs(1)))
-        .map_err(app)?;
+    node.flush(
+        until
+            .saturating_duration_since(Instant::now())
+            .max(Duration::from_secs(1)),
+    )
+    .map_err(app)?;
     report(&mut node);
     if let Some(out) = out {
         let rec = node.reconstructor();
