@@ -606,7 +606,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         }
     }
     let mut default_slots = 16u32;
-    let mut mesh_capacity = 4usize << 20;
+    let mut mesh_capacity = 1usize << 20;
     if let Some(b) = &raw.buffers {
         if let Some(s) = &b.slots {
             default_slots = positive_int(cx, s, "buffers.slots", syncscan_shm::MAX_SLOTS as i64)?;

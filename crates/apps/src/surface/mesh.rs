@@ -40,7 +40,7 @@ use syncscan_core::wire::MeshChunkView;
 use super::grid::{BlockKey, KeyMap, VoxelBlockGrid, BLOCK};
 
 /// Blocks per chunk edge: a chunk spans `CHUNK_BLOCKS * 8` voxels per axis.
-pub const CHUNK_BLOCKS: i32 = 4;
+pub const CHUNK_BLOCKS: i32 = 2;
 
 /// Coordinates of a chunk (block coordinates divided by [`CHUNK_BLOCKS`], rounded down).
 pub type ChunkKey = [i32; 3];
@@ -259,8 +259,10 @@ pub struct MeshCache {
     version: u64,
     /// Blocks with a surface per chunk.
     chunks: BTreeMap<ChunkKey, u32>,
-    /// Chunks whose mesh changed since the last `take_dirty_chunks`.
+    /// Chunks whose geometry changed since the last `take_dirty_chunks`.
     dirty: KeyMap<ChunkKey, ()>,
+    /// Chunks whose vertex colours (only) changed since the last `take_recolored_chunks`.
+    recolored: KeyMap<ChunkKey, ()>,
     /// Sign summaries by block id, valid for one update (kept to reuse the allocation).
     signs: Vec<u8>,
 }
@@ -278,15 +280,19 @@ impl MeshCache {
             version: 0,
             chunks: BTreeMap::new(),
             dirty: KeyMap::default(),
+            recolored: KeyMap::default(),
             signs: Vec::new(),
         }
     }
 
-    /// Records that block `key` changed, from having a surface (`had`) or not to `has`.
-    fn account(&mut self, key: BlockKey, had: bool, has: bool, changed: bool) {
+    /// Records that block `key` changed, from having a surface (`had`) or not to `has`, in its
+    /// geometry (`geometry`) or only in its colours.
+    fn account(&mut self, key: BlockKey, had: bool, has: bool, geometry: bool) {
         let c = chunk_of(key);
-        if changed {
+        if geometry {
             self.dirty.insert(c, ());
+        } else {
+            self.recolored.insert(c, ());
         }
         match (had, has) {
             (false, true) => *self.chunks.entry(c).or_insert(0) += 1,
@@ -302,10 +308,19 @@ impl MeshCache {
         }
     }
 
-    /// The chunks whose mesh changed since the last call (sorted), forgetting them. A chunk
-    /// that lost its surface is among them ([`MeshCache::chunk_mesh`] is then empty).
+    /// The chunks whose geometry (vertices, triangles) changed since the last call (sorted),
+    /// forgetting them. A chunk that lost its surface is among them ([`MeshCache::chunk_mesh`]
+    /// is then empty).
     pub fn take_dirty_chunks(&mut self) -> Vec<ChunkKey> {
         let mut v: Vec<ChunkKey> = self.dirty.drain().map(|(k, ())| k).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// The chunks whose vertex colours, and nothing else, changed since the last call
+    /// (sorted), forgetting them; a publisher may send these less often than geometry.
+    pub fn take_recolored_chunks(&mut self) -> Vec<ChunkKey> {
+        let mut v: Vec<ChunkKey> = self.recolored.drain().map(|(k, ())| k).collect();
         v.sort_unstable();
         v
     }
@@ -409,9 +424,13 @@ impl MeshCache {
             let mesh =
                 mesh_block_if_signs_tracked(grid, *key, self.min_weight, &mut window, &mut signs, &mut touched_ids);
             let has = !mesh.triangles.is_empty();
-            let (had, changed) = match self.blocks.get(key) {
-                Some(old) => (true, *old != mesh),
-                None => (false, has),
+            let (had, changed, geometry) = match self.blocks.get(key) {
+                Some(old) => (
+                    true,
+                    *old != mesh,
+                    old.keys != mesh.keys || old.positions != mesh.positions || old.triangles != mesh.triangles,
+                ),
+                None => (false, has, has),
             };
             if !changed {
                 continue;
@@ -425,7 +444,7 @@ impl MeshCache {
             if let Some(old) = old {
                 self.triangles -= old.triangles.len();
             }
-            self.account(*key, had, has, true);
+            self.account(*key, had, has, geometry);
         }
         for id in touched_ids {
             signs[id] = SIGNS_UNKNOWN;

@@ -18,6 +18,8 @@
 //!   key order, [`SurfaceNodeConfig::refresh_per_second`] chunks per second (flag `refresh`):
 //!   a consumer that attaches late holds the complete model after one cycle
 //!   (`chunks / refresh_per_second` seconds), plus the deltas since it attached.
+//! - **Colour-only changes** (a camera image recolours every visible chunk) are sent at most
+//!   every [`SurfaceNodeConfig::recolor_interval`] per chunk, geometry changes at once.
 //! - **Backpressure**: deltas are loaned with [`Writer::loan_lossless`]: when a fifo reader
 //!   (the recorder) is half a ring behind, the node keeps the changed chunks pending (one entry
 //!   per chunk however often it changes) and sends them at the next turn, instead of
@@ -108,6 +110,8 @@ pub struct SurfaceNodeConfig {
     pub publish_interval: Duration,
     /// Unchanged chunks re-sent per second for late joiners (0: none).
     pub refresh_per_second: f64,
+    /// Least time from a chunk's colour-only change to its delta (coalesces recolouring).
+    pub recolor_interval: Duration,
     /// The reconstruction.
     pub recon: ReconstructorConfig,
 }
@@ -124,6 +128,7 @@ impl SurfaceNodeConfig {
             mesh_slots: 16,
             publish_interval: Duration::from_millis(50),
             refresh_per_second: 20.0,
+            recolor_interval: Duration::from_secs(1),
             recon: ReconstructorConfig::new(voxel_size),
         }
     }
@@ -183,14 +188,16 @@ pub struct SurfaceNode {
     stats: NodeStats,
     seq: u64,
     pending: BTreeSet<ChunkKey>,
+    /// Chunks whose colours changed, with the time of the first change not yet sent.
+    recolored: std::collections::BTreeMap<ChunkKey, Instant>,
     refresh_cursor: Option<ChunkKey>,
     refresh_budget: f64,
-    /// Stamps of range frames integrated since the last mesh update.
-    integrated: Vec<Stamp>,
-    /// Stamps of frames whose update has deltas not published yet.
-    awaiting: Vec<Stamp>,
-    /// Stamps of frames whose first delta has been published (drained by the caller).
-    delivered: Vec<Stamp>,
+    /// Sensor ids and stamps of range frames integrated since the last mesh update.
+    integrated: Vec<(u32, Stamp)>,
+    /// Frames whose update has deltas not published yet.
+    awaiting: Vec<(u32, Stamp)>,
+    /// Frames whose first delta has been published (drained by the caller).
+    delivered: Vec<(u32, Stamp)>,
     delta_sizes: Histogram,
 }
 
@@ -240,6 +247,7 @@ impl SurfaceNode {
             stats: NodeStats::default(),
             seq: 0,
             pending: BTreeSet::new(),
+            recolored: std::collections::BTreeMap::new(),
             refresh_cursor: None,
             refresh_budget: 0.0,
             integrated: Vec::new(),
@@ -286,10 +294,10 @@ impl SurfaceNode {
         &self.delta_sizes
     }
 
-    /// The acquisition stamps of the range frames whose first delta was published since the
-    /// last call (for the mesh lag: publication time minus stamp). A frame that changed no
-    /// chunk has no delta and never appears.
-    pub fn take_delivered(&mut self) -> Vec<Stamp> {
+    /// The sensor ids and acquisition stamps of the range frames whose first delta was
+    /// published since the last call (for the mesh lag: publication time minus stamp). A frame
+    /// that changed no chunk has no delta and never appears.
+    pub fn take_delivered(&mut self) -> Vec<(u32, Stamp)> {
         std::mem::take(&mut self.delivered)
     }
 
@@ -350,7 +358,7 @@ impl SurfaceNode {
                 self.rec.integrate_points(batch);
                 self.stats.frames += 1;
                 self.newest_stamp = Some(self.newest_stamp.map_or(h.meta.stamp, |s| s.max(h.meta.stamp)));
-                self.integrated.push(h.meta.stamp);
+                self.integrated.push((h.meta.sensor_id, h.meta.stamp));
                 self.dirty = true;
             }
             _ => self.stats.skipped += 1,
@@ -375,12 +383,29 @@ impl SurfaceNode {
                 self.awaiting.extend(frames);
             }
             self.pending.extend(changed);
+            for c in self.rec.take_recolored_chunks() {
+                self.recolored.entry(c).or_insert(now);
+            }
+        }
+        // Colour-only changes that waited long enough join the geometry changes.
+        let interval = self.cfg.recolor_interval;
+        let due: Vec<ChunkKey> = self
+            .recolored
+            .iter()
+            .filter(|(_, t)| now.duration_since(**t) >= interval)
+            .map(|(k, _)| *k)
+            .collect();
+        for c in due {
+            self.recolored.remove(&c);
+            self.pending.insert(c);
         }
         let mut sent_any = false;
         let mut behind = false;
         while let Some(c) = self.pending.pop_first() {
             match self.send(c, false)? {
                 Sent::Ok => {
+                    // The delta carries the current colours too.
+                    self.recolored.remove(&c);
                     if !sent_any {
                         sent_any = true;
                         self.delivered.append(&mut self.awaiting);
@@ -424,6 +449,7 @@ impl SurfaceNode {
     pub fn flush(&mut self, timeout: Duration) -> Result<bool, NodeError> {
         let until = Instant::now() + timeout;
         self.dirty |= !self.integrated.is_empty();
+        self.cfg.recolor_interval = Duration::ZERO;
         loop {
             self.publish()?;
             if self.pending.is_empty() || Instant::now() >= until {

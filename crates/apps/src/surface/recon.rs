@@ -95,6 +95,12 @@ impl Reconstructor {
         self.cache.take_dirty_chunks()
     }
 
+    /// The chunks whose colours only changed since the last call (see
+    /// [`MeshCache::take_recolored_chunks`]).
+    pub fn take_recolored_chunks(&mut self) -> Vec<super::mesh::ChunkKey> {
+        self.cache.take_recolored_chunks()
+    }
+
     /// The current mesh (as of the last [`update_mesh`](Self::update_mesh)).
     pub fn mesh(&self) -> TriMesh {
         self.cache.assemble()

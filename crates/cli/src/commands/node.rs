@@ -96,8 +96,8 @@ pub struct SurfaceArgs {
     #[arg(long, default_value_t = 4.0)]
     pub voxel_mm: f64,
     /// Slot capacity of the mesh buffer, MiB (raised to the largest possible chunk, about
-    /// 3.2 MiB, if smaller).
-    #[arg(long, default_value_t = 4)]
+    /// 0.42 MiB, if smaller).
+    #[arg(long, default_value_t = 1)]
     pub mesh_capacity_mib: usize,
     /// Write the final mesh here (binary PLY).
     #[arg(long)]

@@ -19,7 +19,7 @@
 use super::cursor::{Reader, Writer};
 use super::{DecodeError, EncodeError};
 
-/// Largest absolute chunk coordinate (a chunk of 32 voxels of 1 mm spans ±1 km).
+/// Largest absolute chunk coordinate (chunks of 16 voxels of 1 mm: ±524 m).
 pub const MAX_CHUNK_COORD: i32 = 1 << 15;
 /// Most vertices of one chunk (bounds allocations of a reader before it trusts the data).
 pub const MAX_CHUNK_VERTICES: u32 = 1 << 22;

@@ -298,6 +298,8 @@ struct RecState {
     stats: NodeStats,
     /// Mesh lag, ns (constant memory however long the run).
     mesh_lag: Histogram,
+    /// Mesh lag by range sensor id.
+    mesh_lag_by_sensor: BTreeMap<u32, Histogram>,
     delta_bytes_p99: Option<u64>,
     delta_bytes_max: Option<u64>,
 }
@@ -363,8 +365,10 @@ fn reconstruct(
         let delivered = node.take_delivered();
         let now = clock.now();
         let mut st = shared.lock().unwrap_or_else(|p| p.into_inner());
-        for s in delivered {
-            st.mesh_lag.record((now.0 - s.0).max(0) as u64);
+        for (id, s) in delivered {
+            let lag = (now.0 - s.0).max(0) as u64;
+            st.mesh_lag.record(lag);
+            st.mesh_lag_by_sensor.entry(id).or_default().record(lag);
         }
         st.stats = node.stats();
         st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
@@ -410,6 +414,15 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         );
     }
     let ms = |x: Option<u64>| x.map(|x| x as f64 * 1e-6);
+    let mut by_stream = BTreeMap::new();
+    for r in ranges {
+        if let Some(h) = rec.mesh_lag_by_sensor.get(&r.id) {
+            by_stream.insert(
+                r.name.clone(),
+                json!({"p50_ms": ms(h.quantile(0.5)), "p99_ms": ms(h.quantile(0.99)), "frames": h.count()}),
+            );
+        }
+    }
     json!({
         "frames": st.frames,
         "images": st.images,
@@ -430,6 +443,7 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "mesh_lag_p50_ms": ms(rec.mesh_lag.quantile(0.5)),
         "mesh_lag_p99_ms": ms(rec.mesh_lag.quantile(0.99)),
         "mesh_lag_max_ms": ms(rec.mesh_lag.max()),
+        "mesh_lag_by_stream": by_stream,
         "rss_mb": rss.points.last().map(|p| p.1),
         "rss_mb_over_time": rss.points,
     })
