@@ -60,7 +60,8 @@ impl std::fmt::Debug for Recorder {
 }
 
 impl Recorder {
-    /// Creates (or truncates) `path` and starts an MCAP recording with uncompressed chunks.
+    /// Creates (or truncates) `path` and starts an MCAP recording with zstd-compressed chunks
+    /// (mesh deltas and clouds compress several-fold; a reader decompresses transparently).
     pub fn create(path: impl AsRef<Path>) -> Result<Recorder, RecordError> {
         let path = path.as_ref().to_owned();
         let io = |source| RecordError::Io {
@@ -69,7 +70,7 @@ impl Recorder {
         };
         let file = File::create(&path).map_err(io)?;
         let logger = Arc::new(Logger::new());
-        let options = McapWriteOptions::new().compression(None);
+        let options = McapWriteOptions::new().compression(Some(foxglove::McapCompression::Zstd));
         let mcap = McapWriter::with_options(options)
             .context(logger.context())
             .create(BufWriter::with_capacity(1 << 20, file))?;
