@@ -52,7 +52,7 @@ pub enum Command {
     /// Object recognition in simulation: bottles and glasses on a table, located in the robot
     /// frame and scored against the ground truth.
     Recognize(crate::commands::recognize::Args),
-    /// Run one real device driver of the protocol bridge (natnet, ouster, vlp16, dtrack,
+    /// Run one real device driver of the protocol bridge (natnet, ouster, velodyne, dtrack,
     /// sick_lms) live on a UDP socket or from a capture, into a Multi-Buffer.
     Drive(crate::commands::drive::Args),
     /// The simulated 3D-Modeller end to end (bridge, surface, viewer, exploration, recording,

@@ -129,11 +129,17 @@ fn ouster_without_meta_fails_with_a_message() {
 
 #[test]
 fn vlp16_dtrack_and_sick_json() {
+    // `vlp16` is the former name of `velodyne`: one document, not a list.
     let p = data("lidar/VLI-16-one-packet.pcap");
-    check(
-        &["decode", "vlp16", p.to_str().unwrap(), "--json"],
-        &[("/packets", 1.into()), ("/points", 384.into())],
-    );
+    // Its product byte (0x1e) names no model: without --model it is refused by name.
+    let (ok, _, stderr) = run(&["decode", "vlp16", p.to_str().unwrap(), "--json"]);
+    assert!(!ok && stderr.contains("product id 0x1e"), "{stderr}");
+    let (ok, j, stderr) = run(&["decode", "vlp16", p.to_str().unwrap(), "--model", "VLP16", "--json"]);
+    assert!(ok, "{stderr}");
+    assert_eq!((j["data_packets"].as_u64(), j["model"].as_str()), (Some(1), Some("VLP16")));
+    assert_eq!(j["scans"][0]["packets"], 1);
+    let ring_sum: u64 = j["scans"][0]["count_per_ring"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(j["scans"][0]["points"].as_u64(), Some(ring_sum));
     let p = data("dtrack/samples.txt");
     let j = check(
         &["decode", "dtrack", p.to_str().unwrap(), "--json"],

@@ -13,7 +13,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use syncscan_sensors::decode::capture::read_capture;
 use syncscan_sensors::decode::natnet::{decode_packet, Version};
 use syncscan_sensors::decode::ouster::{OusterMeta, ScanBatcher};
-use syncscan_sensors::decode::{dtrack, sick, vlp16};
+use syncscan_sensors::decode::velodyne::{DecoderConfig, VelodyneDecoder};
+use syncscan_sensors::decode::{dtrack, sick};
 
 fn data(rel: &str) -> Vec<u8> {
     std::fs::read(
@@ -52,16 +53,31 @@ fn natnet(c: &mut Criterion) {
     });
 }
 
-fn vlp16_packet(c: &mut Criterion) {
-    let (d, _) = read_capture(&data("lidar/VLI-16-one-packet.pcap")).unwrap();
-    let p = d[0].payload.clone();
-    c.bench_function("vlp16 packet", |b| {
-        b.iter(|| {
-            let mut s = vlp16::Scan::new();
-            s.push(black_box(&p), None).unwrap();
-            black_box(s)
-        })
-    });
+/// Per-packet decode cost of the Velodyne decoder (summary with every point's xyz): the
+/// real VLP-16 and HDL-32E captures of the repository's test data, whole.
+fn velodyne(c: &mut Criterion) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/velodyne");
+    for name in ["mrpt_sample_velodyne_vlp16_gps.pcap", "mrpt_sample_velodyne_hdl32.pcap"] {
+        let Ok(bytes) = std::fs::read(dir.join(name)) else {
+            eprintln!("skipped: {name} not found");
+            continue;
+        };
+        let (d, _) = read_capture(&bytes).unwrap();
+        let mut g = c.benchmark_group("velodyne");
+        g.throughput(criterion::Throughput::Elements(d.len() as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut dec = VelodyneDecoder::new(DecoderConfig::default());
+                let mut out = Vec::new();
+                for p in &d {
+                    let _ = dec.push(black_box(&p.payload), p.capture_time_ns, &mut out);
+                }
+                dec.finish(&mut out);
+                black_box(out)
+            })
+        });
+        g.finish();
+    }
 }
 
 fn text_and_serial(c: &mut Criterion) {
@@ -83,5 +99,5 @@ fn text_and_serial(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, ouster, natnet, vlp16_packet, text_and_serial);
+criterion_group!(benches, ouster, natnet, velodyne, text_and_serial);
 criterion_main!(benches);

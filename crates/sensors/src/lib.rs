@@ -2,7 +2,7 @@
 //!
 //! # Overview
 //! - [`decode`]: real device protocol decoders: OptiTrack NatNet ([`decode::natnet`]),
-//!   Ouster lidar ([`decode::ouster`]), Velodyne VLP-16 ([`decode::vlp16`]), ART DTrack ASCII
+//!   Ouster lidar ([`decode::ouster`]), Velodyne VLP-16, VLP-32C, HDL-32E ([`decode::velodyne`]), ART DTrack ASCII
 //!   ([`decode::dtrack`]) and SICK LMS2xx telegrams ([`decode::sick`]). Each is a
 //!   [`decode::DatagramDecoder`], fed from a capture ([`decode::capture::read_capture`]) or a
 //!   live socket ([`decode::udp::UdpSource`]). Decoders report device times and the capture

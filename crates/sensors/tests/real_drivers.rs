@@ -26,7 +26,8 @@ use syncscan_sensors::bridge::{
 use syncscan_sensors::decode::capture::read_capture;
 use syncscan_sensors::decode::natnet::{self, NatNetDecoder};
 use syncscan_sensors::decode::ouster::{OusterMeta, ScanBatcher};
-use syncscan_sensors::decode::{sick, vlp16};
+use syncscan_sensors::decode::sick;
+use syncscan_sensors::decode::velodyne::{self, DataPacket, Geometry, Model};
 use syncscan_sensors::sim::Pace;
 
 const S: i64 = 1_000_000_000;
@@ -422,7 +423,7 @@ fn ouster_capture_replay_skips_imu_packets_and_matches_the_digest() {
 /// its timestamp moved by `dt_us`.
 fn vlp16_variant(packet: &[u8], turn: u16, dt_us: u32) -> Vec<u8> {
     let mut p = packet.to_vec();
-    for b in 0..vlp16::BLOCKS {
+    for b in 0..velodyne::BLOCKS {
         let o = b * 100 + 2;
         let az = u16::from_le_bytes([p[o], p[o + 1]]);
         p[o..o + 2].copy_from_slice(&((az + turn) % 36_000).to_le_bytes());
@@ -432,21 +433,17 @@ fn vlp16_variant(packet: &[u8], turn: u16, dt_us: u32) -> Vec<u8> {
     p
 }
 
-/// The binned `16 x columns` image of packets, by the driver's documented rule.
+/// The binned `16 x columns` image of VLP-16 packets, by the driver's documented rule: row =
+/// 15 - ring (the highest laser on top), column = the return's azimuth bin.
 fn vlp16_expected(packets: &[Vec<u8>], columns: usize) -> Vec<f32> {
-    let mut cells = vec![f32::NAN; vlp16::LASERS * columns];
+    let g = Geometry::new(Model::Vlp16);
+    let mut cells = vec![f32::NAN; 16 * columns];
     for p in packets {
-        let mut scan = vlp16::Scan::new();
-        scan.push(p, None).unwrap();
-        for (f, az) in scan.azimuths_deg.iter().enumerate() {
-            let j = ((az.rem_euclid(360.0) / 360.0 * columns as f64) as usize).min(columns - 1);
-            for laser in 0..vlp16::LASERS {
-                let d = scan.distances_m[f * vlp16::LASERS + laser];
-                if !d.is_nan() {
-                    cells[laser * columns + j] = d;
-                }
-            }
-        }
+        DataPacket::parse(p).unwrap().for_each_return(&g, |r| {
+            let az = f64::from(r.azimuth) / 100.0;
+            let j = ((az / 360.0 * columns as f64) as usize).min(columns - 1);
+            cells[(15 - usize::from(r.ring)) * columns + j] = f32::from(r.distance) * 0.002;
+        });
     }
     cells
 }
@@ -459,17 +456,23 @@ fn same_cells(a: &[f32], b: &[f32]) -> bool {
 fn vlp16_live_revolutions_are_binned_and_flushed_at_the_end() {
     let (d, _) = read_capture(&common::data("lidar/VLI-16-one-packet.pcap")).unwrap();
     let real = d[0].payload.clone();
-    // A revolution: the real packet, then the same firings half a turn later; then the real
-    // azimuths again start the next revolution (the azimuth wraps).
+    // A revolution: the real packet, then the same firings half a turn later, then three
+    // quarters, then a full turn: the scan ends there (360 degrees covered); the next packet
+    // starts the next scan, flushed at the end.
     let p1 = real.clone();
     let p2 = vlp16_variant(&real, 18_000, 1_327);
-    let p3 = vlp16_variant(&real, 0, 100_000);
+    let p3 = vlp16_variant(&real, 27_000, 2_000);
+    let p4 = vlp16_variant(&real, 100, 3_000);
+    let p5 = vlp16_variant(&real, 9_000, 100_000);
     let columns = 3600;
-    let mut live = Live::start("vlp16", json!({"columns": columns}), "vlp16", 3);
+    // The sample's product byte (0x1e) is no known model: the model is given.
+    let mut live = Live::start("vlp16", json!({"columns": columns, "model": "VLP16"}), "vlp16", 3);
     live.send(&p1);
     live.send(b"\x00\x01 short");
     live.send(&p2);
     live.send(&p3);
+    live.send(&p4);
+    live.send(&p5);
     let got = live.read(2);
     let r = live.finish(false);
     assert_eq!((r.entries, r.rejected), (2, 1));
@@ -482,14 +485,81 @@ fn vlp16_live_revolutions_are_binned_and_flushed_at_the_end() {
             v.data().to_vec()
         })
         .collect();
-    assert!(same_cells(&images[0], &vlp16_expected(&[p1, p2], columns)));
-    assert!(same_cells(&images[1], &vlp16_expected(&[p3], columns)));
-    let valid = images[1].iter().filter(|x| !x.is_nan()).count();
-    let mut direct = vlp16::Scan::new();
-    direct.push(&real, None).unwrap();
-    assert!(valid > 0 && valid <= direct.valid());
+    assert!(same_cells(&images[0], &vlp16_expected(&[p1, p2, p3, p4], columns)));
+    assert!(same_cells(&images[1], &vlp16_expected(&[p5], columns)));
     let stamps: Vec<Stamp> = got.iter().map(|b| decode(b.as_slice()).unwrap().0.meta.stamp).collect();
     assert!(stamps[1] > stamps[0]);
+}
+
+fn repo_velodyne(name: &str) -> String {
+    format!("{}/../../tests/data/velodyne/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn velodyne_replay_is_stamped_by_gps_time_once_the_pps_is_locked() {
+    let path = repo_velodyne("mrpt_sample_velodyne_vlp16_gps.pcap");
+    let r = replay("velodyne", json!({"capture": path, "replay": "fast"}));
+    // The reference decoder's 4 scans (tests/data/velodyne), 16 rings.
+    assert_eq!((r.entries, r.rejected), (4, 0));
+    assert_eq!(r.method.name(), "device_clock_pps");
+    let SensorModel::Range { nu, nv, model } = &r.info.model else { panic!() };
+    assert_eq!((*nu, *nv), (16, 1800));
+    model.validate(16, 1800).unwrap();
+    // The first scan starts before the first position packet (PPS unknown: clock estimator);
+    // the others are UTC: 08:00:00 of 2016-01-21 (the hour from the capture's clock) plus the
+    // packets' microseconds, on the replay's global clock (0 = the first datagram).
+    let (d, _) = read_capture(&std::fs::read(&path).unwrap()).unwrap();
+    let t0 = d[0].capture_time_ns.unwrap();
+    let hour_ns: i64 = 1_453_363_200 * 1_000_000_000;
+    let reference: Value =
+        serde_json::from_slice(&std::fs::read(repo_velodyne("mrpt_sample_velodyne_vlp16_gps.reference.json")).unwrap())
+            .unwrap();
+    for (k, buf) in r.kept.iter().enumerate().skip(1) {
+        let s = &reference["scans"][k];
+        let first = s["first_packet_device_usec_toh"].as_i64().unwrap() * 1_000;
+        let last = s["last_packet_device_usec_toh"].as_i64().unwrap() * 1_000;
+        let mid = first + (last - first) / 2;
+        let (h, m) = decode(buf.as_slice()).unwrap();
+        assert_eq!(h.meta.stamp, Stamp(hour_ns + mid - t0), "scan {k}");
+        let Message::RangeImage(v) = m else { panic!() };
+        let cells = v.data().iter().filter(|x| !x.is_nan()).count() as u64;
+        // Binning keeps at most one return per cell.
+        assert!(cells > 0 && cells <= s["num_points"].as_u64().unwrap());
+    }
+    // The GPS clock of this recording was 0.37 s behind the recorder's: the first scan, stamped
+    // by the recorder's clock, is later than GPS would have put it.
+    let (h0, _) = decode(r.kept[0].as_slice()).unwrap();
+    assert!(h0.meta.stamp > Stamp(0));
+    // Stamped by the device clock only, the same scans are on the recorder's clock.
+    let r = replay(
+        "velodyne",
+        json!({"capture": path, "replay": "fast", "stamping": "unsynced_clock"}),
+    );
+    assert_eq!(r.entries, 4);
+    let (h1, _) = decode(r.kept[1].as_slice()).unwrap();
+    assert!(h1.meta.stamp > Stamp(100_000_000), "{:?}", h1.meta.stamp);
+}
+
+#[test]
+fn velodyne_hdl32e_replay_has_32_rings_and_bad_models_are_refused() {
+    let path = repo_velodyne("mrpt_sample_velodyne_hdl32.pcap");
+    let r = replay("velodyne", json!({"capture": path, "replay": "fast", "columns": 900}));
+    assert_eq!((r.entries, r.rejected), (3, 0));
+    let SensorModel::Range { nu, nv, .. } = &r.info.model else { panic!() };
+    assert_eq!((*nu, *nv), (32, 900));
+    // Forced to the VLP-16 geometry, the same packets make 16-ring images.
+    let r = replay("velodyne", json!({"capture": path, "replay": "fast", "model": "VLP16"}));
+    let SensorModel::Range { nu, .. } = &r.info.model else { panic!() };
+    assert_eq!((*nu, r.rejected), (16, 0));
+    let mut b = ProtocolBridge::new();
+    let e = b
+        .add_from_registry("velodyne", &json!({"capture": path, "model": "VLP-99"}), None)
+        .unwrap_err();
+    assert!(e.to_string().contains("VLP-99"), "{e}");
+    let e = b
+        .add_from_registry("velodyne", &json!({"capture": path, "stamping": "h_synced"}), None)
+        .unwrap_err();
+    assert!(e.to_string().contains("stamping"), "{e}");
 }
 
 /// The DTrack frame of the shared sample in its one-record-per-line wire layout.
@@ -897,7 +967,7 @@ fn damaged_and_random_datagrams_never_stop_a_driver() {
             json!({"metadata": data_path("lidar/OS-1-32-G_v2.1.1_1024x10.json"), "partial_scans": true}),
             os1,
         ),
-        ("vlp16", json!({}), vec![vlp[0].payload.clone()]),
+        ("vlp16", json!({"model": "VLP16"}), vec![vlp[0].payload.clone()]),
         ("dtrack", json!({}), vec![dtrack_wire().into_bytes()]),
         (
             "sick_lms",

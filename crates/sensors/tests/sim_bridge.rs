@@ -45,7 +45,12 @@ fn small_params(driver: &str) -> serde_json::Value {
             "metadata": data("lidar/OS-1-32-G_v2.1.1_1024x10.json"),
             "replay": "fast",
         }),
-        "vlp16" => serde_json::json!({"capture": data("lidar/VLI-16-one-packet.pcap")}),
+        // The sample's product byte (0x1e) names no model: the model is given.
+        "vlp16" => serde_json::json!({"capture": data("lidar/VLI-16-one-packet.pcap"), "model": "VLP16"}),
+        "velodyne" => serde_json::json!({
+            "capture": concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/velodyne/mrpt_sample_velodyne_hdl32.pcap"),
+            "replay": "fast",
+        }),
         "dtrack" => serde_json::json!({"capture": data("dtrack/samples.txt")}),
         "sick_lms" => serde_json::json!({
             "capture": concat!(env!("CARGO_MANIFEST_DIR"), "/testdata/sick/measured_values_cm.bin"),
@@ -94,7 +99,7 @@ fn every_stream_meets_its_rate_and_stamp_targets() {
         let limit = match r.method {
             StampMethod::HSynced => 200,
             StampMethod::SSynced => 20_000,
-            StampMethod::UnsyncedClock => 100_000,
+            StampMethod::UnsyncedClock | StampMethod::DeviceClockPps => 100_000,
             // Naive arrival stamping would be off by the link's jitter (a 20 ms tail).
             StampMethod::UnsyncedArrival => 2_000_000,
         };

@@ -10,7 +10,8 @@
 //!   be built.
 //! - **Stampers** ([`stamp`]), one per sync kind: [`HSyncStamper`] (trigger counter matched to
 //!   pulses; robust to missed pulses, wraps, resets), [`SSyncStamper`] (interpolation between
-//!   received sync messages), [`ClockStamper`] (a device clock mapped by a [`ClockEstimator`]) and
+//!   received sync messages), [`ClockStamper`] (a device clock mapped by a [`ClockEstimator`]), [`PpsStamper`] (a
+//!   GPS-disciplined clock: UTC while the PPS is locked) and
 //!   [`ArrivalStamper`] (arrival minus latency, optionally smoothed at the nominal rate).
 //!   [`LatencyCompensation`] holds each sensor's calibrated constant latency.
 //! - **Clock estimators** ([`estimate`]): the [`ClockEstimator`] trait with
@@ -70,7 +71,8 @@ pub use clock::{CounterEvent, DeviceClock, TickRate, Unwrapper};
 pub use error::{BridgeError, ConfigError, LogError, LogLineError, UnitError};
 pub use estimate::{AnyEstimator, ClockEstimator, HullEstimator, KalmanEstimator, Method, PassiveEstimator};
 pub use stamp::{
-    ArrivalStamper, ClockStamper, HSyncConfig, HSyncStamp, HSyncStamper, LatencyCompensation, SSyncStamper,
+    resolve_top_of_hour, ArrivalStamper, ClockStamper, HSyncConfig, HSyncStamp, HSyncStamper, LatencyCompensation,
+    PpsStamp, PpsStamper, SSyncStamper,
 };
 pub use stats::ErrorStats;
 pub use syncscan_core::Stamp;

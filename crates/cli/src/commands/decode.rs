@@ -11,7 +11,8 @@ use anyhow::{bail, Context};
 use serde::Serialize;
 use syncscan_sensors::decode::capture::{is_capture, read_capture, Datagram};
 use syncscan_sensors::decode::udp::{DriveError, UdpSource};
-use syncscan_sensors::decode::{dtrack, natnet, ouster, vlp16, DatagramDecoder, DtrackDecoder, SickDecoder};
+use syncscan_sensors::decode::velodyne::{self, DecoderConfig, Event, Model, PpsStatus, VelodyneDecoder};
+use syncscan_sensors::decode::{dtrack, natnet, ouster, DatagramDecoder, DtrackDecoder, SickDecoder};
 
 /// The protocols `syncscan decode` knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -20,8 +21,9 @@ pub enum Format {
     Natnet,
     /// Ouster lidar packets (needs `--meta`).
     Ouster,
-    /// Velodyne VLP-16 data packets.
-    Vlp16,
+    /// Velodyne VLP-16 / Puck / VLP-32C / HDL-32E data and position packets.
+    #[value(alias = "vlp16")]
+    Velodyne,
     /// ART DTrack2/3 ASCII output.
     Dtrack,
     /// SICK LMS2xx binary telegrams.
@@ -34,13 +36,25 @@ pub struct Args {
     /// Protocol of the data.
     #[arg(value_enum)]
     pub format: Format,
-    /// A pcap / pcapng capture, or a file holding the raw payload (one NatNet/VLP-16 packet,
+    /// A pcap / pcapng capture, or a file holding the raw payload (one NatNet/Velodyne packet,
     /// DTrack text, a SICK byte stream). Not used with `--listen`.
     #[arg(required_unless_present = "listen")]
     pub file: Option<PathBuf>,
     /// Ouster sensor metadata JSON (required for `ouster`).
     #[arg(long)]
     pub meta: Option<PathBuf>,
+    /// Velodyne: the model (VLP16, PuckLITE, PuckHiRes, VLP32C, HDL32E), overriding the
+    /// packets' product byte (early VLP-16 firmware sends the HDL-32E code 0x21).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Velodyne: split scans at this azimuth, degrees (default: a scan per 360 degrees
+    /// covered).
+    #[arg(long)]
+    pub cut_angle: Option<f64>,
+    /// Velodyne: decode the file this many times and report packets per second on stderr (a
+    /// benchmark; the output is that of one pass).
+    #[arg(long, default_value_t = 0)]
+    pub bench: usize,
     /// Decode live datagrams received on this address (e.g. `0.0.0.0:7502`) instead of a file.
     #[arg(long, conflicts_with = "file")]
     pub listen: Option<String>,
@@ -50,7 +64,8 @@ pub struct Args {
     /// With `--listen`: give up after this many seconds without a datagram.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
-    /// Print one JSON document (a list, one element per message / scan / file) on stdout.
+    /// Print one JSON document on stdout: a list, one element per message / scan, or for
+    /// `velodyne` one object (model, return mode, scans, position packets).
     #[arg(long)]
     pub json: bool,
 }
@@ -97,15 +112,38 @@ pub struct OusterJson {
     capture_time_ns: Option<i64>,
 }
 
-/// The VLP-16 summary of one file in `--json` output.
+/// One Velodyne scan in `--json` output.
 #[derive(Debug, Serialize)]
-pub struct Vlp16Json {
+pub struct VelodyneScanJson {
     packets: usize,
     points: usize,
-    valid: usize,
-    firings: usize,
+    range_sum_mm: u64,
+    sum_xyz_mm: [i64; 3],
+    count_per_ring: Vec<usize>,
+    first_device_time_us: u32,
+    last_device_time_us: u32,
+}
+
+/// The position packets of a Velodyne stream in `--json` output.
+#[derive(Debug, Serialize)]
+pub struct VelodynePositionJson {
+    count: usize,
+    /// Position packets reporting the PPS locked.
+    pps_locked: usize,
+    first_nmea: Option<String>,
+    first_usec_toh: Option<u32>,
+    first_fix: Option<velodyne::NmeaFix>,
+}
+
+/// The Velodyne `--json` document (one object, not a list).
+#[derive(Debug, Serialize)]
+pub struct VelodyneJson {
+    model: Option<Model>,
+    return_mode: Option<velodyne::ReturnMode>,
+    scans: Vec<VelodyneScanJson>,
+    position_packets: VelodynePositionJson,
+    data_packets: usize,
     rejected: usize,
-    packets_with_trailer: usize,
 }
 
 /// A DTrack body in `--json` output.
@@ -152,7 +190,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         errors += 1;
         eprintln!("warning: datagram {i}: {e}");
     };
-    let mut vlp16_packets = None;
+    let mut velodyne_decoded = None;
     let (json, lines): (serde_json::Value, Vec<String>) = match args.format {
         Format::Natnet => {
             let mut dec = natnet::NatNetDecoder::default();
@@ -197,28 +235,107 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             });
             (serde_json::to_value(&out)?, lines.collect())
         }
-        Format::Vlp16 => {
-            let mut scan = vlp16::Scan::new();
+        Format::Velodyne => {
+            let model = match &args.model {
+                Some(m) => Some(Model::parse(m).with_context(|| {
+                    format!("--model {m:?} is none of {}", Model::ALL.map(Model::name).join(", "))
+                })?),
+                None => None,
+            };
+            if let Some(a) = args.cut_angle {
+                if !a.is_finite() || !(0.0..360.0).contains(&a) {
+                    bail!("--cut-angle must be in [0, 360) degrees, not {a}");
+                }
+            }
+            let config = DecoderConfig {
+                model,
+                cut_angle_deg: args.cut_angle,
+            };
+            let mut events = Vec::new();
             let mut rejected = 0;
+            let mut dec = VelodyneDecoder::new(config.clone());
             for (i, d) in datagrams.iter().enumerate() {
-                if let Err(e) = scan.push(&d.payload, d.capture_time_ns) {
+                if let Err(e) = dec.push(&d.payload, d.capture_time_ns, &mut events) {
                     rejected += 1;
                     report(i, &e);
                 }
             }
-            vlp16_packets = Some(scan.packets);
-            let out = vec![Vlp16Json {
-                packets: scan.packets,
-                points: scan.points(),
-                valid: scan.valid(),
-                firings: scan.firings(),
+            dec.finish(&mut events);
+            if args.bench > 0 {
+                let t = std::time::Instant::now();
+                let mut n = 0u64;
+                for _ in 0..args.bench {
+                    let mut d = VelodyneDecoder::new(config.clone());
+                    let mut ev = Vec::new();
+                    for p in &datagrams {
+                        let _ = d.push(&p.payload, p.capture_time_ns, &mut ev);
+                    }
+                    d.finish(&mut ev);
+                    n += d.counts().0 + d.counts().1;
+                    std::hint::black_box(&ev);
+                }
+                let s = t.elapsed().as_secs_f64();
+                eprintln!(
+                    "{{\"bench_packets\": {n}, \"seconds\": {s:.6}, \"packets_per_s\": {:.1}}}",
+                    n as f64 / s
+                );
+            }
+            let mut scans = Vec::new();
+            let mut positions = Vec::new();
+            for e in events {
+                match e {
+                    Event::Scan(s) => scans.push(s),
+                    Event::Position(p) => positions.push(p),
+                }
+            }
+            let first = positions.first();
+            let out = VelodyneJson {
+                model: dec.model(),
+                return_mode: scans.first().map(|s| s.return_mode),
+                scans: scans
+                    .iter()
+                    .map(|s| VelodyneScanJson {
+                        packets: s.packets,
+                        points: s.points,
+                        range_sum_mm: s.range_sum_mm,
+                        sum_xyz_mm: s.sum_xyz_mm(),
+                        count_per_ring: s.count_per_ring.clone(),
+                        first_device_time_us: s.first_device_time_us,
+                        last_device_time_us: s.last_device_time_us,
+                    })
+                    .collect(),
+                position_packets: VelodynePositionJson {
+                    count: positions.len(),
+                    pps_locked: positions.iter().filter(|p| p.pps == PpsStatus::Locked).count(),
+                    first_nmea: first.and_then(|p| p.nmea.clone()),
+                    first_usec_toh: first.map(|p| p.usec_toh),
+                    first_fix: first.and_then(|p| p.fix.clone()),
+                },
+                data_packets: dec.counts().0 as usize,
                 rejected,
-                packets_with_trailer: scan.packets_with_trailer,
-            }];
-            let lines = out
-                .iter()
-                .map(|s| format!("vlp16 packets={} points={} valid={}", s.packets, s.points, s.valid));
-            (serde_json::to_value(&out)?, lines.collect())
+            };
+            velodyne_decoded = Some(out.data_packets + out.position_packets.count);
+            let mut lines = vec![format!(
+                "velodyne model={} return_mode={} data_packets={} rejected={}",
+                out.model.map_or("?", Model::name),
+                out.return_mode.map_or("?", |m| m.name()),
+                out.data_packets,
+                rejected
+            )];
+            for (i, s) in out.scans.iter().enumerate() {
+                lines.push(format!(
+                    "scan {i} packets={} points={} range_sum_mm={} device_time_us={}..{}",
+                    s.packets, s.points, s.range_sum_mm, s.first_device_time_us, s.last_device_time_us
+                ));
+            }
+            let pp = &out.position_packets;
+            lines.push(format!(
+                "position packets={} pps_locked={} first_nmea={}",
+                pp.count,
+                pp.pps_locked,
+                pp.first_nmea.as_deref().unwrap_or("-")
+            ));
+            (serde_json::to_value(&out)?, lines)
         }
         Format::Dtrack => {
             let mut frames = Vec::new();
@@ -282,8 +399,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (serde_json::to_value(&out)?, lines.collect())
         }
     };
-    // The VLP-16 output is one summary per file: count its packets instead.
-    let decoded = vlp16_packets.unwrap_or_else(|| json.as_array().map_or(0, Vec::len));
+    // The Velodyne output is one document per file: count its packets instead.
+    let decoded = velodyne_decoded.unwrap_or_else(|| json.as_array().map_or(0, Vec::len));
     if args.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
     } else {

@@ -1,5 +1,5 @@
 //! `syncscan drive DRIVER`: one real device driver of the protocol bridge (natnet, ouster,
-//! vlp16, dtrack, sick_lms) live on a UDP socket or replaying a capture, into the Multi-Buffer
+//! velodyne (alias vlp16), dtrack, sick_lms) live on a UDP socket or replaying a capture, into the Multi-Buffer
 //! `<prefix>.<name>` (with its SensorInfo in `<prefix>.<name>.info`). Runs until Ctrl-C,
 //! `--seconds`, or the end of the capture; then prints the stream's counts.
 
@@ -13,20 +13,22 @@ use syncscan_sensors::bridge::{ProtocolBridge, RunConfig, SinkConfig};
 use syncscan_sensors::sim::Pace;
 
 /// The registry drivers this command runs (the simulated ones need `sim sensors`).
-const REAL: &[&str] = &["natnet", "ouster", "vlp16", "dtrack", "sick_lms"];
+const REAL: &[&str] = &["natnet", "ouster", "velodyne", "vlp16", "dtrack", "sick_lms"];
 
 /// Arguments of `syncscan drive`.
 #[derive(Debug, clap::Args)]
 #[command(after_help = "Examples:
   syncscan drive ouster --bind 0.0.0.0:7502 --metadata os1.json --name lidar
   syncscan drive natnet --bind 0.0.0.0:1511 --multicast 239.255.42.99 --set rigid_body=2
-  syncscan drive vlp16 --capture drive.pcap --fast --json
+  syncscan drive velodyne --capture drive.pcap --fast --json
+  syncscan drive velodyne --bind 0.0.0.0:2368 --set position_bind=0.0.0.0:8308 --set model=VLP32C
 Device parameters (--set KEY=VALUE): natnet: rigid_body, clock_hz, rate_hz, latency_ns;
-ouster: metadata, partial_scans, rate_hz, latency_ns; vlp16: columns, rate_hz, latency_ns;
+ouster: metadata, partial_scans, rate_hz, latency_ns; velodyne (alias vlp16): model, position_bind, columns,
+cut_angle_deg, stamping (device_clock_pps | unsynced_clock), rate_hz, latency_ns;
 dtrack: body, rate_hz, latency_ns; sick_lms: values, angle_start_deg, resolution_deg,
 rate_hz, latency_ns.")]
 pub struct Args {
-    /// The driver: natnet, ouster, vlp16, dtrack or sick_lms.
+    /// The driver: natnet, ouster, velodyne (alias vlp16), dtrack or sick_lms.
     pub driver: String,
     /// Listen on this UDP address (e.g. 0.0.0.0:7502).
     #[arg(long, conflicts_with = "capture", required_unless_present = "capture")]

@@ -32,6 +32,10 @@ pub enum StampMethod {
     UnsyncedClock,
     /// Arrival time minus the calibrated latency (smoothed at the nominal rate).
     UnsyncedArrival,
+    /// A GPS-disciplined device clock (`syncscan_sync::PpsStamper`): UTC while the device
+    /// reports its PPS locked (the top of the hour from the host's wall clock, mapped to global
+    /// time), else the device clock through an estimator as [`StampMethod::UnsyncedClock`].
+    DeviceClockPps,
 }
 
 impl StampMethod {
@@ -40,17 +44,18 @@ impl StampMethod {
         match self {
             StampMethod::HSynced => SyncKind::HSynced,
             StampMethod::SSynced => SyncKind::SSynced,
-            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival => SyncKind::Unsynced,
+            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival | StampMethod::DeviceClockPps => SyncKind::Unsynced,
         }
     }
 
-    /// `h_synced`, `s_synced`, `unsynced_clock` or `unsynced_arrival`.
+    /// `h_synced`, `s_synced`, `unsynced_clock`, `unsynced_arrival` or `device_clock_pps`.
     pub fn name(self) -> &'static str {
         match self {
             StampMethod::HSynced => "h_synced",
             StampMethod::SSynced => "s_synced",
             StampMethod::UnsyncedClock => "unsynced_clock",
             StampMethod::UnsyncedArrival => "unsynced_arrival",
+            StampMethod::DeviceClockPps => "device_clock_pps",
         }
     }
 }

@@ -6,7 +6,10 @@
 //! - [`ouster`]: Ouster lidar packets, legacy and RNG19/RNG15 profiles
 //!   ([`ouster::ScanBatcher`] into [`ouster::Scan`]s; [`ouster::OusterMeta::ray_table`] is the
 //!   `RayTable` model from the beam intrinsics).
-//! - [`vlp16`]: Velodyne VLP-16 data packets into `16 x N` range images with a `RayTable`.
+//! - [`velodyne`]: the Velodyne family (VLP-16, Puck LITE / Hi-Res, VLP-32C, HDL-32E): data
+//!   packets into per-scan point summaries ([`velodyne::VelodyneDecoder`]) and per-return
+//!   geometry ([`velodyne::DataPacket::for_each_return`], [`velodyne::Geometry`]); position
+//!   packets (GPS time, PPS status, NMEA fix).
 //! - [`dtrack`]: ART DTrack2/3 ASCII frames (`fr`, `ts`, `6dcal`, `6d`) into 6DOF bodies.
 //! - [`sick`]: SICK LMS2xx telegrams: framing, CRC, measured-value replies.
 //! - [`capture`]: UDP datagrams out of pcap/pcapng files; [`udp::UdpSource`]: the same
@@ -30,7 +33,7 @@ pub mod natnet;
 pub mod ouster;
 pub mod sick;
 pub mod udp;
-pub mod vlp16;
+pub mod velodyne;
 
 use capture::Datagram;
 
@@ -81,29 +84,17 @@ impl DatagramDecoder for ouster::ScanBatcher {
     }
 }
 
-/// Splits a VLP-16 packet stream into one scan per revolution (when the azimuth wraps).
-#[derive(Debug, Default)]
-pub struct Vlp16Decoder {
-    current: vlp16::Scan,
-}
+impl DatagramDecoder for velodyne::VelodyneDecoder {
+    type Output = velodyne::Event;
+    type Error = velodyne::VelodyneError;
 
-impl DatagramDecoder for Vlp16Decoder {
-    type Output = vlp16::Scan;
-    type Error = vlp16::Vlp16Error;
-
-    fn decode(&mut self, d: &Datagram, out: &mut Vec<vlp16::Scan>) -> Result<(), Self::Error> {
-        let p = vlp16::Packet::parse(&d.payload)?;
-        let first = f64::from(p.azimuth(0)) / 100.0;
-        if self.current.azimuths_deg.last().is_some_and(|&last| first < last) {
-            out.push(std::mem::take(&mut self.current));
-        }
-        self.current.push(&d.payload, d.capture_time_ns)
+    /// Data packets (at least 1206 bytes) and position packets (512 bytes), whatever the port.
+    fn decode(&mut self, d: &Datagram, out: &mut Vec<velodyne::Event>) -> Result<(), Self::Error> {
+        self.push(&d.payload, d.capture_time_ns, out)
     }
 
-    fn finish(&mut self, out: &mut Vec<vlp16::Scan>) {
-        if self.current.packets > 0 {
-            out.push(std::mem::take(&mut self.current));
-        }
+    fn finish(&mut self, out: &mut Vec<velodyne::Event>) {
+        velodyne::VelodyneDecoder::finish(self, out);
     }
 }
 

@@ -3,14 +3,15 @@
 //! Each driver is one file in this folder exporting `pub const ENTRY: DriverEntry` (its name,
 //! a summary and its constructor). Adding a sensor is that file plus one line in the
 //! `registry!` list below, which both declares the module and puts its entry in [`REGISTRY`].
+//! A renamed driver keeps its former name as an alias entry (`vlp16` for `velodyne`).
 
 use super::driver::{Driver, DriverArgs, DriverEntry, DriverError};
 
 macro_rules! registry {
-    ($($module:ident),* $(,)?) => {
+    ($($module:ident),* $(,)?; aliases: $($alias:path),* $(,)?) => {
         $(pub mod $module;)*
-        /// Every driver, in registration order.
-        pub const REGISTRY: &[DriverEntry] = &[$($module::ENTRY),*];
+        /// Every driver, in registration order, then the aliases (former names).
+        pub const REGISTRY: &[DriverEntry] = &[$($module::ENTRY,)* $($alias),*];
     };
 }
 
@@ -24,9 +25,10 @@ registry! {
     sim_robot,
     natnet,
     ouster,
-    vlp16,
+    velodyne,
     dtrack,
-    sick_lms,
+    sick_lms;
+    aliases: velodyne::VLP16_ALIAS,
 }
 
 /// The entry named `name`.
