@@ -449,7 +449,14 @@ impl<'a> DataPacket<'a> {
                 }
                 let t = geom.timing[tb][j];
                 let az = block_az + rate * (t - t0);
-                let azimuth = (((az + 36000.0).round() as i64).rem_euclid(36000)) as u16;
+                // `lround(az + 36000) % 36000` as velodyne-decoder: the sum is at least 36000,
+                // where adding 0.5 is exact in f32, so truncating it is rounding half away from
+                // zero (without a libm call).
+                let mut azimuth = ((az + 36000.0) + 0.5) as u32;
+                while azimuth >= 36000 {
+                    azimuth -= 36000;
+                }
+                let azimuth = azimuth as u16;
                 let laser = (j % lasers) as u8;
                 let firing = (i / step) * model.firings_per_block() + j / lasers;
                 let mut emit = |distance: u16, intensity: u8, kind: ReturnKind| {
