@@ -6,10 +6,13 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// A file of `../shared/data` next to the repository clone (or next to the folder holding it,
+/// for a git worktree at `wt/<name>`).
 fn data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel)
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let here = root.join("../../../shared/data");
+    let worktree = root.join("../../../../shared/data");
+    if !here.exists() && worktree.exists() { worktree } else { here }.join(rel)
 }
 
 fn run(args: &[&str]) -> (bool, Value, String) {
