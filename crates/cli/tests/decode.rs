@@ -12,7 +12,12 @@ fn data(rel: &str) -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let here = root.join("../../../shared/data");
     let worktree = root.join("../../../../shared/data");
-    if !here.exists() && worktree.exists() { worktree } else { here }.join(rel)
+    if !here.exists() && worktree.exists() {
+        worktree
+    } else {
+        here
+    }
+    .join(rel)
 }
 
 fn run(args: &[&str]) -> (bool, Value, String) {
@@ -139,9 +144,17 @@ fn vlp16_dtrack_and_sick_json() {
     assert!(!ok && stderr.contains("product id 0x1e"), "{stderr}");
     let (ok, j, stderr) = run(&["decode", "vlp16", p.to_str().unwrap(), "--model", "VLP16", "--json"]);
     assert!(ok, "{stderr}");
-    assert_eq!((j["data_packets"].as_u64(), j["model"].as_str()), (Some(1), Some("VLP16")));
+    assert_eq!(
+        (j["data_packets"].as_u64(), j["model"].as_str()),
+        (Some(1), Some("VLP16"))
+    );
     assert_eq!(j["scans"][0]["packets"], 1);
-    let ring_sum: u64 = j["scans"][0]["count_per_ring"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum();
+    let ring_sum: u64 = j["scans"][0]["count_per_ring"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
     assert_eq!(j["scans"][0]["points"].as_u64(), Some(ring_sum));
     let p = data("dtrack/samples.txt");
     let j = check(

@@ -10,7 +10,9 @@ use std::process::Command;
 use serde_json::Value;
 
 fn repo_data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/velodyne").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/velodyne")
+        .join(name)
 }
 
 fn decode(args: &[&str]) -> Value {
@@ -45,7 +47,10 @@ fn compare(ours: &Value, reference: &Value, what: &str) -> usize {
                 o["sum_xyz_mm"][k].as_f64().unwrap(),
                 r["sum_xyz_mm_zero_vert_offset"][k].as_f64().unwrap(),
             );
-            assert!((a - b).abs() <= (n / 1000.0).max(1.0), "{ctx}: sum_xyz_mm[{k}] {a} vs {b} ({n} points)");
+            assert!(
+                (a - b).abs() <= (n / 1000.0).max(1.0),
+                "{ctx}: sum_xyz_mm[{k}] {a} vs {b} ({n} points)"
+            );
         }
     }
     r.len()
@@ -68,7 +73,10 @@ fn vlp16_with_gps_matches_velodyne_decoder() {
     let pos = &o["position_packets"];
     let t = &r["telemetry_512B_packets"];
     assert_eq!(pos["count"], t["count"]);
-    assert_eq!(pos["pps_locked"], t["count"], "every position packet of the file is locked");
+    assert_eq!(
+        pos["pps_locked"], t["count"],
+        "every position packet of the file is locked"
+    );
     let nmea = t["first_3"][0]["nmea_sentence"].as_str().unwrap();
     assert_eq!(pos["first_nmea"].as_str(), Some(nmea.trim_end()));
     assert_eq!(pos["first_usec_toh"], t["first_3"][0]["usec_since_toh"]);

@@ -502,7 +502,9 @@ fn velodyne_replay_is_stamped_by_gps_time_once_the_pps_is_locked() {
     // The reference decoder's 4 scans (tests/data/velodyne), 16 rings.
     assert_eq!((r.entries, r.rejected), (4, 0));
     assert_eq!(r.method.name(), "device_clock_pps");
-    let SensorModel::Range { nu, nv, model } = &r.info.model else { panic!() };
+    let SensorModel::Range { nu, nv, model } = &r.info.model else {
+        panic!()
+    };
     assert_eq!((*nu, *nv), (16, 1800));
     model.validate(16, 1800).unwrap();
     // The first scan starts before the first position packet (PPS unknown: clock estimator);
@@ -545,11 +547,15 @@ fn velodyne_hdl32e_replay_has_32_rings_and_bad_models_are_refused() {
     let path = repo_velodyne("mrpt_sample_velodyne_hdl32.pcap");
     let r = replay("velodyne", json!({"capture": path, "replay": "fast", "columns": 900}));
     assert_eq!((r.entries, r.rejected), (3, 0));
-    let SensorModel::Range { nu, nv, .. } = &r.info.model else { panic!() };
+    let SensorModel::Range { nu, nv, .. } = &r.info.model else {
+        panic!()
+    };
     assert_eq!((*nu, *nv), (32, 900));
     // Forced to the VLP-16 geometry, the same packets make 16-ring images.
     let r = replay("velodyne", json!({"capture": path, "replay": "fast", "model": "VLP16"}));
-    let SensorModel::Range { nu, .. } = &r.info.model else { panic!() };
+    let SensorModel::Range { nu, .. } = &r.info.model else {
+        panic!()
+    };
     assert_eq!((*nu, r.rejected), (16, 0));
     let mut b = ProtocolBridge::new();
     let e = b

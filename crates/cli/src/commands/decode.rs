@@ -236,12 +236,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (serde_json::to_value(&out)?, lines.collect())
         }
         Format::Velodyne => {
-            let model = match &args.model {
-                Some(m) => Some(Model::parse(m).with_context(|| {
-                    format!("--model {m:?} is none of {}", Model::ALL.map(Model::name).join(", "))
-                })?),
-                None => None,
-            };
+            let model =
+                match &args.model {
+                    Some(m) => Some(Model::parse(m).with_context(|| {
+                        format!("--model {m:?} is none of {}", Model::ALL.map(Model::name).join(", "))
+                    })?),
+                    None => None,
+                };
             if let Some(a) = args.cut_angle {
                 if !a.is_finite() || !(0.0..360.0).contains(&a) {
                     bail!("--cut-angle must be in [0, 360) degrees, not {a}");

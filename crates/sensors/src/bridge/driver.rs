@@ -44,7 +44,9 @@ impl StampMethod {
         match self {
             StampMethod::HSynced => SyncKind::HSynced,
             StampMethod::SSynced => SyncKind::SSynced,
-            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival | StampMethod::DeviceClockPps => SyncKind::Unsynced,
+            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival | StampMethod::DeviceClockPps => {
+                SyncKind::Unsynced
+            }
         }
     }
 

@@ -92,8 +92,8 @@ const HIRES_ELEV: [f32; 16] = [
     -10.0, 0.667, -8.667, 2.0, -7.333, 3.333, -6.0, 4.667, -4.667, 6.0, -3.333, 7.333, -2.0, 8.667, -0.667, 10.0,
 ];
 const HDL32_ELEV: [f32; 32] = [
-    -30.67, -9.33, -29.33, -8.0, -28.0, -6.67, -26.67, -5.33, -25.33, -4.0, -24.0, -2.67, -22.67, -1.33, -21.33,
-    0.0, -20.0, 1.33, -18.67, 2.67, -17.33, 4.0, -16.0, 5.33, -14.67, 6.67, -13.33, 8.0, -12.0, 9.33, -10.67, 10.67,
+    -30.67, -9.33, -29.33, -8.0, -28.0, -6.67, -26.67, -5.33, -25.33, -4.0, -24.0, -2.67, -22.67, -1.33, -21.33, 0.0,
+    -20.0, 1.33, -18.67, 2.67, -17.33, 4.0, -16.0, 5.33, -14.67, 6.67, -13.33, 8.0, -12.0, 9.33, -10.67, 10.67,
 ];
 const VLP32C_ELEV: [f32; 32] = [
     -25.0, -1.0, -1.667, -15.639, -11.31, 0.0, -0.667, -8.843, -7.254, 0.333, -0.333, -6.148, -5.333, 1.333, 0.667,
@@ -108,7 +108,13 @@ const ZERO_32: [f32; 32] = [0.0; 32];
 
 impl Model {
     /// Every model.
-    pub const ALL: [Model; 5] = [Model::Vlp16, Model::PuckLite, Model::PuckHiRes, Model::Vlp32c, Model::Hdl32e];
+    pub const ALL: [Model; 5] = [
+        Model::Vlp16,
+        Model::PuckLite,
+        Model::PuckHiRes,
+        Model::Vlp32c,
+        Model::Hdl32e,
+    ];
 
     /// The model a product-id byte names (`0x22` is read as the VLP-16, whose layout the Puck
     /// LITE shares).
@@ -322,7 +328,9 @@ pub enum VelodyneError {
         product: u8,
     },
     /// A packet's product byte differs from the model of the stream.
-    #[error("product id {product:#04x} in a stream of {expected} packets (give the model explicitly to ignore the byte)")]
+    #[error(
+        "product id {product:#04x} in a stream of {expected} packets (give the model explicitly to ignore the byte)"
+    )]
     ModelMismatch {
         /// The stream's model.
         expected: Model,
@@ -751,7 +759,9 @@ pub fn parse_nmea(raw: &[u8]) -> Result<(String, Option<NmeaFix>), VelodyneError
             return Err(bad(&format!("UTC time {v:?} is not hhmmss[.ss]")));
         }
         let (h, m): (f64, f64) = (v[0..2].parse().unwrap_or(99.0), v[2..4].parse().unwrap_or(99.0));
-        let sec: f64 = v[4..].parse().map_err(|_| bad(&format!("UTC time {v:?} is not hhmmss[.ss]")))?;
+        let sec: f64 = v[4..]
+            .parse()
+            .map_err(|_| bad(&format!("UTC time {v:?} is not hhmmss[.ss]")))?;
         if h >= 24.0 || m >= 60.0 || !(0.0..61.0).contains(&sec) {
             return Err(bad(&format!("UTC time {v:?} is out of range")));
         }
@@ -763,7 +773,12 @@ pub fn parse_nmea(raw: &[u8]) -> Result<(String, Option<NmeaFix>), VelodyneError
         if v.is_empty() {
             return Ok(None);
         }
-        let bad_coord = || bad(&format!("{what} {v:?} {hemi:?} is not d{}mm.mmmm N/S/E/W", "d".repeat(deg_digits - 1)));
+        let bad_coord = || {
+            bad(&format!(
+                "{what} {v:?} {hemi:?} is not d{}mm.mmmm N/S/E/W",
+                "d".repeat(deg_digits - 1)
+            ))
+        };
         if v.len() < deg_digits + 2 || !v.is_char_boundary(deg_digits) {
             return Err(bad_coord());
         }
@@ -1105,7 +1120,10 @@ mod tests {
         p[2..4].copy_from_slice(&36001u16.to_le_bytes());
         assert_eq!(
             DataPacket::parse(&p).unwrap_err(),
-            VelodyneError::BadAzimuth { block: 0, azimuth: 36001 }
+            VelodyneError::BadAzimuth {
+                block: 0,
+                azimuth: 36001
+            }
         );
     }
 
@@ -1130,7 +1148,16 @@ mod tests {
     fn scans_end_after_a_full_turn_or_at_the_cut_angle() {
         // 10 packets per turn of 36 degrees each (block step 300).
         let turn: Vec<Vec<u8>> = (0..25)
-            .map(|k| packet(Model::Hdl32e, 0x37, ((k * 3600 + 1000) % 36000) as u16, 300, 500, k * 1000))
+            .map(|k| {
+                packet(
+                    Model::Hdl32e,
+                    0x37,
+                    ((k * 3600 + 1000) % 36000) as u16,
+                    300,
+                    500,
+                    k * 1000,
+                )
+            })
             .collect();
         let run = |cfg: DecoderConfig| {
             let mut d = VelodyneDecoder::new(cfg);

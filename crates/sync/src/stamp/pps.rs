@@ -151,7 +151,10 @@ mod tests {
         let host = TEN + HOUR_NS + 100_000_000;
         assert_eq!(resolve_top_of_hour(3_599_900_000, host), TEN + HOUR_NS - 100_000_000);
         // Same hour; a host clock 20 minutes off still resolves it.
-        assert_eq!(resolve_top_of_hour(1_800_000_000, TEN + 20 * 60 * 1_000_000_000), TEN + HOUR_NS / 2);
+        assert_eq!(
+            resolve_top_of_hour(1_800_000_000, TEN + 20 * 60 * 1_000_000_000),
+            TEN + HOUR_NS / 2
+        );
         assert_eq!(resolve_top_of_hour(0, TEN + 29 * 60 * 1_000_000_000), TEN);
         assert_eq!(resolve_top_of_hour(0, TEN + 31 * 60 * 1_000_000_000), TEN + HOUR_NS);
         // Before the epoch too.
@@ -180,10 +183,16 @@ mod tests {
             stamps.push(st);
         }
         // The device time unwrapped across the hour.
-        assert!(stamps.windows(2).all(|w| w[1].device_ns - w[0].device_ns == 100_000_000));
+        assert!(stamps
+            .windows(2)
+            .all(|w| w[1].device_ns - w[0].device_ns == 100_000_000));
         s.set_pps_locked(false);
         let utc = TEN + HOUR_NS + 1_600_000_000;
-        let st = s.stamp(((utc % HOUR_NS) / 1_000) as u32, Stamp(utc + 1_000_000 - start), utc + 4_000_000);
+        let st = s.stamp(
+            ((utc % HOUR_NS) / 1_000) as u32,
+            Stamp(utc + 1_000_000 - start),
+            utc + 4_000_000,
+        );
         assert!(!st.from_gps);
         // The estimator learnt the device-to-global map from the locked readings: within the
         // latency of the path.
