@@ -9,7 +9,9 @@
 //! - [`vlp16`]: Velodyne VLP-16 data packets into `16 x N` range images with a `RayTable`.
 //! - [`dtrack`]: ART DTrack2/3 ASCII frames (`fr`, `ts`, `6dcal`, `6d`) into 6DOF bodies.
 //! - [`sick`]: SICK LMS2xx telegrams: framing, CRC, measured-value replies.
-//! - [`capture`]: UDP datagrams out of pcap/pcapng files; [`udp::UdpSource`]: the same
+//! - [`sick_cola`]: SICK CoLa-A / CoLa-B telegrams (LMS1xx, LMS5xx, TiM, LMS4000, MRS) in a TCP
+//!   byte stream, and their `LMDscandata` scans with every channel and block.
+//! - [`capture`]: UDP datagrams (and reassembled TCP streams) out of pcap/pcapng files; [`udp::UdpSource`]: the same
 //!   [`capture::Datagram`]s from a socket. Both feed any [`DatagramDecoder`].
 //!
 //! # Contracts
@@ -29,6 +31,7 @@ pub mod dtrack;
 pub mod natnet;
 pub mod ouster;
 pub mod sick;
+pub mod sick_cola;
 pub mod udp;
 pub mod vlp16;
 
