@@ -30,13 +30,6 @@
 //! angle and angular step in 1/10000 degree, the values) and every 8-bit channel, then the
 //! optional position, device name, comment, time (date and time) and event blocks.
 //!
-//! The listing has a flag word before each optional block (position, name, comment, time,
-//! event). A real LMS111 (firmware V1.80, the capture in `tests/data/sick/`) sends one flag
-//! word fewer: after the 8-bit channels come three words before the time block (all three 0
-//! in that capture) and the event word. The decoder accepts both layouts, the listing's first,
-//! and records which one it read in [`ScanData::layout`]; for the short one it takes the
-//! missing block to be the comment (the capture cannot tell, as neither block is present).
-//!
 //! Decoding reuses the [`ScanData`] it writes into, so a stream of scans of the same shape
 //! allocates nothing per telegram.
 
@@ -128,7 +121,9 @@ pub enum FrameError {
         first: u8,
     },
     /// A CoLa-B checksum that does not match the payload.
-    #[error("CoLa-B telegram {command:?} at stream byte {offset}: checksum {found:#04x}, payload XOR is {computed:#04x}")]
+    #[error(
+        "CoLa-B telegram {command:?} at stream byte {offset}: checksum {found:#04x}, payload XOR is {computed:#04x}"
+    )]
     Checksum {
         /// Stream offset of the telegram's first byte.
         offset: u64,
@@ -138,6 +133,15 @@ pub enum FrameError {
         found: u8,
         /// The XOR of the payload.
         computed: u8,
+    },
+    /// A CoLa-B frame whose checksum matches but whose payload holds the start of another
+    /// CoLa-B telegram: a damaged length field running over the next telegram.
+    #[error("CoLa-B telegram at stream byte {offset}: its length runs over the telegram at stream byte {inner}")]
+    Overlap {
+        /// Stream offset of the damaged telegram.
+        offset: u64,
+        /// Stream offset of the telegram inside it.
+        inner: u64,
     },
     /// A CoLa-A telegram longer than [`MAX_PAYLOAD`] without its ETX.
     #[error("CoLa-A telegram at stream byte {offset}: no ETX within {max} bytes", max = MAX_PAYLOAD)]
@@ -168,6 +172,15 @@ pub struct Frame<'a> {
     pub payload: &'a [u8],
 }
 
+/// Where a frame is in the framer's buffer.
+#[derive(Debug, Clone)]
+struct Span {
+    encoding: Encoding,
+    offset: u64,
+    framed_len: usize,
+    payload: std::ops::Range<usize>,
+}
+
 /// Finds CoLa-A and CoLa-B telegrams in a byte stream. See the module docs.
 #[derive(Debug, Default)]
 pub struct Framer {
@@ -175,6 +188,10 @@ pub struct Framer {
     start: usize,
     base: u64,
     skipped: u64,
+    /// Buffer index of the last frame returned.
+    last: Option<usize>,
+    /// The stream has ended: an incomplete candidate is an error, not a wait.
+    ended: bool,
 }
 
 /// Whether `p` starts like a command type: `s`, two ASCII letters, then a space or the end.
@@ -213,10 +230,31 @@ impl Framer {
         self.base += self.buf.len() as u64;
         self.buf.clear();
         self.start = 0;
+        self.last = None;
+        self.ended = false;
+    }
+
+    /// Declares the last frame returned (since the last [`Framer::push`]) a false one: a
+    /// CoLa-B checksum matches damaged bytes once in 256 times, so a telegram that frames but
+    /// does not decode may be bytes of others. The search resumes one byte after its start,
+    /// so the telegrams it swallowed are still found.
+    pub fn reject_last(&mut self) {
+        if let Some(i) = self.last.take() {
+            self.skipped += 1;
+            self.start = i + 1;
+        }
+    }
+
+    /// Declares the end of the stream: from now on a telegram that cannot complete is an
+    /// [`FrameError::Incomplete`] error and the search goes on one byte later (so a damaged
+    /// length field at the end of a capture hides nothing after it).
+    pub fn end_of_stream(&mut self) {
+        self.ended = true;
     }
 
     /// Appends stream bytes; then call [`Framer::next_frame`] until it returns `None`.
     pub fn push(&mut self, bytes: &[u8]) {
+        self.last = None;
         if self.start > 0 {
             self.base += self.start as u64;
             self.buf.drain(..self.start);
@@ -228,6 +266,20 @@ impl Framer {
     /// The next complete telegram, a framing error (after which the search goes on), or `None`
     /// when the held bytes end before a telegram is complete.
     pub fn next_frame(&mut self) -> Option<Result<Frame<'_>, FrameError>> {
+        let span = self.next_span()?;
+        Some(span.map(|s| self.frame(&s)))
+    }
+
+    fn frame(&self, s: &Span) -> Frame<'_> {
+        Frame {
+            encoding: s.encoding,
+            offset: s.offset,
+            framed_len: s.framed_len,
+            payload: &self.buf[s.payload.clone()],
+        }
+    }
+
+    fn next_span(&mut self) -> Option<Result<Span, FrameError>> {
         loop {
             let rest = &self.buf[self.start..];
             let Some(pos) = rest.iter().position(|&b| b == STX) else {
@@ -242,7 +294,7 @@ impl Framer {
             let stx = rest.iter().take(4).take_while(|&&b| b == STX).count();
             if stx == 4 {
                 if rest.len() < 8 {
-                    return None;
+                    return self.incomplete();
                 }
                 let length = u32::from_be_bytes([rest[4], rest[5], rest[6], rest[7]]);
                 let len = length as usize;
@@ -257,7 +309,7 @@ impl Framer {
                     }
                 }
                 if rest.len() < 9 + len {
-                    return None;
+                    return self.incomplete();
                 }
                 let payload_range = self.start + 8..self.start + 8 + len;
                 let found = rest[8 + len];
@@ -272,17 +324,33 @@ impl Framer {
                         computed,
                     }));
                 }
+                if let Some(at) = cola_b_header_in(&rest[8..8 + len]) {
+                    // The length runs over the next telegram, whose bytes XOR to little (a
+                    // checksum and the zero bytes of a length): a damaged length, not a
+                    // telegram.
+                    self.skip_one();
+                    return Some(Err(FrameError::Overlap {
+                        offset,
+                        inner: offset + 8 + at as u64,
+                    }));
+                }
+                if !looks_like_command(&rest[8..8 + len.min(4)]) {
+                    let first = rest[8];
+                    self.skip_one();
+                    return Some(Err(FrameError::NotCommand { offset, first }));
+                }
+                self.last = Some(self.start);
                 self.start += 9 + len;
-                return Some(Ok(Frame {
+                return Some(Ok(Span {
                     encoding: Encoding::ColaB,
                     offset,
                     framed_len: 9 + len,
-                    payload: &self.buf[payload_range],
+                    payload: payload_range,
                 }));
             }
             if stx == rest.len() {
                 // Only STX bytes so far: the start of a CoLa-B telegram, or not; wait.
-                return None;
+                return self.incomplete();
             }
             if stx > 1 {
                 // `02 02 x`: only the last STX can start a CoLa-A telegram.
@@ -297,12 +365,13 @@ impl Framer {
             match body[..limit].iter().position(|&b| !(0x20..=0x7e).contains(&b)) {
                 Some(n) if body[n] == ETX && looks_like_command(&body[..n]) => {
                     let range = self.start + 1..self.start + 1 + n;
+                    self.last = Some(self.start);
                     self.start += n + 2;
-                    return Some(Ok(Frame {
+                    return Some(Ok(Span {
                         encoding: Encoding::ColaA,
                         offset,
                         framed_len: n + 2,
-                        payload: &self.buf[range],
+                        payload: range,
                     }));
                 }
                 // Not text up to an ETX, or not a command: not a CoLa-A telegram.
@@ -312,24 +381,45 @@ impl Framer {
                     self.skip_one();
                     return Some(Err(FrameError::AsciiTooLong { offset }));
                 }
-                None => return None,
+                None => return self.incomplete(),
             }
         }
+    }
+
+    /// The held bytes end inside a candidate: wait for more, or after the end of the stream
+    /// report it and search on one byte later.
+    fn incomplete(&mut self) -> Option<Result<Span, FrameError>> {
+        if !self.ended {
+            return None;
+        }
+        let offset = self.base + self.start as u64;
+        let pending = self.pending();
+        if self.buf[self.start..].iter().all(|&b| b == STX) {
+            self.skipped += pending as u64;
+            self.start = self.buf.len();
+        } else {
+            self.skip_one();
+        }
+        Some(Err(FrameError::Incomplete { offset, pending }))
     }
 
     fn skip_one(&mut self) {
         self.skipped += 1;
         self.start += 1;
     }
+}
 
-    /// At the end of the stream: the incomplete telegram still held, if any (the held bytes
-    /// are dropped).
-    pub fn finish(&mut self) -> Option<FrameError> {
-        let pending = self.pending();
-        let offset = self.base + self.start as u64;
-        self.reset();
-        (pending > 0).then_some(FrameError::Incomplete { offset, pending })
+/// Where `p` holds the start of a CoLa-B telegram (`02 02 02 02`, a length, `s`).
+fn cola_b_header_in(p: &[u8]) -> Option<usize> {
+    let mut from = 0;
+    while let Some(i) = p[from..].windows(4).position(|w| w == COLA_B_START) {
+        let at = from + i;
+        if p.get(at + 8) == Some(&b's') {
+            return Some(at);
+        }
+        from = at + 1;
     }
+    None
 }
 
 /// Whether a short prefix (fewer than 4 bytes) could still become a command type.
@@ -469,7 +559,9 @@ pub enum ScanError {
         why: &'static str,
     },
     /// A channel whose values run past the end of the telegram.
-    #[error("channel {name} ({bits}-bit) announces {n} values at offset {offset}: {needed} {unit} needed, {available} left")]
+    #[error(
+        "channel {name} ({bits}-bit) announces {n} values at offset {offset}: {needed} {unit} needed, {available} left"
+    )]
     ChannelValues {
         /// The channel's name.
         name: String,
@@ -497,7 +589,7 @@ pub enum ScanError {
         value: u32,
     },
     /// Bytes left after the last block (the event info).
-    #[error("{count} {unit} after the event info at offset {offset} (neither the listing's layout nor the LMS1xx one ends there)")]
+    #[error("{count} {unit} after the event info at offset {offset}")]
     Trailing {
         /// Where they start.
         offset: usize,
@@ -640,17 +732,6 @@ pub struct EventInfo {
     pub angle: i32,
 }
 
-/// Which layout of the optional blocks a scan was read with (see the module docs).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TrailerLayout {
-    /// The listing's: position, name, comment, time, event.
-    #[default]
-    Listing,
-    /// The LMS1xx (V1.80) one: position, name, time, event; no comment word.
-    NoComment,
-}
-
 /// One decoded `LMDscandata` scan. See the module docs for the fields.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ScanData {
@@ -698,8 +779,6 @@ pub struct ScanData {
     pub time: Option<DateTime>,
     /// The event block.
     pub event: Option<EventInfo>,
-    /// Which layout of the optional blocks the telegram had.
-    pub layout: TrailerLayout,
 }
 
 /// The optional blocks after the channels, read before they are stored.
@@ -765,7 +844,11 @@ impl ScanData {
         }
         let mut used = 0;
         for bits in [16u8, 8] {
-            let field = if bits == 16 { "16-bit channel count" } else { "8-bit channel count" };
+            let field = if bits == 16 {
+                "16-bit channel count"
+            } else {
+                "8-bit channel count"
+            };
             let declared = f.u16(field)?;
             for index in 0..declared {
                 if used == self.channels.len() {
@@ -777,25 +860,10 @@ impl ScanData {
             }
         }
         self.channels.truncate(used);
-        let save = f.clone();
-        let trailer = match read_trailer(f, TrailerLayout::Listing) {
-            Ok(t) if f.at_end() => (t, TrailerLayout::Listing),
-            first => {
-                let mut g = save.clone();
-                match read_trailer(&mut g, TrailerLayout::NoComment) {
-                    Ok(t) if g.at_end() => {
-                        *f = g;
-                        (t, TrailerLayout::NoComment)
-                    }
-                    _ => {
-                        first?;
-                        return Err(f.trailing());
-                    }
-                }
-            }
-        };
-        let (t, layout) = trailer;
-        self.layout = layout;
+        let t = read_trailer(f)?;
+        if !f.at_end() {
+            return Err(f.trailing());
+        }
         self.position = t.position;
         self.name = t.name;
         self.comment = t.comment;
@@ -873,7 +941,7 @@ fn flag<F: Fields>(f: &mut F, field: &'static str) -> Result<bool, ScanError> {
     }
 }
 
-fn read_trailer<F: Fields>(f: &mut F, layout: TrailerLayout) -> Result<Trailer, ScanError> {
+fn read_trailer<F: Fields>(f: &mut F) -> Result<Trailer, ScanError> {
     let mut t = Trailer::default();
     if flag(f, "position flag")? {
         t.position = Some(Position {
@@ -887,7 +955,7 @@ fn read_trailer<F: Fields>(f: &mut F, layout: TrailerLayout) -> Result<Trailer, 
         let n = f.u8("name length")?;
         t.name = Some(f.text(usize::from(n), "device name")?);
     }
-    if layout == TrailerLayout::Listing && flag(f, "comment flag")? {
+    if flag(f, "comment flag")? {
         let n = f.u8("comment length")?;
         t.comment = Some(f.text(usize::from(n), "comment")?);
     }
@@ -914,7 +982,7 @@ fn read_trailer<F: Fields>(f: &mut F, layout: TrailerLayout) -> Result<Trailer, 
 }
 
 /// The field reader of one encoding.
-trait Fields: Clone {
+trait Fields {
     const UNIT: &'static str;
     fn offset(&self) -> usize;
     fn at_end(&self) -> bool;
@@ -939,7 +1007,6 @@ trait Fields: Clone {
 }
 
 /// CoLa-B arguments: big-endian binary.
-#[derive(Clone)]
 struct Bin<'a> {
     b: &'a [u8],
     pos: usize,
@@ -1025,7 +1092,6 @@ impl Fields for Bin<'_> {
 }
 
 /// CoLa-A arguments: space-separated tokens.
-#[derive(Clone)]
 struct Ascii<'a> {
     b: &'a [u8],
     pos: usize,
@@ -1051,7 +1117,10 @@ impl<'a> Ascii<'a> {
     fn token(&mut self, field: &'static str) -> Result<(&'a [u8], usize), ScanError> {
         self.skip_spaces();
         let start = self.pos;
-        let n = self.b[start..].iter().position(|&c| c == b' ').unwrap_or(self.b.len() - start);
+        let n = self.b[start..]
+            .iter()
+            .position(|&c| c == b' ')
+            .unwrap_or(self.b.len() - start);
         if n == 0 {
             return Err(ScanError::Truncated {
                 field,
@@ -1079,7 +1148,10 @@ impl<'a> Ascii<'a> {
     }
 
     fn tokens_left(&self) -> usize {
-        self.b[self.pos..].split(|&c| c == b' ').filter(|t| !t.is_empty()).count()
+        self.b[self.pos..]
+            .split(|&c| c == b' ')
+            .filter(|t| !t.is_empty())
+            .count()
     }
 }
 
@@ -1111,7 +1183,11 @@ impl Fields for Ascii<'_> {
     fn i32(&mut self, field: &'static str) -> Result<i32, ScanError> {
         // Hexadecimal is the two's complement bits; a signed decimal is the value.
         let v = self.number(field, i64::from(i32::MIN), 0xffff_ffff, "a 32-bit number")?;
-        Ok(if v > i64::from(i32::MAX) { v as u32 as i32 } else { v as i32 })
+        Ok(if v > i64::from(i32::MAX) {
+            v as u32 as i32
+        } else {
+            v as i32
+        })
     }
     fn real(&mut self, field: &'static str) -> Result<u32, ScanError> {
         let (tok, offset) = self.token(field)?;
@@ -1179,11 +1255,7 @@ impl Fields for Ascii<'_> {
                         field: "channel values",
                         offset,
                         token: String::from_utf8_lossy(&tok[..tok.len().min(24)]).into_owned(),
-                        expected: if bits == 16 {
-                            "a 16-bit value"
-                        } else {
-                            "an 8-bit value"
-                        },
+                        expected: if bits == 16 { "a 16-bit value" } else { "an 8-bit value" },
                     })
                 }
             }
@@ -1193,7 +1265,7 @@ impl Fields for Ascii<'_> {
 }
 
 /// Encodes a scan as the arguments of an `LMDscandata` telegram in `encoding` (the inverse of
-/// [`ScanData::decode`], with the scan's [`ScanData::layout`]). For tests, fake scanners and
+/// [`ScanData::decode`]). For tests, fake scanners and
 /// benchmarks.
 pub fn encode_scan_args(s: &ScanData, encoding: Encoding) -> Vec<u8> {
     let mut w = Writer {
@@ -1253,12 +1325,10 @@ pub fn encode_scan_args(s: &ScanData, encoding: Encoding) -> Vec<u8> {
         w.u8(n.len() as u8);
         w.text(n.as_bytes());
     }
-    if s.layout == TrailerLayout::Listing {
-        w.u16(u16::from(s.comment.is_some()));
-        if let Some(c) = &s.comment {
-            w.u8(c.len() as u8);
-            w.text(c.as_bytes());
-        }
+    w.u16(u16::from(s.comment.is_some()));
+    if let Some(c) = &s.comment {
+        w.u8(c.len() as u8);
+        w.text(c.as_bytes());
     }
     w.u16(u16::from(s.time.is_some()));
     if let Some(t) = &s.time {
@@ -1377,34 +1447,45 @@ impl ColaDecoder {
         self.framer.reset()
     }
 
-    /// At the end of the stream: the incomplete telegram still held, if any.
-    pub fn finish(&mut self) -> Option<ColaError> {
-        self.framer.finish().map(ColaError::Frame)
+    /// Declares the end of the stream (see [`Framer::end_of_stream`]); then call
+    /// [`ColaDecoder::next_event`] until it returns `None` for what the held bytes still hold.
+    pub fn end_of_stream(&mut self) {
+        self.framer.end_of_stream()
     }
 
     /// The next telegram or scan, an error (the stream goes on after it), or `None` when more
     /// bytes are needed.
     pub fn next_event(&mut self) -> Option<Result<Event<'_>, ColaError>> {
-        let frame = match self.framer.next_frame()? {
-            Ok(f) => f,
+        let span = match self.framer.next_span()? {
+            Ok(s) => s,
             Err(e) => return Some(Err(e.into())),
         };
-        let telegram = Telegram::split(&frame);
-        if !telegram.is_scan() {
-            return Some(Ok(Event::Telegram(telegram)));
-        }
-        Some(match self.scan.decode(&telegram) {
-            Ok(()) => Ok(Event::Scan {
-                telegram,
+        let decoded = {
+            let telegram = Telegram::split(&self.framer.frame(&span));
+            if !telegram.is_scan() {
+                None
+            } else {
+                Some(self.scan.decode(&telegram).map_err(|source| ColaError::Scan {
+                    encoding: telegram.encoding,
+                    command: telegram.command(),
+                    offset: telegram.offset,
+                    source,
+                }))
+            }
+        };
+        match decoded {
+            None => Some(Ok(Event::Telegram(Telegram::split(&self.framer.frame(&span))))),
+            Some(Ok(())) => Some(Ok(Event::Scan {
+                telegram: Telegram::split(&self.framer.frame(&span)),
                 scan: &self.scan,
-            }),
-            Err(source) => Err(ColaError::Scan {
-                encoding: telegram.encoding,
-                command: telegram.command(),
-                offset: telegram.offset,
-                source,
-            }),
-        })
+            })),
+            Some(Err(e)) => {
+                // A telegram that frames but does not decode may be a false frame over other
+                // telegrams' bytes: search again from its second byte.
+                self.framer.reject_last();
+                Some(Err(e))
+            }
+        }
     }
 }
 
@@ -1414,15 +1495,17 @@ pub fn decode_stream(bytes: &[u8]) -> StreamSummary {
     let mut d = ColaDecoder::new();
     d.push(bytes);
     let mut s = StreamSummary::default();
-    while let Some(r) = d.next_event() {
-        match r {
-            Ok(Event::Scan { scan, .. }) => s.scans.push(scan.clone()),
-            Ok(Event::Telegram(t)) => s.other.push(t.command()),
-            Err(e) => s.errors.push(e),
+    for end in [false, true] {
+        if end {
+            d.end_of_stream();
         }
-    }
-    if let Some(e) = d.finish() {
-        s.errors.push(e);
+        while let Some(r) = d.next_event() {
+            match r {
+                Ok(Event::Scan { scan, .. }) => s.scans.push(scan.clone()),
+                Ok(Event::Telegram(t)) => s.other.push(t.command()),
+                Err(e) => s.errors.push(e),
+            }
+        }
     }
     s.skipped = d.framer().skipped();
     s
