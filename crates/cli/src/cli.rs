@@ -36,7 +36,8 @@ pub enum Command {
     Sim(crate::commands::sim::Args),
     /// Global synchronization tools (`sync estimate`: correct a device's timestamp log).
     Sync(crate::commands::sync::Args),
-    /// Decode real device packets (NatNet, Ouster, VLP-16, DTrack, SICK LMS) from a capture.
+    /// Decode real device packets (NatNet, Ouster, VLP-16, DTrack, SICK LMS, SICK CoLa) from a
+    /// capture.
     Decode(crate::commands::decode::Args),
     /// Replay a recorded data set through the fusion pipeline (`replay tum DIR`), or an MCAP
     /// recording into Multi-Buffers with its original timing (`replay mcap FILE --rate X`).

@@ -1,5 +1,6 @@
 //! Decoding throughput on the shared captures: one Ouster scan (64 packets, both profiles),
-//! one NatNet frame of data, one VLP-16 packet, one DTrack frame, one SICK telegram.
+//! one NatNet frame of data, one VLP-16 packet, one DTrack frame, one SICK LMS2xx telegram, one
+//! SICK CoLa-B and CoLa-A scan telegram.
 //!
 //! Sensor data rates for comparison: an Ouster 1024x10 produces a scan every 100 ms,
 //! Motive a NatNet frame every 8.3 ms (120 Hz in this capture), a VLP-16 a packet every
@@ -83,5 +84,32 @@ fn text_and_serial(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, ouster, natnet, vlp16_packet, text_and_serial);
+/// One `sSN LMDscandata` telegram of the real LMS111 session (541 values, in the repository:
+/// `tests/data/sick/`) through the framer and the scan decoder, as CoLa-B and re-encoded as
+/// CoLa-A; the decoder's scan is reused, as the driver's is. An LMS511 at 100 Hz sends a
+/// telegram every 10 ms.
+fn sick_cola(c: &mut Criterion) {
+    use syncscan_sensors::decode::sick_cola::{decode_stream, encode_scan, ColaDecoder, Encoding, Event};
+    let bytes = std::fs::read(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../tests/data/sick/20210302_lms111.pcapng.json.device_to_host.cola_b.bin"),
+    )
+    .expect("tests/data/sick");
+    let scan = decode_stream(&bytes).scans.remove(0);
+    for encoding in [Encoding::ColaB, Encoding::ColaA] {
+        let t = encode_scan(&scan, encoding, "sSN");
+        let mut d = ColaDecoder::new();
+        c.bench_function(&format!("sick cola telegram 541 values {encoding}"), |b| {
+            b.iter(|| {
+                d.push(black_box(&t));
+                match d.next_event() {
+                    Some(Ok(Event::Scan { scan, .. })) => black_box(scan.channels[0].values.len()),
+                    _ => panic!("the telegram decodes"),
+                }
+            })
+        });
+    }
+}
+
+criterion_group!(benches, ouster, natnet, vlp16_packet, text_and_serial, sick_cola);
 criterion_main!(benches);

@@ -26,6 +26,8 @@ pub enum Format {
     Dtrack,
     /// SICK LMS2xx binary telegrams.
     SickLms,
+    /// SICK CoLa-A / CoLa-B telegrams (LMS1xx, LMS5xx, TiM, ...): a TCP byte stream or a capture.
+    SickCola,
 }
 
 /// Arguments of `syncscan decode`.
@@ -50,9 +52,14 @@ pub struct Args {
     /// With `--listen`: give up after this many seconds without a datagram.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
-    /// Print one JSON document (a list, one element per message / scan / file) on stdout.
+    /// Print one JSON document (a list, one element per message / scan / file; for
+    /// `sick-cola` an object `{"scans": [...]}`) on stdout.
     #[arg(long)]
     pub json: bool,
+    /// `sick-cola` from a capture: decode the TCP streams sent from this port (default: 2111
+    /// and 2112).
+    #[arg(long)]
+    pub port: Option<u16>,
 }
 
 /// A NatNet rigid body in `--json` output.
@@ -139,6 +146,13 @@ pub struct SickJson {
 
 /// Runs `syncscan decode`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.format == Format::SickCola {
+        let file = args
+            .file
+            .as_ref()
+            .context("`decode sick-cola` needs a FILE (it reads TCP streams, not --listen)")?;
+        return super::decode_sick_cola::run(file, args.port, args.json);
+    }
     let datagrams = match (&args.listen, &args.file) {
         (Some(addr), _) => listen(addr, args.count, args.timeout_s)?,
         (None, Some(file)) => {
@@ -248,6 +262,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             });
             (serde_json::to_value(&out)?, lines.collect())
         }
+        // Decoded from its byte stream above, never as datagrams.
+        Format::SickCola => bail!("sick-cola reads a byte stream or TCP streams, not datagrams"),
         Format::SickLms => {
             let mut dec = SickDecoder::default();
             let mut telegrams = Vec::new();

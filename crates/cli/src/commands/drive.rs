@@ -13,7 +13,7 @@ use syncscan_sensors::bridge::{ProtocolBridge, RunConfig, SinkConfig};
 use syncscan_sensors::sim::Pace;
 
 /// The registry drivers this command runs (the simulated ones need `sim sensors`).
-const REAL: &[&str] = &["natnet", "ouster", "vlp16", "dtrack", "sick_lms"];
+const REAL: &[&str] = &["natnet", "ouster", "vlp16", "dtrack", "sick_lms", "sick_cola"];
 
 /// Arguments of `syncscan drive`.
 #[derive(Debug, clap::Args)]
@@ -24,13 +24,18 @@ const REAL: &[&str] = &["natnet", "ouster", "vlp16", "dtrack", "sick_lms"];
 Device parameters (--set KEY=VALUE): natnet: rigid_body, clock_hz, rate_hz, latency_ns;
 ouster: metadata, partial_scans, rate_hz, latency_ns; vlp16: columns, rate_hz, latency_ns;
 dtrack: body, rate_hz, latency_ns; sick_lms: values, angle_start_deg, resolution_deg,
-rate_hz, latency_ns.")]
+rate_hz, latency_ns; sick_cola (TCP: --connect HOST[:PORT]): cola (a or b), rssi, login,
+values, angle_start_deg, step_deg, port, rate_hz, latency_ns, reconnect_min_ms,
+reconnect_max_ms, stall_timeout_ms.")]
 pub struct Args {
-    /// The driver: natnet, ouster, vlp16, dtrack or sick_lms.
+    /// The driver: natnet, ouster, vlp16, dtrack, sick_lms or sick_cola.
     pub driver: String,
     /// Listen on this UDP address (e.g. 0.0.0.0:7502).
-    #[arg(long, conflicts_with = "capture", required_unless_present = "capture")]
+    #[arg(long, conflicts_with_all = ["capture", "connect"], required_unless_present_any = ["capture", "connect"])]
     pub bind: Option<String>,
+    /// TCP drivers (sick_cola): connect to this device, HOST or HOST:PORT.
+    #[arg(long, conflicts_with = "capture")]
+    pub connect: Option<String>,
     /// Join this IPv4 multicast group after binding (NatNet: 239.255.42.99).
     #[arg(long, requires = "bind")]
     pub multicast: Option<String>,
@@ -94,6 +99,9 @@ fn params(a: &Args) -> anyhow::Result<Value> {
     if let Some(b) = &a.bind {
         put("bind", b.clone().into());
     }
+    if let Some(c) = &a.connect {
+        put("connect", c.clone().into());
+    }
     if let Some(m) = &a.multicast {
         put("multicast", m.clone().into());
     }
@@ -152,6 +160,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             Some(addr) => eprintln!(
                 "drive {}: listening on {addr}, publishing {topic} (Ctrl-C stops)",
                 a.driver
+            ),
+            None if a.connect.is_some() => eprintln!(
+                "drive {}: connected to {}, publishing {topic} (Ctrl-C stops)",
+                a.driver,
+                a.connect.as_deref().unwrap_or("")
             ),
             None => eprintln!(
                 "drive {}: replaying {}, publishing {topic}",

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bridge;
 pub mod decode;
+pub mod decode_sick_cola;
 pub mod demo;
 pub mod drive;
 pub mod eval;

@@ -220,6 +220,11 @@ impl Framer {
         self.buf.len() - self.start
     }
 
+    /// Stream offset of the first byte not yet framed or skipped.
+    pub fn position(&self) -> u64 {
+        self.base + self.start as u64
+    }
+
     /// Stream offset of the next byte [`Framer::push`] appends.
     pub fn stream_len(&self) -> u64 {
         self.base + self.buf.len() as u64

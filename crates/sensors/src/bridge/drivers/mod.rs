@@ -27,6 +27,7 @@ registry! {
     vlp16,
     dtrack,
     sick_lms,
+    sick_cola,
 }
 
 /// The entry named `name`.
