@@ -291,7 +291,10 @@ fn reconnects_and_accounts_for_every_scan(cola: &str, encoding: Encoding) {
         }
         last = Some(all[k].scan_counter);
         // The fake's scanner clock: 2 ms per scan of the session's 20 ms.
-        device_ms.push(f64::from((all[k].time_since_startup_us.wrapping_sub(all[0].time_since_startup_us) + 10_000) / 20_000) * 2.0);
+        device_ms.push(
+            f64::from((all[k].time_since_startup_us.wrapping_sub(all[0].time_since_startup_us) + 10_000) / 20_000)
+                * 2.0,
+        );
         assert!(meta.stamp.0 > 0);
     }
     // Once the clock estimator has data, stamps follow the scanner's clock (the outage and the
@@ -300,7 +303,10 @@ fn reconnects_and_accounts_for_every_scan(cola: &str, encoding: Encoding) {
     let (a, b) = (60, got.len() - 1);
     let stamped_ms = (got[b].0.stamp.0 - got[a].0.stamp.0) as f64 / 1e6;
     let device = device_ms[b] - device_ms[a];
-    assert!((stamped_ms - device).abs() < 5.0, "stamps span {stamped_ms} ms, the scanner clock {device} ms");
+    assert!(
+        (stamped_ms - device).abs() < 5.0,
+        "stamps span {stamped_ms} ms, the scanner clock {device} ms"
+    );
     // The session the scanner saw, twice.
     let cmds = scanner.commands.lock().unwrap().clone();
     let names: Vec<&str> = cmds.iter().map(|c| c.split(" CoLa").next().unwrap()).collect();
@@ -397,7 +403,7 @@ fn replay_of_the_session_bytes_publishes_every_distinct_scan_stamped_by_the_scan
     .unwrap();
     let cfg = RunConfig {
         pace: Pace::Virtual,
-        duration_ns: 3600_000_000_000,
+        duration_ns: 3_600_000_000_000,
         warmup_ns: 0,
         sink: SinkConfig::Memory { keep: 200 },
     };

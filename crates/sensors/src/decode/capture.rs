@@ -297,12 +297,11 @@ pub fn read_tcp_streams(bytes: &[u8]) -> Result<(Vec<TcpStream>, CaptureStats), 
     }
 }
 
+/// What [`walk_frames`] calls per frame: link type, capture time (ns), frame, statistics.
+type FrameVisitor<'a> = dyn FnMut(DataLink, i64, &[u8], &mut CaptureStats) + 'a;
+
 /// Calls `visit` with every complete frame of a pcap or pcapng capture.
-fn walk_frames(
-    bytes: &[u8],
-    stats: &mut CaptureStats,
-    visit: &mut dyn FnMut(DataLink, i64, &[u8], &mut CaptureStats),
-) -> Result<(), CaptureError> {
+fn walk_frames(bytes: &[u8], stats: &mut CaptureStats, visit: &mut FrameVisitor<'_>) -> Result<(), CaptureError> {
     let damaged = |source, stats: &CaptureStats| CaptureError::Damaged {
         source,
         datagrams: Vec::new(),

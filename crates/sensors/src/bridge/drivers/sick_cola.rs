@@ -221,7 +221,7 @@ enum Source {
         last_byte: Instant,
     },
     Replay {
-        chunks: VecDeque<(Vec<u8>, Option<i64>)>,
+        chunks: Chunks,
         mode: ReplayMode,
         t0: Option<i64>,
         last: i64,
@@ -270,8 +270,11 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
     Ok(Box::new(SickColaDriver::new(args.id, params)?))
 }
 
+/// A replay's bytes in arrival order, each chunk with its capture time (ns), if known.
+type Chunks = VecDeque<(Vec<u8>, Option<i64>)>;
+
 /// The chunks of a replay: `(bytes, capture time ns)`.
-fn replay_chunks(path: &str, port: Option<u16>) -> Result<VecDeque<(Vec<u8>, Option<i64>)>, DriverError> {
+fn replay_chunks(path: &str, port: Option<u16>) -> Result<Chunks, DriverError> {
     let bytes = std::fs::read(path).map_err(|e| io(format!("reading capture {path}"), e))?;
     if is_capture(&bytes) {
         let (streams, _) = read_tcp_streams(&bytes).map_err(|e| config(format!("capture {path}: {e}")))?;
@@ -533,7 +536,7 @@ impl SickColaDriver {
             'answer: loop {
                 if Instant::now() > deadline {
                     return Err(io(
-                        format!("{addr}"),
+                        addr.to_string(),
                         std::io::Error::new(
                             std::io::ErrorKind::TimedOut,
                             format!("no {kind} {name} answer within {} ms", self.params.reply_timeout_ms),
@@ -543,7 +546,7 @@ impl SickColaDriver {
                 match conn.read(&mut self.buf) {
                     Ok(0) => {
                         return Err(io(
-                            format!("{addr}"),
+                            addr.to_string(),
                             std::io::Error::new(
                                 std::io::ErrorKind::ConnectionAborted,
                                 format!("closed while waiting for {kind} {name}"),
@@ -557,7 +560,7 @@ impl SickColaDriver {
                             Some(Ok(())) => break 'answer,
                             Some(Err(code)) => {
                                 return Err(io(
-                                    format!("{addr}"),
+                                    addr.to_string(),
                                     std::io::Error::other(format!("the scanner refused {name}: sFA {code}")),
                                 ))
                             }
