@@ -194,3 +194,63 @@ fn truncated_capture_still_decodes_its_good_packets() {
     assert!(received > 600 && received < 1024, "{received}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `decode sick-cola` on the real LMS111 session (in the repository) and on a pcap of it:
+/// the `--json` contract of issue #20, every scan against the session's index.
+#[test]
+fn sick_cola_json_matches_the_index() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/sick");
+    let bin = dir.join("20210302_lms111.pcapng.json.device_to_host.cola_b.bin");
+    let index: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("20210302_lms111.pcapng.json.index.json")).unwrap()).unwrap();
+    let (ok, json, stderr) = run(&["decode", "sick-cola", bin.to_str().unwrap(), "--json"]);
+    assert!(ok, "{stderr}");
+    let scans = json["scans"].as_array().expect("an object with `scans`");
+    let want: Vec<&Value> = index["telegrams_detail"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|t| t.get("scan"))
+        .collect();
+    assert_eq!(scans.len(), 175);
+    assert_eq!(want.len(), 175);
+    for (s, w) in scans.iter().zip(&want) {
+        for k in ["scan_counter", "telegram_counter", "time_since_startup_us"] {
+            assert_eq!(s[k], w[k], "{k}");
+        }
+        assert_eq!(
+            s["scan_frequency_hz"].as_f64().unwrap() * 100.0,
+            w["scan_frequency_centiHz"].as_f64().unwrap()
+        );
+        let c = &s["channels"][0];
+        let wc = &w["channels"][0];
+        assert_eq!(c["name"], wc["name"]);
+        assert_eq!(c["bits"], wc["bits"]);
+        assert_eq!(c["scale"].as_f64(), wc["scale"].as_f64());
+        assert_eq!(c["offset"].as_f64(), wc["offset"].as_f64());
+        assert_eq!(
+            c["start_angle_deg"].as_f64().unwrap() * 1e4,
+            wc["start_angle_1e-4deg"].as_f64().unwrap()
+        );
+        assert_eq!(
+            c["step_deg"].as_f64().unwrap() * 1e4,
+            wc["angular_step_1e-4deg"].as_f64().unwrap()
+        );
+        assert_eq!(c["n"], wc["num_data"]);
+        assert_eq!(c["sum"], wc["sum_data"]);
+    }
+    // The human-readable form names the other telegrams too.
+    let out = Command::new(env!("CARGO_BIN_EXE_syncscan"))
+        .args(["decode", "sick-cola", bin.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("sAN SetAccessMode"), "{text}");
+    assert!(text.contains("sSN LMDscandata scan 4 telegram 63336"), "{text}");
+    // Garbage only: nothing decoded is an error.
+    let junk = std::env::temp_dir().join(format!("syncscan-sick-cola-junk-{}.bin", std::process::id()));
+    std::fs::write(&junk, b"\x02\x02\x02\x02\x00\x00\x00\x05sSN Lxx").unwrap();
+    let (ok, _, stderr) = run(&["decode", "sick-cola", junk.to_str().unwrap(), "--json"]);
+    std::fs::remove_file(&junk).unwrap();
+    assert!(!ok && stderr.contains("nothing decoded"), "{stderr}");
+}

@@ -7,7 +7,7 @@
 //!   CoLa-A), `cola` (`"b"`, default, or `"a"`), `rssi` (ask the scanner for the `RSSI1`
 //!   channel too; default false), `login` (send `SetAccessMode`, default true),
 //!   `connect_timeout_ms` (2000), `reply_timeout_ms` (3000), `stall_timeout_ms` (no byte for
-//!   this long is a dead connection; 2000), `reconnect_min_ms` / `reconnect_max_ms` (the
+//!   this long is a dead connection; 5000: a scanner spinning up is silent for seconds), `reconnect_min_ms` / `reconnect_max_ms` (the
 //!   backoff after a failure, doubling from 100 to 5000).
 //! - **Replay**: `capture` (a pcap / pcapng, whose TCP streams from port 2111 / 2112 or `port`
 //!   are reassembled, or a file of the scanner's bytes) and `replay` (`timed`, default, or
@@ -147,7 +147,7 @@ impl Default for Params {
             login: true,
             connect_timeout_ms: 2000,
             reply_timeout_ms: 3000,
-            stall_timeout_ms: 2000,
+            stall_timeout_ms: 5000,
             reconnect_min_ms: 100,
             reconnect_max_ms: 5000,
             capture: None,
