@@ -111,5 +111,6 @@ fn sick_cola(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, ouster, natnet, vlp16_packet, text_and_serial, sick_cola);
+// `sick_cola` first: its telegram is in the repository, the others need `../shared/data`.
+criterion_group!(benches, sick_cola, ouster, natnet, vlp16_packet, text_and_serial);
 criterion_main!(benches);

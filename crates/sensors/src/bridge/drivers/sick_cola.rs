@@ -7,8 +7,9 @@
 //!   CoLa-A), `cola` (`"b"`, default, or `"a"`), `rssi` (ask the scanner for the `RSSI1`
 //!   channel too; default false), `login` (send `SetAccessMode`, default true),
 //!   `connect_timeout_ms` (2000), `reply_timeout_ms` (3000), `stall_timeout_ms` (no byte for
-//!   this long is a dead connection; 5000: a scanner spinning up is silent for seconds), `reconnect_min_ms` / `reconnect_max_ms` (the
-//!   backoff after a failure, doubling from 100 to 5000).
+//!   this long is a dead connection; 5000, as a scanner spinning up is silent for seconds),
+//!   `reconnect_min_ms` / `reconnect_max_ms` (the backoff after a failure, doubling from 100
+//!   to 5000).
 //! - **Replay**: `capture` (a pcap / pcapng, whose TCP streams from port 2111 / 2112 or `port`
 //!   are reassembled, or a file of the scanner's bytes) and `replay` (`timed`, default, or
 //!   `fast`). A capture is paced by its capture times; a byte file, which has none, by the
