@@ -29,6 +29,8 @@ pub enum Format {
     /// SICK LMS2xx binary telegrams (`sick_lms`, the driver's name, is the same).
     #[value(alias = "sick_lms")]
     SickLms,
+    /// SICK CoLa-A / CoLa-B telegrams (LMS1xx, LMS5xx, TiM, ...): a TCP byte stream or a capture.
+    SickCola,
 }
 
 /// Arguments of `syncscan decode`.
@@ -66,9 +68,14 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
     /// Print one JSON document on stdout: a list, one element per message / scan, or for
-    /// `velodyne` one object (model, return mode, scans, position packets).
+    /// `velodyne` and `sick-cola` one object (`velodyne`: model, return mode, scans, position
+    /// packets; `sick-cola`: `{"scans": [...]}`).
     #[arg(long)]
     pub json: bool,
+    /// `sick-cola` from a capture: decode the TCP streams sent from this port (default: 2111
+    /// and 2112).
+    #[arg(long)]
+    pub port: Option<u16>,
 }
 
 /// A NatNet rigid body in `--json` output.
@@ -178,6 +185,13 @@ pub struct SickJson {
 
 /// Runs `syncscan decode`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.format == Format::SickCola {
+        let file = args
+            .file
+            .as_ref()
+            .context("`decode sick-cola` needs a FILE (it reads TCP streams, not --listen)")?;
+        return super::decode_sick_cola::run(file, args.port, args.json);
+    }
     let datagrams = match (&args.listen, &args.file) {
         (Some(addr), _) => listen(addr, args.count, args.timeout_s)?,
         (None, Some(file)) => {
@@ -367,6 +381,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             });
             (serde_json::to_value(&out)?, lines.collect())
         }
+        // Decoded from its byte stream above, never as datagrams.
+        Format::SickCola => bail!("sick-cola reads a byte stream or TCP streams, not datagrams"),
         Format::SickLms => {
             let mut dec = SickDecoder::default();
             let mut telegrams = Vec::new();

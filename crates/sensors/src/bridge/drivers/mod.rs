@@ -27,7 +27,8 @@ registry! {
     ouster,
     velodyne,
     dtrack,
-    sick_lms;
+    sick_lms,
+    sick_cola;
     aliases: velodyne::VLP16_ALIAS,
 }
 
