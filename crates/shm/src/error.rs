@@ -63,6 +63,54 @@ pub enum SegmentOpenError {
         /// The value expected (for range checks: the limit).
         expected: u64,
     },
+    /// The segment belongs to a uid this reader does not trust (readers open only segments
+    /// owned by their own effective uid, root included, unless told to trust the owner).
+    #[error(
+        "segment {segment} is owned by {}, mode {mode:04o}, not by this process's uid {euid}: \
+         refusing to read it (trust that owner with --trust-uid {owner_uid}, a pipeline's \
+         [buffers] trust_uids, or the reader's `trust` option)",
+        crate::owner::describe(*.owner_uid, .owner_name)
+    )]
+    UntrustedOwner {
+        /// The segment path.
+        segment: String,
+        /// The owner's uid.
+        owner_uid: u32,
+        /// The owner's user name, if the password database has one.
+        owner_name: Option<String>,
+        /// The file's permission bits.
+        mode: u32,
+        /// This process's effective uid.
+        euid: u32,
+    },
+    /// A writer may take over only a segment its own effective uid owns with exactly the mode
+    /// it asks for; this one is someone else's or has other permissions.
+    #[error(
+        "segment {segment} is owned by {}, mode {mode:04o}; a writer of uid {euid} takes over only \
+         its own segments with mode {expected_mode:04o}: refusing to take it over (remove it, \
+         as its owner, or use another topic)",
+        crate::owner::describe(*.owner_uid, .owner_name)
+    )]
+    TakeoverRefused {
+        /// The segment path.
+        segment: String,
+        /// The owner's uid.
+        owner_uid: u32,
+        /// The owner's user name, if the password database has one.
+        owner_name: Option<String>,
+        /// The file's permission bits.
+        mode: u32,
+        /// The mode this writer creates segments with.
+        expected_mode: u32,
+        /// This process's effective uid.
+        euid: u32,
+    },
+    /// The name in `/dev/shm` is not a regular file (a directory, fifo or device).
+    #[error("segment {segment} is not a regular file")]
+    NotARegularFile {
+        /// The segment path.
+        segment: String,
+    },
     /// An operating-system call failed.
     #[error("segment {segment}: {op}: {source}")]
     Io {
@@ -125,6 +173,26 @@ pub enum ReaderOpenError {
     /// The segment could not be opened or failed validation.
     #[error(transparent)]
     Open(#[from] SegmentOpenError),
+    /// A live reader already uses this name on this buffer.
+    #[error("segment {segment}: reader name {name:?} is in use by live pid {pid}")]
+    NameInUse {
+        /// The segment path.
+        segment: String,
+        /// The name.
+        name: String,
+        /// The process that holds it.
+        pid: u64,
+    },
+    /// The reader name is empty or too long.
+    #[error("segment {segment}: invalid reader name {name:?}: must be 1 to {max} bytes")]
+    InvalidName {
+        /// The segment path.
+        segment: String,
+        /// The name given.
+        name: String,
+        /// The longest name, [`crate::MAX_READER_NAME`].
+        max: usize,
+    },
     /// Every reader entry is taken by a live reader.
     #[error("segment {segment}: all {max} reader entries are in use")]
     TooManyReaders {

@@ -22,6 +22,7 @@
 
 use crate::error::{ReaderOpenError, RecvError};
 use crate::futex;
+use crate::owner::TrustUids;
 use crate::primitive::Ordering;
 use crate::reader::{open_shared, Lease, Pattern, ReaderShared, WaitMode};
 use crate::tend::WriterStatus;
@@ -42,6 +43,9 @@ pub struct FifoOptions {
     /// Whether to run the spill thread (default true). Without it, a reader that falls a whole
     /// ring behind loses entries (counted).
     pub spill: bool,
+    /// Owners of the segment accepted besides this process's effective uid (see
+    /// [`crate::ReaderOptions::trust`]).
+    pub trust: TrustUids,
 }
 
 impl Default for FifoOptions {
@@ -50,6 +54,7 @@ impl Default for FifoOptions {
             wait: WaitMode::Futex,
             spill_limit: 256 << 20,
             spill: true,
+            trust: TrustUids::none(),
         }
     }
 }
@@ -154,6 +159,9 @@ pub struct FifoReader {
     shared: Arc<ReaderShared>,
     state: Arc<FifoState>,
     spill: Option<JoinHandle<()>>,
+    /// For a resumed named reader: the newest entry at open (losses up to it happened while
+    /// the reader was not running); 0 otherwise.
+    resume_end: u64,
 }
 
 impl std::fmt::Debug for FifoReader {
@@ -174,14 +182,77 @@ fn clear_pending(shared: &ReaderShared, slot: u32) {
 impl FifoReader {
     /// Attaches to `topic`; the first entry delivered is the first one published after this.
     pub fn open(topic: &str, options: FifoOptions) -> Result<FifoReader, ReaderOpenError> {
-        let shared = open_shared(topic, Pattern::Fifo, options.wait)?;
+        Self::open_with(topic, None, options)
+    }
+
+    /// Attaches to `topic` as the reader called `name` (1 to [`crate::MAX_READER_NAME`] bytes,
+    /// unique among the live readers of the buffer: a second live reader of the name gets
+    /// [`ReaderOpenError::NameInUse`]).
+    ///
+    /// The reader's table entry records the last entry it delivered, and keeps that record
+    /// when the reader closes or its process dies. Opened again with the same name (after a
+    /// crash: once the old owner is dead), the reader takes that entry over and continues
+    /// after it: what is still in the ring is delivered, what the writer overwrote meanwhile
+    /// is counted in [`FifoReader::dropped`] and logged, never silent. The first open of a
+    /// name starts, like [`FifoReader::open`], after the newest entry. An entry the process
+    /// had been handed but not finished with when it died is not delivered again.
+    ///
+    /// The record lives in the segment: a writer that recreates the segment (another layout,
+    /// no live reader) or removes it ends it, and so does an anonymous reader that needs an
+    /// entry when the table holds nothing but records.
+    pub fn open_named(topic: &str, name: &str, options: FifoOptions) -> Result<FifoReader, ReaderOpenError> {
+        Self::open_with(topic, Some(name), options)
+    }
+
+    /// [`FifoReader::open_named`] with the name `<component>/<stream>` if this process has a
+    /// component name ([`crate::set_component_name`], set by `syncscan node` and
+    /// `syncscan record` under `syncscan run`), else [`FifoReader::open`]. `<stream>` is the
+    /// topic after its first `.` (the run prefix), or the whole topic.
+    pub fn open_as_component(topic: &str, options: FifoOptions) -> Result<FifoReader, ReaderOpenError> {
+        match crate::component_reader_name(topic) {
+            Some(name) => Self::open_with(topic, Some(&name), options),
+            None => Self::open_with(topic, None, options),
+        }
+    }
+
+    fn open_with(topic: &str, name: Option<&str>, options: FifoOptions) -> Result<FifoReader, ReaderOpenError> {
+        let shared = open_shared(topic, Pattern::Fifo, options.wait, options.trust, name)?;
         let h = shared.seg.header();
         // SeqCst pairs with the SeqCst load of fifo_mask in `Loan::publish`: every entry whose
         // publish loads the mask after this is born pending for us.
         h.writer.fifo_mask.fetch_or(shared.bit, Ordering::SeqCst);
         // SeqCst: ordered after the fetch_or in the single total order, so entries after this
         // one (all of them but possibly the one being published right now) are pending for us.
-        let next = h.notify.write_seq.load(Ordering::SeqCst) + 1;
+        let w = h.notify.write_seq.load(Ordering::SeqCst);
+        // A resumed record is untrusted like everything in the segment: it must name an entry
+        // that was published.
+        let (next, resume_end) = match shared.resumed {
+            Some(last) if last <= w => {
+                if last < w {
+                    tracing::info!(
+                        segment = shared.seg.path(),
+                        reader = name.unwrap_or(""),
+                        last,
+                        behind = w - last,
+                        "named fifo reader resumes after its last delivered entry"
+                    );
+                }
+                (last + 1, w)
+            }
+            Some(last) => {
+                tracing::warn!(
+                    segment = shared.seg.path(),
+                    reader = name.unwrap_or(""),
+                    last,
+                    written = w,
+                    "named fifo reader's record is past the newest entry (segment reset or \
+                     corrupt): starting after the newest entry"
+                );
+                (w + 1, 0)
+            }
+            None => (w + 1, 0),
+        };
+        shared.seg.reader(shared.index).last_seq.store(next - 1, Ordering::Relaxed);
         let state = Arc::new(FifoState {
             inner: Mutex::new(Inner {
                 next,
@@ -213,16 +284,35 @@ impl FifoReader {
         } else {
             None
         };
-        Ok(FifoReader { shared, state, spill })
+        Ok(FifoReader {
+            shared,
+            state,
+            spill,
+            resume_end,
+        })
     }
 
     /// Non-blocking: the next entry if it has been published.
     pub fn try_next(&mut self) -> Result<Option<Entry>, RecvError> {
         let st = &self.state;
+        let resume_end = self.resume_end;
+        let entry = self.shared.seg.reader(self.shared.index);
+        // The reader's position (last entry delivered or counted lost), in its table entry: a
+        // named reader that restarts continues after it. Relaxed: only this reader writes it,
+        // and a successor reads it after taking the entry (ordered by the entry's pid word).
+        let mark = |next: u64| entry.last_seq.store(next - 1, Ordering::Relaxed);
+        let why = |s: u64| {
+            if s <= resume_end {
+                "overwritten while the named reader was not running"
+            } else {
+                "the writer lapped the ring"
+            }
+        };
         let mut g = st.lock();
         loop {
             if let Some(front) = g.queue.pop_front() {
                 g.next += 1;
+                mark(g.next);
                 match front {
                     Some(e) => {
                         g.bytes -= e.data.len();
@@ -250,7 +340,8 @@ impl FifoReader {
                 let skip = w - s - log_len + 1;
                 g.next += skip;
                 g.end = g.next;
-                st.lost(&self.shared, skip, "the writer lapped the ring");
+                st.lost(&self.shared, skip, why(s));
+                mark(g.next);
                 continue;
             }
             g.next += 1;
@@ -258,11 +349,16 @@ impl FifoReader {
             match self.shared.pin(s) {
                 Ok(Some(lease)) => {
                     clear_pending(&self.shared, lease.slot());
+                    mark(g.next);
                     return Ok(Some(Entry::Shared(lease)));
                 }
-                Ok(None) => st.lost(&self.shared, 1, "the writer lapped the ring"),
+                Ok(None) => {
+                    st.lost(&self.shared, 1, why(s));
+                    mark(g.next);
+                }
                 Err(e) => {
                     st.lost(&self.shared, 1, "corrupt entry");
+                    mark(g.next);
                     return Err(e);
                 }
             }
@@ -312,6 +408,12 @@ impl FifoReader {
     /// Bytes of spilled entries held now.
     pub fn spilled_bytes(&self) -> usize {
         self.state.lock().bytes
+    }
+
+    /// For a named reader that took over the record of an earlier one: the sequence number of
+    /// the last entry delivered (or counted lost) before; `None` for a first or anonymous open.
+    pub fn resumed_after(&self) -> Option<u64> {
+        self.shared.resumed
     }
 
     /// Sequence number of the next entry this reader will deliver.
@@ -414,4 +516,33 @@ fn spill_loop(shared: &Arc<ReaderShared>, st: &FifoState) {
             st.cv.notify_all();
         }
     }
+}
+
+static COMPONENT: Mutex<Option<String>> = Mutex::new(None);
+
+/// Names this process as component `name` of a run (or clears it with `None`): from then on
+/// [`FifoReader::open_as_component`] opens named readers `<name>/<stream>` that resume after a
+/// restart. Set by `syncscan node` and `syncscan record` when the supervisor passes
+/// `--component`.
+pub fn set_component_name(name: Option<&str>) {
+    *COMPONENT.lock().unwrap_or_else(|p| p.into_inner()) = name.map(str::to_owned);
+}
+
+/// The name set with [`set_component_name`].
+pub fn component_name() -> Option<String> {
+    COMPONENT.lock().unwrap_or_else(|p| p.into_inner()).clone()
+}
+
+/// `<component>/<stream>` for `topic` (see [`FifoReader::open_as_component`]), cut to
+/// [`crate::MAX_READER_NAME`] bytes.
+pub(crate) fn component_reader_name(topic: &str) -> Option<String> {
+    let c = component_name()?;
+    let stream = topic.split_once('.').map_or(topic, |(_, s)| s);
+    let mut name = format!("{c}/{stream}");
+    let mut cut = name.len().min(crate::MAX_READER_NAME);
+    while !name.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    name.truncate(cut);
+    Some(name)
 }

@@ -2,7 +2,8 @@
 //!
 //! ```text
 //!  offset 0                 Header (magic, version, sizes; writer block; notify block)
-//!  READERS_OFFSET (4096)    MAX_READERS x ReaderEntry (64 B each)
+//!  READERS_OFFSET (4096)    MAX_READERS x ReaderEntry (128 B each: identity, counters, the
+//!                           resume record of a named fifo reader)
 //!  log_offset               log_len x u64 publish log: entry s is at log[s % log_len] as
 //!                           (s << 16) | slot
 //!  slots_offset (page)      slot_count x (SlotHeader (64 B) + capacity rounded up to 64 B)
@@ -17,8 +18,9 @@ use crate::primitive::{AtomicI64, AtomicU32, AtomicU64};
 
 /// `b"SYNCSCAN"` as a little-endian u64.
 pub(crate) const MAGIC: u64 = u64::from_le_bytes(*b"SYNCSCAN");
-/// Version of this layout; bumped on every incompatible change.
-pub const LAYOUT_VERSION: u32 = 2;
+/// Version of this layout; bumped on every incompatible change (3: reader entries of 128 B with
+/// a name and the last delivered sequence, for named fifo readers that resume).
+pub const LAYOUT_VERSION: u32 = 3;
 /// Readers per buffer: one bit each in a slot's control word (bit 63 is the writer's).
 pub const MAX_READERS: u32 = 63;
 /// Most slots a buffer can have (the publish log packs the slot index in 16 bits).
@@ -42,7 +44,9 @@ pub(crate) const WRITER_ALIVE: u32 = 1;
 pub(crate) const WRITER_CLOSED: u32 = 2;
 
 /// Reader entry `pid` value while a reclaimer owns the entry.
-pub(crate) const PID_RECLAIMING: u64 = u64::MAX;
+pub(crate) const PID_RECLAIMING: u64 = crate::protocol::ENTRY_RECLAIMING;
+/// Longest reader name in bytes (the `name` words of a [`ReaderEntry`]).
+pub const MAX_READER_NAME: usize = 80;
 
 /// Marker for types that may be placed in, and read from, shared memory.
 ///
@@ -155,11 +159,20 @@ pub(crate) struct ReaderEntry {
     pub start_time: AtomicU64,
     /// The reader's pattern (`Pattern as u32`).
     pub pattern: AtomicU32,
-    pub _reserved: u32,
+    /// Length of `name` in bytes; 0 for an anonymous reader (untrusted: a value above
+    /// [`MAX_READER_NAME`] is treated as no name).
+    pub name_len: AtomicU32,
     /// Entries delivered to this reader.
     pub consumed: AtomicU64,
     /// Entries this reader lost (fifo: counted drops; sync: skipped entries).
     pub dropped: AtomicU64,
+    /// Sequence number of the last entry delivered to the application (fifo readers). A named
+    /// fifo reader that re-opens continues after it (untrusted: checked against `write_seq`).
+    pub last_seq: AtomicU64,
+    /// The reader's name (fifo readers opened with [`crate::FifoReader::open_named`]), bytes
+    /// packed little-endian into words. Kept when the entry is freed, so that a restarted
+    /// reader of the same name finds its record.
+    pub name: [AtomicU64; MAX_READER_NAME / 8],
 }
 
 /// The header in front of each slot's data area.
@@ -189,7 +202,7 @@ unsafe impl ShmSafe for AtomicU64 {}
 
 const _: () = {
     assert!(core::mem::size_of::<Header>() as u64 <= READERS_OFFSET);
-    assert!(core::mem::size_of::<ReaderEntry>() == 64);
+    assert!(core::mem::size_of::<ReaderEntry>() == 128);
     assert!(core::mem::size_of::<SlotHeader>() as u64 == SLOT_HEADER_SIZE);
 };
 

@@ -19,6 +19,11 @@
 //!   time and its leases are released within [`RECLAIM_PERIOD`]; a dead writer is reported as
 //!   [`RecvError::WriterDead`] (distinct from [`RecvError::WriterClosed`]); a restarted writer
 //!   takes the segment over and attached readers continue with its entries.
+//! - Ownership: a reader opens only segments its effective uid owns unless told to trust other
+//!   uids ([`TrustUids`], [`set_process_trust`]); a writer takes over only its own segments with
+//!   exactly its mode ([`SegmentOpenError::UntrustedOwner`], [`SegmentOpenError::TakeoverRefused`]).
+//! - Named fifo readers ([`FifoReader::open_named`]) keep their position in the segment and,
+//!   restarted after a crash, continue after the last entry they delivered.
 //! - Shared memory is untrusted input: every header is checked on open ([`SegmentOpenError`]
 //!   names the segment and the mismatch) and every index and length read from it is validated.
 //! - [`admin`] lists, inspects and cleans the buffers of the machine.
@@ -70,6 +75,8 @@ mod layout;
 #[cfg(not(loom))]
 mod liveness;
 #[cfg(not(loom))]
+mod owner;
+#[cfg(not(loom))]
 mod patterns;
 #[cfg(not(loom))]
 mod reader;
@@ -85,9 +92,13 @@ mod writer;
 #[cfg(not(loom))]
 pub use error::{LoanError, PublishError, ReaderOpenError, RecvError, SegmentOpenError, WriterOpenError};
 #[cfg(not(loom))]
-pub use fifo::{Entry, FifoOptions, FifoReader, OwnedEntry};
+pub use fifo::{component_name, set_component_name, Entry, FifoOptions, FifoReader, OwnedEntry};
 #[cfg(not(loom))]
-pub use layout::{LAYOUT_VERSION, MAX_CAPACITY, MAX_READERS, MAX_SLOTS, MIN_SLOTS};
+pub(crate) use fifo::component_reader_name;
+#[cfg(not(loom))]
+pub use layout::{LAYOUT_VERSION, MAX_CAPACITY, MAX_READERS, MAX_READER_NAME, MAX_SLOTS, MIN_SLOTS};
+#[cfg(not(loom))]
+pub use owner::{effective_uid, process_trust, set_process_trust, user_name, TooManyTrustedUids, TrustUids};
 #[cfg(not(loom))]
 pub use liveness::{current as current_process, ProcessId};
 #[cfg(not(loom))]

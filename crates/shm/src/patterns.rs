@@ -34,7 +34,7 @@ impl std::fmt::Debug for SyncReader {
 impl SyncReader {
     /// Attaches to `topic`; the first entry delivered is the first one published after this.
     pub fn open(topic: &str, options: ReaderOptions) -> Result<SyncReader, ReaderOpenError> {
-        let shared = open_shared(topic, Pattern::Sync, options.wait)?;
+        let shared = open_shared(topic, Pattern::Sync, options.wait, options.trust, None)?;
         let last = shared.write_seq();
         Ok(SyncReader {
             shared,
@@ -174,7 +174,7 @@ impl std::fmt::Debug for LatestReader {
 impl LatestReader {
     /// Attaches to `topic`.
     pub fn open(topic: &str, options: ReaderOptions) -> Result<LatestReader, ReaderOpenError> {
-        let shared = open_shared(topic, Pattern::Latest, options.wait)?;
+        let shared = open_shared(topic, Pattern::Latest, options.wait, options.trust, None)?;
         Ok(LatestReader { shared, last: 0 })
     }
 

@@ -25,6 +25,36 @@ use crate::primitive::{AtomicU64, Ordering};
 /// Bit 63 of a slot's `ctl` word: the writer owns the slot.
 pub const WRITING: u64 = 1 << 63;
 
+/// Reader-table entry `pid` word while a reclaimer releases a dead reader's leases.
+pub const ENTRY_RECLAIMING: u64 = u64::MAX;
+
+/// Registrar: takes a free reader-table entry (`pid` word 0) for process `me`.
+///
+/// The entry's other words (its name and resume record) are the registrar's from then on;
+/// everything its previous owner or reclaimer stored before [`free_entry`] is visible.
+pub fn claim_entry(pid: &AtomicU64, me: u64) -> bool {
+    // Acquire pairs with the Release store in `free_entry`: the previous owner's record and
+    // the release of its lease bits happen before our use of the entry.
+    pid.compare_exchange(0, me, Ordering::Acquire, Ordering::Relaxed)
+        .is_ok()
+}
+
+/// Reclaimer: takes the entry of the dead process `dead` exclusively, so that two reclaimers
+/// never release the bits of a reader that registered at this index in between.
+pub fn begin_reclaim(pid: &AtomicU64, dead: u64) -> bool {
+    // AcqRel: Acquire pairs with the owner's Release stores (its record is visible); Release
+    // is not needed but harmless.
+    pid.compare_exchange(dead, ENTRY_RECLAIMING, Ordering::AcqRel, Ordering::Relaxed)
+        .is_ok()
+}
+
+/// Owner (closing) or reclaimer: frees the entry. The entry's lease bits must be released
+/// before; its name and resume record stay for a later [`claim_entry`].
+pub fn free_entry(pid: &AtomicU64) {
+    // Release pairs with the Acquire CAS in `claim_entry`.
+    pid.store(0, Ordering::Release);
+}
+
 /// Outcome of [`pin`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pin {

@@ -3,11 +3,12 @@
 
 use crate::error::{ReaderOpenError, RecvError, SegmentOpenError};
 use crate::futex;
-use crate::layout::{MAX_READERS, WRITER_CLOSED};
+use crate::layout::{MAX_READERS, MAX_READER_NAME, PID_RECLAIMING, WRITER_CLOSED};
+use crate::owner::TrustUids;
 use crate::liveness;
 use crate::primitive::{spin_hint, Ordering};
 use crate::protocol::{self, Pin};
-use crate::segment::Segment;
+use crate::segment::{Access, Segment};
 use crate::tend::{self, WriterStatus};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -85,44 +86,129 @@ pub(crate) struct ReaderShared {
     /// while the count is non-zero).
     local: Mutex<Vec<u32>>,
     pub mode: WaitMode,
+    /// For a named reader that took over its previous entry: the last sequence delivered then.
+    pub resumed: Option<u64>,
 }
 
 impl ReaderShared {
-    /// Opens the segment, releases the leases of dead readers and takes a free reader entry.
-    pub fn register(topic: &str, pattern: Pattern, mode: WaitMode) -> Result<Arc<ReaderShared>, ReaderOpenError> {
-        let seg = Arc::new(Segment::open(topic)?);
-        Self::register_in(seg, pattern, mode)
+    /// Opens the segment (if `access` accepts its owner), releases the leases of dead readers
+    /// and takes a reader entry: a free one, or for a `name`d reader the entry a previous
+    /// reader of that name left (then [`ReaderShared::resumed`] is its last delivered sequence).
+    pub fn register(
+        topic: &str,
+        pattern: Pattern,
+        mode: WaitMode,
+        trust: TrustUids,
+        name: Option<&str>,
+    ) -> Result<Arc<ReaderShared>, ReaderOpenError> {
+        let seg = Arc::new(Segment::open(topic, Access::Read(trust))?);
+        Self::register_in(seg, pattern, mode, name)
     }
 
     pub fn register_in(
         seg: Arc<Segment>,
         pattern: Pattern,
         mode: WaitMode,
+        name: Option<&str>,
     ) -> Result<Arc<ReaderShared>, ReaderOpenError> {
+        if let Some(n) = name {
+            if n.is_empty() || n.len() > MAX_READER_NAME {
+                return Err(ReaderOpenError::InvalidName {
+                    segment: seg.path().to_owned(),
+                    name: n.to_owned(),
+                    max: MAX_READER_NAME,
+                });
+            }
+        }
         tend::reclaim_dead_readers(&seg);
         let me = liveness::current();
-        for r in 0..MAX_READERS {
+        let slots = seg.layout().slot_count as usize;
+        let make = |index: u32, resumed: Option<u64>| {
+            Arc::new(ReaderShared {
+                seg: Arc::clone(&seg),
+                index,
+                bit: 1 << index,
+                local: Mutex::new(vec![0; slots]),
+                mode,
+                resumed,
+            })
+        };
+        // A fresh entry: counters from zero, our name (or none).
+        let fresh = |r: u32| {
             let e = seg.reader(r);
-            // Acquire pairs with the Release store of 0 when an entry is freed (Drop below, or
-            // the reclaimer): its bits are clear before we use them.
-            if e.pid
-                .compare_exchange(0, u64::from(me.pid), Ordering::Acquire, Ordering::Relaxed)
-                .is_ok()
-            {
-                e.pattern.store(pattern.code(), Ordering::Relaxed);
-                e.consumed.store(0, Ordering::Relaxed);
-                e.dropped.store(0, Ordering::Relaxed);
-                // Release pairs with the Acquire load in `reclaim_dead_readers` / `readers`.
-                e.start_time.store(me.start_time, Ordering::Release);
-                let slots = seg.layout().slot_count as usize;
-                return Ok(Arc::new(ReaderShared {
-                    seg,
-                    index: r,
-                    bit: 1 << r,
-                    local: Mutex::new(vec![0; slots]),
-                    mode,
-                }));
+            e.pattern.store(pattern.code(), Ordering::Relaxed);
+            e.consumed.store(0, Ordering::Relaxed);
+            e.dropped.store(0, Ordering::Relaxed);
+            e.last_seq.store(0, Ordering::Relaxed);
+            tend::set_entry_name(e, name.map_or(&[][..], str::as_bytes));
+            // Release pairs with the Acquire load in `reclaim_dead_readers` / `readers`.
+            e.start_time.store(me.start_time, Ordering::Release);
+        };
+        for _attempt in 0..100 {
+            if let Some(n) = name {
+                let mut parked = None;
+                let mut busy = false;
+                for r in 0..MAX_READERS {
+                    let e = seg.reader(r);
+                    if tend::entry_name(e) != n.as_bytes() {
+                        continue;
+                    }
+                    // Acquire pairs with the Release stores of registration and freeing.
+                    match e.pid.load(Ordering::Acquire) {
+                        0 => {
+                            parked.get_or_insert(r);
+                        }
+                        PID_RECLAIMING => busy = true,
+                        pid => {
+                            if tend::reclaim_if_dead(&seg, r) {
+                                parked.get_or_insert(r);
+                            } else if e.pid.load(Ordering::Acquire) == pid {
+                                return Err(ReaderOpenError::NameInUse {
+                                    segment: seg.path().to_owned(),
+                                    name: n.to_owned(),
+                                    pid,
+                                });
+                            } else {
+                                busy = true;
+                            }
+                        }
+                    }
+                }
+                if let Some(r) = parked {
+                    let e = seg.reader(r);
+                    if protocol::claim_entry(&e.pid, u64::from(me.pid)) {
+                        // The entry is ours now, so its name cannot change under us.
+                        if tend::entry_name(e) == n.as_bytes() {
+                            let last = e.last_seq.load(Ordering::Relaxed);
+                            e.pattern.store(pattern.code(), Ordering::Relaxed);
+                            // Release: as in `fresh`.
+                            e.start_time.store(me.start_time, Ordering::Release);
+                            return Ok(make(r, Some(last)));
+                        }
+                        fresh(r);
+                        return Ok(make(r, None));
+                    }
+                    continue;
+                }
+                if busy {
+                    std::thread::sleep(Duration::from_millis(1));
+                    continue;
+                }
             }
+            // A free entry: first one that holds no other reader's record, then any.
+            for keep_records in [true, false] {
+                for r in 0..MAX_READERS {
+                    let e = seg.reader(r);
+                    if keep_records && e.name_len.load(Ordering::Relaxed) != 0 {
+                        continue;
+                    }
+                    if protocol::claim_entry(&e.pid, u64::from(me.pid)) {
+                        fresh(r);
+                        return Ok(make(r, None));
+                    }
+                }
+            }
+            break;
         }
         Err(ReaderOpenError::TooManyReaders {
             segment: seg.path().to_owned(),
@@ -314,8 +400,8 @@ impl Drop for ReaderShared {
         tend::release_reader_bits(&self.seg, self.index);
         let e = self.seg.reader(self.index);
         e.start_time.store(0, Ordering::Relaxed);
-        // Release pairs with the Acquire CAS in `register_in`.
-        e.pid.store(0, Ordering::Release);
+        // The name and record stay: a named reader re-opened later continues after them.
+        protocol::free_entry(&e.pid);
     }
 }
 
@@ -386,10 +472,20 @@ impl Drop for Lease {
 pub struct ReaderOptions {
     /// How to wait for new entries.
     pub wait: WaitMode,
+    /// Owners of the segment accepted besides this process's effective uid (and the uids set
+    /// with [`crate::set_process_trust`]); any other owner is refused with
+    /// [`SegmentOpenError::UntrustedOwner`].
+    pub trust: TrustUids,
 }
 
-pub(crate) fn open_shared(topic: &str, pattern: Pattern, mode: WaitMode) -> Result<Arc<ReaderShared>, ReaderOpenError> {
-    ReaderShared::register(topic, pattern, mode)
+pub(crate) fn open_shared(
+    topic: &str,
+    pattern: Pattern,
+    mode: WaitMode,
+    trust: TrustUids,
+    name: Option<&str>,
+) -> Result<Arc<ReaderShared>, ReaderOpenError> {
+    ReaderShared::register(topic, pattern, mode, trust, name)
 }
 
 /// Waits until `topic`'s segment exists and is initialized, up to `timeout` (for readers
@@ -397,7 +493,7 @@ pub(crate) fn open_shared(topic: &str, pattern: Pattern, mode: WaitMode) -> Resu
 pub fn wait_for_segment(topic: &str, timeout: Duration) -> Result<(), SegmentOpenError> {
     let deadline = Instant::now() + timeout;
     loop {
-        match Segment::open(topic) {
+        match Segment::open(topic, Access::Inspect) {
             Ok(_) => return Ok(()),
             Err(e @ (SegmentOpenError::DoesNotExist { .. } | SegmentOpenError::NotInitialized { .. })) => {
                 if Instant::now() >= deadline {

@@ -55,6 +55,8 @@ pub(crate) struct Segment {
     base: *mut u8,
     len: usize,
     layout: Layout,
+    owner: u32,
+    mode: u32,
 }
 
 // SAFETY: the mapping is shared memory meant for concurrent use: every field other processes
@@ -65,12 +67,26 @@ unsafe impl Send for Segment {}
 // pointers whose use is governed by the slot protocol.
 unsafe impl Sync for Segment {}
 
-/// How `Segment::open_fd` treats the file.
+/// How `Segment::map` treats the file.
+#[derive(Clone, Copy)]
 pub(crate) enum Create {
     /// Create exclusively with this mode and layout.
     New { mode: u32, layout: Layout },
-    /// Open an existing segment.
-    Existing,
+    /// Open an existing segment, with this check of its owner and mode.
+    Existing(Access),
+}
+
+/// Who an existing segment must belong to (checked with `fstat` on the opened descriptor,
+/// before anything of it is mapped).
+#[derive(Clone, Copy)]
+pub(crate) enum Access {
+    /// Any owner: inspection (`syncscan topics`, `clean`, waiting for a segment), which
+    /// reports the owner but reads no entry.
+    Inspect,
+    /// A reader: the effective uid, or one of these trusted uids (and the process's).
+    Read(crate::owner::TrustUids),
+    /// A writer taking the segment over: the effective uid, with exactly this mode.
+    TakeOver { mode: u32 },
 }
 
 fn os_err(path: &str, op: &'static str, source: io::Error) -> SegmentOpenError {
@@ -82,9 +98,9 @@ fn os_err(path: &str, op: &'static str, source: io::Error) -> SegmentOpenError {
 }
 
 impl Segment {
-    /// Opens and validates an existing segment.
-    pub fn open(topic: &str) -> Result<Segment, SegmentOpenError> {
-        Self::map(topic, Create::Existing)
+    /// Opens and validates an existing segment whose owner `access` accepts.
+    pub fn open(topic: &str, access: Access) -> Result<Segment, SegmentOpenError> {
+        Self::map(topic, Create::Existing(access))
     }
 
     /// Creates a new segment exclusively and maps it; the header is zero (not initialized).
@@ -100,21 +116,37 @@ impl Segment {
         let name = shm_name(topic);
         let (flags, mode) = match how {
             Create::New { mode, .. } => (libc::O_RDWR | libc::O_CREAT | libc::O_EXCL, mode),
-            Create::Existing => (libc::O_RDWR, 0),
+            Create::Existing(_) => (libc::O_RDWR, 0),
         };
+        // O_NOFOLLOW: a symlink planted in /dev/shm is not followed (glibc adds it too).
         // SAFETY: `name` is a valid NUL-terminated string; shm_open has no memory preconditions.
-        let fd = unsafe { libc::shm_open(name.as_ptr(), flags | libc::O_CLOEXEC, mode) };
+        let fd = unsafe { libc::shm_open(name.as_ptr(), flags | libc::O_NOFOLLOW | libc::O_CLOEXEC, mode) };
         if fd < 0 {
             let e = io::Error::last_os_error();
             return Err(match e.raw_os_error() {
                 Some(libc::ENOENT) => SegmentOpenError::DoesNotExist { segment: path },
                 Some(libc::EACCES) | Some(libc::EPERM) => SegmentOpenError::PermissionDenied { segment: path },
+                Some(libc::ELOOP) => SegmentOpenError::NotARegularFile { segment: path },
                 _ => os_err(&path, "shm_open", e),
             });
         }
         // SAFETY: `fd` is an open descriptor we own; OwnedFd closes it on every path.
         let fd = unsafe { <std::os::fd::OwnedFd as std::os::fd::FromRawFd>::from_raw_fd(fd) };
         use std::os::fd::AsRawFd;
+        // The owner and mode of the file we opened (not of whatever the path names now).
+        // SAFETY: an all-zero `stat` is a valid value; fstat fills it.
+        let mut st: libc::stat = unsafe { core::mem::zeroed() };
+        // SAFETY: `st` is a valid out-pointer; `fd` is ours.
+        if unsafe { libc::fstat(fd.as_raw_fd(), &mut st) } != 0 {
+            return Err(os_err(&path, "fstat", io::Error::last_os_error()));
+        }
+        if st.st_mode & libc::S_IFMT != libc::S_IFREG {
+            return Err(SegmentOpenError::NotARegularFile { segment: path });
+        }
+        let (owner, file_mode) = (st.st_uid, st.st_mode & 0o7777);
+        if let Create::Existing(access) = how {
+            check_owner(&path, owner, file_mode, access)?;
+        }
         let size = match how {
             Create::New { mode, layout } => {
                 // The umask may have cleared bits of `mode`; set them exactly.
@@ -131,15 +163,7 @@ impl Segment {
                 }
                 layout.total_size
             }
-            Create::Existing => {
-                // SAFETY: an all-zero `stat` is a valid value; fstat fills it.
-                let mut st: libc::stat = unsafe { core::mem::zeroed() };
-                // SAFETY: `st` is a valid out-pointer; `fd` is ours.
-                if unsafe { libc::fstat(fd.as_raw_fd(), &mut st) } != 0 {
-                    return Err(os_err(&path, "fstat", io::Error::last_os_error()));
-                }
-                st.st_size as u64
-            }
+            Create::Existing(_) => st.st_size as u64,
         };
         if size < READERS_OFFSET {
             return Err(if size == 0 {
@@ -164,7 +188,7 @@ impl Segment {
         // 330 for a 1.35 MB frame, half a millisecond) inside `publish`.
         let populate = match how {
             Create::New { .. } => libc::MAP_POPULATE,
-            Create::Existing => 0,
+            Create::Existing(_) => 0,
         };
         // SAFETY: mapping `len` bytes of a descriptor we own, shared, read-write; the kernel
         // picks the address. The result is checked against MAP_FAILED.
@@ -184,7 +208,7 @@ impl Segment {
         let base = base.cast::<u8>();
         let layout = match how {
             Create::New { layout, .. } => layout,
-            Create::Existing => {
+            Create::Existing(_) => {
                 // SAFETY: the mapping is at least READERS_OFFSET >= size_of::<Header>() bytes.
                 match unsafe { Layout::read_and_check(base.cast::<Header>(), size) } {
                     Ok(l) => l,
@@ -196,7 +220,7 @@ impl Segment {
                 }
             }
         };
-        if matches!(how, Create::Existing) && len <= POPULATE_READ_LIMIT {
+        if matches!(how, Create::Existing(_)) && len <= POPULATE_READ_LIMIT {
             // A reader maps the writer's (already allocated) pages now, for the same reason;
             // only after the layout checked out, and only up to a bound, so that a foreign
             // sparse file cannot make us allocate memory. Best effort: kernels before 5.14
@@ -205,13 +229,33 @@ impl Segment {
             // faults its pages in and changes no contents.
             unsafe { libc::madvise(base.cast(), len, libc::MADV_POPULATE_READ) };
         }
+        let mode = match how {
+            Create::New { mode, .. } => mode,
+            Create::Existing(_) => file_mode,
+        };
         Ok(Segment {
             topic: topic.to_owned(),
             path,
             base,
             len,
             layout,
+            owner: if matches!(how, Create::New { .. }) {
+                crate::owner::effective_uid()
+            } else {
+                owner
+            },
+            mode,
         })
+    }
+
+    /// The uid that owns the segment file (from `fstat` at open).
+    pub fn owner(&self) -> u32 {
+        self.owner
+    }
+
+    /// The file's permission bits (from `fstat` at open, or as created).
+    pub fn mode(&self) -> u32 {
+        self.mode
     }
 
     /// The topic.
@@ -304,6 +348,31 @@ impl Drop for Segment {
         // SAFETY: unmapping our own mapping; every reference into it borrows `self` (or an Arc
         // of it), so none outlives this call.
         unsafe { libc::munmap(self.base.cast(), self.len) };
+    }
+}
+
+/// Checks the owner and mode of an opened segment file against `access`.
+fn check_owner(path: &str, owner: u32, mode: u32, access: Access) -> Result<(), SegmentOpenError> {
+    let euid = crate::owner::effective_uid();
+    match access {
+        Access::Inspect => Ok(()),
+        Access::Read(trust) if crate::owner::reader_trusts(owner, &trust) => Ok(()),
+        Access::Read(_) => Err(SegmentOpenError::UntrustedOwner {
+            segment: path.to_owned(),
+            owner_uid: owner,
+            owner_name: crate::owner::user_name(owner),
+            mode,
+            euid,
+        }),
+        Access::TakeOver { mode: wanted } if owner == euid && mode == wanted => Ok(()),
+        Access::TakeOver { mode: wanted } => Err(SegmentOpenError::TakeoverRefused {
+            segment: path.to_owned(),
+            owner_uid: owner,
+            owner_name: crate::owner::user_name(owner),
+            mode,
+            expected_mode: wanted,
+            euid,
+        }),
     }
 }
 

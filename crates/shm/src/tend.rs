@@ -4,7 +4,7 @@
 //! every [`crate::RECLAIM_PERIOD`], so the leases of a reader killed with `kill -9` are released
 //! within that period even if nobody else opens the buffer.
 
-use crate::layout::{MAX_READERS, PID_RECLAIMING, WRITER_CLOSED};
+use crate::layout::{ReaderEntry, MAX_READERS, MAX_READER_NAME, PID_RECLAIMING, WRITER_CLOSED};
 use crate::liveness::is_alive;
 use crate::primitive::Ordering;
 use crate::protocol;
@@ -46,7 +46,7 @@ pub(crate) fn writer_status(seg: &Segment) -> WriterStatus {
 }
 
 /// One registered reader.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ReaderInfo {
     /// Reader table index (its lease bit).
     pub index: u32,
@@ -60,6 +60,41 @@ pub struct ReaderInfo {
     pub consumed: u64,
     /// Entries lost (fifo) or skipped (sync).
     pub dropped: u64,
+    /// Sequence number of the last entry delivered to the application (fifo readers).
+    pub last_seq: u64,
+    /// The reader's name, for named fifo readers (`None` for anonymous readers or a stored
+    /// name that is not valid UTF-8).
+    pub name: Option<String>,
+}
+
+/// The name stored in reader entry `e`, as raw bytes (empty: anonymous). A stored length out
+/// of range counts as no name.
+pub(crate) fn entry_name(e: &ReaderEntry) -> Vec<u8> {
+    let len = e.name_len.load(Ordering::Relaxed) as usize;
+    if len > MAX_READER_NAME {
+        return Vec::new();
+    }
+    let mut out: Vec<u8> = e
+        .name
+        .iter()
+        .flat_map(|w| w.load(Ordering::Relaxed).to_le_bytes())
+        .collect();
+    out.truncate(len);
+    out
+}
+
+/// Stores `name` (at most [`MAX_READER_NAME`] bytes) in reader entry `e`, which the caller owns.
+pub(crate) fn set_entry_name(e: &ReaderEntry, name: &[u8]) {
+    debug_assert!(name.len() <= MAX_READER_NAME);
+    let name = &name[..name.len().min(MAX_READER_NAME)];
+    for (i, w) in e.name.iter().enumerate() {
+        let mut b = [0u8; 8];
+        for (k, byte) in b.iter_mut().enumerate() {
+            *byte = name.get(i * 8 + k).copied().unwrap_or(0);
+        }
+        w.store(u64::from_le_bytes(b), Ordering::Relaxed);
+    }
+    e.name_len.store(name.len() as u32, Ordering::Relaxed);
 }
 
 pub(crate) fn readers(seg: &Segment) -> Vec<ReaderInfo> {
@@ -79,6 +114,10 @@ pub(crate) fn readers(seg: &Segment) -> Vec<ReaderInfo> {
                 pattern: crate::Pattern::from_code(e.pattern.load(Ordering::Relaxed)),
                 consumed: e.consumed.load(Ordering::Relaxed),
                 dropped: e.dropped.load(Ordering::Relaxed),
+                last_seq: e.last_seq.load(Ordering::Relaxed),
+                name: Some(entry_name(e))
+                    .filter(|n| !n.is_empty())
+                    .and_then(|n| String::from_utf8(n).ok()),
             })
         })
         .collect()
@@ -98,37 +137,35 @@ pub(crate) fn release_reader_bits(seg: &Segment, r: u32) {
 }
 
 /// Releases the leases of readers whose process is gone; returns how many were reclaimed.
+///
+/// A reclaimed entry is free again but keeps its name and resume record (`last_seq`,
+/// counters), so that a named fifo reader that restarts finds them.
 pub(crate) fn reclaim_dead_readers(seg: &Segment) -> u32 {
-    let mut n = 0;
-    for r in 0..MAX_READERS {
-        let e = seg.reader(r);
-        // Acquire pairs with the Release stores in registration.
-        let pid = e.pid.load(Ordering::Acquire);
-        if pid == 0 || pid == PID_RECLAIMING {
-            continue;
-        }
-        let start = e.start_time.load(Ordering::Acquire);
-        if is_alive(pid, start) {
-            continue;
-        }
-        // Take the entry exclusively, so that two reclaimers never clear the bits of a reader
-        // that registered at this index in between. AcqRel: Acquire pairs with the owner's
-        // Release stores; Release is not needed but harmless.
-        if e.pid
-            .compare_exchange(pid, PID_RECLAIMING, Ordering::AcqRel, Ordering::Relaxed)
-            .is_err()
-        {
-            continue;
-        }
-        release_reader_bits(seg, r);
-        e.start_time.store(0, Ordering::Relaxed);
-        e.pattern.store(0, Ordering::Relaxed);
-        // Release pairs with the Acquire CAS in `ReaderShared::register`: the bits are clear
-        // before the entry can be taken again.
-        e.pid.store(0, Ordering::Release);
-        n += 1;
+    (0..MAX_READERS).filter(|&r| reclaim_if_dead(seg, r)).count() as u32
+}
+
+/// Reclaims reader entry `r` if its owner is dead; whether it did.
+pub(crate) fn reclaim_if_dead(seg: &Segment, r: u32) -> bool {
+    let e = seg.reader(r);
+    // Acquire pairs with the Release stores in registration.
+    let pid = e.pid.load(Ordering::Acquire);
+    if pid == 0 || pid == PID_RECLAIMING {
+        return false;
     }
-    n
+    let start = e.start_time.load(Ordering::Acquire);
+    if is_alive(pid, start) {
+        return false;
+    }
+    // Take the entry exclusively, so that two reclaimers never clear the bits of a reader that
+    // registered at this index in between.
+    if !protocol::begin_reclaim(&e.pid, pid) {
+        return false;
+    }
+    release_reader_bits(seg, r);
+    e.start_time.store(0, Ordering::Relaxed);
+    // The bits are clear before the entry can be taken again (see `protocol::free_entry`).
+    protocol::free_entry(&e.pid);
+    true
 }
 
 /// Whether any live reader is registered.

@@ -22,7 +22,7 @@ use crate::layout::{
 use crate::liveness::{self, is_alive};
 use crate::primitive::Ordering;
 use crate::protocol::{self, WRITING};
-use crate::segment::{segment_path, Segment};
+use crate::segment::{segment_path, Access, Segment};
 use crate::tend;
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -73,6 +73,11 @@ impl WriterOptions {
 
     /// Creates the segment, or takes over the segment of a writer that died or closed.
     ///
+    /// Only a segment this process's effective uid owns, with exactly the mode asked for
+    /// (0600, or 0660 with [`WriterOptions::group_access`]), is taken over (checked with
+    /// `fstat` on the opened descriptor); any other is refused with
+    /// [`SegmentOpenError::TakeoverRefused`], naming its owner and mode. Root is no exception.
+    ///
     /// Taking over keeps the segment (and its write sequence), so readers that stay attached
     /// continue with the new writer's entries. It needs the same slot count and capacity unless
     /// no live reader is attached, in which case the segment is recreated.
@@ -97,7 +102,7 @@ impl WriterOptions {
                 Err(SegmentOpenError::Io { source, .. }) if source.raw_os_error() == Some(libc::EEXIST) => {}
                 Err(e) => return Err(e.into()),
             }
-            let seg = match Segment::open(&self.topic) {
+            let seg = match Segment::open(&self.topic, Access::TakeOver { mode: self.mode }) {
                 Ok(seg) => seg,
                 Err(SegmentOpenError::DoesNotExist { .. }) => continue,
                 Err(SegmentOpenError::NotInitialized { .. }) if not_ready < 50 => {
