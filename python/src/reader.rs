@@ -244,6 +244,13 @@ impl Entry {
     }
 }
 
+/// The `trust_uids=` keyword: owners of segments the reader accepts besides this process's
+/// effective uid (at most `syncscan_shm::TrustUids::MAX`; `ValueError` beyond).
+fn trust(uids: Option<Vec<u32>>) -> PyResult<syncscan_shm::TrustUids> {
+    syncscan_shm::TrustUids::new(&uids.unwrap_or_default())
+        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))
+}
+
 fn wait_mode(spin: bool) -> syncscan_shm::WaitMode {
     if spin {
         syncscan_shm::WaitMode::Spin
@@ -349,11 +356,13 @@ reader_class!(
     SyncReader,
     {
         /// Opens a sync reader on `topic` (the segment must exist; see `wait_for_segment`).
-        /// `spin=True` busy-waits instead of sleeping on a futex.
+        /// `spin=True` busy-waits instead of sleeping on a futex. Only segments owned by this
+        /// process's effective uid are opened (root's too), plus those of the uids in
+        /// `trust_uids`; any other raises `SegmentOpenError` naming the owner and mode.
         #[new]
-        #[pyo3(signature = (topic, spin = false))]
-        fn new(topic: &str, spin: bool) -> PyResult<SyncReader> {
-            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+        #[pyo3(signature = (topic, spin = false, trust_uids = None))]
+        fn new(topic: &str, spin: bool, trust_uids: Option<Vec<u32>>) -> PyResult<SyncReader> {
+            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin), trust: trust(trust_uids)? };
             let inner = syncscan_shm::SyncReader::open(topic, options).map_err(ToPyErr::to_py)?;
             Ok(SyncReader { inner: Some(inner) })
         }
@@ -388,16 +397,30 @@ reader_class!(
     FifoReader,
     FifoReader,
     {
-        /// Opens a fifo reader on `topic`.
+        /// Opens a fifo reader on `topic`. `trust_uids` as for `SyncReader`. With `name`, the
+        /// reader is named: re-opened with the same name (say after a crash) it continues after
+        /// the last entry it returned, counting what was overwritten meanwhile in `dropped`.
         #[new]
-        #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20))]
-        fn new(topic: &str, spin: bool, spill: bool, spill_limit: usize) -> PyResult<FifoReader> {
+        #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20, trust_uids = None, name = None))]
+        fn new(
+            topic: &str,
+            spin: bool,
+            spill: bool,
+            spill_limit: usize,
+            trust_uids: Option<Vec<u32>>,
+            name: Option<&str>,
+        ) -> PyResult<FifoReader> {
             let options = syncscan_shm::FifoOptions {
                 wait: wait_mode(spin),
                 spill,
                 spill_limit,
+                trust: trust(trust_uids)?,
             };
-            let inner = syncscan_shm::FifoReader::open(topic, options).map_err(ToPyErr::to_py)?;
+            let inner = match name {
+                Some(n) => syncscan_shm::FifoReader::open_named(topic, n, options),
+                None => syncscan_shm::FifoReader::open(topic, options),
+            }
+            .map_err(ToPyErr::to_py)?;
             Ok(FifoReader { inner: Some(inner) })
         }
 
@@ -441,11 +464,11 @@ reader_class!(
     LatestReader,
     LatestReader,
     {
-        /// Opens a latest reader on `topic`.
+        /// Opens a latest reader on `topic`. `trust_uids` as for `SyncReader`.
         #[new]
-        #[pyo3(signature = (topic, spin = false))]
-        fn new(topic: &str, spin: bool) -> PyResult<LatestReader> {
-            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin) };
+        #[pyo3(signature = (topic, spin = false, trust_uids = None))]
+        fn new(topic: &str, spin: bool, trust_uids: Option<Vec<u32>>) -> PyResult<LatestReader> {
+            let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin), trust: trust(trust_uids)? };
             let inner = syncscan_shm::LatestReader::open(topic, options).map_err(ToPyErr::to_py)?;
             Ok(LatestReader { inner: Some(inner) })
         }

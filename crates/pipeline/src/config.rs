@@ -1,7 +1,8 @@
 //! Pipeline files: the TOML schema, parsing with source positions, and validation.
 //!
 //! A pipeline file declares what runs: `[pipeline]` (run length, simulated world), `[buffers]`
-//! (slots of the sensor buffers), `[[sensors]]` (a driver of the protocol bridge's registry, or a
+//! (slots of the sensor buffers, `trust_uids`: other owners of segments the run's readers
+//! accept), `[[sensors]]` (a driver of the protocol bridge's registry, or a
 //! replayed MCAP file), `[[apps]]` (an application node with the coupling pattern of each input),
 //! `[record]`, `[live]`, `[report]` and `[[remote]]` (Zenoh `bridge out` / `bridge in`). Every
 //! table rejects unknown fields, and every error names the file, the line and column, and the
@@ -57,6 +58,7 @@ struct RawMeta {
 struct RawBuffers {
     slots: Option<S<i64>>,
     mesh_capacity_mib: Option<S<i64>>,
+    trust_uids: Option<S<Vec<S<i64>>>>,
 }
 
 /// One `[[sensors]]`.
@@ -360,6 +362,9 @@ pub struct Pipeline {
     pub seed: u64,
     /// Slot capacity of mesh buffers, bytes.
     pub mesh_capacity: usize,
+    /// Owners of segments every reader of the run accepts besides the run's own effective uid
+    /// (`[buffers] trust_uids`; passed to every component as `--trust-uid`).
+    pub trust_uids: Vec<u32>,
     /// Sensor streams.
     pub sensors: Vec<Sensor>,
     /// Applications, in start order.
@@ -607,6 +612,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
     }
     let mut default_slots = 16u32;
     let mut mesh_capacity = 64usize << 20;
+    let mut trust_uids = Vec::new();
     if let Some(b) = &raw.buffers {
         if let Some(s) = &b.slots {
             default_slots = positive_int(cx, s, "buffers.slots", syncscan_shm::MAX_SLOTS as i64)?;
@@ -620,6 +626,23 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         }
         if let Some(m) = &b.mesh_capacity_mib {
             mesh_capacity = (positive_int(cx, m, "buffers.mesh_capacity_mib", 1024)? as usize) << 20;
+        }
+        if let Some(list) = &b.trust_uids {
+            if list.get_ref().len() > syncscan_shm::TrustUids::MAX {
+                return Err(cx.err(
+                    list.span(),
+                    "buffers.trust_uids",
+                    format!("at most {} uids", syncscan_shm::TrustUids::MAX),
+                ));
+            }
+            for u in list.get_ref() {
+                let v = *u.get_ref();
+                let uid = u32::try_from(v)
+                    .map_err(|_| cx.err(u.span(), "buffers.trust_uids", format!("{v} is not a uid")))?;
+                if !trust_uids.contains(&uid) {
+                    trust_uids.push(uid);
+                }
+            }
         }
     }
 
@@ -1121,6 +1144,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         motion,
         seed,
         mesh_capacity,
+        trust_uids,
         sensors,
         apps,
         record,

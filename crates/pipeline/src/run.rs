@@ -69,6 +69,9 @@ pub enum RunError {
     /// The summary or report could not be made.
     #[error("summary: {0}")]
     Summary(String),
+    /// `trust_uids` holds more uids than a reader takes.
+    #[error("buffers.trust_uids: {0}")]
+    Trust(#[from] syncscan_shm::TooManyTrustedUids),
 }
 
 /// Paths of a run's files.
@@ -121,15 +124,26 @@ fn os(v: &[String]) -> Vec<OsString> {
 pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_file: &Path) -> Vec<ComponentSpec> {
     let files = RunFiles { dir: o.out_dir.clone() };
     let epoch = clock.epoch_ns.to_string();
+    // Every component that opens readers trusts the pipeline's `[buffers] trust_uids`.
+    let trust: Vec<String> = p
+        .trust_uids
+        .iter()
+        .flat_map(|u| ["--trust-uid".to_string(), u.to_string()])
+        .collect();
     let common = |name: &str| -> Vec<String> {
-        vec![
+        let mut a = vec![
             "--prefix".into(),
             o.prefix.clone(),
             "--epoch-ns".into(),
             epoch.clone(),
             "--stats".into(),
             files.stats(name).display().to_string(),
-        ]
+            // Named fifo readers `<component>/<stream>`: a restarted node resumes.
+            "--component".into(),
+            name.to_string(),
+        ];
+        a.extend(trust.iter().cloned());
+        a
     };
     let ctx = |name: &str, stop: Arc<AtomicBool>| NodeCtx {
         prefix: o.prefix.clone(),
@@ -234,6 +248,9 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             a.extend(["--local-prefix".into(), format!("{}.", o.prefix)]);
         }
         a.extend(["--stats-file".into(), files.stats(&name).display().to_string()]);
+        if r.outbound {
+            a.extend(trust.iter().cloned());
+        }
         // An outbound channel follows the run; an inbound one is a source of its own.
         out.push(ComponentSpec {
             name: name.clone(),
@@ -260,7 +277,10 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 "--wait".into(),
                 "20".into(),
                 "--json".into(),
+                "--component".into(),
+                "record".into(),
             ]);
+            a.extend(trust.iter().cloned());
             if let Some(l) = &p.live {
                 a.push(format!("--live={l}"));
             }
@@ -456,6 +476,33 @@ fn record_thread(
     nodes::write_json_atomic(stats, &doc).map_err(|e| e.to_string())
 }
 
+/// Removes the Multi-Buffers that a dead run (a supervisor killed with `kill -9`: its children
+/// die with it, its segments stay) or any other dead process of this uid left: those whose
+/// writer and readers are all dead (`syncscan clean`, without removing unreadable segments,
+/// which may be a writer's that is still initializing). Logs each one; returns their topics.
+pub fn remove_stale_segments() -> Vec<String> {
+    let outcomes = match syncscan_shm::admin::clean_with(syncscan_shm::admin::CleanOptions { unreadable: false }) {
+        Ok(o) => o,
+        Err(e) => {
+            tracing::warn!(error = %e, "could not look for stale Multi-Buffers in /dev/shm");
+            return Vec::new();
+        }
+    };
+    let removed: Vec<String> = outcomes
+        .into_iter()
+        .filter(|(_, o)| matches!(o, syncscan_shm::admin::CleanOutcome::Removed))
+        .map(|(t, _)| t)
+        .collect();
+    if !removed.is_empty() {
+        tracing::warn!(
+            count = removed.len(),
+            topics = ?removed,
+            "removed stale Multi-Buffers whose writer and readers are all dead (a run or process that was killed)"
+        );
+    }
+    removed
+}
+
 /// Removes every Multi-Buffer of this run (`<prefix>.*`); returns how many.
 pub fn remove_segments(prefix: &str) -> usize {
     let Ok(topics) = syncscan_shm::admin::list_topics() else {
@@ -521,6 +568,10 @@ pub fn run(
         source,
     })?;
     let pipeline_file = if p.file.is_file() { p.file.clone() } else { copy };
+    // Readers of this process (in-process components, the readiness check) trust the same
+    // owners as the components.
+    syncscan_shm::set_process_trust(syncscan_shm::TrustUids::new(&p.trust_uids)?);
+    remove_stale_segments();
     let clock = GlobalClock {
         epoch_ns: nodes::mono_ns() + o.lead.as_nanos() as i64,
     };

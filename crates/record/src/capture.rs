@@ -129,7 +129,7 @@ impl Capture {
             }
             ports.push((
                 topic.clone(),
-                Port::Fifo(FifoReader::open(topic, FifoOptions::default()).map_err(reader_err)?),
+                Port::Fifo(FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?),
             ));
         }
         let stop = Arc::new(AtomicBool::new(false));

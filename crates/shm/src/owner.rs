@@ -81,8 +81,9 @@ pub fn process_trust() -> TrustUids {
     *PROCESS_TRUST.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Whether a reader with options `trust` accepts a segment owned by `owner`.
-pub(crate) fn reader_trusts(owner: u32, trust: &TrustUids) -> bool {
+/// Whether a reader with options `trust` accepts a segment owned by `owner`: its own
+/// effective uid, a uid of `trust`, or one set with [`set_process_trust`].
+pub fn trusts_owner(owner: u32, trust: &TrustUids) -> bool {
     owner == effective_uid() || trust.contains(owner) || process_trust().contains(owner)
 }
 
@@ -146,8 +147,8 @@ mod tests {
 
     #[test]
     fn own_uid_is_trusted_and_root_has_a_name() {
-        assert!(reader_trusts(effective_uid(), &TrustUids::none()));
-        assert!(!reader_trusts(effective_uid().wrapping_add(12345), &TrustUids::none()));
+        assert!(trusts_owner(effective_uid(), &TrustUids::none()));
+        assert!(!trusts_owner(effective_uid().wrapping_add(12345), &TrustUids::none()));
         assert_eq!(user_name(0).as_deref(), Some("root"));
     }
 }

@@ -356,7 +356,7 @@ fn check_owner(path: &str, owner: u32, mode: u32, access: Access) -> Result<(), 
     let euid = crate::owner::effective_uid();
     match access {
         Access::Inspect => Ok(()),
-        Access::Read(trust) if crate::owner::reader_trusts(owner, &trust) => Ok(()),
+        Access::Read(trust) if crate::owner::trusts_owner(owner, &trust) => Ok(()),
         Access::Read(_) => Err(SegmentOpenError::UntrustedOwner {
             segment: path.to_owned(),
             owner_uid: owner,

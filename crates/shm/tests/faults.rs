@@ -39,6 +39,14 @@ fn random_segment_is_bad_magic_for_readers_and_writers() {
         "{err}"
     );
     assert!(err.to_string().contains(&segment_path(&t)), "{err}");
+    // Written with mode 0644: not a mode a writer creates, so not taken over at all.
+    let err = WriterOptions::new(&t).create().unwrap_err();
+    assert!(
+        matches!(err, WriterOpenError::Open(SegmentOpenError::TakeoverRefused { mode: 0o644, .. })),
+        "{err}"
+    );
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(segment_path(&t), std::fs::Permissions::from_mode(0o600)).unwrap();
     let err = WriterOptions::new(&t).create().unwrap_err();
     assert!(
         matches!(err, WriterOpenError::Open(SegmentOpenError::BadMagic { .. })),
@@ -142,10 +150,10 @@ fn scribbling_under_live_readers_is_an_error_not_ub() {
 
 #[test]
 fn out_of_range_index_and_length_are_reported() {
-    // Offsets from the documented layout for 8 slots of 256 B: reader table at 4096 (63 x 64 B),
-    // publish log at 8128 (64 words), slots from 12288 with a stride of 64 + 256 B.
-    const LOG: u64 = 8128;
-    const SLOTS: u64 = 12288;
+    // Offsets from the documented layout for 8 slots of 256 B: reader table at 4096 (63 x 128 B),
+    // publish log at 12160 (64 words), slots from 16384 with a stride of 64 + 256 B.
+    const LOG: u64 = 12160;
+    const SLOTS: u64 = 16384;
     const STRIDE: u64 = 320;
     // The newest-entry word, after the write sequence in the header's third 64-byte line.
     const NEWEST: u64 = 200;

@@ -1,4 +1,6 @@
-//! Loom models of the slot protocol ([`syncscan_shm::protocol`]).
+//! Loom models of the slot protocol and the reader-table entry protocol
+//! ([`syncscan_shm::protocol`]: claiming, reclaiming and freeing an entry whose resume record
+//! a named fifo reader takes over).
 //!
 //! Run with bounded preemptions:
 //! `RUSTFLAGS="--cfg loom" LOOM_MAX_PREEMPTIONS=3 cargo test -p syncscan-shm --test loom --release`
@@ -94,5 +96,92 @@ fn released_lease_of_a_dead_reader_frees_the_slot() {
         protocol::unpin(&slot.ctl, 1 << 5);
         other.join().unwrap();
         assert!(write(&slot, 2), "no lease is left after reclaim");
+    });
+}
+
+/// A reader-table entry: its owner word and the resume record of a named fifo reader (the
+/// name is compared only while the entry is free or owned, so the record word stands for it).
+struct ReaderEntry {
+    pid: AtomicU64,
+    last_seq: AtomicU64,
+}
+
+const OWNER: u64 = 7;
+
+/// A registrar of the entry's name: waits until the entry is free and claims it; `Some(record)`
+/// if it got the entry, `None` if the other registrar did.
+fn register(e: &ReaderEntry, ctl: &AtomicU64, me: u64, other: u64) -> Option<u64> {
+    use loom::sync::atomic::Ordering::{Acquire, Relaxed};
+    loop {
+        match e.pid.load(Acquire) {
+            0 => {
+                if protocol::claim_entry(&e.pid, me) {
+                    // The previous owner's record and the release of its leases are visible.
+                    assert_eq!(ctl.load(Relaxed) & 1, 0, "the old lease is released before the claim");
+                    return Some(e.last_seq.load(Relaxed));
+                }
+            }
+            p if p == other => return None,
+            _ => thread::yield_now(),
+        }
+    }
+}
+
+#[test]
+fn a_closed_named_readers_record_goes_to_exactly_one_successor() {
+    use loom::sync::atomic::Ordering::Relaxed;
+    loom::model(|| {
+        let e = Arc::new(ReaderEntry {
+            pid: AtomicU64::new(OWNER),
+            last_seq: AtomicU64::new(0),
+        });
+        // The owner holds a lease (bit 0) on a slot.
+        let ctl = Arc::new(AtomicU64::new(1));
+        let (e1, c1) = (Arc::clone(&e), Arc::clone(&ctl));
+        let owner = thread::spawn(move || {
+            // Delivers entry 5, then closes: releases its lease, keeps the record, frees.
+            e1.last_seq.store(5, Relaxed);
+            protocol::unpin(&c1, 1);
+            protocol::free_entry(&e1.pid);
+        });
+        let (e2, c2) = (Arc::clone(&e), Arc::clone(&ctl));
+        let a = thread::spawn(move || register(&e2, &c2, 100, 200));
+        let b = register(&e, &ctl, 200, 100);
+        owner.join().unwrap();
+        let a = a.join().unwrap();
+        assert!(a.is_some() != b.is_some(), "exactly one successor takes the entry");
+        assert_eq!(a.or(b), Some(5), "it resumes after the owner's last delivered entry");
+    });
+}
+
+#[test]
+fn a_dead_readers_entry_is_reclaimed_once_and_then_claimed() {
+    use loom::sync::atomic::Ordering::Relaxed;
+    loom::model(|| {
+        // A dead owner left record 9 and a lease (bit 0).
+        let e = Arc::new(ReaderEntry {
+            pid: AtomicU64::new(OWNER),
+            last_seq: AtomicU64::new(9),
+        });
+        let ctl = Arc::new(AtomicU64::new(1));
+        let reclaim = |e: &ReaderEntry, ctl: &AtomicU64| {
+            if protocol::begin_reclaim(&e.pid, OWNER) {
+                protocol::unpin(ctl, 1);
+                protocol::free_entry(&e.pid);
+                true
+            } else {
+                false
+            }
+        };
+        let (e1, c1) = (Arc::clone(&e), Arc::clone(&ctl));
+        let r1 = thread::spawn(move || reclaim(&e1, &c1));
+        let (e2, c2) = (Arc::clone(&e), Arc::clone(&ctl));
+        let successor = thread::spawn(move || register(&e2, &c2, 100, u64::MAX - 1));
+        let r2 = reclaim(&e, &ctl);
+        let r1 = r1.join().unwrap();
+        assert!(r1 != r2, "exactly one reclaimer releases the dead reader's bits");
+        assert_eq!(successor.join().unwrap(), Some(9), "the successor gets the record");
+        assert_eq!(e.pid.load(Relaxed), 100);
+        assert_eq!(ctl.load(Relaxed), 0);
     });
 }

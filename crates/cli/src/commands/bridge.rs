@@ -84,6 +84,9 @@ pub struct OutArgs {
     /// are lost (and counted).
     #[arg(long, default_value_t = 256, value_name = "MIB")]
     pub spill_limit_mib: usize,
+    /// Owners to trust.
+    #[command(flatten)]
+    pub trust: super::readers::TrustFlags,
 }
 
 /// Arguments of `syncscan bridge in`.
@@ -152,6 +155,7 @@ fn net_config(common: &Common, listen: &[String], connect: &[String]) -> NetConf
 }
 
 fn run_out(a: OutArgs) -> anyhow::Result<()> {
+    a.trust.apply()?;
     let topics = syncscan_net::parse_topics(&a.common.topics)?;
     let mut listen = a.listen.clone();
     if listen.is_empty() && a.common.config.is_none() {

@@ -10,6 +10,7 @@ pub mod explore;
 pub mod info;
 pub mod node;
 pub mod pubsub;
+pub mod readers;
 pub mod recognize;
 pub mod record;
 pub mod replay;

@@ -57,6 +57,14 @@ pub struct Common {
     /// Print the final statistics as one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Owners to trust.
+    #[command(flatten)]
+    pub trust: super::readers::TrustFlags,
+    /// Component name of this node in a run (set by `syncscan run`): its fifo inputs are then
+    /// named readers `<component>/<stream>` that, restarted after a crash, continue after the
+    /// last entry they delivered.
+    #[arg(long, value_name = "NAME")]
+    pub component: Option<String>,
 }
 
 /// Arguments of `syncscan node bridge`.
@@ -180,6 +188,8 @@ fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
         "--wait must be a non-negative number"
     );
     anyhow::ensure!(!c.prefix.is_empty(), "--prefix must not be empty");
+    c.trust.apply()?;
+    syncscan_shm::set_component_name(c.component.as_deref());
     let stop = nodes::stop_on_signals().context("install signal handlers")?;
     Ok(NodeCtx {
         prefix: c.prefix.clone(),

@@ -54,6 +54,9 @@ pub struct EchoArgs {
     /// Seconds to wait for the topic to appear.
     #[arg(long, default_value_t = 10.0)]
     pub wait: f64,
+    /// Owners to trust.
+    #[command(flatten)]
+    pub trust: super::readers::TrustFlags,
 }
 
 /// Arguments of `syncscan hz`.
@@ -67,6 +70,9 @@ pub struct HzArgs {
     /// Print `{"topic", "rate_hz", "entries"}`.
     #[arg(long)]
     pub json: bool,
+    /// Owners to trust.
+    #[command(flatten)]
+    pub trust: super::readers::TrustFlags,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -165,12 +171,13 @@ enum AnyReader {
 
 /// Runs `syncscan echo`.
 pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
+    a.trust.apply()?;
     stop_on_signals();
     syncscan_shm::wait_for_segment(&a.topic, Duration::from_secs_f64(a.wait))
         .with_context(|| format!("waiting for topic {}", a.topic))?;
     let wait = if a.spin { WaitMode::Spin } else { WaitMode::Futex };
     let mut r = match a.pattern {
-        Pattern::Sync => AnyReader::Sync(SyncReader::open(&a.topic, ReaderOptions { wait })?),
+        Pattern::Sync => AnyReader::Sync(SyncReader::open(&a.topic, ReaderOptions { wait, ..Default::default() })?),
         Pattern::Fifo => AnyReader::Fifo(FifoReader::open(
             &a.topic,
             FifoOptions {
@@ -178,7 +185,7 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
                 ..FifoOptions::default()
             },
         )?),
-        Pattern::Latest => AnyReader::Latest(LatestReader::open(&a.topic, ReaderOptions { wait })?),
+        Pattern::Latest => AnyReader::Latest(LatestReader::open(&a.topic, ReaderOptions { wait, ..Default::default() })?),
     };
     let (mut entries, mut bad, mut gaps, mut last) = (0u64, 0u64, 0u64, None::<u64>);
     let mut writer_note = None;
@@ -251,7 +258,21 @@ fn check(seq: u64, bytes: &[u8]) -> (u64, bool) {
 /// Runs `syncscan hz`: reads the write sequence at the start and end of the window (no reader
 /// entry is taken).
 pub fn run_hz(a: HzArgs) -> anyhow::Result<()> {
+    let trust = a.trust.apply()?;
     let first = admin::inspect(&a.topic)?;
+    // hz reads only counters, but like every reader it believes only trusted owners.
+    if !syncscan_shm::trusts_owner(first.owner_uid, &trust) {
+        bail!(
+            "segment {} is owned by uid {}{}, mode {:04o}, not by this process's uid {}: refusing to \
+             read it (trust that owner with --trust-uid {})",
+            first.segment,
+            first.owner_uid,
+            first.owner_name.as_ref().map_or(String::new(), |n| format!(" ({n})")),
+            first.mode,
+            syncscan_shm::effective_uid(),
+            first.owner_uid
+        );
+    }
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs_f64(a.seconds.max(0.1)));
     let second = admin::inspect(&a.topic)?;

@@ -42,6 +42,14 @@ pub struct Args {
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Owners to trust.
+    #[command(flatten)]
+    pub trust: super::readers::TrustFlags,
+    /// Component name of this recorder in a run (set by `syncscan run`): its fifo readers are
+    /// then named `<component>/<stream>` and, restarted after a crash, continue after the last
+    /// entry they delivered.
+    #[arg(long, value_name = "NAME")]
+    pub component: Option<String>,
 }
 
 /// One topic in [`RecordJson`].
@@ -76,6 +84,8 @@ pub struct RecordJson {
 
 /// Runs `syncscan record`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.trust.apply()?;
+    syncscan_shm::set_component_name(args.component.as_deref());
     let mut topics = args.topics.clone();
     if args.all || args.prefix.is_some() {
         let prefix = args.prefix.as_ref().map(|p| format!("{p}."));

@@ -46,17 +46,28 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
                             "pid": r.pid, "alive": r.alive,
                             "pattern": r.pattern.map(|p| p.name()),
                             "consumed": r.consumed, "dropped": r.dropped,
+                            "name": r.name, "last_seq": r.last_seq,
                         })
                     })
                     .collect();
                 serde_json::json!({
-                    "topic": t, "segment": i.segment, "writer_pid": i.writer_pid,
+                    "topic": t, "segment": i.segment,
+                    "owner_uid": i.owner_uid, "owner": i.owner_name, "mode": format!("{:04o}", i.mode),
+                    "writer_pid": i.writer_pid,
                     "writer_alive": alive, "writer_state": state, "epoch": i.epoch,
                     "slots": i.slots, "capacity": i.capacity, "entries": i.written,
                     "rate_hz": rate, "steals": i.steals, "readers": readers,
                 })
             }
-            Err(e) => serde_json::json!({ "topic": t, "error": e.to_string() }),
+            Err(e) => {
+                let owner = admin::owner_of(t);
+                serde_json::json!({
+                    "topic": t, "error": e.to_string(),
+                    "owner_uid": owner.map(|o| o.0),
+                    "owner": owner.and_then(|o| syncscan_shm::user_name(o.0)),
+                    "mode": owner.map(|o| format!("{:04o}", o.1)),
+                })
+            }
         };
         rows.push(row);
     }
@@ -77,9 +88,14 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
             continue;
         }
         let readers = r["readers"].as_array().map_or(0, Vec::len);
+        let owner = r["owner"]
+            .as_str()
+            .map_or_else(|| r["owner_uid"].to_string(), str::to_owned);
         println!(
-            "{}  writer {} ({})  {} slots x {} B  {} entries  {:.1} Hz  {} readers",
+            "{}  owner {} mode {}  writer {} ({})  {} slots x {} B  {} entries  {:.1} Hz  {} readers",
             r["topic"].as_str().unwrap_or("?"),
+            owner,
+            r["mode"].as_str().unwrap_or("?"),
             r["writer_pid"],
             r["writer_state"].as_str().unwrap_or("?"),
             r["slots"],
@@ -90,8 +106,9 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
         );
         for rd in r["readers"].as_array().into_iter().flatten() {
             println!(
-                "    reader pid {} {} {} consumed {} dropped {}",
+                "    reader pid {}{} {} {} consumed {} dropped {}",
                 rd["pid"],
+                rd["name"].as_str().map_or(String::new(), |n| format!(" {n:?}")),
                 if rd["alive"].as_bool() == Some(true) {
                     "alive"
                 } else {
@@ -106,7 +123,8 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `syncscan clean`: removes buffers whose writer and readers are all dead.
+/// Runs `syncscan clean`: removes this user's buffers whose writer and readers are all dead
+/// (other users' segments are kept, root's run too).
 pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
     let outcomes = admin::clean()?;
     let mut rows = Vec::new();
@@ -116,6 +134,13 @@ pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
             admin::CleanOutcome::RemovedUnreadable { error } => ("removed", error.to_string()),
             admin::CleanOutcome::InUse { reason } => ("kept", reason.clone()),
             admin::CleanOutcome::Unreadable { error } => ("kept", format!("{error}; still mapped by a process")),
+            admin::CleanOutcome::Foreign { owner_uid, owner_name } => (
+                "kept",
+                format!(
+                    "owned by uid {owner_uid}{}: only its owner removes it",
+                    owner_name.as_ref().map_or(String::new(), |n| format!(" ({n})"))
+                ),
+            ),
             _ => ("kept", "unknown".into()),
         };
         if !a.json {

@@ -250,3 +250,15 @@ fn line_and_column_of_offsets() {
     assert_eq!(line_col("ab\ncd\n", 4), (2, 2));
     assert_eq!(line_col("ab", 99), (1, 3));
 }
+
+#[test]
+fn buffers_trust_uids_are_parsed_and_checked() {
+    assert!(parse(SMALL).unwrap().trust_uids.is_empty());
+    let text = format!("{SMALL}\n[buffers]\ntrust_uids = [1000, 65534, 1000]\n");
+    assert_eq!(parse(&text).unwrap().trust_uids, vec![1000, 65534]);
+    let text = format!("{SMALL}\n[buffers]\ntrust_uids = [-1]\n");
+    let e = err(&text);
+    assert_eq!((e.field.as_str(), e.line), ("buffers.trust_uids", line_of(&text, "trust_uids")), "{e}");
+    let text = format!("{SMALL}\n[buffers]\ntrust_uids = [1, 2, 3, 4, 5, 6, 7, 8, 9]\n");
+    assert_eq!(err(&text).field, "buffers.trust_uids");
+}

@@ -54,7 +54,7 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         };
         let reader = match pattern {
             Pattern::Latest => Reader::Latest(LatestReader::open(&topic, ReaderOptions::default()).map_err(e)?, None),
-            Pattern::Fifo => Reader::Fifo(FifoReader::open(&topic, FifoOptions::default()).map_err(e)?),
+            Pattern::Fifo => Reader::Fifo(FifoReader::open_as_component(&topic, FifoOptions::default()).map_err(e)?),
             Pattern::Sync => Reader::Sync(SyncReader::open(&topic, ReaderOptions::default()).map_err(e)?),
         };
         report.inputs.insert(name.clone(), InputStats::new(pattern.name()));
