@@ -1,6 +1,7 @@
 """Writer and the three reader patterns in one process: zero-copy views, lease lifetime, errors."""
 
 import gc
+import os
 
 import numpy as np
 import pytest
@@ -197,3 +198,39 @@ def test_bad_timeouts(topic):
         for bad in (-1.0, float("nan"), float("inf")):
             with pytest.raises(ValueError):
                 reader.next(bad)
+
+
+def test_named_fifo_reader_resumes_after_its_last_entry(topic):
+    with syncscan.Writer(topic, slots=8, capacity=64) as writer:
+        reader = syncscan.FifoReader(topic, name="pytest/resume")
+        for i in range(5):
+            writer.publish(np.full(4, i, dtype=np.float32), stamp_ns=i)
+        for want in (1, 2):
+            entry = reader.next(5.0)
+            assert entry is not None and entry.seq == want
+            entry.release()
+        reader.close()
+        again = syncscan.FifoReader(topic, name="pytest/resume")
+        entry = again.next(5.0)
+        assert entry is not None and entry.seq == 3, "continues after the last entry returned"
+        entry.release()
+        assert again.dropped == 0
+        again.close()
+
+
+def test_trust_uids_is_checked(topic):
+    with syncscan.Writer(topic, slots=4, capacity=64):
+        # Trusting nobody else: the own uid's segment opens.
+        syncscan.LatestReader(topic, trust_uids=[]).close()
+        with pytest.raises(ValueError, match="at most 8"):
+            syncscan.SyncReader(topic, trust_uids=list(range(9)))
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to give a segment to user nobody")
+def test_another_users_segment_needs_trust(topic):
+    nobody = 65534
+    with syncscan.Writer(topic, slots=4, capacity=64):
+        os.chown(syncscan.segment_path(topic), nobody, -1)
+        with pytest.raises(syncscan.ReaderOpenError, match="uid 65534"):
+            syncscan.FifoReader(topic)
+        syncscan.FifoReader(topic, trust_uids=[nobody]).close()

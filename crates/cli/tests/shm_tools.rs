@@ -73,6 +73,8 @@ fn pub_echo_hz_topics_clean() {
     for key in ["rate_hz", "readers", "writer_state", "segment"] {
         assert!(row.get(key).is_some(), "missing {key}: {row}");
     }
+    assert_eq!(row["owner_uid"], syncscan_shm::effective_uid(), "{row}");
+    assert_eq!(row["mode"], "0600", "{row}");
 
     // A live writer's segment is kept; after kill -9 it is dead and `clean` removes it.
     let kept = json(&["clean", "--json"]);
@@ -93,4 +95,89 @@ fn pub_echo_hz_topics_clean() {
         "{cleaned}"
     );
     assert!(!std::path::Path::new(&format!("/dev/shm/syncscan.{topic}")).exists());
+}
+
+/// Runs `syncscan ARGS`; (success, stdout, stderr).
+fn output(args: &[&str]) -> (bool, String, String) {
+    let out = syncscan().args(args).output().expect("run syncscan");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn another_users_segment_is_refused_by_pub_echo_hz_and_kept_by_clean() {
+    if syncscan_shm::effective_uid() != 0 {
+        eprintln!("skipped: needs root to run `syncscan pub` as user nobody");
+        return;
+    }
+    let topic = format!("cli-test-foreign-{}", std::process::id());
+    let path = format!("/dev/shm/syncscan.{topic}");
+    struct Remove(String);
+    impl Drop for Remove {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+    let _rm = Remove(path.clone());
+    // `nobody` publishes, is killed with kill -9, and opens the segment to everyone.
+    let spawned = Command::new("setpriv")
+        .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups"])
+        .arg(env!("CARGO_BIN_EXE_syncscan"))
+        .args(["pub", &topic, "--bytes", "64", "--rate", "200"])
+        .stderr(Stdio::null())
+        .spawn();
+    let Ok(child) = spawned else {
+        eprintln!("skipped: setpriv cannot be run");
+        return;
+    };
+    let mut p = Pub(child);
+    let t0 = Instant::now();
+    while !std::path::Path::new(&path).exists() {
+        if let Ok(Some(st)) = p.0.try_wait() {
+            eprintln!("skipped: `syncscan pub` as nobody exited ({st}); is the binary readable by nobody?");
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "watchdog: no segment");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    let _ = p.0.kill();
+    let _ = p.0.wait();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o666)).unwrap();
+
+    let (ok, _, err) = output(&["pub", &topic, "--bytes", "64", "--count", "1"]);
+    assert!(!ok, "root's pub must not take nobody's segment over");
+    assert!(err.contains("uid 65534 (nobody)") && err.contains("0666") && err.contains("refusing to take it over"), "{err}");
+    let (ok, _, err) = output(&["echo", &topic, "--count", "1", "--wait", "1"]);
+    assert!(!ok && err.contains("uid 65534 (nobody)") && err.contains("--trust-uid 65534"), "{err}");
+    let (ok, _, err) = output(&["hz", &topic, "--seconds", "0.1", "--json"]);
+    assert!(!ok && err.contains("65534"), "{err}");
+    let (ok, out, err) = output(&["hz", &topic, "--seconds", "0.1", "--json", "--trust-uid", "65534"]);
+    assert!(ok, "{err}");
+    assert!(out.contains(&topic), "{out}");
+
+    let topics = json(&["topics", "--json"]);
+    let row = topics
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["topic"] == topic.as_str())
+        .expect("listed")
+        .clone();
+    assert_eq!((row["owner_uid"].as_u64(), row["owner"].as_str(), row["mode"].as_str()), (Some(65534), Some("nobody"), Some("0666")), "{row}");
+    let cleaned = json(&["clean", "--json"]);
+    let r = cleaned
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["topic"] == topic.as_str())
+        .expect("reported")
+        .clone();
+    assert_eq!(r["action"], "kept", "{r}");
+    assert!(r["detail"].as_str().unwrap().contains("owned by uid 65534"), "{r}");
+    assert!(std::path::Path::new(&path).exists());
 }

@@ -214,6 +214,7 @@ impl BridgeOutOptions {
                 wait: self.wait,
                 spill_limit: self.spill_limit,
                 spill: true,
+                ..FifoOptions::default()
             };
             let spin = self.spin;
             let thread = std::thread::Builder::new()

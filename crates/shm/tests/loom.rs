@@ -127,6 +127,17 @@ fn register(e: &ReaderEntry, ctl: &AtomicU64, me: u64, other: u64) -> Option<u64
     }
 }
 
+/// One attempt to take the entry (no spinning, so that loom can explore every interleaving
+/// of two registrars and the owner); `Some(record)` if it got it.
+fn try_register(e: &ReaderEntry, ctl: &AtomicU64, me: u64) -> Option<u64> {
+    use loom::sync::atomic::Ordering::Relaxed;
+    if !protocol::claim_entry(&e.pid, me) {
+        return None;
+    }
+    assert_eq!(ctl.load(Relaxed) & 1, 0, "the old lease is released before the claim");
+    Some(e.last_seq.load(Relaxed))
+}
+
 #[test]
 fn a_closed_named_readers_record_goes_to_exactly_one_successor() {
     use loom::sync::atomic::Ordering::Relaxed;
@@ -145,12 +156,18 @@ fn a_closed_named_readers_record_goes_to_exactly_one_successor() {
             protocol::free_entry(&e1.pid);
         });
         let (e2, c2) = (Arc::clone(&e), Arc::clone(&ctl));
-        let a = thread::spawn(move || register(&e2, &c2, 100, 200));
-        let b = register(&e, &ctl, 200, 100);
+        let a = thread::spawn(move || try_register(&e2, &c2, 100));
+        let b = try_register(&e, &ctl, 200);
         owner.join().unwrap();
         let a = a.join().unwrap();
-        assert!(a.is_some() != b.is_some(), "exactly one successor takes the entry");
-        assert_eq!(a.or(b), Some(5), "it resumes after the owner's last delivered entry");
+        assert!(!(a.is_some() && b.is_some()), "at most one successor takes the entry");
+        for got in [a, b].into_iter().flatten() {
+            assert_eq!(got, 5, "a successor resumes after the owner's last delivered entry");
+        }
+        if a.is_none() && b.is_none() {
+            // Both came too early: the entry is free with the record for the next one.
+            assert_eq!(try_register(&e, &ctl, 300), Some(5));
+        }
     });
 }
 

@@ -124,7 +124,7 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
 }
 
 /// Runs `syncscan clean`: removes this user's buffers whose writer and readers are all dead
-/// (other users' segments are kept, root's run too).
+/// (other users' segments are kept, also when root runs it).
 pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
     let outcomes = admin::clean()?;
     let mut rows = Vec::new();
