@@ -324,7 +324,14 @@ fn syncscan_reader(ctl: &Ctl, s: &Spec, idx: usize) {
     } else {
         syncscan_shm::WaitMode::Futex
     };
-    let mut r = syncscan_shm::SyncReader::open(&s.topic, syncscan_shm::ReaderOptions { wait, ..Default::default() }).expect("reader");
+    let mut r = syncscan_shm::SyncReader::open(
+        &s.topic,
+        syncscan_shm::ReaderOptions {
+            wait,
+            ..Default::default()
+        },
+    )
+    .expect("reader");
     reader_loop(ctl, s, idx, |f| {
         let got = if s.spin {
             r.try_next()

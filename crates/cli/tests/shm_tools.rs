@@ -151,9 +151,15 @@ fn another_users_segment_is_refused_by_pub_echo_hz_and_kept_by_clean() {
 
     let (ok, _, err) = output(&["pub", &topic, "--bytes", "64", "--count", "1"]);
     assert!(!ok, "root's pub must not take nobody's segment over");
-    assert!(err.contains("uid 65534 (nobody)") && err.contains("0666") && err.contains("refusing to take it over"), "{err}");
+    assert!(
+        err.contains("uid 65534 (nobody)") && err.contains("0666") && err.contains("refusing to take it over"),
+        "{err}"
+    );
     let (ok, _, err) = output(&["echo", &topic, "--count", "1", "--wait", "1"]);
-    assert!(!ok && err.contains("uid 65534 (nobody)") && err.contains("--trust-uid 65534"), "{err}");
+    assert!(
+        !ok && err.contains("uid 65534 (nobody)") && err.contains("--trust-uid 65534"),
+        "{err}"
+    );
     let (ok, _, err) = output(&["hz", &topic, "--seconds", "0.1", "--json"]);
     assert!(!ok && err.contains("65534"), "{err}");
     let (ok, out, err) = output(&["hz", &topic, "--seconds", "0.1", "--json", "--trust-uid", "65534"]);
@@ -168,7 +174,11 @@ fn another_users_segment_is_refused_by_pub_echo_hz_and_kept_by_clean() {
         .find(|r| r["topic"] == topic.as_str())
         .expect("listed")
         .clone();
-    assert_eq!((row["owner_uid"].as_u64(), row["owner"].as_str(), row["mode"].as_str()), (Some(65534), Some("nobody"), Some("0666")), "{row}");
+    assert_eq!(
+        (row["owner_uid"].as_u64(), row["owner"].as_str(), row["mode"].as_str()),
+        (Some(65534), Some("nobody"), Some("0666")),
+        "{row}"
+    );
     let cleaned = json(&["clean", "--json"]);
     let r = cleaned
         .as_array()

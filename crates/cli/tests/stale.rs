@@ -80,7 +80,10 @@ fn a_run_removes_the_segments_of_a_supervisor_killed_with_kill_9() {
         !matches!(reader.writer_status(), syncscan_shm::WriterStatus::Alive { .. })
     });
     drop(reader);
-    assert!(exists(&old), "the killed run left its buffer (the precondition of this test)");
+    assert!(
+        exists(&old),
+        "the killed run left its buffer (the precondition of this test)"
+    );
 
     // A buffer of a live writer of this uid is not touched.
     let live = syncscan_shm::WriterOptions::new(&live_topic)
@@ -103,7 +106,10 @@ fn a_run_removes_the_segments_of_a_supervisor_killed_with_kill_9() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "run 2: {stderr}");
     assert!(!exists(&old), "run 2 removed run 1's buffer; stderr: {stderr}");
-    assert!(stderr.contains("stale") && stderr.contains(&old), "run 2 says so: {stderr}");
+    assert!(
+        stderr.contains("stale") && stderr.contains(&old),
+        "run 2 says so: {stderr}"
+    );
     assert!(exists(&live_topic), "a live writer's buffer stays");
     drop(live);
 }

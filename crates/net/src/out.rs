@@ -392,7 +392,13 @@ impl Source {
     fn open(topic: &str, qos: Qos, fifo: FifoOptions) -> Result<Source, ReaderOpenError> {
         Ok(match qos {
             Qos::Fifo => Source::Fifo(FifoReader::open(topic, fifo)?),
-            Qos::Latest => Source::Latest(LatestReader::open(topic, ReaderOptions { wait: fifo.wait, trust: fifo.trust })?),
+            Qos::Latest => Source::Latest(LatestReader::open(
+                topic,
+                ReaderOptions {
+                    wait: fifo.wait,
+                    trust: fifo.trust,
+                },
+            )?),
         })
     }
 

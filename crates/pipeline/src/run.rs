@@ -509,9 +509,12 @@ pub fn remove_segments(prefix: &str) -> usize {
         return 0;
     };
     let mine = format!("{prefix}.");
+    let euid = syncscan_shm::effective_uid();
     topics
         .iter()
         .filter(|t| t.starts_with(&mine))
+        // Only this uid's: a name of the run's prefix that another user made is not ours.
+        .filter(|t| syncscan_shm::admin::owner_of(t).is_some_and(|(uid, _)| uid == euid))
         .filter(|t| syncscan_shm::admin::remove(t).is_ok())
         .count()
 }

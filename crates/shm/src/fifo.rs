@@ -252,7 +252,11 @@ impl FifoReader {
             }
             None => (w + 1, 0),
         };
-        shared.seg.reader(shared.index).last_seq.store(next - 1, Ordering::Relaxed);
+        shared
+            .seg
+            .reader(shared.index)
+            .last_seq
+            .store(next - 1, Ordering::Relaxed);
         let state = Arc::new(FifoState {
             inner: Mutex::new(Inner {
                 next,

@@ -92,15 +92,17 @@ mod writer;
 #[cfg(not(loom))]
 pub use error::{LoanError, PublishError, ReaderOpenError, RecvError, SegmentOpenError, WriterOpenError};
 #[cfg(not(loom))]
-pub use fifo::{component_name, set_component_name, Entry, FifoOptions, FifoReader, OwnedEntry};
-#[cfg(not(loom))]
 pub(crate) use fifo::component_reader_name;
+#[cfg(not(loom))]
+pub use fifo::{component_name, set_component_name, Entry, FifoOptions, FifoReader, OwnedEntry};
 #[cfg(not(loom))]
 pub use layout::{LAYOUT_VERSION, MAX_CAPACITY, MAX_READERS, MAX_READER_NAME, MAX_SLOTS, MIN_SLOTS};
 #[cfg(not(loom))]
-pub use owner::{effective_uid, process_trust, set_process_trust, trusts_owner, user_name, TooManyTrustedUids, TrustUids};
-#[cfg(not(loom))]
 pub use liveness::{current as current_process, ProcessId};
+#[cfg(not(loom))]
+pub use owner::{
+    effective_uid, process_trust, set_process_trust, trusts_owner, user_name, TooManyTrustedUids, TrustUids,
+};
 #[cfg(not(loom))]
 pub use patterns::{LatestReader, SyncHandle, SyncReader};
 #[cfg(not(loom))]

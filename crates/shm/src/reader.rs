@@ -4,8 +4,8 @@
 use crate::error::{ReaderOpenError, RecvError, SegmentOpenError};
 use crate::futex;
 use crate::layout::{MAX_READERS, MAX_READER_NAME, PID_RECLAIMING, WRITER_CLOSED};
-use crate::owner::TrustUids;
 use crate::liveness;
+use crate::owner::TrustUids;
 use crate::primitive::{spin_hint, Ordering};
 use crate::protocol::{self, Pin};
 use crate::segment::{Access, Segment};

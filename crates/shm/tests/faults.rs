@@ -42,7 +42,10 @@ fn random_segment_is_bad_magic_for_readers_and_writers() {
     // Written with mode 0644: not a mode a writer creates, so not taken over at all.
     let err = WriterOptions::new(&t).create().unwrap_err();
     assert!(
-        matches!(err, WriterOpenError::Open(SegmentOpenError::TakeoverRefused { mode: 0o644, .. })),
+        matches!(
+            err,
+            WriterOpenError::Open(SegmentOpenError::TakeoverRefused { mode: 0o644, .. })
+        ),
         "{err}"
     );
     use std::os::unix::fs::PermissionsExt;

@@ -140,7 +140,10 @@ impl Drop for Helper {
 /// `syncscan pub` and `kill -9`; `None` (with the reason printed) where that is impossible.
 fn nobody_segment(t: &str, mode: u32) -> Option<()> {
     if effective_uid() != 0 {
-        eprintln!("skipped: needs root to run a helper as user nobody (euid {})", effective_uid());
+        eprintln!(
+            "skipped: needs root to run a helper as user nobody (euid {})",
+            effective_uid()
+        );
         return None;
     }
     let Some(mut h) = Helper::spawn(&format!("abandon {t} {mode:o}"), true) else {
@@ -180,7 +183,10 @@ fn another_users_segment_is_neither_taken_over_nor_read_unless_trusted() {
         other => panic!("expected TakeoverRefused, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.contains("uid 65534 (nobody)") && msg.contains("0666") && msg.contains(&t), "{msg}");
+    assert!(
+        msg.contains("uid 65534 (nobody)") && msg.contains("0666") && msg.contains(&t),
+        "{msg}"
+    );
     // Nothing was taken: the epoch is still the creator's.
     assert_eq!(admin::inspect(&t).unwrap().epoch, 1);
 
@@ -194,15 +200,31 @@ fn another_users_segment_is_neither_taken_over_nor_read_unless_trusted() {
     untrusted(FifoReader::open(&t, FifoOptions::default()).unwrap_err());
     untrusted(SyncReader::open(&t, ReaderOptions::default()).unwrap_err());
     untrusted(LatestReader::open(&t, ReaderOptions::default()).unwrap_err());
-    let msg = LatestReader::open(&t, ReaderOptions::default()).unwrap_err().to_string();
+    let msg = LatestReader::open(&t, ReaderOptions::default())
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("nobody") && msg.contains("--trust-uid 65534"), "{msg}");
 
     // Trusted per reader: it opens and reads nobody's entry.
     let trust = TrustUids::new(&[NOBODY]).unwrap();
-    let mut r = LatestReader::open(&t, ReaderOptions { trust, ..Default::default() }).unwrap();
+    let mut r = LatestReader::open(
+        &t,
+        ReaderOptions {
+            trust,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(r.latest().unwrap().unwrap().bytes(), b"from another user");
     drop(r);
-    let f = FifoReader::open(&t, FifoOptions { trust, ..Default::default() }).unwrap();
+    let f = FifoReader::open(
+        &t,
+        FifoOptions {
+            trust,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     drop(f);
     // Trusted for the process (what --trust-uid sets); trust does not extend to takeovers.
     set_process_trust(trust);
@@ -210,7 +232,10 @@ fn another_users_segment_is_neither_taken_over_nor_read_unless_trusted() {
     let writer = WriterOptions::new(&t).slots(4).capacity(64).create().map(drop);
     set_process_trust(TrustUids::none());
     opened.unwrap();
-    assert!(matches!(writer, Err(WriterOpenError::Open(SegmentOpenError::TakeoverRefused { .. }))));
+    assert!(matches!(
+        writer,
+        Err(WriterOpenError::Open(SegmentOpenError::TakeoverRefused { .. }))
+    ));
 
     // `clean` leaves another user's segment alone, even when its writer is dead.
     let outcome = admin::clean()
@@ -236,11 +261,19 @@ fn a_mode_0600_segment_of_another_user_is_refused_to_root_too() {
     }
     assert!(matches!(
         FifoReader::open(&t, FifoOptions::default()),
-        Err(ReaderOpenError::Open(SegmentOpenError::UntrustedOwner { owner_uid: NOBODY, mode: 0o600, .. }))
+        Err(ReaderOpenError::Open(SegmentOpenError::UntrustedOwner {
+            owner_uid: NOBODY,
+            mode: 0o600,
+            ..
+        }))
     ));
     assert!(matches!(
         WriterOptions::new(&t).slots(4).capacity(64).create(),
-        Err(WriterOpenError::Open(SegmentOpenError::TakeoverRefused { owner_uid: NOBODY, mode: 0o600, .. }))
+        Err(WriterOpenError::Open(SegmentOpenError::TakeoverRefused {
+            owner_uid: NOBODY,
+            mode: 0o600,
+            ..
+        }))
     ));
 }
 
@@ -248,7 +281,12 @@ fn a_mode_0600_segment_of_another_user_is_refused_to_root_too() {
 fn own_segment_with_another_mode_is_not_taken_over() {
     let t = topic("mode");
     let _c = Cleanup(t.clone());
-    let w = WriterOptions::new(&t).slots(4).capacity(64).group_access(true).create().unwrap();
+    let w = WriterOptions::new(&t)
+        .slots(4)
+        .capacity(64)
+        .group_access(true)
+        .create()
+        .unwrap();
     // A reader keeps the closed segment from being removed.
     let r = LatestReader::open(&t, ReaderOptions::default()).unwrap();
     drop(w);
@@ -262,7 +300,12 @@ fn own_segment_with_another_mode_is_not_taken_over() {
         other => panic!("expected TakeoverRefused, got {other:?}"),
     }
     // With the same mode it is taken over.
-    let w = WriterOptions::new(&t).slots(4).capacity(64).group_access(true).create().unwrap();
+    let w = WriterOptions::new(&t)
+        .slots(4)
+        .capacity(64)
+        .group_access(true)
+        .create()
+        .unwrap();
     assert_eq!(w.epoch(), 2);
     drop(r);
     drop(w);
@@ -279,11 +322,17 @@ fn a_symlink_in_dev_shm_is_not_followed() {
     let writer = WriterOptions::new(&t).slots(4).capacity(64).create();
     let _ = std::fs::remove_file(&target);
     assert!(
-        matches!(reader, Err(ReaderOpenError::Open(SegmentOpenError::NotARegularFile { .. }))),
+        matches!(
+            reader,
+            Err(ReaderOpenError::Open(SegmentOpenError::NotARegularFile { .. }))
+        ),
         "{reader:?}"
     );
     assert!(
-        matches!(writer, Err(WriterOpenError::Open(SegmentOpenError::NotARegularFile { .. }))),
+        matches!(
+            writer,
+            Err(WriterOpenError::Open(SegmentOpenError::NotARegularFile { .. }))
+        ),
         "{writer:?}"
     );
 }
@@ -357,8 +406,16 @@ fn named_fifo_reader_killed_mid_stream_resumes_in_a_new_process() {
         got_b.len()
     );
 
-    assert_eq!(got_a, (1..=FIRST).collect::<Vec<_>>(), "first process: 1..={FIRST} in order");
-    assert_eq!(opened, format!("OPENED resumed={FIRST}"), "resumes after the last delivered");
+    assert_eq!(
+        got_a,
+        (1..=FIRST).collect::<Vec<_>>(),
+        "first process: 1..={FIRST} in order"
+    );
+    assert_eq!(
+        opened,
+        format!("OPENED resumed={FIRST}"),
+        "resumes after the last delivered"
+    );
     assert!(got_b.windows(2).all(|p| p[0] < p[1]), "second process: in order");
     let a_set: BTreeSet<u64> = got_a.iter().copied().collect();
     let b_set: BTreeSet<u64> = got_b.iter().copied().collect();
@@ -374,7 +431,10 @@ fn named_fifo_reader_killed_mid_stream_resumes_in_a_new_process() {
         got_b.iter().any(|&s| s > FIRST && s <= away_end),
         "entries of the away time still in the ring were delivered"
     );
-    assert!((away_end + 1..=total).all(|s| b_set.contains(&s)), "everything after the reopen arrived");
+    assert!(
+        (away_end + 1..=total).all(|s| b_set.contains(&s)),
+        "everything after the reopen arrived"
+    );
 }
 
 #[test]

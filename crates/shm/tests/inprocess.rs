@@ -135,7 +135,14 @@ fn sync_reader_is_woken_and_callback_thread_runs() {
     let h = std::thread::spawn({
         let t = t.clone();
         move || {
-            let mut r2 = SyncReader::open(&t, ReaderOptions { wait: WaitMode::Spin, ..Default::default() }).unwrap();
+            let mut r2 = SyncReader::open(
+                &t,
+                ReaderOptions {
+                    wait: WaitMode::Spin,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
             let l = r2.next_timeout(T).unwrap().unwrap();
             verify(l.bytes()).unwrap()
         }

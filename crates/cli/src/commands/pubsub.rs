@@ -177,7 +177,13 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("waiting for topic {}", a.topic))?;
     let wait = if a.spin { WaitMode::Spin } else { WaitMode::Futex };
     let mut r = match a.pattern {
-        Pattern::Sync => AnyReader::Sync(SyncReader::open(&a.topic, ReaderOptions { wait, ..Default::default() })?),
+        Pattern::Sync => AnyReader::Sync(SyncReader::open(
+            &a.topic,
+            ReaderOptions {
+                wait,
+                ..Default::default()
+            },
+        )?),
         Pattern::Fifo => AnyReader::Fifo(FifoReader::open(
             &a.topic,
             FifoOptions {
@@ -185,7 +191,13 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
                 ..FifoOptions::default()
             },
         )?),
-        Pattern::Latest => AnyReader::Latest(LatestReader::open(&a.topic, ReaderOptions { wait, ..Default::default() })?),
+        Pattern::Latest => AnyReader::Latest(LatestReader::open(
+            &a.topic,
+            ReaderOptions {
+                wait,
+                ..Default::default()
+            },
+        )?),
     };
     let (mut entries, mut bad, mut gaps, mut last) = (0u64, 0u64, 0u64, None::<u64>);
     let mut writer_note = None;

@@ -258,7 +258,11 @@ fn buffers_trust_uids_are_parsed_and_checked() {
     assert_eq!(parse(&text).unwrap().trust_uids, vec![1000, 65534]);
     let text = format!("{SMALL}\n[buffers]\ntrust_uids = [-1]\n");
     let e = err(&text);
-    assert_eq!((e.field.as_str(), e.line), ("buffers.trust_uids", line_of(&text, "trust_uids")), "{e}");
+    assert_eq!(
+        (e.field.as_str(), e.line),
+        ("buffers.trust_uids", line_of(&text, "trust_uids")),
+        "{e}"
+    );
     let text = format!("{SMALL}\n[buffers]\ntrust_uids = [1, 2, 3, 4, 5, 6, 7, 8, 9]\n");
     assert_eq!(err(&text).field, "buffers.trust_uids");
 }

@@ -76,8 +76,8 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let pose_info = ctx.sensor_info(&args.pose)?;
     let pose_topic = ctx.topic(&args.pose);
     ctx.wait_for(&pose_topic)?;
-    let mut pose_reader =
-        FifoReader::open_as_component(&pose_topic, FifoOptions::default()).map_err(|e| buf_err(&pose_topic)(e.to_string()))?;
+    let mut pose_reader = FifoReader::open_as_component(&pose_topic, FifoOptions::default())
+        .map_err(|e| buf_err(&pose_topic)(e.to_string()))?;
     let mut ranges = Vec::new();
     let mut max_cells = 1usize;
     for name in &args.range {
@@ -93,7 +93,8 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         let fuser = Fuser::new(cfg).map_err(|e| NodeError::Config(format!("fusing {name}: {e}")))?;
         let topic = ctx.topic(name);
         ctx.wait_for(&topic)?;
-        let reader = FifoReader::open_as_component(&topic, FifoOptions::default()).map_err(|e| buf_err(&topic)(e.to_string()))?;
+        let reader = FifoReader::open_as_component(&topic, FifoOptions::default())
+            .map_err(|e| buf_err(&topic)(e.to_string()))?;
         ranges.push(RangeIn {
             name: name.clone(),
             reader,
