@@ -20,6 +20,14 @@ const ENV: &str = "SYNCSCAN_SHM_HARDENING";
 const WATCHDOG: Duration = Duration::from_secs(240);
 const NOBODY: u32 = 65534;
 
+/// Held by the tests that set or depend on the process-wide trust list (tests run in threads
+/// of one process).
+static PROCESS_TRUST: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    PROCESS_TRUST.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// Entry point of the helper processes (does nothing in a normal test run).
 #[test]
 fn helper() {
@@ -161,6 +169,7 @@ fn nobody_segment(t: &str, mode: u32) -> Option<()> {
 
 #[test]
 fn another_users_segment_is_neither_taken_over_nor_read_unless_trusted() {
+    let _serial = serial();
     let t = topic("foreign");
     let _c = Cleanup(t.clone());
     if nobody_segment(&t, 0o666).is_none() {
@@ -252,6 +261,7 @@ fn another_users_segment_is_neither_taken_over_nor_read_unless_trusted() {
 
 #[test]
 fn a_mode_0600_segment_of_another_user_is_refused_to_root_too() {
+    let _serial = serial();
     // The default mode: root could open the file anyway (it bypasses permissions), so only
     // the ownership check stops it.
     let t = topic("foreign600");
