@@ -214,6 +214,7 @@ impl BridgeOutOptions {
                 wait: self.wait,
                 spill_limit: self.spill_limit,
                 spill: true,
+                ..FifoOptions::default()
             };
             let spin = self.spin;
             let thread = std::thread::Builder::new()
@@ -391,7 +392,13 @@ impl Source {
     fn open(topic: &str, qos: Qos, fifo: FifoOptions) -> Result<Source, ReaderOpenError> {
         Ok(match qos {
             Qos::Fifo => Source::Fifo(FifoReader::open(topic, fifo)?),
-            Qos::Latest => Source::Latest(LatestReader::open(topic, ReaderOptions { wait: fifo.wait })?),
+            Qos::Latest => Source::Latest(LatestReader::open(
+                topic,
+                ReaderOptions {
+                    wait: fifo.wait,
+                    trust: fifo.trust,
+                },
+            )?),
         })
     }
 
