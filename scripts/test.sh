@@ -1,12 +1,24 @@
 #!/usr/bin/env bash
 # Sets up everything the tests need on a fresh machine (Debian packages, a Python venv) and runs
-# every check CI runs: cargo fmt, clippy (-D warnings), cargo test, the loom model, pytest.
+# every check CI runs: cargo fmt, clippy (-D warnings), cargo test, the loom model, pytest, a short
+# chaos run; then lists the skipped tests with their reasons and fails if a test left a
+# /dev/shm/syncscan.test-* (or pytest-*) segment behind.
 # Usage: scripts/test.sh            (from anywhere; idempotent)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 
 step() { printf '\n==> %s\n' "$*"; }
+
+# Real data outside the repository (see README "Tests and data"): CI has ../shared beside the
+# clone. Tests whose data is missing announce "skipped: <reason>" and log it here.
+if [ -z "${SYNCSCAN_TEST_DATA:-}" ] && [ -d "$ROOT/../shared/data" ]; then
+  export SYNCSCAN_TEST_DATA="$ROOT/../shared/data"
+fi
+export SYNCSCAN_SKIP_LOG="${SYNCSCAN_SKIP_LOG:-$(mktemp -t syncscan-skips.XXXXXX)}"
+: >"$SYNCSCAN_SKIP_LOG"
+# Test segments that exist before the run are someone else's (another suite on this machine).
+segments_before=$(ls /dev/shm 2>/dev/null | grep -E '^syncscan\.(test|pytest)-' | sort || true)
 
 step "Debian packages"
 APT_PKGS=(pkg-config libclang-dev chromium chromium-driver)
@@ -52,3 +64,23 @@ cargo build --workspace --bins   # same feature set as the test build: no rebuil
 export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
 .venv/bin/python -m pytest -q tests
 .venv/bin/python -m pytest -q python/tests
+
+step "chaos: kill -9 a random component every few seconds (short run)"
+scripts/chaos.sh 30 --every 4 --bin "$SYNCSCAN_BIN"
+
+step "skipped tests"
+if [ -s "$SYNCSCAN_SKIP_LOG" ]; then
+  sort -u "$SYNCSCAN_SKIP_LOG" | sed 's/^/skipped: /'
+else
+  echo "none (SYNCSCAN_TEST_DATA=${SYNCSCAN_TEST_DATA:-unset})"
+fi
+
+step "no test segment left in /dev/shm"
+segments_after=$(ls /dev/shm 2>/dev/null | grep -E '^syncscan\.(test|pytest)-' | sort || true)
+left=$(comm -13 <(printf '%s\n' "$segments_before") <(printf '%s\n' "$segments_after") | sed '/^$/d')
+if [ -n "$left" ]; then
+  echo "tests left these segments behind (remove them with: syncscan clean):" >&2
+  printf '  /dev/shm/%s\n' $left >&2
+  exit 1
+fi
+echo "none"

@@ -5,8 +5,16 @@ import subprocess
 
 import pytest
 
+import syncscan_testdata
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture
+def test_data():
+    """`test_data("natnet/x.bin")`: the path of a real data file (tests/data, else
+    SYNCSCAN_TEST_DATA), or the test is skipped with the reason."""
+    return syncscan_testdata.require
 
 
 @pytest.fixture(scope="session")

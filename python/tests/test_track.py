@@ -54,15 +54,9 @@ def test_from_tum(tmp_path):
         syncscan.PoseTrack.from_tum(str(tmp_path / "missing.txt"))
 
 
-def test_from_tum_real_capture():
-    """The freiburg1_xyz ground truth from ../shared/data: a sample's own stamp looks up exactly."""
-    import os
-    import pathlib
-
-    data = os.environ.get("SYNCSCAN_DATA", pathlib.Path(__file__).resolve().parents[3] / "shared/data")
-    path = pathlib.Path(data) / "tum/rgbd_dataset_freiburg1_xyz/groundtruth.txt"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+def test_from_tum_real_capture(tum):
+    """The freiburg1_xyz ground truth (SYNCSCAN_TEST_DATA): a sample's own stamp looks up exactly."""
+    path = tum / "groundtruth.txt"
     rows = [l.split() for l in path.read_text().splitlines() if l and not l.startswith("#")]
     track = syncscan.PoseTrack.from_tum(str(path))
     assert len(track) == len(rows)

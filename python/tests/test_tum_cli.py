@@ -1,8 +1,7 @@
-"""`syncscan.replay_tum` against `syncscan replay tum --json` on the real TUM data, and the
+"""`syncscan.replay_tum` against `syncscan replay tum --json` on the real TUM data (SYNCSCAN_TEST_DATA), and the
 subprocess wrappers (`run_cli`, `Process`, `Pipeline`) on existing commands of the binary."""
 
 import os
-import pathlib
 import signal
 import time
 
@@ -12,21 +11,15 @@ import pytest
 import syncscan
 from test_crossproc import BIN, needs_bin
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-# `../shared/data` next to the repository (as the Rust tests); SYNCSCAN_DATA overrides it.
-DATA = pathlib.Path(os.environ.get("SYNCSCAN_DATA", ROOT.parent / "shared" / "data"))
-TUM = DATA / "tum" / "rgbd_dataset_freiburg1_xyz"
-needs_tum = pytest.mark.skipif(not (TUM / "depth.txt").exists(), reason=f"TUM data not found at {TUM}")
 
 CLI_KEYS = ["sequence", "intrinsics", "frames", "fused", "dropped", "points_out", "max_bracket_gap_ms",
             "consistency_mm", "consistency_far_mm", "nearest", "out"]
 
 
-@needs_tum
-def test_replay_tum_figures(tmp_path):
+def test_replay_tum_figures(tmp_path, tum):
     out = tmp_path / "cloud.ply"
-    d = syncscan.replay_tum(TUM, every=2, out=out, cloud=True)
-    assert d["sequence"] == TUM.name and d["frames"] > 0 and d["fused"] > 0
+    d = syncscan.replay_tum(tum, every=2, out=out, cloud=True)
+    assert d["sequence"] == tum.name and d["frames"] > 0 and d["fused"] > 0
     assert d["fused"] + sum(d["dropped"].values()) == d["frames"]
     assert d["intrinsics"] == pytest.approx([517.306408, 516.469215, 318.643040, 255.313989])
     assert d["cloud"].dtype == np.float32 and d["cloud"].shape == (d["points_out"], 3)
@@ -35,12 +28,11 @@ def test_replay_tum_figures(tmp_path):
     assert d["consistency_mm"] is not None and 0 < d["consistency_mm"] < 50
 
 
-@needs_tum
 @needs_bin
-def test_replay_tum_matches_the_cli():
-    cli = syncscan.run_cli(["replay", "tum", TUM, "--every", "2", "--max-frames", "8", "--cubic"], binary=BIN,
+def test_replay_tum_matches_the_cli(tum):
+    cli = syncscan.run_cli(["replay", "tum", tum, "--every", "2", "--max-frames", "8", "--cubic"], binary=BIN,
                            timeout=600)
-    py = syncscan.replay_tum(TUM, every=2, max_frames=8, cubic=True)
+    py = syncscan.replay_tum(tum, every=2, max_frames=8, cubic=True)
     assert sorted(k for k in py if k not in ("skipped", "cloud")) == sorted(CLI_KEYS)
     for k in CLI_KEYS:
         if isinstance(cli[k], float):
@@ -49,25 +41,24 @@ def test_replay_tum_matches_the_cli():
             assert py[k] == pytest.approx(cli[k], rel=1e-9) if k in ("intrinsics", "nearest") else py[k] == cli[k], k
 
 
-@needs_tum
-def test_replay_tum_bad_input(tmp_path):
+def test_replay_tum_bad_input(tmp_path, tum):
     with pytest.raises(syncscan.TumError, match="replaying"):
         syncscan.replay_tum(tmp_path / "missing")
     with pytest.raises(syncscan.TumError):
         syncscan.replay_tum(tmp_path)  # no depth.txt
     with pytest.raises(ValueError, match="intrinsics"):
-        syncscan.replay_tum(TUM, intrinsics="fr9")
+        syncscan.replay_tum(tum, intrinsics="fr9")
     with pytest.raises(ValueError, match="intrinsics"):
-        syncscan.replay_tum(TUM, intrinsics=[1.0, 2.0])
+        syncscan.replay_tum(tum, intrinsics=[1.0, 2.0])
     with pytest.raises(TypeError, match="intrinsics"):
-        syncscan.replay_tum(TUM, intrinsics={"fx": 1})
+        syncscan.replay_tum(tum, intrinsics={"fx": 1})
     with pytest.raises(ValueError, match="every"):
-        syncscan.replay_tum(TUM, every=0)
+        syncscan.replay_tum(tum, every=0)
     with pytest.raises(ValueError, match="voxel"):
-        syncscan.replay_tum(TUM, voxel=-1.0)
+        syncscan.replay_tum(tum, voxel=-1.0)
     with pytest.raises(ValueError, match="max_gap_ms"):
-        syncscan.replay_tum(TUM, max_gap_ms=float("nan"))
-    d = syncscan.replay_tum(TUM, max_frames=2, intrinsics=(517.3, 516.5, 318.6, 255.3))
+        syncscan.replay_tum(tum, max_gap_ms=float("nan"))
+    d = syncscan.replay_tum(tum, max_frames=2, intrinsics=(517.3, 516.5, 318.6, 255.3))
     assert d["intrinsics"] == [517.3, 516.5, 318.6, 255.3]
 
 

@@ -1,4 +1,4 @@
-//! End-to-end tests of `syncscan decode` on the shared captures: the `--json` contract of
+//! End-to-end tests of `syncscan decode` on the real captures: the `--json` contract of
 //! issue #6, checked against the library and the reference decodings.
 
 use std::path::PathBuf;
@@ -6,10 +6,15 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// A file of the data set: the repository's `tests/data/<rel>`, else `$SYNCSCAN_TEST_DATA/<rel>`
+/// (see `syncscan-testdata`); a test on a file outside the repository checks [`have`] first.
 fn data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel)
+    syncscan_testdata::locate(rel).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// True if `rel` is found (see [`data`]); otherwise announces the skip.
+fn have(rel: &str) -> bool {
+    syncscan_testdata::path(rel).is_some()
 }
 
 fn run(args: &[&str]) -> (bool, Value, String) {
@@ -85,6 +90,9 @@ fn natnet_other_message_types() {
 #[test]
 fn ouster_scans_json_for_both_profiles() {
     for (stem, frame_id) in [("OS-1-32-G_v2.1.1_1024x10", 638), ("OS-0-32-U1_v2.2.0_1024x10", 1453)] {
+        if !have(&format!("lidar/{stem}.pcap")) {
+            continue;
+        }
         let pcap = data(&format!("lidar/{stem}.pcap"));
         let meta = data(&format!("lidar/{stem}.json"));
         let j = check(

@@ -8,16 +8,12 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+/// A sample of the repository's `tests/data` (see `syncscan-testdata`).
 fn data(rel: &str) -> String {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let here = root.join("../../../shared/data");
-    // A git worktree at `wt/<name>` has the data one folder further up.
-    let dir = if here.exists() {
-        here
-    } else {
-        root.join("../../../../shared/data")
-    };
-    dir.join(rel).display().to_string()
+    syncscan_testdata::locate(rel)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .display()
+        .to_string()
 }
 
 fn drive(args: &[&str]) -> (bool, Value, String) {

@@ -1,13 +1,22 @@
 //! End-to-end tests of `syncscan replay tum` on the real TUM fr1/xyz excerpt in
-//! `../shared/data/tum/`: the `--json` contract of issue #4, the PLY it writes, and bad input.
+//! `$SYNCSCAN_TEST_DATA/tum/`: the `--json` contract of issue #4, the PLY it writes, and bad input.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use serde_json::Value;
 
+/// The TUM RGB-D fr1/xyz sequence: `$SYNCSCAN_TEST_DATA/tum/...` (it came to the team by a GPL
+/// repository, so it is not in this one). Each test first checks [`have_tum_dir`].
 fn tum_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz")
+    syncscan_testdata::locate(TUM).unwrap_or_else(|e| panic!("{e}"))
+}
+
+const TUM: &str = "tum/rgbd_dataset_freiburg1_xyz";
+
+/// True if the sequence is there; otherwise announces the skip.
+fn have_tum_dir() -> bool {
+    syncscan_testdata::path(TUM).is_some()
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -65,6 +74,9 @@ fn read_ply_points(path: &Path) -> Vec<[f32; 3]> {
 
 #[test]
 fn fuses_every_present_frame_and_counts_the_missing_ones() {
+    if !have_tum_dir() {
+        return;
+    }
     let dir = scratch("replay_full");
     let ply = dir.join("fr1_xyz.ply");
     let (json, stderr) = check(
@@ -116,6 +128,9 @@ fn fuses_every_present_frame_and_counts_the_missing_ones() {
 
 #[test]
 fn every_and_max_frames_select_frames() {
+    if !have_tum_dir() {
+        return;
+    }
     let d = tum_dir();
     let (json, _) = check(
         &[
@@ -158,6 +173,9 @@ fn every_and_max_frames_select_frames() {
 
 #[test]
 fn bad_input_is_reported_with_file_and_line() {
+    if !have_tum_dir() {
+        return;
+    }
     let dir = scratch("replay_bad");
     let src = tum_dir();
     std::fs::create_dir_all(dir.join("depth")).unwrap();

@@ -1,13 +1,8 @@
 //! A real TUM RGB-D depth image (Kinect, fr1/xyz) mapped through the pinhole model: every valid
 //! pixel becomes a point whose z is depth / 5000 and whose projection is the pixel again.
 
-use std::path::PathBuf;
-
 use syncscan_core::range::{map_to_sensor, RangeImage, RangeModel};
 
-fn shared_data() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
-}
 
 /// Reads a 16-bit grey PNG into (width, height, values).
 fn read_png16(path: &std::path::Path) -> (u32, u32, Vec<u16>) {
@@ -27,7 +22,10 @@ fn read_png16(path: &std::path::Path) -> (u32, u32, Vec<u16>) {
 
 #[test]
 fn tum_depth_png_maps_to_points_with_z_equal_depth_over_5000() {
-    let path = shared_data().join("tum/rgbd_dataset_freiburg1_xyz/depth/1305031102.160407.png");
+    // TUM RGB-D frames came to the team by a GPL repository: outside this one (SYNCSCAN_TEST_DATA).
+    let Some(path) = syncscan_testdata::path("tum/rgbd_dataset_freiburg1_xyz/depth/1305031102.160407.png") else {
+        return;
+    };
     let (w, h, raw) = read_png16(&path);
     assert_eq!((w, h), (640, 480));
     let depth: Vec<f32> = raw.iter().map(|&v| v as f32 / 5000.0).collect();

@@ -9,8 +9,17 @@ use nalgebra::{UnitQuaternion, Vector3};
 use syncscan_core::Pose;
 use syncscan_fusion::tum::{replay, Intrinsics, ReplayOptions, TumReport};
 
+/// The TUM RGB-D fr1/xyz sequence: `$SYNCSCAN_TEST_DATA/tum/...` (it came to the team by a GPL
+/// repository, so it is not in this one). Each test first checks [`have_seq`].
 fn seq() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz")
+    syncscan_testdata::locate(TUM).unwrap_or_else(|e| panic!("{e}"))
+}
+
+const TUM: &str = "tum/rgbd_dataset_freiburg1_xyz";
+
+/// True if the sequence is there; otherwise announces the skip.
+fn have_seq() -> bool {
+    syncscan_testdata::path(TUM).is_some()
 }
 
 fn run(options: ReplayOptions) -> TumReport {
@@ -26,6 +35,9 @@ fn run(options: ReplayOptions) -> TumReport {
 
 #[test]
 fn consistency_exposes_errors_in_the_chain() {
+    if !have_seq() {
+        return;
+    }
     let good = run(ReplayOptions::default());
     assert_eq!((good.frames, good.fused), (37, 25));
     assert_eq!(good.dropped.get("missing_image"), Some(&12));

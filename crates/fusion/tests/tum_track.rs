@@ -1,5 +1,5 @@
 //! `PoseTrack` against real motion: the TUM fr1/xyz motion-capture ground truth (100 Hz) and
-//! the Kinect depth stamps (30 Hz) in `../shared/data/tum/`.
+//! the Kinect depth stamps (30 Hz) in `$SYNCSCAN_TEST_DATA/tum/`.
 
 use std::path::PathBuf;
 
@@ -7,8 +7,17 @@ use syncscan_core::{PoseSample, Stamp};
 use syncscan_fusion::tum::{read_index, read_trajectory};
 use syncscan_fusion::{Interpolation, LookupError, LookupMethod, PoseTrack, TrackConfig};
 
+/// The TUM RGB-D fr1/xyz sequence: `$SYNCSCAN_TEST_DATA/tum/...` (it came to the team by a GPL
+/// repository, so it is not in this one). Each test first checks [`have_seq`].
 fn seq() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz")
+    syncscan_testdata::locate(TUM).unwrap_or_else(|e| panic!("{e}"))
+}
+
+const TUM: &str = "tum/rgbd_dataset_freiburg1_xyz";
+
+/// True if the sequence is there; otherwise announces the skip.
+fn have_seq() -> bool {
+    syncscan_testdata::path(TUM).is_some()
 }
 
 fn track(samples: impl IntoIterator<Item = PoseSample>, interpolation: Interpolation, max_gap_ms: i64) -> PoseTrack {
@@ -31,6 +40,9 @@ fn track(samples: impl IntoIterator<Item = PoseSample>, interpolation: Interpola
 
 #[test]
 fn every_depth_stamp_is_bracketed_by_ground_truth_within_a_few_ms() {
+    if !have_seq() {
+        return;
+    }
     let truth = read_trajectory(&seq().join("groundtruth.txt"), 2).unwrap();
     assert_eq!(truth.len(), 3000);
     let depth = read_index(&seq().join("depth.txt")).unwrap();
@@ -58,6 +70,9 @@ fn every_depth_stamp_is_bracketed_by_ground_truth_within_a_few_ms() {
 /// rounding, not the curvature of the hand-held motion, dominate the error.
 #[test]
 fn held_out_ground_truth_is_predicted_to_a_fraction_of_a_millimetre() {
+    if !have_seq() {
+        return;
+    }
     let truth = read_trajectory(&seq().join("groundtruth.txt"), 2).unwrap();
     let kept = truth.iter().step_by(2).copied();
     let lin = track(kept.clone(), Interpolation::Linear, 50);
@@ -96,6 +111,9 @@ fn held_out_ground_truth_is_predicted_to_a_fraction_of_a_millimetre() {
 
 #[test]
 fn a_mocap_gap_wider_than_the_maximum_is_refused() {
+    if !have_seq() {
+        return;
+    }
     let truth = read_trajectory(&seq().join("groundtruth.txt"), 2).unwrap();
     // Remove 60 ms of samples around a depth stamp.
     let centre = Stamp(1_305_031_102_494_271_000);

@@ -37,6 +37,9 @@ fn to_pcapng(pcap: &[u8]) -> Vec<u8> {
 
 #[test]
 fn pcap_and_pcapng_give_the_same_datagrams() {
+    if !common::need(&["lidar/OS-0-32-U1_v2.2.0_1024x10.pcap"]) {
+        return;
+    }
     let pcap = common::data("lidar/OS-0-32-U1_v2.2.0_1024x10.pcap");
     let (a, stats) = read_capture(&pcap).unwrap();
     assert_eq!((a.len(), stats.frames, stats.not_udp), (74, 74, 0));

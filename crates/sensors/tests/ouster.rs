@@ -190,6 +190,9 @@ fn legacy_capture_matches_the_sdk_digest() {
 
 #[test]
 fn dual_return_capture_matches_the_sdk_digest() {
+    if !common::need(&["lidar/OS-0-32-U1_v2.2.0_1024x10.pcap"]) {
+        return;
+    }
     let n = check("OS-0-32-U1_v2.2.0_1024x10");
     eprintln!("OS-0-32-U1: {n} digest fields match");
     assert_eq!(n, 12 + 18);
@@ -233,6 +236,9 @@ fn ray_table_reproduces_ranges_and_beam_origin_offset() {
 #[test]
 fn truncated_and_corrupted_packets_give_errors_and_the_next_packet_still_decodes() {
     for stem in ["OS-1-32-G_v2.1.1_1024x10", "OS-0-32-U1_v2.2.0_1024x10"] {
+        if !common::need(&[&format!("lidar/{stem}.pcap")]) {
+            continue;
+        }
         let c = load(stem);
         let good = decode_scans(&c);
         let mut b = ScanBatcher::new(c.meta.clone());

@@ -32,7 +32,7 @@ use syncscan_sensors::sim::Pace;
 const S: i64 = 1_000_000_000;
 
 fn data_path(rel: &str) -> String {
-    common::data_dir().join(rel).display().to_string()
+    common::data_path(rel)
 }
 
 fn testdata_path(rel: &str) -> String {
@@ -392,12 +392,18 @@ fn ouster_legacy_live_scan_matches_the_sdk_digest() {
 
 #[test]
 fn ouster_dual_return_live_scan_matches_the_sdk_digest() {
+    if !common::need(&["lidar/OS-0-32-U1_v2.2.0_1024x10.pcap"]) {
+        return;
+    }
     ouster_live("OS-0-32-U1_v2.2.0_1024x10", "os0");
 }
 
 #[test]
 fn ouster_capture_replay_skips_imu_packets_and_matches_the_digest() {
     for stem in ["OS-1-32-G_v2.1.1_1024x10", "OS-0-32-U1_v2.2.0_1024x10"] {
+        if !common::need(&[&format!("lidar/{stem}.pcap")]) {
+            continue;
+        }
         let r = replay(
             "ouster",
             json!({

@@ -55,9 +55,9 @@ fn small_params(driver: &str) -> serde_json::Value {
     }
 }
 
-/// A file of the shared data set (`../shared/data` next to the repository).
+/// A file of the data set (the repository's `tests/data`, see `common::data_path`).
 fn data(rel: &str) -> String {
-    common::data_dir().join(rel).display().to_string()
+    common::data_path(rel)
 }
 
 /// The simulated 3D-Modeller with [`small_params`].

@@ -23,6 +23,9 @@ fn source() -> (UdpSource, UdpSocket) {
 
 #[test]
 fn ouster_packets_over_udp_decode_like_the_capture() {
+    if !common::need(&["lidar/OS-0-32-U1_v2.2.0_1024x10.pcap"]) {
+        return;
+    }
     let stem = "lidar/OS-0-32-U1_v2.2.0_1024x10";
     let meta = OusterMeta::from_json(&String::from_utf8(common::data(&format!("{stem}.json"))).unwrap()).unwrap();
     let (datagrams, _) = read_capture(&common::data(&format!("{stem}.pcap"))).unwrap();

@@ -1,4 +1,4 @@
-//! Device logs read in real units: the NatNet frame in `../shared/data/natnet/` and the synthetic
+//! Device logs read in real units: the NatNet frame in the repository's `tests/data/natnet/` and the synthetic
 //! tracker log in `testdata/`.
 
 use std::path::{Path, PathBuf};
@@ -6,7 +6,7 @@ use syncscan_sync::log::{estimate_log, read_log_file, LogOptions, TimeUnit, Time
 use syncscan_sync::{ErrorStats, LatencyCompensation, Method, Stamp};
 
 fn shared() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/natnet")
+    syncscan_testdata::locate("natnet").unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
