@@ -6,6 +6,12 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "syncscan", version, about, propagate_version = true)]
 pub struct Cli {
+    /// More log output on stderr (repeat for more: info, debug, trace); RUST_LOG overrides.
+    #[arg(short = 'v', long = "verbose", action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// Less log output on stderr (-q: errors only, -qq: none); RUST_LOG overrides.
+    #[arg(short = 'q', long = "log-quiet", action = clap::ArgAction::Count, global = true)]
+    pub log_quiet: u8,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,

@@ -259,6 +259,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 mcap.display().to_string(),
                 "--wait".into(),
                 "20".into(),
+                "--split".into(),
                 "--json".into(),
             ]);
             if let Some(l) = &p.live {
@@ -270,7 +271,9 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             name: "record".into(),
             launch,
             stage: Stage::Recorder,
-            max_restarts: 0,
+            // Restarted like every other component: it continues into the next part of a split
+            // recording (`recording_1.mcap`, ...; `syncscan record --split`).
+            max_restarts: 3,
             log: Some(files.log("record")),
         });
     }
@@ -432,7 +435,15 @@ fn record_thread(
     stats: &Path,
     stop: &AtomicBool,
 ) -> Result<(), String> {
-    let mut rec = syncscan_record::Recorder::create(mcap).map_err(|e| e.to_string())?;
+    // A restart within the run (the run removed the parts of earlier runs at its start): the
+    // parts so far are made complete and kept, and this one records into the next part.
+    let part = if mcap.exists() {
+        syncscan_record::split::repair_set(mcap).map_err(|e| e.to_string())?;
+        syncscan_record::split::next_part(mcap)
+    } else {
+        mcap.to_owned()
+    };
+    let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
     if let Some(addr) = live {
         rec.serve_live(addr).map_err(|e| e.to_string())?;
     }
@@ -441,8 +452,14 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options).map_err(|e| e.to_string())?;
+    let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
+        // At most a second of entries is lost if the process dies (see `syncscan record`).
+        if flushed.elapsed() >= Duration::from_secs(1) {
+            flushed = std::time::Instant::now();
+            rec.flush().map_err(|e| e.to_string())?;
+        }
     }
     let s = rec.finish().map_err(|e| e.to_string())?;
     let doc = serde_json::json!({
@@ -504,6 +521,11 @@ pub fn run(
     );
     for f in outputs {
         let _ = std::fs::remove_file(f);
+    }
+    // Every part of an earlier run's split recording too (a restarted recorder continues into
+    // the next free part).
+    if let Some(r) = &p.record {
+        let _ = syncscan_record::split::remove_parts(&files.dir.join(&r.out));
     }
     // What ran, for the record; the bridge process reads the original file when there is one
     // (relative paths in it stay valid) and this copy otherwise (the built-in pipeline).

@@ -122,6 +122,22 @@ struct RecordDoc {
 pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Summary, String> {
     let bridge: Option<BridgeReport> = read_json(&files.stats("bridge"));
     let record: Option<RecordDoc> = read_json(&files.stats("record"));
+    // The recording may be split (a restarted recorder continues into `<stem>_1.mcap`, ...) and
+    // its last part torn (a recorder that was killed and not restarted): every part is made a
+    // complete MCAP, and each stream's recorded entries are counted across all of them.
+    let recorded: Option<BTreeMap<String, u64>> = p.record.as_ref().and_then(|r| {
+        let first = files.dir.join(&r.out);
+        if let Err(e) = syncscan_record::split::repair_set(&first) {
+            tracing::warn!(recording = %first.display(), error = %e, "cannot repair the recording");
+        }
+        match syncscan_record::split::set_counts(&first) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                tracing::warn!(recording = %first.display(), error = %e, "cannot count the recording");
+                None
+            }
+        }
+    });
     let apps: Vec<(String, NodeKind, Option<NodeReport>)> = p
         .apps
         .iter()
@@ -174,7 +190,11 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         }
         if let Some(r) = record.as_ref().and_then(|r| r.topics.iter().find(|t| t.topic == topic)) {
             row.recorded = Some(r.entries);
+            // What the last recorder process lost (a killed one's count dies with it).
             row.fifo_drops += r.dropped;
+        }
+        if let Some(n) = recorded.as_ref().and_then(|c| c.get(&topic)) {
+            row.recorded = Some(*n);
         }
         // Latency: a fifo consumer first (it sees every entry), else any.
         let mut best: Option<(bool, String, &crate::nodes::InputStats)> = None;
@@ -242,7 +262,11 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         }
     }
     if let Some(rec) = &p.record {
-        summary.files.insert("recording".into(), files.dir.join(&rec.out));
+        let first = files.dir.join(&rec.out);
+        for (n, part) in syncscan_record::split::parts(&first).into_iter().enumerate().skip(1) {
+            summary.files.insert(format!("recording_{n}"), part);
+        }
+        summary.files.insert("recording".into(), first);
     }
     if let Some(a) = p.apps.iter().find(|a| a.node == NodeKind::Surface) {
         summary.files.insert("model".into(), model_path(p, files, &a.name));

@@ -15,6 +15,9 @@
 //!   `fifo` reader thread per topic). [`Recorder::finish`] returns a [`RecordSummary`].
 //! - [`LiveView`] puts a Foxglove WebSocket server on a logger: [`LiveView::serve`] streams
 //!   topics to Foxglove or Lichtblick at `ws://host:port`.
+//! - [`split`]: a recording may be a set of parts (`recording.mcap`, `recording_1.mcap`, ...:
+//!   a restarted recorder continues into the next); [`recover`] rewrites a torn part (a recorder
+//!   killed mid-chunk) into a valid MCAP with every complete message.
 //! - [`Replayer`] republishes a recording's wire channels into Multi-Buffers, entry for entry,
 //!   with the recorded inter-arrival times divided by [`ReplayOptions::rate`]. A corrupt file
 //!   is refused with [`ReplayError::Mcap`] before anything is published.
@@ -60,6 +63,7 @@ mod error;
 mod live;
 mod recorder;
 pub mod replay;
+pub mod split;
 
 pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats};
 pub use convert::{BufferShape, Logger, TopicStats, WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WORLD_FRAME};
@@ -67,3 +71,4 @@ pub use error::{RecordError, ReplayError};
 pub use live::LiveView;
 pub use recorder::{RecordSummary, Recorder, TopicSummary};
 pub use replay::{replay, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};
+pub use split::{recover, Recovered, RecoverError};

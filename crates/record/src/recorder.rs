@@ -127,6 +127,16 @@ impl Recorder {
         self.logger.log(topic, bytes, log_time_ns)
     }
 
+    /// Ends the current chunk and writes it to the file, so that a crash after this loses none
+    /// of the entries logged so far ([`crate::split::recover`] keeps them). A long-running
+    /// recorder calls it about once a second (`syncscan record` does).
+    pub fn flush(&self) -> Result<(), RecordError> {
+        if let Some(m) = &self.mcap {
+            m.flush()?;
+        }
+        Ok(())
+    }
+
     /// The MCAP file.
     pub fn path(&self) -> &Path {
         &self.path

@@ -1,7 +1,8 @@
 //! [`Replayer`]: publishes a recording's `syncscan/<topic>` channels back into Multi-Buffers,
 //! entry for entry, with the recorded inter-arrival timing scaled by a rate.
 //!
-//! [`Replayer::open`] reads and checks the whole file first (every record of it), so a corrupt
+//! A split recording (`FILE`, `FILE_1`, ... of [`crate::split`]) is replayed whole, part after
+//! part. [`Replayer::open`] reads and checks the whole file first (every record of it), so a corrupt
 //! or truncated file is refused with [`ReplayError::Mcap`] before anything is published, and
 //! then creates one writer per topic, shaped as the recorded buffer was (slots, and a capacity
 //! of at least the largest recorded entry). Readers can attach between `open` and
@@ -78,7 +79,8 @@ struct Plan {
 /// A recording opened for replay, with its Multi-Buffers created.
 pub struct Replayer {
     path: PathBuf,
-    data: Vec<u8>,
+    /// The bytes of each part of the recording (see [`crate::split`]), in order.
+    data: Vec<Vec<u8>>,
     plans: BTreeMap<String, Plan>,
     writers: BTreeMap<String, Writer>,
     first_ns: u64,
@@ -112,65 +114,20 @@ impl Replayer {
         if options.rate.is_nan() || options.rate <= 0.0 {
             return Err(ReplayError::BadRate(options.rate));
         }
-        let data = std::fs::read(&path).map_err(|source| ReplayError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        let mcap_err = |source| ReplayError::Mcap {
-            path: path.clone(),
-            source,
-        };
-        // The `mcap` crate can panic on some truncated inputs: check the whole file once under
-        // `catch_unwind` (with the panic message silenced) so a bad file is an error, not a
-        // crash. `run` then reads the same, already checked, bytes.
-        let hook = std::panic::take_hook();
-        std::panic::set_hook(Box::new(|_| {}));
-        let checked = std::panic::catch_unwind(|| -> Result<(), mcap::McapError> {
-            for m in mcap::MessageStream::new(&data)? {
-                m?;
-            }
-            Ok(())
-        });
-        std::panic::set_hook(hook);
-        match checked {
-            Ok(r) => r.map_err(mcap_err)?,
-            Err(panic) => {
-                let detail = panic
-                    .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| panic.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown".into());
-                return Err(ReplayError::Corrupt { path, detail });
-            }
+        // A split recording (a restarted recorder continued into `<stem>_1.mcap`, ...) is
+        // replayed whole, part after part.
+        let mut files = crate::split::parts(&path);
+        if files.is_empty() {
+            files.push(path.clone());
+        }
+        let mut data = Vec::with_capacity(files.len());
+        for f in &files {
+            data.push(std::fs::read(f).map_err(|source| ReplayError::Io { path: f.clone(), source })?);
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
         let (mut first_ns, mut last_ns) = (u64::MAX, 0u64);
-        for m in mcap::MessageStream::new(&data).map_err(mcap_err)? {
-            let m = m.map_err(mcap_err)?;
-            let Some(topic) = wire_topic(&m.channel) else {
-                continue;
-            };
-            if !options.only.is_empty() && !options.only.contains(&topic) {
-                continue;
-            }
-            let plan = plans.entry(topic.clone()).or_insert_with(|| {
-                let md = &m.channel.metadata;
-                Plan {
-                    target: format!("{}{topic}", options.topic_prefix),
-                    slots: md
-                        .get("syncscan.slots")
-                        .and_then(|s| s.parse().ok())
-                        .unwrap_or(options.default_slots),
-                    capacity: md.get("syncscan.capacity").and_then(|s| s.parse().ok()).unwrap_or(0),
-                    entries: 0,
-                    bytes: 0,
-                }
-            });
-            plan.entries += 1;
-            plan.bytes += m.data.len() as u64;
-            plan.capacity = plan.capacity.max(m.data.len());
-            first_ns = first_ns.min(m.log_time);
-            last_ns = last_ns.max(m.log_time);
+        for (part, path) in data.iter().zip(files) {
+            Self::scan(part, path, options, &mut plans, &mut first_ns, &mut last_ns)?;
         }
         if plans.is_empty() {
             return Err(ReplayError::NothingToReplay {
@@ -201,6 +158,72 @@ impl Replayer {
         })
     }
 
+    /// Checks one part and adds its wire messages to the plans.
+    fn scan(
+        data: &[u8],
+        path: PathBuf,
+        options: &ReplayOptions,
+        plans: &mut BTreeMap<String, Plan>,
+        first_ns: &mut u64,
+        last_ns: &mut u64,
+    ) -> Result<(), ReplayError> {
+        let mcap_err = |source| ReplayError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        // The `mcap` crate can panic on some truncated inputs: check the whole file once under
+        // `catch_unwind` (with the panic message silenced) so a bad file is an error, not a
+        // crash. `run` then reads the same, already checked, bytes.
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let checked = std::panic::catch_unwind(|| -> Result<(), mcap::McapError> {
+            for m in mcap::MessageStream::new(data)? {
+                m?;
+            }
+            Ok(())
+        });
+        std::panic::set_hook(hook);
+        match checked {
+            Ok(r) => r.map_err(mcap_err)?,
+            Err(panic) => {
+                let detail = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown".into());
+                return Err(ReplayError::Corrupt { path, detail });
+            }
+        }
+        for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
+            let m = m.map_err(mcap_err)?;
+            let Some(topic) = wire_topic(&m.channel) else {
+                continue;
+            };
+            if !options.only.is_empty() && !options.only.contains(&topic) {
+                continue;
+            }
+            let plan = plans.entry(topic.clone()).or_insert_with(|| {
+                let md = &m.channel.metadata;
+                Plan {
+                    target: format!("{}{topic}", options.topic_prefix),
+                    slots: md
+                        .get("syncscan.slots")
+                        .and_then(|s| s.parse().ok())
+                        .unwrap_or(options.default_slots),
+                    capacity: md.get("syncscan.capacity").and_then(|s| s.parse().ok()).unwrap_or(0),
+                    entries: 0,
+                    bytes: 0,
+                }
+            });
+            plan.entries += 1;
+            plan.bytes += m.data.len() as u64;
+            plan.capacity = plan.capacity.max(m.data.len());
+            *first_ns = (*first_ns).min(m.log_time);
+            *last_ns = (*last_ns).max(m.log_time);
+        }
+        Ok(())
+    }
+
     /// The topics to be written and how much the recording holds for each.
     pub fn topics(&self) -> Vec<ReplayedTopic> {
         self.plans
@@ -229,9 +252,14 @@ impl Replayer {
             path: self.path.clone(),
             source,
         };
-        // `open` read every record of this buffer already, so errors here are not expected.
-        let stream = mcap::MessageStream::new(&self.data).map_err(mcap_err)?;
-        'messages: for m in stream {
+        // `open` read every record of these buffers already, so errors here are not expected.
+        let streams = self
+            .data
+            .iter()
+            .map(|d| mcap::MessageStream::new(d))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(mcap_err)?;
+        'messages: for m in streams.into_iter().flatten() {
             let m = m.map_err(mcap_err)?;
             let Some(topic) = wire_topic(&m.channel) else {
                 continue;

@@ -52,6 +52,8 @@ struct Live {
     run: JoinHandle<Result<Vec<StreamReport>, BridgeError>>,
     fifo: syncscan_shm::FifoReader,
     sender: UdpSocket,
+    /// Removes the stream's segments when the test ends, passed or failed (dropped last).
+    _segments: syncscan_testdata::SegmentGuard,
 }
 
 impl Live {
@@ -64,6 +66,7 @@ impl Live {
         let addr = addr.expect("a live driver reports its bound address");
         assert!(addr.port() != 0);
         let prefix = format!("test-real-{}-{test}", std::process::id());
+        let segments = syncscan_testdata::SegmentGuard::new([format!("{prefix}.")]);
         let topic = format!("{prefix}.{name}");
         let stop = Arc::new(AtomicBool::new(false));
         let cfg = RunConfig {
@@ -83,6 +86,7 @@ impl Live {
             run,
             fifo,
             sender: UdpSocket::bind("127.0.0.1:0").unwrap(),
+            _segments: segments,
         }
     }
 

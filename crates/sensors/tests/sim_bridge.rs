@@ -267,6 +267,8 @@ fn streams_go_to_their_own_multi_buffers_with_their_sensor_info() {
     use std::time::Duration;
     let w = world("object", Motion::Sweep);
     let prefix = format!("test-simbridge-{}", std::process::id());
+    // The readers below outlive the writer, which then leaves the segments: removed at the end.
+    let _segments = syncscan_testdata::SegmentGuard::new([format!("{prefix}.")]);
     let topic = format!("{prefix}.tracker");
     let mut b = ProtocolBridge::new();
     b.add_from_registry("sim_tracker", &serde_json::Value::Null, Some(&w))

@@ -86,6 +86,47 @@ pub fn skip(reason: &str) {
     }
 }
 
+/// Removes a test's Multi-Buffer segments when dropped, on success and on panic alike: every
+/// `/dev/shm/syncscan.<prefix>*` for the prefixes given (each unique to the test, e.g.
+/// `test-<what>-<pid>`). Declare it before the readers and writers, so that it drops after them.
+#[derive(Debug)]
+pub struct SegmentGuard {
+    prefixes: Vec<String>,
+}
+
+impl SegmentGuard {
+    /// A guard for every segment whose topic starts with one of `prefixes`.
+    pub fn new<I: IntoIterator<Item = S>, S: Into<String>>(prefixes: I) -> SegmentGuard {
+        SegmentGuard {
+            prefixes: prefixes.into_iter().map(Into::into).collect(),
+        }
+    }
+
+    /// The topics (segment names without `syncscan.`) this guard would remove now.
+    pub fn present(&self) -> Vec<String> {
+        let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+            return Vec::new();
+        };
+        let mut out: Vec<String> = dir
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.file_name().to_str().map(str::to_string))
+            .filter_map(|n| n.strip_prefix("syncscan.").map(str::to_string))
+            .filter(|t| self.prefixes.iter().any(|p| t.starts_with(p.as_str())))
+            .collect();
+        out.sort();
+        out
+    }
+}
+
+impl Drop for SegmentGuard {
+    fn drop(&mut self) {
+        for topic in self.present() {
+            // A segment's name is its file under /dev/shm (what shm_unlink removes).
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(format!("syncscan.{topic}")));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,5 +142,24 @@ mod tests {
         let e = locate("no/such/file.bin").unwrap_err();
         assert!(e.contains("no/such/file.bin") || e.contains("is missing"), "{e}");
         assert!(path("no/such/file.bin").is_none());
+    }
+
+    #[test]
+    fn the_guard_removes_its_segments_even_on_panic() {
+        let prefix = format!("test-guard-{}", std::process::id());
+        let file = Path::new("/dev/shm").join(format!("syncscan.{prefix}.a"));
+        let other = Path::new("/dev/shm").join(format!("syncscan.other-{prefix}"));
+        std::fs::write(&file, b"x").unwrap();
+        std::fs::write(&other, b"x").unwrap();
+        let p = prefix.clone();
+        let r = std::panic::catch_unwind(move || {
+            let g = SegmentGuard::new([p]);
+            assert_eq!(g.present().len(), 1);
+            panic!("a failing test");
+        });
+        assert!(r.is_err());
+        assert!(!file.exists(), "removed on panic");
+        assert!(other.exists(), "another prefix is left alone");
+        std::fs::remove_file(other).unwrap();
     }
 }

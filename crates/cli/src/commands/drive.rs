@@ -131,11 +131,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         // Until Ctrl-C (or the end of the capture).
         None => i64::MAX / 2,
     };
-    // Rejected datagrams and socket trouble are logged as warnings (rate-limited) on stderr.
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
-        .try_init();
+    // Rejected datagrams and socket trouble are logged as warnings (rate-limited) on stderr by
+    // the binary's one logging setup (`main`).
     let p = params(&a)?;
     let mut bridge = ProtocolBridge::new();
     bridge

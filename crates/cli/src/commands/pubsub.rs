@@ -1,6 +1,7 @@
 //! `syncscan pub`, `syncscan echo` and `syncscan hz`: a synthetic writer, a checking reader and
 //! a rate meter for one Multi-Buffer topic.
 
+use std::io::Write as _;
 use anyhow::{bail, Context};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -45,6 +46,11 @@ pub struct EchoArgs {
     /// Spin instead of sleeping on the futex.
     #[arg(long)]
     pub spin: bool,
+    /// Fifo pattern: most bytes of entries the reader's spill thread may hold while it falls
+    /// behind (default 256 MiB); 0 runs no spill thread (a reader a whole ring behind loses
+    /// entries, counted and warned about).
+    #[arg(long, value_name = "BYTES")]
+    pub spill_limit: Option<usize>,
     /// Print only the summary.
     #[arg(long)]
     pub quiet: bool,
@@ -175,7 +181,8 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
             &a.topic,
             FifoOptions {
                 wait,
-                ..FifoOptions::default()
+                spill_limit: a.spill_limit.unwrap_or(FifoOptions::default().spill_limit),
+                spill: a.spill_limit != Some(0),
             },
         )?),
         Pattern::Latest => AnyReader::Latest(LatestReader::open(&a.topic, ReaderOptions { wait })?),
@@ -200,7 +207,7 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
                     bad += 1;
                 }
                 if !a.quiet && !a.json {
-                    println!("{seq} {}", if ok { "ok" } else { "BAD CHECKSUM" });
+                    writeln!(std::io::stdout(), "{seq} {}", if ok { "ok" } else { "BAD CHECKSUM" })?;
                 }
                 writer_note = None;
             }
@@ -225,13 +232,13 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
         AnyReader::Latest(_) => 0,
     };
     if a.json {
-        println!(
+        writeln!(std::io::stdout(), 
             "{}",
             serde_json::json!({
                 "topic": a.topic, "pattern": a.pattern.name(), "entries": entries,
                 "bad": bad, "gaps": gaps, "dropped": dropped, "writer": writer_note,
             })
-        );
+        )?;
     } else {
         eprintln!(
             "{entries} entries, {bad} bad checksums, {gaps} gaps, {dropped} dropped ({})",
@@ -260,12 +267,12 @@ pub fn run_hz(a: HzArgs) -> anyhow::Result<()> {
     let entries = second.written.saturating_sub(first.written);
     let rate = entries as f64 / dt;
     if a.json {
-        println!(
+        writeln!(std::io::stdout(), 
             "{}",
             serde_json::json!({ "topic": a.topic, "rate_hz": rate, "entries": entries })
-        );
+        )?;
     } else {
-        println!("{}: {rate:.1} Hz ({entries} entries in {dt:.2} s)", a.topic);
+        writeln!(std::io::stdout(), "{}: {rate:.1} Hz ({entries} entries in {dt:.2} s)", a.topic)?;
     }
     Ok(())
 }

@@ -17,7 +17,7 @@ use syncscan_record::{CaptureOptions, Recorder};
 pub struct Args {
     /// Topics to record (each `T` also records `T.info`, the stream's sensor description, when
     /// it exists). `--all` records every topic of this machine.
-    #[arg(required_unless_present_any = ["all", "prefix"])]
+    #[arg(required_unless_present_any = ["all", "prefix", "recover"])]
     pub topics: Vec<String>,
     /// Record every Multi-Buffer topic on this machine.
     #[arg(long)]
@@ -26,9 +26,18 @@ pub struct Args {
     /// `--prefix` of `syncscan sim sensors`).
     #[arg(long, value_name = "PREFIX")]
     pub prefix: Option<String>,
-    /// The MCAP file to write.
-    #[arg(long, short)]
-    pub out: PathBuf,
+    /// The MCAP file to write (with `--recover`: where the fixed file goes; default in place).
+    #[arg(long, short, required_unless_present = "recover")]
+    pub out: Option<PathBuf>,
+    /// A split recording: if `--out` exists already (an earlier run of this recorder that
+    /// crashed), make every existing part complete (`--recover` in place) and record into the
+    /// next part, `<stem>_1.mcap`, `<stem>_2.mcap`, ... (`syncscan run` restarts its recorder so).
+    #[arg(long)]
+    pub split: bool,
+    /// Rewrite the torn MCAP FILE (no footer, torn last chunk: a recorder killed mid-write) into
+    /// a valid file with summary and index, keeping every complete message; reports how many.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["topics", "all", "prefix", "split", "live"])]
+    pub recover: Option<PathBuf>,
     /// Stop after S seconds (default: until SIGINT or SIGTERM).
     #[arg(long, value_name = "S")]
     pub seconds: Option<f64>,
@@ -74,8 +83,76 @@ pub struct RecordJson {
     pub topics: Vec<TopicJson>,
 }
 
+/// The `--json` document of `syncscan record --recover`.
+#[derive(Debug, Serialize)]
+pub struct RecoverJson {
+    /// The torn file read.
+    pub input: PathBuf,
+    /// The valid file written.
+    pub output: PathBuf,
+    /// The input's size.
+    pub input_bytes: u64,
+    /// Whether the input was complete already.
+    pub was_complete: bool,
+    /// Messages kept (all channels).
+    pub messages: u64,
+    /// Entries kept per Multi-Buffer topic (raw wire channels).
+    pub topics: std::collections::BTreeMap<String, u64>,
+    /// Why the input ended early (null for a complete input).
+    pub torn: Option<String>,
+}
+
+fn recover(input: &std::path::Path, out: Option<&std::path::Path>, json: bool) -> anyhow::Result<()> {
+    let output = out.unwrap_or(input);
+    let r = syncscan_record::recover(input, output)?;
+    let doc = RecoverJson {
+        input: r.input,
+        output: r.output,
+        input_bytes: r.input_bytes,
+        was_complete: r.was_complete,
+        messages: r.messages,
+        topics: r.topics,
+        torn: r.torn,
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        for (t, n) in &doc.topics {
+            println!("{t:<40} {n:>9}");
+        }
+        println!(
+            "kept {} messages of {} ({}) in {}",
+            doc.messages,
+            doc.input.display(),
+            doc.torn.as_deref().map_or("complete".to_string(), |t| format!("torn: {t}")),
+            doc.output.display()
+        );
+    }
+    Ok(())
+}
+
 /// Runs `syncscan record`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(input) = &args.recover {
+        return recover(input, args.out.as_deref(), args.json);
+    }
+    let first = args.out.clone().context("--out is required")?;
+    let out = if args.split && first.exists() {
+        // A restart: the parts so far stay as they are, once each is a valid file.
+        for (part, fixed) in syncscan_record::split::repair_set(&first)? {
+            if let Some(r) = fixed {
+                eprintln!(
+                    "recovered {} after a crash: kept {} messages ({})",
+                    part.display(),
+                    r.messages,
+                    r.torn.as_deref().unwrap_or("complete")
+                );
+            }
+        }
+        syncscan_record::split::next_part(&first)
+    } else {
+        first
+    };
     let mut topics = args.topics.clone();
     if args.all || args.prefix.is_some() {
         let prefix = args.prefix.as_ref().map(|p| format!("{p}."));
@@ -99,7 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         wait_for_segment: Duration::from_secs_f64(args.wait),
         ..Default::default()
     };
-    let mut rec = Recorder::create(&args.out).with_context(|| format!("create {}", args.out.display()))?;
+    let mut rec = Recorder::create(&out).with_context(|| format!("create {}", out.display()))?;
     let live_port = match &args.live {
         Some(addr) => Some(
             rec.serve_live(addr)
@@ -114,12 +191,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!(
         "recording {} topic(s) to {} (Ctrl-C to stop)",
         topics.len(),
-        args.out.display()
+        out.display()
     );
     let start = Instant::now();
     let limit = args.seconds.map(Duration::from_secs_f64);
+    // The chunk in memory is written out every second: a recorder killed with `kill -9` loses
+    // at most the last second of entries (the file is then recovered by `--recover` or `--split`).
+    let mut flushed = Instant::now();
     while !stop.load(Ordering::Relaxed) && limit.is_none_or(|l| start.elapsed() < l) {
         std::thread::sleep(Duration::from_millis(20));
+        if flushed.elapsed() >= Duration::from_secs(1) {
+            flushed = Instant::now();
+            if let Err(e) = rec.flush() {
+                tracing::warn!(file = %out.display(), error = %e, "cannot flush the recording");
+            }
+        }
     }
     let seconds = start.elapsed().as_secs_f64();
     let summary = rec.finish().context("finish the recording")?;

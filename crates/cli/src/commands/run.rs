@@ -5,7 +5,6 @@
 //! per-stream summary (`--json`: the `summary.json` document, a contract: fields may be added,
 //! not renamed).
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -39,20 +38,6 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
-}
-
-/// Writes log lines to stderr with the progress bar hidden meanwhile.
-struct BarWriter(ProgressBar);
-
-impl std::io::Write for BarWriter {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.suspend(|| std::io::stderr().write_all(buf))?;
-        Ok(buf.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        std::io::stderr().flush()
-    }
 }
 
 /// Applies the command-line overrides to a validated pipeline.
@@ -97,16 +82,11 @@ pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool
         b.set_style(ProgressStyle::with_template("{bar:40} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
         b
     };
-    // Supervisor events (starts, crashes, restarts, stops) are logged above the bar.
-    let log_bar = bar.clone();
-    let _ = tracing_subscriber::fmt()
-        .with_writer(move || BarWriter(log_bar.clone()))
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
+    // Supervisor events (starts, crashes, restarts, stops) are logged above the bar, and into
+    // the run's logs/run.log next to each component's own log (its stderr).
+    crate::logging::set_bar(Some(bar.clone()));
+    crate::logging::also_to_file(&out.join("logs").join("run.log"))
+        .with_context(|| format!("creating {}/logs/run.log", out.display()))?;
     let (summary, _) = syncscan_pipeline::run::run(p, &opts, &stop, |t, st| {
         bar.set_position((t * 10.0) as u64);
         let running = st
@@ -122,6 +102,7 @@ pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool
         ));
     })?;
     bar.finish_and_clear();
+    crate::logging::set_bar(None);
     if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -1,5 +1,6 @@
 //! `syncscan topics` and `syncscan clean`: list and tend the Multi-Buffers of this machine.
 
+use std::io::Write as _;
 use std::time::{Duration, Instant};
 use syncscan_shm::{admin, WriterStatus};
 
@@ -61,23 +62,23 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
         rows.push(row);
     }
     if a.json {
-        println!("{}", serde_json::Value::Array(rows));
+        writeln!(std::io::stdout(), "{}", serde_json::Value::Array(rows))?;
         return Ok(());
     }
     if rows.is_empty() {
-        println!("no Multi-Buffers in /dev/shm");
+        writeln!(std::io::stdout(), "no Multi-Buffers in /dev/shm")?;
     }
     for r in rows {
         if let Some(e) = r.get("error") {
-            println!(
+            writeln!(std::io::stdout(), 
                 "{}  UNREADABLE: {}",
                 r["topic"].as_str().unwrap_or("?"),
                 e.as_str().unwrap_or("?")
-            );
+            )?;
             continue;
         }
         let readers = r["readers"].as_array().map_or(0, Vec::len);
-        println!(
+        writeln!(std::io::stdout(), 
             "{}  writer {} ({})  {} slots x {} B  {} entries  {:.1} Hz  {} readers",
             r["topic"].as_str().unwrap_or("?"),
             r["writer_pid"],
@@ -87,9 +88,9 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
             r["entries"],
             r["rate_hz"].as_f64().unwrap_or(0.0),
             readers
-        );
+        )?;
         for rd in r["readers"].as_array().into_iter().flatten() {
-            println!(
+            writeln!(std::io::stdout(), 
                 "    reader pid {} {} {} consumed {} dropped {}",
                 rd["pid"],
                 if rd["alive"].as_bool() == Some(true) {
@@ -100,7 +101,7 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
                 rd["pattern"].as_str().unwrap_or("?"),
                 rd["consumed"],
                 rd["dropped"]
-            );
+            )?;
         }
     }
     Ok(())
@@ -119,21 +120,21 @@ pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
             _ => ("kept", "unknown".into()),
         };
         if !a.json {
-            println!(
+            writeln!(std::io::stdout(), 
                 "{action} {topic}{}",
                 if detail.is_empty() {
                     String::new()
                 } else {
                     format!(" ({detail})")
                 }
-            );
+            )?;
         }
         rows.push(serde_json::json!({ "topic": topic, "action": action, "detail": detail }));
     }
     if a.json {
-        println!("{}", serde_json::Value::Array(rows));
+        writeln!(std::io::stdout(), "{}", serde_json::Value::Array(rows))?;
     } else if outcomes.is_empty() {
-        println!("no Multi-Buffers in /dev/shm");
+        writeln!(std::io::stdout(), "no Multi-Buffers in /dev/shm")?;
     }
     Ok(())
 }

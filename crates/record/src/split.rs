@@ -1,0 +1,315 @@
+//! Split recordings and torn files.
+//!
+//! A recording may be a set of files: `recording.mcap`, then `recording_1.mcap`,
+//! `recording_2.mcap`, ... A recorder restarted after a crash continues into the next free part
+//! ([`next_part`]); [`parts`] lists the set in order, and replay and the run summary read all of it.
+//!
+//! A recorder killed with `kill -9` leaves its part torn: no summary, no footer, and a last chunk
+//! cut anywhere. [`recover`] rewrites such a file into a valid MCAP (summary, chunk and message
+//! indexes, statistics) holding every complete message of it, in order. It reads the file with the
+//! `mcap` crate's sans-io `LinearReader`, which streams the records inside a chunk one by one, so
+//! the complete messages of the torn last chunk are kept too; what the recorder held in memory
+//! (its current chunk buffer) when it was killed is lost.
+
+use std::collections::{BTreeMap, HashSet};
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+
+use crate::convert::{WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
+
+/// Why a recording could not be read or recovered.
+#[derive(Debug, thiserror::Error)]
+pub enum RecoverError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file does not start with the MCAP magic, or nothing of it could be read.
+    #[error("{path}: not an MCAP file ({detail})")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// What the reader said.
+        detail: String,
+    },
+    /// Writing the recovered file failed.
+    #[error("{path}: writing the recovered MCAP: {source}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// The cause.
+        source: mcap::McapError,
+    },
+}
+
+/// Part `n` of the split recording whose first file is `first` (`n = 0`: `first` itself;
+/// otherwise `<stem>_<n>.<ext>`).
+pub fn part_path(first: &Path, n: usize) -> PathBuf {
+    if n == 0 {
+        return first.to_owned();
+    }
+    let stem = first.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match first.extension() {
+        Some(ext) => format!("{stem}_{n}.{}", ext.to_string_lossy()),
+        None => format!("{stem}_{n}"),
+    };
+    first.with_file_name(name)
+}
+
+/// The existing parts of the recording `first`, in order: `first`, `<stem>_1`, ... up to the
+/// first missing one.
+pub fn parts(first: &Path) -> Vec<PathBuf> {
+    (0..)
+        .map(|n| part_path(first, n))
+        .take_while(|p| p.exists())
+        .collect()
+}
+
+/// The first part of `first`'s set that does not exist yet.
+pub fn next_part(first: &Path) -> PathBuf {
+    part_path(first, parts(first).len())
+}
+
+/// Removes every part of the set `first` (a new run starting in the same directory).
+pub fn remove_parts(first: &Path) -> std::io::Result<()> {
+    for p in parts(first) {
+        std::fs::remove_file(p)?;
+    }
+    Ok(())
+}
+
+/// What [`recover`] found and kept.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Recovered {
+    /// The file read.
+    pub input: PathBuf,
+    /// The file written.
+    pub output: PathBuf,
+    /// Bytes of the input.
+    pub input_bytes: u64,
+    /// Whether the input was already complete (footer and end magic).
+    pub was_complete: bool,
+    /// Messages kept (every complete message of the input).
+    pub messages: u64,
+    /// Messages kept per raw wire topic (`syncscan/<topic>` channels, by Multi-Buffer topic).
+    pub topics: BTreeMap<String, u64>,
+    /// Why reading stopped before the footer (None for a complete file).
+    pub torn: Option<String>,
+}
+
+/// The Multi-Buffer topic of a raw wire channel, if `ch` is one.
+fn wire_topic(topic: &str, encoding: &str, metadata: &BTreeMap<String, String>) -> Option<String> {
+    if encoding != WIRE_ENCODING {
+        return None;
+    }
+    metadata
+        .get("syncscan.topic")
+        .cloned()
+        .or_else(|| topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
+}
+
+/// Rewrites `input` (complete or torn) into a valid MCAP at `output` (which may be `input`: the
+/// new file is written beside it and renamed over it) with every complete message, its schemas
+/// and channels (same ids), and a summary with statistics and indexes.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| RecoverError::Io { path, source }
+    };
+    let data = std::fs::read(input).map_err(io(input))?;
+    if !data.starts_with(mcap::MAGIC) {
+        return Err(RecoverError::NotMcap {
+            path: input.to_owned(),
+            detail: "no MCAP magic at the start".into(),
+        });
+    }
+    let tmp = output.with_file_name(format!(
+        ".{}.recover-{}",
+        output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
+        std::process::id()
+    ));
+    let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    let result = rewrite(&data, BufWriter::new(file), &tmp);
+    let mut rec = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
+    std::fs::rename(&tmp, output).map_err(io(output))?;
+    rec.input = input.to_owned();
+    rec.output = output.to_owned();
+    rec.input_bytes = data.len() as u64;
+    Ok(rec)
+}
+
+fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, RecoverError> {
+    let werr = |source| RecoverError::Write {
+        path: out.to_owned(),
+        source,
+    };
+    let mut writer = mcap::WriteOptions::new()
+        .compression(None)
+        .create(w)
+        .map_err(werr)?;
+    // Records of any length up to the file's own size; chunks are read record by record.
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(false)
+            .with_record_length_limit(data.len()),
+    );
+    let mut rec = Recovered::default();
+    let mut schemas = HashSet::new();
+    let mut channels: BTreeMap<u16, Option<String>> = BTreeMap::new();
+    let mut fed = 0usize;
+    let mut seen_footer = false;
+    loop {
+        let Some(event) = reader.next_event() else {
+            break;
+        };
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.min(data.len() - fed);
+                reader.insert(n).copy_from_slice(&data[fed..fed + n]);
+                reader.notify_read(n);
+                fed += n;
+            }
+            Ok(LinearReadEvent::Record { data: body, opcode }) => {
+                let record = match mcap::parse_record(opcode, body) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        rec.torn = Some(format!("bad record (opcode {opcode:#04x}): {e}"));
+                        break;
+                    }
+                };
+                match record {
+                    Record::Schema { header, data } => {
+                        if schemas.insert(header.id) {
+                            writer
+                                .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                                .map_err(werr)?;
+                        }
+                    }
+                    Record::Channel(ch) => {
+                        if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(ch.id) {
+                            if ch.schema_id != 0 && !schemas.contains(&ch.schema_id) {
+                                rec.torn = Some(format!("channel {} names unknown schema {}", ch.id, ch.schema_id));
+                                break;
+                            }
+                            writer
+                                .add_channel_with_id(ch.id, ch.schema_id, &ch.topic, &ch.message_encoding, &ch.metadata)
+                                .map_err(werr)?;
+                            e.insert(wire_topic(&ch.topic, &ch.message_encoding, &ch.metadata));
+                        }
+                    }
+                    Record::Message { header, data } => {
+                        let Some(topic) = channels.get(&header.channel_id) else {
+                            rec.torn = Some(format!("message on unknown channel {}", header.channel_id));
+                            break;
+                        };
+                        if let Some(t) = topic {
+                            *rec.topics.entry(t.clone()).or_default() += 1;
+                        }
+                        writer.write_to_known_channel(&header, &data).map_err(werr)?;
+                        rec.messages += 1;
+                    }
+                    Record::DataEnd(_) => {}
+                    Record::Footer(_) => {
+                        seen_footer = true;
+                    }
+                    // The summary section repeats schemas and channels (handled above) and holds
+                    // indexes and statistics, which the writer makes anew; metadata and
+                    // attachments are not written by syncscan.
+                    _ => {}
+                }
+            }
+            Err(e) => {
+                if !seen_footer {
+                    rec.torn = Some(e.to_string());
+                }
+                break;
+            }
+        }
+    }
+    rec.was_complete = seen_footer && rec.torn.is_none();
+    writer.finish().map_err(werr)?;
+    Ok(rec)
+}
+
+/// Whether `path` is a complete MCAP (footer and a readable summary).
+pub fn is_complete(path: &Path) -> Result<bool, RecoverError> {
+    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(catch(|| mcap::Summary::read(&data)).is_some_and(|r| matches!(r, Ok(Some(_)))))
+}
+
+/// Runs `f`, turning a panic of the `mcap` crate on a damaged file into `None` (silenced).
+fn catch<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Option<T> {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let r = std::panic::catch_unwind(f);
+    std::panic::set_hook(hook);
+    r.ok()
+}
+
+/// Entries per Multi-Buffer topic (raw wire channels) of one complete MCAP file, from its
+/// summary's statistics.
+pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
+    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let bad = |detail: String| RecoverError::NotMcap {
+        path: path.to_owned(),
+        detail,
+    };
+    let summary = catch(|| mcap::Summary::read(&data))
+        .ok_or_else(|| bad("the reader panicked".into()))?
+        .map_err(|e| bad(e.to_string()))?
+        .ok_or_else(|| bad("no summary section".into()))?;
+    let stats = summary.stats.ok_or_else(|| bad("no statistics record".into()))?;
+    let mut out = BTreeMap::new();
+    for (id, ch) in &summary.channels {
+        if let Some(t) = wire_topic(&ch.topic, &ch.message_encoding, &ch.metadata) {
+            *out.entry(t).or_default() += stats.channel_message_counts.get(id).copied().unwrap_or(0);
+        }
+    }
+    Ok(out)
+}
+
+/// Makes every part of the set `first` a complete MCAP ([`recover`] in place of each torn one)
+/// and returns, per part, what was recovered (None: it was complete already).
+pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
+    let mut out = Vec::new();
+    for p in parts(first) {
+        if is_complete(&p)? {
+            out.push((p, None));
+        } else {
+            let r = recover(&p, &p)?;
+            out.push((p, Some(r)));
+        }
+    }
+    Ok(out)
+}
+
+/// Entries per Multi-Buffer topic across every part of the set `first` (each must be complete:
+/// see [`repair_set`]).
+pub fn set_counts(first: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
+    let mut total = BTreeMap::new();
+    for p in parts(first) {
+        for (t, n) in wire_counts(&p)? {
+            *total.entry(t).or_default() += n;
+        }
+    }
+    Ok(total)
+}
