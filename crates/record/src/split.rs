@@ -232,9 +232,13 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
                 }
             }
             Err(e) => {
-                if !seen_footer {
-                    rec.torn = Some(e.to_string());
-                }
+                // After the footer only the end magic can be missing: every message is kept, but
+                // the input was not a valid file either.
+                rec.torn = Some(if seen_footer {
+                    format!("after the footer: {e}")
+                } else {
+                    e.to_string()
+                });
                 break;
             }
         }

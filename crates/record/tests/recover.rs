@@ -97,7 +97,7 @@ fn a_file_cut_anywhere_keeps_exactly_its_complete_messages() {
         let r = recover(&torn, &fixed).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
         let expected = ends.iter().filter(|&&e| e <= cut).count();
         assert_eq!(r.messages as usize, expected, "cut at {cut} of {}", full.len());
-        assert!(r.torn.is_some() && !r.was_complete, "cut at {cut}");
+        assert!(r.torn.is_some() && !r.was_complete, "cut at {cut} of {}: {r:?}", full.len());
         let out = std::fs::read(&fixed).unwrap();
         assert!(mcap::Summary::read(&out).unwrap().is_some(), "cut at {cut}: a summary");
         let got = messages(&out);
