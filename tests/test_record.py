@@ -6,6 +6,7 @@ its raw `syncscan/<topic>` channel and a channel with a Foxglove well-known sche
 import glob
 import json
 import os
+import signal
 import subprocess
 import time
 
@@ -96,3 +97,83 @@ def test_corrupt_recording_is_a_clear_error(recording, run, tmp_path):
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 100)
     proc = run("replay", "mcap", str(junk), check=False)
     assert proc.returncode == 1 and "panicked" not in proc.stderr, proc.stderr
+
+
+def wire_counts(path):
+    """{Multi-Buffer topic: entries} of the raw wire channels of a complete MCAP file."""
+    return {ch[len("syncscan/"):]: n for ch, (_, enc, n) in read_mcap(path).items()
+            if enc == "syncscan-wire-v1"}
+
+
+def has_summary(path):
+    with open(path, "rb") as f:
+        return mcap_reader.make_reader(f).get_summary() is not None
+
+
+def test_recover_rewrites_a_torn_recording(recording, run, tmp_path):
+    _, out, doc = recording
+    data = out.read_bytes()
+    torn = tmp_path / "torn.mcap"
+    torn.write_bytes(data[: len(data) * 2 // 3])
+    fixed = tmp_path / "fixed.mcap"
+    rep = json.loads(run("record", "--recover", str(torn), "--out", str(fixed), "--json").stdout)
+    assert rep["torn"] and not rep["was_complete"] and rep["messages"] > 0, rep
+    assert has_summary(fixed)
+    counts = wire_counts(fixed)
+    assert counts == {t: n for t, n in rep["topics"].items() if n}, (counts, rep["topics"])
+    full = {t["topic"]: t["entries"] for t in doc["topics"]}
+    assert all(0 < n <= full[t] for t, n in counts.items()), (counts, full)
+    # In place, on a copy: the same messages.
+    torn2 = tmp_path / "torn2.mcap"
+    torn2.write_bytes(data[: len(data) * 2 // 3])
+    rep2 = json.loads(run("record", "--recover", str(torn2), "--json").stdout)
+    assert rep2["messages"] == rep["messages"] and wire_counts(torn2) == counts
+    proc = run("record", "--recover", str(tmp_path / "missing.mcap"), check=False)
+    assert proc.returncode == 1 and "missing.mcap" in proc.stderr and "panicked" not in proc.stderr
+
+
+def test_a_killed_recorder_is_restarted_into_the_next_part(syncscan_bin, tmp_path, run):
+    """`kill -9` of the record component of a demo: the supervisor restarts it, it continues into
+    recording_1.mcap; the run ends cleanly, both parts are valid MCAP, the summary counts both and
+    a replay of the first reads the whole set."""
+    out = tmp_path / "demo"
+    demo = subprocess.Popen([str(syncscan_bin), "demo", "--seconds", "10", "--out", str(out), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    status = out / "status.json"
+
+    def record_pid():
+        try:
+            st = json.loads(status.read_text())
+        except (OSError, ValueError):
+            return None
+        c = next((c for c in st["components"] if c["name"] == "record"), None)
+        return c["pid"] if c and c["state"] == "running" and c["pid"] else None
+
+    try:
+        wait_for("the recorder runs", lambda: record_pid() is not None or demo.poll() is not None)
+        time.sleep(3.0)  # a few chunks into the recording
+        pid = record_pid()
+        assert pid, "the recorder is not running"
+        os.kill(pid, signal.SIGKILL)
+        stdout, stderr = demo.communicate(timeout=240)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["restarts"]["record"] == 1 and summary["exits"]["record"] == "ok", summary
+    parts = [out / "recording.mcap", out / "recording_1.mcap"]
+    assert all(p.exists() and has_summary(p) for p in parts), list(out.iterdir())
+    assert not (out / "recording_2.mcap").exists()
+    total = {}
+    for p in parts:
+        for t, n in wire_counts(p).items():
+            total[t] = total.get(t, 0) + n
+    prefix = summary["prefix"]
+    for s in summary["streams"]:
+        assert s["recorded"] == total[f"{prefix}.{s['stream']}"], (s, total)
+        assert 0 < s["recorded"] <= s["entries"], s
+    assert summary["files"]["recording_1"] == str(parts[1])
+    replay = json.loads(run("replay", "mcap", str(parts[0]), "--rate", "inf", "--prefix", f"rp{os.getpid()}.",
+                            "--json").stdout)
+    assert {t["topic"]: t["entries"] for t in replay["topics"]} == {f"rp{os.getpid()}.{t}": n for t, n in total.items()}
