@@ -66,7 +66,10 @@ export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
 .venv/bin/python -m pytest -q python/tests
 
 step "chaos: kill -9 a random component every few seconds (short run)"
-scripts/chaos.sh 30 --every 4 --bin "$SYNCSCAN_BIN"
+# The apps only: a killed recorder or bridge loses the entries published while it is down until
+# fifo readers resume by name (see ARCHITECTURE.md, "Recorder restarts"); `scripts/chaos.sh 120`
+# kills any component.
+scripts/chaos.sh 30 --every 4 --victims surface,view,explore --bin "$SYNCSCAN_BIN"
 
 step "skipped tests"
 if [ -s "$SYNCSCAN_SKIP_LOG" ]; then

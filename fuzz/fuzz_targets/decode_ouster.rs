@@ -10,8 +10,8 @@ use syncscan_sensors::decode::ouster::{OusterMeta, ScanBatcher};
 fn metas() -> &'static [OusterMeta; 2] {
     static M: OnceLock<[OusterMeta; 2]> = OnceLock::new();
     M.get_or_init(|| {
-        let legacy = include_str!("../../../shared/data/lidar/OS-1-32-G_v2.1.1_1024x10.json");
-        let dual = include_str!("../../../shared/data/lidar/OS-0-32-U1_v2.2.0_1024x10.json");
+        let legacy = include_str!("../../tests/data/lidar/OS-1-32-G_v2.1.1_1024x10.json");
+        let dual = include_str!("../../tests/data/lidar/OS-0-32-U1_v2.2.0_1024x10.json");
         [OusterMeta::from_json(legacy).unwrap(), OusterMeta::from_json(dual).unwrap()]
     })
 }

@@ -15,13 +15,11 @@ use syncscan_sensors::decode::natnet::{decode_packet, Version};
 use syncscan_sensors::decode::ouster::{OusterMeta, ScanBatcher};
 use syncscan_sensors::decode::{dtrack, sick, vlp16};
 
+/// A capture from the repository's `tests/data`, else `$SYNCSCAN_TEST_DATA` (see
+/// `syncscan-testdata`); the benchmark needs every one.
 fn data(rel: &str) -> Vec<u8> {
-    std::fs::read(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data")
-            .join(rel),
-    )
-    .expect("shared data")
+    let p: PathBuf = syncscan_testdata::locate(rel).unwrap_or_else(|e| panic!("{e} (set SYNCSCAN_TEST_DATA)"));
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 fn ouster(c: &mut Criterion) {
