@@ -2,7 +2,6 @@
 //! live on UDP, into a Multi-Buffer, with the `--json` counts; bad arguments fail clearly.
 
 use std::net::UdpSocket;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 

@@ -437,12 +437,8 @@ fn record_thread(
 ) -> Result<(), String> {
     // A restart within the run (the run removed the parts of earlier runs at its start): the
     // parts so far are made complete and kept, and this one records into the next part.
-    let part = if mcap.exists() {
-        syncscan_record::split::repair_set(mcap).map_err(|e| e.to_string())?;
-        syncscan_record::split::next_part(mcap)
-    } else {
-        mcap.to_owned()
-    };
+    let earlier = syncscan_record::split::parts(mcap).len();
+    let part = syncscan_record::split::part_path(mcap, earlier);
     let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
     if let Some(addr) = live {
         rec.serve_live(addr).map_err(|e| e.to_string())?;
@@ -452,11 +448,12 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options).map_err(|e| e.to_string())?;
+    syncscan_record::split::repair_before(mcap, earlier).map_err(|e| e.to_string())?;
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
-        // At most a second of entries is lost if the process dies (see `syncscan record`).
-        if flushed.elapsed() >= Duration::from_secs(1) {
+        // At most a quarter second of entries is lost if the process dies (see `syncscan record`).
+        if flushed.elapsed() >= Duration::from_millis(250) {
             flushed = std::time::Instant::now();
             rec.flush().map_err(|e| e.to_string())?;
         }

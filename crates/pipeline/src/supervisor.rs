@@ -1,5 +1,6 @@
 //! The supervisor: runs a pipeline's components (child processes, or threads with
-//! `--in-process`), restarts a crashed one with exponential backoff up to its restart limit,
+//! `--in-process`), restarts a crashed one with exponential backoff up to its restart limit
+//! (restarts within a minute: a crash loop gives up, an occasional crash is always restarted),
 //! logs every event (tracing, and the status file), and shuts down in order: applications
 //! first, then the recorder, then the sources (bridge, replays, remote channels).
 //!
@@ -78,7 +79,8 @@ pub struct ComponentSpec {
     pub launch: Launch,
     /// Its stage.
     pub stage: Stage,
-    /// Restarts allowed after crashes.
+    /// Restarts allowed after crashes within [`RESTART_WINDOW`] (a crash loop gives up; a
+    /// component that crashes now and then is restarted every time).
     pub max_restarts: u32,
     /// Where its stderr (and stdout, unless redirected) goes; appended across restarts.
     pub log: Option<PathBuf>,
@@ -155,11 +157,17 @@ enum Running {
     Thread(JoinHandle<Result<(), String>>, Arc<AtomicBool>),
 }
 
+/// The window of the restart limit: a component that crashed more than its `max_restarts`
+/// times within it is given up.
+pub const RESTART_WINDOW: Duration = Duration::from_secs(60);
+
 struct Slot {
     spec: ComponentSpec,
     status: ComponentStatus,
     running: Option<Running>,
     restart_at: Option<Instant>,
+    /// When it crashed within the last [`RESTART_WINDOW`].
+    crashes: std::collections::VecDeque<Instant>,
 }
 
 /// Options of a run.
@@ -261,6 +269,7 @@ impl Supervisor {
                 spec,
                 running: None,
                 restart_at: None,
+                crashes: std::collections::VecDeque::new(),
             })
             .collect();
         Supervisor {
@@ -404,21 +413,37 @@ impl Supervisor {
                 }
                 self.event(&name, "crashed", why);
                 let s = &mut self.slots[i];
-                if s.status.restarts < s.spec.max_restarts {
-                    let n = s.status.restarts;
+                let now = Instant::now();
+                while s.crashes.front().is_some_and(|t| now.duration_since(*t) > RESTART_WINDOW) {
+                    s.crashes.pop_front();
+                }
+                // Crashes before this one within the window.
+                let n = s.crashes.len() as u32;
+                s.crashes.push_back(now);
+                if n < s.spec.max_restarts {
+                    // The backoff grows with the crashes in the window, so a crash loop slows
+                    // down while an occasional crash restarts at once.
                     let delay = (self.opts.backoff * 2u32.saturating_pow(n)).min(Duration::from_secs(5));
-                    s.restart_at = Some(Instant::now() + delay);
+                    s.restart_at = Some(now + delay);
                     s.status.state = State::Backoff;
                     let left = s.spec.max_restarts - n;
                     self.event(
                         &name,
                         "restarting",
-                        format!("in {} ms ({left} restarts left)", delay.as_millis()),
+                        format!(
+                            "in {} ms ({left} restarts left within {} s)",
+                            delay.as_millis(),
+                            RESTART_WINDOW.as_secs()
+                        ),
                     );
                 } else {
                     s.status.state = State::Failed;
                     let max = s.spec.max_restarts;
-                    self.event(&name, "gave_up", format!("after {max} restarts"));
+                    self.event(
+                        &name,
+                        "gave_up",
+                        format!("after {max} restarts within {} s", RESTART_WINDOW.as_secs()),
+                    );
                 }
             }
         }

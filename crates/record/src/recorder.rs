@@ -129,7 +129,7 @@ impl Recorder {
 
     /// Ends the current chunk and writes it to the file, so that a crash after this loses none
     /// of the entries logged so far ([`crate::split::recover`] keeps them). A long-running
-    /// recorder calls it about once a second (`syncscan record` does).
+    /// recorder calls it a few times a second (`syncscan record`: every 250 ms).
     pub fn flush(&self) -> Result<(), RecordError> {
         if let Some(m) = &self.mcap {
             m.flush()?;

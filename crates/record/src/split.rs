@@ -306,6 +306,21 @@ pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, Rec
     Ok(out)
 }
 
+/// Like [`repair_set`], for the parts before part `n` only (a restarted recorder that already
+/// records into part `n` repairs the ones before it).
+pub fn repair_before(first: &Path, n: usize) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
+    let mut out = Vec::new();
+    for p in parts(first).into_iter().take(n) {
+        if is_complete(&p)? {
+            out.push((p, None));
+        } else {
+            let r = recover(&p, &p)?;
+            out.push((p, Some(r)));
+        }
+    }
+    Ok(out)
+}
+
 /// Entries per Multi-Buffer topic across every part of the set `first` (each must be complete:
 /// see [`repair_set`]).
 pub fn set_counts(first: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {

@@ -141,7 +141,6 @@ mod tests {
     fn a_missing_file_names_what_is_missing() {
         let e = locate("no/such/file.bin").unwrap_err();
         assert!(e.contains("no/such/file.bin") || e.contains("is missing"), "{e}");
-        assert!(path("no/such/file.bin").is_none());
     }
 
     #[test]

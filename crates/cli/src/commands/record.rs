@@ -137,22 +137,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return recover(input, args.out.as_deref(), args.json);
     }
     let first = args.out.clone().context("--out is required")?;
-    let out = if args.split && first.exists() {
-        // A restart: the parts so far stay as they are, once each is a valid file.
-        for (part, fixed) in syncscan_record::split::repair_set(&first)? {
-            if let Some(r) = fixed {
-                eprintln!(
-                    "recovered {} after a crash: kept {} messages ({})",
-                    part.display(),
-                    r.messages,
-                    r.torn.as_deref().unwrap_or("complete")
-                );
-            }
-        }
-        syncscan_record::split::next_part(&first)
+    // A restart (`--split` and the first part exists): record into the next part at once, and
+    // make the parts before it valid files once the readers are attached (the repair of a large
+    // torn part takes a while; entries published meanwhile are already being recorded).
+    let earlier = if args.split {
+        syncscan_record::split::parts(&first).len()
     } else {
-        first
+        0
     };
+    let out = syncscan_record::split::part_path(&first, earlier);
     let mut topics = args.topics.clone();
     if args.all || args.prefix.is_some() {
         let prefix = args.prefix.as_ref().map(|p| format!("{p}."));
@@ -185,6 +178,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     rec.capture(&topics, &options).context("attach to the topics")?;
+    if earlier > 0 {
+        for (part, fixed) in syncscan_record::split::repair_before(&first, earlier)? {
+            if let Some(r) = fixed {
+                eprintln!(
+                    "recovered {} after a crash: kept {} messages ({})",
+                    part.display(),
+                    r.messages,
+                    r.torn.as_deref().unwrap_or("complete")
+                );
+            }
+        }
+    }
     if let Some(p) = live_port {
         eprintln!("live view: ws://127.0.0.1:{p} (Foxglove: open connection, Foxglove WebSocket)");
     }
@@ -195,12 +200,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let start = Instant::now();
     let limit = args.seconds.map(Duration::from_secs_f64);
-    // The chunk in memory is written out every second: a recorder killed with `kill -9` loses
-    // at most the last second of entries (the file is then recovered by `--recover` or `--split`).
+    // The chunk in memory is written out every 250 ms: a recorder killed with `kill -9` loses
+    // at most the last quarter second of entries (the file is then recovered by `--recover` or `--split`).
     let mut flushed = Instant::now();
     while !stop.load(Ordering::Relaxed) && limit.is_none_or(|l| start.elapsed() < l) {
         std::thread::sleep(Duration::from_millis(20));
-        if flushed.elapsed() >= Duration::from_secs(1) {
+        if flushed.elapsed() >= Duration::from_millis(250) {
             flushed = Instant::now();
             if let Err(e) = rec.flush() {
                 tracing::warn!(file = %out.display(), error = %e, "cannot flush the recording");
