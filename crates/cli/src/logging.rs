@@ -59,7 +59,11 @@ pub fn also_to_file(path: &Path) -> std::io::Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    let f = std::fs::OpenOptions::new().create(true).write(true).truncate(true).open(path)?;
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .truncate(true)
+        .open(path)?;
     lock_sink().file = Some(f);
     Ok(())
 }
@@ -235,7 +239,10 @@ mod tests {
         let t0 = Instant::now();
         assert_eq!(r.admit(a.clone(), Level::WARN, t0), Some(0));
         for k in 1..=5 {
-            assert_eq!(r.admit(a.clone(), Level::WARN, t0 + Duration::from_millis(k * 100)), None);
+            assert_eq!(
+                r.admit(a.clone(), Level::WARN, t0 + Duration::from_millis(k * 100)),
+                None
+            );
         }
         // Another site and lower levels are not affected.
         assert_eq!(r.admit(b, Level::ERROR, t0), Some(0));

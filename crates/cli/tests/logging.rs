@@ -8,7 +8,11 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_syncscan");
 
 fn signal(pid: u32, sig: &str) {
-    let ok = Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success();
+    let ok = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
     assert!(ok, "kill {sig} {pid}");
 }
 
@@ -22,7 +26,16 @@ fn echo_with_a_loss(name: &str, extra: &[&str]) -> (String, serde_json::Value) {
         .capacity(256)
         .create()
         .unwrap();
-    let mut args = vec!["echo", &topic, "--pattern", "fifo", "--spill-limit", "0", "--quiet", "--json"];
+    let mut args = vec![
+        "echo",
+        &topic,
+        "--pattern",
+        "fifo",
+        "--spill-limit",
+        "0",
+        "--quiet",
+        "--json",
+    ];
     args.extend(extra);
     let echo = Command::new(BIN)
         .args(&args)
@@ -52,7 +65,10 @@ fn echo_with_a_loss(name: &str, extra: &[&str]) -> (String, serde_json::Value) {
             Err(_) => std::thread::sleep(Duration::from_millis(1)),
         }
     }
-    assert!(published > 8, "the writer published {published} entries past a stopped reader");
+    assert!(
+        published > 8,
+        "the writer published {published} entries past a stopped reader"
+    );
     signal(echo.id(), "-CONT");
     std::thread::sleep(Duration::from_millis(500));
     drop(w);
@@ -66,7 +82,10 @@ fn echo_with_a_loss(name: &str, extra: &[&str]) -> (String, serde_json::Value) {
 fn a_fifo_loss_warning_reaches_the_stderr_of_echo() {
     let (stderr, json) = echo_with_a_loss("warn", &[]);
     assert!(json["dropped"].as_u64().unwrap() > 0, "{json}");
-    assert!(stderr.contains("WARN") && stderr.contains("fifo reader lost entries"), "{stderr}");
+    assert!(
+        stderr.contains("WARN") && stderr.contains("fifo reader lost entries"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -3,7 +3,6 @@
 
 use syncscan_core::range::{map_to_sensor, RangeImage, RangeModel};
 
-
 /// Reads a 16-bit grey PNG into (width, height, values).
 fn read_png16(path: &std::path::Path) -> (u32, u32, Vec<u16>) {
     let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

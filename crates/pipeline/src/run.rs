@@ -71,6 +71,10 @@ pub enum RunError {
     Summary(String),
 }
 
+/// Restarts of the bridge and of the recorder allowed within a minute (see
+/// [`crate::supervisor::RESTART_WINDOW`]): they are what every stream depends on.
+pub const SOURCE_RESTARTS: u32 = 10;
+
 /// Paths of a run's files.
 #[derive(Clone, Debug)]
 pub struct RunFiles {
@@ -168,7 +172,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             name: "bridge".into(),
             launch,
             stage: Stage::Source,
-            max_restarts: 3,
+            max_restarts: SOURCE_RESTARTS,
             log: Some(files.log("bridge")),
         });
     }
@@ -272,8 +276,9 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             launch,
             stage: Stage::Recorder,
             // Restarted like every other component: it continues into the next part of a split
-            // recording (`recording_1.mcap`, ...; `syncscan record --split`).
-            max_restarts: 3,
+            // recording (`recording_1.mcap`, ...; `syncscan record --split`). The limit counts
+            // crashes within a minute (a crash loop gives up; the chaos run kills it often).
+            max_restarts: SOURCE_RESTARTS,
             log: Some(files.log("record")),
         });
     }

@@ -414,7 +414,11 @@ impl Supervisor {
                 self.event(&name, "crashed", why);
                 let s = &mut self.slots[i];
                 let now = Instant::now();
-                while s.crashes.front().is_some_and(|t| now.duration_since(*t) > RESTART_WINDOW) {
+                while s
+                    .crashes
+                    .front()
+                    .is_some_and(|t| now.duration_since(*t) > RESTART_WINDOW)
+                {
                     s.crashes.pop_front();
                 }
                 // Crashes before this one within the window.

@@ -71,4 +71,4 @@ pub use error::{RecordError, ReplayError};
 pub use live::LiveView;
 pub use recorder::{RecordSummary, Recorder, TopicSummary};
 pub use replay::{replay, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};
-pub use split::{recover, Recovered, RecoverError};
+pub use split::{recover, RecoverError, Recovered};

@@ -122,7 +122,10 @@ impl Replayer {
         }
         let mut data = Vec::with_capacity(files.len());
         for f in &files {
-            data.push(std::fs::read(f).map_err(|source| ReplayError::Io { path: f.clone(), source })?);
+            data.push(std::fs::read(f).map_err(|source| ReplayError::Io {
+                path: f.clone(),
+                source,
+            })?);
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
         let (mut first_ns, mut last_ns) = (u64::MAX, 0u64);

@@ -55,7 +55,10 @@ pub fn part_path(first: &Path, n: usize) -> PathBuf {
     if n == 0 {
         return first.to_owned();
     }
-    let stem = first.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = first
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let name = match first.extension() {
         Some(ext) => format!("{stem}_{n}.{}", ext.to_string_lossy()),
         None => format!("{stem}_{n}"),
@@ -66,10 +69,7 @@ pub fn part_path(first: &Path, n: usize) -> PathBuf {
 /// The existing parts of the recording `first`, in order: `first`, `<stem>_1`, ... up to the
 /// first missing one.
 pub fn parts(first: &Path) -> Vec<PathBuf> {
-    (0..)
-        .map(|n| part_path(first, n))
-        .take_while(|p| p.exists())
-        .collect()
+    (0..).map(|n| part_path(first, n)).take_while(|p| p.exists()).collect()
 }
 
 /// The first part of `first`'s set that does not exist yet.
@@ -156,10 +156,7 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
         path: out.to_owned(),
         source,
     };
-    let mut writer = mcap::WriteOptions::new()
-        .compression(None)
-        .create(w)
-        .map_err(werr)?;
+    let mut writer = mcap::WriteOptions::new().compression(None).create(w).map_err(werr)?;
     // Records of any length up to the file's own size; chunks are read record by record.
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()

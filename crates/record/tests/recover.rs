@@ -72,7 +72,11 @@ fn a_file_cut_anywhere_keeps_exactly_its_complete_messages() {
     let n = 400;
     let full = recording_bytes(n);
     let summary = mcap::Summary::read(&full).unwrap().unwrap();
-    assert!(summary.chunk_indexes.len() > 10, "{} chunks", summary.chunk_indexes.len());
+    assert!(
+        summary.chunk_indexes.len() > 10,
+        "{} chunks",
+        summary.chunk_indexes.len()
+    );
     // Where each message's record ends in the file (its data is the record's last field).
     let ends: Vec<usize> = (0..n)
         .map(|k| {
@@ -84,10 +88,22 @@ fn a_file_cut_anywhere_keeps_exactly_its_complete_messages() {
     for c in &summary.chunk_indexes {
         let (start, len) = (c.chunk_start_offset as usize, c.chunk_length as usize);
         // At the boundaries, just inside the chunk header, and inside the records.
-        cuts.extend([start, start + 1, start + 40, start + len / 3, start + len / 2, start + len - 1, start + len]);
+        cuts.extend([
+            start,
+            start + 1,
+            start + 40,
+            start + len / 3,
+            start + len / 2,
+            start + len - 1,
+            start + len,
+        ]);
     }
     // The summary section and footer torn too.
-    let data_end = summary.chunk_indexes.last().map(|c| (c.chunk_start_offset + c.chunk_length) as usize).unwrap();
+    let data_end = summary
+        .chunk_indexes
+        .last()
+        .map(|c| (c.chunk_start_offset + c.chunk_length) as usize)
+        .unwrap();
     cuts.extend([data_end + 5, full.len() - 9, full.len() - 1]);
     let dir = scratch("cuts");
     let (torn, fixed) = (dir.join("torn.mcap"), dir.join("fixed.mcap"));
@@ -97,13 +113,20 @@ fn a_file_cut_anywhere_keeps_exactly_its_complete_messages() {
         let r = recover(&torn, &fixed).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
         let expected = ends.iter().filter(|&&e| e <= cut).count();
         assert_eq!(r.messages as usize, expected, "cut at {cut} of {}", full.len());
-        assert!(r.torn.is_some() && !r.was_complete, "cut at {cut} of {}: {r:?}", full.len());
+        assert!(
+            r.torn.is_some() && !r.was_complete,
+            "cut at {cut} of {}: {r:?}",
+            full.len()
+        );
         let out = std::fs::read(&fixed).unwrap();
         assert!(mcap::Summary::read(&out).unwrap().is_some(), "cut at {cut}: a summary");
         let got = messages(&out);
         assert_eq!(got[..], all[..expected], "cut at {cut}: the first messages, in order");
         // The per-topic counts agree with the recovered file's statistics.
-        assert_eq!(split::wire_counts(&fixed).unwrap().values().sum::<u64>(), expected as u64);
+        assert_eq!(
+            split::wire_counts(&fixed).unwrap().values().sum::<u64>(),
+            expected as u64
+        );
         assert_eq!(r.topics.values().sum::<u64>(), expected as u64);
     }
     std::fs::remove_dir_all(&dir).unwrap();
@@ -119,7 +142,10 @@ fn a_complete_file_is_kept_whole_and_in_place_recovery_works() {
     let r = recover(&f, &f).unwrap();
     assert!(r.was_complete && r.torn.is_none());
     assert_eq!(r.messages, 50);
-    assert_eq!(r.topics, BTreeMap::from([("a.lsp".into(), 33), ("a.tracker".into(), 17)]));
+    assert_eq!(
+        r.topics,
+        BTreeMap::from([("a.lsp".into(), 33), ("a.tracker".into(), 17)])
+    );
     assert_eq!(messages(&std::fs::read(&f).unwrap()), messages(&full));
     // Torn in place, then repaired as part of a set.
     std::fs::write(&f, &full[..full.len() / 2]).unwrap();

@@ -1,8 +1,8 @@
 //! `syncscan pub`, `syncscan echo` and `syncscan hz`: a synthetic writer, a checking reader and
 //! a rate meter for one Multi-Buffer topic.
 
-use std::io::Write as _;
 use anyhow::{bail, Context};
+use std::io::Write as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use syncscan_shm::{
@@ -232,7 +232,8 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
         AnyReader::Latest(_) => 0,
     };
     if a.json {
-        writeln!(std::io::stdout(), 
+        writeln!(
+            std::io::stdout(),
             "{}",
             serde_json::json!({
                 "topic": a.topic, "pattern": a.pattern.name(), "entries": entries,
@@ -267,12 +268,17 @@ pub fn run_hz(a: HzArgs) -> anyhow::Result<()> {
     let entries = second.written.saturating_sub(first.written);
     let rate = entries as f64 / dt;
     if a.json {
-        writeln!(std::io::stdout(), 
+        writeln!(
+            std::io::stdout(),
             "{}",
             serde_json::json!({ "topic": a.topic, "rate_hz": rate, "entries": entries })
         )?;
     } else {
-        writeln!(std::io::stdout(), "{}: {rate:.1} Hz ({entries} entries in {dt:.2} s)", a.topic)?;
+        writeln!(
+            std::io::stdout(),
+            "{}: {rate:.1} Hz ({entries} entries in {dt:.2} s)",
+            a.topic
+        )?;
     }
     Ok(())
 }

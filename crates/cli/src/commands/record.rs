@@ -124,7 +124,9 @@ fn recover(input: &std::path::Path, out: Option<&std::path::Path>, json: bool) -
             "kept {} messages of {} ({}) in {}",
             doc.messages,
             doc.input.display(),
-            doc.torn.as_deref().map_or("complete".to_string(), |t| format!("torn: {t}")),
+            doc.torn
+                .as_deref()
+                .map_or("complete".to_string(), |t| format!("torn: {t}")),
             doc.output.display()
         );
     }

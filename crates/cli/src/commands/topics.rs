@@ -70,7 +70,8 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
     }
     for r in rows {
         if let Some(e) = r.get("error") {
-            writeln!(std::io::stdout(), 
+            writeln!(
+                std::io::stdout(),
                 "{}  UNREADABLE: {}",
                 r["topic"].as_str().unwrap_or("?"),
                 e.as_str().unwrap_or("?")
@@ -78,7 +79,8 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
             continue;
         }
         let readers = r["readers"].as_array().map_or(0, Vec::len);
-        writeln!(std::io::stdout(), 
+        writeln!(
+            std::io::stdout(),
             "{}  writer {} ({})  {} slots x {} B  {} entries  {:.1} Hz  {} readers",
             r["topic"].as_str().unwrap_or("?"),
             r["writer_pid"],
@@ -90,7 +92,8 @@ pub fn run_topics(a: TopicsArgs) -> anyhow::Result<()> {
             readers
         )?;
         for rd in r["readers"].as_array().into_iter().flatten() {
-            writeln!(std::io::stdout(), 
+            writeln!(
+                std::io::stdout(),
                 "    reader pid {} {} {} consumed {} dropped {}",
                 rd["pid"],
                 if rd["alive"].as_bool() == Some(true) {
@@ -120,7 +123,8 @@ pub fn run_clean(a: CleanArgs) -> anyhow::Result<()> {
             _ => ("kept", "unknown".into()),
         };
         if !a.json {
-            writeln!(std::io::stdout(), 
+            writeln!(
+                std::io::stdout(),
                 "{action} {topic}{}",
                 if detail.is_empty() {
                     String::new()
