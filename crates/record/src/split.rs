@@ -188,12 +188,11 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
                     }
                 };
                 match record {
-                    Record::Schema { header, data } => {
-                        if schemas.insert(header.id) {
-                            writer
-                                .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
-                                .map_err(werr)?;
-                        }
+                    // Schemas and channels are repeated in the summary section: written once.
+                    Record::Schema { header, data } if schemas.insert(header.id) => {
+                        writer
+                            .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                            .map_err(werr)?;
                     }
                     Record::Channel(ch) => {
                         if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(ch.id) {
