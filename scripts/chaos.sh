@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# A chaos run: the demo pipeline (examples/modeller.toml) for SECONDS while a random component
+# A chaos run: the demo pipeline (examples/modeller.toml, its apps allowed 100 restarts a
+# minute) for SECONDS while a random component
 # (the bridge included) is killed with kill -9 every few seconds; then it checks and prints:
 #   - restarts per component, and that the run ended with every component ending cleanly;
 #   - per recorded fifo stream: entries published (bridge) vs recorded (all parts of the split
@@ -64,7 +65,13 @@ def mem_kb(pid):
 
 before = shm()
 log = open(os.path.join(out, "demo.stderr"), "w")
-demo = subprocess.Popen([a.bin, "demo", "--out", out, "--seconds", str(a.seconds), "--json"],
+# The demo's pipeline, with a restart limit for the apps that a kill every few seconds does not
+# exhaust (the bridge and the recorder allow 10 within a minute already).
+toml = open("examples/modeller.toml").read().replace("[[apps]]\n", "[[apps]]\nrestarts = 100\n")
+pipeline = os.path.join(out, "chaos.toml")
+with open(pipeline, "w") as f:
+    f.write(toml)
+demo = subprocess.Popen([a.bin, "run", pipeline, "--out", out, "--seconds", str(a.seconds), "--json"],
                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=log, text=True)
 kills = []        # (t, component, pid)
 hwm = {}          # component -> {pid: peak kB}
