@@ -121,12 +121,30 @@ fn strip_ansi(bytes: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Drops warnings and errors of one call site that come within [`WARN_INTERVAL`] of the last one
-/// it let through, and says how many it dropped when the next one passes.
+/// Drops warnings and errors of one call site and message that come within [`WARN_INTERVAL`] of
+/// the last one it let through, and says how many it dropped when the next one passes. (The
+/// message is part of the key: one call site logging different events, as the supervisor's
+/// `crashed` and `restarting`, is not limited across them.)
 #[derive(Default)]
 pub struct RateLimit {
-    sites: Mutex<HashMap<tracing::callsite::Identifier, (Instant, u64)>>,
+    sites: Mutex<HashMap<(tracing::callsite::Identifier, String), (Instant, u64)>>,
     interval: Duration,
+}
+
+/// Collects an event's `message` field.
+struct Message(String);
+
+impl tracing::field::Visit for Message {
+    fn record_str(&mut self, field: &tracing::field::Field, value: &str) {
+        if field.name() == "message" {
+            self.0 = value.to_string();
+        }
+    }
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            self.0 = format!("{value:?}");
+        }
+    }
 }
 
 impl RateLimit {
@@ -140,12 +158,13 @@ impl RateLimit {
 
     /// Whether an event of `level` at `site` passes now; `Some(n)`: it passes and `n` of its kind
     /// were suppressed since the last one.
-    pub fn admit(&self, site: tracing::callsite::Identifier, level: Level, now: Instant) -> Option<u64> {
+    pub fn admit(&self, site: tracing::callsite::Identifier, message: &str, level: Level, now: Instant) -> Option<u64> {
         if level > Level::WARN {
             return Some(0);
         }
+        let key = (site, message.to_string());
         let mut sites = self.sites.lock().unwrap_or_else(|p| p.into_inner());
-        match sites.get_mut(&site) {
+        match sites.get_mut(&key) {
             Some((last, suppressed)) if now.duration_since(*last) < self.interval => {
                 *suppressed += 1;
                 None
@@ -155,7 +174,7 @@ impl RateLimit {
                 Some(std::mem::take(suppressed))
             }
             None => {
-                sites.insert(site, (now, 0));
+                sites.insert(key, (now, 0));
                 Some(0)
             }
         }
@@ -165,7 +184,12 @@ impl RateLimit {
 impl<S: Subscriber> Layer<S> for RateLimit {
     fn event_enabled(&self, event: &tracing::Event<'_>, _ctx: Context<'_, S>) -> bool {
         let m = event.metadata();
-        match self.admit(m.callsite(), *m.level(), Instant::now()) {
+        if *m.level() > Level::WARN {
+            return true;
+        }
+        let mut msg = Message(String::new());
+        event.record(&mut msg);
+        match self.admit(m.callsite(), &msg.0, *m.level(), Instant::now()) {
             None => false,
             Some(0) => true,
             Some(n) => {
@@ -237,16 +261,16 @@ mod tests {
         let a = tracing::callsite::Identifier(&SITE_A);
         let b = tracing::callsite::Identifier(&SITE_B);
         let t0 = Instant::now();
-        assert_eq!(r.admit(a.clone(), Level::WARN, t0), Some(0));
+        assert_eq!(r.admit(a.clone(), "lost", Level::WARN, t0), Some(0));
         for k in 1..=5 {
-            assert_eq!(
-                r.admit(a.clone(), Level::WARN, t0 + Duration::from_millis(k * 100)),
-                None
-            );
+            let t = t0 + Duration::from_millis(k * 100);
+            assert_eq!(r.admit(a.clone(), "lost", Level::WARN, t), None);
         }
-        // Another site and lower levels are not affected.
-        assert_eq!(r.admit(b, Level::ERROR, t0), Some(0));
-        assert_eq!(r.admit(a.clone(), Level::INFO, t0), Some(0));
-        assert_eq!(r.admit(a, Level::WARN, t0 + Duration::from_millis(1100)), Some(5));
+        // Another site, another message of the same site and lower levels are not affected.
+        assert_eq!(r.admit(b, "lost", Level::ERROR, t0), Some(0));
+        assert_eq!(r.admit(a.clone(), "restarting", Level::WARN, t0), Some(0));
+        assert_eq!(r.admit(a.clone(), "lost", Level::INFO, t0), Some(0));
+        let t = t0 + Duration::from_millis(1100);
+        assert_eq!(r.admit(a, "lost", Level::WARN, t), Some(5));
     }
 }
