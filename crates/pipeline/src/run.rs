@@ -74,6 +74,10 @@ pub enum RunError {
     Trust(#[from] syncscan_shm::TooManyTrustedUids),
 }
 
+/// Restarts of the bridge and of the recorder allowed within a minute (see
+/// [`crate::supervisor::RESTART_WINDOW`]): they are what every stream depends on.
+pub const SOURCE_RESTARTS: u32 = 10;
+
 /// Paths of a run's files.
 #[derive(Clone, Debug)]
 pub struct RunFiles {
@@ -182,7 +186,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             name: "bridge".into(),
             launch,
             stage: Stage::Source,
-            max_restarts: 3,
+            max_restarts: SOURCE_RESTARTS,
             log: Some(files.log("bridge")),
         });
     }
@@ -278,6 +282,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 mcap.display().to_string(),
                 "--wait".into(),
                 "20".into(),
+                "--split".into(),
                 "--json".into(),
                 "--component".into(),
                 "record".into(),
@@ -292,7 +297,10 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             name: "record".into(),
             launch,
             stage: Stage::Recorder,
-            max_restarts: 0,
+            // Restarted like every other component: it continues into the next part of a split
+            // recording (`recording_1.mcap`, ...; `syncscan record --split`). The limit counts
+            // crashes within a minute (a crash loop gives up; the chaos run kills it often).
+            max_restarts: SOURCE_RESTARTS,
             log: Some(files.log("record")),
         });
     }
@@ -454,7 +462,11 @@ fn record_thread(
     stats: &Path,
     stop: &AtomicBool,
 ) -> Result<(), String> {
-    let mut rec = syncscan_record::Recorder::create(mcap).map_err(|e| e.to_string())?;
+    // A restart within the run (the run removed the parts of earlier runs at its start): the
+    // parts so far are made complete and kept, and this one records into the next part.
+    let earlier = syncscan_record::split::parts(mcap).len();
+    let part = syncscan_record::split::part_path(mcap, earlier);
+    let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
     if let Some(addr) = live {
         rec.serve_live(addr).map_err(|e| e.to_string())?;
     }
@@ -463,8 +475,15 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options).map_err(|e| e.to_string())?;
+    syncscan_record::split::repair_before(mcap, earlier).map_err(|e| e.to_string())?;
+    let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
+        // At most a quarter second of entries is lost if the process dies (see `syncscan record`).
+        if flushed.elapsed() >= Duration::from_millis(250) {
+            flushed = std::time::Instant::now();
+            rec.flush().map_err(|e| e.to_string())?;
+        }
     }
     let s = rec.finish().map_err(|e| e.to_string())?;
     let doc = serde_json::json!({
@@ -556,6 +575,11 @@ pub fn run(
     );
     for f in outputs {
         let _ = std::fs::remove_file(f);
+    }
+    // Every part of an earlier run's split recording too (a restarted recorder continues into
+    // the next free part).
+    if let Some(r) = &p.record {
+        let _ = syncscan_record::split::remove_parts(&files.dir.join(&r.out));
     }
     // What ran, for the record; the bridge process reads the original file when there is one
     // (relative paths in it stay valid) and this copy otherwise (the built-in pipeline).

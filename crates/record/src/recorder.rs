@@ -128,6 +128,16 @@ impl Recorder {
         self.logger.log(topic, bytes, log_time_ns)
     }
 
+    /// Ends the current chunk and writes it to the file, so that a crash after this loses none
+    /// of the entries logged so far ([`crate::split::recover`] keeps them). A long-running
+    /// recorder calls it a few times a second (`syncscan record`: every 250 ms).
+    pub fn flush(&self) -> Result<(), RecordError> {
+        if let Some(m) = &self.mcap {
+            m.flush()?;
+        }
+        Ok(())
+    }
+
     /// The MCAP file.
     pub fn path(&self) -> &Path {
         &self.path

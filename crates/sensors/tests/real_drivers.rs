@@ -33,7 +33,7 @@ use syncscan_sensors::sim::Pace;
 const S: i64 = 1_000_000_000;
 
 fn data_path(rel: &str) -> String {
-    common::data_dir().join(rel).display().to_string()
+    common::data_path(rel)
 }
 
 fn testdata_path(rel: &str) -> String {
@@ -53,6 +53,8 @@ struct Live {
     run: JoinHandle<Result<Vec<StreamReport>, BridgeError>>,
     fifo: syncscan_shm::FifoReader,
     sender: UdpSocket,
+    /// Removes the stream's segments when the test ends, passed or failed (dropped last).
+    _segments: syncscan_testdata::SegmentGuard,
 }
 
 impl Live {
@@ -65,6 +67,7 @@ impl Live {
         let addr = addr.expect("a live driver reports its bound address");
         assert!(addr.port() != 0);
         let prefix = format!("test-real-{}-{test}", std::process::id());
+        let segments = syncscan_testdata::SegmentGuard::new([format!("{prefix}.")]);
         let topic = format!("{prefix}.{name}");
         let stop = Arc::new(AtomicBool::new(false));
         let cfg = RunConfig {
@@ -84,6 +87,7 @@ impl Live {
             run,
             fifo,
             sender: UdpSocket::bind("127.0.0.1:0").unwrap(),
+            _segments: segments,
         }
     }
 
@@ -393,12 +397,18 @@ fn ouster_legacy_live_scan_matches_the_sdk_digest() {
 
 #[test]
 fn ouster_dual_return_live_scan_matches_the_sdk_digest() {
+    if !common::need(&["lidar/OS-0-32-U1_v2.2.0_1024x10.pcap"]) {
+        return;
+    }
     ouster_live("OS-0-32-U1_v2.2.0_1024x10", "os0");
 }
 
 #[test]
 fn ouster_capture_replay_skips_imu_packets_and_matches_the_digest() {
     for stem in ["OS-1-32-G_v2.1.1_1024x10", "OS-0-32-U1_v2.2.0_1024x10"] {
+        if !common::need(&[&format!("lidar/{stem}.pcap")]) {
+            continue;
+        }
         let r = replay(
             "ouster",
             json!({

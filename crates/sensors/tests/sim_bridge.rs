@@ -60,9 +60,9 @@ fn small_params(driver: &str) -> serde_json::Value {
     }
 }
 
-/// A file of the shared data set (`../shared/data` next to the repository).
+/// A file of the data set (the repository's `tests/data`, see `common::data_path`).
 fn data(rel: &str) -> String {
-    common::data_dir().join(rel).display().to_string()
+    common::data_path(rel)
 }
 
 /// The simulated 3D-Modeller with [`small_params`].
@@ -272,6 +272,8 @@ fn streams_go_to_their_own_multi_buffers_with_their_sensor_info() {
     use std::time::Duration;
     let w = world("object", Motion::Sweep);
     let prefix = format!("test-simbridge-{}", std::process::id());
+    // The readers below outlive the writer, which then leaves the segments: removed at the end.
+    let _segments = syncscan_testdata::SegmentGuard::new([format!("{prefix}.")]);
     let topic = format!("{prefix}.tracker");
     let mut b = ProtocolBridge::new();
     b.add_from_registry("sim_tracker", &serde_json::Value::Null, Some(&w))
