@@ -1,0 +1,600 @@
+//! ROS 2 bags: a directory with `metadata.yaml` naming sqlite3 (`.db3`) or MCAP storage files,
+//! and bare `.mcap` / `.db3` files.
+//!
+//! - `metadata.yaml` (`rosbag2_bagfile_information`): storage, files, topics with type,
+//!   serialization format, type hash and count, start and duration, and compression: `file`
+//!   mode (each storage file is one zstd frame, `x.db3.zstd`) or `message` mode (each message's
+//!   data is a zstd frame).
+//! - sqlite3: tables `topics(id, name, type, serialization_format, ...)` and
+//!   `messages(id, topic_id, timestamp, data)`; newer versions add `message_definitions`. The
+//!   message list is read ordered by `(timestamp, id)`, each message's data fetched by id.
+//! - MCAP (through the `mcap` crate): channels with `ros2msg` schemas (the definition) and `cdr`
+//!   messages (also `ros1` messages). The file is read into memory; messages are borrowed from it
+//!   (uncompressed chunks) and ordered by log time.
+//!
+//! Files are opened one after another during iteration, so a missing or corrupt file is an
+//! error after the messages of the files before it.
+
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use syncscan_rosmsg::Encoding;
+
+use crate::{BagError, Connection, Format, Payload, RawMessage};
+
+/// Storage plugins.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Storage {
+    /// sqlite3 `.db3`.
+    Sqlite,
+    /// `.mcap`.
+    Mcap,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct MetaFile {
+    rosbag2_bagfile_information: Meta,
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct Meta {
+    storage_identifier: String,
+    relative_file_paths: Vec<String>,
+    duration: Nanos,
+    starting_time: SinceEpoch,
+    topics_with_message_count: Vec<TopicCount>,
+    compression_format: String,
+    compression_mode: String,
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct Nanos {
+    nanoseconds: i64,
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct SinceEpoch {
+    nanoseconds_since_epoch: i64,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct TopicCount {
+    topic_metadata: TopicMeta,
+    #[serde(default)]
+    message_count: u64,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct TopicMeta {
+    name: String,
+    #[serde(rename = "type")]
+    msgtype: String,
+    #[serde(default)]
+    serialization_format: String,
+    #[serde(default)]
+    type_description_hash: String,
+}
+
+/// An open ROS 2 bag (or bare storage file).
+#[derive(Debug)]
+pub struct Ros2Bag {
+    format: Format,
+    metadata: Option<PathBuf>,
+    storage: Storage,
+    files: Vec<PathBuf>,
+    file_zstd: bool,
+    message_zstd: bool,
+    pub(crate) connections: Vec<Connection>,
+    range: Option<(i64, i64)>,
+}
+
+fn encoding_of(s: &str) -> Option<Encoding> {
+    match s {
+        "cdr" | "" => Some(Encoding::Cdr),
+        "ros1" => Some(Encoding::Ros1),
+        _ => None,
+    }
+}
+
+fn sqlite_err(path: &Path, e: rusqlite::Error) -> BagError {
+    BagError::Sqlite {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    }
+}
+
+fn mcap_err(path: &Path, e: mcap::McapError) -> BagError {
+    BagError::Mcap {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    }
+}
+
+/// The largest decompressed size accepted for one zstd-compressed file or message.
+const MAX_DECOMPRESSED: u64 = 16 << 30;
+
+fn unzstd(data: &[u8], limit: u64) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    let dec = zstd::stream::read::Decoder::new(data).map_err(|e| e.to_string())?;
+    dec.take(limit + 1).read_to_end(&mut out).map_err(|e| format!("zstd: {e}"))?;
+    if out.len() as u64 > limit {
+        return Err(format!("zstd: more than {limit} bytes"));
+    }
+    Ok(out)
+}
+
+/// A temporary copy of a decompressed sqlite3 file, removed when dropped.
+struct TempFile(PathBuf);
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+impl Ros2Bag {
+    /// Opens a bag directory through its `metadata.yaml`.
+    pub fn open_dir(dir: &Path) -> Result<Ros2Bag, BagError> {
+        let mpath = dir.join("metadata.yaml");
+        let text = std::fs::read_to_string(&mpath).map_err(|e| BagError::io(&mpath, e))?;
+        let meta: MetaFile = serde_yaml_ng::from_str(&text).map_err(|e| BagError::Metadata {
+            path: mpath.clone(),
+            detail: e.to_string(),
+        })?;
+        let m = meta.rosbag2_bagfile_information;
+        let storage = match m.storage_identifier.as_str() {
+            "sqlite3" => Storage::Sqlite,
+            "mcap" => Storage::Mcap,
+            other => {
+                return Err(BagError::Metadata {
+                    path: mpath,
+                    detail: format!("storage_identifier {other:?} (sqlite3 or mcap are read)"),
+                })
+            }
+        };
+        let mode = m.compression_mode.to_ascii_lowercase();
+        let (file_zstd, message_zstd) = match (mode.as_str(), m.compression_format.as_str()) {
+            ("" | "none", _) => (false, false),
+            ("file", "zstd") => (true, false),
+            ("message", "zstd") => (false, true),
+            (mode, fmt) => {
+                return Err(BagError::Metadata {
+                    path: mpath,
+                    detail: format!("compression {fmt:?} in mode {mode:?} (zstd file or message compression is read)"),
+                })
+            }
+        };
+        let connections = m
+            .topics_with_message_count
+            .iter()
+            .enumerate()
+            .map(|(i, t)| Connection {
+                id: i as u32,
+                topic: t.topic_metadata.name.clone(),
+                msgtype: t.topic_metadata.msgtype.clone(),
+                encoding: encoding_of(&t.topic_metadata.serialization_format),
+                md5sum: String::new(),
+                type_hash: t.topic_metadata.type_description_hash.clone(),
+                definition: syncscan_rosmsg::defs::full_definition(&t.topic_metadata.msgtype).unwrap_or_default(),
+                count: t.message_count,
+            })
+            .collect();
+        let start = m.starting_time.nanoseconds_since_epoch;
+        let has_msgs = m.topics_with_message_count.iter().any(|t| t.message_count > 0);
+        Ok(Ros2Bag {
+            format: match storage {
+                Storage::Sqlite => Format::Ros2Sqlite,
+                Storage::Mcap => Format::Ros2Mcap,
+            },
+            metadata: Some(mpath),
+            storage,
+            files: m.relative_file_paths.iter().map(|f| dir.join(f)).collect(),
+            file_zstd,
+            message_zstd,
+            connections,
+            range: has_msgs.then_some((start, start + m.duration.nanoseconds)),
+        })
+    }
+
+    /// Opens one bare storage file; its topics, counts and time range are read from it.
+    pub fn open_file(path: &Path, storage: Storage) -> Result<Ros2Bag, BagError> {
+        let mut bag = Ros2Bag {
+            format: match storage {
+                Storage::Sqlite => Format::Sqlite,
+                Storage::Mcap => Format::Mcap,
+            },
+            metadata: None,
+            storage,
+            files: vec![path.to_path_buf()],
+            file_zstd: false,
+            message_zstd: false,
+            connections: Vec::new(),
+            range: None,
+        };
+        match storage {
+            Storage::Sqlite => {
+                let db = rusqlite::Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+                    .map_err(|e| sqlite_err(path, e))?;
+                for t in sqlite_topics(&db, path)? {
+                    bag.connections.push(t);
+                }
+                let mut counts = db
+                    .prepare("SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id")
+                    .map_err(|e| sqlite_err(path, e))?;
+                let rows = counts
+                    .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?, r.get::<_, i64>(3)?)))
+                    .map_err(|e| sqlite_err(path, e))?;
+                for row in rows {
+                    let (id, n, lo, hi) = row.map_err(|e| sqlite_err(path, e))?;
+                    if let Some(c) = bag.connections.iter_mut().find(|c| c.id as i64 == id) {
+                        c.count = n as u64;
+                    }
+                    bag.range = Some(bag.range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+                }
+            }
+            Storage::Mcap => {
+                let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
+                let mut index = HashMap::new();
+                let list = mcap_messages(&buf, path, &mut bag.connections, &mut index, true)?;
+                bag.range = list.iter().map(|m| m.0).min().zip(list.iter().map(|m| m.0).max());
+            }
+        }
+        Ok(bag)
+    }
+
+    /// `Ros2Sqlite`, `Ros2Mcap`, `Mcap` or `Sqlite`.
+    pub fn format(&self) -> Format {
+        self.format
+    }
+
+    /// Start and end, ns.
+    pub fn time_range(&self) -> Option<(i64, i64)> {
+        self.range
+    }
+
+    /// The messages of every file, in order.
+    pub(crate) fn messages(&self) -> Ros2Messages<'_> {
+        Ros2Messages {
+            bag: self,
+            next_file: 0,
+            current: None,
+            index: 0,
+            done: false,
+        }
+    }
+
+    /// Ok when `path` exists, else the error naming the metadata file that lists it.
+    fn check_file(&self, path: &Path) -> Result<(), BagError> {
+        if path.exists() {
+            return Ok(());
+        }
+        Err(match &self.metadata {
+            Some(m) => BagError::MissingFile {
+                metadata: m.clone(),
+                file: path.to_path_buf(),
+            },
+            None => BagError::io(path, std::io::Error::from(std::io::ErrorKind::NotFound)),
+        })
+    }
+
+    fn open_storage(&self, path: &Path, file_no: usize) -> Result<FileIter, BagError> {
+        self.check_file(path)?;
+        let by_name: HashMap<(String, String), usize> = self
+            .connections
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ((c.topic.clone(), syncscan_rosmsg::normalize_type(&c.msgtype)), i))
+            .collect();
+        let lookup = |topic: &str, ty: &str| by_name.get(&(topic.to_string(), syncscan_rosmsg::normalize_type(ty))).copied();
+        match self.storage {
+            Storage::Mcap => {
+                let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
+                let buf = if self.file_zstd {
+                    unzstd(&buf, MAX_DECOMPRESSED).map_err(|detail| BagError::Decompress {
+                        path: path.to_path_buf(),
+                        offset: 0,
+                        detail,
+                    })?
+                } else {
+                    buf
+                };
+                let buf = Arc::new(buf);
+                let mut conns = self.connections.clone();
+                let mut index = HashMap::new();
+                let mut list = mcap_messages(&buf, path, &mut conns, &mut index, self.metadata.is_none())?;
+                // Channel ids of this file to the bag's connections.
+                let mut map = HashMap::new();
+                for (chan, ci) in &index {
+                    let c = &conns[*ci];
+                    let target = if self.metadata.is_some() { lookup(&c.topic, &c.msgtype) } else { Some(*ci) };
+                    if let Some(t) = target {
+                        map.insert(*chan, t);
+                    }
+                }
+                let mut out = Vec::with_capacity(list.len());
+                for (t, chan, data) in list.drain(..) {
+                    let Some(&conn) = map.get(&chan) else {
+                        return Err(BagError::Mcap {
+                            path: path.to_path_buf(),
+                            detail: format!("channel {chan} is on a topic metadata.yaml does not list"),
+                        });
+                    };
+                    let payload = match data {
+                        McapData::Range(s, e) => Payload::new(buf.clone(), s, e),
+                        McapData::Owned(v) => Payload::owned(v),
+                    };
+                    out.push((t, conn, payload));
+                }
+                Ok(FileIter::Mcap {
+                    path: path.to_path_buf(),
+                    list: out.into_iter(),
+                })
+            }
+            Storage::Sqlite => {
+                let (db_path, tmp) = if self.file_zstd {
+                    let raw = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
+                    let db = unzstd(&raw, MAX_DECOMPRESSED).map_err(|detail| BagError::Decompress {
+                        path: path.to_path_buf(),
+                        offset: 0,
+                        detail,
+                    })?;
+                    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+                    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let tmp = std::env::temp_dir().join(format!("syncscan-rosbag-{}-{n}-{file_no}.db3", std::process::id()));
+                    std::fs::write(&tmp, db).map_err(|e| BagError::io(&tmp, e))?;
+                    (tmp.clone(), Some(TempFile(tmp)))
+                } else {
+                    (path.to_path_buf(), None)
+                };
+                let db = rusqlite::Connection::open_with_flags(&db_path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+                    .map_err(|e| sqlite_err(path, e))?;
+                let topics = sqlite_topics(&db, path)?;
+                let mut map = HashMap::new();
+                for t in &topics {
+                    let target = if self.metadata.is_some() {
+                        lookup(&t.topic, &t.msgtype)
+                    } else {
+                        self.connections.iter().position(|c| c.id == t.id)
+                    };
+                    if let Some(ci) = target {
+                        map.insert(t.id as i64, ci);
+                    }
+                }
+                let mut rows = Vec::new();
+                {
+                    let mut st = db
+                        .prepare("SELECT id, topic_id, timestamp FROM messages ORDER BY timestamp, id")
+                        .map_err(|e| sqlite_err(path, e))?;
+                    let it = st
+                        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))
+                        .map_err(|e| sqlite_err(path, e))?;
+                    for r in it {
+                        let (id, topic_id, t) = r.map_err(|e| sqlite_err(path, e))?;
+                        let Some(&conn) = map.get(&topic_id) else {
+                            return Err(BagError::Sqlite {
+                                path: path.to_path_buf(),
+                                detail: format!("message {id} has topic_id {topic_id}, which no listed topic has"),
+                            });
+                        };
+                        rows.push((id, conn, t));
+                    }
+                }
+                Ok(FileIter::Sqlite {
+                    path: path.to_path_buf(),
+                    db,
+                    rows: rows.into_iter(),
+                    _tmp: tmp,
+                })
+            }
+        }
+    }
+}
+
+fn sqlite_topics(db: &rusqlite::Connection, path: &Path) -> Result<Vec<Connection>, BagError> {
+    let has_hash = db
+        .prepare("SELECT type_description_hash FROM topics LIMIT 0")
+        .is_ok();
+    let sql = if has_hash {
+        "SELECT id, name, type, serialization_format, type_description_hash FROM topics ORDER BY id"
+    } else {
+        "SELECT id, name, type, serialization_format, '' FROM topics ORDER BY id"
+    };
+    let mut defs: HashMap<String, String> = HashMap::new();
+    if let Ok(mut st) = db.prepare("SELECT topic_type, encoded_message_definition FROM message_definitions") {
+        if let Ok(rows) = st.query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?))) {
+            for (t, d) in rows.flatten() {
+                defs.insert(t, d);
+            }
+        }
+    }
+    let mut st = db.prepare(sql).map_err(|e| sqlite_err(path, e))?;
+    let rows = st
+        .query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, String>(3)?,
+                r.get::<_, String>(4).unwrap_or_default(),
+            ))
+        })
+        .map_err(|e| sqlite_err(path, e))?;
+    let mut out = Vec::new();
+    for r in rows {
+        let (id, name, ty, fmt, hash) = r.map_err(|e| sqlite_err(path, e))?;
+        let definition = defs
+            .get(&ty)
+            .filter(|d| !d.is_empty())
+            .cloned()
+            .unwrap_or_else(|| syncscan_rosmsg::defs::full_definition(&ty).unwrap_or_default());
+        out.push(Connection {
+            id: id as u32,
+            topic: name,
+            msgtype: ty,
+            encoding: encoding_of(&fmt),
+            md5sum: String::new(),
+            type_hash: hash,
+            definition,
+            count: 0,
+        });
+    }
+    Ok(out)
+}
+
+enum McapData {
+    Range(usize, usize),
+    Owned(Vec<u8>),
+}
+
+/// Reads every message of an MCAP buffer, ordered by log time (stable): `(log_time, channel id,
+/// data)`. Channels not yet in `conns` are added (`index`: channel id to connection), counting
+/// messages when `count` is set.
+fn mcap_messages(
+    buf: &[u8],
+    path: &Path,
+    conns: &mut Vec<Connection>,
+    index: &mut HashMap<u16, usize>,
+    count: bool,
+) -> Result<Vec<(i64, u16, McapData)>, BagError> {
+    let base = buf.as_ptr() as usize;
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(buf).map_err(|e| mcap_err(path, e))? {
+        let m = m.map_err(|e| mcap_err(path, e))?;
+        let ch = &m.channel;
+        let ci = *index.entry(ch.id).or_insert_with(|| {
+            let (msgtype, definition) = match &ch.schema {
+                Some(s) => (s.name.clone(), String::from_utf8_lossy(&s.data).into_owned()),
+                None => (String::new(), String::new()),
+            };
+            conns.push(Connection {
+                id: ch.id as u32,
+                topic: ch.topic.clone(),
+                msgtype,
+                encoding: encoding_of(&ch.message_encoding).filter(|_| !ch.message_encoding.is_empty()),
+                md5sum: ch.metadata.get("md5sum").cloned().unwrap_or_default(),
+                type_hash: String::new(),
+                definition,
+                count: 0,
+            });
+            conns.len() - 1
+        });
+        if count {
+            conns[ci].count += 1;
+        }
+        let data = match m.data {
+            std::borrow::Cow::Borrowed(d) => {
+                let s = d.as_ptr() as usize - base;
+                McapData::Range(s, s + d.len())
+            }
+            std::borrow::Cow::Owned(v) => McapData::Owned(v),
+        };
+        out.push((m.log_time as i64, ch.id, data));
+    }
+    out.sort_by_key(|m| m.0);
+    Ok(out)
+}
+
+enum FileIter {
+    Sqlite {
+        path: PathBuf,
+        db: rusqlite::Connection,
+        rows: std::vec::IntoIter<(i64, usize, i64)>,
+        _tmp: Option<TempFile>,
+    },
+    Mcap {
+        path: PathBuf,
+        list: std::vec::IntoIter<(i64, usize, Payload)>,
+    },
+}
+
+/// The message iterator of a [`Ros2Bag`].
+pub(crate) struct Ros2Messages<'b> {
+    bag: &'b Ros2Bag,
+    next_file: usize,
+    current: Option<FileIter>,
+    index: u64,
+    done: bool,
+}
+
+impl Ros2Messages<'_> {
+    fn next_in_file(&mut self) -> Option<Result<(PathBuf, usize, i64, Payload), BagError>> {
+        match self.current.as_mut()? {
+            FileIter::Mcap { path, list } => list.next().map(|(t, c, p)| Ok((path.clone(), c, t, p))),
+            FileIter::Sqlite { path, db, rows, .. } => {
+                let (id, conn, t) = rows.next()?;
+                let r = db
+                    .prepare_cached("SELECT data FROM messages WHERE id = ?1")
+                    .and_then(|mut st| st.query_row([id], |r| r.get::<_, Vec<u8>>(0)));
+                Some(match r {
+                    Ok(data) => Ok((path.clone(), conn, t, Payload::owned(data))),
+                    Err(e) => Err(sqlite_err(path, e)),
+                })
+            }
+        }
+    }
+}
+
+impl Iterator for Ros2Messages<'_> {
+    type Item = Result<RawMessage, BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            match self.next_in_file() {
+                Some(Ok((path, conn, t, data))) => {
+                    let index = self.index;
+                    self.index += 1;
+                    let data = if self.bag.message_zstd {
+                        match unzstd(data.bytes(), MAX_DECOMPRESSED) {
+                            Ok(v) => Payload::owned(v),
+                            Err(detail) => {
+                                self.done = true;
+                                return Some(Err(BagError::Message {
+                                    path,
+                                    index,
+                                    topic: self.bag.connections[conn].topic.clone(),
+                                    detail,
+                                }));
+                            }
+                        }
+                    } else {
+                        data
+                    };
+                    return Some(Ok(RawMessage {
+                        conn,
+                        log_time: t,
+                        index,
+                        data,
+                    }));
+                }
+                Some(Err(e)) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+                None => {
+                    self.current = None;
+                    let Some(path) = self.bag.files.get(self.next_file).cloned() else {
+                        self.done = true;
+                        return None;
+                    };
+                    let n = self.next_file;
+                    self.next_file += 1;
+                    match self.bag.open_storage(&path, n) {
+                        Ok(f) => self.current = Some(f),
+                        Err(e) => {
+                            self.done = true;
+                            return Some(Err(e));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
