@@ -325,9 +325,15 @@ impl Bag {
         let (format, inner) = if magic.starts_with(b"#ROSBAG") {
             (Format::Ros1, Inner::Ros1(ros1::Ros1Bag::open(path)?))
         } else if magic.starts_with(b"\x89MCAP") {
-            (Format::Mcap, Inner::Ros2(ros2::Ros2Bag::open_file(path, ros2::Storage::Mcap)?))
+            (
+                Format::Mcap,
+                Inner::Ros2(ros2::Ros2Bag::open_file(path, ros2::Storage::Mcap)?),
+            )
         } else if magic.starts_with(b"SQLite format 3\0") {
-            (Format::Sqlite, Inner::Ros2(ros2::Ros2Bag::open_file(path, ros2::Storage::Sqlite)?))
+            (
+                Format::Sqlite,
+                Inner::Ros2(ros2::Ros2Bag::open_file(path, ros2::Storage::Sqlite)?),
+            )
         } else {
             return Err(BagError::NotABag {
                 path: path.to_path_buf(),

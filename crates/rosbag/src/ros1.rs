@@ -134,14 +134,21 @@ pub fn parse_records(buf: &[u8]) -> impl Iterator<Item = Result<Record<'_>, Reco
         }
         let at = pos;
         let r = (|| {
-            let rd = |p: usize| -> Option<u32> { Some(u32::from_le_bytes(buf.get(p..p.checked_add(4)?)?.try_into().ok()?)) };
+            let rd =
+                |p: usize| -> Option<u32> { Some(u32::from_le_bytes(buf.get(p..p.checked_add(4)?)?.try_into().ok()?)) };
             let hlen = rd(at).ok_or("record header length cut off")? as usize;
             let hstart = at + 4;
-            let hend = hstart.checked_add(hlen).filter(|&e| e <= buf.len()).ok_or("record header runs past the end")?;
+            let hend = hstart
+                .checked_add(hlen)
+                .filter(|&e| e <= buf.len())
+                .ok_or("record header runs past the end")?;
             let fields = Fields::parse(&buf[hstart..hend]).ok_or("malformed header fields")?;
             let dlen = rd(hend).ok_or("record data length cut off")? as usize;
             let dstart = hend + 4;
-            let dend = dstart.checked_add(dlen).filter(|&e| e <= buf.len()).ok_or("record data runs past the end")?;
+            let dend = dstart
+                .checked_add(dlen)
+                .filter(|&e| e <= buf.len())
+                .ok_or("record data runs past the end")?;
             Ok::<_, &str>((
                 Record {
                     offset: at,
@@ -226,14 +233,23 @@ impl Ros1Bag {
             offset: pos,
             detail,
         };
-        let hl = read_at(&self.file, &self.path, pos, 4, "record header length", self.len)?;
+        // Errors name the record's offset, not the field's.
+        let at = |e: BagError| match e {
+            BagError::Truncated { path, what, .. } => BagError::Truncated {
+                path,
+                offset: pos,
+                what,
+            },
+            e => e,
+        };
+        let hl = read_at(&self.file, &self.path, pos, 4, "record header length", self.len).map_err(at)?;
         let hlen = u32::from_le_bytes([hl[0], hl[1], hl[2], hl[3]]) as usize;
         if hlen > MAX_HEADER {
             return Err(bad(format!("record header of {hlen} bytes")));
         }
-        let header = read_at(&self.file, &self.path, pos + 4, hlen, "record header", self.len)?;
+        let header = read_at(&self.file, &self.path, pos + 4, hlen, "record header", self.len).map_err(at)?;
         let dpos = pos + 4 + hlen as u64;
-        let dl = read_at(&self.file, &self.path, dpos, 4, "record data length", self.len)?;
+        let dl = read_at(&self.file, &self.path, dpos, 4, "record data length", self.len).map_err(at)?;
         let data_len = u32::from_le_bytes([dl[0], dl[1], dl[2], dl[3]]);
         let next = dpos + 4 + data_len as u64;
         if next > self.len {
@@ -278,7 +294,9 @@ impl Ros1Bag {
         if f.op() != Some(OP_BAG_HEADER) {
             return Err(bag.bad(hpos, "the first record is not the bag header"));
         }
-        let index_pos = f.u64("index_pos").ok_or_else(|| bag.bad(hpos, "bag header without index_pos"))?;
+        let index_pos = f
+            .u64("index_pos")
+            .ok_or_else(|| bag.bad(hpos, "bag header without index_pos"))?;
         let chunk_count = f.u32("chunk_count").unwrap_or(0);
         if index_pos > 0 && index_pos < len && bag.read_index(index_pos, chunk_count).is_ok() {
             bag.indexed = true;
@@ -299,7 +317,13 @@ impl Ros1Bag {
         }
     }
 
-    fn add_connection(&mut self, id: u32, topic_field: Option<String>, data: &[u8], offset: u64) -> Result<(), BagError> {
+    fn add_connection(
+        &mut self,
+        id: u32,
+        topic_field: Option<String>,
+        data: &[u8],
+        offset: u64,
+    ) -> Result<(), BagError> {
         if self.conn_index.contains_key(&id) {
             return Ok(());
         }
@@ -308,7 +332,9 @@ impl Ros1Bag {
             .string("topic")
             .or(topic_field)
             .ok_or_else(|| self.bad(offset, "connection without topic"))?;
-        let msgtype = c.string("type").ok_or_else(|| self.bad(offset, "connection without type"))?;
+        let msgtype = c
+            .string("type")
+            .ok_or_else(|| self.bad(offset, "connection without type"))?;
         self.conn_index.insert(id, self.connections.len());
         self.connections.push(Connection {
             id,
@@ -331,13 +357,26 @@ impl Ros1Bag {
             match f.op() {
                 Some(OP_CONNECTION) => {
                     let id = f.u32("conn").ok_or_else(|| self.bad(pos, "connection without conn"))?;
-                    let data = read_at(&self.file, &self.path, rec.data_pos, rec.data_len as usize, "connection", self.len)?;
+                    let data = read_at(
+                        &self.file,
+                        &self.path,
+                        rec.data_pos,
+                        rec.data_len as usize,
+                        "connection",
+                        self.len,
+                    )?;
                     self.add_connection(id, f.string("topic"), &data, pos)?;
                 }
                 Some(OP_CHUNK_INFO) => {
-                    let chunk_pos = f.u64("chunk_pos").ok_or_else(|| self.bad(pos, "chunk info without chunk_pos"))?;
-                    let start = f.time("start_time").ok_or_else(|| self.bad(pos, "chunk info without start_time"))?;
-                    let end = f.time("end_time").ok_or_else(|| self.bad(pos, "chunk info without end_time"))?;
+                    let chunk_pos = f
+                        .u64("chunk_pos")
+                        .ok_or_else(|| self.bad(pos, "chunk info without chunk_pos"))?;
+                    let start = f
+                        .time("start_time")
+                        .ok_or_else(|| self.bad(pos, "chunk info without start_time"))?;
+                    let end = f
+                        .time("end_time")
+                        .ok_or_else(|| self.bad(pos, "chunk info without end_time"))?;
                     let n = f.u32("count").unwrap_or(0) as usize;
                     if n.saturating_mul(8) > rec.data_len as usize {
                         return Err(self.bad(pos, "chunk info count past its data"));
@@ -345,7 +384,12 @@ impl Ros1Bag {
                     let data = read_at(&self.file, &self.path, rec.data_pos, n * 8, "chunk info", self.len)?;
                     let counts = data
                         .chunks_exact(8)
-                        .map(|c| (u32::from_le_bytes([c[0], c[1], c[2], c[3]]), u32::from_le_bytes([c[4], c[5], c[6], c[7]])))
+                        .map(|c| {
+                            (
+                                u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+                                u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+                            )
+                        })
                         .collect();
                     self.chunks.push(ChunkRef {
                         pos: chunk_pos,
@@ -389,7 +433,12 @@ impl Ros1Bag {
             };
             match f.op() {
                 Some(OP_CHUNK) => match self.load_chunk(pos) {
-                    Ok((start, end, counts)) => self.chunks.push(ChunkRef { pos, start, end, counts }),
+                    Ok((start, end, counts)) => self.chunks.push(ChunkRef {
+                        pos,
+                        start,
+                        end,
+                        counts,
+                    }),
                     Err(e) => {
                         self.scan_error = Some(e);
                         return;
@@ -398,7 +447,14 @@ impl Ros1Bag {
                 Some(OP_CONNECTION) => {
                     let r = (|| {
                         let id = f.u32("conn").ok_or_else(|| self.bad(pos, "connection without conn"))?;
-                        let data = read_at(&self.file, &self.path, rec.data_pos, rec.data_len as usize, "connection", self.len)?;
+                        let data = read_at(
+                            &self.file,
+                            &self.path,
+                            rec.data_pos,
+                            rec.data_len as usize,
+                            "connection",
+                            self.len,
+                        )?;
                         self.add_connection(id, f.string("topic"), &data, pos)
                     })();
                     if let Err(e) = r {
@@ -424,14 +480,23 @@ impl Ros1Bag {
             let r = r.map_err(|e| self.in_chunk(pos, e))?;
             match r.fields.op() {
                 Some(OP_CONNECTION) => {
-                    let id = r.fields.u32("conn").ok_or_else(|| self.bad(pos, "connection without conn in chunk"))?;
+                    let id = r
+                        .fields
+                        .u32("conn")
+                        .ok_or_else(|| self.bad(pos, "connection without conn in chunk"))?;
                     let topic = r.fields.string("topic");
                     let data = r.data.to_vec();
                     self.add_connection(id, topic, &data, pos)?;
                 }
                 Some(OP_MSG_DATA) => {
-                    let id = r.fields.u32("conn").ok_or_else(|| self.bad(pos, "message without conn"))?;
-                    let t = r.fields.time("time").ok_or_else(|| self.bad(pos, "message without time"))?;
+                    let id = r
+                        .fields
+                        .u32("conn")
+                        .ok_or_else(|| self.bad(pos, "message without conn"))?;
+                    let t = r
+                        .fields
+                        .time("time")
+                        .ok_or_else(|| self.bad(pos, "message without time"))?;
                     start = start.min(t);
                     end = end.max(t);
                     *counts.entry(id).or_default() += 1;
@@ -460,9 +525,18 @@ impl Ros1Bag {
         if f.op() != Some(OP_CHUNK) {
             return Err(self.bad(pos, "the index points at a record that is not a chunk"));
         }
-        let compression = f.string("compression").ok_or_else(|| self.bad(pos, "chunk without compression"))?;
+        let compression = f
+            .string("compression")
+            .ok_or_else(|| self.bad(pos, "chunk without compression"))?;
         let size = f.u32("size").ok_or_else(|| self.bad(pos, "chunk without size"))? as usize;
-        let raw = read_at(&self.file, &self.path, rec.data_pos, rec.data_len as usize, "chunk data", self.len)?;
+        let raw = read_at(
+            &self.file,
+            &self.path,
+            rec.data_pos,
+            rec.data_len as usize,
+            "chunk data",
+            self.len,
+        )?;
         let out = decompress_chunk(&compression, &raw, size).map_err(|e| match e {
             ChunkError::Unknown => BagError::UnknownCompression {
                 path: self.path.clone(),
@@ -524,7 +598,9 @@ pub fn decompress_chunk(compression: &str, raw: &[u8], size: usize) -> Result<Ve
             Ok(raw.len())
         }
         "bz2" => bzip2::read::BzDecoder::new(raw).take(limit).read_to_end(&mut out),
-        "lz4" => lz4_flex::frame::FrameDecoder::new(raw).take(limit).read_to_end(&mut out),
+        "lz4" => lz4_flex::frame::FrameDecoder::new(raw)
+            .take(limit)
+            .read_to_end(&mut out),
         _ => return Err(ChunkError::Unknown),
     };
     r.map_err(|e| ChunkError::Bad(format!("{compression}: {e}")))?;
@@ -588,10 +664,19 @@ impl Ros1Messages<'_> {
             if r.fields.op() != Some(OP_MSG_DATA) {
                 continue;
             }
-            let id = r.fields.u32("conn").ok_or_else(|| bag.bad(pos, "message without conn"))?;
-            let t = r.fields.time("time").ok_or_else(|| bag.bad(pos, "message without time"))?;
+            let id = r
+                .fields
+                .u32("conn")
+                .ok_or_else(|| bag.bad(pos, "message without conn"))?;
+            let t = r
+                .fields
+                .time("time")
+                .ok_or_else(|| bag.bad(pos, "message without time"))?;
             let Some(&conn) = self.conn_index.get(&id) else {
-                return Err(bag.bad(pos, &format!("message of connection {id}, which no connection record defines")));
+                return Err(bag.bad(
+                    pos,
+                    &format!("message of connection {id}, which no connection record defines"),
+                ));
             };
             self.heap.push(Pending {
                 key: std::cmp::Reverse((t, ci, r.offset)),

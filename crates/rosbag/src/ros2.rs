@@ -121,7 +121,9 @@ const MAX_DECOMPRESSED: u64 = 16 << 30;
 fn unzstd(data: &[u8], limit: u64) -> Result<Vec<u8>, String> {
     let mut out = Vec::new();
     let dec = zstd::stream::read::Decoder::new(data).map_err(|e| e.to_string())?;
-    dec.take(limit + 1).read_to_end(&mut out).map_err(|e| format!("zstd: {e}"))?;
+    dec.take(limit + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("zstd: {e}"))?;
     if out.len() as u64 > limit {
         return Err(format!("zstd: more than {limit} bytes"));
     }
@@ -224,10 +226,19 @@ impl Ros2Bag {
                     bag.connections.push(t);
                 }
                 let mut counts = db
-                    .prepare("SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id")
+                    .prepare(
+                        "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id",
+                    )
                     .map_err(|e| sqlite_err(path, e))?;
                 let rows = counts
-                    .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?, r.get::<_, i64>(3)?)))
+                    .query_map([], |r| {
+                        Ok((
+                            r.get::<_, i64>(0)?,
+                            r.get::<_, i64>(1)?,
+                            r.get::<_, i64>(2)?,
+                            r.get::<_, i64>(3)?,
+                        ))
+                    })
                     .map_err(|e| sqlite_err(path, e))?;
                 for row in rows {
                     let (id, n, lo, hi) = row.map_err(|e| sqlite_err(path, e))?;
@@ -290,7 +301,11 @@ impl Ros2Bag {
             .enumerate()
             .map(|(i, c)| ((c.topic.clone(), syncscan_rosmsg::normalize_type(&c.msgtype)), i))
             .collect();
-        let lookup = |topic: &str, ty: &str| by_name.get(&(topic.to_string(), syncscan_rosmsg::normalize_type(ty))).copied();
+        let lookup = |topic: &str, ty: &str| {
+            by_name
+                .get(&(topic.to_string(), syncscan_rosmsg::normalize_type(ty)))
+                .copied()
+        };
         match self.storage {
             Storage::Mcap => {
                 let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
@@ -304,14 +319,20 @@ impl Ros2Bag {
                     buf
                 };
                 let buf = Arc::new(buf);
-                let mut conns = self.connections.clone();
+                // Channels are listed afresh; a bare file's were listed the same way at open, in
+                // the same order, so their positions are the bag's connection indices.
+                let mut conns = Vec::new();
                 let mut index = HashMap::new();
                 let mut list = mcap_messages(&buf, path, &mut conns, &mut index, self.metadata.is_none())?;
                 // Channel ids of this file to the bag's connections.
                 let mut map = HashMap::new();
                 for (chan, ci) in &index {
                     let c = &conns[*ci];
-                    let target = if self.metadata.is_some() { lookup(&c.topic, &c.msgtype) } else { Some(*ci) };
+                    let target = if self.metadata.is_some() {
+                        lookup(&c.topic, &c.msgtype)
+                    } else {
+                        Some(*ci)
+                    };
                     if let Some(t) = target {
                         map.insert(*chan, t);
                     }
@@ -345,7 +366,8 @@ impl Ros2Bag {
                     })?;
                     static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
                     let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let tmp = std::env::temp_dir().join(format!("syncscan-rosbag-{}-{n}-{file_no}.db3", std::process::id()));
+                    let tmp =
+                        std::env::temp_dir().join(format!("syncscan-rosbag-{}-{n}-{file_no}.db3", std::process::id()));
                     std::fs::write(&tmp, db).map_err(|e| BagError::io(&tmp, e))?;
                     (tmp.clone(), Some(TempFile(tmp)))
                 } else {
@@ -371,7 +393,9 @@ impl Ros2Bag {
                         .prepare("SELECT id, topic_id, timestamp FROM messages ORDER BY timestamp, id")
                         .map_err(|e| sqlite_err(path, e))?;
                     let it = st
-                        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?)))
+                        .query_map([], |r| {
+                            Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?))
+                        })
                         .map_err(|e| sqlite_err(path, e))?;
                     for r in it {
                         let (id, topic_id, t) = r.map_err(|e| sqlite_err(path, e))?;
@@ -396,9 +420,7 @@ impl Ros2Bag {
 }
 
 fn sqlite_topics(db: &rusqlite::Connection, path: &Path) -> Result<Vec<Connection>, BagError> {
-    let has_hash = db
-        .prepare("SELECT type_description_hash FROM topics LIMIT 0")
-        .is_ok();
+    let has_hash = db.prepare("SELECT type_description_hash FROM topics LIMIT 0").is_ok();
     let sql = if has_hash {
         "SELECT id, name, type, serialization_format, type_description_hash FROM topics ORDER BY id"
     } else {

@@ -50,10 +50,13 @@ struct Acc {
 
 #[test]
 fn robot_localization_bag_equals_rosbags() {
-    let Some(bag_path) = data("rosbags/robot_localization_test1.bag") else { return };
-    let reference: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(bag_path.with_file_name("robot_localization_test1.reference.json")).unwrap())
-            .unwrap();
+    let Some(bag_path) = data("rosbags/robot_localization_test1.bag") else {
+        return;
+    };
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(bag_path.with_file_name("robot_localization_test1.reference.json")).unwrap(),
+    )
+    .unwrap();
     let bag = Bag::open(&bag_path).unwrap();
     assert_eq!(bag.format(), Format::Ros1);
     let info = bag.info();
@@ -170,7 +173,10 @@ fn robot_localization_bag_equals_rosbags() {
                     .flat_map(|k| sums[*k].as_array().unwrap().iter().map(f))
                     .collect()
             } else {
-                ["latitude", "longitude", "altitude"].iter().map(|k| f(&sums[*k])).collect()
+                ["latitude", "longitude", "altitude"]
+                    .iter()
+                    .map(|k| f(&sums[*k]))
+                    .collect()
             };
             assert_eq!(flat.len(), a.sums.len());
             for (g, w) in a.sums.iter().zip(flat) {
@@ -186,12 +192,17 @@ fn robot_localization_bag_equals_rosbags() {
     }
 }
 
-fn tf_messages(bag: &Bag) -> Vec<(String, i64, Vec<(String, String, i64, [f64; 7])>)> {
+/// (parent, child, stamp, translation + rotation) of one transform.
+type Tf = (String, String, i64, [f64; 7]);
+
+fn tf_messages(bag: &Bag) -> Vec<(String, i64, Vec<Tf>)> {
     bag.messages()
         .map(|m| {
             let m = m.unwrap();
             let topic = bag.connections()[m.conn].topic.clone();
-            let Some(AnyMessage::TfMessage(tf)) = bag.decode(&m).unwrap() else { panic!("not tf") };
+            let Some(AnyMessage::TfMessage(tf)) = bag.decode(&m).unwrap() else {
+                panic!("not tf")
+            };
             let ts = tf
                 .transforms
                 .iter()
@@ -212,7 +223,10 @@ fn tf_messages(bag: &Bag) -> Vec<(String, i64, Vec<(String, String, i64, [f64; 7
 
 #[test]
 fn evo_tf_bag_reads_the_same_from_ros1_and_ros2_sqlite() {
-    let (Some(b1), Some(b2)) = (data("trajectories/bags/tf_example.bag"), data("trajectories/bags/tf_example")) else {
+    let (Some(b1), Some(b2)) = (
+        data("trajectories/bags/tf_example.bag"),
+        data("trajectories/bags/tf_example"),
+    ) else {
         return;
     };
     let ros1 = Bag::open(&b1).unwrap();
@@ -221,9 +235,17 @@ fn evo_tf_bag_reads_the_same_from_ros1_and_ros2_sqlite() {
     let (i1, i2) = (ros1.info(), ros2.info());
     assert_eq!(i1.messages, 518);
     assert_eq!(i2.messages, 518);
-    let counts = |i: &syncscan_rosbag::BagInfo| i.topics.iter().map(|t| (t.topic.clone(), t.messages)).collect::<Vec<_>>();
+    let counts = |i: &syncscan_rosbag::BagInfo| {
+        i.topics
+            .iter()
+            .map(|t| (t.topic.clone(), t.messages))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(counts(&i1), counts(&i2));
-    assert_eq!(ros2.connections()[0].type_hash, syncscan_rosbag::msg::defs::rihs01("tf2_msgs/TFMessage").unwrap());
+    assert_eq!(
+        ros2.connections()[0].type_hash,
+        syncscan_rosbag::msg::defs::rihs01("tf2_msgs/TFMessage").unwrap()
+    );
     let (m1, m2) = (tf_messages(&ros1), tf_messages(&ros2));
     assert_eq!(m1.len(), 518);
     // The ROS 2 copy was converted by rosbags: same order, stamps and values (frame names may
@@ -243,7 +265,9 @@ fn evo_tf_bag_reads_the_same_from_ros1_and_ros2_sqlite() {
 
 #[test]
 fn evo_pose_bag_counts_and_order() {
-    let Some(p) = data("trajectories/bags/ROS_example.bag") else { return };
+    let Some(p) = data("trajectories/bags/ROS_example.bag") else {
+        return;
+    };
     let bag = Bag::open(&p).unwrap();
     let info = bag.info();
     let counts: HashMap<_, _> = info.topics.iter().map(|t| (t.topic.as_str(), t.messages)).collect();
@@ -256,7 +280,9 @@ fn evo_pose_bag_counts_and_order() {
         let m = m.unwrap();
         assert!(m.log_time >= last);
         last = m.log_time;
-        let Some(AnyMessage::PoseStamped(ps)) = bag.decode(&m).unwrap() else { panic!() };
+        let Some(AnyMessage::PoseStamped(ps)) = bag.decode(&m).unwrap() else {
+            panic!()
+        };
         let q = ps.pose.orientation;
         let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
         assert!((norm - 1.0).abs() < 1e-3, "{norm}");

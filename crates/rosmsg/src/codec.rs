@@ -151,7 +151,11 @@ impl<'a> MsgReader<'a> {
     /// A `uint16`.
     pub fn u16(&mut self) -> Result<u16, DecodeError> {
         let b = self.fixed::<2>("uint16")?;
-        Ok(if self.little { u16::from_le_bytes(b) } else { u16::from_be_bytes(b) })
+        Ok(if self.little {
+            u16::from_le_bytes(b)
+        } else {
+            u16::from_be_bytes(b)
+        })
     }
 
     /// An `int16`.
@@ -162,7 +166,11 @@ impl<'a> MsgReader<'a> {
     /// A `uint32`.
     pub fn u32(&mut self) -> Result<u32, DecodeError> {
         let b = self.fixed::<4>("uint32")?;
-        Ok(if self.little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+        Ok(if self.little {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        })
     }
 
     /// An `int32`.
@@ -173,7 +181,11 @@ impl<'a> MsgReader<'a> {
     /// A `uint64`.
     pub fn u64(&mut self) -> Result<u64, DecodeError> {
         let b = self.fixed::<8>("uint64")?;
-        Ok(if self.little { u64::from_le_bytes(b) } else { u64::from_be_bytes(b) })
+        Ok(if self.little {
+            u64::from_le_bytes(b)
+        } else {
+            u64::from_be_bytes(b)
+        })
     }
 
     /// An `int64`.
@@ -246,7 +258,11 @@ impl<'a> MsgReader<'a> {
         Ok(s.chunks_exact(4)
             .map(|c| {
                 let b = [c[0], c[1], c[2], c[3]];
-                f32::from_bits(if little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+                f32::from_bits(if little {
+                    u32::from_le_bytes(b)
+                } else {
+                    u32::from_be_bytes(b)
+                })
             })
             .collect())
     }

@@ -85,6 +85,9 @@ pub fn ros1_type(name: &str) -> String {
 }
 
 /// A decoded message of one of the supported types.
+// Odometry's two covariances make it the largest variant; boxing it would cost an allocation per
+// decoded message, for a value that lives on the stack for one message.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum AnyMessage<'a> {
@@ -139,7 +142,11 @@ pub fn is_supported(type_name: &str) -> bool {
 impl<'a> AnyMessage<'a> {
     /// Decodes `payload` of type `type_name` (either spelling); `Ok(None)` for a type not in
     /// [`SUPPORTED_TYPES`].
-    pub fn decode(type_name: &str, payload: &'a [u8], encoding: Encoding) -> Result<Option<AnyMessage<'a>>, DecodeError> {
+    pub fn decode(
+        type_name: &str,
+        payload: &'a [u8],
+        encoding: Encoding,
+    ) -> Result<Option<AnyMessage<'a>>, DecodeError> {
         let t = normalize_type(type_name);
         let p = payload;
         let e = encoding;

@@ -51,7 +51,9 @@ pub struct Time {
 impl Time {
     /// Nanoseconds since the epoch.
     pub fn as_nanos(&self) -> i64 {
-        self.sec.saturating_mul(1_000_000_000).saturating_add(self.nanosec as i64)
+        self.sec
+            .saturating_mul(1_000_000_000)
+            .saturating_add(self.nanosec as i64)
     }
 
     /// The time of `ns` nanoseconds since the epoch.

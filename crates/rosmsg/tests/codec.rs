@@ -35,8 +35,18 @@ fn samples() -> Vec<(String, Vec<u8>, Vec<u8>)> {
         height: 1,
         width: 2,
         fields: vec![
-            PointField { name: "x".into(), offset: 0, datatype: 7, count: 1 },
-            PointField { name: "y".into(), offset: 4, datatype: 7, count: 1 },
+            PointField {
+                name: "x".into(),
+                offset: 0,
+                datatype: 7,
+                count: 1,
+            },
+            PointField {
+                name: "y".into(),
+                offset: 4,
+                datatype: 7,
+                count: 1,
+            },
         ],
         is_bigendian: false,
         point_step: 8,
@@ -50,7 +60,12 @@ fn samples() -> Vec<(String, Vec<u8>, Vec<u8>)> {
             child_frame_id: "base_link".into(),
             transform: Transform {
                 translation: Vector3 { x: 1.0, y: 2.0, z: 3.0 },
-                rotation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+                rotation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
             },
         }],
     };
@@ -103,9 +118,19 @@ fn samples() -> Vec<(String, Vec<u8>, Vec<u8>)> {
     add!(cam);
     add!(fix);
     add!(vel);
-    add!(Imu { header: header("imu"), ..Default::default() });
-    add!(Odometry { header: header("odom"), child_frame_id: "base".into(), ..Default::default() });
-    add!(PoseStamped { header: header("map"), ..Default::default() });
+    add!(Imu {
+        header: header("imu"),
+        ..Default::default()
+    });
+    add!(Odometry {
+        header: header("odom"),
+        child_frame_id: "base".into(),
+        ..Default::default()
+    });
+    add!(PoseStamped {
+        header: header("map"),
+        ..Default::default()
+    });
     add!(Image {
         header: header("cam"),
         height: 2,
@@ -175,7 +200,10 @@ fn big_endian_cdr_and_alignment_after_the_header() {
     // XCDR2 and parameter lists are refused by name.
     let mut x = p.clone();
     x[1] = 7;
-    assert_eq!(PoseStamped::decode(&x, Encoding::Cdr).unwrap_err(), DecodeError::Encapsulation([0, 7]));
+    assert_eq!(
+        PoseStamped::decode(&x, Encoding::Cdr).unwrap_err(),
+        DecodeError::Encapsulation([0, 7])
+    );
 }
 
 #[test]
@@ -184,7 +212,17 @@ fn a_sequence_longer_than_the_payload_is_refused_before_allocating() {
     let mut tf = MsgWriter::new(Encoding::Cdr);
     tf.u32(u32::MAX);
     let e = TfMessage::decode(&tf.finish(), Encoding::Cdr).unwrap_err();
-    assert!(matches!(e, DecodeError::Short { offset: 4, what: "sequence elements", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            DecodeError::Short {
+                offset: 4,
+                what: "sequence elements",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]

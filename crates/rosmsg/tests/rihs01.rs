@@ -11,7 +11,11 @@ fn every_builtin_hash_equals_rosbags() {
     for (t, h) in &want {
         assert_eq!(defs::rihs01(t).unwrap(), h.as_str().unwrap(), "{t}");
         // The ROS 1 spelling names the same type.
-        assert_eq!(defs::rihs01(&syncscan_rosmsg::ros1_type(t)).unwrap(), h.as_str().unwrap(), "{t}");
+        assert_eq!(
+            defs::rihs01(&syncscan_rosmsg::ros1_type(t)).unwrap(),
+            h.as_str().unwrap(),
+            "{t}"
+        );
     }
     // What rosbag2 itself wrote into a real bag's metadata (trajectories/bags/tf_example).
     assert_eq!(
