@@ -44,6 +44,9 @@ pub enum Command {
     /// Record Multi-Buffer topics to MCAP with the Foxglove schemas (`--live`: also serve them
     /// over the Foxglove WebSocket protocol).
     Record(crate::commands::record::Args),
+    /// ROS bags (ROS 1 `.bag`, ROS 2 sqlite3 / MCAP directories, bare `.mcap`): `info`,
+    /// `dump` (decoded messages as JSON lines) and `play` (topics into Multi-Buffer streams).
+    Rosbag(crate::commands::rosbag::Args),
     /// Score results against ground truth (`eval surface`: a mesh against a built-in scene).
     Eval(crate::commands::eval::Args),
     /// Work-cell exploration in simulation: occupancy map and next-best-view planning against

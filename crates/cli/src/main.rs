@@ -22,6 +22,7 @@ fn main() {
         cli::Command::Decode(a) => commands::decode::run(a),
         cli::Command::Replay(a) => commands::replay::run(a),
         cli::Command::Record(a) => commands::record::run(a),
+        cli::Command::Rosbag(a) => commands::rosbag::run(a),
         cli::Command::Eval(a) => commands::eval::run(a),
         cli::Command::Explore(a) => commands::explore::run(a),
         cli::Command::Recognize(a) => commands::recognize::run(a),

@@ -28,4 +28,5 @@
 
 pub mod bridge;
 pub mod decode;
+pub mod ros;
 pub mod sim;

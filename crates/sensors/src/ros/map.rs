@@ -1,0 +1,316 @@
+//! ROS messages to syncscan's unified data: the conversions `rosbag play` (and a live ROS 2
+//! input) apply, pure functions of decoded `syncscan-rosmsg` messages.
+//!
+//! - `sensor_msgs/LaserScan`: a `1 x N` range image with `RangeModel::Polar` (`angle_min`,
+//!   `angle_increment`); ranges outside `[range_min, range_max]` or not finite are NaN.
+//! - `sensor_msgs/PointCloud2`: the finite `x`, `y`, `z` (float32 or float64, either byte order)
+//!   of every point, in the cloud's frame. The wire format's point batch has no intensity
+//!   channel, so intensity is not carried.
+//! - depth `sensor_msgs/Image` (`16UC1` millimetres, `32FC1` metres; 0 and NaN are no return)
+//!   with its `CameraInfo`: a pinhole z-depth range image (`K` gives fx, fy, cx, cy).
+//! - colour / grey `sensor_msgs/Image` (`rgb8`, `bgr8`, `mono8`, `mono16`): an image.
+//! - `velodyne_msgs/VelodyneScan`: its packets through the Velodyne decoder, binned into a
+//!   `16 x columns` image as the `vlp16` driver does ([`velodyne_cells`]).
+//! - `geometry_msgs/PoseStamped`, `nav_msgs/Odometry`: the pose; `tf2_msgs/TFMessage`: a
+//!   [`TfTree`] composing the chain from a parent frame to a child frame.
+
+use std::collections::HashMap;
+
+use syncscan_core::{PixelFormat, Pose, RangeModel};
+use syncscan_rosbag::msg::{CameraInfo, Image, LaserScan, PointCloud2, PointField, TfMessage, Transform, VelodyneScan};
+
+// The Velodyne decoder behind VelodyneScan packets: one line to swap for another decoder with
+// the same `Packet` API.
+use crate::decode::vlp16 as velodyne;
+
+/// The `1 x N` polar model of a scan: `(nu, nv, model)`.
+pub fn laser_scan_model(s: &LaserScan<'_>) -> (u32, u32, RangeModel) {
+    (
+        1,
+        s.ranges.len() as u32,
+        RangeModel::Polar {
+            angle0: f64::from(s.angle_min),
+            step: f64::from(s.angle_increment),
+        },
+    )
+}
+
+/// Writes a scan's ranges (metres; NaN outside the valid limits) into `out`; returns the valid
+/// cells.
+pub fn laser_scan_cells(s: &LaserScan<'_>, out: &mut [f32]) -> u64 {
+    let mut valid = 0;
+    for (o, &r) in out.iter_mut().zip(&s.ranges) {
+        *o = if r.is_finite() && r >= s.range_min && r <= s.range_max {
+            valid += 1;
+            r
+        } else {
+            f32::NAN
+        };
+    }
+    valid
+}
+
+fn field_reader(c: &PointCloud2<'_>, name: &str) -> Result<(usize, u8), String> {
+    let f: &PointField<'_> = c
+        .fields
+        .iter()
+        .find(|f| f.name == name)
+        .ok_or_else(|| format!("the cloud has no {name:?} field"))?;
+    if f.datatype != PointField::FLOAT32 && f.datatype != PointField::FLOAT64 {
+        return Err(format!("field {name:?} has datatype {} (float32 or float64 expected)", f.datatype));
+    }
+    let size = PointField::datatype_size(f.datatype).unwrap_or(4);
+    if f.offset as usize + size > c.point_step as usize {
+        return Err(format!("field {name:?} at offset {} runs past the point step {}", f.offset, c.point_step));
+    }
+    Ok((f.offset as usize, f.datatype))
+}
+
+fn read_f(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
+    if dt == PointField::FLOAT64 {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[off..off + 8]);
+        (if big { f64::from_be_bytes(a) } else { f64::from_le_bytes(a) }) as f32
+    } else {
+        let a = [b[off], b[off + 1], b[off + 2], b[off + 3]];
+        if big {
+            f32::from_be_bytes(a)
+        } else {
+            f32::from_le_bytes(a)
+        }
+    }
+}
+
+/// Appends the finite points of a cloud to `out` (its frame, metres).
+pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>) -> Result<(), String> {
+    let (x, y, z) = (field_reader(c, "x")?, field_reader(c, "y")?, field_reader(c, "z")?);
+    let step = c.point_step as usize;
+    let width = c.width as usize;
+    if step == 0 {
+        return Err("point_step is 0".into());
+    }
+    let row_bytes = width.checked_mul(step).ok_or("width x point_step overflows")?;
+    if (c.row_step as usize) < row_bytes {
+        return Err(format!("row_step {} is less than width x point_step {row_bytes}", c.row_step));
+    }
+    let need = (c.row_step as usize).checked_mul(c.height as usize).ok_or("row_step x height overflows")?;
+    if c.data.len() < need {
+        return Err(format!("data has {} bytes, row_step x height is {need}", c.data.len()));
+    }
+    out.reserve(width * c.height as usize);
+    for row in 0..c.height as usize {
+        let r = &c.data[row * c.row_step as usize..][..row_bytes];
+        for p in r.chunks_exact(step) {
+            let v = [
+                read_f(p, x.0, x.1, c.is_bigendian),
+                read_f(p, y.0, y.1, c.is_bigendian),
+                read_f(p, z.0, z.1, c.is_bigendian),
+            ];
+            if v.iter().all(|c| c.is_finite()) {
+                out.push(v);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether an image encoding is a depth encoding this module maps.
+pub fn is_depth(encoding: &str) -> bool {
+    matches!(encoding, "16UC1" | "32FC1")
+}
+
+/// The pinhole z-depth model of a camera: `(nu = rows, nv = columns, model)`.
+pub fn depth_model(info: &CameraInfo<'_>) -> Result<(u32, u32, RangeModel), String> {
+    let (fx, fy, cx, cy) = (info.k[0], info.k[4], info.k[2], info.k[5]);
+    if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite()) {
+        return Err(format!("CameraInfo K has no valid intrinsics: {:?}", info.k));
+    }
+    Ok((info.height, info.width, RangeModel::Pinhole { fx, fy, cx, cy, z_depth: true }))
+}
+
+/// Writes a depth image (metres; NaN for no return) into `out` (`height x width`); returns the
+/// valid cells.
+pub fn depth_cells(img: &Image<'_>, out: &mut [f32]) -> Result<u64, String> {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let bpp = match img.encoding.as_ref() {
+        "16UC1" => 2,
+        "32FC1" => 4,
+        e => return Err(format!("encoding {e:?} is not a depth encoding (16UC1, 32FC1)")),
+    };
+    if out.len() != w * h {
+        return Err(format!("image is {w} x {h}, the stream is {} cells", out.len()));
+    }
+    let step = img.step as usize;
+    if step < w * bpp || img.data.len() < step * h {
+        return Err(format!("step {step} / data {} too small for {w} x {h} x {bpp}", img.data.len()));
+    }
+    let big = img.is_bigendian != 0;
+    let mut valid = 0;
+    for i in 0..h {
+        let row = &img.data[i * step..][..w * bpp];
+        for (j, px) in row.chunks_exact(bpp).enumerate() {
+            let d = if bpp == 2 {
+                let v = if big { u16::from_be_bytes([px[0], px[1]]) } else { u16::from_le_bytes([px[0], px[1]]) };
+                if v == 0 {
+                    f32::NAN
+                } else {
+                    f32::from(v) * 1e-3
+                }
+            } else {
+                let a = [px[0], px[1], px[2], px[3]];
+                let v = if big { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) };
+                if v.is_finite() && v > 0.0 {
+                    v
+                } else {
+                    f32::NAN
+                }
+            };
+            if !d.is_nan() {
+                valid += 1;
+            }
+            out[i * w + j] = d;
+        }
+    }
+    Ok(valid)
+}
+
+/// The wire pixel format of a colour / grey image encoding.
+pub fn pixel_format(encoding: &str) -> Option<PixelFormat> {
+    match encoding {
+        "rgb8" => Some(PixelFormat::Rgb8),
+        "bgr8" => Some(PixelFormat::Bgr8),
+        "mono8" | "8UC1" => Some(PixelFormat::Mono8),
+        "mono16" => Some(PixelFormat::Mono16),
+        _ => None,
+    }
+}
+
+/// Copies an image's rows into a tight `width * bpp` stride buffer `out` (`mono16` big-endian
+/// swapped to little-endian).
+pub fn image_pixels(img: &Image<'_>, format: PixelFormat, out: &mut [u8]) -> Result<(), String> {
+    let bpp = format.bytes_per_pixel();
+    let (w, h) = (img.width as usize, img.height as usize);
+    let row = w * bpp;
+    let step = img.step as usize;
+    if step < row || img.data.len() < step * h || out.len() < row * h {
+        return Err(format!("image {w} x {h} {}: step {step} / data {} too small", img.encoding, img.data.len()));
+    }
+    for i in 0..h {
+        let dst = &mut out[i * row..][..row];
+        dst.copy_from_slice(&img.data[i * step..][..row]);
+        if format == PixelFormat::Mono16 && img.is_bigendian != 0 {
+            for px in dst.chunks_exact_mut(2) {
+                px.swap(0, 1);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A ROS pose as a syncscan [`Pose`] (the quaternion normalized; a zero quaternion is an error).
+pub fn pose(p: &syncscan_rosbag::msg::Pose) -> Result<Pose, String> {
+    let o = p.orientation;
+    Pose::from_translation_quaternion([p.position.x, p.position.y, p.position.z], [o.x, o.y, o.z, o.w]).map_err(|e| e.to_string())
+}
+
+/// A ROS transform as a syncscan [`Pose`] (`parent_T_child`).
+pub fn transform(t: &Transform) -> Result<Pose, String> {
+    let (p, q) = (t.translation, t.rotation);
+    Pose::from_translation_quaternion([p.x, p.y, p.z], [q.x, q.y, q.z, q.w]).map_err(|e| e.to_string())
+}
+
+fn frame(s: &str) -> &str {
+    s.trim_start_matches('/')
+}
+
+/// The latest transform of every frame to its parent (`/tf` and `/tf_static`), and the
+/// composed chain from one frame to another.
+#[derive(Debug, Default, Clone)]
+pub struct TfTree {
+    /// child -> (parent, parent_T_child).
+    edges: HashMap<String, (String, Pose)>,
+}
+
+impl TfTree {
+    /// An empty tree.
+    pub fn new() -> TfTree {
+        TfTree::default()
+    }
+
+    /// Adds the transforms of a message; returns the frames (children) it updated. Transforms
+    /// with a bad quaternion are skipped.
+    pub fn update(&mut self, m: &TfMessage<'_>) -> Vec<String> {
+        let mut out = Vec::new();
+        for t in &m.transforms {
+            if let Ok(p) = transform(&t.transform) {
+                let child = frame(&t.child_frame_id).to_string();
+                self.edges.insert(child.clone(), (frame(&t.header.frame_id).to_string(), p));
+                out.push(child);
+            }
+        }
+        out
+    }
+
+    /// `parent_T_child` composed along the chain from `child` up to `parent`, and the frames of
+    /// the chain (child first); `None` while a link is missing.
+    pub fn lookup(&self, parent: &str, child: &str) -> Option<(Pose, Vec<String>)> {
+        let (parent, mut cur) = (frame(parent), frame(child).to_string());
+        let mut acc = Pose::identity();
+        let mut chain = vec![cur.clone()];
+        while cur != parent {
+            let (p, t) = self.edges.get(&cur)?;
+            acc = Pose(t.0 * acc.0);
+            cur = p.clone();
+            chain.push(cur.clone());
+            if chain.len() > 256 {
+                return None;
+            }
+        }
+        Some((acc, chain))
+    }
+}
+
+/// Bins the packets of a `VelodyneScan` into a `16 x columns` image (row = laser id, column =
+/// azimuth bin `[j, j + 1) * 360 / columns` degrees; the last firing of a bin wins), like the
+/// `vlp16` driver; returns the valid cells. A bad packet is an error naming it.
+pub fn velodyne_cells(scan: &VelodyneScan<'_>, columns: u32, out: &mut [f32]) -> Result<u64, String> {
+    let n = columns as usize;
+    if out.len() != velodyne::LASERS * n {
+        return Err(format!("stream is {} cells, 16 x {n} expected", out.len()));
+    }
+    out.fill(f32::NAN);
+    for (k, pkt) in scan.packets.iter().enumerate() {
+        let p = velodyne::Packet::parse(&pkt.data).map_err(|e| format!("packet {k}: {e}"))?;
+        for (f, az) in p.firing_azimuths_deg().iter().enumerate() {
+            let az = az.rem_euclid(360.0);
+            let j = ((az / 360.0 * n as f64) as usize).min(n - 1);
+            let (block, half) = (f / 2, f % 2);
+            for laser in 0..velodyne::LASERS {
+                let (dist, _) = p.channel(block, half * velodyne::LASERS + laser);
+                if dist != 0 {
+                    out[laser * n + j] = (f64::from(dist) * velodyne::DISTANCE_UNIT_M) as f32;
+                }
+            }
+        }
+    }
+    Ok(out.iter().filter(|d| !d.is_nan()).count() as u64)
+}
+
+/// The `16 x columns` ray table of [`velodyne_cells`] (bin centres, Velodyne frame).
+pub fn velodyne_model(columns: u32) -> RangeModel {
+    let n = columns as usize;
+    let mut dirs = Vec::with_capacity(velodyne::LASERS * n);
+    for elev in velodyne::LASER_ELEVATION_DEG {
+        let (sw, cw) = elev.to_radians().sin_cos();
+        for j in 0..n {
+            let az = (j as f64 + 0.5) * 360.0 / n as f64;
+            let (sa, ca) = az.to_radians().sin_cos();
+            dirs.push([(cw * sa) as f32, (cw * ca) as f32, sw as f32]);
+        }
+    }
+    RangeModel::RayTable(syncscan_core::RayTable {
+        origins: vec![[0.0; 3]; velodyne::LASERS * n],
+        dirs,
+        z_depth: false,
+    })
+}

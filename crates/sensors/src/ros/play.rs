@@ -1,0 +1,709 @@
+//! Bags as sensors: [`Player`] plays the mapped topics of a bag into Multi-Buffer streams, each
+//! with its [`SensorInfo`] in the companion buffer `<topic>.info` (as the protocol bridge does),
+//! paced by record time (`rate`) or as fast as possible.
+//!
+//! A stream's model comes from its first message (a scan's angles, a depth image's
+//! `CameraInfo`), so [`Player::open`] reads ahead until every mapped topic has shown one. Stamps
+//! are `header.stamp` through a [`ClockStamper`] against the record time (default: a bag
+//! recorded with a skewed clock is corrected), or taken as is (`header` / `record`). Messages
+//! that cannot be decoded, converted or published are counted as `skipped` (the first few are
+//! logged); types without a mapping (`Imu`, `NavSatFix`: the wire format has no entry for them,
+//! and unknown types) are listed as skipped streams, never fatal.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, AlignedBuf, Message, Meta, PoseMsg};
+use syncscan_core::{PointBatchView, Pose, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
+use syncscan_rosbag::msg::{normalize_type, AnyMessage};
+use syncscan_rosbag::{Bag, BagError, RawMessage};
+use syncscan_sync::{ClockStamper, HullEstimator};
+
+use super::map;
+
+/// How stamps are made.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum StampMode {
+    /// `header.stamp` mapped to the record clock by a [`ClockStamper`] (hull estimator).
+    Clock,
+    /// `header.stamp` as is.
+    Header,
+    /// The bag's record time as is.
+    Record,
+}
+
+impl std::str::FromStr for StampMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "clock" => Ok(StampMode::Clock),
+            "header" => Ok(StampMode::Header),
+            "record" => Ok(StampMode::Record),
+            o => Err(format!("stamps {o:?}: clock, header or record")),
+        }
+    }
+}
+
+/// Where entries go.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlaySink {
+    /// Multi-Buffers `<prefix>.<stream>` (+ `.info`) with this many slots.
+    Shm {
+        /// Topic prefix.
+        prefix: String,
+        /// Slots per buffer.
+        slots: u32,
+    },
+    /// Process memory: every encoded entry is kept in [`StreamReport::kept`] (tests).
+    Memory,
+}
+
+/// What to play and how.
+#[derive(Clone, Debug)]
+pub struct PlayOptions {
+    /// `(topic, stream)` pairs; empty: every topic of a mapped type, streams named after them.
+    pub topics: Vec<(String, String)>,
+    /// Record-time speed-up (1.0: real time); `None`: as fast as possible.
+    pub rate: Option<f64>,
+    /// How stamps are made.
+    pub stamps: StampMode,
+    /// `/tf` chains: the parent frame (the pose stream's world).
+    pub parent: Option<String>,
+    /// `/tf` chains: the child frame.
+    pub child: Option<String>,
+    /// Azimuth bins of a Velodyne revolution.
+    pub velodyne_columns: u32,
+    /// First sensor id; streams are numbered from it.
+    pub first_id: u32,
+    /// Where entries go.
+    pub sink: PlaySink,
+}
+
+impl Default for PlayOptions {
+    fn default() -> Self {
+        PlayOptions {
+            topics: Vec::new(),
+            rate: Some(1.0),
+            stamps: StampMode::Clock,
+            parent: None,
+            child: None,
+            velodyne_columns: 1800,
+            first_id: 1,
+            sink: PlaySink::Shm {
+                prefix: "bag".into(),
+                slots: 16,
+            },
+        }
+    }
+}
+
+/// Why playing failed (before any message: a topic not in the bag, a stream that could not be
+/// created). Errors of the bag during play end it and are returned with the report.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlayError {
+    /// The bag could not be read.
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    /// The options are wrong.
+    #[error("rosbag play: {0}")]
+    Config(String),
+    /// A Multi-Buffer could not be created or written.
+    #[error("stream {stream:?}: Multi-Buffer {topic:?}: {detail}")]
+    Buffer {
+        /// The stream.
+        stream: String,
+        /// Its topic.
+        topic: String,
+        /// What failed.
+        detail: String,
+    },
+}
+
+/// One stream's results (`rosbag play --json`).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct StreamReport {
+    /// The bag topic (`/tf` chains: `/tf`).
+    pub topic: String,
+    /// The stream name (empty for skipped topics).
+    pub stream: String,
+    /// The ROS type.
+    #[serde(rename = "type")]
+    pub msgtype: String,
+    /// `range`, `pose`, `image` or `skipped`.
+    pub kind: &'static str,
+    /// Messages of the topic in the bag (played part).
+    pub messages: u64,
+    /// Entries published.
+    pub published: u64,
+    /// Messages not published (decode or conversion errors, no slot, not stampable yet).
+    pub skipped: u64,
+    /// Points published (point batches) or cells with a valid range (range images).
+    pub points: u64,
+    /// Why a topic is not played, or the first error of a played one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+    /// The Multi-Buffer topic (empty for memory sinks and skipped topics).
+    #[serde(skip)]
+    pub buffer: String,
+    /// The stream's sensor description (skipped topics: none).
+    #[serde(skip)]
+    pub info: Option<SensorInfo>,
+    /// Memory sink: every entry, in order.
+    #[serde(skip)]
+    pub kept: Vec<AlignedBuf>,
+}
+
+#[derive(Clone, Debug)]
+enum Conv {
+    Scan { n: u32 },
+    Cloud,
+    Depth { w: u32, h: u32 },
+    Color { format: syncscan_core::PixelFormat, w: u32, h: u32 },
+    Velodyne { columns: u32 },
+    Pose,
+    Tf { parent: String, child: String },
+}
+
+enum Out {
+    Shm {
+        writer: syncscan_shm::Writer,
+        _info: syncscan_shm::Writer,
+    },
+    Memory,
+}
+
+struct Stream {
+    report: StreamReport,
+    conv: Conv,
+    info: SensorInfo,
+    capacity: usize,
+    out: Out,
+    seq: u64,
+    stamper: ClockStamper<HullEstimator>,
+    logged: u32,
+}
+
+/// A bag opened for playing.
+pub struct Player<'b> {
+    bag: &'b Bag,
+    streams: Vec<Stream>,
+    skipped: Vec<StreamReport>,
+    /// Connection index -> stream index.
+    by_conn: HashMap<usize, usize>,
+    /// `/tf_static` and `/tf` connections feed the tree.
+    tf_conns: Vec<usize>,
+    tf: map::TfTree,
+    opts: PlayOptions,
+    scratch_f: Vec<f32>,
+    scratch_b: Vec<u8>,
+    scratch_p: Vec<[f32; 3]>,
+}
+
+fn stream_name(topic: &str) -> String {
+    let s: String = topic
+        .trim_matches('/')
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect();
+    if s.is_empty() {
+        "root".into()
+    } else {
+        s
+    }
+}
+
+fn kind_name(k: SensorKind) -> &'static str {
+    k.name()
+}
+
+/// Reads ahead for the first decoded message of each wanted connection.
+fn first_messages(bag: &Bag, wanted: &[usize]) -> HashMap<usize, RawMessage> {
+    let mut found = HashMap::new();
+    if wanted.is_empty() {
+        return found;
+    }
+    for m in bag.messages() {
+        let Ok(m) = m else { break };
+        if wanted.contains(&m.conn) && !found.contains_key(&m.conn) && bag.decode(&m).ok().flatten().is_some() {
+            found.insert(m.conn, m);
+            if found.len() == wanted.len() {
+                break;
+            }
+        }
+    }
+    found
+}
+
+impl<'b> Player<'b> {
+    /// Maps the topics, reads each one's first message for its model and creates the streams.
+    pub fn open(bag: &'b Bag, opts: PlayOptions) -> Result<Player<'b>, PlayError> {
+        let conns = bag.connections();
+        // Which topics, under which stream names.
+        let mut wanted: Vec<(String, String)> = if opts.topics.is_empty() {
+            let mut v: Vec<(String, String)> = Vec::new();
+            for c in conns {
+                if !v.iter().any(|(t, _)| *t == c.topic) && c.topic != "/tf_static" {
+                    v.push((c.topic.clone(), stream_name(&c.topic)));
+                }
+            }
+            v
+        } else {
+            for (t, _) in &opts.topics {
+                if !conns.iter().any(|c| &c.topic == t) {
+                    let known: Vec<&str> = conns.iter().map(|c| c.topic.as_str()).collect();
+                    return Err(PlayError::Config(format!("topic {t:?} is not in the bag (topics: {})", known.join(", "))));
+                }
+            }
+            opts.topics.clone()
+        };
+        wanted.sort();
+        let mut player = Player {
+            bag,
+            streams: Vec::new(),
+            skipped: Vec::new(),
+            by_conn: HashMap::new(),
+            tf_conns: Vec::new(),
+            tf: map::TfTree::new(),
+            opts: opts.clone(),
+            scratch_f: Vec::new(),
+            scratch_b: Vec::new(),
+            scratch_p: Vec::new(),
+        };
+        // Topics of a type whose model comes from a first message.
+        let ty = |ci: usize| normalize_type(&conns[ci].msgtype);
+        let camera_info_for = |topic: &str| -> Option<usize> {
+            let ns = topic.rsplit_once('/').map_or("", |(a, _)| a);
+            conns
+                .iter()
+                .position(|c| normalize_type(&c.msgtype) == "sensor_msgs/msg/CameraInfo" && c.topic.rsplit_once('/').map_or("", |(a, _)| a) == ns)
+        };
+        let mut need = Vec::new();
+        for (topic, _) in &wanted {
+            for (ci, c) in conns.iter().enumerate() {
+                if &c.topic == topic {
+                    match ty(ci).as_str() {
+                        "sensor_msgs/msg/LaserScan" | "sensor_msgs/msg/PointCloud2" | "sensor_msgs/msg/Image" => {
+                            need.push(ci);
+                            if ty(ci) == "sensor_msgs/msg/Image" {
+                                if let Some(cam) = camera_info_for(topic) {
+                                    need.push(cam);
+                                }
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        need.sort_unstable();
+        need.dedup();
+        let firsts = first_messages(bag, &need);
+        let mut next_id = opts.first_id;
+        for (topic, stream) in wanted {
+            let cis: Vec<usize> = (0..conns.len()).filter(|&i| conns[i].topic == topic).collect();
+            let ci = cis[0];
+            let msgtype = conns[ci].msgtype.clone();
+            let messages: u64 = cis.iter().map(|&i| conns[i].count).sum();
+            let skip = |note: String| StreamReport {
+                topic: topic.clone(),
+                stream: String::new(),
+                msgtype: msgtype.clone(),
+                kind: "skipped",
+                messages,
+                published: 0,
+                skipped: messages,
+                points: 0,
+                note: Some(note),
+                buffer: String::new(),
+                info: None,
+                kept: Vec::new(),
+            };
+            let first = cis.iter().find_map(|i| firsts.get(i));
+            let first_msg = first.and_then(|m| bag.decode(m).ok().flatten());
+            let planned: Result<(Conv, SensorKind, SensorModel, usize), String> = match ty(ci).as_str() {
+                "sensor_msgs/msg/LaserScan" => match &first_msg {
+                    Some(AnyMessage::LaserScan(s)) => {
+                        let (nu, nv, model) = map::laser_scan_model(s);
+                        Ok((Conv::Scan { n: nv }, SensorKind::Range, SensorModel::Range { nu, nv, model }, 64 + 8 + 4 * nv as usize))
+                    }
+                    _ => Err("no decodable message".into()),
+                },
+                "sensor_msgs/msg/PointCloud2" => match &first_msg {
+                    Some(AnyMessage::PointCloud2(c)) => {
+                        let n = c.width as usize * c.height as usize;
+                        Ok((Conv::Cloud, SensorKind::Range, SensorModel::None, (64 + 32 + 12 * n) * 2 + 4096))
+                    }
+                    _ => Err("no decodable message".into()),
+                },
+                "sensor_msgs/msg/Image" => match &first_msg {
+                    Some(AnyMessage::Image(img)) if map::is_depth(&img.encoding) => {
+                        let cam = camera_info_for(&topic).and_then(|c| firsts.get(&c)).and_then(|m| bag.decode(m).ok().flatten());
+                        match cam {
+                            Some(AnyMessage::CameraInfo(ci)) => match map::depth_model(&ci) {
+                                Ok((nu, nv, model)) if nu == img.height && nv == img.width => Ok((
+                                    Conv::Depth { w: nv, h: nu },
+                                    SensorKind::Range,
+                                    SensorModel::Range { nu, nv, model },
+                                    64 + 8 + 4 * (nu * nv) as usize,
+                                )),
+                                Ok((nu, nv, _)) => Err(format!("CameraInfo is {nv} x {nu}, the depth image {} x {}", img.width, img.height)),
+                                Err(e) => Err(e),
+                            },
+                            _ => Err("a depth image needs a CameraInfo topic in its namespace".into()),
+                        }
+                    }
+                    Some(AnyMessage::Image(img)) => match map::pixel_format(&img.encoding) {
+                        Some(format) => {
+                            let (w, h) = (img.width, img.height);
+                            let model = SensorModel::Camera(syncscan_core::CameraModel {
+                                width: w,
+                                height: h,
+                                fx: 0.0,
+                                fy: 0.0,
+                                cx: 0.0,
+                                cy: 0.0,
+                            });
+                            let cam = camera_info_for(&topic).and_then(|c| firsts.get(&c)).and_then(|m| bag.decode(m).ok().flatten());
+                            let model = match cam {
+                                Some(AnyMessage::CameraInfo(ci)) => SensorModel::Camera(syncscan_core::CameraModel {
+                                    width: w,
+                                    height: h,
+                                    fx: ci.k[0],
+                                    fy: ci.k[4],
+                                    cx: ci.k[2],
+                                    cy: ci.k[5],
+                                }),
+                                _ => model,
+                            };
+                            Ok((
+                                Conv::Color { format, w, h },
+                                SensorKind::Image,
+                                model,
+                                64 + 16 + (w * h) as usize * format.bytes_per_pixel(),
+                            ))
+                        }
+                        None => Err(format!("image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16, 16UC1, 32FC1)", img.encoding)),
+                    },
+                    _ => Err("no decodable message".into()),
+                },
+                "velodyne_msgs/msg/VelodyneScan" => {
+                    let c = opts.velodyne_columns;
+                    Ok((
+                        Conv::Velodyne { columns: c },
+                        SensorKind::Range,
+                        SensorModel::Range {
+                            nu: 16,
+                            nv: c,
+                            model: map::velodyne_model(c),
+                        },
+                        64 + 8 + 4 * 16 * c as usize,
+                    ))
+                }
+                "geometry_msgs/msg/PoseStamped" | "nav_msgs/msg/Odometry" => Ok((Conv::Pose, SensorKind::Pose, SensorModel::None, 256)),
+                "tf2_msgs/msg/TFMessage" => match (&opts.parent, &opts.child) {
+                    (Some(p), Some(c)) => Ok((
+                        Conv::Tf {
+                            parent: p.clone(),
+                            child: c.clone(),
+                        },
+                        SensorKind::Pose,
+                        SensorModel::None,
+                        256,
+                    )),
+                    _ => Err("a tf topic becomes a pose stream with --parent and --child".into()),
+                },
+                "sensor_msgs/msg/Imu" | "sensor_msgs/msg/NavSatFix" => {
+                    Err("the wire format has no entry for this type (decoded, not published)".into())
+                }
+                _ => Err("type not mapped".into()),
+            };
+            let (conv, kind, model, capacity) = match planned {
+                Ok(p) => p,
+                Err(note) => {
+                    player.skipped.push(skip(note));
+                    continue;
+                }
+            };
+            let info = SensorInfo {
+                id: next_id,
+                name: stream.clone(),
+                kind,
+                sync: SyncKind::Unsynced,
+                latency_ns: 0,
+                local_t_sensor: Pose::identity(),
+                model,
+            };
+            next_id += 1;
+            let capacity = capacity.next_multiple_of(8);
+            let (out, buffer) = open_out(&opts.sink, &stream, &info, capacity)?;
+            let si = player.streams.len();
+            for &i in &cis {
+                player.by_conn.insert(i, si);
+            }
+            if matches!(conv, Conv::Tf { .. }) {
+                for (i, c) in conns.iter().enumerate() {
+                    if (c.topic == "/tf_static" || c.topic == "/tf") && normalize_type(&c.msgtype) == "tf2_msgs/msg/TFMessage" {
+                        player.tf_conns.push(i);
+                    }
+                }
+            }
+            player.streams.push(Stream {
+                report: StreamReport {
+                    topic: topic.clone(),
+                    stream: stream.clone(),
+                    msgtype,
+                    kind: kind_name(kind),
+                    messages,
+                    published: 0,
+                    skipped: 0,
+                    points: 0,
+                    note: None,
+                    buffer,
+                    info: Some(info.clone()),
+                    kept: Vec::new(),
+                },
+                conv,
+                info,
+                capacity,
+                out,
+                seq: 0,
+                stamper: ClockStamper::new(HullEstimator::default(), 0),
+                logged: 0,
+            });
+        }
+        if player.streams.is_empty() && !opts.topics.is_empty() {
+            let why: Vec<String> = player.skipped.iter().map(|s| format!("{}: {}", s.topic, s.note.clone().unwrap_or_default())).collect();
+            return Err(PlayError::Config(format!("no topic can be played ({})", why.join("; "))));
+        }
+        Ok(player)
+    }
+
+    /// The streams to be published, as reports (before [`Player::run`]: counts 0).
+    pub fn streams(&self) -> Vec<&StreamReport> {
+        self.streams.iter().map(|s| &s.report).collect()
+    }
+
+    /// Plays every message; returns the per-stream reports (played streams first, then the
+    /// skipped topics) and the bag error that ended playing early, if any.
+    pub fn run(mut self, stop: Option<&std::sync::atomic::AtomicBool>) -> (Vec<StreamReport>, Option<BagError>) {
+        let bag = self.bag;
+        let wall0 = Instant::now();
+        let mut t0: Option<i64> = None;
+        let mut error = None;
+        for m in bag.messages() {
+            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+                break;
+            }
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            };
+            // `/tf_static` feeds the tf stream's tree without being a mapped topic.
+            let si = match self.by_conn.get(&m.conn) {
+                Some(&si) => si,
+                None if self.tf_conns.contains(&m.conn) => match self.tf_stream() {
+                    Some(si) => si,
+                    None => continue,
+                },
+                None => continue,
+            };
+            if let Some(rate) = self.opts.rate {
+                let t0 = *t0.get_or_insert(m.log_time);
+                let due = Duration::from_nanos(((m.log_time - t0).max(0) as f64 / rate) as u64);
+                if let Some(wait) = due.checked_sub(wall0.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            if let Err(e) = self.play_one(si, &m) {
+                let s = &mut self.streams[si];
+                s.report.skipped += 1;
+                if s.report.note.is_none() {
+                    s.report.note = Some(e.clone());
+                }
+                if s.logged < 5 {
+                    s.logged += 1;
+                    tracing::warn!("rosbag play: {} message {}: {e}", s.report.topic, m.index);
+                }
+            }
+        }
+        let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
+        out.extend(self.skipped);
+        (out, error)
+    }
+
+    fn tf_stream(&self) -> Option<usize> {
+        self.streams.iter().position(|s| matches!(s.conv, Conv::Tf { .. }))
+    }
+
+    fn play_one(&mut self, si: usize, m: &RawMessage) -> Result<(), String> {
+        let bag = self.bag;
+        let msg = bag.decode(m).map_err(|e| e.to_string())?.ok_or("type not decodable")?;
+        let header_ns = msg.header().map(|h| h.stamp.as_nanos());
+        let s = &mut self.streams[si];
+        let device_ns = match (&msg, header_ns) {
+            (_, Some(h)) => h,
+            (AnyMessage::TfMessage(tf), None) => tf.transforms.last().map_or(m.log_time, |t| t.header.stamp.as_nanos()),
+            _ => m.log_time,
+        };
+        let stamp = match self.opts.stamps {
+            StampMode::Record => Stamp(m.log_time),
+            StampMode::Header => Stamp(device_ns),
+            StampMode::Clock => s.stamper.stamp_ns(device_ns, Stamp(m.log_time)),
+        };
+        let meta = Meta {
+            sensor_id: s.info.id,
+            sequence: s.seq,
+            stamp,
+            sync: s.info.sync,
+        };
+        let mut points = 0u64;
+        let sf = &mut self.scratch_f;
+        let sb = &mut self.scratch_b;
+        let sp = &mut self.scratch_p;
+        // Convert first (may fail), then encode into the slot.
+        enum Ready<'x> {
+            Range(u32, u32, &'x [f32]),
+            Points(&'x [[f32; 3]]),
+            Image(u32, u32, syncscan_core::PixelFormat, &'x [u8]),
+            Pose(Pose),
+            Nothing,
+        }
+        let ready = match (&s.conv, &msg) {
+            (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
+                if x.ranges.len() != *n as usize {
+                    return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()));
+                }
+                sf.resize(*n as usize, 0.0);
+                points = map::laser_scan_cells(x, sf);
+                Ready::Range(1, *n, sf)
+            }
+            (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
+                sp.clear();
+                map::cloud_points(c, sp)?;
+                points = sp.len() as u64;
+                Ready::Points(sp)
+            }
+            (Conv::Depth { w, h }, AnyMessage::Image(img)) => {
+                sf.resize((*w * *h) as usize, 0.0);
+                points = map::depth_cells(img, sf)?;
+                Ready::Range(*h, *w, sf)
+            }
+            (Conv::Color { format, w, h }, AnyMessage::Image(img)) => {
+                if img.width != *w || img.height != *h || map::pixel_format(&img.encoding) != Some(*format) {
+                    return Err(format!("image {} x {} {} differs from the stream's first", img.width, img.height, img.encoding));
+                }
+                sb.resize((*w * *h) as usize * format.bytes_per_pixel(), 0);
+                map::image_pixels(img, *format, sb)?;
+                Ready::Image(*w, *h, *format, sb)
+            }
+            (Conv::Velodyne { columns }, AnyMessage::VelodyneScan(v)) => {
+                sf.resize(16 * *columns as usize, 0.0);
+                points = map::velodyne_cells(v, *columns, sf)?;
+                Ready::Range(16, *columns, sf)
+            }
+            (Conv::Pose, AnyMessage::PoseStamped(p)) => Ready::Pose(map::pose(&p.pose)?),
+            (Conv::Pose, AnyMessage::Odometry(o)) => Ready::Pose(map::pose(&o.pose.pose)?),
+            (Conv::Tf { parent, child }, AnyMessage::TfMessage(tf)) => {
+                let touched = self.tf.update(tf);
+                match self.tf.lookup(parent, child) {
+                    Some((p, chain)) if touched.iter().any(|t| chain.contains(t)) => Ready::Pose(p),
+                    _ => Ready::Nothing,
+                }
+            }
+            (_, other) => return Err(format!("unexpected {} on the stream", other.type_name())),
+        };
+        if matches!(ready, Ready::Nothing) {
+            return Ok(());
+        }
+        let enc = |buf: &mut [u8]| -> Result<usize, String> {
+            let r = match &ready {
+                Ready::Range(nu, nv, cells) => encode_range_image_with(&meta, *nu, *nv, buf, |c| c.copy_from_slice(cells)),
+                Ready::Points(p) => encode(
+                    &Message::PointBatch(PointBatchView {
+                        origin: [0.0; 3],
+                        points: p,
+                    }),
+                    &meta,
+                    buf,
+                ),
+                Ready::Image(w, h, f, px) => encode_image_with(&meta, *w, *h, *w * f.bytes_per_pixel() as u32, *f, buf, |d| d.copy_from_slice(px)),
+                Ready::Pose(p) => encode(
+                    &Message::Pose(PoseMsg {
+                        quality: 1.0,
+                        world_t_local: *p,
+                    }),
+                    &meta,
+                    buf,
+                ),
+                Ready::Nothing => Ok(0),
+            };
+            r.map_err(|e| e.to_string())
+        };
+        match &mut s.out {
+            Out::Shm { writer, .. } => {
+                let mut loan = writer.loan().map_err(|e| e.to_string())?;
+                let n = enc(loan.buf_mut())?;
+                loan.publish(n, stamp).map_err(|e| e.to_string())?;
+            }
+            Out::Memory => {
+                let mut buf = AlignedBuf::zeroed(s.capacity);
+                let n = enc(buf.as_mut_slice())?;
+                let mut b = AlignedBuf::zeroed(n);
+                b.as_mut_slice().copy_from_slice(&buf.as_slice()[..n]);
+                s.report.kept.push(b);
+            }
+        }
+        s.seq += 1;
+        s.report.published += 1;
+        s.report.points += points;
+        Ok(())
+    }
+}
+
+fn open_out(sink: &PlaySink, stream: &str, info: &SensorInfo, capacity: usize) -> Result<(Out, String), PlayError> {
+    match sink {
+        PlaySink::Memory => Ok((Out::Memory, String::new())),
+        PlaySink::Shm { prefix, slots } => {
+            let topic = format!("{prefix}.{stream}");
+            let err = |topic: &str, detail: String| PlayError::Buffer {
+                stream: stream.into(),
+                topic: topic.into(),
+                detail,
+            };
+            let msg = Message::SensorInfo(std::borrow::Cow::Borrowed(info));
+            let info_topic = format!("{topic}.info");
+            let mut info_writer = syncscan_shm::WriterOptions::new(&info_topic)
+                .slots(2)
+                .capacity(msg.encoded_len().max(64))
+                .create()
+                .map_err(|e| err(&info_topic, e.to_string()))?;
+            let meta = Meta {
+                sensor_id: info.id,
+                sequence: 0,
+                stamp: Stamp(0),
+                sync: info.sync,
+            };
+            {
+                let mut loan = info_writer.loan().map_err(|e| err(&info_topic, e.to_string()))?;
+                let n = encode(&msg, &meta, loan.buf_mut()).map_err(|e| err(&info_topic, e.to_string()))?;
+                loan.publish(n, Stamp(0)).map_err(|e| err(&info_topic, e.to_string()))?;
+            }
+            let writer = syncscan_shm::WriterOptions::new(&topic)
+                .slots(*slots)
+                .capacity(capacity)
+                .create()
+                .map_err(|e| err(&topic, e.to_string()))?;
+            Ok((
+                Out::Shm {
+                    writer,
+                    _info: info_writer,
+                },
+                topic,
+            ))
+        }
+    }
+}
