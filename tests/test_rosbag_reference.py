@@ -261,7 +261,8 @@ def test_bare_ros2_mcap_and_a_missing_storage_file(run, tmp_path):
     with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {}
         for topic, typ, _ in msgs:
-            conns.setdefault(topic, w.add_connection(topic, typ, typestore=TS))
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=TS)
         for k, (topic, typ, m) in enumerate(msgs):
             w.write(conns[topic], 1_700_000_000_000_000_000 + k, TS.serialize_cdr(m, typ))
     (mcap,) = path.glob("*.mcap")
