@@ -246,7 +246,7 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
     );
     for (k, e) in scan.kept.iter().enumerate() {
         let (h, m) = decode(e.as_slice()).unwrap();
-        assert_eq!(h.stamp.0, T0 + (k as i64 + 1) * 50_000_000 - SKEW, "header stamps as is");
+        assert_eq!(h.meta.stamp.0, T0 + (k as i64 + 1) * 50_000_000 - SKEW, "header stamps as is");
         let Message::RangeImage(img) = m else { panic!() };
         let d = img.data();
         assert_eq!(d[0], 2.0 + k as f32);
@@ -312,7 +312,7 @@ fn clock_stamps_correct_a_skewed_header_clock_and_record_stamps_are_the_record_t
             let record = T0 + (k as i64 + 1) * 50_000_000;
             // Record: exactly the record time (plus the writer's per-message offset, < 100 ns);
             // clock: the header clock mapped onto the record clock, so the 0.25 s skew is gone.
-            assert!((h.stamp.0 - (record - expect_skew)).abs() < 1_000, "{mode:?} {k}: {} vs {record}", h.stamp.0);
+            assert!((h.meta.stamp.0 - (record - expect_skew)).abs() < 1_000, "{mode:?} {k}: {} vs {record}", h.meta.stamp.0);
         }
     }
 }
@@ -337,19 +337,34 @@ fn plays_into_multi_buffers_read_by_fifo_readers() {
         let mut scan = syncscan_shm::FifoReader::open(&format!("{prefix}.lms"), Default::default()).unwrap();
         let mut base = syncscan_shm::FifoReader::open(&format!("{prefix}.base"), Default::default()).unwrap();
         let mut info = syncscan_shm::FifoReader::open(&format!("{prefix}.lms.info"), Default::default());
-        let (reports, err) = player.run(None);
-        assert!(err.is_none());
+        // Readers drain concurrently: once the player ends, its writers close.
+        let (reports, got, n) = std::thread::scope(|sc| {
+            let a = sc.spawn(move || {
+                let mut got = Vec::new();
+                while got.len() < 5 {
+                    match scan.next_timeout(Duration::from_secs(5)) {
+                        Ok(Some(e)) => {
+                            let (_, Message::RangeImage(img)) = decode(e.bytes()).unwrap() else { panic!() };
+                            got.push(img.data()[0]);
+                        }
+                        _ => break,
+                    }
+                }
+                got
+            });
+            let b = sc.spawn(move || {
+                let mut n = 0;
+                while n < 5 && matches!(base.next_timeout(Duration::from_secs(5)), Ok(Some(_))) {
+                    n += 1;
+                }
+                n
+            });
+            let (reports, err) = player.run(None);
+            assert!(err.is_none());
+            (reports, a.join().unwrap(), b.join().unwrap())
+        });
         assert_eq!(reports.iter().map(|r| r.published).collect::<Vec<_>>(), vec![5, 5]);
-        let mut got = Vec::new();
-        while let Some(e) = scan.next_timeout(Duration::from_millis(200)).unwrap() {
-            let (_, Message::RangeImage(img)) = decode(e.bytes()).unwrap() else { panic!() };
-            got.push(img.data()[0]);
-        }
         assert_eq!(got, vec![2.0, 3.0, 4.0, 5.0, 6.0]);
-        let mut n = 0;
-        while base.next_timeout(Duration::from_millis(200)).unwrap().is_some() {
-            n += 1;
-        }
         assert_eq!(n, 5);
         // The SensorInfo companion exists (its one entry was published before we opened).
         assert!(info.is_ok());

@@ -154,7 +154,7 @@ pub fn depth_cells(img: &Image<'_>, out: &mut [f32]) -> Result<u64, String> {
                 if v == 0 {
                     f32::NAN
                 } else {
-                    f32::from(v) * 1e-3
+                    f32::from(v) / 1000.0
                 }
             } else {
                 let a = [px[0], px[1], px[2], px[3]];
