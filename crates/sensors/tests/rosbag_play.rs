@@ -25,7 +25,12 @@ fn hdr(k: i64, frame: &str) -> Header<'_> {
 }
 
 fn q_id() -> Quaternion {
-    Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    }
 }
 
 fn tf(parent: &str, child: &str, k: i64, x: f64) -> TransformStamped<'static> {
@@ -64,7 +69,15 @@ fn vlp16_packet(az0: u16, dist: u16) -> Vec<u8> {
 fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
     let mut msgs: Vec<(&str, &str, i64, Vec<u8>)> = Vec::new();
     let cdr = Encoding::Cdr;
-    msgs.push(("/tf_static", TfMessage::TYPE, 0, TfMessage { transforms: vec![tf("base", "laser", 0, 0.5)] }.encode(cdr)));
+    msgs.push((
+        "/tf_static",
+        TfMessage::TYPE,
+        0,
+        TfMessage {
+            transforms: vec![tf("base", "laser", 0, 0.5)],
+        }
+        .encode(cdr),
+    ));
     msgs.push((
         "/camera/camera_info",
         CameraInfo::TYPE,
@@ -96,7 +109,15 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
             }
             .encode(cdr),
         ));
-        msgs.push(("/tf", TfMessage::TYPE, k, TfMessage { transforms: vec![tf("odom", "base", k, k as f64)] }.encode(cdr)));
+        msgs.push((
+            "/tf",
+            TfMessage::TYPE,
+            k,
+            TfMessage {
+                transforms: vec![tf("odom", "base", k, k as f64)],
+            }
+            .encode(cdr),
+        ));
         msgs.push((
             "/pose",
             PoseStamped::TYPE,
@@ -104,7 +125,11 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
             PoseStamped {
                 header: hdr(k, "map"),
                 pose: syncscan_rosbag::msg::Pose {
-                    position: Point { x: k as f64, y: 2.0, z: 3.0 },
+                    position: Point {
+                        x: k as f64,
+                        y: 2.0,
+                        z: 3.0,
+                    },
                     orientation: q_id(),
                 },
             }
@@ -122,11 +147,19 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
                 encoding: "16UC1".into(),
                 is_bigendian: 0,
                 step: 8, // padded rows
-                data: Cow::Owned(depth_mm.chunks(3).flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()).chain([0, 0])).collect()),
+                data: Cow::Owned(
+                    depth_mm
+                        .chunks(3)
+                        .flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()).chain([0, 0]))
+                        .collect(),
+                ),
             }
             .encode(cdr),
         ));
-        let pts: Vec<u8> = (0..4).flat_map(|i| [i as f32, k as f32, if i == 3 { f32::NAN } else { 1.0 }, 7.0]).flat_map(f32::to_le_bytes).collect();
+        let pts: Vec<u8> = (0..4)
+            .flat_map(|i| [i as f32, k as f32, if i == 3 { f32::NAN } else { 1.0 }, 7.0])
+            .flat_map(f32::to_le_bytes)
+            .collect();
         msgs.push((
             "/points",
             PointCloud2::TYPE,
@@ -153,7 +186,16 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
             }
             .encode(cdr),
         ));
-        msgs.push(("/imu", Imu::TYPE, k, Imu { header: hdr(k, "imu"), ..Default::default() }.encode(cdr)));
+        msgs.push((
+            "/imu",
+            Imu::TYPE,
+            k,
+            Imu {
+                header: hdr(k, "imu"),
+                ..Default::default()
+            }
+            .encode(cdr),
+        ));
     }
     for k in [2i64, 4] {
         msgs.push((
@@ -173,7 +215,11 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
         ));
     }
     let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut w = mcap::WriteOptions::new().profile("ros2").compression(None).create(f).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(None)
+        .create(f)
+        .unwrap();
     let mut chans = std::collections::HashMap::new();
     for (i, (topic, ty, k, data)) in msgs.iter().enumerate() {
         let ch = *chans.entry(*topic).or_insert_with(|| {
@@ -229,10 +275,18 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
     let player = Player::open(&bag, opts(PlaySink::Memory, StampMode::Header)).unwrap();
     let (reports, err) = player.run(None);
     assert!(err.is_none(), "{err:?}");
-    let r = |t: &str| reports.iter().find(|r| r.topic == t).unwrap_or_else(|| panic!("{t}: {reports:?}"));
+    let r = |t: &str| {
+        reports
+            .iter()
+            .find(|r| r.topic == t)
+            .unwrap_or_else(|| panic!("{t}: {reports:?}"))
+    };
 
     let scan = r("/scan");
-    assert_eq!((scan.kind, scan.messages, scan.published, scan.skipped), ("range", 5, 5, 0));
+    assert_eq!(
+        (scan.kind, scan.messages, scan.published, scan.skipped),
+        ("range", 5, 5, 0)
+    );
     assert_eq!(scan.points, 5 * 2, "1+k and 2.5 are valid; 0.01, inf and 50 are not");
     let info = scan.info.as_ref().unwrap();
     assert_eq!(info.kind, SensorKind::Range);
@@ -241,12 +295,19 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
         SensorModel::Range {
             nu: 1,
             nv: 5,
-            model: RangeModel::Polar { angle0: -0.5, step: 0.25 }
+            model: RangeModel::Polar {
+                angle0: -0.5,
+                step: 0.25
+            }
         }
     );
     for (k, e) in scan.kept.iter().enumerate() {
         let (h, m) = decode(e.as_slice()).unwrap();
-        assert_eq!(h.meta.stamp.0, T0 + (k as i64 + 1) * 50_000_000 - SKEW, "header stamps as is");
+        assert_eq!(
+            h.meta.stamp.0,
+            T0 + (k as i64 + 1) * 50_000_000 - SKEW,
+            "header stamps as is"
+        );
         let Message::RangeImage(img) = m else { panic!() };
         let d = img.data();
         assert_eq!(d[0], 2.0 + k as f32);
@@ -256,39 +317,68 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
 
     let depth = r("/camera/depth");
     assert_eq!((depth.kind, depth.published), ("range", 5));
-    let SensorModel::Range { nu: 2, nv: 3, model: RangeModel::Pinhole { fx, cx, cy, z_depth: true, .. } } = depth.info.as_ref().unwrap().model else {
+    let SensorModel::Range {
+        nu: 2,
+        nv: 3,
+        model:
+            RangeModel::Pinhole {
+                fx,
+                cx,
+                cy,
+                z_depth: true,
+                ..
+            },
+    } = depth.info.as_ref().unwrap().model
+    else {
         panic!("{:?}", depth.info)
     };
     assert_eq!((fx, cx, cy), (100.0, 1.0, 0.5));
-    let (_, Message::RangeImage(img)) = decode(depth.kept[0].as_slice()).unwrap() else { panic!() };
+    let (_, Message::RangeImage(img)) = decode(depth.kept[0].as_slice()).unwrap() else {
+        panic!()
+    };
     let d = img.data();
     assert_eq!((d[0], d[2], d[3], d[5]), (1.0, 1.5, 2.0, 0.1));
     assert!(d[1].is_nan());
 
     let pts = r("/points");
     assert_eq!((pts.published, pts.points), (5, 5 * 3));
-    let (_, Message::PointBatch(b)) = decode(pts.kept[1].as_slice()).unwrap() else { panic!() };
+    let (_, Message::PointBatch(b)) = decode(pts.kept[1].as_slice()).unwrap() else {
+        panic!()
+    };
     assert_eq!(b.points, &[[0.0, 2.0, 1.0], [1.0, 2.0, 1.0], [2.0, 2.0, 1.0]]);
 
     let pose = r("/pose");
     assert_eq!((pose.kind, pose.published), ("pose", 5));
-    let (_, Message::Pose(p)) = decode(pose.kept[2].as_slice()).unwrap() else { panic!() };
+    let (_, Message::Pose(p)) = decode(pose.kept[2].as_slice()).unwrap() else {
+        panic!()
+    };
     assert_eq!(p.world_t_local.0.translation.vector.as_slice(), &[3.0, 2.0, 3.0]);
 
     // odom -> base (x = k) composed with the static base -> laser (x = 0.5).
     let tfs = r("/tf");
     assert_eq!((tfs.kind, tfs.published), ("pose", 5));
     for (k, e) in tfs.kept.iter().enumerate() {
-        let (_, Message::Pose(p)) = decode(e.as_slice()).unwrap() else { panic!() };
-        assert_eq!(p.world_t_local.0.translation.vector.as_slice(), &[k as f64 + 1.5, 0.0, 0.0]);
+        let (_, Message::Pose(p)) = decode(e.as_slice()).unwrap() else {
+            panic!()
+        };
+        assert_eq!(
+            p.world_t_local.0.translation.vector.as_slice(),
+            &[k as f64 + 1.5, 0.0, 0.0]
+        );
     }
 
     let vel = r("/velodyne_packets");
     assert_eq!((vel.kind, vel.published), ("range", 2));
     // 3 packets x 24 firings at distinct 0.2-degree steps, 16 lasers each, land in 1-degree bins.
-    let (_, Message::RangeImage(img)) = decode(vel.kept[0].as_slice()).unwrap() else { panic!() };
+    let (_, Message::RangeImage(img)) = decode(vel.kept[0].as_slice()).unwrap() else {
+        panic!()
+    };
     assert_eq!((img.nu(), img.nv()), (16, 360));
-    assert!(img.data().iter().filter(|d| !d.is_nan()).all(|&d| (d - 2.0).abs() < 1e-6));
+    assert!(img
+        .data()
+        .iter()
+        .filter(|d| !d.is_nan())
+        .all(|&d| (d - 2.0).abs() < 1e-6));
     assert_eq!(vel.points, 2 * 16 * 15, "azimuths 0 .. 14.2 degrees fill bins 0..=14");
 
     let imu = r("/imu");
@@ -312,7 +402,11 @@ fn clock_stamps_correct_a_skewed_header_clock_and_record_stamps_are_the_record_t
             let record = T0 + (k as i64 + 1) * 50_000_000;
             // Record: exactly the record time (plus the writer's per-message offset, < 100 ns);
             // clock: the header clock mapped onto the record clock, so the 0.25 s skew is gone.
-            assert!((h.meta.stamp.0 - (record - expect_skew)).abs() < 1_000, "{mode:?} {k}: {} vs {record}", h.meta.stamp.0);
+            assert!(
+                (h.meta.stamp.0 - (record - expect_skew)).abs() < 1_000,
+                "{mode:?} {k}: {} vs {record}",
+                h.meta.stamp.0
+            );
         }
     }
 }
@@ -322,13 +416,22 @@ fn plays_into_multi_buffers_read_by_fifo_readers() {
     let f = bag_file("shm");
     let bag = Bag::open(&f.0).unwrap();
     let prefix = format!("test-rosbag-play-{}", std::process::id());
-    let mut o = opts(PlaySink::Shm { prefix: prefix.clone(), slots: 16 }, StampMode::Record);
+    let mut o = opts(
+        PlaySink::Shm {
+            prefix: prefix.clone(),
+            slots: 16,
+        },
+        StampMode::Record,
+    );
     o.topics = vec![("/scan".into(), "lms".into()), ("/tf".into(), "base".into())];
     o.rate = Some(20.0);
     let player = Player::open(&bag, o).unwrap();
     let cleanup = || {
         for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-            if e.file_name().to_string_lossy().starts_with(&format!("syncscan.{prefix}.")) {
+            if e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("syncscan.{prefix}."))
+            {
                 let _ = std::fs::remove_file(e.path());
             }
         }
@@ -344,7 +447,9 @@ fn plays_into_multi_buffers_read_by_fifo_readers() {
                 while got.len() < 5 {
                     match scan.next_timeout(Duration::from_secs(5)) {
                         Ok(Some(e)) => {
-                            let (_, Message::RangeImage(img)) = decode(e.bytes()).unwrap() else { panic!() };
+                            let (_, Message::RangeImage(img)) = decode(e.bytes()).unwrap() else {
+                                panic!()
+                            };
                             got.push(img.data()[0]);
                         }
                         _ => break,

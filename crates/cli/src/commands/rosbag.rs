@@ -116,7 +116,10 @@ fn info(a: InfoArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&info)?);
         return Ok(());
     }
-    println!("{}: {} bag, {:.3} s, {} messages", a.file, info.format, info.duration_s, info.messages);
+    println!(
+        "{}: {} bag, {:.3} s, {} messages",
+        a.file, info.format, info.duration_s, info.messages
+    );
     let w = info.topics.iter().map(|t| t.topic.len()).max().unwrap_or(5).max(5);
     let tw = info.topics.iter().map(|t| t.msgtype.len()).max().unwrap_or(4).max(4);
     println!("{:<w$}  {:<tw$}  {:>9}", "topic", "type", "messages");
@@ -223,7 +226,8 @@ fn dump(a: DumpArgs) -> anyhow::Result<()> {
             Ok(None) => Value::Null,
             Err(e) => json!({"error": e.to_string()}),
         };
-        let line = json!({"index": m.index, "topic": c.topic, "type": c.msgtype, "log_time_ns": m.log_time, "msg": msg});
+        let line =
+            json!({"index": m.index, "topic": c.topic, "type": c.msgtype, "log_time_ns": m.log_time, "msg": msg});
         writeln!(out, "{line}")?;
         n += 1;
     }
@@ -267,7 +271,10 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
     let (reports, error) = player.run(Some(&stop));
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
-        println!("{}", json!({"streams": reports, "seconds": secs, "error": error.as_ref().map(|e| e.to_string())}));
+        println!(
+            "{}",
+            json!({"streams": reports, "seconds": secs, "error": error.as_ref().map(|e| e.to_string())})
+        );
     } else {
         for r in &reports {
             let note = r.note.as_deref().map(|n| format!("  ({n})")).unwrap_or_default();
@@ -275,7 +282,11 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
                 "{:<24} {:<32} -> {:<20} {:<7} {:>7} msgs {:>7} published {:>6} skipped {:>10} points{note}",
                 r.topic,
                 r.msgtype,
-                if r.stream.is_empty() { "-".to_string() } else { format!("{}.{}", a.prefix, r.stream) },
+                if r.stream.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!("{}.{}", a.prefix, r.stream)
+                },
                 r.kind,
                 r.messages,
                 r.published,

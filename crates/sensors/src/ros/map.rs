@@ -57,11 +57,17 @@ fn field_reader(c: &PointCloud2<'_>, name: &str) -> Result<(usize, u8), String> 
         .find(|f| f.name == name)
         .ok_or_else(|| format!("the cloud has no {name:?} field"))?;
     if f.datatype != PointField::FLOAT32 && f.datatype != PointField::FLOAT64 {
-        return Err(format!("field {name:?} has datatype {} (float32 or float64 expected)", f.datatype));
+        return Err(format!(
+            "field {name:?} has datatype {} (float32 or float64 expected)",
+            f.datatype
+        ));
     }
     let size = PointField::datatype_size(f.datatype).unwrap_or(4);
     if f.offset as usize + size > c.point_step as usize {
-        return Err(format!("field {name:?} at offset {} runs past the point step {}", f.offset, c.point_step));
+        return Err(format!(
+            "field {name:?} at offset {} runs past the point step {}",
+            f.offset, c.point_step
+        ));
     }
     Ok((f.offset as usize, f.datatype))
 }
@@ -70,7 +76,11 @@ fn read_f(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
     if dt == PointField::FLOAT64 {
         let mut a = [0u8; 8];
         a.copy_from_slice(&b[off..off + 8]);
-        (if big { f64::from_be_bytes(a) } else { f64::from_le_bytes(a) }) as f32
+        (if big {
+            f64::from_be_bytes(a)
+        } else {
+            f64::from_le_bytes(a)
+        }) as f32
     } else {
         let a = [b[off], b[off + 1], b[off + 2], b[off + 3]];
         if big {
@@ -91,9 +101,14 @@ pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>) -> Result<(), 
     }
     let row_bytes = width.checked_mul(step).ok_or("width x point_step overflows")?;
     if (c.row_step as usize) < row_bytes {
-        return Err(format!("row_step {} is less than width x point_step {row_bytes}", c.row_step));
+        return Err(format!(
+            "row_step {} is less than width x point_step {row_bytes}",
+            c.row_step
+        ));
     }
-    let need = (c.row_step as usize).checked_mul(c.height as usize).ok_or("row_step x height overflows")?;
+    let need = (c.row_step as usize)
+        .checked_mul(c.height as usize)
+        .ok_or("row_step x height overflows")?;
     if c.data.len() < need {
         return Err(format!("data has {} bytes, row_step x height is {need}", c.data.len()));
     }
@@ -125,7 +140,17 @@ pub fn depth_model(info: &CameraInfo<'_>) -> Result<(u32, u32, RangeModel), Stri
     if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite()) {
         return Err(format!("CameraInfo K has no valid intrinsics: {:?}", info.k));
     }
-    Ok((info.height, info.width, RangeModel::Pinhole { fx, fy, cx, cy, z_depth: true }))
+    Ok((
+        info.height,
+        info.width,
+        RangeModel::Pinhole {
+            fx,
+            fy,
+            cx,
+            cy,
+            z_depth: true,
+        },
+    ))
 }
 
 /// Writes a depth image (metres; NaN for no return) into `out` (`height x width`); returns the
@@ -142,7 +167,10 @@ pub fn depth_cells(img: &Image<'_>, out: &mut [f32]) -> Result<u64, String> {
     }
     let step = img.step as usize;
     if step < w * bpp || img.data.len() < step * h {
-        return Err(format!("step {step} / data {} too small for {w} x {h} x {bpp}", img.data.len()));
+        return Err(format!(
+            "step {step} / data {} too small for {w} x {h} x {bpp}",
+            img.data.len()
+        ));
     }
     let big = img.is_bigendian != 0;
     let mut valid = 0;
@@ -150,7 +178,11 @@ pub fn depth_cells(img: &Image<'_>, out: &mut [f32]) -> Result<u64, String> {
         let row = &img.data[i * step..][..w * bpp];
         for (j, px) in row.chunks_exact(bpp).enumerate() {
             let d = if bpp == 2 {
-                let v = if big { u16::from_be_bytes([px[0], px[1]]) } else { u16::from_le_bytes([px[0], px[1]]) };
+                let v = if big {
+                    u16::from_be_bytes([px[0], px[1]])
+                } else {
+                    u16::from_le_bytes([px[0], px[1]])
+                };
                 if v == 0 {
                     f32::NAN
                 } else {
@@ -158,7 +190,11 @@ pub fn depth_cells(img: &Image<'_>, out: &mut [f32]) -> Result<u64, String> {
                 }
             } else {
                 let a = [px[0], px[1], px[2], px[3]];
-                let v = if big { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) };
+                let v = if big {
+                    f32::from_be_bytes(a)
+                } else {
+                    f32::from_le_bytes(a)
+                };
                 if v.is_finite() && v > 0.0 {
                     v
                 } else {
@@ -193,7 +229,11 @@ pub fn image_pixels(img: &Image<'_>, format: PixelFormat, out: &mut [u8]) -> Res
     let row = w * bpp;
     let step = img.step as usize;
     if step < row || img.data.len() < step * h || out.len() < row * h {
-        return Err(format!("image {w} x {h} {}: step {step} / data {} too small", img.encoding, img.data.len()));
+        return Err(format!(
+            "image {w} x {h} {}: step {step} / data {} too small",
+            img.encoding,
+            img.data.len()
+        ));
     }
     for i in 0..h {
         let dst = &mut out[i * row..][..row];
@@ -210,7 +250,8 @@ pub fn image_pixels(img: &Image<'_>, format: PixelFormat, out: &mut [u8]) -> Res
 /// A ROS pose as a syncscan [`Pose`] (the quaternion normalized; a zero quaternion is an error).
 pub fn pose(p: &syncscan_rosbag::msg::Pose) -> Result<Pose, String> {
     let o = p.orientation;
-    Pose::from_translation_quaternion([p.position.x, p.position.y, p.position.z], [o.x, o.y, o.z, o.w]).map_err(|e| e.to_string())
+    Pose::from_translation_quaternion([p.position.x, p.position.y, p.position.z], [o.x, o.y, o.z, o.w])
+        .map_err(|e| e.to_string())
 }
 
 /// A ROS transform as a syncscan [`Pose`] (`parent_T_child`).
@@ -244,7 +285,8 @@ impl TfTree {
         for t in &m.transforms {
             if let Ok(p) = transform(&t.transform) {
                 let child = frame(&t.child_frame_id).to_string();
-                self.edges.insert(child.clone(), (frame(&t.header.frame_id).to_string(), p));
+                self.edges
+                    .insert(child.clone(), (frame(&t.header.frame_id).to_string(), p));
                 out.push(child);
             }
         }

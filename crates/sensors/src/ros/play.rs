@@ -156,13 +156,27 @@ pub struct StreamReport {
 
 #[derive(Clone, Debug)]
 enum Conv {
-    Scan { n: u32 },
+    Scan {
+        n: u32,
+    },
     Cloud,
-    Depth { w: u32, h: u32 },
-    Color { format: syncscan_core::PixelFormat, w: u32, h: u32 },
-    Velodyne { columns: u32 },
+    Depth {
+        w: u32,
+        h: u32,
+    },
+    Color {
+        format: syncscan_core::PixelFormat,
+        w: u32,
+        h: u32,
+    },
+    Velodyne {
+        columns: u32,
+    },
     Pose,
-    Tf { parent: String, child: String },
+    Tf {
+        parent: String,
+        child: String,
+    },
 }
 
 enum Out {
@@ -204,7 +218,13 @@ fn stream_name(topic: &str) -> String {
     let s: String = topic
         .trim_matches('/')
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     if s.is_empty() {
         "root".into()
@@ -252,7 +272,10 @@ impl<'b> Player<'b> {
             for (t, _) in &opts.topics {
                 if !conns.iter().any(|c| &c.topic == t) {
                     let known: Vec<&str> = conns.iter().map(|c| c.topic.as_str()).collect();
-                    return Err(PlayError::Config(format!("topic {t:?} is not in the bag (topics: {})", known.join(", "))));
+                    return Err(PlayError::Config(format!(
+                        "topic {t:?} is not in the bag (topics: {})",
+                        known.join(", ")
+                    )));
                 }
             }
             opts.topics.clone()
@@ -274,9 +297,10 @@ impl<'b> Player<'b> {
         let ty = |ci: usize| normalize_type(&conns[ci].msgtype);
         let camera_info_for = |topic: &str| -> Option<usize> {
             let ns = topic.rsplit_once('/').map_or("", |(a, _)| a);
-            conns
-                .iter()
-                .position(|c| normalize_type(&c.msgtype) == "sensor_msgs/msg/CameraInfo" && c.topic.rsplit_once('/').map_or("", |(a, _)| a) == ns)
+            conns.iter().position(|c| {
+                normalize_type(&c.msgtype) == "sensor_msgs/msg/CameraInfo"
+                    && c.topic.rsplit_once('/').map_or("", |(a, _)| a) == ns
+            })
         };
         let mut need = Vec::new();
         for (topic, _) in &wanted {
@@ -325,20 +349,32 @@ impl<'b> Player<'b> {
                 "sensor_msgs/msg/LaserScan" => match &first_msg {
                     Some(AnyMessage::LaserScan(s)) => {
                         let (nu, nv, model) = map::laser_scan_model(s);
-                        Ok((Conv::Scan { n: nv }, SensorKind::Range, SensorModel::Range { nu, nv, model }, 64 + 8 + 4 * nv as usize))
+                        Ok((
+                            Conv::Scan { n: nv },
+                            SensorKind::Range,
+                            SensorModel::Range { nu, nv, model },
+                            64 + 8 + 4 * nv as usize,
+                        ))
                     }
                     _ => Err("no decodable message".into()),
                 },
                 "sensor_msgs/msg/PointCloud2" => match &first_msg {
                     Some(AnyMessage::PointCloud2(c)) => {
                         let n = c.width as usize * c.height as usize;
-                        Ok((Conv::Cloud, SensorKind::Range, SensorModel::None, (64 + 32 + 12 * n) * 2 + 4096))
+                        Ok((
+                            Conv::Cloud,
+                            SensorKind::Range,
+                            SensorModel::None,
+                            (64 + 32 + 12 * n) * 2 + 4096,
+                        ))
                     }
                     _ => Err("no decodable message".into()),
                 },
                 "sensor_msgs/msg/Image" => match &first_msg {
                     Some(AnyMessage::Image(img)) if map::is_depth(&img.encoding) => {
-                        let cam = camera_info_for(&topic).and_then(|c| firsts.get(&c)).and_then(|m| bag.decode(m).ok().flatten());
+                        let cam = camera_info_for(&topic)
+                            .and_then(|c| firsts.get(&c))
+                            .and_then(|m| bag.decode(m).ok().flatten());
                         match cam {
                             Some(AnyMessage::CameraInfo(ci)) => match map::depth_model(&ci) {
                                 Ok((nu, nv, model)) if nu == img.height && nv == img.width => Ok((
@@ -347,7 +383,10 @@ impl<'b> Player<'b> {
                                     SensorModel::Range { nu, nv, model },
                                     64 + 8 + 4 * (nu * nv) as usize,
                                 )),
-                                Ok((nu, nv, _)) => Err(format!("CameraInfo is {nv} x {nu}, the depth image {} x {}", img.width, img.height)),
+                                Ok((nu, nv, _)) => Err(format!(
+                                    "CameraInfo is {nv} x {nu}, the depth image {} x {}",
+                                    img.width, img.height
+                                )),
                                 Err(e) => Err(e),
                             },
                             _ => Err("a depth image needs a CameraInfo topic in its namespace".into()),
@@ -364,7 +403,9 @@ impl<'b> Player<'b> {
                                 cx: 0.0,
                                 cy: 0.0,
                             });
-                            let cam = camera_info_for(&topic).and_then(|c| firsts.get(&c)).and_then(|m| bag.decode(m).ok().flatten());
+                            let cam = camera_info_for(&topic)
+                                .and_then(|c| firsts.get(&c))
+                                .and_then(|m| bag.decode(m).ok().flatten());
                             let model = match cam {
                                 Some(AnyMessage::CameraInfo(ci)) => SensorModel::Camera(syncscan_core::CameraModel {
                                     width: w,
@@ -383,7 +424,10 @@ impl<'b> Player<'b> {
                                 64 + 16 + (w * h) as usize * format.bytes_per_pixel(),
                             ))
                         }
-                        None => Err(format!("image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16, 16UC1, 32FC1)", img.encoding)),
+                        None => Err(format!(
+                            "image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16, 16UC1, 32FC1)",
+                            img.encoding
+                        )),
                     },
                     _ => Err("no decodable message".into()),
                 },
@@ -400,7 +444,9 @@ impl<'b> Player<'b> {
                         64 + 8 + 4 * 16 * c as usize,
                     ))
                 }
-                "geometry_msgs/msg/PoseStamped" | "nav_msgs/msg/Odometry" => Ok((Conv::Pose, SensorKind::Pose, SensorModel::None, 256)),
+                "geometry_msgs/msg/PoseStamped" | "nav_msgs/msg/Odometry" => {
+                    Ok((Conv::Pose, SensorKind::Pose, SensorModel::None, 256))
+                }
                 "tf2_msgs/msg/TFMessage" => match (&opts.parent, &opts.child) {
                     (Some(p), Some(c)) => Ok((
                         Conv::Tf {
@@ -443,7 +489,9 @@ impl<'b> Player<'b> {
             }
             if matches!(conv, Conv::Tf { .. }) {
                 for (i, c) in conns.iter().enumerate() {
-                    if (c.topic == "/tf_static" || c.topic == "/tf") && normalize_type(&c.msgtype) == "tf2_msgs/msg/TFMessage" {
+                    if (c.topic == "/tf_static" || c.topic == "/tf")
+                        && normalize_type(&c.msgtype) == "tf2_msgs/msg/TFMessage"
+                    {
                         player.tf_conns.push(i);
                     }
                 }
@@ -473,8 +521,15 @@ impl<'b> Player<'b> {
             });
         }
         if player.streams.is_empty() && !opts.topics.is_empty() {
-            let why: Vec<String> = player.skipped.iter().map(|s| format!("{}: {}", s.topic, s.note.clone().unwrap_or_default())).collect();
-            return Err(PlayError::Config(format!("no topic can be played ({})", why.join("; "))));
+            let why: Vec<String> = player
+                .skipped
+                .iter()
+                .map(|s| format!("{}: {}", s.topic, s.note.clone().unwrap_or_default()))
+                .collect();
+            return Err(PlayError::Config(format!(
+                "no topic can be played ({})",
+                why.join("; ")
+            )));
         }
         Ok(player)
     }
@@ -594,7 +649,10 @@ impl<'b> Player<'b> {
             }
             (Conv::Color { format, w, h }, AnyMessage::Image(img)) => {
                 if img.width != *w || img.height != *h || map::pixel_format(&img.encoding) != Some(*format) {
-                    return Err(format!("image {} x {} {} differs from the stream's first", img.width, img.height, img.encoding));
+                    return Err(format!(
+                        "image {} x {} {} differs from the stream's first",
+                        img.width, img.height, img.encoding
+                    ));
                 }
                 sb.resize((*w * *h) as usize * format.bytes_per_pixel(), 0);
                 map::image_pixels(img, *format, sb)?;
@@ -621,7 +679,9 @@ impl<'b> Player<'b> {
         }
         let enc = |buf: &mut [u8]| -> Result<usize, String> {
             let r = match &ready {
-                Ready::Range(nu, nv, cells) => encode_range_image_with(&meta, *nu, *nv, buf, |c| c.copy_from_slice(cells)),
+                Ready::Range(nu, nv, cells) => {
+                    encode_range_image_with(&meta, *nu, *nv, buf, |c| c.copy_from_slice(cells))
+                }
                 Ready::Points(p) => encode(
                     &Message::PointBatch(PointBatchView {
                         origin: [0.0; 3],
@@ -630,7 +690,11 @@ impl<'b> Player<'b> {
                     &meta,
                     buf,
                 ),
-                Ready::Image(w, h, f, px) => encode_image_with(&meta, *w, *h, *w * f.bytes_per_pixel() as u32, *f, buf, |d| d.copy_from_slice(px)),
+                Ready::Image(w, h, f, px) => {
+                    encode_image_with(&meta, *w, *h, *w * f.bytes_per_pixel() as u32, *f, buf, |d| {
+                        d.copy_from_slice(px)
+                    })
+                }
                 Ready::Pose(p) => encode(
                     &Message::Pose(PoseMsg {
                         quality: 1.0,
