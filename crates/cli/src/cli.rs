@@ -63,4 +63,7 @@ pub enum Command {
     /// One component of a pipeline as its own process (bridge, surface, explore, recognize,
     /// view); started by `syncscan run`.
     Node(crate::commands::node::Args),
+    /// A syncscan recording as a ROS 2 bag directory (metadata.yaml + MCAP, ros2msg / cdr):
+    /// point clouds, images, tf, poses, the mesh as markers. (Temporary name of `rosbag export`.)
+    RosbagExport(crate::commands::rosbag_export::Args),
 }

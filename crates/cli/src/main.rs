@@ -29,6 +29,7 @@ fn main() {
         cli::Command::Demo(a) => commands::demo::run(a),
         cli::Command::Run(a) => commands::run::run(a),
         cli::Command::Node(a) => commands::node::run(a),
+        cli::Command::RosbagExport(a) => commands::rosbag_export::run(&a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -99,6 +99,7 @@ struct RawApp {
 struct RawRecord {
     out: S<String>,
     topics: Option<S<Vec<S<String>>>>,
+    format: Option<S<String>>,
 }
 
 /// `[live]`.
@@ -312,6 +313,31 @@ pub struct App {
     pub restarts: u32,
 }
 
+/// What a run leaves of its recording (`[record] format`).
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub enum RecordFormat {
+    /// `"mcap"` (default): the syncscan MCAP recording (Foxglove schemas and wire channels).
+    #[default]
+    Mcap,
+    /// `"ros2"`: the MCAP recording and, exported from it at the end of the run, a rosbag2
+    /// directory `rosbag2/` in the output directory.
+    Ros2,
+}
+
+impl RecordFormat {
+    /// The names `[record] format` accepts.
+    pub const NAMES: &'static [&'static str] = &["mcap", "ros2"];
+
+    /// The format of a name.
+    pub fn from_name(s: &str) -> Option<RecordFormat> {
+        match s {
+            "mcap" => Some(RecordFormat::Mcap),
+            "ros2" => Some(RecordFormat::Ros2),
+            _ => None,
+        }
+    }
+}
+
 /// Recording.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RecordSpec {
@@ -319,6 +345,8 @@ pub struct RecordSpec {
     pub out: PathBuf,
     /// Streams recorded (default: every sensor).
     pub topics: Vec<String>,
+    /// What the run leaves of the recording.
+    pub format: RecordFormat,
 }
 
 /// A remote channel over Zenoh.
@@ -1053,9 +1081,24 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             if !r.out.get_ref().ends_with(".mcap") {
                 return Err(cx.err(r.out.span(), "record.out", "the recording is an .mcap file"));
             }
+            let format = match &r.format {
+                None => RecordFormat::Mcap,
+                Some(f) => RecordFormat::from_name(f.get_ref()).ok_or_else(|| {
+                    cx.err(
+                        f.span(),
+                        "record.format",
+                        format!(
+                            "unknown format {:?} (one of {})",
+                            f.get_ref(),
+                            RecordFormat::NAMES.join(", ")
+                        ),
+                    )
+                })?,
+            };
             Some(RecordSpec {
                 out: PathBuf::from(r.out.get_ref()),
                 topics,
+                format,
             })
         }
         None => None,

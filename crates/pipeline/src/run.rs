@@ -456,6 +456,45 @@ fn record_thread(
     nodes::write_json_atomic(stats, &doc).map_err(|e| e.to_string())
 }
 
+/// The rosbag2 directory a `[record] format = "ros2"` run leaves in its output directory.
+pub const ROSBAG2_DIR: &str = "rosbag2";
+
+/// Whether `dir` is a directory an export may replace: absent, empty, or a rosbag2 directory
+/// (it has a `metadata.yaml`).
+fn replaceable_bag_dir(dir: &Path) -> bool {
+    match std::fs::read_dir(dir) {
+        Err(_) => true,
+        Ok(mut d) => d.next().is_none() || dir.join("metadata.yaml").is_file(),
+    }
+}
+
+/// Exports the recording `recording` (and its split parts `NAME_1.mcap`, ... beside it) as the
+/// rosbag2 directory `out`, replacing an earlier bag there. Returns `out`, or why it failed.
+pub fn export_rosbag2(recording: &Path, out: &Path) -> Result<PathBuf, String> {
+    if !recording.is_file() {
+        return Err(format!("{}: the recording was not written", recording.display()));
+    }
+    if out.exists() {
+        if !replaceable_bag_dir(out) {
+            return Err(format!(
+                "{}: exists and is not a rosbag2 directory (no metadata.yaml); not replaced",
+                out.display()
+            ));
+        }
+        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    }
+    let parts = syncscan_rosbag::export::recording_parts(recording);
+    let options = syncscan_rosbag::export::ExportOptions::default();
+    let s = syncscan_rosbag::export::export(&parts, out, &options, &mut |_, _| {}).map_err(|e| e.to_string())?;
+    tracing::info!(
+        out = %out.display(),
+        messages = s.messages,
+        skipped = s.skipped,
+        "exported the recording as a ROS 2 bag"
+    );
+    Ok(out.to_path_buf())
+}
+
 /// Removes every Multi-Buffer of this run (`<prefix>.*`); returns how many.
 pub fn remove_segments(prefix: &str) -> usize {
     let Ok(topics) = syncscan_shm::admin::list_topics() else {
@@ -504,6 +543,11 @@ pub fn run(
     );
     for f in outputs {
         let _ = std::fs::remove_file(f);
+    }
+    // An earlier run's bag would be mistaken for this one's if this run's export fails.
+    let bag = files.dir.join(ROSBAG2_DIR);
+    if bag.join("metadata.yaml").is_file() {
+        let _ = std::fs::remove_dir_all(&bag);
     }
     // What ran, for the record; the bridge process reads the original file when there is one
     // (relative paths in it stay valid) and this copy otherwise (the built-in pipeline).

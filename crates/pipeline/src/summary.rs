@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{NodeKind, Pattern, Pipeline};
+use crate::config::{NodeKind, Pattern, Pipeline, RecordFormat};
 use crate::nodes::bridge::BridgeReport;
 use crate::nodes::{write_json_atomic, NodeReport};
 use crate::run::{model_path, RunFiles};
@@ -70,8 +70,12 @@ pub struct Summary {
     pub exits: BTreeMap<String, String>,
     /// Per application: its node-specific figures.
     pub apps: BTreeMap<String, serde_json::Value>,
-    /// Files written (model, recording, report, summary).
+    /// Files written (model, recording, rosbag2, report, summary).
     pub files: BTreeMap<String, PathBuf>,
+    /// Why the `[record] format = "ros2"` export of the recording failed (the run's other
+    /// outputs are still written).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rosbag2_error: Option<String>,
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
@@ -242,7 +246,16 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         }
     }
     if let Some(rec) = &p.record {
-        summary.files.insert("recording".into(), files.dir.join(&rec.out));
+        let recording = files.dir.join(&rec.out);
+        summary.files.insert("recording".into(), recording.clone());
+        if rec.format == RecordFormat::Ros2 {
+            match crate::run::export_rosbag2(&recording, &files.dir.join(crate::run::ROSBAG2_DIR)) {
+                Ok(dir) => {
+                    summary.files.insert("rosbag2".into(), dir);
+                }
+                Err(e) => summary.rosbag2_error = Some(e),
+            }
+        }
     }
     if let Some(a) = p.apps.iter().find(|a| a.node == NodeKind::Surface) {
         summary.files.insert("model".into(), model_path(p, files, &a.name));
@@ -428,6 +441,9 @@ pub fn table(s: &Summary) -> String {
     }
     for (k, f) in &s.files {
         out.push_str(&format!("{k}: {}\n", f.display()));
+    }
+    if let Some(e) = &s.rosbag2_error {
+        out.push_str(&format!("rosbag2 export failed: {e}\n"));
     }
     out
 }

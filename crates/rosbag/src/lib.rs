@@ -8,7 +8,10 @@
 //! count; [`Bag::messages`] iterates. Every error is a [`BagError`] naming the file and the
 //! record offset (ROS 1) or message (ROS 2); messages before a bad record are still returned,
 //! and nothing panics on a malformed file.
+//!
+//! [`export`] writes the other way: a syncscan MCAP recording as a rosbag2 directory.
 
+pub mod export;
 pub mod ros1;
 pub mod ros2;
 

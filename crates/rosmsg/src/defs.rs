@@ -77,10 +77,15 @@ pub const DEFINITIONS: &[(&str, &str)] = &[
     ("velodyne_msgs/msg/VelodyneScan", "std_msgs/Header header\nVelodynePacket[] packets\n"),
 ];
 
-/// The built-in `.msg` text of `type_name` (ROS 1 or ROS 2 spelling).
+/// The built-in `.msg` text of `type_name` (ROS 1 or ROS 2 spelling): [`DEFINITIONS`], then the
+/// visualization types of [`crate::viz::DEFINITIONS`].
 pub fn definition(type_name: &str) -> Option<&'static str> {
     let t = crate::normalize_type(type_name);
-    DEFINITIONS.iter().find(|(n, _)| *n == t).map(|(_, d)| *d)
+    DEFINITIONS
+        .iter()
+        .chain(crate::viz::DEFINITIONS)
+        .find(|(n, _)| *n == t)
+        .map(|(_, d)| *d)
 }
 
 /// The element type of a field.

@@ -5,6 +5,7 @@
 //! - [`codec`]: [`MsgReader`] / [`MsgWriter`], the two serializations behind one cursor.
 //! - [`msgs`]: the message structs, each a [`RosMessage`] (decode and encode in either
 //!   serialization; big byte arrays and strings borrowed from the payload).
+//! - [`viz`]: `visualization_msgs/Marker` (Jazzy) and the types it refers to, for exports.
 //! - [`defs`]: the `.msg` text of every supported type, a `.msg` parser, the concatenated
 //!   definition of MCAP `ros2msg` schemas and the RIHS01 hash of REP 2011.
 //! - [`AnyMessage`]: decode a payload by its type name (ROS 1 `sensor_msgs/LaserScan` and ROS 2
@@ -16,9 +17,11 @@
 pub mod codec;
 pub mod defs;
 pub mod msgs;
+pub mod viz;
 
 pub use codec::{Encoding, MsgReader, MsgWriter};
 pub use msgs::*;
+pub use viz::{ColorRgba, CompressedImage, Marker, MeshFile, UvCoordinate};
 
 /// Why a payload could not be decoded.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]

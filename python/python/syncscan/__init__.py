@@ -30,7 +30,8 @@ trajectory), :class:`Fuser` (range frames + poses from messages, entries or read
 :class:`FusedFrame` with world points), :func:`replay_tum` (``syncscan replay tum --json``).
 
 The command-line tool: :func:`run_cli`, :class:`Process`, :class:`Pipeline` (``syncscan run``)
-and :func:`demo` (``syncscan demo``) in :mod:`syncscan.cli`.
+and :func:`demo` (``syncscan demo``) in :mod:`syncscan.cli`; ROS bags: :func:`export` (a recording
+as a ROS 2 bag) and :func:`rosbag_play` (a bag into Multi-Buffers) in :mod:`syncscan.rosbag`.
 
 Every blocking wait releases the GIL. Errors derive from :class:`SyncscanError`, one class per
 Rust error enum.
@@ -77,6 +78,7 @@ from ._syncscan import (
     wait_for_segment,
 )
 from .cli import CliError, Pipeline, Process, demo, find_binary, run_cli
+from .rosbag import export, rosbag_play
 
 __all__ = [
     "MAX_READERS",
@@ -90,8 +92,10 @@ __all__ = [
     "RangeModel",
     "SensorInfo",
     "demo",
+    "export",
     "find_binary",
     "replay_tum",
+    "rosbag_play",
     "run_cli",
     "ClosedError",
     "ConfigError",

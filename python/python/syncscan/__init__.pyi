@@ -414,3 +414,5 @@ from .cli import Process as Process
 from .cli import demo as demo
 from .cli import find_binary as find_binary
 from .cli import run_cli as run_cli
+from .rosbag import export as export
+from .rosbag import rosbag_play as rosbag_play

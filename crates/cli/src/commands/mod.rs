@@ -14,6 +14,7 @@ pub mod recognize;
 pub mod record;
 pub mod replay;
 pub mod replay_mcap;
+pub mod rosbag_export;
 pub mod run;
 pub mod sim;
 pub mod sim_sensors;

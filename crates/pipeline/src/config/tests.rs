@@ -250,3 +250,16 @@ fn line_and_column_of_offsets() {
     assert_eq!(line_col("ab\ncd\n", 4), (2, 2));
     assert_eq!(line_col("ab", 99), (1, 3));
 }
+
+#[test]
+fn record_format_is_mcap_by_default_and_ros2_on_request() {
+    let p = parse(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\n")).unwrap();
+    assert_eq!(p.record.as_ref().unwrap().format, RecordFormat::Mcap);
+    let p = parse(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\nformat = \"ros2\"\n")).unwrap();
+    assert_eq!(p.record.as_ref().unwrap().format, RecordFormat::Ros2);
+    let text = format!("{SMALL}\n[record]\nout = \"r.mcap\"\nformat = \"bag\"\n");
+    let e = err(&text);
+    assert_eq!(e.field, "record.format", "{e}");
+    assert_eq!(e.line, line_of(&text, "format = \"bag\""), "{e}");
+    assert!(e.message.contains("\"bag\"") && e.message.contains("mcap, ros2"), "{e}");
+}
