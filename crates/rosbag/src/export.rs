@@ -235,14 +235,15 @@ fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
         .or_else(|| ch.topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
 }
 
-/// Reads `path` and calls `f` with every wire entry, then returns the file's `syncscan`
-/// metadata offset if it has one. The `mcap` crate can panic on some malformed inputs: the
-/// iteration runs under `catch_unwind` (panic message silenced) so a bad file is an error.
+/// Calls `f` with every wire entry of `data` (the file `path`), then returns the file's
+/// `syncscan` metadata offset if it has one. The `mcap` crate can panic on some malformed
+/// inputs: the iteration runs under `catch_unwind` (panic message silenced) so a bad file is
+/// an error.
 fn for_each_entry(
     path: &Path,
+    data: &[u8],
     f: &mut dyn FnMut(Entry<'_>) -> Result<(), ExportError>,
 ) -> Result<Option<i64>, ExportError> {
-    let data = std::fs::read(path).map_err(|e| io_err(path, e))?;
     let mcap_err = |e: mcap::McapError| ExportError::Mcap {
         path: path.to_path_buf(),
         detail: e.to_string(),
@@ -251,7 +252,7 @@ fn for_each_entry(
     std::panic::set_hook(Box::new(|_| {}));
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Option<i64>, ExportError> {
         let mut offset = None;
-        for rec in mcap::read::LinearReader::new(&data).map_err(mcap_err)? {
+        for rec in mcap::read::LinearReader::new(data).map_err(mcap_err)? {
             if let mcap::records::Record::Metadata(m) = rec.map_err(mcap_err)? {
                 if m.name == OFFSET_METADATA {
                     offset = m.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
@@ -259,7 +260,7 @@ fn for_each_entry(
             }
         }
         let mut topics: HashMap<u16, Option<String>> = HashMap::new();
-        for m in mcap::MessageStream::new(&data).map_err(mcap_err)? {
+        for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
             let m = m.map_err(mcap_err)?;
             let topic = topics.entry(m.channel.id).or_insert_with(|| wire_topic(&m.channel));
             if let Some(topic) = topic {
@@ -367,8 +368,8 @@ impl Qos {
 
     /// The profile list as rosbag2 format version 9 writes it, each line indented by `indent`.
     fn yaml(&self, indent: &str) -> String {
-        let inf = "\n";
-        let dur = |name: &str| format!("{indent}  {name}:\n{indent}    sec: 9223372036\n{indent}    nsec: 854775807{inf}");
+        // RMW_DURATION_INFINITE, as rosbag2 writes it.
+        let dur = |name: &str| format!("{indent}  {name}:\n{indent}    sec: 9223372036\n{indent}    nsec: 854775807\n");
         let mut s = String::new();
         let _ = writeln!(s, "{indent}- history: keep_last");
         let _ = writeln!(s, "{indent}  depth: {}", self.depth);
@@ -563,7 +564,7 @@ struct MeshIds {
 impl MeshIds {
     fn id(&mut self, key: [i32; 3]) -> i32 {
         if key.iter().all(|c| (-512..512).contains(c)) {
-            let [x, y, z] = key.map(|c| (c + 512) as i32);
+            let [x, y, z] = key.map(|c| c + 512);
             return (x << 20) | (y << 10) | z;
         }
         let n = self.far.len() as i32;
@@ -609,15 +610,20 @@ pub fn export(
     let mut total = 0u64;
     let mut min_offset: Option<i64> = None;
     let mut meta_offset: Option<i64> = None;
+    // A single file is read once for both passes.
+    let mut kept: Option<Vec<u8>> = None;
     for path in inputs {
-        let off = for_each_entry(path, &mut |e| {
+        let data = std::fs::read(path).map_err(|e| io_err(path, e))?;
+        let off = for_each_entry(path, &data, &mut |e| {
             total += 1;
             let (stream, _) = stream_of(e.topic);
-            if !scans.contains_key(stream) {
-                order.push(stream.to_string());
-                scans.insert(stream.to_string(), StreamScan::default());
-            }
-            let s = scans.get_mut(stream).unwrap_or_else(|| unreachable!("inserted above"));
+            let s = match scans.entry(stream.to_string()) {
+                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    order.push(stream.to_string());
+                    v.insert(StreamScan::default())
+                }
+            };
             let Ok(h) = wire::decode_header(e.data) else {
                 return Ok(());
             };
@@ -644,6 +650,9 @@ pub fn export(
         })?;
         if off.is_some() {
             meta_offset = off;
+        }
+        if inputs.len() == 1 {
+            kept = Some(data);
         }
     }
     if order.is_empty() {
@@ -776,7 +785,18 @@ pub fn export(
     let fields = xyz_fields();
     let mut done = 0u64;
     for path in inputs {
-        let r = for_each_entry(path, &mut |e| {
+        let data = match kept.take() {
+            Some(d) => d,
+            None => match std::fs::read(path) {
+                Ok(d) => d,
+                Err(e) => {
+                    drop(bag);
+                    let _ = std::fs::remove_file(&storage);
+                    return Err(io_err(path, e));
+                }
+            },
+        };
+        let r = for_each_entry(path, &data, &mut |e| {
             done += 1;
             if done % 256 == 0 {
                 progress(done, total);

@@ -15,7 +15,7 @@ use syncscan_core::{
 };
 use syncscan_rosbag::export::{self, ExportError, ExportOptions, TimeSource};
 use syncscan_rosbag::msg::{
-    AnyMessage, CameraInfo, Encoding, Image, Marker, PointCloud2, PoseStamped, RosMessage, TfMessage,
+    AnyMessage, CameraInfo, Encoding, Image, Marker, PoseStamped, RosMessage, TfMessage,
 };
 use syncscan_rosbag::{Bag, Format};
 
