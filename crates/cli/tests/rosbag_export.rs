@@ -48,14 +48,26 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
     let dir = std::env::temp_dir().join(format!("syncscan-cli-rosexport-{pid}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let modeller = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/modeller.toml")).unwrap();
-    let text = modeller.replace("out = \"recording.mcap\"", "out = \"recording.mcap\"\nformat = \"ros2\"");
+    let modeller =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/modeller.toml")).unwrap();
+    let text = modeller.replace(
+        "out = \"recording.mcap\"",
+        "out = \"recording.mcap\"\nformat = \"ros2\"",
+    );
     assert_ne!(text, modeller);
     let pipeline = dir.join("ros2.toml");
     std::fs::write(&pipeline, text).unwrap();
     let run_dir = dir.join("run");
     let out = Command::new(bin())
-        .args(["run", pipeline.to_str().unwrap(), "--out", run_dir.to_str().unwrap(), "--seconds", "3", "--json"])
+        .args([
+            "run",
+            pipeline.to_str().unwrap(),
+            "--out",
+            run_dir.to_str().unwrap(),
+            "--seconds",
+            "3",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -69,7 +81,12 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
     let recording = run_dir.join("recording.mcap");
     let bag_dir = dir.join("bag");
     let out = Command::new(bin())
-        .args(["rosbag-export", recording.to_str().unwrap(), bag_dir.to_str().unwrap(), "--json"])
+        .args([
+            "rosbag-export",
+            recording.to_str().unwrap(),
+            bag_dir.to_str().unwrap(),
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -81,7 +98,10 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
         .iter()
         .map(|t| {
             assert!(t["type"].as_str().unwrap().contains("/msg/"), "{t}");
-            (t["topic"].as_str().unwrap().to_string(), t["messages"].as_u64().unwrap())
+            (
+                t["topic"].as_str().unwrap().to_string(),
+                t["messages"].as_u64().unwrap(),
+            )
         })
         .collect();
     let skipped = doc["skipped"].as_u64().unwrap();
@@ -128,7 +148,15 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
             want.insert(format!("{}/camera_info", ros_topic(stream)), *n);
         }
     }
-    for t in ["/lsp", "/stereo", "/rgb/image", "/rgb/camera_info", "/tracker", "/tf", "/tf_static"] {
+    for t in [
+        "/lsp",
+        "/stereo",
+        "/rgb/image",
+        "/rgb/camera_info",
+        "/tracker",
+        "/tf",
+        "/tf_static",
+    ] {
         assert!(want.get(t).copied().unwrap_or(0) > 0, "{t} in {want:?}");
     }
     assert_eq!(doc_counts, want);
@@ -164,7 +192,9 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
                 .unwrap();
             let info = &infos[stream];
             assert_eq!(pc.header.frame_id, info.name.as_str());
-            let SensorModel::Range { nu, nv, model } = &info.model else { panic!("{stream}: no range model") };
+            let SensorModel::Range { nu, nv, model } = &info.model else {
+                panic!("{stream}: no range model")
+            };
             let view = syncscan_core::RangeImageView::new(*nu, *nv, data).unwrap();
             let mut want_pts = vec![[0.0f32; 3]; data.len()];
             let n = range::map_to_sensor(model, view, &mut want_pts).unwrap();
@@ -173,7 +203,11 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
             for (i, c) in pc.data.chunks_exact(12).enumerate() {
                 for (j, w) in want_pts[i].iter().enumerate() {
                     let g = f32::from_le_bytes([c[4 * j], c[4 * j + 1], c[4 * j + 2], c[4 * j + 3]]);
-                    assert!((g - w).abs() <= 1e-6 * (1.0 + w.abs()), "{} point {i}: {g} vs {w}", conn.topic);
+                    assert!(
+                        (g - w).abs() <= 1e-6 * (1.0 + w.abs()),
+                        "{} point {i}: {g} vs {w}",
+                        conn.topic
+                    );
                 }
             }
             clouds += 1;
@@ -188,6 +222,9 @@ fn a_ros2_run_and_the_export_command_give_the_recordings_entries() {
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("not empty") && err.contains(bag_dir.to_str().unwrap()), "{err}");
+    assert!(
+        err.contains("not empty") && err.contains(bag_dir.to_str().unwrap()),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

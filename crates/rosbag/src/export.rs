@@ -327,7 +327,10 @@ fn ros_names(streams: &[&str]) -> HashMap<String, String> {
             if part.starts_with(|c: char| c.is_ascii_digit()) {
                 name.push('_');
             }
-            name.extend(part.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }));
+            name.extend(
+                part.chars()
+                    .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
+            );
         }
         if name.is_empty() {
             name.push_str("/_");
@@ -377,7 +380,11 @@ impl Qos {
         let _ = writeln!(
             s,
             "{indent}  durability: {}",
-            if self.transient_local { "transient_local" } else { "volatile" }
+            if self.transient_local {
+                "transient_local"
+            } else {
+                "volatile"
+            }
         );
         s.push_str(&dur("deadline"));
         s.push_str(&dur("lifespan"));
@@ -431,9 +438,15 @@ impl BagWriter {
         }
         let (schema, hash) = self.schemas[msgtype].clone();
         let mut md = BTreeMap::new();
-        md.insert("offered_qos_profiles".to_string(), Qos::for_topic(topic).yaml("").trim_end().to_string());
+        md.insert(
+            "offered_qos_profiles".to_string(),
+            Qos::for_topic(topic).yaml("").trim_end().to_string(),
+        );
         md.insert("topic_type_hash".to_string(), hash);
-        let channel = self.w.add_channel(schema, topic, "cdr", &md).map_err(|e| self.werr(e))?;
+        let channel = self
+            .w
+            .add_channel(schema, topic, "cdr", &md)
+            .map_err(|e| self.werr(e))?;
         self.topics.push(OutTopic {
             topic: topic.to_string(),
             msgtype,
@@ -583,7 +596,13 @@ pub fn mesh_marker_id(key: [i32; 3]) -> Option<i32> {
 fn sanitize_file_stem(s: &str) -> String {
     let t: String = s
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     if t.is_empty() {
         "rosbag2".into()
@@ -636,7 +655,11 @@ pub fn export(
                         }
                     }
                 }
-                k @ (MsgType::RangeImage | MsgType::Pose | MsgType::Image | MsgType::PointBatch | MsgType::MeshChunk) => {
+                k @ (MsgType::RangeImage
+                | MsgType::Pose
+                | MsgType::Image
+                | MsgType::PointBatch
+                | MsgType::MeshChunk) => {
                     if !s.kinds.contains(&k) {
                         s.kinds.push(k);
                     }
@@ -657,7 +680,11 @@ pub fn export(
     }
     if order.is_empty() {
         return Err(ExportError::NotARecording {
-            paths: inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+            paths: inputs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
         });
     }
     let (time_offset_ns, time_source) = match meta_offset {
@@ -692,7 +719,11 @@ pub fn export(
                         available: if pose_streams.is_empty() {
                             "none".into()
                         } else {
-                            pose_streams.iter().map(|s| names[*s].trim_start_matches('/')).collect::<Vec<_>>().join(", ")
+                            pose_streams
+                                .iter()
+                                .map(|s| names[*s].trim_start_matches('/'))
+                                .collect::<Vec<_>>()
+                                .join(", ")
                         },
                     })
                 }
@@ -748,10 +779,12 @@ pub fn export(
         .profile("ros2")
         .library(concat!("syncscan-rosbag ", env!("CARGO_PKG_VERSION")));
     opts = opts.compression(options.compress.then_some(mcap::Compression::Zstd));
-    let w = opts.create(BufWriter::with_capacity(1 << 20, file)).map_err(|e| ExportError::Write {
-        path: storage.clone(),
-        detail: e.to_string(),
-    })?;
+    let w = opts
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(|e| ExportError::Write {
+            path: storage.clone(),
+            detail: e.to_string(),
+        })?;
     let mut bag = BagWriter {
         path: storage.clone(),
         w,
@@ -829,7 +862,11 @@ pub fn export(
                         infos.insert(stream.to_string(), info);
                         return Ok(());
                     }
-                    let name = if info.name.is_empty() { frame.clone() } else { info.name.clone() };
+                    let name = if info.name.is_empty() {
+                        frame.clone()
+                    } else {
+                        info.name.clone()
+                    };
                     statics.insert(name, info.local_t_sensor);
                     infos.insert(stream.to_string(), info);
                     let t = Time::from_nanos(e.log_time as i64);
@@ -896,7 +933,13 @@ pub fn export(
                         step: img.stride,
                         data: Cow::Borrowed(img.data),
                     };
-                    bag.write(topic, Image::TYPE, stream, e.log_time, &encode(&m, img.data.len() + 128))?;
+                    bag.write(
+                        topic,
+                        Image::TYPE,
+                        stream,
+                        e.log_time,
+                        &encode(&m, img.data.len() + 128),
+                    )?;
                     if let Some(SensorModel::Camera(c)) = infos.get(stream).map(|i| &i.model) {
                         let ci = CameraInfo {
                             header: header(stamp, &frame),
@@ -1084,10 +1127,17 @@ fn metadata_body(
     let _ = writeln!(s, "{ind}relative_file_paths:\n{ind}  - {file_name}");
     let _ = writeln!(s, "{ind}files:");
     let _ = writeln!(s, "{ind}  - path: {file_name}");
-    let _ = writeln!(s, "{ind}    starting_time:\n{ind}      nanoseconds_since_epoch: {start_ns}");
+    let _ = writeln!(
+        s,
+        "{ind}    starting_time:\n{ind}      nanoseconds_since_epoch: {start_ns}"
+    );
     let _ = writeln!(s, "{ind}    duration:\n{ind}      nanoseconds: {duration_ns}");
     let _ = writeln!(s, "{ind}    message_count: {messages}");
-    let _ = writeln!(s, "{ind}custom_data:\n{ind}  syncscan.exporter: syncscan-rosbag {}", env!("CARGO_PKG_VERSION"));
+    let _ = writeln!(
+        s,
+        "{ind}custom_data:\n{ind}  syncscan.exporter: syncscan-rosbag {}",
+        env!("CARGO_PKG_VERSION")
+    );
     let _ = writeln!(s, "{ind}ros_distro: jazzy");
     Ok(s)
 }

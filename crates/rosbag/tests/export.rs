@@ -10,13 +10,11 @@ use std::path::{Path, PathBuf};
 
 use syncscan_core::wire::{self, MeshChunkView, Message, Meta, PoseMsg, SyncPulse};
 use syncscan_core::{
-    range, CameraModel, ImageView, PixelFormat, PointBatchView, Pose, RangeImageView, RangeModel,
-    SensorInfo, SensorKind, SensorModel, Stamp, SyncKind,
+    range, CameraModel, ImageView, PixelFormat, PointBatchView, Pose, RangeImageView, RangeModel, SensorInfo,
+    SensorKind, SensorModel, Stamp, SyncKind,
 };
 use syncscan_rosbag::export::{self, ExportError, ExportOptions, TimeSource};
-use syncscan_rosbag::msg::{
-    AnyMessage, CameraInfo, Encoding, Image, Marker, PoseStamped, RosMessage, TfMessage,
-};
+use syncscan_rosbag::msg::{AnyMessage, CameraInfo, Encoding, Image, Marker, PoseStamped, RosMessage, TfMessage};
 use syncscan_rosbag::{Bag, Format};
 
 /// Unix ns of global time 0 in these recordings, plus the smallest arrival latency.
@@ -93,7 +91,12 @@ fn entries() -> Log {
     };
     let p = "rig-42.";
     let tracker = info(4, "tracker", SensorKind::Pose, Pose::identity(), SensorModel::None);
-    push(&format!("{p}tracker.info"), &Message::SensorInfo(Cow::Owned(tracker)), meta(4, 0, 0), 1_000);
+    push(
+        &format!("{p}tracker.info"),
+        &Message::SensorInfo(Cow::Owned(tracker)),
+        meta(4, 0, 0),
+        1_000,
+    );
     push(
         &format!("{p}tof.info"),
         &Message::SensorInfo(Cow::Owned(info(1, "tof", SensorKind::Range, mount(0.1), pinhole()))),
@@ -135,7 +138,13 @@ fn entries() -> Log {
             MIN_LATENCY + 500_000 * (k as u64 % 4),
         );
         let cells: Vec<f32> = (0..20)
-            .map(|c| if (c + k) % 7 == 0 { f32::NAN } else { 0.5 + 0.01 * c as f32 + 0.1 * k as f32 })
+            .map(|c| {
+                if (c + k) % 7 == 0 {
+                    f32::NAN
+                } else {
+                    0.5 + 0.01 * c as f32 + 0.1 * k as f32
+                }
+            })
             .collect();
         push(
             &format!("{p}tof"),
@@ -143,7 +152,9 @@ fn entries() -> Log {
             meta(1, k as u64, t),
             MIN_LATENCY + 3_000_000,
         );
-        let prof: Vec<f32> = (0..8).map(|c| if c == 3 { 0.0 } else { 1.0 + 0.05 * c as f32 }).collect();
+        let prof: Vec<f32> = (0..8)
+            .map(|c| if c == 3 { 0.0 } else { 1.0 + 0.05 * c as f32 })
+            .collect();
         push(
             &format!("{p}lsp"),
             &Message::RangeImage(RangeImageView::new(1, 8, &prof).unwrap()),
@@ -196,16 +207,34 @@ fn entries() -> Log {
         colors: &[[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]],
         triangles: &[[0, 1, 2], [1, 3, 2]],
     };
-    push(&format!("{p}surface.mesh"), &Message::MeshChunk(chunk), meta(8, 0, 60_000_000), MIN_LATENCY + 20_000_000);
-    let far = MeshChunkView { key: [900, 0, 0], ..chunk };
-    push(&format!("{p}surface.mesh"), &Message::MeshChunk(far), meta(8, 1, 61_000_000), MIN_LATENCY + 20_000_000);
+    push(
+        &format!("{p}surface.mesh"),
+        &Message::MeshChunk(chunk),
+        meta(8, 0, 60_000_000),
+        MIN_LATENCY + 20_000_000,
+    );
+    let far = MeshChunkView {
+        key: [900, 0, 0],
+        ..chunk
+    };
+    push(
+        &format!("{p}surface.mesh"),
+        &Message::MeshChunk(far),
+        meta(8, 1, 61_000_000),
+        MIN_LATENCY + 20_000_000,
+    );
     push(
         &format!("{p}surface.mesh"),
         &Message::MeshChunk(MeshChunkView::removal([1, -2, 3])),
         meta(8, 2, 70_000_000),
         MIN_LATENCY + 20_000_000,
     );
-    push(&format!("{p}notes"), &Message::Bytes(b"hello"), meta(5, 0, 80_000_000), MIN_LATENCY);
+    push(
+        &format!("{p}notes"),
+        &Message::Bytes(b"hello"),
+        meta(5, 0, 80_000_000),
+        MIN_LATENCY,
+    );
     log
 }
 
@@ -277,7 +306,12 @@ fn every_entry_kind_exports_and_reads_back() {
     let reasons: BTreeMap<&str, u64> = s.skipped_by_reason.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     assert_eq!(
         reasons,
-        BTreeMap::from([("bytes", 1), ("pose_not_valid", 3), ("pose_sensor_info", 1), ("sync_pulse", 10)])
+        BTreeMap::from([
+            ("bytes", 1),
+            ("pose_not_valid", 3),
+            ("pose_sensor_info", 1),
+            ("sync_pulse", 10)
+        ])
     );
     // Every entry is one message on its main topic or skipped.
     let main: u64 = s
@@ -296,7 +330,12 @@ fn every_entry_kind_exports_and_reads_back() {
     for c in bag.connections() {
         assert_eq!(c.encoding, Some(Encoding::Cdr), "{}", c.topic);
         assert!(c.definition.contains("MSG: std_msgs/Header") || c.topic == "/tf" || c.topic == "/tf_static");
-        assert_eq!(c.type_hash, syncscan_rosbag::msg::defs::rihs01(&c.msgtype).unwrap(), "{}", c.topic);
+        assert_eq!(
+            c.type_hash,
+            syncscan_rosbag::msg::defs::rihs01(&c.msgtype).unwrap(),
+            "{}",
+            c.topic
+        );
     }
 
     // The originals, by topic, for the value checks.
@@ -316,7 +355,10 @@ fn every_entry_kind_exports_and_reads_back() {
         *k += 1;
         if conn.msgtype == Marker::TYPE {
             let mk = Marker::decode(m.data.bytes(), Encoding::Cdr).unwrap();
-            assert_eq!((mk.ns.as_ref(), mk.marker_type, mk.header.frame_id.as_ref()), ("mesh", Marker::TRIANGLE_LIST, "world"));
+            assert_eq!(
+                (mk.ns.as_ref(), mk.marker_type, mk.header.frame_id.as_ref()),
+                ("mesh", Marker::TRIANGLE_LIST, "world")
+            );
             match idx {
                 0 => {
                     assert_eq!(mk.action, Marker::ADD);
@@ -340,7 +382,10 @@ fn every_entry_kind_exports_and_reads_back() {
             }
             continue;
         }
-        let decoded = bag.decode(&m).unwrap().unwrap_or_else(|| panic!("{} does not decode", conn.topic));
+        let decoded = bag
+            .decode(&m)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{} does not decode", conn.topic));
         match (conn.topic.as_str(), decoded) {
             (t @ ("/tof" | "/lsp"), AnyMessage::PointCloud2(pc)) => {
                 let name = &t[1..];
@@ -372,7 +417,9 @@ fn every_entry_kind_exports_and_reads_back() {
                         })
                         .collect()
                 } else {
-                    let SensorModel::Range { model, .. } = pinhole() else { panic!() };
+                    let SensorModel::Range { model, .. } = pinhole() else {
+                        panic!()
+                    };
                     let mut out = vec![[0.0f32; 3]; view.data().len()];
                     let n = range::map_to_sensor(&model, view, &mut out).unwrap();
                     out.truncate(n);
@@ -398,7 +445,10 @@ fn every_entry_kind_exports_and_reads_back() {
             ("/tf", AnyMessage::TfMessage(tf)) => {
                 assert_eq!(tf.transforms.len(), 1);
                 let t = &tf.transforms[0];
-                assert_eq!((t.header.frame_id.as_ref(), t.child_frame_id.as_ref()), ("world", "tracker"));
+                assert_eq!(
+                    (t.header.frame_id.as_ref(), t.child_frame_id.as_ref()),
+                    ("world", "tracker")
+                );
                 // Valid poses are k = 0, 1, 3, 4, 6, 7, 9: x = 0.01 k.
                 let k = [0, 1, 3, 4, 6, 7, 9][idx];
                 assert!((t.transform.translation.x - 0.01 * k as f64).abs() < 1e-12);
@@ -427,7 +477,10 @@ fn every_entry_kind_exports_and_reads_back() {
             }
             ("/cam/image", AnyMessage::Image(img)) => {
                 let _: &Image = &img;
-                assert_eq!((img.width, img.height, img.step, img.encoding.as_ref()), (4, 2, 12, "rgb8"));
+                assert_eq!(
+                    (img.width, img.height, img.step, img.encoding.as_ref()),
+                    (4, 2, 12, "rgb8")
+                );
                 assert_eq!(img.data[1], 10 + 2 * idx as u8);
                 assert_eq!(img.header.frame_id, "cam");
             }
@@ -439,7 +492,10 @@ fn every_entry_kind_exports_and_reads_back() {
             (t, other) => panic!("{t}: unexpected {}", other.type_name()),
         }
     }
-    assert_eq!(seen.into_iter().map(|(t, n)| (t, n as u64)).collect::<BTreeMap<_, _>>(), expected_counts());
+    assert_eq!(
+        seen.into_iter().map(|(t, n)| (t, n as u64)).collect::<BTreeMap<_, _>>(),
+        expected_counts()
+    );
 
     // metadata.yaml parses and agrees.
     let text = std::fs::read_to_string(out.join("metadata.yaml")).unwrap();
@@ -454,7 +510,11 @@ fn every_entry_kind_exports_and_reads_back() {
         let qos = &t["topic_metadata"]["offered_qos_profiles"][0];
         let durability = qos["durability"].as_str().unwrap();
         assert_eq!(durability == "transient_local", name == "/tf_static", "{name}");
-        assert_eq!(t["message_count"].as_u64(), expected_counts().get(name).copied(), "{name}");
+        assert_eq!(
+            t["message_count"].as_u64(),
+            expected_counts().get(name).copied(),
+            "{name}"
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -510,7 +570,13 @@ fn offsets_options_and_bad_inputs() {
     let e = export::export(&[], &dir.join("c"), &ExportOptions::default(), &mut |_, _| {}).unwrap_err();
     assert!(matches!(e, ExportError::NoInput), "{e}");
     let missing = dir.join("nope.mcap");
-    let e = export::export(&[missing.clone()], &dir.join("c"), &ExportOptions::default(), &mut |_, _| {}).unwrap_err();
+    let e = export::export(
+        &[missing.clone()],
+        &dir.join("c"),
+        &ExportOptions::default(),
+        &mut |_, _| {},
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("nope.mcap"), "{e}");
     let junk = dir.join("junk.mcap");
     std::fs::write(&junk, b"this is not an MCAP file at all").unwrap();
@@ -520,7 +586,12 @@ fn offsets_options_and_bad_inputs() {
     for cut in [bytes.len() / 3, bytes.len() / 2, bytes.len() - 9] {
         let t = dir.join(format!("cut{cut}.mcap"));
         std::fs::write(&t, &bytes[..cut]).unwrap();
-        let r = export::export(&[t], &dir.join(format!("cut{cut}")), &ExportOptions::default(), &mut |_, _| {});
+        let r = export::export(
+            &[t],
+            &dir.join(format!("cut{cut}")),
+            &ExportOptions::default(),
+            &mut |_, _| {},
+        );
         let e = r.unwrap_err();
         assert!(e.to_string().contains(&format!("cut{cut}.mcap")), "{e}");
     }
@@ -571,12 +642,21 @@ fn a_wall_clock_offset_in_the_metadata_is_used() {
     }
     let out = dir.join("bag");
     let s = export::export(&[path], &out, &ExportOptions::default(), &mut |_, _| {}).unwrap();
-    assert_eq!((s.time_source, s.time_offset_ns), (TimeSource::Metadata, 1_700_000_000_000_000_000));
+    assert_eq!(
+        (s.time_source, s.time_offset_ns),
+        (TimeSource::Metadata, 1_700_000_000_000_000_000)
+    );
     // No sensor infos: the pose stream's frame is its ROS name, sensors hang off it.
     assert_eq!(s.sensor_parent_frame, "tracker");
     let bag = Bag::open(&out).unwrap();
-    let m = bag.messages().find(|m| bag.connections()[m.as_ref().unwrap().conn].topic == "/tracker").unwrap().unwrap();
-    let Some(AnyMessage::PoseStamped(ps)) = bag.decode(&m).unwrap() else { panic!() };
+    let m = bag
+        .messages()
+        .find(|m| bag.connections()[m.as_ref().unwrap().conn].topic == "/tracker")
+        .unwrap()
+        .unwrap();
+    let Some(AnyMessage::PoseStamped(ps)) = bag.decode(&m).unwrap() else {
+        panic!()
+    };
     assert_eq!(ps.header.stamp.as_nanos(), 1_700_000_000_000_001_000);
     assert_eq!(m.log_time, 5_000_000_000);
     std::fs::remove_dir_all(&dir).unwrap();

@@ -109,7 +109,10 @@ pub struct UvCoordinate {
 impl<'a> RosMessage<'a> for UvCoordinate {
     const TYPE: &'static str = "visualization_msgs/msg/UVCoordinate";
     fn read(r: &mut MsgReader<'a>) -> Result<Self, DecodeError> {
-        Ok(UvCoordinate { u: r.f32()?, v: r.f32()? })
+        Ok(UvCoordinate {
+            u: r.f32()?,
+            v: r.f32()?,
+        })
     }
     fn write(&self, w: &mut MsgWriter) {
         w.f32(self.u);

@@ -4,9 +4,7 @@
 
 use std::borrow::Cow;
 
-use syncscan_rosmsg::{
-    defs, ColorRgba, Encoding, Header, Marker, Point, Pose, Quaternion, RosMessage, Time, Vector3,
-};
+use syncscan_rosmsg::{defs, ColorRgba, Encoding, Header, Marker, Point, Pose, Quaternion, RosMessage, Time, Vector3};
 
 fn reference() -> serde_json::Value {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/viz_rosbags.json")).unwrap();

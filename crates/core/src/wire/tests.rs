@@ -422,7 +422,10 @@ fn mesh_chunk_validation_names_what_is_wrong() {
     let good = chunk_bytes();
     let (_, m) = decode(good.as_slice()).unwrap();
     let Message::MeshChunk(c) = m else { panic!("{m:?}") };
-    assert_eq!((c.key, c.triangles, c.is_removal()), ([3, -4, 5], &[[0, 1, 2]][..], false));
+    assert_eq!(
+        (c.key, c.triangles, c.is_removal()),
+        ([3, -4, 5], &[[0, 1, 2]][..], false)
+    );
 
     // A chunk at absurd coordinates.
     let mut b = good.clone();
@@ -433,7 +436,10 @@ fn mesh_chunk_validation_names_what_is_wrong() {
     // A vertex count past the end of the payload.
     let mut b = good.clone();
     poke(&mut b, 16, 1000);
-    assert!(matches!(decode(b.as_slice()), Err(DecodeError::PayloadLength { msg: "mesh_chunk", .. })));
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::PayloadLength { msg: "mesh_chunk", .. })
+    ));
     let mut b = good.clone();
     poke(&mut b, 20, u32::MAX);
     assert!(matches!(decode(b.as_slice()), Err(DecodeError::BadField { .. })));
@@ -447,7 +453,13 @@ fn mesh_chunk_validation_names_what_is_wrong() {
     // Unknown flags, a non-finite position.
     let mut b = good.clone();
     poke(&mut b, 12, 2);
-    assert!(matches!(decode(b.as_slice()), Err(DecodeError::BadField { what: "mesh chunk flags", .. })));
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::BadField {
+            what: "mesh chunk flags",
+            ..
+        })
+    ));
     let mut b = good.clone();
     poke(&mut b, 24 + 3 * 8, f32::NAN.to_bits());
     assert!(decode(b.as_slice()).unwrap_err().to_string().contains("not finite"));
@@ -470,7 +482,11 @@ fn mesh_chunk_validation_names_what_is_wrong() {
     assert!(encode_to_buf(&Message::MeshChunk(bad), &meta(SyncKind::Unsynced)).is_err());
     let far = MeshChunkView::removal([0, i32::MIN, 0]);
     assert!(encode_to_buf(&Message::MeshChunk(far), &meta(SyncKind::Unsynced)).is_err());
-    let gone = encode_to_buf(&Message::MeshChunk(MeshChunkView::removal([1, 2, 3])), &meta(SyncKind::Unsynced)).unwrap();
+    let gone = encode_to_buf(
+        &Message::MeshChunk(MeshChunkView::removal([1, 2, 3])),
+        &meta(SyncKind::Unsynced),
+    )
+    .unwrap();
     assert_eq!(gone.as_slice().len(), HEADER_LEN + 24);
     assert!(matches!(decode(gone.as_slice()), Ok((_, Message::MeshChunk(c))) if c.is_removal() && c.key == [1, 2, 3]));
 }
