@@ -647,12 +647,10 @@ pub fn export(
                 return Ok(());
             };
             match h.msg_type {
-                MsgType::SensorInfo => {
-                    if s.first_info.is_none() {
-                        let buf = AlignedBuf::from_bytes(e.data);
-                        if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
-                            s.first_info = Some(info.into_owned());
-                        }
+                MsgType::SensorInfo if s.first_info.is_none() => {
+                    let buf = AlignedBuf::from_bytes(e.data);
+                    if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
+                        s.first_info = Some(info.into_owned());
                     }
                 }
                 k @ (MsgType::RangeImage
