@@ -571,7 +571,7 @@ fn offsets_options_and_bad_inputs() {
     assert!(matches!(e, ExportError::NoInput), "{e}");
     let missing = dir.join("nope.mcap");
     let e = export::export(
-        &[missing.clone()],
+        std::slice::from_ref(&missing),
         &dir.join("c"),
         &ExportOptions::default(),
         &mut |_, _| {},
