@@ -13,7 +13,15 @@ use syncscan_sensors::bridge::{ProtocolBridge, RunConfig, SinkConfig};
 use syncscan_sensors::sim::Pace;
 
 /// The registry drivers this command runs (the simulated ones need `sim sensors`).
-const REAL: &[&str] = &["natnet", "ouster", "velodyne", "vlp16", "dtrack", "sick_lms", "sick_cola"];
+const REAL: &[&str] = &[
+    "natnet",
+    "ouster",
+    "velodyne",
+    "vlp16",
+    "dtrack",
+    "sick_lms",
+    "sick_cola",
+];
 
 /// Arguments of `syncscan drive`.
 #[derive(Debug, clap::Args)]

@@ -17,6 +17,7 @@ pub mod record;
 pub mod replay;
 pub mod replay_mcap;
 pub mod rosbag;
+pub mod rosbag_export;
 pub mod run;
 pub mod sim;
 pub mod sim_sensors;

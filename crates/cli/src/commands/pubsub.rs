@@ -196,6 +196,7 @@ pub fn run_echo(a: EchoArgs) -> anyhow::Result<()> {
                 wait,
                 spill_limit: a.spill_limit.unwrap_or(FifoOptions::default().spill_limit),
                 spill: a.spill_limit != Some(0),
+                ..Default::default()
             },
         )?),
         Pattern::Latest => AnyReader::Latest(LatestReader::open(

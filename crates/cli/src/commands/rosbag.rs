@@ -35,6 +35,9 @@ mono8 / mono16 Image -> image; VelodyneScan -> 16 x columns range image; PoseSta
 Odometry, TFMessage (--parent/--child, chains composed) -> poses. Imu and NavSatFix have no
 wire entry and are listed as skipped, as are unknown types.")]
     Play(PlayArgs),
+    /// A syncscan recording as a ROS 2 bag directory (metadata.yaml + MCAP, ros2msg / cdr):
+    /// point clouds, images, tf, poses, the mesh as markers.
+    Export(crate::commands::rosbag_export::Args),
 }
 
 /// Arguments of `rosbag info`.
@@ -106,6 +109,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Cmd::Info(a) => info(a),
         Cmd::Dump(a) => dump(a),
         Cmd::Play(a) => play(a),
+        Cmd::Export(a) => crate::commands::rosbag_export::run(&a),
     }
 }
 

@@ -266,3 +266,16 @@ fn buffers_trust_uids_are_parsed_and_checked() {
     let text = format!("{SMALL}\n[buffers]\ntrust_uids = [1, 2, 3, 4, 5, 6, 7, 8, 9]\n");
     assert_eq!(err(&text).field, "buffers.trust_uids");
 }
+
+#[test]
+fn record_format_is_mcap_by_default_and_ros2_on_request() {
+    let p = parse(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\n")).unwrap();
+    assert_eq!(p.record.as_ref().unwrap().format, RecordFormat::Mcap);
+    let p = parse(&format!("{SMALL}\n[record]\nout = \"r.mcap\"\nformat = \"ros2\"\n")).unwrap();
+    assert_eq!(p.record.as_ref().unwrap().format, RecordFormat::Ros2);
+    let text = format!("{SMALL}\n[record]\nout = \"r.mcap\"\nformat = \"bag\"\n");
+    let e = err(&text);
+    assert_eq!(e.field, "record.format", "{e}");
+    assert_eq!(e.line, line_of(&text, "format = \"bag\""), "{e}");
+    assert!(e.message.contains("\"bag\"") && e.message.contains("mcap, ros2"), "{e}");
+}

@@ -21,7 +21,7 @@ use syncscan_rosbag::msg::{CameraInfo, Image, LaserScan, PointCloud2, PointField
 
 // The Velodyne decoder behind VelodyneScan packets: one line to swap for another decoder with
 // the same `Packet` API.
-use crate::decode::vlp16 as velodyne;
+use crate::decode::velodyne;
 
 /// The `1 x N` polar model of a scan: `(nu, nv, model)`.
 pub fn laser_scan_model(s: &LaserScan<'_>) -> (u32, u32, RangeModel) {
@@ -312,46 +312,59 @@ impl TfTree {
     }
 }
 
+/// Lasers of the models `VelodyneScan` play bins (VLP-16, Puck LITE, Puck Hi-Res).
+const VELODYNE_LASERS: usize = 16;
+
 /// Bins the packets of a `VelodyneScan` into a `16 x columns` image (row = laser id, column =
-/// azimuth bin `[j, j + 1) * 360 / columns` degrees; the last firing of a bin wins), like the
-/// `vlp16` driver; returns the valid cells. A bad packet is an error naming it.
+/// azimuth bin `[j, j + 1) * 360 / columns` degrees; the last firing of a bin wins; in dual
+/// mode the strongest return), decoded by [`velodyne::VelodyneDecoder`]'s packet reader with the
+/// model of each packet's product byte (VLP-16 when the byte names none); returns the valid
+/// cells. A bad packet, or one of a 32-laser model, is an error naming it.
 pub fn velodyne_cells(scan: &VelodyneScan<'_>, columns: u32, out: &mut [f32]) -> Result<u64, String> {
     let n = columns as usize;
-    if out.len() != velodyne::LASERS * n {
+    if out.len() != VELODYNE_LASERS * n {
         return Err(format!("stream is {} cells, 16 x {n} expected", out.len()));
     }
     out.fill(f32::NAN);
+    let mut geom: Option<velodyne::Geometry> = None;
     for (k, pkt) in scan.packets.iter().enumerate() {
-        let p = velodyne::Packet::parse(&pkt.data).map_err(|e| format!("packet {k}: {e}"))?;
-        for (f, az) in p.firing_azimuths_deg().iter().enumerate() {
-            let az = az.rem_euclid(360.0);
-            let j = ((az / 360.0 * n as f64) as usize).min(n - 1);
-            let (block, half) = (f / 2, f % 2);
-            for laser in 0..velodyne::LASERS {
-                let (dist, _) = p.channel(block, half * velodyne::LASERS + laser);
-                if dist != 0 {
-                    out[laser * n + j] = (f64::from(dist) * velodyne::DISTANCE_UNIT_M) as f32;
-                }
-            }
+        let p = velodyne::DataPacket::parse(&pkt.data).map_err(|e| format!("packet {k}: {e}"))?;
+        let model = velodyne::Model::from_product_id(p.product_id()).unwrap_or(velodyne::Model::Vlp16);
+        if model.lasers() != VELODYNE_LASERS {
+            return Err(format!(
+                "packet {k}: a {model} has {} lasers; VelodyneScan play bins 16-laser models",
+                model.lasers()
+            ));
         }
+        if geom.as_ref().map(velodyne::Geometry::model) != Some(model) {
+            geom = Some(velodyne::Geometry::new(model));
+        }
+        let Some(g) = geom.as_ref() else { continue };
+        p.for_each_return(g, |r| {
+            if r.kind == velodyne::ReturnKind::Last {
+                return;
+            }
+            let az = f64::from(r.azimuth) / 100.0;
+            let j = ((az / 360.0 * n as f64) as usize).min(n - 1);
+            out[usize::from(r.laser) * n + j] = g.range_m(r.distance);
+        });
     }
     Ok(out.iter().filter(|d| !d.is_nan()).count() as u64)
 }
 
-/// The `16 x columns` ray table of [`velodyne_cells`] (bin centres, Velodyne frame).
+/// The `16 x columns` ray table of [`velodyne_cells`] (bin centres, VLP-16 geometry, ROS axes:
+/// x forward, y left, z up).
 pub fn velodyne_model(columns: u32) -> RangeModel {
     let n = columns as usize;
-    let mut dirs = Vec::with_capacity(velodyne::LASERS * n);
-    for elev in velodyne::LASER_ELEVATION_DEG {
-        let (sw, cw) = elev.to_radians().sin_cos();
+    let geom = velodyne::Geometry::new(velodyne::Model::Vlp16);
+    let mut dirs = Vec::with_capacity(VELODYNE_LASERS * n);
+    for laser in 0..VELODYNE_LASERS {
         for j in 0..n {
-            let az = (j as f64 + 0.5) * 360.0 / n as f64;
-            let (sa, ca) = az.to_radians().sin_cos();
-            dirs.push([(cw * sa) as f32, (cw * ca) as f32, sw as f32]);
+            dirs.push(geom.direction(laser, (j as f64 + 0.5) * 360.0 / n as f64));
         }
     }
     RangeModel::RayTable(syncscan_core::RayTable {
-        origins: vec![[0.0; 3]; velodyne::LASERS * n],
+        origins: vec![[0.0; 3]; VELODYNE_LASERS * n],
         dirs,
         z_depth: false,
     })
