@@ -59,6 +59,7 @@
 #![deny(missing_docs)]
 
 pub mod capture;
+pub mod check;
 pub mod convert;
 mod error;
 mod live;

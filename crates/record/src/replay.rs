@@ -174,6 +174,11 @@ impl Replayer {
             path: path.clone(),
             source,
         };
+        // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
+        crate::check::check_chunk_sizes(data).map_err(|e| ReplayError::Corrupt {
+            path: path.clone(),
+            detail: e.detail,
+        })?;
         // The `mcap` crate can panic on some truncated inputs: check the whole file once under
         // `catch_unwind` (with the panic message silenced) so a bad file is an error, not a
         // crash. `run` then reads the same, already checked, bytes.

@@ -123,12 +123,18 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
         let path = path.to_owned();
         move |source| RecoverError::Io { path, source }
     };
-    let data = std::fs::read(input).map_err(io(input))?;
+    let mut data = std::fs::read(input).map_err(io(input))?;
     if !data.starts_with(mcap::MAGIC) {
         return Err(RecoverError::NotMcap {
             path: input.to_owned(),
             detail: "no MCAP magic at the start".into(),
         });
+    }
+    // A chunk claiming an absurd size would abort the reader's allocation: what comes from it
+    // on is as torn as a cut file.
+    if let Err(bad) = crate::check::check_chunk_sizes(&data) {
+        tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
+        data.truncate(bad.offset);
     }
     let tmp = output.with_file_name(format!(
         ".{}.recover-{}",

@@ -248,6 +248,11 @@ fn for_each_entry(
         path: path.to_path_buf(),
         detail: e.to_string(),
     };
+    // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
+    syncscan_record::check::check_chunk_sizes(data).map_err(|bad| ExportError::Mcap {
+        path: path.to_path_buf(),
+        detail: bad.detail,
+    })?;
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Option<i64>, ExportError> {

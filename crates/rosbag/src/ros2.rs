@@ -485,6 +485,14 @@ fn mcap_messages(
 ) -> Result<Vec<(i64, u16, McapData)>, BagError> {
     let base = buf.as_ptr() as usize;
     let mut out = Vec::new();
+    // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
+    if let Err(bad) = syncscan_record::check::check_chunk_sizes(buf) {
+        return Err(BagError::BadRecord {
+            path: path.to_owned(),
+            offset: bad.offset as u64,
+            detail: bad.detail,
+        });
+    }
     for m in mcap::MessageStream::new(buf).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
         let ch = &m.channel;
