@@ -56,6 +56,13 @@ fn small_params(driver: &str) -> serde_json::Value {
             "capture": concat!(env!("CARGO_MANIFEST_DIR"), "/testdata/sick/measured_values_cm.bin"),
             "values": 5,
         }),
+        "sick_cola" => serde_json::json!({
+            "capture": concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../tests/data/sick/20210302_lms111.pcapng.json.device_to_host.cola_b.bin"
+            ),
+            "replay": "fast",
+        }),
         _ => serde_json::Value::Null,
     }
 }
