@@ -11,6 +11,7 @@
 //! - [`supervisor`]: child processes (or threads), restarts with backoff, ordered shutdown,
 //!   a status file.
 //! - [`run`]: a pipeline's components, a whole run and its clean-up (no stale segments);
+//!   [`files`]: the paths of a run's files (stats, logs, model) and the rosbag2 export;
 //!   [`summary`]: the per-stream table, `summary.json` and the HTML report.
 //!
 //! Every process of a run shares one global clock: global time 0 is a `CLOCK_MONOTONIC`
@@ -18,6 +19,7 @@
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
 
 pub mod config;
+pub mod files;
 pub mod nodes;
 pub mod run;
 pub mod summary;

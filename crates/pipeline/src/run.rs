@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::config::{NodeKind, Pattern, Pipeline, SensorKind, Source};
+pub use crate::files::{export_rosbag2, model_path, RunFiles, ROSBAG2_DIR};
 use crate::nodes::{self, GlobalClock, NodeCtx};
 use crate::summary::{self, Summary};
 use crate::supervisor::{ComponentSpec, Launch, RunOutcome, Stage, Status, Supervisor, SupervisorOptions, ThreadBody};
@@ -77,48 +78,6 @@ pub enum RunError {
 /// Restarts of the bridge and of the recorder allowed within a minute (see
 /// [`crate::supervisor::RESTART_WINDOW`]): they are what every stream depends on.
 pub const SOURCE_RESTARTS: u32 = 10;
-
-/// Paths of a run's files.
-#[derive(Clone, Debug)]
-pub struct RunFiles {
-    /// The output directory.
-    pub dir: PathBuf,
-}
-
-impl RunFiles {
-    /// The stats file of component `name`.
-    pub fn stats(&self, name: &str) -> PathBuf {
-        self.dir.join("stats").join(format!("{name}.json"))
-    }
-    /// The log file of component `name`.
-    pub fn log(&self, name: &str) -> PathBuf {
-        self.dir.join("logs").join(format!("{name}.log"))
-    }
-    /// The supervisor's status file.
-    pub fn status(&self) -> PathBuf {
-        self.dir.join("status.json")
-    }
-    /// The pipeline file that ran.
-    pub fn pipeline(&self) -> PathBuf {
-        self.dir.join("pipeline.toml")
-    }
-}
-
-/// The model file of surface app `name` (the first one writes the pipeline's model).
-pub fn model_path(p: &Pipeline, files: &RunFiles, name: &str) -> PathBuf {
-    let first = p
-        .apps
-        .iter()
-        .find(|a| a.node == NodeKind::Surface)
-        .map(|a| a.name.as_str());
-    if first == Some(name) {
-        files
-            .dir
-            .join(p.report_model.clone().unwrap_or_else(|| PathBuf::from("model.ply")))
-    } else {
-        files.dir.join(format!("{name}.ply"))
-    }
-}
 
 fn os(v: &[String]) -> Vec<OsString> {
     v.iter().map(OsString::from).collect()
@@ -522,45 +481,6 @@ pub fn remove_stale_segments() -> Vec<String> {
         );
     }
     removed
-}
-
-/// The rosbag2 directory a `[record] format = "ros2"` run leaves in its output directory.
-pub const ROSBAG2_DIR: &str = "rosbag2";
-
-/// Whether `dir` is a directory an export may replace: absent, empty, or a rosbag2 directory
-/// (it has a `metadata.yaml`).
-fn replaceable_bag_dir(dir: &Path) -> bool {
-    match std::fs::read_dir(dir) {
-        Err(_) => true,
-        Ok(mut d) => d.next().is_none() || dir.join("metadata.yaml").is_file(),
-    }
-}
-
-/// Exports the recording `recording` (and its split parts `NAME_1.mcap`, ... beside it) as the
-/// rosbag2 directory `out`, replacing an earlier bag there. Returns `out`, or why it failed.
-pub fn export_rosbag2(recording: &Path, out: &Path) -> Result<PathBuf, String> {
-    if !recording.is_file() {
-        return Err(format!("{}: the recording was not written", recording.display()));
-    }
-    if out.exists() {
-        if !replaceable_bag_dir(out) {
-            return Err(format!(
-                "{}: exists and is not a rosbag2 directory (no metadata.yaml); not replaced",
-                out.display()
-            ));
-        }
-        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    }
-    let parts = syncscan_rosbag::export::recording_parts(recording);
-    let options = syncscan_rosbag::export::ExportOptions::default();
-    let s = syncscan_rosbag::export::export(&parts, out, &options, &mut |_, _| {}).map_err(|e| e.to_string())?;
-    tracing::info!(
-        out = %out.display(),
-        messages = s.messages,
-        skipped = s.skipped,
-        "exported the recording as a ROS 2 bag"
-    );
-    Ok(out.to_path_buf())
 }
 
 /// Removes every Multi-Buffer of this run (`<prefix>.*`); returns how many.

@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{NodeKind, Pattern, Pipeline, RecordFormat};
+use crate::files::{export_rosbag2, model_path, RunFiles, ROSBAG2_DIR};
 use crate::nodes::bridge::BridgeReport;
 use crate::nodes::{write_json_atomic, NodeReport};
-use crate::run::{model_path, RunFiles};
 use crate::supervisor::RunOutcome;
 
 /// One stream of the summary (a contract of `--json`: fields may be added, not renamed).
@@ -272,7 +272,7 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         }
         summary.files.insert("recording".into(), first.clone());
         if rec.format == RecordFormat::Ros2 {
-            match crate::run::export_rosbag2(&first, &files.dir.join(crate::run::ROSBAG2_DIR)) {
+            match export_rosbag2(&first, &files.dir.join(ROSBAG2_DIR)) {
                 Ok(dir) => {
                     summary.files.insert("rosbag2".into(), dir);
                 }

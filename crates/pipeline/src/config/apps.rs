@@ -1,0 +1,185 @@
+//! `[[apps]]`: application nodes, each input with the coupling pattern its node accepts for
+//! that kind of stream.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use serde::Deserialize;
+
+use super::errors::{positive_int, valid_name, ConfigError, Ctx, S};
+use super::{App, Input, NodeKind, Pattern, SensorKind};
+
+/// One input of an app.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawInput {
+    topic: S<String>,
+    pattern: S<String>,
+}
+
+/// One `[[apps]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawApp {
+    name: S<String>,
+    node: S<String>,
+    inputs: S<Vec<RawInput>>,
+    voxel_mm: Option<S<f64>>,
+    resolution_mm: Option<S<f64>>,
+    interval_ms: Option<S<i64>>,
+    restarts: Option<S<i64>>,
+}
+
+/// Validates the `[[apps]]` against the `streams` the run has (sensors and `in` topics).
+pub(super) fn validate(
+    cx: &Ctx<'_>,
+    raw: &[RawApp],
+    streams: &BTreeMap<String, SensorKind>,
+) -> Result<Vec<App>, ConfigError> {
+    // Applications.
+    let mut apps: Vec<App> = Vec::new();
+    for (i, a) in raw.iter().enumerate() {
+        let f = |k: &str| format!("apps[{i}].{k}");
+        let name = a.name.get_ref();
+        if !valid_name(name) {
+            return Err(cx.err(a.name.span(), f("name"), "use 1-64 of [A-Za-z0-9_.-]"));
+        }
+        if apps.iter().any(|o| &o.name == name) || name == "bridge" || name == "record" {
+            return Err(cx.err(
+                a.name.span(),
+                f("name"),
+                format!("{name:?} is taken (app names are unique; bridge and record are reserved)"),
+            ));
+        }
+        let node = NodeKind::parse(a.node.get_ref()).ok_or_else(|| {
+            cx.err(
+                a.node.span(),
+                f("node"),
+                format!(
+                    "unknown node {:?} (surface, explore, recognize or view)",
+                    a.node.get_ref()
+                ),
+            )
+        })?;
+        let mut inputs = Vec::new();
+        for (j, inp) in a.inputs.get_ref().iter().enumerate() {
+            let fi = |k: &str| format!("apps[{i}].inputs[{j}].{k}");
+            let topic = inp.topic.get_ref();
+            let Some(kind) = streams.get(topic).copied() else {
+                let known: Vec<&str> = streams.keys().map(String::as_str).collect();
+                return Err(cx.err(
+                    inp.topic.span(),
+                    fi("topic"),
+                    format!("no sensor produces {topic:?} (streams: {})", known.join(", ")),
+                ));
+            };
+            let pattern: Pattern = inp
+                .pattern
+                .get_ref()
+                .parse()
+                .map_err(|e: String| cx.err(inp.pattern.span(), fi("pattern"), e))?;
+            let ok = node.accepts(kind);
+            if !ok.contains(&pattern) {
+                let msg = if ok.is_empty() {
+                    format!("the {} node does not read {} streams", node.name(), kind.name())
+                } else {
+                    let names: Vec<&str> = ok.iter().map(|p| p.name()).collect();
+                    format!(
+                        "the {} node reads {} streams with {} (not {})",
+                        node.name(),
+                        kind.name(),
+                        names.join(" or "),
+                        pattern.name()
+                    )
+                };
+                return Err(cx.err(inp.pattern.span(), fi("pattern"), msg));
+            }
+            if inputs.iter().any(|x: &Input| &x.topic == topic) {
+                return Err(cx.err(inp.topic.span(), fi("topic"), format!("{topic:?} is an input twice")));
+            }
+            inputs.push(Input {
+                topic: topic.clone(),
+                pattern,
+                kind,
+            });
+        }
+        let count = |k: SensorKind| inputs.iter().filter(|x| x.kind == k).count();
+        let need = |cond: bool, what: &str| {
+            if cond {
+                Ok(())
+            } else {
+                Err(cx.err(
+                    a.inputs.span(),
+                    f("inputs"),
+                    format!("the {} node needs {what}", node.name()),
+                ))
+            }
+        };
+        match node {
+            NodeKind::Surface => {
+                need(count(SensorKind::Range) >= 1, "at least one range input")?;
+                need(count(SensorKind::Pose) == 1, "exactly one pose input")?;
+                need(count(SensorKind::Image) <= 1, "at most one camera input")?;
+            }
+            NodeKind::Explore | NodeKind::Recognize => {
+                need(count(SensorKind::Range) == 1, "exactly one range input")?;
+                need(count(SensorKind::Pose) == 1, "exactly one pose input")?;
+            }
+            NodeKind::View => need(!inputs.is_empty(), "at least one input")?,
+        }
+        let float = |v: &Option<S<f64>>, k: &str, d: f64, lo: f64, hi: f64| -> Result<f64, ConfigError> {
+            match v {
+                None => Ok(d),
+                Some(v) => {
+                    let x = *v.get_ref();
+                    if x.is_finite() && x >= lo && x <= hi {
+                        Ok(x)
+                    } else {
+                        Err(cx.err(v.span(), f(k), format!("must lie in [{lo}, {hi}], got {x}")))
+                    }
+                }
+            }
+        };
+        let only = |v: bool, span: Option<Range<usize>>, k: &str, nodes: &str| match (v, span) {
+            (false, Some(s)) => Err(cx.err(s, f(k), format!("applies to {nodes} nodes only"))),
+            _ => Ok(()),
+        };
+        only(
+            node == NodeKind::Surface,
+            a.voxel_mm.as_ref().map(|v| v.span()),
+            "voxel_mm",
+            "surface",
+        )?;
+        only(
+            node == NodeKind::Explore,
+            a.resolution_mm.as_ref().map(|v| v.span()),
+            "resolution_mm",
+            "explore",
+        )?;
+        let voxel_mm = float(&a.voxel_mm, "voxel_mm", 4.0, 0.5, 100.0)?;
+        let resolution_mm = float(&a.resolution_mm, "resolution_mm", 20.0, 5.0, 500.0)?;
+        let interval_ms = match &a.interval_ms {
+            Some(v) => positive_int(cx, v, &f("interval_ms"), 60_000)? as u64,
+            None => match node {
+                NodeKind::View => 200,
+                NodeKind::Explore | NodeKind::Recognize => 500,
+                NodeKind::Surface => 50,
+            },
+        };
+        let restarts = match &a.restarts {
+            Some(v) if *v.get_ref() == 0 => 0,
+            Some(v) => positive_int(cx, v, &f("restarts"), 100)?,
+            None => 3,
+        };
+        apps.push(App {
+            name: name.clone(),
+            node,
+            inputs,
+            voxel_mm,
+            resolution_mm,
+            interval_ms,
+            restarts,
+        });
+    }
+    Ok(apps)
+}
