@@ -35,16 +35,12 @@ pub(super) fn validate(
     default_slots: u32,
     base: &Path,
 ) -> Result<Vec<Sensor>, ConfigError> {
-    let Meta {
-        scene, motion, seed, ..
-    } = meta;
-    let seed = *seed;
     // Sensors: a world is built only if a driver needs one.
     let world: Option<Arc<SimWorld>> = if raw.iter().any(|s| s.driver.is_some()) {
-        let motion_v = parse_motion(&motion).unwrap_or(Motion::Sweep);
-        Some(Arc::new(SimWorld::builtin(&scene, motion_v, seed).map_err(|e| {
-            cx.err(0..0, "pipeline.scene", format!("cannot build the simulated world: {e}"))
-        })?))
+        let motion_v = parse_motion(&meta.motion).unwrap_or(Motion::Sweep);
+        Some(Arc::new(SimWorld::builtin(&meta.scene, motion_v, meta.seed).map_err(
+            |e| cx.err(0..0, "pipeline.scene", format!("cannot build the simulated world: {e}")),
+        )?))
     } else {
         None
     };
