@@ -18,6 +18,7 @@
 //! instant chosen by the supervisor ([`nodes::GlobalClock`]), passed to each component as
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
 
+mod components;
 pub mod config;
 pub mod files;
 pub mod nodes;

@@ -1,0 +1,101 @@
+//! The recorder of a run: `syncscan record` (or, in-process, a thread doing the same) over the
+//! recorded streams and the mesh deltas of a surface app, serving the live view if asked.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::{Plan, SOURCE_RESTARTS};
+use crate::config::NodeKind;
+use crate::nodes;
+use crate::supervisor::{ComponentSpec, Launch, Stage, ThreadBody};
+
+/// The recorder, if the pipeline has a `[record]`.
+pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
+    let (p, files) = (plan.p, &plan.files);
+    let rec = p.record.as_ref()?;
+    let mut topics: Vec<String> = rec.topics.iter().map(|t| format!("{}.{t}", plan.prefix)).collect();
+    // The mesh deltas of a surface app (a `foxglove.SceneUpdate` channel), last: the
+    // capture waits for the app to create the buffer once the sensor readers are attached.
+    if p.apps.iter().any(|a| a.node == NodeKind::Surface) {
+        topics.push(format!("{}.mesh", plan.prefix));
+    }
+    let mcap = files.dir.join(&rec.out);
+    let launch = if plan.in_process {
+        let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));
+        let body: ThreadBody = Arc::new(move |stop| record_thread(&topics, &mcap, live.as_deref(), &stats, &stop));
+        Launch::Thread(body)
+    } else {
+        let mut a: Vec<String> = vec!["record".into()];
+        a.extend(topics.iter().cloned());
+        a.extend([
+            "--out".into(),
+            mcap.display().to_string(),
+            "--wait".into(),
+            "20".into(),
+            "--split".into(),
+            "--json".into(),
+            "--component".into(),
+            "record".into(),
+        ]);
+        a.extend(plan.trust_args());
+        if let Some(l) = &p.live {
+            a.push(format!("--live={l}"));
+        }
+        plan.process(a, Some(files.stats("record")))
+    };
+    Some(ComponentSpec {
+        name: "record".into(),
+        launch,
+        stage: Stage::Recorder,
+        // Restarted like every other component: it continues into the next part of a split
+        // recording (`recording_1.mcap`, ...; `syncscan record --split`). The limit counts
+        // crashes within a minute (a crash loop gives up; the chaos run kills it often).
+        max_restarts: SOURCE_RESTARTS,
+        log: Some(files.log("record")),
+    })
+}
+
+/// The recorder as a thread: the same document as `syncscan record --json`.
+fn record_thread(
+    topics: &[String],
+    mcap: &Path,
+    live: Option<&str>,
+    stats: &Path,
+    stop: &AtomicBool,
+) -> Result<(), String> {
+    // A restart within the run (the run removed the parts of earlier runs at its start): the
+    // parts so far are made complete and kept, and this one records into the next part.
+    let earlier = syncscan_record::split::parts(mcap).len();
+    let part = syncscan_record::split::part_path(mcap, earlier);
+    let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
+    if let Some(addr) = live {
+        rec.serve_live(addr).map_err(|e| e.to_string())?;
+    }
+    let options = syncscan_record::CaptureOptions {
+        wait_for_segment: Duration::from_secs(20),
+        ..Default::default()
+    };
+    rec.capture(topics, &options).map_err(|e| e.to_string())?;
+    syncscan_record::split::repair_before(mcap, earlier).map_err(|e| e.to_string())?;
+    let mut flushed = std::time::Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+        // At most a quarter second of entries is lost if the process dies (see `syncscan record`).
+        if flushed.elapsed() >= Duration::from_millis(250) {
+            flushed = std::time::Instant::now();
+            rec.flush().map_err(|e| e.to_string())?;
+        }
+    }
+    let s = rec.finish().map_err(|e| e.to_string())?;
+    let doc = serde_json::json!({
+        "out": s.path,
+        "file_bytes": s.file_bytes,
+        "topics": s.topics.iter().map(|t| serde_json::json!({
+            "topic": t.topic, "entries": t.stats.entries, "bytes": t.stats.bytes,
+            "dropped": t.dropped, "undecodable": t.stats.undecodable,
+        })).collect::<Vec<_>>(),
+    });
+    nodes::write_json_atomic(stats, &doc).map_err(|e| e.to_string())
+}
