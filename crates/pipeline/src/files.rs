@@ -60,24 +60,48 @@ fn replaceable_bag_dir(dir: &Path) -> bool {
     }
 }
 
+/// Why the rosbag2 export of a run failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BagExportError {
+    /// The recording is not there.
+    #[error("{}: the recording was not written", .0.display())]
+    NoRecording(PathBuf),
+    /// The output directory holds something else than a bag.
+    #[error("{}: exists and is not a rosbag2 directory (no metadata.yaml); not replaced", .0.display())]
+    NotABag(PathBuf),
+    /// The earlier bag could not be removed.
+    #[error("{}: {source}", path.display())]
+    Remove {
+        /// The bag directory.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The export failed.
+    #[error(transparent)]
+    Export(#[from] syncscan_rosbag::export::ExportError),
+}
+
 /// Exports the recording `recording` (and its split parts `NAME_1.mcap`, ... beside it) as the
 /// rosbag2 directory `out`, replacing an earlier bag there. Returns `out`, or why it failed.
-pub fn export_rosbag2(recording: &Path, out: &Path) -> Result<PathBuf, String> {
+pub fn export_rosbag2(recording: &Path, out: &Path) -> Result<PathBuf, BagExportError> {
     if !recording.is_file() {
-        return Err(format!("{}: the recording was not written", recording.display()));
+        return Err(BagExportError::NoRecording(recording.to_owned()));
     }
     if out.exists() {
         if !replaceable_bag_dir(out) {
-            return Err(format!(
-                "{}: exists and is not a rosbag2 directory (no metadata.yaml); not replaced",
-                out.display()
-            ));
+            return Err(BagExportError::NotABag(out.to_owned()));
         }
-        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::remove_dir_all(out).map_err(|source| BagExportError::Remove {
+            path: out.to_owned(),
+            source,
+        })?;
     }
     let parts = syncscan_rosbag::export::recording_parts(recording);
     let options = syncscan_rosbag::export::ExportOptions::default();
-    let s = syncscan_rosbag::export::export(&parts, out, &options, &mut |_, _| {}).map_err(|e| e.to_string())?;
+    let s = syncscan_rosbag::export::export(&parts, out, &options, &mut |_, _| {})?;
     tracing::info!(
         out = %out.display(),
         messages = s.messages,

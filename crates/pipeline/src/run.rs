@@ -16,7 +16,7 @@ use crate::config::{NodeKind, Pattern, Pipeline};
 pub use crate::files::{export_rosbag2, model_path, RunFiles, ROSBAG2_DIR};
 use crate::nodes::{self, GlobalClock};
 use crate::summary::{self, Summary};
-use crate::supervisor::{ComponentSpec, RunOutcome, Status, Supervisor, SupervisorOptions};
+use crate::supervisor::{ComponentSpec, NotReady, ReadyCheck, RunOutcome, Status, Supervisor, SupervisorOptions};
 
 /// How to run a pipeline.
 #[derive(Clone, Debug)]
@@ -69,7 +69,7 @@ pub enum RunError {
     Supervise(#[from] crate::supervisor::SuperviseError),
     /// The summary or report could not be made.
     #[error("summary: {0}")]
-    Summary(String),
+    Summary(#[from] summary::SummaryError),
     /// `trust_uids` holds more uids than a reader takes.
     #[error("buffers.trust_uids: {0}")]
     Trust(#[from] syncscan_shm::TooManyTrustedUids),
@@ -204,9 +204,12 @@ pub fn run(
     };
     let comps = components(p, o, clock, &pipeline_file);
     let sensor_topics: Vec<String> = p.sensors.iter().map(|s| format!("{}.{}", o.prefix, s.name)).collect();
-    let ready: Arc<dyn Fn() -> Result<(), String> + Send + Sync> = Arc::new(move || {
+    let ready: ReadyCheck = Arc::new(move || {
         for t in &sensor_topics {
-            syncscan_shm::wait_for_segment(t, Duration::from_secs(30)).map_err(|e| format!("{t}: {e}"))?;
+            syncscan_shm::wait_for_segment(t, Duration::from_secs(30)).map_err(|source| NotReady {
+                topic: t.clone(),
+                source,
+            })?;
         }
         Ok(())
     });
@@ -225,16 +228,28 @@ pub fn run(
     let removed = remove_segments(&o.prefix);
     tracing::info!(prefix = o.prefix, removed, "removed the run's Multi-Buffers");
     let outcome = result?;
-    let summary = summary::build(p, &files, &outcome).map_err(RunError::Summary)?;
+    let summary = summary::build(p, &files, &outcome)?;
     Ok((summary, outcome))
 }
 
+/// Why an input argument `STREAM[:PATTERN]` is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InputError {
+    /// The pattern is not one of `latest`, `fifo`, `sync`.
+    #[error(transparent)]
+    Pattern(#[from] syncscan_shm::UnknownPattern),
+    /// The stream name is empty.
+    #[error("empty stream name")]
+    EmptyName,
+}
+
 /// The patterns of an input list as `name:pattern` arguments (for `syncscan node view`).
-pub fn parse_input(s: &str) -> Result<(String, Pattern), String> {
+pub fn parse_input(s: &str) -> Result<(String, Pattern), InputError> {
     let (name, pat) = s.split_once(':').unwrap_or((s, "latest"));
     let pattern: Pattern = pat.parse()?;
     if name.is_empty() {
-        return Err("empty stream name".into());
+        return Err(InputError::EmptyName);
     }
     Ok((name.to_string(), pattern))
 }

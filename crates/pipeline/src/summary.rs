@@ -122,8 +122,38 @@ struct RecordDoc {
     topics: Vec<RecordTopic>,
 }
 
+/// Why the summary or the report of a run could not be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SummaryError {
+    /// The model could not be read for the report's preview.
+    #[error("{}: {source}", path.display())]
+    ReadModel {
+        /// The model file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The model is not a PLY file the preview reads.
+    #[error("{}: {source}", path.display())]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// What is wrong with it.
+        #[source]
+        source: syncscan_apps::surface::PlyError,
+    },
+    /// The report could not be written.
+    #[error(transparent)]
+    Report(#[from] syncscan_report::ReportError),
+    /// `summary.json` could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::nodes::NodeError),
+}
+
 /// Gathers the summary of a finished run, writes `summary.json` and the report.
-pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Summary, String> {
+pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Summary, SummaryError> {
     let bridge: Option<BridgeReport> = read_json(&files.stats("bridge"));
     let record: Option<RecordDoc> = read_json(&files.stats("record"));
     // The recording may be split (a restarted recorder continues into `<stem>_1.mcap`, ...) and
@@ -276,7 +306,7 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
                 Ok(dir) => {
                     summary.files.insert("rosbag2".into(), dir);
                 }
-                Err(e) => summary.rosbag2_error = Some(e),
+                Err(e) => summary.rosbag2_error = Some(e.to_string()),
             }
         }
     }
@@ -290,7 +320,7 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         write_report(p, &summary, &series, &errors, &path)?;
         summary.files.insert("report".into(), path);
     }
-    write_json_atomic(&summary_path, &summary).map_err(|e| e.to_string())?;
+    write_json_atomic(&summary_path, &summary)?;
     Ok(summary)
 }
 
@@ -300,7 +330,7 @@ fn write_report(
     series: &BTreeMap<String, Vec<(f64, f64)>>,
     errors: &BTreeMap<String, Vec<f64>>,
     path: &Path,
-) -> Result<(), String> {
+) -> Result<(), SummaryError> {
     let mut r = syncscan_report::Report::new(format!("syncscan {}", p.name));
     r.summary(
         "duration",
@@ -339,8 +369,14 @@ fn write_report(
     }
     if let Some(model) = s.files.get("model") {
         if model.is_file() {
-            let bytes = std::fs::read(model).map_err(|e| format!("{}: {e}", model.display()))?;
-            let ply = syncscan_apps::surface::ply::parse(&bytes).map_err(|e| format!("{}: {e}", model.display()))?;
+            let bytes = std::fs::read(model).map_err(|source| SummaryError::ReadModel {
+                path: model.clone(),
+                source,
+            })?;
+            let ply = syncscan_apps::surface::ply::parse(&bytes).map_err(|source| SummaryError::Model {
+                path: model.clone(),
+                source,
+            })?;
             let (vertices, triangles) = preview(
                 &ply.mesh.positions,
                 &ply.mesh.triangles,
@@ -349,7 +385,7 @@ fn write_report(
             r.model(syncscan_report::Model { vertices, triangles });
         }
     }
-    r.write(path).map_err(|e| e.to_string())
+    Ok(r.write(path)?)
 }
 
 /// A mesh with at most `max` triangles for the report's preview, by vertex clustering: vertices

@@ -27,7 +27,68 @@ use serde::Serialize;
 use crate::nodes::write_json_atomic;
 
 /// The body of a thread component: runs until its stop flag is set, `Err` is a crash.
-pub type ThreadBody = Arc<dyn Fn(Arc<AtomicBool>) -> Result<(), String> + Send + Sync>;
+pub type ThreadBody = Arc<dyn Fn(Arc<AtomicBool>) -> Result<(), ComponentError> + Send + Sync>;
+
+/// The readiness check of the sources (see [`SupervisorOptions::sources_ready`]).
+pub type ReadyCheck = Arc<dyn Fn() -> Result<(), NotReady> + Send + Sync>;
+
+/// Why a component could not start, or why it ended with a failure (its text is the
+/// component's `last_exit` in the status file).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ComponentError {
+    /// Its log file or stdout file could not be opened.
+    #[error("{}: {source}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Its process could not be spawned.
+    #[error("{}: {source}", program.display())]
+    Spawn {
+        /// The program.
+        program: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Its thread could not be spawned.
+    #[error(transparent)]
+    SpawnThread(std::io::Error),
+    /// Its process exited unsuccessfully (`exit code 1`, `signal 9`).
+    #[error("{}", describe_exit(*.0))]
+    Exited(std::process::ExitStatus),
+    /// Its process could not be waited for.
+    #[error(transparent)]
+    Wait(std::io::Error),
+    /// Its thread panicked.
+    #[error("panicked")]
+    Panicked,
+    /// Its thread body failed.
+    #[error(transparent)]
+    Failed(Box<dyn std::error::Error + Send + Sync + 'static>),
+}
+
+impl ComponentError {
+    /// A thread body's failure `e`.
+    pub fn failed(e: impl Into<Box<dyn std::error::Error + Send + Sync + 'static>>) -> ComponentError {
+        ComponentError::Failed(e.into())
+    }
+}
+
+/// A source's buffer did not appear in time (the readiness check of a run).
+#[derive(Debug, thiserror::Error)]
+#[error("{topic}: {source}")]
+pub struct NotReady {
+    /// The buffer's topic.
+    pub topic: String,
+    /// Why it could not be opened.
+    #[source]
+    pub source: syncscan_shm::SegmentOpenError,
+}
 
 /// How a component runs.
 #[derive(Clone)]
@@ -154,7 +215,7 @@ pub struct Status {
 
 enum Running {
     Child(Child),
-    Thread(JoinHandle<Result<(), String>>, Arc<AtomicBool>),
+    Thread(JoinHandle<Result<(), ComponentError>>, Arc<AtomicBool>),
 }
 
 /// The window of the restart limit: a component that crashed more than its `max_restarts`
@@ -182,7 +243,7 @@ pub struct SupervisorOptions {
     /// How long a component may take to stop before it is killed.
     pub grace: Duration,
     /// Called before the recorder and the apps start (e.g. waits for the sources' buffers).
-    pub sources_ready: Option<Arc<dyn Fn() -> Result<(), String> + Send + Sync>>,
+    pub sources_ready: Option<ReadyCheck>,
 }
 
 impl std::fmt::Debug for SupervisorOptions {
@@ -201,19 +262,20 @@ impl std::fmt::Debug for SupervisorOptions {
 #[non_exhaustive]
 pub enum SuperviseError {
     /// A component could not be started at all.
-    #[error("component {name}: cannot start: {detail}")]
+    #[error("component {name}: cannot start: {source}")]
     Start {
         /// The component.
         name: String,
         /// Why.
-        detail: String,
+        #[source]
+        source: ComponentError,
     },
     /// The sources were not ready.
     #[error("sources not ready: {0}")]
-    NotReady(String),
+    NotReady(#[from] NotReady),
     /// The status file could not be written.
     #[error("status file: {0}")]
-    Status(String),
+    Status(#[source] crate::nodes::NodeError),
 }
 
 /// The result of a run.
@@ -306,12 +368,12 @@ impl Supervisor {
 
     fn write_status(&self, done: bool) -> Result<(), SuperviseError> {
         match &self.opts.status_file {
-            Some(p) => write_json_atomic(p, &self.status(done)).map_err(|e| SuperviseError::Status(e.to_string())),
+            Some(p) => write_json_atomic(p, &self.status(done)).map_err(SuperviseError::Status),
             None => Ok(()),
         }
     }
 
-    fn start(&mut self, i: usize) -> Result<(), String> {
+    fn start(&mut self, i: usize) -> Result<(), ComponentError> {
         let spec = self.slots[i].spec.clone();
         let running = match &spec.launch {
             Launch::Process { program, args, stdout } => {
@@ -337,10 +399,16 @@ impl Supervisor {
                 };
                 match (stdout, &log) {
                     (Some(p), _) => {
-                        cmd.stdout(File::create(p).map_err(|e| format!("{}: {e}", p.display()))?);
+                        cmd.stdout(File::create(p).map_err(|source| ComponentError::File {
+                            path: p.clone(),
+                            source,
+                        })?);
                     }
                     (None, Some(f)) => {
-                        cmd.stdout(f.try_clone().map_err(|e| e.to_string())?);
+                        cmd.stdout(f.try_clone().map_err(|source| ComponentError::File {
+                            path: spec.log.clone().unwrap_or_default(),
+                            source,
+                        })?);
                     }
                     (None, None) => {
                         cmd.stdout(Stdio::null());
@@ -349,7 +417,10 @@ impl Supervisor {
                 if let Some(f) = log {
                     cmd.stderr(f);
                 }
-                let child = cmd.spawn().map_err(|e| format!("{}: {e}", program.display()))?;
+                let child = cmd.spawn().map_err(|source| ComponentError::Spawn {
+                    program: program.clone(),
+                    source,
+                })?;
                 let pid = child.id();
                 self.slots[i].status.pid = pid;
                 self.slots[i].status.pids.push(pid);
@@ -361,7 +432,7 @@ impl Supervisor {
                 let h = std::thread::Builder::new()
                     .name(spec.name.clone())
                     .spawn(move || b(s))
-                    .map_err(|e| e.to_string())?;
+                    .map_err(ComponentError::SpawnThread)?;
                 self.slots[i].status.pids.push(0);
                 Running::Thread(h, stop)
             }
@@ -373,15 +444,15 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Checks a running component; returns its exit (`Ok(())` success, `Err(text)` crash) if
-    /// it has ended.
-    fn poll(&mut self, i: usize) -> Option<Result<(), String>> {
+    /// Checks a running component; returns its exit (`Ok(())` success, `Err` a crash) if it
+    /// has ended.
+    fn poll(&mut self, i: usize) -> Option<Result<(), ComponentError>> {
         let done = match self.slots[i].running.as_mut()? {
             Running::Child(c) => match c.try_wait() {
                 Ok(Some(st)) if st.success() => Some(Ok(())),
-                Ok(Some(st)) => Some(Err(describe_exit(st))),
+                Ok(Some(st)) => Some(Err(ComponentError::Exited(st))),
                 Ok(None) => None,
-                Err(e) => Some(Err(e.to_string())),
+                Err(e) => Some(Err(ComponentError::Wait(e))),
             },
             Running::Thread(h, _) => h.is_finished().then_some(Ok(())),
         };
@@ -389,14 +460,14 @@ impl Supervisor {
         let r = match self.slots[i].running.take() {
             Some(Running::Thread(h, _)) => match h.join() {
                 Ok(r) => r,
-                Err(_) => Err("panicked".into()),
+                Err(_) => Err(ComponentError::Panicked),
             },
             _ => done,
         };
         Some(r)
     }
 
-    fn handle_exit(&mut self, i: usize, r: Result<(), String>, stopping: bool) {
+    fn handle_exit(&mut self, i: usize, r: Result<(), ComponentError>, stopping: bool) {
         let name = self.slots[i].spec.name.clone();
         match r {
             Ok(()) => {
@@ -404,7 +475,8 @@ impl Supervisor {
                 self.slots[i].status.state = if stopping { State::Stopped } else { State::Finished };
                 self.event(&name, "exited", "ok".into());
             }
-            Err(why) => {
+            Err(e) => {
+                let why = e.to_string();
                 self.slots[i].status.last_exit = Some(why.clone());
                 if stopping {
                     self.slots[i].status.state = State::Stopped;
@@ -515,7 +587,7 @@ impl Supervisor {
                 // Threads cannot be killed: wait for them.
                 for &i in &idx {
                     if let Some(Running::Thread(h, _)) = self.slots[i].running.take() {
-                        let r = h.join().unwrap_or_else(|_| Err("panicked".into()));
+                        let r = h.join().unwrap_or_else(|_| Err(ComponentError::Panicked));
                         self.handle_exit(i, r, true);
                     }
                 }
@@ -534,15 +606,15 @@ impl Supervisor {
         'start: for stage in order {
             for i in 0..self.slots.len() {
                 if self.slots[i].spec.stage == stage {
-                    if let Err(detail) = self.start(i) {
+                    if let Err(source) = self.start(i) {
                         let name = self.slots[i].spec.name.clone();
                         self.slots[i].status.state = State::Failed;
-                        self.event(&name, "gave_up", format!("cannot start: {detail}"));
+                        self.event(&name, "gave_up", format!("cannot start: {source}"));
                         for s in [Stage::App, Stage::Recorder, Stage::Source] {
                             self.stop_stage(s)?;
                         }
                         self.write_status(true)?;
-                        return Err(SuperviseError::Start { name, detail });
+                        return Err(SuperviseError::Start { name, source });
                     }
                 }
             }
@@ -611,12 +683,15 @@ impl Supervisor {
     }
 }
 
-fn open_append(p: &Path) -> Result<File, String> {
+fn open_append(p: &Path) -> Result<File, ComponentError> {
     std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(p)
-        .map_err(|e| format!("{}: {e}", p.display()))
+        .map_err(|source| ComponentError::File {
+            path: p.to_owned(),
+            source,
+        })
 }
 
 #[cfg(test)]
@@ -671,6 +746,54 @@ mod tests {
         assert_eq!(out.status.components[0].state, State::Finished);
         let restarts = out.status.events.iter().filter(|e| e.event == "restarting").count();
         assert_eq!(restarts, 2);
+    }
+
+    #[test]
+    fn failing_threads_and_unstartable_programs_name_why() {
+        let failing: ThreadBody = Arc::new(|_| Err(ComponentError::failed("no pose input")));
+        let panicking: ThreadBody = Arc::new(|_| panic!("a node bug"));
+        let thread = |name: &str, body: ThreadBody| ComponentSpec {
+            name: name.into(),
+            launch: Launch::Thread(body),
+            stage: Stage::Source,
+            max_restarts: 0,
+            log: None,
+        };
+        let comps = vec![thread("failing", failing), thread("panicking", panicking)];
+        let stop = AtomicBool::new(false);
+        let out = Supervisor::new(comps, opts()).run(&stop, |_| {}).unwrap();
+        let exits: Vec<Option<&str>> = out.status.components.iter().map(|c| c.last_exit.as_deref()).collect();
+        assert_eq!(exits, [Some("no pose input"), Some("panicked")]);
+        assert!(out.status.components.iter().all(|c| c.state == State::Failed));
+
+        let missing = ComponentSpec {
+            name: "missing".into(),
+            launch: Launch::Process {
+                program: "/nonexistent/syncscan".into(),
+                args: Vec::new(),
+                stdout: None,
+            },
+            stage: Stage::Source,
+            max_restarts: 0,
+            log: None,
+        };
+        let e = Supervisor::new(vec![missing], opts()).run(&stop, |_| {}).unwrap_err();
+        match &e {
+            SuperviseError::Start {
+                name,
+                source: ComponentError::Spawn { program, source },
+            } => {
+                assert_eq!(name, "missing");
+                assert_eq!(program, Path::new("/nonexistent/syncscan"));
+                assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            }
+            other => panic!("expected a spawn error, got {other:?}"),
+        }
+        assert!(
+            e.to_string()
+                .starts_with("component missing: cannot start: /nonexistent/syncscan: "),
+            "{e}"
+        );
     }
 
     #[test]

@@ -106,7 +106,7 @@ pub use owner::{
 #[cfg(not(loom))]
 pub use patterns::{LatestReader, SyncHandle, SyncReader};
 #[cfg(not(loom))]
-pub use reader::{wait_for_segment, Lease, Pattern, ReaderOptions, WaitMode};
+pub use reader::{wait_for_segment, Lease, Pattern, ReaderOptions, UnknownPattern, WaitMode};
 #[cfg(not(loom))]
 pub use segment::{segment_path, SEGMENT_PREFIX};
 #[cfg(not(loom))]

@@ -55,14 +55,19 @@ impl Pattern {
     }
 }
 
+/// A name that is not a [`Pattern`] (`sync`, `fifo` or `latest`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown pattern {0:?} (expected sync, fifo or latest)")]
+pub struct UnknownPattern(pub String);
+
 impl std::str::FromStr for Pattern {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Pattern, String> {
+    type Err = UnknownPattern;
+    fn from_str(s: &str) -> Result<Pattern, UnknownPattern> {
         match s {
             "sync" => Ok(Pattern::Sync),
             "fifo" => Ok(Pattern::Fifo),
             "latest" => Ok(Pattern::Latest),
-            _ => Err(format!("unknown pattern {s:?} (expected sync, fifo or latest)")),
+            _ => Err(UnknownPattern(s.to_string())),
         }
     }
 }

@@ -9,7 +9,7 @@ use super::Plan;
 use crate::config::{NodeKind, SensorKind};
 use crate::files::model_path;
 use crate::nodes::{self, NodeCtx};
-use crate::supervisor::{ComponentSpec, Launch, Stage, ThreadBody};
+use crate::supervisor::{ComponentError, ComponentSpec, Launch, Stage, ThreadBody};
 
 /// One component per app, in the pipeline's order.
 pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
@@ -30,7 +30,7 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
             let mesh_capacity = p.mesh_capacity;
             let body: ThreadBody = Arc::new(move |stop| {
                 let c = NodeCtx { stop, ..c.clone() };
-                run_app_in_process(&app2, &c, &model, mesh_capacity).map_err(|e| e.to_string())
+                run_app_in_process(&app2, &c, &model, mesh_capacity).map_err(ComponentError::failed)
             });
             Launch::Thread(body)
         } else {

@@ -9,7 +9,7 @@ use std::time::Duration;
 use super::{Plan, SOURCE_RESTARTS};
 use crate::config::NodeKind;
 use crate::nodes;
-use crate::supervisor::{ComponentSpec, Launch, Stage, ThreadBody};
+use crate::supervisor::{ComponentError, ComponentSpec, Launch, Stage, ThreadBody};
 
 /// The recorder, if the pipeline has a `[record]`.
 pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
@@ -24,7 +24,9 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
     let mcap = files.dir.join(&rec.out);
     let launch = if plan.in_process {
         let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));
-        let body: ThreadBody = Arc::new(move |stop| record_thread(&topics, &mcap, live.as_deref(), &stats, &stop));
+        let body: ThreadBody = Arc::new(move |stop| {
+            record_thread(&topics, &mcap, live.as_deref(), &stats, &stop).map_err(ComponentError::failed)
+        });
         Launch::Thread(body)
     } else {
         let mut a: Vec<String> = vec!["record".into()];
@@ -57,6 +59,20 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
     })
 }
 
+/// Why the recorder thread failed.
+#[derive(Debug, thiserror::Error)]
+enum RecorderError {
+    /// Recording failed.
+    #[error(transparent)]
+    Record(#[from] syncscan_record::RecordError),
+    /// The parts of an earlier recorder of the run could not be made complete.
+    #[error(transparent)]
+    Repair(#[from] syncscan_record::RecoverError),
+    /// The stats file could not be written.
+    #[error(transparent)]
+    Stats(#[from] nodes::NodeError),
+}
+
 /// The recorder as a thread: the same document as `syncscan record --json`.
 fn record_thread(
     topics: &[String],
@@ -64,31 +80,31 @@ fn record_thread(
     live: Option<&str>,
     stats: &Path,
     stop: &AtomicBool,
-) -> Result<(), String> {
+) -> Result<(), RecorderError> {
     // A restart within the run (the run removed the parts of earlier runs at its start): the
     // parts so far are made complete and kept, and this one records into the next part.
     let earlier = syncscan_record::split::parts(mcap).len();
     let part = syncscan_record::split::part_path(mcap, earlier);
-    let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
+    let mut rec = syncscan_record::Recorder::create(&part)?;
     if let Some(addr) = live {
-        rec.serve_live(addr).map_err(|e| e.to_string())?;
+        rec.serve_live(addr)?;
     }
     let options = syncscan_record::CaptureOptions {
         wait_for_segment: Duration::from_secs(20),
         ..Default::default()
     };
-    rec.capture(topics, &options).map_err(|e| e.to_string())?;
-    syncscan_record::split::repair_before(mcap, earlier).map_err(|e| e.to_string())?;
+    rec.capture(topics, &options)?;
+    syncscan_record::split::repair_before(mcap, earlier)?;
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
         // At most a quarter second of entries is lost if the process dies (see `syncscan record`).
         if flushed.elapsed() >= Duration::from_millis(250) {
             flushed = std::time::Instant::now();
-            rec.flush().map_err(|e| e.to_string())?;
+            rec.flush()?;
         }
     }
-    let s = rec.finish().map_err(|e| e.to_string())?;
+    let s = rec.finish()?;
     let doc = serde_json::json!({
         "out": s.path,
         "file_bytes": s.file_bytes,
@@ -97,5 +113,5 @@ fn record_thread(
             "dropped": t.dropped, "undecodable": t.stats.undecodable,
         })).collect::<Vec<_>>(),
     });
-    nodes::write_json_atomic(stats, &doc).map_err(|e| e.to_string())
+    Ok(nodes::write_json_atomic(stats, &doc)?)
 }

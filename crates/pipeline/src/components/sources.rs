@@ -6,7 +6,7 @@ use std::sync::Arc;
 use super::{Plan, SOURCE_RESTARTS};
 use crate::config::Source;
 use crate::nodes::{self, NodeCtx};
-use crate::supervisor::{ComponentSpec, Launch, Stage, ThreadBody};
+use crate::supervisor::{ComponentError, ComponentSpec, Launch, Stage, ThreadBody};
 
 /// The bridge, if the pipeline has driver sensors.
 pub(super) fn bridge(plan: &Plan<'_>) -> Option<ComponentSpec> {
@@ -16,7 +16,7 @@ pub(super) fn bridge(plan: &Plan<'_>) -> Option<ComponentSpec> {
         let (pp, c) = (p.clone(), plan.node_ctx("bridge"));
         let body: ThreadBody = Arc::new(move |stop| {
             let c = NodeCtx { stop, ..c.clone() };
-            nodes::bridge::run(&pp, &c).map(|_| ()).map_err(|e| e.to_string())
+            nodes::bridge::run(&pp, &c).map(|_| ()).map_err(ComponentError::failed)
         });
         Launch::Thread(body)
     } else {

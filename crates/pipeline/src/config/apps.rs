@@ -77,7 +77,7 @@ pub(super) fn validate(
                 .pattern
                 .get_ref()
                 .parse()
-                .map_err(|e: String| cx.err(inp.pattern.span(), fi("pattern"), e))?;
+                .map_err(|e: syncscan_shm::UnknownPattern| cx.err(inp.pattern.span(), fi("pattern"), e.to_string()))?;
             let ok = node.accepts(kind);
             if !ok.contains(&pattern) {
                 let msg = if ok.is_empty() {

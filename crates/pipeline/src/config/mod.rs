@@ -301,10 +301,22 @@ impl Pipeline {
     }
 
     /// The simulated world of this pipeline.
-    pub fn world(&self) -> Result<SimWorld, String> {
-        let motion = parse_motion(&self.motion).ok_or_else(|| format!("unknown motion {:?}", self.motion))?;
-        SimWorld::builtin(&self.scene, motion, self.seed).map_err(|e| e.to_string())
+    pub fn world(&self) -> Result<SimWorld, SimWorldError> {
+        let motion = parse_motion(&self.motion).ok_or_else(|| SimWorldError::UnknownMotion(self.motion.clone()))?;
+        Ok(SimWorld::builtin(&self.scene, motion, self.seed)?)
     }
+}
+
+/// Why the simulated world of a pipeline cannot be built ([`Pipeline::world`]).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimWorldError {
+    /// The motion is not `sweep` or `robot`.
+    #[error("unknown motion {0:?}")]
+    UnknownMotion(String),
+    /// The world could not be built.
+    #[error(transparent)]
+    World(#[from] syncscan_sensors::sim::WorldError),
 }
 
 /// The motion of a pipeline's `motion` field.

@@ -161,7 +161,7 @@ fn abs_quantile(errors: &[i64], q: f64) -> i64 {
 
 /// Runs the pipeline's driver sensors until the pipeline's length (global time) or stop.
 pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError> {
-    let world = Arc::new(pipeline.world().map_err(NodeError::Config)?);
+    let world = Arc::new(pipeline.world()?);
     let started_at = ctx.clock.now().0.max(0);
     // One bridge per slot count (a bridge's buffers share it); sensor ids are pipeline-wide.
     let mut groups: BTreeMap<u32, ProtocolBridge> = BTreeMap::new();

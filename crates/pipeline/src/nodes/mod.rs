@@ -59,6 +59,9 @@ pub enum NodeError {
     /// The application failed.
     #[error("{0}")]
     App(String),
+    /// The pipeline's simulated world could not be built.
+    #[error(transparent)]
+    World(#[from] crate::config::SimWorldError),
 }
 
 /// The host's monotonic clock (`CLOCK_MONOTONIC`, what `std::time::Instant` reads on Linux),

@@ -105,6 +105,9 @@ pub trait DatagramDevice: Send {
     /// What a completed reading carries until it is encoded (a scan, a pose).
     type Item: Send;
 
+    /// Why a datagram is rejected: the decoder's error, or what the device itself found wrong.
+    type Error: std::error::Error + Send + Sync + 'static;
+
     /// The stream's sensor description.
     fn describe(&self) -> SensorInfo;
 
@@ -122,7 +125,7 @@ pub trait DatagramDevice: Send {
         datagram: &Datagram,
         arrival: Stamp,
         out: &mut VecDeque<(Reading, Self::Item)>,
-    ) -> Result<(), String>;
+    ) -> Result<(), Self::Error>;
 
     /// Appends what is still in progress at the end of a capture or run.
     fn finish(&mut self, out: &mut VecDeque<(Reading, Self::Item)>) {

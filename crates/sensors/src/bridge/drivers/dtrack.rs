@@ -80,7 +80,20 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn crate::bridge::Driver>, Drive
 /// The pose and the frame's `ts`, ns.
 type Item = (PoseMsg, Option<i64>);
 
+/// Why the DTrack device rejected a datagram.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DtrackRejected {
+    /// It is not a DTrack ASCII frame.
+    #[error(transparent)]
+    Decode(#[from] dtrack::DtrackError),
+    /// It holds neither a frame counter nor a body record.
+    #[error("no DTrack records (`fr`, `6d`) in the datagram")]
+    NoRecords,
+}
+
 impl DatagramDevice for Dtrack {
+    type Error = DtrackRejected;
     type Item = Item;
 
     fn describe(&self) -> SensorInfo {
@@ -95,10 +108,10 @@ impl DatagramDevice for Dtrack {
         pose_entry_bytes()
     }
 
-    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Item)>) -> Result<(), String> {
-        let frame = dtrack::decode_frame(&d.payload).map_err(|e| e.to_string())?;
+    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Item)>) -> Result<(), DtrackRejected> {
+        let frame = dtrack::decode_frame(&d.payload)?;
         if frame.frame.is_none() && frame.bodies.is_empty() {
-            return Err("no DTrack records (`fr`, `6d`) in the datagram".into());
+            return Err(DtrackRejected::NoRecords);
         }
         let Some(body) = frame.bodies.iter().find(|b| b.id == self.params.body) else {
             // The body is not in this frame's `6d` record (not calibrated or not sent).

@@ -98,6 +98,7 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn crate::bridge::Driver>, Drive
 }
 
 impl DatagramDevice for NatNet {
+    type Error = natnet::NatNetError;
     type Item = Item;
 
     fn describe(&self) -> SensorInfo {
@@ -112,8 +113,8 @@ impl DatagramDevice for NatNet {
         pose_entry_bytes()
     }
 
-    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Item)>) -> Result<(), String> {
-        match self.decoder.decode(&d.payload).map_err(|e| e.to_string())? {
+    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Item)>) -> Result<(), natnet::NatNetError> {
+        match self.decoder.decode(&d.payload)? {
             natnet::Message::ServerInfo(info) if self.params.clock_hz.is_none() && info.clock_frequency_hz > 0 => {
                 self.clock_hz = Some(info.clock_frequency_hz);
             }

@@ -25,7 +25,7 @@ use syncscan_sync::{ClockEstimator, ClockStamper, HullEstimator};
 use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, DeviceTime, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing};
 use crate::bridge::udp_driver::{split_params, DatagramDevice, UdpDriver};
 use crate::decode::capture::Datagram;
-use crate::decode::ouster::{OusterMeta, Packet, Scan, ScanBatcher};
+use crate::decode::ouster::{OusterError, OusterMeta, Packet, Scan, ScanBatcher};
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -110,12 +110,13 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn crate::bridge::Driver>, Drive
 }
 
 impl Ouster {
-    fn emit(&mut self, scan: Scan, arrival: Stamp, out: &mut VecDeque<(Reading, Scan)>) -> Result<(), String> {
+    fn emit(&mut self, scan: Scan, arrival: Stamp, out: &mut VecDeque<(Reading, Scan)>) -> Result<(), OusterRejected> {
         if !scan.complete() && !self.params.partial_scans {
-            return Err(format!(
-                "scan of frame {} has {} of {} columns (set partial_scans to publish such scans)",
-                scan.frame_id, scan.columns_received, scan.columns
-            ));
+            return Err(OusterRejected::PartialScan {
+                frame_id: scan.frame_id,
+                received: scan.columns_received,
+                columns: scan.columns,
+            });
         }
         let (lo, hi) = scan
             .timestamp
@@ -133,7 +134,27 @@ impl Ouster {
     }
 }
 
+/// Why the Ouster device rejected a datagram.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum OusterRejected {
+    /// It is not a lidar packet of the sensor's metadata.
+    #[error(transparent)]
+    Packet(#[from] OusterError),
+    /// It completed a scan with missing columns, and partial scans are not published.
+    #[error("scan of frame {frame_id} has {received} of {columns} columns (set partial_scans to publish such scans)")]
+    PartialScan {
+        /// The scan's frame id.
+        frame_id: u16,
+        /// Columns received.
+        received: usize,
+        /// Columns of a whole scan.
+        columns: usize,
+    },
+}
+
 impl DatagramDevice for Ouster {
+    type Error = OusterRejected;
     type Item = Scan;
 
     fn describe(&self) -> SensorInfo {
@@ -155,13 +176,13 @@ impl DatagramDevice for Ouster {
         range_entry_bytes(m.pixels_per_column * m.columns_per_frame)
     }
 
-    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Scan)>) -> Result<(), String> {
+    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Scan)>) -> Result<(), OusterRejected> {
         // In a capture, packets to other ports (the IMU's) are not lidar packets.
         if d.dst_port().is_some_and(|p| p != self.batcher.meta().udp_port_lidar) {
             return Ok(());
         }
         let (fid, last_ts, ids) = {
-            let p = Packet::parse(&d.payload, self.batcher.meta()).map_err(|e| e.to_string())?;
+            let p = Packet::parse(&d.payload, self.batcher.meta())?;
             let cols: Vec<_> = (0..p.columns()).map(|c| p.column(c)).filter(|c| c.valid()).collect();
             let last_ts = cols.iter().map(|c| c.timestamp).max();
             (p.frame_id(), last_ts, cols.iter().map(|c| usize::from(c.measurement_id)).collect::<Vec<_>>())
@@ -176,7 +197,7 @@ impl DatagramDevice for Ouster {
             self.seen.fill(false);
             self.seen_count = 0;
         }
-        let done = self.batcher.push(&d.payload, None).map_err(|e| e.to_string())?;
+        let done = self.batcher.push(&d.payload, None)?;
         if let Some(prev) = done {
             result = self.emit(prev, arrival, out);
         }

@@ -103,7 +103,28 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn crate::bridge::Driver>, Drive
     UdpDriver::boxed(ENTRY.name, &source, device)
 }
 
+/// Why the SICK LMS device rejected a datagram.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SickRejected {
+    /// A telegram in it is malformed.
+    #[error(transparent)]
+    Telegram(#[from] sick::SickError),
+    /// Bytes of it lie outside any telegram.
+    #[error("{0} bytes outside any SICK telegram")]
+    OutsideTelegrams(usize),
+    /// A measured values reply has another number of values than configured.
+    #[error("measured values reply has {got} values, the driver is configured for {configured} (set `values`)")]
+    ValueCount {
+        /// Values in the reply.
+        got: usize,
+        /// The driver's `values`.
+        configured: u32,
+    },
+}
+
 impl DatagramDevice for SickLms {
+    type Error = SickRejected;
     type Item = Vec<f32>;
 
     fn describe(&self) -> SensorInfo {
@@ -136,7 +157,7 @@ impl DatagramDevice for SickLms {
         64 + 8 + 4 * self.params.values as usize
     }
 
-    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Vec<f32>)>) -> Result<(), String> {
+    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Vec<f32>)>) -> Result<(), SickRejected> {
         let skipped = self.framer.skipped();
         let mut first_err = None;
         let mut telegrams = Vec::new();
@@ -144,13 +165,13 @@ impl DatagramDevice for SickLms {
             match r {
                 Ok(t) => telegrams.push(t),
                 Err(e) => {
-                    first_err.get_or_insert(e.to_string());
+                    first_err.get_or_insert(SickRejected::Telegram(e));
                 }
             }
         }
         let dropped = self.framer.skipped() - skipped;
         if dropped > 0 && first_err.is_none() {
-            first_err = Some(format!("{dropped} bytes outside any SICK telegram"));
+            first_err = Some(SickRejected::OutsideTelegrams(dropped));
         }
         for t in telegrams {
             if t.command != CMD_MEASURED_VALUES {
@@ -159,16 +180,15 @@ impl DatagramDevice for SickLms {
             let scan = match t.measured_values() {
                 Ok(s) => s,
                 Err(e) => {
-                    first_err.get_or_insert(e.to_string());
+                    first_err.get_or_insert(SickRejected::Telegram(e));
                     continue;
                 }
             };
             if scan.raw.len() != self.params.values as usize {
-                first_err.get_or_insert(format!(
-                    "measured values reply has {} values, the driver is configured for {} (set `values`)",
-                    scan.raw.len(),
-                    self.params.values
-                ));
+                first_err.get_or_insert(SickRejected::ValueCount {
+                    got: scan.raw.len(),
+                    configured: self.params.values,
+                });
                 continue;
             }
             let ranges = scan

@@ -39,7 +39,7 @@ use crate::bridge::driver::{positive, range_entry_bytes, range_sensor_info, Devi
 use crate::bridge::udp_driver::{split_params, DatagramDevice, SourceParams, UdpDriver};
 use crate::decode::capture::{read_capture, CaptureError, Datagram};
 use crate::decode::velodyne::{
-    DataPacket, DecoderConfig, Event, Geometry, Model, PositionPacket, PpsStatus, ReturnKind, ReturnMode, VelodyneDecoder,
+    DataPacket, DecoderConfig, Event, Geometry, Model, PositionPacket, PpsStatus, ReturnKind, ReturnMode, VelodyneDecoder, VelodyneError,
     PACKET_SIZE, POSITION_PACKET_SIZE,
 };
 
@@ -305,7 +305,27 @@ impl Velodyne {
     }
 }
 
+/// Why the Velodyne device rejected a datagram.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum VelodyneRejected {
+    /// It is not a Velodyne data or position packet.
+    #[error(transparent)]
+    Packet(#[from] VelodyneError),
+    /// It is a data packet of another model than the stream's.
+    #[error("a {found} packet (product id {product_id:#04x}) in a {configured} stream: set `model` to decode it as {found}")]
+    WrongModel {
+        /// The packet's model.
+        found: Model,
+        /// The packet's product id.
+        product_id: u8,
+        /// The stream's model.
+        configured: Model,
+    },
+}
+
 impl DatagramDevice for Velodyne {
+    type Error = VelodyneRejected;
     type Item = Revolution;
 
     fn describe(&self) -> SensorInfo {
@@ -324,29 +344,26 @@ impl DatagramDevice for Velodyne {
         range_entry_bytes(self.lasers() * self.params.columns as usize)
     }
 
-    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Revolution)>) -> Result<(), String> {
+    fn decode(&mut self, d: &Datagram, arrival: Stamp, out: &mut VecDeque<(Reading, Revolution)>) -> Result<(), VelodyneRejected> {
         self.drain_position_socket();
         if d.payload.len() == POSITION_PACKET_SIZE {
-            let p = PositionPacket::parse(&d.payload, d.capture_time_ns).map_err(|e| e.to_string())?;
+            let p = PositionPacket::parse(&d.payload, d.capture_time_ns)?;
             self.position(&p);
             return Ok(());
         }
-        let (p, model) = self.decoder.check(&d.payload).map_err(|e| e.to_string())?;
+        let (p, model) = self.decoder.check(&d.payload)?;
         if model != self.geom.model() {
-            return Err(format!(
-                "a {model} packet (product id {:#04x}) in a {} stream: set `model` to decode it as {}",
-                p.product_id(),
-                self.geom.model(),
-                self.geom.model()
-            ));
+            return Err(VelodyneRejected::WrongModel {
+                found: model,
+                product_id: p.product_id(),
+                configured: self.geom.model(),
+            });
         }
         let host = d.capture_time_ns.unwrap_or_else(now_utc_ns);
         let st = self.stamper.stamp(p.timestamp_us(), arrival, host);
         let before = self.current_packets;
         self.events.clear();
-        self.decoder
-            .push(&d.payload, d.capture_time_ns, &mut self.events)
-            .map_err(|e| e.to_string())?;
+        self.decoder.push(&d.payload, d.capture_time_ns, &mut self.events)?;
         let ended = self.events.iter().find_map(|e| match e {
             Event::Scan(s) => Some(s.packets),
             Event::Position(_) => None,
