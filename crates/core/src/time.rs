@@ -135,6 +135,60 @@ impl SyncKind {
     }
 }
 
+/// How a stream's stamps are made: the [`SyncKind`], with unsynced devices split by whether
+/// they report a clock. Drivers declare it (`syncscan_sensors::bridge::Timing`) and the sync
+/// simulation names its devices by it (`syncscan_sync::sim`).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StampMethod {
+    /// Triggered by the sync bridge's pulse, matched by trigger counter.
+    HSynced,
+    /// Stamped by the device with the bridge's sync messages.
+    SSynced,
+    /// The device's own clock, mapped to global time by an estimator.
+    UnsyncedClock,
+    /// Arrival time minus the calibrated latency (smoothed at the nominal rate).
+    UnsyncedArrival,
+    /// A GPS-disciplined device clock (`syncscan_sync::PpsStamper`): UTC while the device
+    /// reports its PPS locked (the top of the hour from the host's wall clock, mapped to global
+    /// time), else the device clock through an estimator as [`StampMethod::UnsyncedClock`].
+    DeviceClockPps,
+}
+
+impl StampMethod {
+    /// Every method, in declaration order.
+    pub const ALL: [StampMethod; 5] = [
+        StampMethod::HSynced,
+        StampMethod::SSynced,
+        StampMethod::UnsyncedClock,
+        StampMethod::UnsyncedArrival,
+        StampMethod::DeviceClockPps,
+    ];
+
+    /// The sync kind carried in the wire header.
+    pub const fn sync_kind(self) -> SyncKind {
+        match self {
+            StampMethod::HSynced => SyncKind::HSynced,
+            StampMethod::SSynced => SyncKind::SSynced,
+            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival | StampMethod::DeviceClockPps => {
+                SyncKind::Unsynced
+            }
+        }
+    }
+
+    /// `h_synced`, `s_synced`, `unsynced_clock`, `unsynced_arrival` or `device_clock_pps` (the
+    /// serde spelling).
+    pub const fn name(self) -> &'static str {
+        match self {
+            StampMethod::HSynced => "h_synced",
+            StampMethod::SSynced => "s_synced",
+            StampMethod::UnsyncedClock => "unsynced_clock",
+            StampMethod::UnsyncedArrival => "unsynced_arrival",
+            StampMethod::DeviceClockPps => "device_clock_pps",
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -160,6 +214,15 @@ mod tests {
         assert_eq!(Stamp::MIN - 5, Stamp::MIN);
         assert_eq!(Stamp(10) - Stamp(3), 7);
         assert_eq!(Stamp::from_secs_f64(1.25).nanos(), 1_250_000_000);
+    }
+
+    #[test]
+    fn stamp_method_names_are_the_serde_spelling() {
+        for m in StampMethod::ALL {
+            assert_eq!(serde_json::to_value(m).unwrap(), serde_json::Value::from(m.name()));
+        }
+        assert_eq!(StampMethod::DeviceClockPps.sync_kind(), SyncKind::Unsynced);
+        assert_eq!(StampMethod::SSynced.sync_kind(), SyncKind::SSynced);
     }
 
     #[test]

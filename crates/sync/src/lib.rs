@@ -75,5 +75,5 @@ pub use stamp::{
     PpsStamp, PpsStamper, SSyncStamper,
 };
 pub use stats::ErrorStats;
-pub use syncscan_core::Stamp;
+pub use syncscan_core::{Stamp, StampMethod};
 pub use transport::Transport;

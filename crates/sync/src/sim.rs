@@ -28,7 +28,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use syncscan_core::{Stamp, SyncKind};
+use syncscan_core::{Stamp, StampMethod};
 
 /// A time-ordered queue of simulation events; events at the same instant come out in the order
 /// they were pushed, so runs are deterministic.
@@ -146,40 +146,6 @@ impl SyncBridge for SimSyncLink {
             Ok(self.in_flight.pop().map(|(_, m)| m))
         } else {
             Ok(None)
-        }
-    }
-}
-
-/// The four device kinds of the scenario, named as in `--json` output.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
-pub enum DeviceKind {
-    /// Triggered by the bridge's pulses.
-    HSynced,
-    /// Stamps with the bridge's sync messages.
-    SSynced,
-    /// Unsynced, reports its own clock.
-    UnsyncedClock,
-    /// Unsynced, no clock: arrival only.
-    UnsyncedArrival,
-}
-
-impl DeviceKind {
-    /// `h_synced`, `s_synced`, `unsynced_clock` or `unsynced_arrival`.
-    pub fn name(self) -> &'static str {
-        match self {
-            DeviceKind::HSynced => "h_synced",
-            DeviceKind::SSynced => "s_synced",
-            DeviceKind::UnsyncedClock => "unsynced_clock",
-            DeviceKind::UnsyncedArrival => "unsynced_arrival",
-        }
-    }
-
-    /// The core [`SyncKind`] of this kind.
-    pub fn sync_kind(self) -> SyncKind {
-        match self {
-            DeviceKind::HSynced => SyncKind::HSynced,
-            DeviceKind::SSynced => SyncKind::SSynced,
-            DeviceKind::UnsyncedClock | DeviceKind::UnsyncedArrival => SyncKind::Unsynced,
         }
     }
 }
@@ -345,8 +311,8 @@ pub struct Record {
 pub struct DeviceReport {
     /// The device's name (`profiler`, `tracker`, `tof`, `webcam`).
     pub name: &'static str,
-    /// Its kind.
-    pub kind: DeviceKind,
+    /// How it is stamped (the JSON `kind`: [`StampMethod::name`]).
+    pub kind: StampMethod,
     /// What stamped it (`pulse counter`, `sync messages`, the estimator, `arrival` ...).
     pub stamper: String,
     /// Every stamped reading acquired after the warm-up, in arrival order.
@@ -390,7 +356,7 @@ pub struct SimReport {
 
 impl SimReport {
     /// The report of the device of `kind`.
-    pub fn device(&self, kind: DeviceKind) -> Option<&DeviceReport> {
+    pub fn device(&self, kind: StampMethod) -> Option<&DeviceReport> {
         self.devices.iter().find(|d| d.kind == kind)
     }
 }
@@ -474,16 +440,16 @@ impl SyncScenario {
         }
 
         let mut reports: Vec<DeviceReport> = [
-            ("profiler", DeviceKind::HSynced, "pulse counter".to_string()),
-            ("tracker", DeviceKind::SSynced, "sync messages".to_string()),
+            ("profiler", StampMethod::HSynced, "pulse counter".to_string()),
+            ("tracker", StampMethod::SSynced, "sync messages".to_string()),
             (
                 "tof",
-                DeviceKind::UnsyncedClock,
+                StampMethod::UnsyncedClock,
                 format!("clock estimator ({})", self.tof.method),
             ),
             (
                 "webcam",
-                DeviceKind::UnsyncedArrival,
+                StampMethod::UnsyncedArrival,
                 if self.webcam.smoothing {
                     "arrival, smoothed (hull)"
                 } else {

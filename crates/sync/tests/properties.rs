@@ -4,7 +4,8 @@
 use proptest::prelude::*;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use syncscan_sync::sim::{DeviceKind, SyncScenario};
+use syncscan_sync::sim::SyncScenario;
+use syncscan_sync::StampMethod;
 use syncscan_sync::{HSyncConfig, HSyncStamper, Method, PulseTrain, Stamp, Transport};
 
 /// An h-synced device on a pulse train's output 0.
@@ -146,9 +147,9 @@ fn simulated_wraps_and_resets_are_handled() {
     s.warmup_ns = 10_000_000_000;
     for seed in 0..4 {
         let r = s.run(40_000_000_000, seed).unwrap();
-        let p = r.device(DeviceKind::HSynced).unwrap().errors();
+        let p = r.device(StampMethod::HSynced).unwrap().errors();
         assert!(p.max_ns < 1_000, "seed {seed}: profiler {p:?}");
-        let tof = r.device(DeviceKind::UnsyncedClock).unwrap();
+        let tof = r.device(StampMethod::UnsyncedClock).unwrap();
         // Through four wraps, and after the clock step once the estimator has re-converged.
         let before = tof.errors_between(Stamp(10_000_000_000), Stamp(23_000_000_000));
         let after = tof.errors_between(Stamp(33_000_000_000), Stamp(40_000_000_000));
@@ -165,7 +166,7 @@ fn missed_triggers_in_the_simulation_cost_little() {
     s.profiler.miss_prob = 0.001;
     let mut rng = StdRng::seed_from_u64(9);
     let r = s.run(60_000_000_000, rng.random()).unwrap();
-    let d = r.device(DeviceKind::HSynced).unwrap();
+    let d = r.device(StampMethod::HSynced).unwrap();
     let wrong = d.records.iter().filter(|r| r.err_ns.abs() > 1_000).count();
     // About 50 misses in 5000 readings, each costing at most two stamps.
     assert!(wrong <= 2 * 100, "{wrong} wrong stamps");

@@ -1,6 +1,7 @@
 //! The targets, with the scenario of `syncscan sim sync` at its defaults.
 
-use syncscan_sync::sim::{DeviceKind, SyncScenario};
+use syncscan_sync::sim::SyncScenario;
+use syncscan_sync::StampMethod;
 use syncscan_sync::{Method, Stamp};
 
 const S: i64 = 1_000_000_000;
@@ -15,7 +16,7 @@ fn unsynced_clock_after_10_s_is_within_a_tenth_of_naive_and_100_us() {
         for seed in 0..6 {
             // Stamps of the 10 s after a 10 s warm-up.
             let r = s.run(20 * S, seed).unwrap();
-            let d = r.device(DeviceKind::UnsyncedClock).unwrap();
+            let d = r.device(StampMethod::UnsyncedClock).unwrap();
             let (e, n) = (d.errors(), d.naive_errors());
             assert!(e.count > 250, "{e:?}");
             assert!(
@@ -34,7 +35,7 @@ fn unsynced_clock_after_10_s_is_within_a_tenth_of_naive_and_100_us() {
 #[test]
 fn drift_is_tracked_over_ten_minutes() {
     let r = SyncScenario::default().run(600 * S, 11).unwrap();
-    let d = r.device(DeviceKind::UnsyncedClock).unwrap();
+    let d = r.device(StampMethod::UnsyncedClock).unwrap();
     // Error per minute after the warm-up must not grow: the last minutes are no worse than the
     // first ones (with 10 µs of slack for sampling noise) and all stay under 100 µs.
     let minute = |m: i64| d.errors_between(Stamp(m * 60 * S), Stamp((m + 1) * 60 * S));
@@ -56,9 +57,9 @@ fn drift_is_tracked_over_ten_minutes() {
 fn every_device_beats_arrival_stamping_with_the_defaults() {
     let r = SyncScenario::default().run(30 * S, 5).unwrap();
     assert_eq!(r.devices.len(), 4);
-    let h = r.device(DeviceKind::HSynced).unwrap().errors();
+    let h = r.device(StampMethod::HSynced).unwrap().errors();
     assert!(h.max_ns <= 200, "h-synced: only the pulse jitter remains: {h:?}");
-    let s = r.device(DeviceKind::SSynced).unwrap().errors();
+    let s = r.device(StampMethod::SSynced).unwrap().errors();
     assert!(s.p99_ns <= 20_000, "s-synced: {s:?}");
     for d in &r.devices {
         assert!(

@@ -19,48 +19,8 @@ use syncscan_core::{SensorInfo, Stamp, SyncKind};
 
 use crate::sim::SimClock;
 
-/// How a stream's stamps are made: the sync kind, with unsynced devices split by whether they
-/// report a clock.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StampMethod {
-    /// Triggered by the sync bridge's pulse, matched by trigger counter.
-    HSynced,
-    /// Stamped by the device with the bridge's sync messages.
-    SSynced,
-    /// The device's own clock, mapped to global time by an estimator.
-    UnsyncedClock,
-    /// Arrival time minus the calibrated latency (smoothed at the nominal rate).
-    UnsyncedArrival,
-    /// A GPS-disciplined device clock (`syncscan_sync::PpsStamper`): UTC while the device
-    /// reports its PPS locked (the top of the hour from the host's wall clock, mapped to global
-    /// time), else the device clock through an estimator as [`StampMethod::UnsyncedClock`].
-    DeviceClockPps,
-}
-
-impl StampMethod {
-    /// The sync kind carried in the wire header.
-    pub fn sync_kind(self) -> SyncKind {
-        match self {
-            StampMethod::HSynced => SyncKind::HSynced,
-            StampMethod::SSynced => SyncKind::SSynced,
-            StampMethod::UnsyncedClock | StampMethod::UnsyncedArrival | StampMethod::DeviceClockPps => {
-                SyncKind::Unsynced
-            }
-        }
-    }
-
-    /// `h_synced`, `s_synced`, `unsynced_clock`, `unsynced_arrival` or `device_clock_pps`.
-    pub fn name(self) -> &'static str {
-        match self {
-            StampMethod::HSynced => "h_synced",
-            StampMethod::SSynced => "s_synced",
-            StampMethod::UnsyncedClock => "unsynced_clock",
-            StampMethod::UnsyncedArrival => "unsynced_arrival",
-            StampMethod::DeviceClockPps => "device_clock_pps",
-        }
-    }
-}
+/// How a stream's stamps are made (one type with the sync simulation's device kinds).
+pub use syncscan_core::StampMethod;
 
 /// A stream's timing contract.
 #[derive(Copy, Clone, Debug, PartialEq)]
