@@ -208,14 +208,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut velodyne_decoded = None;
     let (json, lines): (serde_json::Value, Vec<String>) = match args.format {
         Format::Natnet => {
-            let mut dec = natnet::NatNetDecoder::default();
-            let mut out = Vec::new();
-            for (i, d) in datagrams.iter().enumerate() {
-                match dec.decode(&d.payload) {
-                    Ok(m) => out.push(natnet_json(&m, d.capture_time_ns)),
-                    Err(e) => report(i, &e),
-                }
-            }
+            let decoded = decode_all(&mut natnet::NatNetDecoder::default(), &datagrams, &mut report);
+            let out: Vec<NatNetJson> = decoded
+                .outputs
+                .iter()
+                .map(|(i, m)| natnet_json(m, i.and_then(|i| datagrams[i].capture_time_ns)))
+                .collect();
             let lines = out.iter().map(|m| {
                 format!(
                     "{} frame={:?} t={:?} rigid_bodies={}",
@@ -233,15 +231,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 std::fs::read_to_string(meta_path).with_context(|| format!("reading {}", meta_path.display()))?;
             let meta =
                 ouster::OusterMeta::from_json(&text).with_context(|| format!("parsing {}", meta_path.display()))?;
-            let mut b = ouster::ScanBatcher::new(meta);
-            let mut scans = Vec::new();
-            for (i, d) in datagrams.iter().enumerate() {
-                if let Err(e) = b.decode(d, &mut scans) {
-                    report(i, &e);
-                }
-            }
-            DatagramDecoder::finish(&mut b, &mut scans);
-            let out: Vec<OusterJson> = scans.iter().map(ouster_json).collect();
+            let decoded = decode_all(&mut ouster::ScanBatcher::new(meta), &datagrams, &mut report);
+            let out: Vec<OusterJson> = decoded.outputs.iter().map(|(_, s)| ouster_json(s)).collect();
             let lines = out.iter().map(|s| {
                 format!(
                     "scan frame_id={} {}x{} valid={} range_sum_mm={} complete={}",
@@ -267,26 +258,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 model,
                 cut_angle_deg: args.cut_angle,
             };
-            let mut events = Vec::new();
-            let mut rejected = 0;
             let mut dec = VelodyneDecoder::new(config.clone());
-            for (i, d) in datagrams.iter().enumerate() {
-                if let Err(e) = dec.push(&d.payload, d.capture_time_ns, &mut events) {
-                    rejected += 1;
-                    report(i, &e);
-                }
-            }
-            dec.finish(&mut events);
+            let decoded = decode_all(&mut dec, &datagrams, &mut report);
+            let rejected = decoded.rejected;
             if args.bench > 0 {
                 let t = std::time::Instant::now();
                 let mut n = 0u64;
                 for _ in 0..args.bench {
                     let mut d = VelodyneDecoder::new(config.clone());
-                    let mut ev = Vec::new();
-                    for p in &datagrams {
-                        let _ = d.push(&p.payload, p.capture_time_ns, &mut ev);
-                    }
-                    d.finish(&mut ev);
+                    let ev = decode_all(&mut d, &datagrams, &mut |_, _| {});
                     n += d.counts().0 + d.counts().1;
                     std::hint::black_box(&ev);
                 }
@@ -298,7 +278,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             let mut scans = Vec::new();
             let mut positions = Vec::new();
-            for e in events {
+            for (_, e) in decoded.outputs {
                 match e {
                     Event::Scan(s) => scans.push(s),
                     Event::Position(p) => positions.push(p),
@@ -354,22 +334,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (serde_json::to_value(&out)?, lines)
         }
         Format::Dtrack => {
-            let mut frames = Vec::new();
+            // A raw file is DTrack text of many frames (one per line); a capture, a frame per
+            // datagram.
             let raw_text = datagrams.len() == 1 && datagrams[0].src.is_none();
-            for (i, d) in datagrams.iter().enumerate() {
-                let r = if raw_text {
-                    std::str::from_utf8(&d.payload)
-                        .map_err(|e| dtrack::DtrackError::NotText(e.valid_up_to()))
-                        .and_then(dtrack::decode_stream)
-                } else {
-                    let mut v = Vec::new();
-                    DtrackDecoder.decode(d, &mut v).map(|_| v)
-                };
-                match r {
-                    Ok(v) => frames.extend(v),
-                    Err(e) => report(i, &e),
-                }
-            }
+            let frames = if raw_text {
+                let r = std::str::from_utf8(&datagrams[0].payload)
+                    .map_err(|e| dtrack::DtrackError::NotText(e.valid_up_to()))
+                    .and_then(dtrack::decode_stream);
+                r.unwrap_or_else(|e| {
+                    report(0, &e);
+                    Vec::new()
+                })
+            } else {
+                let decoded = decode_all(&mut DtrackDecoder, &datagrams, &mut report);
+                decoded.outputs.into_iter().map(|(_, f)| f).collect()
+            };
             let out: Vec<DtrackJson> = frames.iter().map(dtrack_json).collect();
             let lines = out.iter().map(|f| {
                 format!(
@@ -384,15 +363,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // Decoded from its byte stream above, never as datagrams.
         Format::SickCola => bail!("sick-cola reads a byte stream or TCP streams, not datagrams"),
         Format::SickLms => {
-            let mut dec = SickDecoder::default();
-            let mut telegrams = Vec::new();
-            for (i, d) in datagrams.iter().enumerate() {
-                if let Err(e) = dec.decode(d, &mut telegrams) {
-                    report(i, &e);
-                }
-            }
-            let out: Vec<SickJson> = telegrams
+            let decoded = decode_all(&mut SickDecoder::default(), &datagrams, &mut report);
+            let out: Vec<SickJson> = decoded
+                .outputs
                 .iter()
+                .map(|(_, t)| t)
                 .enumerate()
                 .map(|(i, t)| {
                     let scan = t.measured_values().ok();
@@ -430,6 +405,36 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("nothing decoded: all {errors} datagrams were rejected");
     }
     Ok(())
+}
+
+/// What one decoder made of a list of datagrams.
+struct Decoded<T> {
+    /// The outputs in order, each with the index of the datagram that completed it (`None`:
+    /// flushed at the end of the stream).
+    outputs: Vec<(Option<usize>, T)>,
+    /// Datagrams the decoder rejected.
+    rejected: usize,
+}
+
+/// Runs `dec` over `datagrams` and flushes it: every protocol goes through its
+/// [`DatagramDecoder`], as the bridge's drivers do. A rejected datagram is passed to `report`
+/// with its index and skipped.
+fn decode_all<D: DatagramDecoder>(
+    dec: &mut D,
+    datagrams: &[Datagram],
+    report: &mut dyn FnMut(usize, &dyn std::fmt::Display),
+) -> Decoded<D::Output> {
+    let (mut outputs, mut buf, mut rejected) = (Vec::new(), Vec::new(), 0);
+    for (i, d) in datagrams.iter().enumerate() {
+        if let Err(e) = dec.decode(d, &mut buf) {
+            rejected += 1;
+            report(i, &e);
+        }
+        outputs.extend(buf.drain(..).map(|o| (Some(i), o)));
+    }
+    dec.finish(&mut buf);
+    outputs.extend(buf.into_iter().map(|o| (None, o)));
+    Decoded { outputs, rejected }
 }
 
 fn datagrams_of(bytes: Vec<u8>, file: &std::path::Path) -> anyhow::Result<Vec<Datagram>> {
