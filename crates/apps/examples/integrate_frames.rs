@@ -145,11 +145,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
 /// CPU time of this process (all threads, including finished ones), seconds.
 fn process_cpu_s() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_PROCESS_CPUTIME_ID is always supported
-    // on Linux, and on failure `ts` stays zero (the figure is then 0, not garbage).
-    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    syncscan_core::time::process_cpu_ns() as f64 * 1e-9
 }
 
 /// A 16-bit depth PNG as a z-depth range image in metres (0 = invalid).

@@ -172,16 +172,10 @@ impl Drop for Ctl {
 
 /// CPU time of the calling thread in nanoseconds (excludes time it was preempted).
 pub fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid out-pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    syncscan_core::time::thread_cpu_ns().max(0) as u64
 }
 
 /// CLOCK_MONOTONIC in nanoseconds (comparable across processes).
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid out-pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    syncscan_core::time::monotonic_ns().max(0) as u64
 }

@@ -346,14 +346,7 @@ fn cores() -> usize {
 
 /// `CLOCK_MONOTONIC` in ns: one clock for every process of this machine.
 fn now_ns() -> i64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable `timespec` for the duration of the call, and
-    // `CLOCK_MONOTONIC` is a clock id every Linux kernel supports; the call writes only `ts`.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    syncscan_core::time::monotonic_ns()
 }
 
 fn loopback_endpoint() -> Res<String> {

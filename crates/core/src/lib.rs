@@ -50,4 +50,4 @@ pub use image::{ImageFrame, ImageView, PixelFormat};
 pub use points::{PointBatch, PointBatchView};
 pub use range::{MappingError, RangeImage, RangeImageView, RangeModel, RayTable};
 pub use sensor::{info_parent, info_topic, CameraModel, SensorInfo, SensorKind, SensorModel, INFO_SUFFIX};
-pub use time::{Stamp, StampMethod, SyncKind};
+pub use time::{Clock, Pace, Stamp, StampMethod, SyncKind};

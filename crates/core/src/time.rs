@@ -1,5 +1,7 @@
-//! Global time: [`Stamp`] (nanoseconds of the one global clock) and [`SyncKind`], how a device's
-//! readings are tied to that clock.
+//! Global time: [`Stamp`] (nanoseconds of the one global clock), [`SyncKind`] and
+//! [`StampMethod`], how a device's readings are tied to that clock, and [`Clock`], the global
+//! clock in real or virtual time ([`Pace`]) over the host's monotonic clock
+//! ([`monotonic_ns`]).
 //!
 //! A `Stamp` always names the *acquisition* instant of a reading (mid-exposure for a camera, the
 //! sample instant for a scanner), never its arrival. Only the `sync` and `sensors` crates create
@@ -189,6 +191,137 @@ impl StampMethod {
     }
 }
 
+/// The host's monotonic clock (`CLOCK_MONOTONIC`, what `std::time::Instant` reads on Linux),
+/// ns. Every process of a machine reads the same clock, so a global time 0 given as a
+/// monotonic instant ([`Clock::real_time`]) is shared by all of them.
+pub fn monotonic_ns() -> i64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
+}
+
+/// The CPU time the calling thread has used, ns (`CLOCK_THREAD_CPUTIME_ID`).
+pub fn thread_cpu_ns() -> i64 {
+    clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// The CPU time the calling process has used, ns (`CLOCK_PROCESS_CPUTIME_ID`).
+pub fn process_cpu_ns() -> i64 {
+    clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+/// `clock_gettime(id)` in ns, 0 if the clock cannot be read.
+fn clock_ns(id: libc::clockid_t) -> i64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec that lives across the call, and `id` is one of
+    // the three clocks above, which every Linux kernel since 2.6.12 supports; the call writes
+    // only into `ts` (and on an error nothing, which is then reported as 0).
+    let rc = unsafe { libc::clock_gettime(id, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    ts.tv_sec.saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec)
+}
+
+/// How global time relates to the host's time.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Pace {
+    /// No waiting: time jumps to each instant waited for (tests, fast-forwarding a
+    /// simulation).
+    Virtual,
+    /// Global time `t` is the host's monotonic instant `epoch_ns + t` ([`monotonic_ns`]).
+    RealTime {
+        /// The monotonic ns of global time 0.
+        epoch_ns: i64,
+    },
+}
+
+impl Pace {
+    /// Real time whose global time 0 is now.
+    pub fn real_time_now() -> Pace {
+        Pace::RealTime {
+            epoch_ns: monotonic_ns(),
+        }
+    }
+}
+
+/// The global clock as one thread sees it: in real time, the host's monotonic clock from an
+/// epoch every thread and process of a run shares (the supervisor passes it as `--epoch-ns`);
+/// in virtual time, the last instant waited for. Drivers wait on it for their next reading,
+/// nodes read it to measure latency, simulations pace their events with it.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub struct Clock {
+    pace: Pace,
+    now: Stamp,
+}
+
+impl Clock {
+    /// A clock at global time 0 with the given pace.
+    pub fn new(pace: Pace) -> Clock {
+        Clock { pace, now: Stamp(0) }
+    }
+
+    /// A virtual-time clock at global time 0.
+    pub fn virtual_time() -> Clock {
+        Clock::new(Pace::Virtual)
+    }
+
+    /// A real-time clock whose global time 0 is the monotonic instant `epoch_ns` (in the past
+    /// or the future: before it, [`Clock::now`] is negative).
+    pub fn real_time(epoch_ns: i64) -> Clock {
+        Clock::new(Pace::RealTime { epoch_ns })
+    }
+
+    /// A real-time clock whose global time 0 is now.
+    pub fn starting_now() -> Clock {
+        Clock::new(Pace::real_time_now())
+    }
+
+    /// The pace.
+    pub fn pace(&self) -> Pace {
+        self.pace
+    }
+
+    /// The monotonic ns of global time 0 (`None` in virtual time).
+    pub fn epoch_ns(&self) -> Option<i64> {
+        match self.pace {
+            Pace::Virtual => None,
+            Pace::RealTime { epoch_ns } => Some(epoch_ns),
+        }
+    }
+
+    /// The current global time: the last instant waited for (virtual), or the monotonic time
+    /// since the epoch (real time).
+    pub fn now(&self) -> Stamp {
+        match self.pace {
+            Pace::Virtual => self.now,
+            Pace::RealTime { epoch_ns } => Stamp(monotonic_ns().saturating_sub(epoch_ns)),
+        }
+    }
+
+    /// Waits until global time `t` (at once if it has passed) and returns the time after the
+    /// wait, which in real time is a little later than `t` (the scheduler's wake-up latency).
+    pub fn wait_until(&mut self, t: Stamp) -> Stamp {
+        match self.pace {
+            Pace::Virtual => {
+                if t > self.now {
+                    self.now = t;
+                }
+                self.now
+            }
+            Pace::RealTime { .. } => {
+                // A sleep may end early (a signal): sleep again until the target has passed.
+                loop {
+                    let ahead = t.since(self.now());
+                    if ahead <= 0 {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_nanos(ahead as u64));
+                }
+                self.now()
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,6 +356,47 @@ mod tests {
         }
         assert_eq!(StampMethod::DeviceClockPps.sync_kind(), SyncKind::Unsynced);
         assert_eq!(StampMethod::SSynced.sync_kind(), SyncKind::SSynced);
+    }
+
+    #[test]
+    fn virtual_time_jumps_and_never_goes_back() {
+        let mut c = Clock::virtual_time();
+        assert_eq!(c.epoch_ns(), None);
+        assert_eq!(c.wait_until(Stamp(5_000_000_000)), Stamp(5_000_000_000));
+        assert_eq!(c.wait_until(Stamp(1)), Stamp(5_000_000_000));
+        assert_eq!(c.now(), Stamp(5_000_000_000));
+    }
+
+    #[test]
+    fn real_time_waits_at_least_until_the_target() {
+        let mut c = Clock::starting_now();
+        let t = Stamp(2_000_000);
+        assert!(c.wait_until(t) >= t);
+        assert!(c.now() >= t);
+    }
+
+    #[test]
+    fn the_real_time_clock_is_shared_through_its_epoch() {
+        let c = Clock::starting_now();
+        let epoch = c.epoch_ns().unwrap();
+        let again = Clock::real_time(epoch);
+        let (a, b) = (c.now(), again.now());
+        assert!(a.0 >= 0 && b.0 >= a.0);
+        // A clock whose time 0 is a second ahead reads negative until then.
+        let ahead = Clock::real_time(monotonic_ns() + 1_000_000_000);
+        assert!(ahead.now().0 < 0);
+        assert!(ahead.now().0 >= -1_000_000_000);
+    }
+
+    #[test]
+    fn cpu_clocks_advance_with_work() {
+        let (t0, p0) = (thread_cpu_ns(), process_cpu_ns());
+        let mut x = 0u64;
+        while thread_cpu_ns() - t0 < 1_000_000 {
+            x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(7));
+        }
+        assert!(process_cpu_ns() - p0 >= 1_000_000);
+        assert!(monotonic_ns() > 0);
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //!   [`summary`]: the per-stream table, `summary.json` and the HTML report.
 //!
 //! Every process of a run shares one global clock: global time 0 is a `CLOCK_MONOTONIC`
-//! instant chosen by the supervisor ([`nodes::GlobalClock`]), passed to each component as
+//! instant chosen by the supervisor ([`syncscan_core::Clock`]), passed to each component as
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
 
 mod components;

@@ -14,9 +14,9 @@ use std::time::Duration;
 pub use crate::components::SOURCE_RESTARTS;
 use crate::config::{NodeKind, Pattern, Pipeline};
 pub use crate::files::{export_rosbag2, model_path, RunFiles, ROSBAG2_DIR};
-use crate::nodes::{self, GlobalClock};
 use crate::summary::{self, Summary};
 use crate::supervisor::{ComponentSpec, NotReady, ReadyCheck, RunOutcome, Status, Supervisor, SupervisorOptions};
+use syncscan_core::time::{monotonic_ns, Clock};
 
 /// How to run a pipeline.
 #[derive(Clone, Debug)]
@@ -77,7 +77,7 @@ pub enum RunError {
 
 /// The components of a run of `p`: the bridge, the replays, the remote channels, the recorder
 /// and the applications (the supervisor starts them by stage).
-pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_file: &Path) -> Vec<ComponentSpec> {
+pub fn components(p: &Pipeline, o: &RunOptions, clock: Clock, pipeline_file: &Path) -> Vec<ComponentSpec> {
     crate::components::all(&crate::components::Plan {
         p,
         prefix: &o.prefix,
@@ -199,9 +199,7 @@ pub fn run(
     // owners as the components.
     syncscan_shm::set_process_trust(syncscan_shm::TrustUids::new(&p.trust_uids)?);
     remove_stale_segments();
-    let clock = GlobalClock {
-        epoch_ns: nodes::mono_ns() + o.lead.as_nanos() as i64,
-    };
+    let clock = Clock::real_time(monotonic_ns() + o.lead.as_nanos() as i64);
     let comps = components(p, o, clock, &pipeline_file);
     let sensor_topics: Vec<String> = p.sensors.iter().map(|s| format!("{}.{}", o.prefix, s.name)).collect();
     let ready: ReadyCheck = Arc::new(move || {

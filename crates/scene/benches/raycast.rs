@@ -33,12 +33,7 @@ fn camera_rays(eye: Vec3, target: Vec3, w: usize, h: usize, f: f32) -> Vec<Ray> 
 struct CpuTime(WallTime);
 
 fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable `timespec`, and CLOCK_THREAD_CPUTIME_ID is supported by
-    // every Linux since 2.6.12; the call writes only `ts`.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    syncscan_core::time::thread_cpu_ns().max(0) as u64
 }
 
 impl Measurement for CpuTime {

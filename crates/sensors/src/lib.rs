@@ -7,6 +7,10 @@
 //!   [`decode::DatagramDecoder`], fed from a capture ([`decode::capture::read_capture`]) or a
 //!   live socket ([`decode::udp::UdpSource`]). Decoders report device times and the capture
 //!   time; global stamps come from the sync layer.
+//! - [`bridge`]: the protocol bridge, its [`bridge::Driver`] trait and the drivers, real and
+//!   simulated; [`sim`]: the simulated devices' physics and timing; [`reading`]: the timing
+//!   facts of a reading, below both (the simulation does not depend on the bridge). Drivers
+//!   wait on the one global clock, [`syncscan_core::Clock`].
 //!
 //! # Example
 //! ```
@@ -28,5 +32,6 @@
 
 pub mod bridge;
 pub mod decode;
+pub mod reading;
 pub mod ros;
 pub mod sim;

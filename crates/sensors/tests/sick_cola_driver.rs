@@ -14,11 +14,12 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use syncscan_core::wire::{decode, AlignedBuf, Message, Meta};
+use syncscan_core::Clock;
 use syncscan_core::{RangeModel, SensorModel, Stamp, SyncKind};
 use syncscan_sensors::bridge::drivers::sick_cola::{Params, SickColaDriver};
 use syncscan_sensors::bridge::{Driver, ProtocolBridge, RunConfig, SinkConfig};
 use syncscan_sensors::decode::sick_cola::{decode_stream, encode_scan, frame, ColaDecoder, Encoding, Event, ScanData};
-use syncscan_sensors::sim::{Pace, SimClock};
+use syncscan_sensors::sim::Pace;
 
 fn session_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -214,7 +215,7 @@ fn live_params(addr: SocketAddr, cola: &str, layout: bool) -> Params {
 /// (meta, ranges).
 fn drive(d: &mut SickColaDriver, total: u64) -> Vec<(Meta, Vec<f32>)> {
     let stop = Arc::new(AtomicBool::new(false));
-    let mut clock = SimClock::new(Pace::real_time_now());
+    let mut clock = Clock::new(Pace::real_time_now());
     d.bound_run(Stamp(60_000_000_000), &stop);
     d.open(&mut clock).unwrap();
     let mut out = Vec::new();
@@ -349,7 +350,7 @@ fn the_image_layout_comes_from_the_first_scan() {
     );
     // The probe was one connection; the run is another and publishes.
     let stop = Arc::new(AtomicBool::new(false));
-    let mut clock = SimClock::new(Pace::real_time_now());
+    let mut clock = Clock::new(Pace::real_time_now());
     d.bound_run(Stamp(30_000_000_000), &stop);
     assert!(d.read(&mut clock).unwrap().is_some());
     assert_eq!(scanner.connections.load(Ordering::Relaxed), 2);
@@ -378,7 +379,7 @@ fn a_refused_command_and_a_dead_address_are_retried_and_counted() {
     });
     let mut d = SickColaDriver::new(1, live_params(addr, "b", true)).unwrap();
     let run_stop = Arc::new(AtomicBool::new(false));
-    let mut clock = SimClock::new(Pace::real_time_now());
+    let mut clock = Clock::new(Pace::real_time_now());
     d.bound_run(Stamp(1_500_000_000), &run_stop);
     assert!(d.read(&mut clock).unwrap().is_none(), "the run ends at its end time");
     assert!(d.stats().failed_attempts >= 2, "{:?}", d.stats());

@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use syncscan_core::time::{monotonic_ns, Clock};
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{range, PointBatch, Pose, PoseSample, RangeModel, Stamp, SyncKind};
 use syncscan_scene::Scene;
@@ -31,31 +32,6 @@ use crate::explore::ExploreError;
 
 fn boxed<E: std::error::Error + Send + Sync + 'static>(e: E) -> ExploreError {
     ExploreError::Scanner(Box::new(e))
-}
-
-/// A clock shared by the simulated devices and the explorer: global time as nanoseconds since
-/// the clock was made.
-#[derive(Copy, Clone, Debug)]
-pub struct SimClock {
-    start: Instant,
-}
-
-impl SimClock {
-    /// A clock starting now (at global time 1 s, so that every stamp is positive).
-    pub fn new() -> SimClock {
-        SimClock { start: Instant::now() }
-    }
-
-    /// The current global time.
-    pub fn now(&self) -> Stamp {
-        Stamp::from_nanos(1_000_000_000 + self.start.elapsed().as_nanos() as i64)
-    }
-}
-
-impl Default for SimClock {
-    fn default() -> Self {
-        SimClock::new()
-    }
 }
 
 /// Commands the robot: moves the pose sensor's local frame (the flange) to `world_t_local` and
@@ -183,7 +159,7 @@ impl<R: Robot> Scanner for LiveScanner<R> {
 #[derive(Debug)]
 pub struct SimRig {
     commanded: Arc<Mutex<Pose>>,
-    clock: SimClock,
+    clock: Clock,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
     errors: Arc<Mutex<Vec<String>>>,
@@ -210,7 +186,7 @@ pub struct RigConfig {
 #[derive(Clone, Debug)]
 pub struct SimRobot {
     commanded: Arc<Mutex<Pose>>,
-    clock: SimClock,
+    clock: Clock,
 }
 
 impl Robot for SimRobot {
@@ -235,7 +211,8 @@ impl SimRig {
             seed,
         } = config;
         camera.validate()?;
-        let clock = SimClock::new();
+        // Global time 1 s is now, so that every stamp is positive.
+        let clock = Clock::real_time(monotonic_ns() - 1_000_000_000);
         let cells = camera.nu as usize * camera.nv as usize;
         let range_len = Message::RangeImage(syncscan_core::RangeImageView::new(1, 1, &[0.0]).map_err(boxed)?)
             .encoded_len()

@@ -31,7 +31,7 @@ mod error;
 
 pub use error::ExploreError;
 pub use grid::{GridSpec, Walk, MAX_VOXELS};
-pub use live::{LiveScanner, RigConfig, Robot, SimClock, SimRig, SimRobot};
+pub use live::{LiveScanner, RigConfig, Robot, SimRig, SimRobot};
 pub use map::{InsertStats, MapCounts, Occupancy, OccupancyMap, OccupancyParams};
 pub use nbv::{look_at, NbvPlanner, Reach, ViewGain, ViewModel};
 pub use run::{Exploration, ExploreConfig, Scanner, SimScanner, Strategy, ViewRecord};

@@ -8,8 +8,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
+use syncscan_core::Clock;
 use syncscan_pipeline::config::Pattern;
-use syncscan_pipeline::nodes::{self, GlobalClock, NodeCtx};
+use syncscan_pipeline::nodes::{self, NodeCtx};
 
 /// Arguments of `syncscan node`.
 #[derive(Debug, clap::Args)]
@@ -195,9 +196,7 @@ fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
     let stop = nodes::stop_on_signals().context("install signal handlers")?;
     Ok(NodeCtx {
         prefix: c.prefix.clone(),
-        clock: c
-            .epoch_ns
-            .map_or_else(GlobalClock::starting_now, |epoch_ns| GlobalClock { epoch_ns }),
+        clock: c.epoch_ns.map_or_else(Clock::starting_now, Clock::real_time),
         stop,
         stats: c.stats.clone(),
         wait: Duration::from_secs_f64(c.wait),

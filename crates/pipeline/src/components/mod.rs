@@ -17,8 +17,9 @@ use std::time::Duration;
 
 use crate::config::Pipeline;
 use crate::files::RunFiles;
-use crate::nodes::{GlobalClock, NodeCtx};
+use crate::nodes::NodeCtx;
 use crate::supervisor::{ComponentSpec, Launch};
+use syncscan_core::Clock;
 
 /// Restarts of the bridge and of the recorder allowed within a minute (see
 /// [`crate::supervisor::RESTART_WINDOW`]): they are what every stream depends on.
@@ -39,7 +40,7 @@ pub(crate) struct Plan<'a> {
     /// The run's files.
     pub(crate) files: RunFiles,
     /// The run's clock.
-    pub(crate) clock: GlobalClock,
+    pub(crate) clock: Clock,
     /// The pipeline file the bridge process reads.
     pub(crate) pipeline_file: &'a Path,
 }
@@ -57,17 +58,18 @@ impl Plan<'_> {
 
     /// The flags every `syncscan node` process of component `name` takes.
     fn common_args(&self, name: &str) -> Vec<String> {
-        let mut a = vec![
-            "--prefix".into(),
-            self.prefix.to_string(),
-            "--epoch-ns".into(),
-            self.clock.epoch_ns.to_string(),
+        let mut a = vec!["--prefix".into(), self.prefix.to_string()];
+        // A run's clock is real time; a virtual one would have no epoch to share.
+        if let Some(epoch_ns) = self.clock.epoch_ns() {
+            a.extend(["--epoch-ns".into(), epoch_ns.to_string()]);
+        }
+        a.extend([
             "--stats".into(),
             self.files.stats(name).display().to_string(),
             // Named fifo readers `<component>/<stream>`: a restarted node resumes.
             "--component".into(),
             name.to_string(),
-        ];
+        ]);
         a.extend(self.trust_args());
         a
     }

@@ -14,11 +14,12 @@ use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 use syncscan_core::wire::Meta;
+use syncscan_core::Clock;
 use syncscan_core::{SensorInfo, Stamp};
 use syncscan_sensors::bridge::{
     drivers, Driver, DriverArgs, DriverError, ProtocolBridge, Reading, RunConfig, SinkConfig, Timing,
 };
-use syncscan_sensors::sim::{Pace, SimClock};
+use syncscan_sensors::sim::Pace;
 
 use super::{write_json_atomic, NodeCtx, NodeError};
 use crate::config::Pipeline;
@@ -76,7 +77,7 @@ struct Tap {
     inner: Box<dyn Driver>,
     stop: Arc<AtomicBool>,
     skip_before: Stamp,
-    fast_forward: Option<SimClock>,
+    fast_forward: Option<Clock>,
     horizon_set: bool,
     warmup_ns: i64,
     errors: Arc<Mutex<Vec<i64>>>,
@@ -93,10 +94,10 @@ impl Driver for Tap {
     fn max_entry_bytes(&self) -> usize {
         self.inner.max_entry_bytes()
     }
-    fn open(&mut self, clock: &mut SimClock) -> Result<(), DriverError> {
+    fn open(&mut self, clock: &mut Clock) -> Result<(), DriverError> {
         self.inner.open(clock)
     }
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError> {
         // Relaxed: the flag carries no data, it only ends the stream.
         if self.stop.load(Ordering::Relaxed) {
             return Ok(None);
@@ -192,7 +193,7 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
             inner,
             stop: ctx.stop.clone(),
             skip_before: Stamp(started_at),
-            fast_forward: (started_at > 0).then(|| SimClock::new(Pace::Virtual)),
+            fast_forward: (started_at > 0).then(|| Clock::new(Pace::Virtual)),
             horizon_set: false,
             warmup_ns: (pipeline.warmup * 1e9) as i64,
             errors,
@@ -207,9 +208,7 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
     if taps.is_empty() {
         return Err(NodeError::Config("the pipeline has no driver sensors".into()));
     }
-    let pace = Pace::RealTime {
-        start: ctx.clock.start_instant(),
-    };
+    let pace = ctx.clock.pace();
     let duration_ns = (pipeline.seconds * 1e9) as i64;
     let handles: Vec<_> = groups
         .into_iter()

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 use syncscan_core::wire::{self, Message};
-use syncscan_core::{SensorInfo, Stamp};
+use syncscan_core::{Clock, SensorInfo, Stamp};
 use syncscan_shm::{LatestReader, ReaderOptions};
 
 /// Why a node failed.
@@ -64,58 +64,13 @@ pub enum NodeError {
     World(#[from] crate::config::SimWorldError),
 }
 
-/// The host's monotonic clock (`CLOCK_MONOTONIC`, what `std::time::Instant` reads on Linux),
-/// ns. Every process of a machine reads the same clock.
-pub fn mono_ns() -> i64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec for the duration of the call, and
-    // CLOCK_MONOTONIC is always available on Linux, so the call only writes `ts`.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
-}
-
-/// The global clock of a run: global time 0 is the monotonic instant `epoch_ns`, shared by every
-/// process of the pipeline (the simulated bridge runs its devices on it).
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub struct GlobalClock {
-    /// `CLOCK_MONOTONIC` ns of global time 0.
-    pub epoch_ns: i64,
-}
-
-impl GlobalClock {
-    /// A clock whose global time 0 is now.
-    pub fn starting_now() -> GlobalClock {
-        GlobalClock { epoch_ns: mono_ns() }
-    }
-
-    /// The current global time.
-    pub fn now(&self) -> Stamp {
-        Stamp(mono_ns() - self.epoch_ns)
-    }
-
-    /// The host instant of global time 0 (for the simulation's real-time pace).
-    pub fn start_instant(&self) -> Instant {
-        let now = Instant::now();
-        let ahead = self.epoch_ns - mono_ns();
-        if ahead >= 0 {
-            now + Duration::from_nanos(ahead as u64)
-        } else {
-            now.checked_sub(Duration::from_nanos(ahead.unsigned_abs()))
-                .unwrap_or(now)
-        }
-    }
-}
-
 /// What every node gets from its caller.
 #[derive(Clone, Debug)]
 pub struct NodeCtx {
     /// Topic prefix of the run (`<prefix>.<stream>`).
     pub prefix: String,
-    /// The run's clock.
-    pub clock: GlobalClock,
+    /// The run's clock (real time from the run's epoch, shared by every component).
+    pub clock: Clock,
     /// Set to stop the node.
     pub stop: Arc<AtomicBool>,
     /// Where to rewrite the stats JSON (about once a second and at exit).
@@ -428,24 +383,6 @@ mod tests {
             e
         };
         assert_eq!(empty.latency_p50_ns, None);
-    }
-
-    #[test]
-    fn the_global_clock_is_shared_through_its_epoch() {
-        let c = GlobalClock::starting_now();
-        let again = GlobalClock { epoch_ns: c.epoch_ns };
-        let (a, b) = (c.now(), again.now());
-        assert!(a.0 >= 0 && b.0 >= a.0);
-        // A clock whose time 0 is a second ahead starts an instant a second from now.
-        let ahead = GlobalClock {
-            epoch_ns: mono_ns() + 1_000_000_000,
-        };
-        assert!(ahead.now().0 < 0);
-        let wait = ahead.start_instant().saturating_duration_since(Instant::now());
-        assert!(
-            wait > Duration::from_millis(900) && wait <= Duration::from_secs(1),
-            "{wait:?}"
-        );
     }
 
     #[test]

@@ -354,7 +354,7 @@ fn rss_mb() -> Option<f64> {
 /// drains the frames published so far (bounded by `drain`) and writes the PLY.
 fn reconstruct(
     mut node: SurfaceNode,
-    clock: &super::GlobalClock,
+    clock: &syncscan_core::Clock,
     published: &AtomicU64,
     done: &AtomicBool,
     shared: &Mutex<RecState>,

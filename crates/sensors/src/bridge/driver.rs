@@ -15,9 +15,9 @@
 //!    format, in place.
 
 use syncscan_core::wire::{EncodeError, Meta};
-use syncscan_core::{SensorInfo, Stamp, SyncKind};
+use syncscan_core::{SensorInfo, Stamp};
 
-use crate::sim::SimClock;
+use syncscan_core::Clock;
 
 /// How a stream's stamps are made (one type with the sync simulation's device kinds).
 pub use syncscan_core::StampMethod;
@@ -31,30 +31,7 @@ pub struct Timing {
     pub method: StampMethod,
 }
 
-/// What a device told about a reading's time.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum DeviceTime {
-    /// A trigger counter (h-synced devices).
-    Counter(u64),
-    /// A tick counter of the device's own clock (unsynced devices with a clock).
-    Ticks(u64),
-    /// A global stamp the device made itself (s-synced devices).
-    Global(Stamp),
-    /// Nothing (unsynced devices without a clock).
-    None,
-}
-
-/// The timing facts of one reading, as [`Driver::read`] returns them.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub struct Reading {
-    /// When the reading arrived at the host (global time).
-    pub arrival: Stamp,
-    /// What the device reported about its time.
-    pub device_time: DeviceTime,
-    /// The true acquisition instant, known only in simulation (for stamp error statistics).
-    pub truth: Option<Stamp>,
-}
+pub use crate::reading::{DeviceTime, Reading};
 
 /// Why a driver failed.
 #[derive(Debug, thiserror::Error)]
@@ -108,11 +85,11 @@ pub trait Driver: Send {
     fn max_entry_bytes(&self) -> usize;
 
     /// Connects to the device.
-    fn open(&mut self, clock: &mut SimClock) -> Result<(), DriverError>;
+    fn open(&mut self, clock: &mut Clock) -> Result<(), DriverError>;
 
     /// Blocks until the next reading has arrived (on `clock`) and returns its timing facts;
     /// `Ok(None)` when the device has no more readings.
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError>;
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError>;
 
     /// The global acquisition stamp of `reading`, or `None` when it cannot be stamped yet (an
     /// estimator without data): the bridge counts such readings and drops them.
@@ -204,17 +181,7 @@ pub fn non_negative(v: f64) -> bool {
 }
 
 /// The CPU time the calling thread has used, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`).
-pub fn thread_cpu_ns() -> i64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec that lives across the call, and
-    // CLOCK_THREAD_CPUTIME_ID is a clock every Linux kernel since 2.6.12 supports; the call
-    // writes only into `ts`.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
-}
+pub use syncscan_core::time::thread_cpu_ns;
 
 /// What a pose sensor describes: kind pose, its local frame being the sensor frame, stamped by
 /// `method`, with `latency_ns` compensated by the bridge.
@@ -275,6 +242,7 @@ pub fn range_entry_bytes(cells: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use syncscan_core::SyncKind;
 
     #[test]
     fn stamp_methods_map_to_wire_kinds_and_names() {

@@ -21,7 +21,8 @@ use syncscan_sync::ErrorStats;
 
 use super::driver::{thread_cpu_ns, Driver, DriverArgs, DriverError, StampMethod};
 use super::drivers;
-use crate::sim::{Pace, SimClock, SimWorld};
+use crate::sim::{Pace, SimWorld};
+use syncscan_core::Clock;
 
 /// Why the bridge failed.
 #[derive(Debug, thiserror::Error)]
@@ -329,7 +330,7 @@ fn run_stream(mut s: Stream, cfg: &RunConfig, stop: &Arc<AtomicBool>) -> Result<
         source,
     };
     let (mut sink, topic) = open_sink(&cfg.sink, &s.name, &info, capacity)?;
-    let mut clock = SimClock::new(cfg.pace);
+    let mut clock = Clock::new(cfg.pace);
     s.driver.bound_run(Stamp(cfg.duration_ns), stop);
     s.driver.open(&mut clock).map_err(drv_err)?;
     let (mut entries, mut unstamped) = (0u64, 0u64);

@@ -12,7 +12,8 @@ use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
 use syncscan_core::{SensorInfo, Stamp};
 
 use super::driver::{pose_entry_bytes, pose_sensor_info, Driver, DriverError, Reading, StampMethod, Timing};
-use crate::sim::{event_rng, SimClock, SimTiming, SimWorld};
+use crate::sim::{event_rng, SimTiming, SimWorld};
+use syncscan_core::Clock;
 
 /// The device-specific part of a simulated driver.
 pub trait SimDevice: Send {
@@ -85,11 +86,11 @@ impl<D: SimDevice> Driver for SimDriver<D> {
         self.device.max_entry_bytes()
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
+    fn open(&mut self, _clock: &mut Clock) -> Result<(), DriverError> {
         Ok(())
     }
 
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError> {
         let r = self.timing.next(clock);
         self.pending = Some((r.truth.unwrap_or(r.arrival), self.frames));
         self.frames += 1;

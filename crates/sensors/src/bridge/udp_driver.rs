@@ -32,7 +32,7 @@ use syncscan_core::{SensorInfo, Stamp};
 use super::driver::{Driver, DriverArgs, DriverError, Reading, Timing};
 use crate::decode::capture::{is_capture, read_capture, CaptureError, Datagram};
 use crate::decode::udp::MAX_DATAGRAM;
-use crate::sim::SimClock;
+use syncscan_core::Clock;
 
 /// How a capture is replayed.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq, serde::Deserialize)]
@@ -334,7 +334,7 @@ impl<D: DatagramDevice + 'static> UdpDriver<D> {
     }
 
     /// The next datagram and its arrival time; `None` at the end of the capture or the run.
-    fn next_datagram(&mut self, clock: &mut SimClock) -> Result<Option<(Datagram, Stamp)>, DriverError> {
+    fn next_datagram(&mut self, clock: &mut Clock) -> Result<Option<(Datagram, Stamp)>, DriverError> {
         loop {
             if self.stopped() {
                 return Ok(None);
@@ -429,11 +429,11 @@ impl<D: DatagramDevice + 'static> Driver for UdpDriver<D> {
         self.device.max_entry_bytes()
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
+    fn open(&mut self, _clock: &mut Clock) -> Result<(), DriverError> {
         Ok(())
     }
 
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError> {
         loop {
             if let Some((reading, item)) = self.queue.pop_front() {
                 self.pending = Some(item);

@@ -21,10 +21,11 @@ use syncscan_sync::{
 
 use rand::rngs::SmallRng;
 
-use super::clock::SimClock;
 use super::timing::{event_rng, HTrigger, SimSyncFeed};
 use super::world::SimWorld;
-use crate::bridge::driver::{DeviceTime, Reading, StampMethod};
+use crate::reading::{DeviceTime, Reading};
+use syncscan_core::Clock;
+use syncscan_core::StampMethod;
 
 const NS: f64 = 1e9;
 
@@ -35,7 +36,7 @@ pub trait SimTiming: Send {
 
     /// Waits for the next reading to arrive (on `clock`) and returns it; readings the link
     /// loses are skipped.
-    fn next(&mut self, clock: &mut SimClock) -> Reading;
+    fn next(&mut self, clock: &mut Clock) -> Reading;
 
     /// The global stamp of `r`, or `None` while the stamper cannot stamp it.
     fn stamp(&mut self, r: &Reading) -> Option<Stamp>;
@@ -85,7 +86,7 @@ fn arrive(
     link: &Transport,
     leaves: Stamp,
     rng: &mut SmallRng,
-    clock: &mut SimClock,
+    clock: &mut Clock,
     device_time: DeviceTime,
     truth: Stamp,
 ) -> Option<Reading> {
@@ -161,7 +162,7 @@ impl HSyncedTiming {
 impl SimTiming for HSyncedTiming {
     const METHOD: StampMethod = StampMethod::HSynced;
 
-    fn next(&mut self, clock: &mut SimClock) -> Reading {
+    fn next(&mut self, clock: &mut Clock) -> Reading {
         loop {
             let pulse = self.trigger.next_pulse();
             let counter = self.counter & self.counter_mask;
@@ -231,7 +232,7 @@ impl SSyncedTiming {
 impl SimTiming for SSyncedTiming {
     const METHOD: StampMethod = StampMethod::SSynced;
 
-    fn next(&mut self, clock: &mut SimClock) -> Reading {
+    fn next(&mut self, clock: &mut Clock) -> Reading {
         loop {
             let (k, dev, truth) = self.samples.next();
             let device = self.samples.clock;
@@ -314,7 +315,7 @@ impl ClockTiming {
 impl SimTiming for ClockTiming {
     const METHOD: StampMethod = StampMethod::UnsyncedClock;
 
-    fn next(&mut self, clock: &mut SimClock) -> Reading {
+    fn next(&mut self, clock: &mut Clock) -> Reading {
         loop {
             let (k, _, truth) = self.frames.next();
             let mut rng = event_rng(self.seed, self.stream, k);
@@ -372,7 +373,7 @@ impl ArrivalTiming {
 impl SimTiming for ArrivalTiming {
     const METHOD: StampMethod = StampMethod::UnsyncedArrival;
 
-    fn next(&mut self, clock: &mut SimClock) -> Reading {
+    fn next(&mut self, clock: &mut Clock) -> Reading {
         loop {
             let (k, _, truth) = self.frames.next();
             let mut rng = event_rng(self.seed, self.stream, k);
@@ -397,8 +398,8 @@ mod tests {
         SimWorld::builtin("object", Motion::Sweep, 4).unwrap()
     }
 
-    fn errors(mut next: impl FnMut(&mut SimClock) -> (Reading, Option<Stamp>), n: usize, skip: usize) -> Vec<i64> {
-        let mut clock = SimClock::new(Pace::Virtual);
+    fn errors(mut next: impl FnMut(&mut Clock) -> (Reading, Option<Stamp>), n: usize, skip: usize) -> Vec<i64> {
+        let mut clock = Clock::new(Pace::Virtual);
         let mut out = Vec::new();
         for k in 0..n {
             let (r, s) = next(&mut clock);

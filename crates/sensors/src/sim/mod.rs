@@ -9,13 +9,13 @@
 //! - [`devices`]: timing models per sync kind (what a device reports, when it arrives, and
 //!   the host stamper that stamps it).
 //! - [`timing`]: deterministic per-event randomness, the host's sync message feed and h-synced
-//!   trigger schedules; [`clock`]: [`SimClock`] in virtual time (tests) or real time.
+//!   trigger schedules. The devices wait on the one global [`Clock`](syncscan_core::Clock),
+//!   in virtual time (tests) or real time ([`Pace`]).
 //!
 //! The devices themselves are drivers of the protocol bridge, one file each under
 //! [`crate::bridge::drivers`] (`sim_lsp`, `sim_lrs`, `sim_stereo`, `sim_tof`, `sim_rgb`,
 //! `sim_tracker`, `sim_robot`).
 
-pub mod clock;
 pub mod devices;
 pub mod noise;
 pub mod render;
@@ -23,9 +23,10 @@ pub mod timing;
 pub mod trajectory;
 pub mod world;
 
-pub use clock::{Pace, SimClock};
 pub use devices::{ArrivalTiming, ClockTiming, HSyncedTiming, SSyncedTiming, SimTiming};
 pub use noise::RangeNoise;
+/// The pace of a simulation (the core clock's: re-exported where the simulation is set up).
+pub use syncscan_core::time::Pace;
 pub use timing::{event_rng, stream_id, HTrigger, SimSyncFeed};
 pub use trajectory::{look_at, Fixed, HandSweep, RobotMoves, Trajectory};
 pub use world::{Motion, SimWorld, WorldError};

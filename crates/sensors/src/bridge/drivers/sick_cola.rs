@@ -56,7 +56,7 @@ use crate::bridge::driver::{
 use crate::bridge::udp_driver::{ReplayMode, WarnLimiter};
 use crate::decode::capture::{is_capture, read_tcp_streams};
 use crate::decode::sick_cola::{frame, ColaDecoder, Encoding, Event, ScanData};
-use crate::sim::SimClock;
+use syncscan_core::Clock;
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -694,7 +694,7 @@ impl SickColaDriver {
     }
 
     /// The next chunk of live bytes (reconnecting as needed) or of the replay, and its arrival.
-    fn next_bytes(&mut self, clock: &mut SimClock) -> Result<Option<(Vec<u8>, Stamp)>, DriverError> {
+    fn next_bytes(&mut self, clock: &mut Clock) -> Result<Option<(Vec<u8>, Stamp)>, DriverError> {
         loop {
             if self.stopped() {
                 return Ok(None);
@@ -850,11 +850,11 @@ impl Driver for SickColaDriver {
         range_entry_bytes(self.geometry.values as usize)
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
+    fn open(&mut self, _clock: &mut Clock) -> Result<(), DriverError> {
         Ok(())
     }
 
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError> {
         loop {
             if let Some((reading, item)) = self.queue.pop_front() {
                 self.pending = Some(item);
