@@ -1,4 +1,5 @@
-//! Surface reconstruction of the real TUM RGB-D data (`../shared/data/tum/...`): the frames and
+//! Surface reconstruction of the real TUM RGB-D data (`$SYNCSCAN_TEST_DATA/tum/...`, the
+//! directory the tests read larger real data from; not in the repository): the frames and
 //! interpolated ground-truth poses come from `syncscan-fusion`'s TUM replay (depth and motion
 //! capture fused by stamp), the depth images go into the TSDF, the RGB images (paired with the
 //! fused frame nearest in time, within 20 ms) colour it, and the mesh is written as binary PLY.
@@ -8,7 +9,8 @@
 //! mesh; median, p95 and the share within 2 voxels, over all frames.
 //!
 //! ```text
-//! cargo run --release -p syncscan-apps --example tum_mesh -- [--dir ../shared/data/tum/rgbd_dataset_freiburg1_xyz] [--voxel 0.01] [--out tum.ply]
+//! SYNCSCAN_TEST_DATA=/path/to/data cargo run --release -p syncscan-apps --example tum_mesh -- [--voxel 0.01] [--out tum.ply]
+//! cargo run --release -p syncscan-apps --example tum_mesh -- --dir DATASET_DIR [--voxel 0.01] [--out tum.ply]
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -23,20 +25,25 @@ mod common;
 use common::read_rgb;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/tum/rgbd_dataset_freiburg1_xyz");
-    let mut dir = root;
+    // `--dir` wins; else the data set under tests/data or $SYNCSCAN_TEST_DATA.
+    let mut dir: Option<PathBuf> = None;
     let mut voxel = 0.01f32;
     let mut out: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or(format!("{a} needs a value"));
         match a.as_str() {
-            "--dir" => dir = PathBuf::from(val()?),
+            "--dir" => dir = Some(PathBuf::from(val()?)),
             "--voxel" => voxel = val()?.parse()?,
             "--out" => out = Some(PathBuf::from(val()?)),
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
+    let dir = match dir {
+        Some(d) => d,
+        None => syncscan_testdata::locate("tum/rgbd_dataset_freiburg1_xyz")
+            .map_err(|why| format!("no TUM data set ({why}): pass --dir DATASET_DIR"))?,
+    };
     let opts = tum::ReplayOptions {
         keep_cloud: false,
         ..Default::default()

@@ -391,7 +391,10 @@ enum Source {
 impl Source {
     fn open(topic: &str, qos: Qos, fifo: FifoOptions) -> Result<Source, ReaderOpenError> {
         Ok(match qos {
-            Qos::Fifo => Source::Fifo(FifoReader::open(topic, fifo)?),
+            // Named `<component>/<stream>` when the process has a component name (`syncscan
+            // bridge out --component`, as under `syncscan run`): a restarted bridge continues
+            // after the last entry it forwarded, like the recorder.
+            Qos::Fifo => Source::Fifo(FifoReader::open_as_component(topic, fifo)?),
             Qos::Latest => Source::Latest(LatestReader::open(
                 topic,
                 ReaderOptions {

@@ -205,8 +205,11 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 syncscan_core::info_topic(&s.name),
                 "--prefix".into(),
                 format!("{}.", o.prefix),
-                "--start-delay".into(),
-                o.lead.as_secs_f64().to_string(),
+                // The first recorded entry plays at global time 0 (the readers attach during
+                // the run's lead): one timeline for every replayed stream, whichever process
+                // starts first.
+                "--epoch-ns".into(),
+                epoch.clone(),
                 "--json".into(),
             ];
             out.push(ComponentSpec {
@@ -251,6 +254,8 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
         a.extend(["--stats".into(), files.stats(&name).display().to_string()]);
         if r.outbound {
             a.extend(trust.iter().cloned());
+            // Named fifo readers: a restarted channel resumes after what it forwarded.
+            a.extend(["--component".into(), name.clone()]);
         }
         // An outbound channel follows the run; an inbound one is a source of its own.
         out.push(ComponentSpec {

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use syncscan_shm::{admin, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
+use syncscan_shm::{admin, FifoCommit, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
 
 use crate::convert::{BufferShape, Logger};
 use crate::RecordError;
@@ -27,6 +27,11 @@ pub struct CaptureOptions {
     pub wait_for_segment: Duration,
     /// How long a reader thread sleeps in one wait before checking the stop flag (default 50 ms).
     pub poll: Duration,
+    /// Whether the fifo readers' recorded positions (where named readers continue after a
+    /// restart) advance only through [`Capture::positions`] and [`CommitPoints::commit`]
+    /// instead of on delivery (default false; a [`crate::Recorder`] sets it and commits after
+    /// each write of its file).
+    pub commit_on_flush: bool,
 }
 
 impl Default for CaptureOptions {
@@ -34,6 +39,7 @@ impl Default for CaptureOptions {
         CaptureOptions {
             wait_for_segment: Duration::from_secs(5),
             poll: Duration::from_millis(50),
+            commit_on_flush: false,
         }
     }
 }
@@ -45,15 +51,36 @@ pub struct CaptureStats {
     pub topic: String,
     /// Entries captured.
     pub entries: u64,
-    /// Entries the fifo reader lost (it fell behind by more than its spill bound).
+    /// Entries the fifo reader lost (it fell behind by more than its spill bound, or they were
+    /// overwritten while a named reader was not running). For a named reader, the count of its
+    /// name across restarts (the earlier processes' losses included).
     pub dropped: u64,
 }
+
+/// The positions of a capture's fifo readers at one moment ([`Capture::positions`]): every
+/// entry up to them has been handed to the logger. [`CommitPoints::commit`] records them once
+/// those entries are durable.
+#[derive(Debug, Default)]
+pub struct CommitPoints(Vec<(FifoCommit, u64)>);
+
+impl CommitPoints {
+    /// Records each reader's position (see [`FifoCommit::commit`]).
+    pub fn commit(self) {
+        for (c, pos) in self.0 {
+            c.commit(pos);
+        }
+    }
+}
+
+/// A fifo reader thread's commit handle and its position after the last entry it logged.
+type Committer = (FifoCommit, Arc<AtomicU64>);
 
 /// Reader threads capturing topics into a [`Logger`] until [`Capture::stop`].
 #[derive(Debug)]
 pub struct Capture {
     stop: Arc<AtomicBool>,
     threads: Vec<(String, Arc<AtomicU64>, JoinHandle<u64>)>,
+    committers: Vec<Committer>,
 }
 
 /// Nanoseconds since the Unix epoch, now.
@@ -134,6 +161,7 @@ impl Capture {
         }
         let stop = Arc::new(AtomicBool::new(false));
         let mut threads = Vec::new();
+        let mut committers = Vec::new();
         for (topic, port) in ports {
             let (stop2, logger2, poll) = (stop.clone(), logger.clone(), options.poll);
             let dropped = Arc::new(AtomicU64::new(0));
@@ -141,7 +169,13 @@ impl Capture {
             let name = topic.clone();
             let spawn = std::thread::Builder::new().name(format!("record-{topic}"));
             let handle = match port {
-                Port::Fifo(reader) => spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2)),
+                Port::Fifo(mut reader) => {
+                    let position = Arc::new(AtomicU64::new(reader.position()));
+                    if options.commit_on_flush {
+                        committers.push((reader.defer_commit(), position.clone()));
+                    }
+                    spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position))
+                }
                 Port::Latest(reader, seen) => {
                     spawn.spawn(move || latest_loop(&name, reader, seen, &logger2, &stop2, poll))
                 }
@@ -154,7 +188,11 @@ impl Capture {
                 }
             }
         }
-        Ok(Capture { stop, threads })
+        Ok(Capture {
+            stop,
+            threads,
+            committers,
+        })
     }
 
     /// The topics being captured.
@@ -162,12 +200,34 @@ impl Capture {
         self.threads.iter().map(|t| t.0.clone()).collect()
     }
 
+    /// The fifo readers' positions now (with [`CaptureOptions::commit_on_flush`]; empty
+    /// otherwise): take them before making the logged entries durable, commit them after.
+    pub fn positions(&self) -> CommitPoints {
+        CommitPoints(
+            self.committers
+                .iter()
+                // Acquire pairs with the thread's Release store after it logged the entry.
+                .map(|(c, p)| (c.clone(), p.load(Ordering::Acquire)))
+                .collect(),
+        )
+    }
+
     /// Stops the threads after they have logged what is already in their buffers (a fifo
     /// reader drains the entries published before the stop), and returns per-topic totals.
+    /// With [`CaptureOptions::commit_on_flush`], the final positions are committed: use
+    /// [`Capture::stop_uncommitted`] to commit them once the entries are durable.
     pub fn stop(self) -> Vec<CaptureStats> {
+        let (stats, points) = self.stop_uncommitted();
+        points.commit();
+        stats
+    }
+
+    /// [`Capture::stop`], returning the final positions of the readers uncommitted.
+    pub fn stop_uncommitted(self) -> (Vec<CaptureStats>, CommitPoints) {
         // Relaxed: the flag carries no data; each thread's results come back through join.
         self.stop.store(true, Ordering::Relaxed);
-        self.threads
+        let stats = self
+            .threads
             .into_iter()
             .map(|(topic, dropped, h)| {
                 let entries = h.join().unwrap_or(0);
@@ -177,7 +237,17 @@ impl Capture {
                     dropped: dropped.load(Ordering::Relaxed),
                 }
             })
-            .collect()
+            .collect();
+        let points = CommitPoints(
+            self.committers
+                .into_iter()
+                .map(|(c, p)| {
+                    let pos = p.load(Ordering::Acquire);
+                    (c, pos)
+                })
+                .collect(),
+        );
+        (stats, points)
     }
 }
 
@@ -188,6 +258,7 @@ fn fifo_loop(
     stop: &AtomicBool,
     poll: Duration,
     dropped: &AtomicU64,
+    position: &AtomicU64,
 ) -> u64 {
     let mut n = 0u64;
     loop {
@@ -220,9 +291,12 @@ fn fifo_loop(
                 break;
             }
         }
-        dropped.store(reader.dropped(), Ordering::Relaxed);
+        // Every entry up to the position has been logged (or counted lost). Release pairs with
+        // the Acquire load in `Capture::positions`.
+        position.store(reader.position(), Ordering::Release);
+        dropped.store(reader.dropped_total(), Ordering::Relaxed);
     }
-    dropped.store(reader.dropped(), Ordering::Relaxed);
+    dropped.store(reader.dropped_total(), Ordering::Relaxed);
     n
 }
 

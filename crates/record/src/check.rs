@@ -4,6 +4,9 @@
 //! decompresses: a corrupt size aborts the process on a failed allocation, which no
 //! `catch_unwind` catches. [`check_chunk_sizes`] walks the top-level records (no decompression,
 //! no allocation) and refuses a chunk whose stated size no real compressor reaches.
+//! [`check_chunk_sizes_in`] does the same on a file, one chunk at a time.
+
+use std::io::{Read, Seek, SeekFrom};
 
 /// Opcode of a Chunk record.
 const OP_CHUNK: u8 = 0x06;
@@ -26,25 +29,58 @@ pub struct ImplausibleChunk {
 /// `max(256 MiB, 1024 x the chunk's records)` is an error naming the record's offset. A record
 /// that runs past the end stops the walk (the reader reports truncation itself).
 pub fn check_chunk_sizes(data: &[u8]) -> Result<(), ImplausibleChunk> {
-    let u64_at = |at: usize| -> Option<u64> {
-        let b = data.get(at..at.checked_add(8)?)?;
-        Some(u64::from_le_bytes(b.try_into().ok()?))
-    };
-    let mut at = 8; // the magic
-    while let (Some(&op), Some(len)) = (data.get(at), u64_at(at + 1)) {
-        let body = at + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else {
-            return Ok(());
-        };
-        if end > data.len() {
+    let mut cursor = std::io::Cursor::new(data);
+    check_chunk_sizes_in(&mut cursor, data.len() as u64).map_err(|e| match e {
+        CheckError::Implausible(bad) => bad,
+        // A cursor over a slice cannot fail to read within its length.
+        CheckError::Io(e) => ImplausibleChunk {
+            offset: 0,
+            detail: format!("reading the file: {e}"),
+        },
+    })
+}
+
+/// Why [`check_chunk_sizes_in`] stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    /// A chunk header is implausible.
+    #[error("{}", .0.detail)]
+    Implausible(ImplausibleChunk),
+    /// The file could not be read.
+    #[error("reading the file: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// [`check_chunk_sizes`] on a file of `len` bytes read through `r`, streaming: only one
+/// chunk record (and its decompressed content) is held at a time, never the whole file. The
+/// position of `r` is left anywhere.
+pub fn check_chunk_sizes_in<R: Read + Seek>(r: &mut R, len: u64) -> Result<(), CheckError> {
+    let mut at: u64 = 8; // the magic
+    let mut head = [0u8; 9];
+    let mut body = Vec::new();
+    loop {
+        if at.checked_add(9).is_none_or(|e| e > len) {
             return Ok(());
         }
+        r.seek(SeekFrom::Start(at))?;
+        r.read_exact(&mut head)?;
+        let op = head[0];
+        let rec_len = u64::from_le_bytes([head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8]]);
+        let body_at = at + 9;
+        let Some(end) = body_at.checked_add(rec_len).filter(|&e| e <= len) else {
+            return Ok(());
+        };
         if op == OP_CHUNK {
-            check_chunk(&data[body..end], at)?;
+            let (Ok(n), Ok(offset)) = (usize::try_from(rec_len), usize::try_from(at)) else {
+                return Ok(());
+            };
+            body.clear();
+            body.resize(n, 0);
+            r.read_exact(&mut body)?;
+            check_chunk(&body, offset).map_err(CheckError::Implausible)?;
         }
         at = end;
     }
-    Ok(())
 }
 
 /// One chunk record's body (`body`, the record at byte `at` of the file): its stated size is

@@ -1,7 +1,7 @@
 //! [`Recorder`]: an MCAP file sink on a [`Logger`], fed in-process or by a [`Capture`].
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -45,7 +45,7 @@ pub struct RecordSummary {
 pub struct Recorder {
     path: PathBuf,
     logger: Arc<Logger>,
-    mcap: Option<McapWriterHandle<BufWriter<File>>>,
+    mcap: Option<McapWriterHandle<HoldWriter>>,
     capture: Option<Capture>,
     live: Option<foxglove::WebSocketServerHandle>,
 }
@@ -70,10 +70,14 @@ impl Recorder {
         };
         let file = File::create(&path).map_err(io)?;
         let logger = Arc::new(Logger::new());
-        let options = McapWriteOptions::new().compression(Some(foxglove::McapCompression::Zstd));
+        // No seeking: each chunk is compressed in memory and written whole, and the file receives
+        // data only at [`Recorder::flush`] (see [`HoldWriter`]).
+        let options = McapWriteOptions::new()
+            .compression(Some(foxglove::McapCompression::Zstd))
+            .disable_seeking(true);
         let mcap = McapWriter::with_options(options)
             .context(logger.context())
-            .create(BufWriter::with_capacity(1 << 20, file))?;
+            .create(HoldWriter::new(file))?;
         Ok(Recorder {
             path,
             logger,
@@ -95,8 +99,13 @@ impl Recorder {
     }
 
     /// Starts capturing `topics` (see [`Capture::start`]). Call once.
+    /// Named readers commit their position at [`Recorder::flush`] only (see there).
     pub fn capture(&mut self, topics: &[String], options: &CaptureOptions) -> Result<(), RecordError> {
-        let c = Capture::start(self.logger.clone(), topics, options)?;
+        let options = CaptureOptions {
+            commit_on_flush: true,
+            ..options.clone()
+        };
+        let c = Capture::start(self.logger.clone(), topics, &options)?;
         if let Some(old) = self.capture.replace(c) {
             old.stop();
         }
@@ -131,9 +140,18 @@ impl Recorder {
     /// Ends the current chunk and writes it to the file, so that a crash after this loses none
     /// of the entries logged so far ([`crate::split::recover`] keeps them). A long-running
     /// recorder calls it a few times a second (`syncscan record`: every 250 ms).
+    ///
+    /// Named fifo readers of the capture (under `syncscan run`) record their position only
+    /// here: the positions reached before the write are committed after it, so a recorder
+    /// killed before a write leaves those entries to its successor, which receives them again
+    /// (those still in the ring; the others it counts as lost), instead of losing them silently.
     pub fn flush(&self) -> Result<(), RecordError> {
+        let points = self.capture.as_ref().map(Capture::positions);
         if let Some(m) = &self.mcap {
             m.flush()?;
+        }
+        if let Some(p) = points {
+            p.commit();
         }
         Ok(())
     }
@@ -145,12 +163,25 @@ impl Recorder {
 
     /// Stops the capture (draining what the readers hold), closes the file and the live view.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
-        let captured = self.capture.take().map(Capture::stop).unwrap_or_default();
+        let (captured, points) = match self.capture.take() {
+            Some(c) => {
+                let (stats, points) = c.stop_uncommitted();
+                (stats, Some(points))
+            }
+            None => (Vec::new(), None),
+        };
         if let Some(live) = self.live.take() {
             live.stop().wait_blocking();
         }
         if let Some(mcap) = self.mcap.take() {
-            mcap.close()?;
+            let mut file = mcap.close()?;
+            file.flush().map_err(|source| RecordError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        if let Some(p) = points {
+            p.commit();
         }
         let file_bytes = std::fs::metadata(&self.path)
             .map_err(|source| RecordError::Io {
@@ -180,8 +211,89 @@ impl Recorder {
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        if let Some(c) = self.capture.take() {
-            c.stop();
+        // Not finished: the file is completed all the same, and what it holds committed.
+        let points = self.capture.take().map(|c| c.stop_uncommitted().1);
+        if let Some(mcap) = self.mcap.take() {
+            let written = mcap.close().map(|mut f| f.flush());
+            if !matches!(written, Ok(Ok(()))) {
+                return;
+            }
+        }
+        if let Some(p) = points {
+            p.commit();
+        }
+    }
+}
+
+/// Bytes held in memory before a [`HoldWriter`] writes through without waiting for a flush (a
+/// recorder fed in-process that never flushes keeps its memory bounded; its readers are not
+/// named, so what reaches the file when does not matter to them).
+const HOLD_LIMIT: usize = 32 << 20;
+
+/// The recording's file writer: holds everything the MCAP writer writes (whole chunks, with
+/// seeking disabled) until the MCAP writer flushes, then writes it at once. The file thus holds
+/// what was logged up to the last [`Recorder::flush`] and nothing after it, which is what the
+/// commit of the named readers' positions after a flush relies on.
+struct HoldWriter {
+    file: File,
+    /// Bytes written to the file.
+    written: u64,
+    held: Vec<u8>,
+}
+
+impl HoldWriter {
+    fn new(file: File) -> HoldWriter {
+        HoldWriter {
+            file,
+            written: 0,
+            held: Vec::new(),
+        }
+    }
+
+    fn write_held(&mut self) -> std::io::Result<()> {
+        self.file.write_all(&self.held)?;
+        self.written += self.held.len() as u64;
+        self.held.clear();
+        // A burst (a large chunk) does not keep its memory.
+        if self.held.capacity() > 4 << 20 {
+            self.held.shrink_to(1 << 20);
+        }
+        Ok(())
+    }
+}
+
+impl Write for HoldWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.held.extend_from_slice(buf);
+        if self.held.len() > HOLD_LIMIT {
+            self.write_held()?;
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.write_held()?;
+        self.file.flush()
+    }
+}
+
+impl Drop for HoldWriter {
+    fn drop(&mut self) {
+        // Best effort (an error has no one to go to): the MCAP writer's own drop path.
+        let _ = self.write_held();
+    }
+}
+
+impl Seek for HoldWriter {
+    /// Only the position can be asked (`SeekFrom::Current(0)`): the MCAP writer does not seek
+    /// with seeking disabled.
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        match pos {
+            SeekFrom::Current(0) => Ok(self.written + self.held.len() as u64),
+            _ => Err(std::io::Error::new(
+                std::io::ErrorKind::Unsupported,
+                "the recording's writer does not seek",
+            )),
         }
     }
 }

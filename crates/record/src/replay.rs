@@ -85,6 +85,8 @@ pub struct Replayer {
     writers: BTreeMap<String, Writer>,
     first_ns: u64,
     last_ns: u64,
+    /// Log time of the recording's first wire entry of any topic: the replay's time origin.
+    origin_ns: u64,
     rate: f64,
 }
 
@@ -128,9 +130,9 @@ impl Replayer {
             })?);
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
-        let (mut first_ns, mut last_ns) = (u64::MAX, 0u64);
+        let (mut first_ns, mut last_ns, mut origin_ns) = (u64::MAX, 0u64, u64::MAX);
         for (part, path) in data.iter().zip(files) {
-            Self::scan(part, path, options, &mut plans, &mut first_ns, &mut last_ns)?;
+            Self::scan(part, path, options, &mut plans, &mut first_ns, &mut last_ns, &mut origin_ns)?;
         }
         if plans.is_empty() {
             return Err(ReplayError::NothingToReplay {
@@ -157,6 +159,7 @@ impl Replayer {
             writers,
             first_ns,
             last_ns,
+            origin_ns,
             rate: options.rate,
         })
     }
@@ -169,6 +172,7 @@ impl Replayer {
         plans: &mut BTreeMap<String, Plan>,
         first_ns: &mut u64,
         last_ns: &mut u64,
+        origin_ns: &mut u64,
     ) -> Result<(), ReplayError> {
         let mcap_err = |source| ReplayError::Mcap {
             path: path.clone(),
@@ -207,6 +211,7 @@ impl Replayer {
             let Some(topic) = wire_topic(&m.channel) else {
                 continue;
             };
+            *origin_ns = (*origin_ns).min(m.log_time);
             if !options.only.is_empty() && !options.only.contains(&topic) {
                 continue;
             }
@@ -249,11 +254,18 @@ impl Replayer {
         Duration::from_nanos(self.last_ns.saturating_sub(self.first_ns))
     }
 
-    /// Publishes every entry at its recorded offset from the first one, divided by the rate,
-    /// until the end or until `stop` is set. The writers close when the replayer is dropped
-    /// (readers then see `WriterClosed` after the last entry).
+    /// Publishes every entry at its recorded offset from the recording's first entry (of any
+    /// topic, also when only some are replayed), divided by the rate, until the end or until
+    /// `stop` is set. The writers close when the replayer is dropped (readers then see
+    /// `WriterClosed` after the last entry).
     pub fn run(&mut self, stop: &AtomicBool) -> Result<ReplaySummary, ReplayError> {
-        let start = Instant::now();
+        self.run_from(stop, Instant::now())
+    }
+
+    /// [`Replayer::run`] with the recording's first entry due at `start` (past entries are
+    /// published at once): replayers of the same recording in separate processes, given the
+    /// same instant, play one timeline, as the streams were recorded.
+    pub fn run_from(&mut self, stop: &AtomicBool, start: Instant) -> Result<ReplaySummary, ReplayError> {
         let mut done: BTreeMap<String, ReplayedTopic> = BTreeMap::new();
         let mut stopped = false;
         let mcap_err = |source| ReplayError::Mcap {
@@ -276,7 +288,7 @@ impl Replayer {
                 continue;
             };
             if self.rate.is_finite() {
-                let offset = m.log_time.saturating_sub(self.first_ns) as f64 / self.rate;
+                let offset = m.log_time.saturating_sub(self.origin_ns) as f64 / self.rate;
                 let due = start + Duration::from_secs_f64(offset * 1e-9);
                 loop {
                     // Relaxed: the flag carries no data.

@@ -9,10 +9,12 @@
 //! indexes, statistics) holding every complete message of it, in order. It reads the file with the
 //! `mcap` crate's sans-io `LinearReader`, which streams the records inside a chunk one by one, so
 //! the complete messages of the torn last chunk are kept too; what the recorder held in memory
-//! (its current chunk buffer) when it was killed is lost.
+//! (its current chunk buffer) when it was killed is lost. Recovery, [`is_complete`] and the
+//! counts stream the file (a recorder restarted after a crash repairs a part of any size in a
+//! few MiB of memory): the whole file is never read into memory.
 
 use std::collections::{BTreeMap, HashSet};
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
@@ -123,26 +125,40 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
         let path = path.to_owned();
         move |source| RecoverError::Io { path, source }
     };
-    let mut data = std::fs::read(input).map_err(io(input))?;
-    if !data.starts_with(mcap::MAGIC) {
+    let mut file = std::fs::File::open(input).map_err(io(input))?;
+    let size = file.metadata().map_err(io(input))?.len();
+    let mut magic = [0u8; 8];
+    if size < 8 || file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
         return Err(RecoverError::NotMcap {
             path: input.to_owned(),
             detail: "no MCAP magic at the start".into(),
         });
     }
     // A chunk claiming an absurd size would abort the reader's allocation: what comes from it
-    // on is as torn as a cut file.
-    if let Err(bad) = crate::check::check_chunk_sizes(&data) {
-        tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
-        data.truncate(bad.offset);
+    // on is as torn as a cut file. The check streams the file chunk by chunk.
+    let mut limit = size;
+    match crate::check::check_chunk_sizes_in(&mut file, size) {
+        Ok(()) => {}
+        Err(crate::check::CheckError::Implausible(bad)) => {
+            tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
+            limit = bad.offset as u64;
+        }
+        Err(crate::check::CheckError::Io(source)) => {
+            return Err(RecoverError::Io {
+                path: input.to_owned(),
+                source,
+            })
+        }
     }
+    file.seek(std::io::SeekFrom::Start(0)).map_err(io(input))?;
+    let data = BufReader::with_capacity(1 << 16, file.take(limit));
     let tmp = output.with_file_name(format!(
         ".{}.recover-{}",
         output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
         std::process::id()
     ));
     let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    let result = rewrite(&data, BufWriter::new(file), &tmp);
+    let result = rewrite(data, limit, BufWriter::new(file), &tmp, input);
     let mut rec = match result {
         Ok(r) => r,
         Err(e) => {
@@ -153,11 +169,19 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     std::fs::rename(&tmp, output).map_err(io(output))?;
     rec.input = input.to_owned();
     rec.output = output.to_owned();
-    rec.input_bytes = data.len() as u64;
+    rec.input_bytes = limit;
     Ok(rec)
 }
 
-fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, RecoverError> {
+/// Streams the first `len` bytes of an MCAP file from `data` into `w` (see [`recover`]): the
+/// reader holds one record (or one chunk's records, decompressed one by one) at a time.
+fn rewrite<R: Read, W: Write + Seek>(
+    mut data: R,
+    len: u64,
+    w: W,
+    out: &Path,
+    input: &Path,
+) -> Result<Recovered, RecoverError> {
     let werr = |source| RecoverError::Write {
         path: out.to_owned(),
         source,
@@ -167,12 +191,11 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_end_magic(false)
-            .with_record_length_limit(data.len()),
+            .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX)),
     );
     let mut rec = Recovered::default();
     let mut schemas = HashSet::new();
     let mut channels: BTreeMap<u16, Option<String>> = BTreeMap::new();
-    let mut fed = 0usize;
     let mut seen_footer = false;
     loop {
         let Some(event) = reader.next_event() else {
@@ -180,10 +203,21 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
         };
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.min(data.len() - fed);
-                reader.insert(n).copy_from_slice(&data[fed..fed + n]);
+                // At most 1 MiB per request: a record's stated length is only a bound.
+                let buf = reader.insert(need.min(1 << 20));
+                let n = loop {
+                    match data.read(buf) {
+                        Ok(n) => break n,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        Err(source) => {
+                            return Err(RecoverError::Io {
+                                path: input.to_owned(),
+                                source,
+                            })
+                        }
+                    }
+                };
                 reader.notify_read(n);
-                fed += n;
             }
             Ok(LinearReadEvent::Record { data: body, opcode }) => {
                 let record = match mcap::parse_record(opcode, body) {
@@ -250,13 +284,50 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
     Ok(rec)
 }
 
-/// Whether `path` is a complete MCAP (footer and a readable summary).
+/// Whether `path` is a complete MCAP (footer and a readable summary). Reads the footer and the
+/// summary section only.
 pub fn is_complete(path: &Path) -> Result<bool, RecoverError> {
-    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+    let file = std::fs::File::open(path).map_err(|source| RecoverError::Io {
         path: path.to_owned(),
         source,
     })?;
-    Ok(catch(|| mcap::Summary::read(&data)).is_some_and(|r| matches!(r, Ok(Some(_)))))
+    Ok(catch(move || read_summary(file)).is_some_and(|r| matches!(r, Ok(Some(_)))))
+}
+
+/// The summary section of an MCAP file, read through its footer (seeks; never the whole file).
+fn read_summary(file: std::fs::File) -> mcap::McapResult<Option<mcap::Summary>> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    let size = file.metadata()?.len();
+    let mut file = BufReader::with_capacity(1 << 16, file);
+    // The end magic is checked first: a torn file (no footer) is not complete.
+    let mut tail = [0u8; 8];
+    if size < 8 + 8 + 29 {
+        return Ok(None);
+    }
+    file.seek(std::io::SeekFrom::Start(size - 8))?;
+    file.read_exact(&mut tail)?;
+    if tail != *mcap::MAGIC {
+        return Ok(None);
+    }
+    file.seek(std::io::SeekFrom::Start(0))?;
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(size)
+            .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX)),
+    );
+    while let Some(event) = reader.next_event() {
+        match event? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n))?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to)?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
 }
 
 /// Runs `f`, turning a panic of the `mcap` crate on a damaged file into `None` (silenced).
@@ -271,7 +342,7 @@ fn catch<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Option<T> {
 /// Entries per Multi-Buffer topic (raw wire channels) of one complete MCAP file, from its
 /// summary's statistics.
 pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
-    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+    let file = std::fs::File::open(path).map_err(|source| RecoverError::Io {
         path: path.to_owned(),
         source,
     })?;
@@ -279,7 +350,7 @@ pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
         path: path.to_owned(),
         detail,
     };
-    let summary = catch(|| mcap::Summary::read(&data))
+    let summary = catch(move || read_summary(file))
         .ok_or_else(|| bad("the reader panicked".into()))?
         .map_err(|e| bad(e.to_string()))?
         .ok_or_else(|| bad("no summary section".into()))?;

@@ -2,9 +2,10 @@
 //!
 //! ```text
 //! cargo run -p syncscan-sensors --example decode_pcap -- \
-//!     ../shared/data/lidar/OS-1-32-G_v2.1.1_1024x10.pcap \
-//!     ../shared/data/lidar/OS-1-32-G_v2.1.1_1024x10.json
+//!     tests/data/lidar/OS-1-32-G_v2.1.1_1024x10.pcap \
+//!     tests/data/lidar/OS-1-32-G_v2.1.1_1024x10.json
 //! ```
+//! (the repository's sample capture; any other Ouster capture and its metadata work the same).
 
 use syncscan_core::{range, Pose};
 use syncscan_sensors::decode::capture::read_capture;

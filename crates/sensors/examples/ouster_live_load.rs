@@ -8,7 +8,8 @@
 //! ```sh
 //! cargo run --release -p syncscan-sensors --example ouster_live_load -- [SECONDS] [DATA_DIR]
 //! ```
-//! `DATA_DIR` defaults to `../shared/data` (from the repository root).
+//! Without `DATA_DIR` the capture comes from the repository's `tests/data`, else from
+//! `$SYNCSCAN_TEST_DATA` (with `DATA_DIR`: `DATA_DIR/lidar/...`).
 
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
@@ -24,14 +25,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
         return Err(format!("SECONDS {seconds} must be in (0, 3600]").into());
     }
-    let dir = args.next().unwrap_or_else(|| "../shared/data".into());
-    let stem = format!("{dir}/lidar/OS-1-32-G_v2.1.1_1024x10");
-    let meta_path = format!("{stem}.json");
+    let rel = "lidar/OS-1-32-G_v2.1.1_1024x10";
+    let (meta_path, pcap_path) = match args.next() {
+        Some(dir) => (format!("{dir}/{rel}.json").into(), format!("{dir}/{rel}.pcap").into()),
+        None => (
+            syncscan_testdata::locate(&format!("{rel}.json"))?,
+            syncscan_testdata::locate(&format!("{rel}.pcap"))?,
+        ),
+    };
+    let (meta_path, pcap_path): (std::path::PathBuf, std::path::PathBuf) = (meta_path, pcap_path);
     let meta = OusterMeta::from_json(&std::fs::read_to_string(&meta_path)?)?;
     if meta.profile != Profile::Legacy {
         return Err("this load test rewrites legacy-profile packets only".into());
     }
-    let (datagrams, _) = read_capture(&std::fs::read(format!("{stem}.pcap"))?)?;
+    let (datagrams, _) = read_capture(&std::fs::read(&pcap_path)?)?;
     let packets: Vec<(i64, Vec<u8>)> = datagrams
         .into_iter()
         .filter(|d| d.dst_port() == Some(meta.udp_port_lidar))

@@ -162,6 +162,45 @@ pub struct FifoReader {
     /// For a resumed named reader: the newest entry at open (losses up to it happened while
     /// the reader was not running); 0 otherwise.
     resume_end: u64,
+    /// Whether the position in the reader's table entry is advanced by [`FifoCommit::commit`]
+    /// only (see [`FifoReader::defer_commit`]), not on delivery.
+    deferred: bool,
+}
+
+/// The handle that advances a [`FifoReader`]'s recorded position after
+/// [`FifoReader::defer_commit`]: a named reader restarted after a crash continues after the
+/// last position committed. Cheap to clone; usable from any thread.
+#[derive(Clone)]
+pub struct FifoCommit {
+    shared: Arc<ReaderShared>,
+}
+
+impl std::fmt::Debug for FifoCommit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FifoCommit")
+            .field("segment", &self.shared.seg.path())
+            .finish()
+    }
+}
+
+impl FifoCommit {
+    /// Records `position` (a value of [`FifoReader::position`] taken after the entries up to it
+    /// were made durable) as the reader's last consumed entry. A position lower than the one
+    /// recorded is ignored.
+    pub fn commit(&self, position: u64) {
+        // Relaxed: as the reader's own marks in `try_next` (a successor reads the record after
+        // taking over the entry, ordered by its pid word). fetch_max keeps the record monotonic.
+        self.shared
+            .seg
+            .reader(self.shared.index)
+            .last_seq
+            .fetch_max(position, Ordering::Relaxed);
+    }
+
+    /// The position recorded now.
+    pub fn committed(&self) -> u64 {
+        self.shared.seg.reader(self.shared.index).last_seq.load(Ordering::Relaxed)
+    }
 }
 
 impl std::fmt::Debug for FifoReader {
@@ -293,6 +332,7 @@ impl FifoReader {
             state,
             spill,
             resume_end,
+            deferred: false,
         })
     }
 
@@ -300,11 +340,16 @@ impl FifoReader {
     pub fn try_next(&mut self) -> Result<Option<Entry>, RecvError> {
         let st = &self.state;
         let resume_end = self.resume_end;
+        let deferred = self.deferred;
         let entry = self.shared.seg.reader(self.shared.index);
         // The reader's position (last entry delivered or counted lost), in its table entry: a
         // named reader that restarts continues after it. Relaxed: only this reader writes it,
         // and a successor reads it after taking the entry (ordered by the entry's pid word).
-        let mark = |next: u64| entry.last_seq.store(next - 1, Ordering::Relaxed);
+        let mark = |next: u64| {
+            if !deferred {
+                entry.last_seq.store(next - 1, Ordering::Relaxed);
+            }
+        };
         let why = |s: u64| {
             if s <= resume_end {
                 "overwritten while the named reader was not running"
@@ -423,6 +468,30 @@ impl FifoReader {
     /// Sequence number of the next entry this reader will deliver.
     pub fn next_seq(&self) -> u64 {
         self.state.lock().next
+    }
+
+    /// The reader's position: the last entry delivered or counted lost (`next_seq() - 1`).
+    pub fn position(&self) -> u64 {
+        self.state.lock().next - 1
+    }
+
+    /// Entries lost by this reader's name across its restarts: the count in its table entry,
+    /// which a named reader that resumes keeps adding to (equal to [`FifoReader::dropped`] for
+    /// an anonymous or first-opened reader).
+    pub fn dropped_total(&self) -> u64 {
+        self.shared.seg.reader(self.shared.index).dropped.load(Ordering::Relaxed)
+    }
+
+    /// From now on the reader's recorded position (where a named reader restarted after a
+    /// crash continues) advances only through the returned handle's [`FifoCommit::commit`],
+    /// not when an entry is delivered. A consumer that makes entries durable in batches (the
+    /// recorder writes its file every 250 ms) commits each batch once it is written, so that a
+    /// crash before the write delivers the batch again to its successor instead of losing it.
+    pub fn defer_commit(&mut self) -> FifoCommit {
+        self.deferred = true;
+        FifoCommit {
+            shared: Arc::clone(&self.shared),
+        }
     }
 
     /// The writer's state.

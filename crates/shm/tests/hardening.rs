@@ -483,3 +483,68 @@ fn named_record_survives_a_clean_close_and_is_validated() {
     assert!(info.readers.is_empty());
     drop(w);
 }
+
+#[test]
+fn a_deferred_commit_is_where_a_named_reader_resumes() {
+    let t = topic("named-commit");
+    let _c = Cleanup(t.clone());
+    let mut w = WriterOptions::new(&t).slots(16).capacity(64).create().unwrap();
+    let mut r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
+    let commit = r.defer_commit();
+    for _ in 0..8 {
+        publish_synthetic(&mut w, 64, true);
+    }
+    for s in 1..=6 {
+        assert_eq!(r.next_timeout(WATCHDOG).unwrap().unwrap().seq(), s);
+    }
+    assert_eq!(r.position(), 6);
+    // Delivery does not move the record; the commit does, and never backwards.
+    assert_eq!(commit.committed(), 0);
+    commit.commit(4);
+    commit.commit(2);
+    assert_eq!(commit.committed(), 4);
+    // The process "dies" with 5 and 6 delivered but not committed: its successor gets them again.
+    drop(r);
+    drop(commit);
+    let mut r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
+    assert_eq!(r.resumed_after(), Some(4));
+    let got: Vec<u64> = (0..4).map(|_| r.next_timeout(WATCHDOG).unwrap().unwrap().seq()).collect();
+    assert_eq!(got, vec![5, 6, 7, 8]);
+    assert_eq!((r.dropped(), r.dropped_total()), (0, 0));
+    // Without a deferred commit, delivery records the position as before.
+    drop(r);
+    let r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
+    assert_eq!(r.resumed_after(), Some(8));
+}
+
+#[test]
+fn the_loss_count_of_a_name_adds_up_across_its_restarts() {
+    let t = topic("named-lost");
+    let _c = Cleanup(t.clone());
+    let mut w = WriterOptions::new(&t).slots(4).capacity(64).create().unwrap();
+    let mut r = FifoReader::open_named(
+        &t,
+        "rec",
+        FifoOptions {
+            spill: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // Lapped while attached: 10 published into 4 slots, the oldest 6 are gone.
+    for _ in 0..10 {
+        publish_synthetic(&mut w, 64, true);
+    }
+    while r.try_next().unwrap().is_some() {}
+    let first = r.dropped();
+    assert!(first > 0, "the writer lapped the ring");
+    drop(r);
+    // Lapped again while the name is away.
+    for _ in 0..10 {
+        publish_synthetic(&mut w, 64, true);
+    }
+    let mut r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
+    while r.try_next().unwrap().is_some() {}
+    assert!(r.dropped() > 0, "lost while away");
+    assert_eq!(r.dropped_total(), first + r.dropped());
+}

@@ -267,7 +267,7 @@ mod tests {
     #[test]
     fn tick_rates_parse_and_convert_exactly() {
         let r = TickRate::parse("3312787").unwrap();
-        // A real OptiTrack mid-exposure stamp (../shared/data/natnet).
+        // A real OptiTrack mid-exposure stamp (the NatNet capture of `tests/data/natnet`).
         assert_eq!(r.ticks_to_ns(1_416_497_730_518), Some(427_584_909_780_797));
         let r = TickRate::parse("29.97").unwrap();
         assert_eq!(r.ticks_to_ns(2997), Some(100_000_000_000));

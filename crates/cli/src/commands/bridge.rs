@@ -87,6 +87,11 @@ pub struct OutArgs {
     /// Owners to trust.
     #[command(flatten)]
     pub trust: super::readers::TrustFlags,
+    /// This process's component name in a run: its fifo readers are then named
+    /// `<component>/<stream>` and, restarted after a crash, continue after the last entry
+    /// forwarded (what was overwritten meanwhile is counted lost), like the recorder's.
+    #[arg(long, value_name = "NAME")]
+    pub component: Option<String>,
 }
 
 /// Arguments of `syncscan bridge in`.
@@ -156,6 +161,7 @@ fn net_config(common: &Common, listen: &[String], connect: &[String]) -> NetConf
 
 fn run_out(a: OutArgs) -> anyhow::Result<()> {
     a.trust.apply()?;
+    syncscan_shm::set_component_name(a.component.as_deref());
     let topics = syncscan_net::parse_topics(&a.common.topics)?;
     let mut listen = a.listen.clone();
     if listen.is_empty() && a.common.config.is_none() {

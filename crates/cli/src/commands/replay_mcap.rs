@@ -30,6 +30,12 @@ pub struct McapArgs {
     /// readers can attach.
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub start_delay: f64,
+    /// `CLOCK_MONOTONIC` nanoseconds of the time origin (a run's global time 0, as `syncscan
+    /// node --epoch-ns`): the recording's first entry plays at this instant plus
+    /// `--start-delay`, however late the process started, so that replays of one recording in
+    /// separate processes play one timeline.
+    #[arg(long, value_name = "NS", allow_hyphen_values = true)]
+    pub epoch_ns: Option<i64>,
     /// Seconds to keep the Multi-Buffers open after the last entry (readers drain them).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub linger: f64,
@@ -93,8 +99,16 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
             eprintln!("replaying {} ({} entries)", t.topic, t.entries);
         }
     }
-    std::thread::sleep(delay);
-    let summary = replayer.run(&stop)?;
+    let summary = match args.epoch_ns {
+        Some(epoch_ns) => {
+            let start = syncscan_pipeline::nodes::GlobalClock { epoch_ns }.start_instant() + delay;
+            replayer.run_from(&stop, start)?
+        }
+        None => {
+            std::thread::sleep(delay);
+            replayer.run(&stop)?
+        }
+    };
     std::thread::sleep(linger);
     drop(replayer);
     let doc = ReplayMcapJson {

@@ -167,7 +167,7 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
     let mut groups: BTreeMap<u32, ProtocolBridge> = BTreeMap::new();
     let mut taps: Vec<TapCounters> = Vec::new();
     // After a restart (global time has begun), carry on the counts of the crashed process.
-    let previous: Vec<BridgeStream> = match (&ctx.stats, started_at > 0) {
+    let mut previous: Vec<BridgeStream> = match (&ctx.stats, started_at > 0) {
         (Some(p), true) => std::fs::read(p)
             .ok()
             .and_then(|b| serde_json::from_slice::<BridgeReport>(&b).ok())
@@ -175,6 +175,24 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
             .unwrap_or_default(),
         _ => Vec::new(),
     };
+    // The crashed process wrote its counts at most a second before it died; the Multi-Buffer,
+    // which this process's writers take over, knows exactly how many entries were published.
+    if started_at > 0 {
+        for (sensor, _, _) in pipeline.driver_sensors() {
+            let Ok(info) = syncscan_shm::admin::inspect(&ctx.topic(&sensor.name)) else {
+                continue;
+            };
+            match previous.iter_mut().find(|s| s.stream == sensor.name) {
+                Some(s) => s.entries = info.written,
+                // Died before its first write of the stats file.
+                None => previous.push(BridgeStream {
+                    stream: sensor.name.clone(),
+                    entries: info.written,
+                    ..Default::default()
+                }),
+            }
+        }
+    }
     for (i, (sensor, driver, params)) in pipeline.driver_sensors().enumerate() {
         let inner = drivers::create(
             driver,
