@@ -170,9 +170,17 @@ def test_a_killed_recorder_is_restarted_into_the_next_part(syncscan_bin, tmp_pat
         for t, n in wire_counts(p).items():
             total[t] = total.get(t, 0) + n
     prefix = summary["prefix"]
+    # The recorder's named readers: what they lost across the restart (counted in the buffer's
+    # reader table, so the killed process's losses are not forgotten).
+    record_stats = json.loads((out / "stats" / "record.json").read_text())
+    lost = {t["topic"]: t["dropped"] for t in record_stats["topics"]}
     for s in summary["streams"]:
-        assert s["recorded"] == total[f"{prefix}.{s['stream']}"], (s, total)
+        topic = f"{prefix}.{s['stream']}"
+        assert s["recorded"] == total[topic], (s, total)
         assert 0 < s["recorded"] <= s["entries"], s
+        # Nothing silent: what the killed recorder had taken but not yet written is delivered
+        # again to its successor (or counted lost), and the bridge's count is the buffer's.
+        assert s["recorded"] + lost.get(topic, 0) == s["entries"], (s, lost)
     assert summary["files"]["recording_1"] == str(parts[1])
     replay = json.loads(run("replay", "mcap", str(parts[0]), "--rate", "inf", "--prefix", f"rp{os.getpid()}.",
                             "--json").stdout)

@@ -11,7 +11,7 @@
 //! that is the timing a replay reproduces. Acquisition stamps stay inside the wire bytes.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -81,6 +81,10 @@ pub struct Capture {
     stop: Arc<AtomicBool>,
     threads: Vec<(String, Arc<AtomicU64>, JoinHandle<u64>)>,
     committers: Vec<Committer>,
+    /// Held shared by a reader thread while it logs an entry and stores its position, and
+    /// exclusively by [`Capture::flush_with`]: the positions taken there match what the flush
+    /// writes, entry for entry.
+    gate: Arc<RwLock<()>>,
 }
 
 /// Nanoseconds since the Unix epoch, now.
@@ -160,6 +164,7 @@ impl Capture {
             ));
         }
         let stop = Arc::new(AtomicBool::new(false));
+        let gate = Arc::new(RwLock::new(()));
         let mut threads = Vec::new();
         let mut committers = Vec::new();
         for (topic, port) in ports {
@@ -174,7 +179,10 @@ impl Capture {
                     if options.commit_on_flush {
                         committers.push((reader.defer_commit(), position.clone()));
                     }
-                    spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position))
+                    let gate = gate.clone();
+                    spawn.spawn(move || {
+                        fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate)
+                    })
                 }
                 Port::Latest(reader, seen) => {
                     spawn.spawn(move || latest_loop(&name, reader, seen, &logger2, &stop2, poll))
@@ -192,6 +200,7 @@ impl Capture {
             stop,
             threads,
             committers,
+            gate,
         })
     }
 
@@ -200,8 +209,18 @@ impl Capture {
         self.threads.iter().map(|t| t.0.clone()).collect()
     }
 
+    /// Runs `flush` (which makes every entry logged so far durable) while no reader thread
+    /// logs, and returns the fifo readers' positions as of that moment: commit them once
+    /// `flush` succeeded. The positions are empty without [`CaptureOptions::commit_on_flush`].
+    pub fn flush_with<T>(&self, flush: impl FnOnce() -> T) -> (T, CommitPoints) {
+        let _exclusive = self.gate.write().unwrap_or_else(|p| p.into_inner());
+        let points = self.positions();
+        (flush(), points)
+    }
+
     /// The fifo readers' positions now (with [`CaptureOptions::commit_on_flush`]; empty
-    /// otherwise): take them before making the logged entries durable, commit them after.
+    /// otherwise): every entry up to them has been handed to the logger, and possibly some
+    /// after them (use [`Capture::flush_with`] for positions that match a flush exactly).
     pub fn positions(&self) -> CommitPoints {
         CommitPoints(
             self.committers
@@ -259,6 +278,7 @@ fn fifo_loop(
     poll: Duration,
     dropped: &AtomicU64,
     position: &AtomicU64,
+    gate: &RwLock<()>,
 ) -> u64 {
     let mut n = 0u64;
     loop {
@@ -271,11 +291,14 @@ fn fifo_loop(
         };
         match got {
             Ok(Some(entry)) => {
+                let _shared = gate.read().unwrap_or_else(|p| p.into_inner());
                 if let Err(e) = logger.log(topic, entry.bytes(), unix_nanos_now()) {
                     tracing::error!(topic, error = %e, "cannot log entry; stopping this topic");
                     break;
                 }
                 n += 1;
+                // Release pairs with the Acquire load in `Capture::positions`.
+                position.store(reader.position(), Ordering::Release);
             }
             Ok(None) if stopping => break,
             Ok(None) => {}

@@ -146,12 +146,16 @@ impl Recorder {
     /// killed before a write leaves those entries to its successor, which receives them again
     /// (those still in the ring; the others it counts as lost), instead of losing them silently.
     pub fn flush(&self) -> Result<(), RecordError> {
-        let points = self.capture.as_ref().map(Capture::positions);
-        if let Some(m) = &self.mcap {
-            m.flush()?;
-        }
-        if let Some(p) = points {
-            p.commit();
+        let Some(m) = &self.mcap else {
+            return Ok(());
+        };
+        match &self.capture {
+            Some(c) => {
+                let (written, points) = c.flush_with(|| m.flush());
+                written?;
+                points.commit();
+            }
+            None => m.flush()?,
         }
         Ok(())
     }

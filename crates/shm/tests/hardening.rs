@@ -533,7 +533,7 @@ fn the_loss_count_of_a_name_adds_up_across_its_restarts() {
     .unwrap();
     // Lapped while attached: 10 published into 4 slots, the oldest 6 are gone.
     for _ in 0..10 {
-        publish_synthetic(&mut w, 64, true);
+        publish_synthetic(&mut w, 64, false);
     }
     while r.try_next().unwrap().is_some() {}
     let first = r.dropped();
@@ -541,7 +541,7 @@ fn the_loss_count_of_a_name_adds_up_across_its_restarts() {
     drop(r);
     // Lapped again while the name is away.
     for _ in 0..10 {
-        publish_synthetic(&mut w, 64, true);
+        publish_synthetic(&mut w, 64, false);
     }
     let mut r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
     while r.try_next().unwrap().is_some() {}

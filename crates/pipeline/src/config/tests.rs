@@ -58,7 +58,7 @@ fn examples_are_valid() {
             SensorKind::Pose
         ]
     );
-    assert_eq!(p.sensors[0].slots, 32);
+    assert_eq!(p.sensors[0].slots, 256);
     assert_eq!(p.sensors[1].slots, 16);
     let nodes: Vec<NodeKind> = p.apps.iter().map(|a| a.node).collect();
     assert_eq!(nodes, [NodeKind::Surface, NodeKind::View, NodeKind::Explore]);
