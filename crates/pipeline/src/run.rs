@@ -439,7 +439,10 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options).map_err(|e| e.to_string())?;
-    syncscan_record::split::repair_before(mcap, earlier).map_err(|e| e.to_string())?;
+    // A part that cannot be repaired is reported and left as it is: recording goes on.
+    if let Err(e) = syncscan_record::split::repair_before(mcap, earlier) {
+        tracing::warn!(error = %e, "cannot repair an earlier part of the recording");
+    }
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));

@@ -78,6 +78,9 @@ impl Recorder {
         let mcap = McapWriter::with_options(options)
             .context(logger.context())
             .create(HoldWriter::new(file))?;
+        // The magic and header reach the file at once: a recorder killed before its first
+        // flush leaves a file that starts as an MCAP.
+        mcap.flush()?;
         Ok(Recorder {
             path,
             logger,

@@ -127,8 +127,12 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     };
     let mut file = std::fs::File::open(input).map_err(io(input))?;
     let size = file.metadata().map_err(io(input))?.len();
-    let mut magic = [0u8; 8];
-    if size < 8 || file.read_exact(&mut magic).is_err() || magic != *mcap::MAGIC {
+    let mut head = Vec::with_capacity(8);
+    (&mut file).take(8).read_to_end(&mut head).map_err(io(input))?;
+    // A recorder killed before its first write leaves an empty file (or a cut magic): torn
+    // before its first record, it is recovered as a valid MCAP holding nothing.
+    let cut_in_magic = size < 8 && mcap::MAGIC.starts_with(&head);
+    if !cut_in_magic && head != *mcap::MAGIC {
         return Err(RecoverError::NotMcap {
             path: input.to_owned(),
             detail: "no MCAP magic at the start".into(),
@@ -137,7 +141,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     // A chunk claiming an absurd size would abort the reader's allocation: what comes from it
     // on is as torn as a cut file. The check streams the file chunk by chunk.
     let mut limit = size;
-    match crate::check::check_chunk_sizes_in(&mut file, size) {
+    if cut_in_magic {
+        limit = 0;
+    }
+    match crate::check::check_chunk_sizes_in(&mut file, limit) {
         Ok(()) => {}
         Err(crate::check::CheckError::Implausible(bad)) => {
             tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
@@ -367,31 +374,33 @@ pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
 /// Makes every part of the set `first` a complete MCAP ([`recover`] in place of each torn one)
 /// and returns, per part, what was recovered (None: it was complete already).
 pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
-    let mut out = Vec::new();
-    for p in parts(first) {
-        if is_complete(&p)? {
-            out.push((p, None));
-        } else {
-            let r = recover(&p, &p)?;
-            out.push((p, Some(r)));
-        }
-    }
-    Ok(out)
+    repair_before(first, usize::MAX)
 }
 
 /// Like [`repair_set`], for the parts before part `n` only (a restarted recorder that already
 /// records into part `n` repairs the ones before it).
+/// Every part is tried: one that cannot be repaired does not keep the others torn (the first
+/// such error is returned once all were tried).
 pub fn repair_before(first: &Path, n: usize) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
     let mut out = Vec::new();
+    let mut failed = None;
     for p in parts(first).into_iter().take(n) {
-        if is_complete(&p)? {
-            out.push((p, None));
-        } else {
-            let r = recover(&p, &p)?;
-            out.push((p, Some(r)));
+        let fixed = match is_complete(&p) {
+            Ok(true) => Ok(None),
+            Ok(false) => recover(&p, &p).map(Some),
+            Err(e) => Err(e),
+        };
+        match fixed {
+            Ok(r) => out.push((p, r)),
+            Err(e) => {
+                failed.get_or_insert(e);
+            }
         }
     }
-    Ok(out)
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
 }
 
 /// Entries per Multi-Buffer topic across every part of the set `first` (each must be complete:

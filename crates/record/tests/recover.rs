@@ -192,3 +192,32 @@ fn split_parts_are_named_listed_and_counted_across_the_set() {
     assert!(split::parts(&first).is_empty());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_part_torn_before_its_first_record_becomes_an_empty_recording_and_the_set_stays_whole() {
+    // A recorder killed before it wrote anything (empty file) or within the magic.
+    let dir = scratch("empty");
+    let first = dir.join("recording.mcap");
+    std::fs::write(&first, recording_bytes(7)).unwrap();
+    let empty = dir.join("recording_1.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let cut = dir.join("recording_2.mcap");
+    std::fs::write(&cut, &mcap::MAGIC[..3]).unwrap();
+    std::fs::write(dir.join("recording_3.mcap"), recording_bytes(4)).unwrap();
+    let fixed = split::repair_set(&first).unwrap();
+    assert_eq!(fixed.len(), 4);
+    for p in [&empty, &cut] {
+        let r = fixed.iter().find(|(q, _)| q == p).unwrap().1.clone().expect("recovered");
+        assert_eq!((r.messages, r.was_complete), (0, false), "{r:?}");
+        assert!(split::is_complete(p).unwrap(), "{} is a valid MCAP now", p.display());
+    }
+    assert_eq!(split::set_counts(&first).unwrap().values().sum::<u64>(), 11);
+    // Garbage in one part is an error naming it, and the parts after it are repaired anyway.
+    std::fs::write(&empty, b"hello, not a recording").unwrap();
+    let torn = recording_bytes(6);
+    std::fs::write(dir.join("recording_3.mcap"), &torn[..torn.len() - 30]).unwrap();
+    let e = split::repair_set(&first).unwrap_err();
+    assert!(e.to_string().contains("recording_1.mcap"), "{e}");
+    assert!(split::is_complete(&dir.join("recording_3.mcap")).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -191,15 +191,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     rec.capture(&topics, &options).context("attach to the topics")?;
     if earlier > 0 {
-        for (part, fixed) in syncscan_record::split::repair_before(&first, earlier)? {
-            if let Some(r) = fixed {
-                eprintln!(
-                    "recovered {} after a crash: kept {} messages ({})",
-                    part.display(),
-                    r.messages,
-                    r.torn.as_deref().unwrap_or("complete")
-                );
+        // A part that cannot be repaired is reported and left as it is: recording goes on.
+        match syncscan_record::split::repair_before(&first, earlier) {
+            Ok(fixed) => {
+                for (part, r) in fixed.into_iter().filter_map(|(p, r)| r.map(|r| (p, r))) {
+                    eprintln!(
+                        "recovered {} after a crash: kept {} messages ({})",
+                        part.display(),
+                        r.messages,
+                        r.torn.as_deref().unwrap_or("complete")
+                    );
+                }
             }
+            Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
         }
     }
     if let Some(p) = live_port {
