@@ -180,9 +180,7 @@ impl Capture {
                         committers.push((reader.defer_commit(), position.clone()));
                     }
                     let gate = gate.clone();
-                    spawn.spawn(move || {
-                        fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate)
-                    })
+                    spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate))
                 }
                 Port::Latest(reader, seen) => {
                     spawn.spawn(move || latest_loop(&name, reader, seen, &logger2, &stop2, poll))

@@ -132,7 +132,15 @@ impl Replayer {
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
         let (mut first_ns, mut last_ns, mut origin_ns) = (u64::MAX, 0u64, u64::MAX);
         for (part, path) in data.iter().zip(files) {
-            Self::scan(part, path, options, &mut plans, &mut first_ns, &mut last_ns, &mut origin_ns)?;
+            Self::scan(
+                part,
+                path,
+                options,
+                &mut plans,
+                &mut first_ns,
+                &mut last_ns,
+                &mut origin_ns,
+            )?;
         }
         if plans.is_empty() {
             return Err(ReplayError::NothingToReplay {

@@ -207,7 +207,13 @@ fn a_part_torn_before_its_first_record_becomes_an_empty_recording_and_the_set_st
     let fixed = split::repair_set(&first).unwrap();
     assert_eq!(fixed.len(), 4);
     for p in [&empty, &cut] {
-        let r = fixed.iter().find(|(q, _)| q == p).unwrap().1.clone().expect("recovered");
+        let r = fixed
+            .iter()
+            .find(|(q, _)| q == p)
+            .unwrap()
+            .1
+            .clone()
+            .expect("recovered");
         assert_eq!((r.messages, r.was_complete), (0, false), "{r:?}");
         assert!(split::is_complete(p).unwrap(), "{} is a valid MCAP now", p.display());
     }

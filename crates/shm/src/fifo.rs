@@ -199,7 +199,11 @@ impl FifoCommit {
 
     /// The position recorded now.
     pub fn committed(&self) -> u64 {
-        self.shared.seg.reader(self.shared.index).last_seq.load(Ordering::Relaxed)
+        self.shared
+            .seg
+            .reader(self.shared.index)
+            .last_seq
+            .load(Ordering::Relaxed)
     }
 }
 
@@ -479,7 +483,11 @@ impl FifoReader {
     /// which a named reader that resumes keeps adding to (equal to [`FifoReader::dropped`] for
     /// an anonymous or first-opened reader).
     pub fn dropped_total(&self) -> u64 {
-        self.shared.seg.reader(self.shared.index).dropped.load(Ordering::Relaxed)
+        self.shared
+            .seg
+            .reader(self.shared.index)
+            .dropped
+            .load(Ordering::Relaxed)
     }
 
     /// From now on the reader's recorded position (where a named reader restarted after a

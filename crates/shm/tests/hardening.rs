@@ -508,7 +508,9 @@ fn a_deferred_commit_is_where_a_named_reader_resumes() {
     drop(commit);
     let mut r = FifoReader::open_named(&t, "rec", FifoOptions::default()).unwrap();
     assert_eq!(r.resumed_after(), Some(4));
-    let got: Vec<u64> = (0..4).map(|_| r.next_timeout(WATCHDOG).unwrap().unwrap().seq()).collect();
+    let got: Vec<u64> = (0..4)
+        .map(|_| r.next_timeout(WATCHDOG).unwrap().unwrap().seq())
+        .collect();
     assert_eq!(got, vec![5, 6, 7, 8]);
     assert_eq!((r.dropped(), r.dropped_total()), (0, 0));
     // Without a deferred commit, delivery records the position as before.
