@@ -282,6 +282,10 @@ struct InLive {
     info_written: Counter,
     remote_appeared: Counter,
     last_error: LastError,
+    /// Stream descriptions rejected (also in `rejected`; their own count rate-limits the warning).
+    info_rejected: std::sync::atomic::AtomicU64,
+    /// Failed attempts to create the local writer (rate-limits the warning).
+    writer_failed: std::sync::atomic::AtomicU64,
 }
 
 struct InShared {
@@ -545,8 +549,19 @@ impl InShared {
     }
 
     fn reject_info(&self, why: &str) {
-        self.live.rejected.inc();
-        self.live.last_error.set(format!("info reply rejected: {why}"));
+        let c = &self.live;
+        c.rejected.inc();
+        let n = c.info_rejected.fetch_add(1, Relaxed) + 1;
+        // A peer answering every query (four a second) with garbage: the first rejection and
+        // then every power of two, as for samples.
+        if n.is_power_of_two() {
+            tracing::warn!(
+                topic = self.spec.name,
+                rejected = n,
+                "bridge in rejected a stream description: {why}"
+            );
+        }
+        c.last_error.set(format!("info reply rejected: {why}"));
     }
 
     fn write_info(&self, info: &[u8]) {
@@ -600,7 +615,11 @@ impl InShared {
                 }
                 Err(e) => {
                     self.live.last_error.set(format!("create local writer {topic}: {e}"));
-                    tracing::warn!(topic, error = %e, "bridge in cannot create the local writer");
+                    // Retried four times a second: the first failure and then every power of two.
+                    let n = self.live.writer_failed.fetch_add(1, Relaxed) + 1;
+                    if n.is_power_of_two() {
+                        tracing::warn!(topic, error = %e, failures = n, "bridge in cannot create the local writer");
+                    }
                     return false;
                 }
             }

@@ -149,10 +149,23 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             log: Some(files.log("bridge")),
         });
     }
+    // Every replay waits, before its first entry, for the lossless readers of every replayed
+    // stream (a fifo reader gets only what is published after it attached): they start together
+    // once the apps, the recorder and the outbound channels are there.
+    let wait_readers: Vec<String> = p
+        .sensors
+        .iter()
+        .filter(|s| matches!(s.source, Source::Replay { .. }))
+        .filter_map(|s| {
+            let n = lossless_readers(p, &s.name);
+            (n > 0).then(|| format!("{}.{}={n}", o.prefix, s.name))
+        })
+        .flat_map(|w| ["--wait-readers".to_string(), w])
+        .collect();
     for s in &p.sensors {
         if let Source::Replay { file, rate } = &s.source {
             let name = format!("replay-{}", s.name);
-            let a = vec![
+            let mut a = vec![
                 "replay".into(),
                 "mcap".into(),
                 file.display().to_string(),
@@ -171,6 +184,7 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 epoch.clone(),
                 "--json".into(),
             ];
+            a.extend(wait_readers.iter().cloned());
             out.push(ComponentSpec {
                 name: name.clone(),
                 launch: process(a, Some(files.stats(&name))),
@@ -464,6 +478,24 @@ fn record_thread(
     nodes::write_json_atomic(stats, &doc).map_err(|e| e.to_string())
 }
 
+/// How many lossless (fifo or sync) readers the components of a run of `p` open on stream
+/// `stream`: the apps' fifo and sync inputs, the recorder, the outbound remote channels.
+pub fn lossless_readers(p: &Pipeline, stream: &str) -> usize {
+    let apps = p
+        .apps
+        .iter()
+        .flat_map(|a| &a.inputs)
+        .filter(|i| i.topic == stream && matches!(i.pattern, Pattern::Fifo | Pattern::Sync))
+        .count();
+    let recorder = p.record.as_ref().is_some_and(|r| r.topics.iter().any(|t| t == stream));
+    let remotes = p
+        .remote
+        .iter()
+        .filter(|r| r.outbound && r.topics.iter().any(|t| t == stream))
+        .count();
+    apps + usize::from(recorder) + remotes
+}
+
 /// Removes the Multi-Buffers that a dead run (a supervisor killed with `kill -9`: its children
 /// die with it, its segments stay) or any other dead process of this uid left: those whose
 /// writer and readers are all dead (`syncscan clean`, without removing unreadable segments,
@@ -611,4 +643,71 @@ pub fn parse_input(s: &str) -> Result<(String, Pattern), String> {
         return Err("empty stream name".into());
     }
     Ok((name.to_string(), pattern))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_replay_waits_for_the_lossless_readers_of_every_replayed_stream() {
+        let dir = std::env::temp_dir().join(format!("syncscan-run-wait-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("rec.mcap"), b"").unwrap();
+        let file = dir.join("p.toml");
+        let text = r#"
+[pipeline]
+name = "w"
+[[sensors]]
+name = "lsp"
+replay = "rec.mcap"
+kind = "range"
+[[sensors]]
+name = "tracker"
+replay = "rec.mcap"
+kind = "pose"
+[[sensors]]
+name = "rgb"
+replay = "rec.mcap"
+kind = "image"
+[record]
+out = "r.mcap"
+topics = ["lsp", "rgb"]
+[[apps]]
+name = "surface"
+node = "surface"
+inputs = [ { topic = "lsp", pattern = "fifo" }, { topic = "tracker", pattern = "fifo" }, { topic = "rgb", pattern = "latest" } ]
+"#;
+        let p = Pipeline::parse(&file, text).unwrap();
+        let o = RunOptions::new(&p, &dir).unwrap();
+        let comps = components(&p, &o, GlobalClock { epoch_ns: 0 }, &file);
+        let pre = &o.prefix;
+        // The surface app and the recorder read lsp; only the app reads tracker losslessly; rgb
+        // is read by the recorder (the app reads it with the latest pattern).
+        let want: Vec<String> = vec![
+            format!("{pre}.lsp=2"),
+            format!("{pre}.tracker=1"),
+            format!("{pre}.rgb=1"),
+        ];
+        let mut replays = 0;
+        for c in &comps {
+            let Launch::Process { args, .. } = &c.launch else {
+                continue;
+            };
+            if !c.name.starts_with("replay-") {
+                continue;
+            }
+            replays += 1;
+            let args: Vec<String> = args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+            let waits: Vec<String> = args
+                .windows(2)
+                .filter(|w| w[0] == "--wait-readers")
+                .map(|w| w[1].clone())
+                .collect();
+            assert_eq!(waits, want, "{}: {args:?}", c.name);
+        }
+        assert_eq!(replays, 3);
+        assert_eq!(lossless_readers(&p, "nope"), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
