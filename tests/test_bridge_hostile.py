@@ -192,5 +192,7 @@ def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, 
     warnings = [l for l in log.splitlines() if "bridge in rejected a sample" in l]
     assert 1 <= len(warnings) <= n.bit_length() + 1, (len(warnings), n, log[-3000:])
     assert len(warnings) < n // 4, log[-3000:]
-    info_warnings = [l for l in log.splitlines() if "description" in l and "WARN" in l.upper()]
-    assert 1 <= len(info_warnings) <= 12, log[-3000:]
+    # The garbage description came back to every query (four a second): warned at the same rate.
+    info_warnings = [l for l in log.splitlines() if " WARN " in l and "rejected a stream description" in l]
+    bad_descriptions = topic_stats(stats, evil)["rejected"]
+    assert 1 <= len(info_warnings) <= bad_descriptions.bit_length() + 1, (bad_descriptions, log[-3000:])

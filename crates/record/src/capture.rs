@@ -11,11 +11,11 @@
 //! that is the timing a replay reproduces. Acquisition stamps stay inside the wire bytes.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use syncscan_shm::{admin, FifoCommit, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
+use syncscan_shm::{admin, CommitPoint, FifoCommit, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
 
 use crate::convert::{BufferShape, Logger};
 use crate::RecordError;
@@ -61,19 +61,20 @@ pub struct CaptureStats {
 /// entry up to them has been handed to the logger. [`CommitPoints::commit`] records them once
 /// those entries are durable.
 #[derive(Debug, Default)]
-pub struct CommitPoints(Vec<(FifoCommit, u64)>);
+pub struct CommitPoints(Vec<(FifoCommit, CommitPoint)>);
 
 impl CommitPoints {
-    /// Records each reader's position (see [`FifoCommit::commit`]).
+    /// Records each reader's position and the losses up to it (see [`FifoCommit::commit`]).
     pub fn commit(self) {
-        for (c, pos) in self.0 {
-            c.commit(pos);
+        for (c, point) in self.0 {
+            c.commit(point);
         }
     }
 }
 
-/// A fifo reader thread's commit handle and its position after the last entry it logged.
-type Committer = (FifoCommit, Arc<AtomicU64>);
+/// A fifo reader thread's commit handle and its position (with the losses up to it) after the
+/// last entry it logged.
+type Committer = (FifoCommit, Arc<Mutex<CommitPoint>>);
 
 /// Reader threads capturing topics into a [`Logger`] until [`Capture::stop`].
 #[derive(Debug)]
@@ -175,9 +176,10 @@ impl Capture {
             let spawn = std::thread::Builder::new().name(format!("record-{topic}"));
             let handle = match port {
                 Port::Fifo(mut reader) => {
-                    let position = Arc::new(AtomicU64::new(reader.position()));
-                    if options.commit_on_flush {
-                        committers.push((reader.defer_commit(), position.clone()));
+                    let commit = options.commit_on_flush.then(|| reader.defer_commit());
+                    let position = Arc::new(Mutex::new(reader.commit_point()));
+                    if let Some(c) = commit {
+                        committers.push((c, position.clone()));
                     }
                     let gate = gate.clone();
                     spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate))
@@ -220,13 +222,7 @@ impl Capture {
     /// otherwise): every entry up to them has been handed to the logger, and possibly some
     /// after them (use [`Capture::flush_with`] for positions that match a flush exactly).
     pub fn positions(&self) -> CommitPoints {
-        CommitPoints(
-            self.committers
-                .iter()
-                // Acquire pairs with the thread's Release store after it logged the entry.
-                .map(|(c, p)| (c.clone(), p.load(Ordering::Acquire)))
-                .collect(),
-        )
+        CommitPoints(self.committers.iter().map(|(c, p)| (c.clone(), *lock(p))).collect())
     }
 
     /// Stops the threads after they have logged what is already in their buffers (a fifo
@@ -259,13 +255,17 @@ impl Capture {
             self.committers
                 .into_iter()
                 .map(|(c, p)| {
-                    let pos = p.load(Ordering::Acquire);
-                    (c, pos)
+                    let point = *lock(&p);
+                    (c, point)
                 })
                 .collect(),
         );
         (stats, points)
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 fn fifo_loop(
@@ -275,7 +275,7 @@ fn fifo_loop(
     stop: &AtomicBool,
     poll: Duration,
     dropped: &AtomicU64,
-    position: &AtomicU64,
+    position: &Mutex<CommitPoint>,
     gate: &RwLock<()>,
 ) -> u64 {
     let mut n = 0u64;
@@ -295,8 +295,7 @@ fn fifo_loop(
                     break;
                 }
                 n += 1;
-                // Release pairs with the Acquire load in `Capture::positions`.
-                position.store(reader.position(), Ordering::Release);
+                *lock(position) = reader.commit_point();
             }
             Ok(None) if stopping => break,
             Ok(None) => {}
@@ -312,9 +311,8 @@ fn fifo_loop(
                 break;
             }
         }
-        // Every entry up to the position has been logged (or counted lost). Release pairs with
-        // the Acquire load in `Capture::positions`.
-        position.store(reader.position(), Ordering::Release);
+        // Every entry up to the position has been logged (or counted lost).
+        *lock(position) = reader.commit_point();
         dropped.store(reader.dropped_total(), Ordering::Relaxed);
     }
     dropped.store(reader.dropped_total(), Ordering::Relaxed);

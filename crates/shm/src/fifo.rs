@@ -17,8 +17,10 @@
 //! The queue is bounded ([`FifoOptions::spill_limit`], in bytes). Beyond it, and if the spill
 //! thread does not get CPU time before the writer laps the whole ring (the writer then takes
 //! the oldest slot: it never waits), entries are lost: each one is counted in
-//! [`FifoReader::dropped`], in the reader table (`syncscan topics`), and logged with a
-//! `tracing` warning.
+//! [`FifoReader::dropped`] and logged with a `tracing` warning when noticed, and in the reader
+//! table (`syncscan topics`) once the reader's position passes it, so that the table's position
+//! and loss count always go together (a named reader restarted after a crash counts each lost
+//! entry once, also when its position is committed in batches: [`FifoReader::defer_commit`]).
 
 use crate::error::{ReaderOpenError, RecvError};
 use crate::futex;
@@ -122,6 +124,9 @@ struct Inner {
     queue: VecDeque<Option<OwnedEntry>>,
     /// Bytes held in `queue`.
     bytes: usize,
+    /// Lost entries the position has passed (counted at `next` moving past them, not when
+    /// the spill thread noticed them): the reader table's loss count moves with its position.
+    passed_lost: u64,
 }
 
 struct FifoState {
@@ -138,10 +143,11 @@ impl FifoState {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// Counts `n` lost entries in this process's count (and warns); the reader table's count
+    /// follows when the position passes them (see [`Inner::passed_lost`]).
     fn lost(&self, shared: &ReaderShared, n: u64, why: &str) {
         use std::sync::atomic::Ordering::Relaxed;
         let before = self.dropped.fetch_add(n, Relaxed);
-        shared.add_dropped(n);
         let after = before + n;
         // Warn on the first loss and then at every power of two.
         if before == 0 || (after.is_power_of_two() && n > 0) {
@@ -165,6 +171,18 @@ pub struct FifoReader {
     /// Whether the position in the reader's table entry is advanced by [`FifoCommit::commit`]
     /// only (see [`FifoReader::defer_commit`]), not on delivery.
     deferred: bool,
+    /// The reader table's loss count at open (a resumed name's earlier losses).
+    base_dropped: u64,
+}
+
+/// A [`FifoReader`]'s position and the losses it passed to get there
+/// ([`FifoReader::commit_point`]), to record with [`FifoCommit::commit`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CommitPoint {
+    /// The last entry delivered or counted lost ([`FifoReader::position`]).
+    pub position: u64,
+    /// Entries up to `position` that this reader counted lost.
+    pub lost: u64,
 }
 
 /// The handle that advances a [`FifoReader`]'s recorded position after
@@ -173,6 +191,7 @@ pub struct FifoReader {
 #[derive(Clone)]
 pub struct FifoCommit {
     shared: Arc<ReaderShared>,
+    base_dropped: u64,
 }
 
 impl std::fmt::Debug for FifoCommit {
@@ -184,17 +203,17 @@ impl std::fmt::Debug for FifoCommit {
 }
 
 impl FifoCommit {
-    /// Records `position` (a value of [`FifoReader::position`] taken after the entries up to it
-    /// were made durable) as the reader's last consumed entry. A position lower than the one
-    /// recorded is ignored.
-    pub fn commit(&self, position: u64) {
+    /// Records `point` (a [`FifoReader::commit_point`] taken after the entries up to it were
+    /// made durable) as the reader's last consumed entry, and its losses up to there in the
+    /// reader table's loss count (so that a successor that resumes here and finds the same
+    /// entries gone does not count them a second time). A point older than the one recorded is
+    /// ignored.
+    pub fn commit(&self, point: CommitPoint) {
+        let e = self.shared.seg.reader(self.shared.index);
         // Relaxed: as the reader's own marks in `try_next` (a successor reads the record after
         // taking over the entry, ordered by its pid word). fetch_max keeps the record monotonic.
-        self.shared
-            .seg
-            .reader(self.shared.index)
-            .last_seq
-            .fetch_max(position, Ordering::Relaxed);
+        e.dropped.fetch_max(self.base_dropped + point.lost, Ordering::Relaxed);
+        e.last_seq.fetch_max(point.position, Ordering::Relaxed);
     }
 
     /// The position recorded now.
@@ -307,6 +326,7 @@ impl FifoReader {
                 copying: false,
                 queue: VecDeque::new(),
                 bytes: 0,
+                passed_lost: 0,
             }),
             cv: Condvar::new(),
             dropped: AtomicU64::new(0),
@@ -332,6 +352,7 @@ impl FifoReader {
             None
         };
         Ok(FifoReader {
+            base_dropped: shared.seg.reader(shared.index).dropped.load(Ordering::Relaxed),
             shared,
             state,
             spill,
@@ -354,6 +375,15 @@ impl FifoReader {
                 entry.last_seq.store(next - 1, Ordering::Relaxed);
             }
         };
+        // The position passes `n` lost entries: in the table's count with the position (at a
+        // commit when deferred).
+        let shared = &self.shared;
+        let pass_lost = |g: &mut Inner, n: u64| {
+            g.passed_lost += n;
+            if !deferred {
+                shared.add_dropped(n);
+            }
+        };
         let why = |s: u64| {
             if s <= resume_end {
                 "overwritten while the named reader was not running"
@@ -371,7 +401,10 @@ impl FifoReader {
                         g.bytes -= e.data.len();
                         return Ok(Some(Entry::Owned(e)));
                     }
-                    None => continue,
+                    None => {
+                        pass_lost(&mut *g, 1);
+                        continue;
+                    }
                 }
             }
             if g.copying {
@@ -394,6 +427,7 @@ impl FifoReader {
                 g.next += skip;
                 g.end = g.next;
                 st.lost(&self.shared, skip, why(s));
+                pass_lost(&mut *g, skip);
                 mark(g.next);
                 continue;
             }
@@ -407,10 +441,12 @@ impl FifoReader {
                 }
                 Ok(None) => {
                     st.lost(&self.shared, 1, why(s));
+                    pass_lost(&mut *g, 1);
                     mark(g.next);
                 }
                 Err(e) => {
                     st.lost(&self.shared, 1, "corrupt entry");
+                    pass_lost(&mut *g, 1);
                     mark(g.next);
                     return Err(e);
                 }
@@ -479,15 +515,22 @@ impl FifoReader {
         self.state.lock().next - 1
     }
 
-    /// Entries lost by this reader's name across its restarts: the count in its table entry,
-    /// which a named reader that resumes keeps adding to (equal to [`FifoReader::dropped`] for
-    /// an anonymous or first-opened reader).
+    /// Entries lost by this reader's name across its restarts, up to its position: the count
+    /// its table entry had at open (a resumed name's earlier processes) plus the losses this
+    /// reader passed. Without [`FifoReader::defer_commit`] the table entry holds this count;
+    /// with it, the table catches up at each [`FifoCommit::commit`].
     pub fn dropped_total(&self) -> u64 {
-        self.shared
-            .seg
-            .reader(self.shared.index)
-            .dropped
-            .load(Ordering::Relaxed)
+        self.base_dropped + self.state.lock().passed_lost
+    }
+
+    /// The position and the losses passed to reach it, read together (see
+    /// [`FifoCommit::commit`]).
+    pub fn commit_point(&self) -> CommitPoint {
+        let g = self.state.lock();
+        CommitPoint {
+            position: g.next - 1,
+            lost: g.passed_lost,
+        }
     }
 
     /// From now on the reader's recorded position (where a named reader restarted after a
@@ -499,6 +542,7 @@ impl FifoReader {
         self.deferred = true;
         FifoCommit {
             shared: Arc::clone(&self.shared),
+            base_dropped: self.base_dropped,
         }
     }
 

@@ -94,7 +94,9 @@ pub use error::{LoanError, PublishError, ReaderOpenError, RecvError, SegmentOpen
 #[cfg(not(loom))]
 pub(crate) use fifo::component_reader_name;
 #[cfg(not(loom))]
-pub use fifo::{component_name, set_component_name, Entry, FifoCommit, FifoOptions, FifoReader, OwnedEntry};
+pub use fifo::{
+    component_name, set_component_name, CommitPoint, Entry, FifoCommit, FifoOptions, FifoReader, OwnedEntry,
+};
 #[cfg(not(loom))]
 pub use layout::{LAYOUT_VERSION, MAX_CAPACITY, MAX_READERS, MAX_READER_NAME, MAX_SLOTS, MIN_SLOTS};
 #[cfg(not(loom))]

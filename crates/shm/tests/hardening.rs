@@ -500,8 +500,8 @@ fn a_deferred_commit_is_where_a_named_reader_resumes() {
     assert_eq!(r.position(), 6);
     // Delivery does not move the record; the commit does, and never backwards.
     assert_eq!(commit.committed(), 0);
-    commit.commit(4);
-    commit.commit(2);
+    commit.commit(CommitPoint { position: 4, lost: 0 });
+    commit.commit(CommitPoint { position: 2, lost: 0 });
     assert_eq!(commit.committed(), 4);
     // The process "dies" with 5 and 6 delivered but not committed: its successor gets them again.
     drop(r);
@@ -549,4 +549,63 @@ fn the_loss_count_of_a_name_adds_up_across_its_restarts() {
     while r.try_next().unwrap().is_some() {}
     assert!(r.dropped() > 0, "lost while away");
     assert_eq!(r.dropped_total(), first + r.dropped());
+}
+
+#[test]
+fn a_loss_passed_after_the_last_commit_is_counted_once_across_restarts() {
+    let t = topic("named-lost-once");
+    let _c = Cleanup(t.clone());
+    let mut w = WriterOptions::new(&t).slots(4).capacity(64).create().unwrap();
+    let no_spill = FifoOptions {
+        spill: false,
+        ..Default::default()
+    };
+    let mut r = FifoReader::open_named(&t, "rec", no_spill).unwrap();
+    let commit = r.defer_commit();
+    // 10 published into 4 slots: the reader finds 6 gone and gets the last 4.
+    for _ in 0..10 {
+        publish_synthetic(&mut w, 64, false);
+    }
+    let drain = |r: &mut FifoReader| {
+        let mut got = Vec::new();
+        while let Some(e) = r.try_next().unwrap() {
+            got.push(e.seq());
+        }
+        got
+    };
+    assert_eq!(drain(&mut r), vec![7, 8, 9, 10]);
+    assert_eq!((r.dropped(), r.dropped_total()), (6, 6));
+    assert_eq!(r.commit_point(), CommitPoint { position: 10, lost: 6 });
+    // Nothing committed: the table holds neither the position nor the losses yet.
+    let table = |t: &str| {
+        let info = syncscan_shm::admin::inspect(t).unwrap();
+        let e = info.readers.iter().find(|e| e.name.as_deref() == Some("rec")).unwrap();
+        (e.last_seq, e.dropped)
+    };
+    assert_eq!(table(&t), (0, 0));
+    // The process dies: its successor resumes at the same place and finds the same 6 gone.
+    drop(r);
+    drop(commit);
+    let mut r = FifoReader::open_named(&t, "rec", no_spill).unwrap();
+    let commit = r.defer_commit();
+    assert_eq!(drain(&mut r), vec![7, 8, 9, 10]);
+    // Committed once they are durable: counted once, not once per process that saw them.
+    commit.commit(r.commit_point());
+    assert_eq!(table(&t), (10, 6));
+    assert_eq!(r.dropped_total(), 6);
+    // Two more lost and two delivered after the commit, then a crash: the next process counts
+    // only those two on top of the committed six.
+    for _ in 0..6 {
+        publish_synthetic(&mut w, 64, false);
+    }
+    assert_eq!(drain(&mut r), vec![13, 14, 15, 16]);
+    assert_eq!(r.dropped_total(), 8);
+    drop(r);
+    drop(commit);
+    let mut r = FifoReader::open_named(&t, "rec", no_spill).unwrap();
+    assert_eq!(r.resumed_after(), Some(10));
+    assert_eq!(drain(&mut r), vec![13, 14, 15, 16]);
+    assert_eq!((r.dropped(), r.dropped_total()), (2, 8));
+    // Without a deferred commit the table follows the position as it goes.
+    assert_eq!(table(&t), (16, 8));
 }
