@@ -12,8 +12,9 @@
 #     (the losses counted by the recorder's readers are polled with `syncscan topics --json`
 #     and charged to the kill before them): killing the recorder loses nothing;
 #   - that no segment of the run is left in /dev/shm;
-#   - every component's peak memory (VmHWM of each of its processes, sampled from /proc), which
-#     must not exceed twice the median of its sampled VmRSS.
+#   - every component's memory, sampled from /proc every 0.25 s: its private memory (RssAnon),
+#     whose peak must not exceed twice its median, and for information the total (peak VmHWM
+#     of its processes, median VmRSS), which also counts the Multi-Buffer pages it touched.
 # Exits non-zero if a check fails, or if the run checked nothing (no kill, no fifo stream, no
 # status read).
 #
@@ -63,11 +64,11 @@ def status():
         return None
 
 def mem_kb(pid):
-    """(VmHWM, VmRSS) of a process in kB, or None."""
+    """(VmHWM, VmRSS, RssAnon, RssShmem) of a process in kB, or None."""
     try:
         with open(f"/proc/{pid}/status") as f:
             d = dict(l.split(":", 1) for l in f if ":" in l)
-        return int(d["VmHWM"].split()[0]), int(d["VmRSS"].split()[0])
+        return tuple(int(d[k].split()[0]) for k in ("VmHWM", "VmRSS", "RssAnon", "RssShmem"))
     except (OSError, KeyError, ValueError):
         return None
 
@@ -110,6 +111,8 @@ def poll_losses():
 
 hwm = {}          # component -> {pid: peak kB}
 rss = {}          # component -> [kB samples]
+anon = {}         # component -> [private (RssAnon) kB samples]
+shmem = {}        # component -> [shared memory (RssShmem) kB samples]
 prefix = None
 t0 = time.monotonic()
 next_kill = t0 + a.every
@@ -127,6 +130,8 @@ while demo.poll() is None:
         if m:
             hwm.setdefault(c["name"], {})[c["pid"]] = max(m[0], hwm.get(c["name"], {}).get(c["pid"], 0))
             rss.setdefault(c["name"], []).append(m[1])
+            anon.setdefault(c["name"], []).append(m[2])
+            shmem.setdefault(c["name"], []).append(m[3])
     now = time.monotonic()
     # No kill in the last eight seconds: the supervisor's ordered shutdown is not under test
     # here, and a component killed then must have the time to restart (its backoff grows to a
@@ -217,14 +222,23 @@ else:
     print(f"\nrecording: {len(parts)} part(s): {', '.join(os.path.basename(p) for p in parts)}")
 left = sorted(n for n in shm() - before if prefix and n.startswith(f"syncscan.{prefix}."))
 check(not left, "no segment of the run left in /dev/shm" + (f": {left}" if left else ""))
-print("\npeak memory per component (MiB): peak VmHWM of its processes, median VmRSS sampled")
+# Two measures. VmHWM/VmRSS count the pages of the Multi-Buffers a process has touched
+# (RssShmem): a reader of a large ring (the mesh deltas) grows towards the ring's size as the
+# writer goes round it, bounded by the segment, whoever owns it. The check is on the process's
+# private memory (RssAnon, sampled every 0.25 s): what a leak or an unbounded queue would grow.
+print("\nmemory per component (MiB): peak VmHWM / median VmRSS (private + touched shared memory);")
+print("private memory (RssAnon): peak / median of the samples; shared: median RssShmem")
 for name in sorted(hwm):
     peak = max(hwm[name].values()) / 1024
     med = statistics.median(rss[name]) / 1024
     ratio = peak / med if med else float("inf")
-    line = f"{name}: peak {peak:.1f} MiB, median {med:.1f} MiB ({ratio:.2f}x, {len(hwm[name])} process(es))"
+    apeak, amed = max(anon[name]) / 1024, statistics.median(anon[name]) / 1024
+    aratio = apeak / amed if amed else float("inf")
+    line = (f"{name}: private peak {apeak:.1f} MiB, median {amed:.1f} MiB ({aratio:.2f}x); "
+            f"total peak {peak:.1f} MiB, median {med:.1f} MiB ({ratio:.2f}x); "
+            f"shared median {statistics.median(shmem[name]) / 1024:.1f} MiB; {len(hwm[name])} process(es)")
     if not a.no_memory_check:
-        check(ratio <= 2.0, line)
+        check(aratio <= 2.0, line)
     else:
         print(f"  {line}")
 print(f"\nchaos: {'FAILED: ' + '; '.join(failed) if failed else 'all checks passed'}")

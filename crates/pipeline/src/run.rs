@@ -453,10 +453,18 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options).map_err(|e| e.to_string())?;
-    // A part that cannot be repaired is reported and left as it is: recording goes on.
-    if let Err(e) = syncscan_record::split::repair_before(mcap, earlier) {
-        tracing::warn!(error = %e, "cannot repair an earlier part of the recording");
-    }
+    // On a thread of its own (as `syncscan record` does): the flushes below, which commit the
+    // readers' positions, must not wait for the repair of a large torn part. A part that
+    // cannot be repaired is reported and left as it is: recording goes on.
+    let first = mcap.to_owned();
+    let repair = std::thread::Builder::new()
+        .name("record-repair".into())
+        .spawn(move || {
+            if let Err(e) = syncscan_record::split::repair_before(&first, earlier) {
+                tracing::warn!(error = %e, "cannot repair an earlier part of the recording");
+            }
+        })
+        .map_err(|e| format!("cannot start the repair of the earlier parts: {e}"))?;
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
@@ -466,7 +474,9 @@ fn record_thread(
             rec.flush().map_err(|e| e.to_string())?;
         }
     }
-    let s = rec.finish().map_err(|e| e.to_string())?;
+    let s = rec.finish().map_err(|e| e.to_string());
+    let _ = repair.join();
+    let s = s?;
     let doc = serde_json::json!({
         "out": s.path,
         "file_bytes": s.file_bytes,

@@ -190,22 +190,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     rec.capture(&topics, &options).context("attach to the topics")?;
-    if earlier > 0 {
-        // A part that cannot be repaired is reported and left as it is: recording goes on.
-        match syncscan_record::split::repair_before(&first, earlier) {
-            Ok(fixed) => {
-                for (part, r) in fixed.into_iter().filter_map(|(p, r)| r.map(|r| (p, r))) {
-                    eprintln!(
-                        "recovered {} after a crash: kept {} messages ({})",
-                        part.display(),
-                        r.messages,
-                        r.torn.as_deref().unwrap_or("complete")
-                    );
-                }
-            }
-            Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
-        }
-    }
+    // The parts before this one are repaired on a thread of their own: the repair of a large
+    // torn part takes seconds (more in a debug build), and meanwhile the loop below must go on
+    // writing the file and committing the readers' positions, or a successor would find the
+    // entries of those seconds overwritten.
+    let repair = if earlier > 0 {
+        let first = first.clone();
+        let h = std::thread::Builder::new()
+            .name("record-repair".into())
+            .spawn(move || repair_parts(&first, earlier))
+            .context("start the repair of the earlier parts")?;
+        Some(h)
+    } else {
+        None
+    };
     if let Some(p) = live_port {
         eprintln!("live view: ws://127.0.0.1:{p} (Foxglove: open connection, Foxglove WebSocket)");
     }
@@ -229,7 +227,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let seconds = start.elapsed().as_secs_f64();
-    let summary = rec.finish().context("finish the recording")?;
+    let summary = rec.finish().context("finish the recording");
+    // Not before the repair is done: the set is read as a whole once this process has exited.
+    if let Some(h) = repair {
+        let _ = h.join();
+    }
+    let summary = summary?;
     let doc = RecordJson {
         out: summary.path.clone(),
         file_bytes: summary.file_bytes,
@@ -262,4 +265,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Makes the parts of the set `first` before part `earlier` valid files (see
+/// [`syncscan_record::split::repair_before`]); what was recovered goes to stderr, and a part
+/// that cannot be repaired is reported and left as it is: recording goes on.
+fn repair_parts(first: &std::path::Path, earlier: usize) {
+    match syncscan_record::split::repair_before(first, earlier) {
+        Ok(fixed) => {
+            for (part, r) in fixed.into_iter().filter_map(|(p, r)| r.map(|r| (p, r))) {
+                eprintln!(
+                    "recovered {} after a crash: kept {} messages ({})",
+                    part.display(),
+                    r.messages,
+                    r.torn.as_deref().unwrap_or("complete")
+                );
+            }
+        }
+        Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
+    }
 }
