@@ -12,9 +12,9 @@
 #     (the losses counted by the recorder's readers are polled with `syncscan topics --json`
 #     and charged to the kill before them): killing the recorder loses nothing;
 #   - that no segment of the run is left in /dev/shm;
-#   - every component's memory, sampled from /proc every 0.25 s: its private memory (RssAnon),
-#     whose peak must not exceed twice its median, and for information the total (peak VmHWM
-#     of its processes, median VmRSS), which also counts the Multi-Buffer pages it touched.
+#   - every component's peak memory (VmHWM of each of its processes, sampled from /proc), which
+#     must not exceed twice the median of its sampled VmRSS; printed beside it, its private
+#     memory (RssAnon, peak and median of the samples) and its touched Multi-Buffer pages.
 # Exits non-zero if a check fails, or if the run checked nothing (no kill, no fifo stream, no
 # status read).
 #
@@ -222,23 +222,21 @@ else:
     print(f"\nrecording: {len(parts)} part(s): {', '.join(os.path.basename(p) for p in parts)}")
 left = sorted(n for n in shm() - before if prefix and n.startswith(f"syncscan.{prefix}."))
 check(not left, "no segment of the run left in /dev/shm" + (f": {left}" if left else ""))
-# Two measures. VmHWM/VmRSS count the pages of the Multi-Buffers a process has touched
-# (RssShmem): a reader of a large ring (the mesh deltas) grows towards the ring's size as the
-# writer goes round it, bounded by the segment, whoever owns it. The check is on the process's
-# private memory (RssAnon, sampled every 0.25 s): what a leak or an unbounded queue would grow.
-print("\nmemory per component (MiB): peak VmHWM / median VmRSS (private + touched shared memory);")
-print("private memory (RssAnon): peak / median of the samples; shared: median RssShmem")
+# The check is on the total (VmHWM, the kernel's peak, against the median of the sampled
+# VmRSS); the private memory (RssAnon, sampled every 0.25 s) and the touched Multi-Buffer pages
+# (RssShmem) are printed beside it, to tell a component's own growth from its mapped rings.
+print("\nmemory per component (MiB): peak VmHWM of its processes vs median sampled VmRSS;")
+print("beside it private memory (RssAnon) sampled peak / median, and the median RssShmem")
 for name in sorted(hwm):
     peak = max(hwm[name].values()) / 1024
     med = statistics.median(rss[name]) / 1024
     ratio = peak / med if med else float("inf")
     apeak, amed = max(anon[name]) / 1024, statistics.median(anon[name]) / 1024
     aratio = apeak / amed if amed else float("inf")
-    line = (f"{name}: private peak {apeak:.1f} MiB, median {amed:.1f} MiB ({aratio:.2f}x); "
-            f"total peak {peak:.1f} MiB, median {med:.1f} MiB ({ratio:.2f}x); "
-            f"shared median {statistics.median(shmem[name]) / 1024:.1f} MiB; {len(hwm[name])} process(es)")
+    line = (f"{name}: peak {peak:.1f} MiB, median {med:.1f} MiB ({ratio:.2f}x, {len(hwm[name])} process(es)); "
+            f"private {apeak:.1f} / {amed:.1f} MiB ({aratio:.2f}x); shared {statistics.median(shmem[name]) / 1024:.1f} MiB")
     if not a.no_memory_check:
-        check(aratio <= 2.0, line)
+        check(ratio <= 2.0, line)
     else:
         print(f"  {line}")
 print(f"\nchaos: {'FAILED: ' + '; '.join(failed) if failed else 'all checks passed'}")
