@@ -84,6 +84,44 @@ def test_replay_publishes_every_recorded_entry(recording, run):
     assert replay["recorded_seconds"] > 1.0
 
 
+def test_a_replay_waits_for_its_fifo_readers_before_the_first_entry(recording, syncscan_bin):
+    """`replay mcap --wait-readers TOPIC=N` publishes nothing before TOPIC has N lossless
+    readers: a consumer that attaches late still gets every entry. (A fifo reader gets only what
+    is published after it attached: in a run whose apps attached after the replay's first
+    entries, the surface app got 147 of 150 replayed frames.)"""
+    prefix, out, doc = recording
+    counts = {t["topic"]: t["entries"] for t in doc["topics"]}
+    topic = f"{prefix}.lsp"
+    n = counts[topic]
+    assert n > 10, counts
+    rp = f"rw{os.getpid()}."
+    # At 4 times the recorded rate, without the wait, every entry would be published (and the
+    # buffer closed) before the late reader below attaches.
+    replay = subprocess.Popen([str(syncscan_bin), "replay", "mcap", str(out), "--rate", "4", "--topic", topic,
+                               "--prefix", rp, "--wait-readers", f"{rp}{topic}=1", "--wait-timeout", "120",
+                               "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for("the replay created its buffer", lambda: os.path.exists(f"/dev/shm/syncscan.{rp}{topic}")
+                 or replay.poll() is not None)
+        time.sleep(1.0)  # the consumer comes late
+        assert replay.poll() is None, "the replay did not wait for its reader"
+        # (echo exits 1 as the entries are wire messages, not the synthetic ones whose checksum
+        # it verifies: only the counts matter here.)
+        echo = subprocess.run([str(syncscan_bin), "echo", f"{rp}{topic}", "--pattern", "fifo", "--count", str(n),
+                               "--quiet", "--json"], capture_output=True, text=True, timeout=120)
+        got = json.loads(echo.stdout)
+        assert (got["entries"], got["dropped"], got["gaps"]) == (n, 0, 0), (got, echo.stderr)
+        stdout, stderr = replay.communicate(timeout=120)
+        assert replay.returncode == 0, stderr
+        assert {t["topic"]: t["entries"] for t in json.loads(stdout)["topics"]} == {f"{rp}{topic}": n}
+    finally:
+        if replay.poll() is None:
+            replay.kill()
+            replay.wait()
+        for f in glob.glob(f"/dev/shm/syncscan.{rp}*"):
+            os.unlink(f)
+
+
 def test_corrupt_recording_is_a_clear_error(recording, run, tmp_path):
     _, out, _ = recording
     data = out.read_bytes()
