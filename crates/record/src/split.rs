@@ -16,6 +16,7 @@
 use std::collections::{BTreeMap, HashSet};
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -49,7 +50,16 @@ pub enum RecoverError {
         /// The cause.
         source: mcap::McapError,
     },
+    /// The recovery was cancelled ([`recover_cancellable`]); the file is left as it was.
+    #[error("{path}: recovery cancelled")]
+    Cancelled {
+        /// The file.
+        path: PathBuf,
+    },
 }
+
+/// A flag that is never set (for the recoveries that cannot be cancelled).
+static NEVER: AtomicBool = AtomicBool::new(false);
 
 /// Part `n` of the split recording whose first file is `first` (`n = 0`: `first` itself;
 /// otherwise `<stem>_<n>.<ext>`).
@@ -121,6 +131,13 @@ fn wire_topic(topic: &str, encoding: &str, metadata: &BTreeMap<String, String>) 
 /// new file is written beside it and renamed over it) with every complete message, its schemas
 /// and channels (same ids), and a summary with statistics and indexes.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
+    recover_cancellable(input, output, &NEVER)
+}
+
+/// [`recover`], stopping with [`RecoverError::Cancelled`] (the input untouched, the temporary
+/// file removed) soon after `cancel` is set: a recorder that stops does not wait for the repair
+/// of a large part (the run's summary repairs what is left torn).
+pub fn recover_cancellable(input: &Path, output: &Path, cancel: &AtomicBool) -> Result<Recovered, RecoverError> {
     let io = |path: &Path| {
         let path = path.to_owned();
         move |source| RecoverError::Io { path, source }
@@ -159,13 +176,14 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     }
     file.seek(std::io::SeekFrom::Start(0)).map_err(io(input))?;
     let data = BufReader::with_capacity(1 << 16, file.take(limit));
-    let tmp = output.with_file_name(format!(
-        ".{}.recover-{}",
-        output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
-        std::process::id()
-    ));
+    let tmp_prefix = format!(
+        ".{}.recover-",
+        output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default()
+    );
+    remove_dead_temporaries(output, &tmp_prefix);
+    let tmp = output.with_file_name(format!("{tmp_prefix}{}", std::process::id()));
     let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    let result = rewrite(data, limit, BufWriter::new(file), &tmp, input);
+    let result = rewrite(data, limit, BufWriter::new(file), &tmp, input, cancel);
     let mut rec = match result {
         Ok(r) => r,
         Err(e) => {
@@ -180,6 +198,25 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     Ok(rec)
 }
 
+/// Removes the temporary files `<prefix><pid>` beside `output` that a recovery killed midway
+/// (a recorder killed while repairing a part) left, those whose process is gone.
+fn remove_dead_temporaries(output: &Path, prefix: &str) {
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+            continue;
+        };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Streams the first `len` bytes of an MCAP file from `data` into `w` (see [`recover`]): the
 /// reader holds one record (or one chunk's records, decompressed one by one) at a time.
 fn rewrite<R: Read, W: Write + Seek>(
@@ -188,6 +225,7 @@ fn rewrite<R: Read, W: Write + Seek>(
     w: W,
     out: &Path,
     input: &Path,
+    cancel: &AtomicBool,
 ) -> Result<Recovered, RecoverError> {
     let werr = |source| RecoverError::Write {
         path: out.to_owned(),
@@ -205,6 +243,10 @@ fn rewrite<R: Read, W: Write + Seek>(
     let mut channels: BTreeMap<u16, Option<String>> = BTreeMap::new();
     let mut seen_footer = false;
     loop {
+        // Relaxed: the flag carries no data.
+        if cancel.load(Ordering::Relaxed) {
+            return Err(RecoverError::Cancelled { path: input.to_owned() });
+        }
         let Some(event) = reader.next_event() else {
             break;
         };
@@ -382,12 +424,26 @@ pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, Rec
 /// Every part is tried: one that cannot be repaired does not keep the others torn (the first
 /// such error is returned once all were tried).
 pub fn repair_before(first: &Path, n: usize) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
+    repair_before_cancellable(first, n, &NEVER)
+}
+
+/// [`repair_before`], giving up (with [`RecoverError::Cancelled`] for the part being repaired
+/// and the ones after it) soon after `cancel` is set.
+pub fn repair_before_cancellable(
+    first: &Path,
+    n: usize,
+    cancel: &AtomicBool,
+) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
     let mut out = Vec::new();
     let mut failed = None;
     for p in parts(first).into_iter().take(n) {
+        if cancel.load(Ordering::Relaxed) {
+            failed.get_or_insert(RecoverError::Cancelled { path: p });
+            break;
+        }
         let fixed = match is_complete(&p) {
             Ok(true) => Ok(None),
-            Ok(false) => recover(&p, &p).map(Some),
+            Ok(false) => recover_cancellable(&p, &p, cancel).map(Some),
             Err(e) => Err(e),
         };
         match fixed {

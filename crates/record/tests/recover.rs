@@ -227,3 +227,35 @@ fn a_part_torn_before_its_first_record_becomes_an_empty_recording_and_the_set_st
     assert!(split::is_complete(&dir.join("recording_3.mcap")).unwrap());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_cancelled_recovery_leaves_the_part_as_it_was_and_no_temporary_file() {
+    let dir = scratch("cancel");
+    let first = dir.join("recording.mcap");
+    let whole = recording_bytes(50);
+    let torn = &whole[..whole.len() - 30];
+    std::fs::write(&first, torn).unwrap();
+    // What a recovery killed midway leaves (no process has that pid).
+    let stale = dir.join(".recording.mcap.recover-999999999");
+    std::fs::write(&stale, b"half a recovery").unwrap();
+    let temporaries = || {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with(".recording.mcap.recover-"))
+            .count()
+    };
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let e = split::recover_cancellable(&first, &first, &cancel).unwrap_err();
+    assert!(matches!(e, RecoverError::Cancelled { .. }), "{e}");
+    assert!(e.to_string().contains("recording.mcap"), "{e}");
+    assert_eq!(std::fs::read(&first).unwrap(), torn, "the part is untouched");
+    assert_eq!(temporaries(), 0, "neither its own temporary nor the dead one's is left");
+    let e = split::repair_before_cancellable(&first, 1, &cancel).unwrap_err();
+    assert!(matches!(e, RecoverError::Cancelled { .. }), "{e}");
+    // Not cancelled, the same part is repaired.
+    let fixed = split::repair_set(&first).unwrap();
+    assert!(!fixed[0].1.as_ref().expect("recovered").was_complete);
+    assert!(split::is_complete(&first).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -194,11 +194,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // torn part takes seconds (more in a debug build), and meanwhile the loop below must go on
     // writing the file and committing the readers' positions, or a successor would find the
     // entries of those seconds overwritten.
+    let cancel_repair = Arc::new(AtomicBool::new(false));
     let repair = if earlier > 0 {
-        let first = first.clone();
+        let (first, cancel) = (first.clone(), Arc::clone(&cancel_repair));
         let h = std::thread::Builder::new()
             .name("record-repair".into())
-            .spawn(move || repair_parts(&first, earlier))
+            .spawn(move || repair_parts(&first, earlier, &cancel))
             .context("start the repair of the earlier parts")?;
         Some(h)
     } else {
@@ -228,7 +229,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let seconds = start.elapsed().as_secs_f64();
     let summary = rec.finish().context("finish the recording");
-    // Not before the repair is done: the set is read as a whole once this process has exited.
+    // A repair still running is cancelled (the stop must not wait for it; the run's summary
+    // repairs what is left torn) and waited for, so that it leaves no temporary file.
+    cancel_repair.store(true, Ordering::Relaxed);
     if let Some(h) = repair {
         let _ = h.join();
     }
@@ -270,8 +273,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Makes the parts of the set `first` before part `earlier` valid files (see
 /// [`syncscan_record::split::repair_before`]); what was recovered goes to stderr, and a part
 /// that cannot be repaired is reported and left as it is: recording goes on.
-fn repair_parts(first: &std::path::Path, earlier: usize) {
-    match syncscan_record::split::repair_before(first, earlier) {
+fn repair_parts(first: &std::path::Path, earlier: usize, cancel: &AtomicBool) {
+    match syncscan_record::split::repair_before_cancellable(first, earlier, cancel) {
         Ok(fixed) => {
             for (part, r) in fixed.into_iter().filter_map(|(p, r)| r.map(|r| (p, r))) {
                 eprintln!(
@@ -281,6 +284,9 @@ fn repair_parts(first: &std::path::Path, earlier: usize) {
                     r.torn.as_deref().unwrap_or("complete")
                 );
             }
+        }
+        Err(syncscan_record::RecoverError::Cancelled { path }) => {
+            eprintln!("stopped before {} was repaired: it is left torn", path.display());
         }
         Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
     }

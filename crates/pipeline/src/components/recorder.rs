@@ -98,13 +98,16 @@ fn record_thread(
     // readers' positions, must not wait for the repair of a large torn part. A part that
     // cannot be repaired is reported and left as it is: recording goes on.
     let first = mcap.to_owned();
+    let cancel = Arc::new(AtomicBool::new(false));
+    let cancel2 = Arc::clone(&cancel);
     let repair = std::thread::Builder::new()
         .name("record-repair".into())
-        .spawn(move || {
-            if let Err(e) = syncscan_record::split::repair_before(&first, earlier) {
-                tracing::warn!(error = %e, "cannot repair an earlier part of the recording");
-            }
-        })
+        .spawn(
+            move || match syncscan_record::split::repair_before_cancellable(&first, earlier, &cancel2) {
+                Ok(_) | Err(syncscan_record::RecoverError::Cancelled { .. }) => {}
+                Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
+            },
+        )
         .map_err(RecorderError::Thread)?;
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -116,6 +119,8 @@ fn record_thread(
         }
     }
     let s = rec.finish();
+    // Cancelled if still running: the stop does not wait for it (the summary repairs the rest).
+    cancel.store(true, Ordering::Relaxed);
     let _ = repair.join();
     let s = s?;
     let doc = serde_json::json!({
