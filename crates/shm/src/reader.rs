@@ -402,6 +402,17 @@ impl Drop for ReaderShared {
         e.start_time.store(0, Ordering::Relaxed);
         // The name and record stay: a named reader re-opened later continues after them.
         protocol::free_entry(&e.pid);
+        // The last one out removes a closed segment: when the writer closed (or died) and no
+        // live reader is left, nobody else will. SeqCst fence: pairs with the one in
+        // `Writer::drop` (it stores WRITER_CLOSED, fences, then looks for live readers; we
+        // free our entry, fence, then look at the writer), so at least one side sees the other.
+        std::sync::atomic::fence(std::sync::atomic::Ordering::SeqCst);
+        // Only segments of our own uid, as `admin::clean` (another user's stays theirs).
+        let ours = self.seg.owner() == crate::owner::effective_uid();
+        let writer_gone = !matches!(tend::writer_status(&self.seg), WriterStatus::Alive { .. });
+        if ours && writer_gone && !tend::has_live_readers(&self.seg) {
+            self.seg.unlink_if_same();
+        }
     }
 }
 

@@ -57,6 +57,8 @@ pub(crate) struct Segment {
     layout: Layout,
     owner: u32,
     mode: u32,
+    /// Device and inode of the file mapped: tells whether the name still names this segment.
+    file_id: (u64, u64),
 }
 
 // SAFETY: the mapping is shared memory meant for concurrent use: every field other processes
@@ -245,6 +247,7 @@ impl Segment {
                 owner
             },
             mode,
+            file_id: (st.st_dev, st.st_ino),
         })
     }
 
@@ -329,6 +332,20 @@ impl Segment {
     /// Removes the segment's name (the mapping stays valid for whoever has it).
     pub fn unlink(&self) {
         let _ = unlink_topic(&self.topic);
+    }
+
+    /// Removes the segment's name if it still names this segment (not one a new writer
+    /// created under the same topic meanwhile). Used by the last reader out; a writer that
+    /// takes the name over between the check and the unlink is the remaining window, which a
+    /// takeover closes by the writer-status check the caller makes just before.
+    pub fn unlink_if_same(&self) {
+        let same = std::fs::symlink_metadata(&self.path).is_ok_and(|m| {
+            use std::os::unix::fs::MetadataExt;
+            (m.dev(), m.ino()) == self.file_id
+        });
+        if same {
+            let _ = unlink_topic(&self.topic);
+        }
     }
 }
 

@@ -453,6 +453,10 @@ impl Drop for Writer {
         // SeqCst: see `Loan::publish`; wakes readers so they notice the close.
         h.wake.futex.fetch_add(1, Ordering::SeqCst);
         futex::wake_all(&h.wake.futex);
+        // SeqCst fence: pairs with the one in the reader's close (`ReaderShared::drop`). Either
+        // we see the closing reader's entry freed, or it sees our WRITER_CLOSED: whichever
+        // side closes last removes the name.
+        std::sync::atomic::fence(std::sync::atomic::Ordering::SeqCst);
         if !tend::has_live_readers(&self.seg) {
             self.seg.unlink();
         }

@@ -32,6 +32,7 @@ fn helper() {
         "latest" => role_latest(&t),
         "hold" => role_hold(&t),
         "forever" => role_forever(&t, n(2) as usize, n(3) as u32),
+        "readn" => role_readn(&t, n(2)),
         r => panic!("unknown role {r}"),
     }
     std::process::exit(0);
@@ -147,6 +148,18 @@ fn role_forever(t: &str, bytes: usize, slots: u32) {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
+}
+
+/// Reads `count` entries with a fifo reader, then closes it (before the writer) and exits.
+fn role_readn(t: &str, count: u64) {
+    attach(t);
+    let mut r = FifoReader::open(t, FifoOptions::default()).unwrap();
+    println!("OPENED readers=1");
+    for _ in 0..count {
+        r.next_timeout(WATCHDOG).unwrap().expect("entry");
+    }
+    drop(r);
+    println!("CLOSED count={count}");
 }
 
 /// A helper process; killed on drop if still running.
@@ -348,4 +361,101 @@ fn killed_writer_is_reported_and_restart_is_picked_up() {
     assert!(matches!(r.writer_status(), WriterStatus::Alive { epoch: 2, .. }));
     assert_eq!(r.dropped(), 0);
     w2.kill9();
+}
+
+/// Whether the topic's segment name still exists in /dev/shm.
+fn segment_exists(t: &str) -> bool {
+    std::path::Path::new(&segment_path(t)).exists()
+}
+
+#[test]
+fn writer_closing_first_the_last_reader_removes_the_segment() {
+    let t = topic("close-wfirst");
+    let _c = Cleanup(t.clone());
+    let mut w = Helper::spawn(&format!("writer {t} 20 64 4 1"));
+    wait_for_segment(&t, WATCHDOG).unwrap();
+    let mut r = FifoReader::open(&t, FifoOptions::default()).unwrap();
+    let mut got = 0;
+    loop {
+        match r.next_timeout(WATCHDOG) {
+            Ok(Some(_)) => got += 1,
+            Err(RecvError::WriterClosed { .. }) => break,
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(got, 20);
+    w.wait();
+    assert!(segment_exists(&t), "a reader is still attached: the segment stays");
+    assert!(matches!(r.writer_status(), WriterStatus::Closed));
+    drop(r);
+    assert!(!segment_exists(&t), "the last reader out must remove the closed segment");
+}
+
+#[test]
+fn reader_closing_first_the_writer_removes_the_segment() {
+    let t = topic("close-rfirst");
+    let _c = Cleanup(t.clone());
+    let mut w = WriterOptions::new(&t).slots(4).capacity(64).create().unwrap();
+    let mut r = Helper::spawn(&format!("readn {t} 5"));
+    r.line("OPENED");
+    for _ in 0..5 {
+        publish_synthetic(&mut w, 64, true);
+    }
+    r.line("CLOSED");
+    r.wait();
+    assert!(segment_exists(&t));
+    drop(w);
+    assert!(!segment_exists(&t), "the writer closing last must remove the segment");
+}
+
+#[test]
+fn killed_writer_the_last_reader_removes_the_segment() {
+    let t = topic("close-wkilled");
+    let _c = Cleanup(t.clone());
+    let mut w = Helper::spawn(&format!("forever {t} 64 8"));
+    w.line("STARTED");
+    let r = SyncReader::open(&t, ReaderOptions::default()).unwrap();
+    w.kill9();
+    let _ = w.child.wait();
+    eventually("writer reported dead", WATCHDOG, || {
+        matches!(r.writer_status(), WriterStatus::Dead { .. })
+    });
+    assert!(segment_exists(&t));
+    drop(r);
+    assert!(!segment_exists(&t), "the last reader out must remove a dead writer's segment");
+}
+
+#[test]
+fn killed_reader_the_closing_writer_removes_the_segment() {
+    let t = topic("close-rkilled");
+    let _c = Cleanup(t.clone());
+    let mut w = WriterOptions::new(&t).slots(4).capacity(64).create().unwrap();
+    let mut r = Helper::spawn(&format!("hold {t}"));
+    publish_synthetic(&mut w, 64, false);
+    r.line("HOLDING");
+    r.kill9();
+    let _ = r.child.wait();
+    publish_synthetic(&mut w, 64, false);
+    drop(w);
+    assert!(!segment_exists(&t), "a killed reader must not keep the segment");
+}
+
+#[test]
+fn writer_and_reader_closing_in_process_leave_no_segment() {
+    for writer_first in [true, false] {
+        let t = topic("close-inproc");
+        let _c = Cleanup(t.clone());
+        let w = WriterOptions::new(&t).slots(4).capacity(64).create().unwrap();
+        let r = LatestReader::open(&t, ReaderOptions::default()).unwrap();
+        if writer_first {
+            drop(w);
+            assert!(segment_exists(&t));
+            drop(r);
+        } else {
+            drop(r);
+            assert!(segment_exists(&t));
+            drop(w);
+        }
+        assert!(!segment_exists(&t), "writer_first={writer_first}: segment left");
+    }
 }
