@@ -1,102 +1,27 @@
 //! Python exception classes: one per Rust error enum of `syncscan-shm`, all deriving from
 //! `SyncscanError`. Each conversion keeps the Rust error's message, which names the segment.
+//!
+//! The classes themselves are defined in Python (`syncscan/errors.py`), so that they are
+//! ordinary picklable classes named `syncscan.<Name>` with builtin bases where they fit
+//! (`PoseLookupError` is a `LookupError`, timeouts are `TimeoutError`s); this module imports
+//! them on first use.
 
-use pyo3::create_exception;
-use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 
-create_exception!(
-    _syncscan,
-    SyncscanError,
-    PyException,
-    "Base class of every syncscan error."
-);
-create_exception!(
-    _syncscan,
-    SegmentOpenError,
-    SyncscanError,
-    "Opening a segment failed (missing, not initialized, bad magic, version or layout mismatch)."
-);
-create_exception!(
-    _syncscan,
-    WriterOpenError,
-    SyncscanError,
-    "Creating a writer failed (bad configuration, another live writer, incompatible takeover)."
-);
-create_exception!(
-    _syncscan,
-    ReaderOpenError,
-    SyncscanError,
-    "Opening a reader failed (segment problem or too many readers)."
-);
-create_exception!(
-    _syncscan,
-    LoanError,
-    SyncscanError,
-    "The writer could not loan a slot (all slots leased, or a lossless fifo reader is behind)."
-);
-create_exception!(
-    _syncscan,
-    PublishError,
-    SyncscanError,
-    "Publishing failed (entry larger than the slot capacity, or no slot to loan)."
-);
-create_exception!(
-    _syncscan,
-    RecvError,
-    SyncscanError,
-    "Receiving failed (writer dead or closed, or the segment is corrupt)."
-);
-create_exception!(_syncscan, EncodeError, SyncscanError, "Encoding a wire message failed.");
-create_exception!(
-    _syncscan,
-    DecodeError,
-    SyncscanError,
-    "Decoding a wire message failed (truncated, bad magic, ...)."
-);
-create_exception!(
-    _syncscan,
-    ConfigError,
-    SyncscanError,
-    "A fusion configuration (PoseTrack bounds) is invalid."
-);
-create_exception!(
-    _syncscan,
-    LookupError,
-    SyncscanError,
-    "A pose lookup failed (too old, not yet available, gap too large)."
-);
-create_exception!(
-    _syncscan,
-    TumError,
-    SyncscanError,
-    "Reading a TUM RGB-D sequence or trajectory failed."
-);
-create_exception!(
-    _syncscan,
-    ClosedError,
-    SyncscanError,
-    "The object was closed (a reader or writer after close(), an entry after its `with` block)."
-);
-
-/// Adds the exception classes to the module.
-pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let py = m.py();
-    m.add("SyncscanError", py.get_type::<SyncscanError>())?;
-    m.add("SegmentOpenError", py.get_type::<SegmentOpenError>())?;
-    m.add("WriterOpenError", py.get_type::<WriterOpenError>())?;
-    m.add("ReaderOpenError", py.get_type::<ReaderOpenError>())?;
-    m.add("LoanError", py.get_type::<LoanError>())?;
-    m.add("PublishError", py.get_type::<PublishError>())?;
-    m.add("RecvError", py.get_type::<RecvError>())?;
-    m.add("EncodeError", py.get_type::<EncodeError>())?;
-    m.add("DecodeError", py.get_type::<DecodeError>())?;
-    m.add("ConfigError", py.get_type::<ConfigError>())?;
-    m.add("LookupError", py.get_type::<LookupError>())?;
-    m.add("TumError", py.get_type::<TumError>())?;
-    m.add("ClosedError", py.get_type::<ClosedError>())?;
-    Ok(())
-}
+pyo3::import_exception!(syncscan.errors, SegmentOpenError);
+pyo3::import_exception!(syncscan.errors, SegmentTimeoutError);
+pyo3::import_exception!(syncscan.errors, WriterOpenError);
+pyo3::import_exception!(syncscan.errors, ReaderOpenError);
+pyo3::import_exception!(syncscan.errors, LoanError);
+pyo3::import_exception!(syncscan.errors, PublishError);
+pyo3::import_exception!(syncscan.errors, RecvError);
+pyo3::import_exception!(syncscan.errors, EncodeError);
+pyo3::import_exception!(syncscan.errors, DecodeError);
+pyo3::import_exception!(syncscan.errors, MessageTypeError);
+pyo3::import_exception!(syncscan.errors, ConfigError);
+pyo3::import_exception!(syncscan.errors, PoseLookupError);
+pyo3::import_exception!(syncscan.errors, TumError);
+pyo3::import_exception!(syncscan.errors, ClosedError);
 
 /// Converts a Rust error into its Python exception.
 pub trait ToPyErr {

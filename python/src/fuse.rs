@@ -111,13 +111,31 @@ impl FusedFrame {
     fn __repr__(&self) -> String {
         format!(
             "FusedFrame(sensor_id={}, sequence={}, stamp_ns={}, pose_sensor={}, method={})",
-            self.sensor_id, self.sequence, self.stamp_ns, self.pose_sensor, self.method
+            self.sensor_id, self.sequence, self.stamp_ns, self.pose_sensor, crate::model::py_str(&self.method)
         )
     }
 }
 
-fn outcome_name(o: PushOutcome) -> String {
-    format!("{o:?}")
+/// The Python name of a pose push outcome (lower case, as `PushOutcome` in the stub).
+pub(crate) fn outcome_name(o: PushOutcome) -> &'static str {
+    match o {
+        PushOutcome::Stored => "stored",
+        PushOutcome::Replaced => "replaced",
+        PushOutcome::LowQuality => "low_quality",
+        PushOutcome::TooOld => "too_old",
+        _ => "other_sensor",
+    }
+}
+
+/// The Python name of a lookup method: `"exact"`, `"linear"`, `"cubic"` (the spelling
+/// `interpolation=` takes) or `"extrapolated"`.
+pub(crate) fn method_name(m: syncscan_fusion::LookupMethod) -> &'static str {
+    match m {
+        syncscan_fusion::LookupMethod::Exact => "exact",
+        syncscan_fusion::LookupMethod::Linear => "linear",
+        syncscan_fusion::LookupMethod::CubicHermite => "cubic",
+        _ => "extrapolated",
+    }
 }
 
 fn routed_name(r: Routed) -> String {
@@ -165,7 +183,7 @@ impl Fuser {
             stamp_ns: f.stamp.nanos(),
             pose_sensor: f.pose_sensor,
             fell_back: f.fell_back,
-            method: format!("{:?}", f.lookup.method),
+            method: method_name(f.lookup.method).to_owned(),
             before_ns: f.lookup.before.nanos(),
             after_ns: f.lookup.after.nanos(),
             quality: f.lookup.quality,
@@ -387,7 +405,7 @@ impl Fuser {
             quality,
             world_t_local: np::to_pose(py, matrix, "pose")?,
         };
-        Ok(outcome_name(self.inner.push_pose(sample)))
+        Ok(outcome_name(self.inner.push_pose(sample)).to_owned())
     }
 
     /// Moves the global-clock watermark to `stamp_ns` without data (frames stop waiting for a

@@ -9,7 +9,8 @@
 //!   bytes are exported through the buffer protocol by a private [`reader::Pin`] object that owns
 //!   the lease; every numpy array built on the entry keeps that `Pin` alive as its base, so the
 //!   slot stays pinned while any view exists (see the module docs of [`reader`]).
-//! - [`error`] maps each Rust error enum to one Python exception class.
+//! - [`error`] maps each Rust error enum to one Python exception class (defined in
+//!   `syncscan/errors.py`).
 //!
 //! The numpy-facing helpers (`Entry.range_image`, `.image`, `.pose`, `.array`) live in
 //! `python/syncscan/__init__.py`; they only call `numpy.frombuffer` on the entry's buffer, which
@@ -32,7 +33,6 @@ use pyo3::prelude::*;
 /// The native part of the `syncscan` package (import `syncscan`, not this module).
 #[pymodule]
 fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    error::register(m)?;
     m.add_class::<writer::Writer>()?;
     m.add_class::<writer::Loan>()?;
     m.add_class::<reader::Entry>()?;
@@ -40,6 +40,7 @@ fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<reader::SyncReader>()?;
     m.add_class::<reader::FifoReader>()?;
     m.add_class::<reader::LatestReader>()?;
+    m.add_class::<reader::PyWriterStatus>()?;
     m.add_class::<track::PoseTrack>()?;
     m.add_class::<model::RangeModel>()?;
     m.add_class::<model::CameraModel>()?;

@@ -10,6 +10,32 @@ use std::time::{Duration, Instant};
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{range, MappingError, Pose, RangeImageView, SensorKind, SensorModel, Stamp};
 
+/// A string as Python's `repr` writes it (single quotes).
+pub(crate) fn py_str(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('\'');
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '\'' => out.push_str("\\'"),
+            '\n' => out.push_str("\\n"),
+            c if c.is_control() => out.push_str(&format!("\\x{:02x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('\'');
+    out
+}
+
+/// `True`/`False`.
+pub(crate) fn py_bool(b: bool) -> &'static str {
+    if b {
+        "True"
+    } else {
+        "False"
+    }
+}
+
 fn mapping_err(e: MappingError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -289,9 +315,17 @@ impl RangeModel {
     fn __repr__(&self) -> String {
         match &self.inner {
             range::RangeModel::RayTable(t) => {
-                format!("RangeModel.ray_table({} cells, z_depth={})", t.origins.len(), t.z_depth)
+                format!("RangeModel.ray_table(<{} rays>, z_depth={})", t.origins.len(), py_bool(t.z_depth))
             }
-            other => format!("RangeModel({other:?})"),
+            range::RangeModel::Pinhole { fx, fy, cx, cy, z_depth } => {
+                format!("RangeModel.pinhole(fx={fx}, fy={fy}, cx={cx}, cy={cy}, z_depth={})", py_bool(*z_depth))
+            }
+            range::RangeModel::Polar { angle0, step } => format!("RangeModel.polar(angle0={angle0}, step={step})"),
+            range::RangeModel::LightPlane { fx, cx, normal, offset } => format!(
+                "RangeModel.light_plane(fx={fx}, cx={cx}, normal=[{}, {}, {}], offset={offset})",
+                normal[0], normal[1], normal[2]
+            ),
+            _ => "RangeModel(<unknown kind>)".to_owned(),
         }
     }
 }
@@ -652,13 +686,19 @@ impl SensorInfo {
     fn __repr__(&self) -> String {
         let i = &self.inner;
         format!(
-            "SensorInfo(id={}, name={:?}, kind={}, sync={}, latency_ns={}, model={:?})",
+            "SensorInfo(id={}, name={}, kind={}, sync={}, latency_ns={}, model={})",
             i.id,
-            i.name,
-            i.kind.name(),
-            crate::wire::sync_name(i.sync),
+            py_str(&i.name),
+            py_str(i.kind.name()),
+            py_str(crate::wire::sync_name(i.sync)),
             i.latency_ns,
-            i.model
+            match &i.model {
+                SensorModel::Range { model, nu, nv } => {
+                    format!("{} on {nu} x {nv}", RangeModel { inner: model.clone() }.__repr__())
+                }
+                SensorModel::Camera(c) => CameraModel { inner: *c }.__repr__(),
+                _ => "None".to_owned(),
+            }
         )
     }
 }

@@ -12,15 +12,18 @@
 //! of keeping arrays is slots taken from the writer (`LoanError` once all are leased); copy
 //! (`arr.copy()`) what you keep for long.
 
-use crate::error::{closed, ToPyErr};
+use crate::error::{closed, DecodeError, MessageTypeError, SegmentTimeoutError, ToPyErr};
+use syncscan_core::wire::{self, Message};
+use syncscan_core::PixelFormat;
 use pyo3::exceptions::{PyBufferError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use std::ffi::{c_int, c_void};
 use std::time::{Duration, Instant};
 
-/// Longest single GIL-free wait; between chunks Python signals (Ctrl-C) are checked.
-const WAIT_CHUNK: Duration = Duration::from_millis(100);
+/// Longest single GIL-free wait; between chunks Python signals (Ctrl-C) are checked, so a
+/// signal handler's exception (`KeyboardInterrupt`) is raised within about this long.
+pub(crate) const WAIT_CHUNK: Duration = Duration::from_millis(20);
 
 /// Owner of one entry's lease; exports the bytes via the buffer protocol (read-only).
 ///
@@ -114,6 +117,37 @@ impl Entry {
         f(self.pin(py)?.get().entry.bytes())
     }
 
+    /// Decodes the entry as a wire message and gives `pick` the message; `pick` returns
+    /// `(what, payload address)` for the wanted type (`want`, its wire name) or `None`, which
+    /// raises `MessageTypeError`. Returns `what` and the payload's byte offset in the entry.
+    fn decoded<T>(
+        &self,
+        py: Python<'_>,
+        want: &str,
+        pick: impl FnOnce(&wire::Header, &Message<'_>) -> Option<(T, usize)>,
+    ) -> PyResult<(T, usize)> {
+        let seq = self.seq;
+        self.with_bytes(py, |bytes| {
+            let (header, msg) = wire::decode(bytes)
+                .map_err(|e| DecodeError::new_err(format!("entry {seq} is not a wire message: {e}")))?;
+            match pick(&header, &msg) {
+                Some((what, addr)) => Ok((what, addr.saturating_sub(bytes.as_ptr() as usize))),
+                None => Err(MessageTypeError::new_err(format!(
+                    "entry {seq} holds a {} message, not a {want} (raw bytes: entry.array(), \
+                     entry.memoryview(), entry.bytes())",
+                    header.msg_type.name()
+                ))),
+            }
+        })
+    }
+
+    /// A read-only view of `shape` items of `dtype` at byte `offset` of the entry.
+    fn view<'py>(&self, py: Python<'py>, dtype: &str, shape: &[usize], offset: usize) -> PyResult<Bound<'py, PyAny>> {
+        let pin = self.pin(py)?;
+        let dtype = pyo3::types::PyString::new(py, dtype);
+        crate::np::view_of(pin.as_any(), dtype.as_any(), shape, offset, self.len, "the entry's")
+    }
+
     fn pin<'py>(&self, py: Python<'py>) -> PyResult<&Bound<'py, Pin>> {
         self.pin
             .as_ref()
@@ -186,22 +220,107 @@ impl Entry {
         crate::np::view_of(pin.as_any(), dtype, &shape, offset, self.len, "the entry's")
     }
 
-    /// The entry as an `(nu, nv)` float32 range image (metres; NaN = no return), no copy.
-    #[pyo3(signature = (nu, nv, offset = 0))]
-    fn range_image<'py>(&self, py: Python<'py>, nu: usize, nv: usize, offset: usize) -> PyResult<Bound<'py, PyAny>> {
-        self.array(py, &pyo3::types::PyString::new(py, "float32"), vec![nu, nv], offset)
+    /// The range image the entry holds (a `range_image` wire message): an `(nu, nv)` float32
+    /// read-only view of the cells (metres, NaN = no return), no copy.
+    ///
+    /// Args:
+    ///     nu: if given, the number of rows the image must have.
+    ///     nv: if given, the number of columns the image must have.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(nu, nv)` float32, viewing the entry (keeps it pinned).
+    ///
+    /// Raises:
+    ///     MessageTypeError: the entry holds another message type.
+    ///     DecodeError: the entry is not a wire message.
+    ///     ValueError: the image is not `nu x nv`.
+    ///     ClosedError: the entry was released.
+    #[pyo3(signature = (nu = None, nv = None))]
+    fn range_image<'py>(&self, py: Python<'py>, nu: Option<u32>, nv: Option<u32>) -> PyResult<Bound<'py, PyAny>> {
+        let (found, off) = self.decoded(py, "range_image", |_, m| match m {
+            Message::RangeImage(r) => Some(((r.nu(), r.nv()), r.data().as_ptr() as usize)),
+            _ => None,
+        })?;
+        let want = (nu.unwrap_or(found.0), nv.unwrap_or(found.1));
+        if want != found {
+            return Err(PyValueError::new_err(format!(
+                "entry {} holds a {} x {} range image, not {} x {}",
+                self.seq, found.0, found.1, want.0, want.1
+            )));
+        }
+        self.view(py, "float32", &[found.0 as usize, found.1 as usize], off)
     }
 
-    /// The entry as an `(h, w, c)` uint8 image, no copy.
-    #[pyo3(signature = (h, w, c = 3, offset = 0))]
-    fn image<'py>(&self, py: Python<'py>, h: usize, w: usize, c: usize, offset: usize) -> PyResult<Bound<'py, PyAny>> {
-        self.array(py, &pyo3::types::PyString::new(py, "uint8"), vec![h, w, c], offset)
+    /// The camera image the entry holds (an `image` wire message), no copy: `(h, w, 3)` uint8
+    /// for `rgb8`/`bgr8`, `(h, w)` uint8 for `mono8`, `(h, w)` uint16 for `mono16`; rows padded
+    /// to a larger stride are viewed without the padding. The format is in `message()["format"]`.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: a read-only view of the pixels (keeps the entry pinned).
+    ///
+    /// Raises:
+    ///     MessageTypeError: the entry holds another message type.
+    ///     DecodeError: the entry is not a wire message.
+    ///     ClosedError: the entry was released.
+    fn image<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let ((w, h, stride, format), off) = self.decoded(py, "image", |_, m| match m {
+            Message::Image(im) => Some(((im.width as usize, im.height as usize, im.stride as usize, im.format), im.data.as_ptr() as usize)),
+            _ => None,
+        })?;
+        let (dtype, item) = if format == PixelFormat::Mono16 { ("<u2", 2) } else { ("uint8", 1) };
+        if stride % item != 0 {
+            return Err(DecodeError::new_err(format!(
+                "entry {}: a mono16 image with an odd row stride of {stride} bytes cannot be viewed",
+                self.seq
+            )));
+        }
+        let rows = self.view(py, dtype, &[h, stride / item], off)?;
+        let c = format.channels();
+        let used = pyo3::types::PySlice::new(py, 0, (w * c) as isize, 1);
+        let all = pyo3::types::PySlice::full(py);
+        let rows = rows.get_item((all, used))?;
+        if c == 1 {
+            Ok(rows)
+        } else {
+            rows.call_method1("reshape", ((h, w, c),))
+        }
     }
 
-    /// The entry as a 4x4 float64 homogeneous pose (row-major), no copy.
-    #[pyo3(signature = (offset = 0))]
-    fn pose<'py>(&self, py: Python<'py>, offset: usize) -> PyResult<Bound<'py, PyAny>> {
-        self.array(py, &pyo3::types::PyString::new(py, "float64"), vec![4, 4], offset)
+    /// The world points the entry holds (a `point_batch` wire message): an `(n, 3)` float32
+    /// read-only view, no copy. The sensor origin is `message()["origin"]`.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32, viewing the entry (keeps it pinned).
+    ///
+    /// Raises:
+    ///     MessageTypeError: the entry holds another message type.
+    ///     DecodeError: the entry is not a wire message.
+    ///     ClosedError: the entry was released.
+    fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let (n, off) = self.decoded(py, "point_batch", |_, m| match m {
+            Message::PointBatch(pb) => Some((pb.points.len(), pb.points.as_ptr() as usize)),
+            _ => None,
+        })?;
+        self.view(py, "float32", &[n, 3], off)
+    }
+
+    /// The pose the entry holds (a `pose` wire message): its `world_T_local` as a new 4x4
+    /// float64 array (the wire stores it compactly, so this is a small copy). The quality is
+    /// `message()["quality"]`.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: 4x4 float64 homogeneous matrix.
+    ///
+    /// Raises:
+    ///     MessageTypeError: the entry holds another message type.
+    ///     DecodeError: the entry is not a wire message.
+    ///     ClosedError: the entry was released.
+    fn pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let (pose, _) = self.decoded(py, "pose", |_, m| match m {
+            Message::Pose(p) => Some((p.world_t_local, 0)),
+            _ => None,
+        })?;
+        crate::np::pose(py, &pose)
     }
 
     /// Decodes the entry as a wire message (see `syncscan.decode_message`); array payloads
@@ -238,8 +357,8 @@ impl Entry {
             self.seq,
             self.stamp_ns,
             self.len,
-            self.zero_copy,
-            self.pin.is_none()
+            crate::model::py_bool(self.zero_copy),
+            crate::model::py_bool(self.pin.is_none())
         )
     }
 }
@@ -259,13 +378,22 @@ fn wait_mode(spin: bool) -> syncscan_shm::WaitMode {
     }
 }
 
-fn status(s: syncscan_shm::WriterStatus) -> String {
-    format!("{s:?}")
+/// The deadline of a `timeout=` argument in seconds: `None` or `inf` wait forever; a negative
+/// or NaN timeout is a `ValueError`.
+pub(crate) fn deadline(timeout: Option<f64>) -> PyResult<Option<Instant>> {
+    match timeout {
+        None => Ok(None),
+        Some(t) if t.is_nan() || t < 0.0 => Err(PyValueError::new_err(format!(
+            "timeout must be a number of seconds >= 0, None or inf, got {t}"
+        ))),
+        Some(t) => Ok(Duration::try_from_secs_f64(t).ok().and_then(|d| Instant::now().checked_add(d))),
+    }
 }
 
-/// Waits with the GIL released, in chunks so that Ctrl-C is seen: `step(chunk)` returns
-/// `Ok(Some(_))` when done, `Ok(None)` on a chunk's timeout. `timeout=None` waits forever.
-fn blocking<R, T, E>(
+/// Waits with the GIL released, in chunks so that signals are seen (their handler's exception,
+/// e.g. `KeyboardInterrupt`, is raised): `step(chunk)` returns `Ok(Some(_))` when done,
+/// `Ok(None)` on a chunk's timeout. `timeout=None` or `inf` waits forever.
+pub(crate) fn blocking<R, T, E>(
     py: Python<'_>,
     reader: &mut R,
     timeout: Option<f64>,
@@ -276,14 +404,7 @@ where
     T: Send,
     E: Send,
 {
-    if let Some(t) = timeout {
-        if !t.is_finite() || t < 0.0 {
-            return Err(PyValueError::new_err(format!(
-                "timeout must be a finite number >= 0, got {t}"
-            )));
-        }
-    }
-    let deadline = timeout.map(|t| Instant::now() + Duration::from_secs_f64(t));
+    let deadline = deadline(timeout)?;
     loop {
         let chunk = match deadline {
             Some(d) => d.saturating_duration_since(Instant::now()).min(WAIT_CHUNK),
@@ -300,6 +421,75 @@ where
     }
 }
 
+/// The state of a segment's writer, as `reader.writer_status` reports it.
+#[pyclass(module = "syncscan._syncscan", frozen, eq, name = "WriterStatus")]
+#[derive(Clone, PartialEq, Eq)]
+pub struct PyWriterStatus {
+    state: &'static str,
+    pid: Option<u64>,
+    epoch: Option<u64>,
+}
+
+impl From<syncscan_shm::WriterStatus> for PyWriterStatus {
+    fn from(s: syncscan_shm::WriterStatus) -> Self {
+        match s {
+            syncscan_shm::WriterStatus::Alive { pid, epoch } => PyWriterStatus {
+                state: "alive",
+                pid: Some(pid),
+                epoch: Some(epoch),
+            },
+            syncscan_shm::WriterStatus::Dead { pid } => PyWriterStatus {
+                state: "dead",
+                pid: Some(pid),
+                epoch: None,
+            },
+            _ => PyWriterStatus {
+                state: "closed",
+                pid: None,
+                epoch: None,
+            },
+        }
+    }
+}
+
+#[pymethods]
+impl PyWriterStatus {
+    /// `"alive"`, `"closed"` (closed normally) or `"dead"` (its process died without closing).
+    #[getter]
+    fn state(&self) -> &'static str {
+        self.state
+    }
+
+    /// The writer's process id (alive or dead), else `None`.
+    #[getter]
+    fn pid(&self) -> Option<u64> {
+        self.pid
+    }
+
+    /// The writer's epoch (1 for the first writer, +1 per takeover) while alive, else `None`.
+    #[getter]
+    fn epoch(&self) -> Option<u64> {
+        self.epoch
+    }
+
+    /// Whether the writer is alive.
+    #[getter]
+    fn alive(&self) -> bool {
+        self.state == "alive"
+    }
+
+    fn __repr__(&self) -> String {
+        let mut s = format!("WriterStatus(state={}", crate::model::py_str(self.state));
+        if let Some(p) = self.pid {
+            s += &format!(", pid={p}");
+        }
+        if let Some(e) = self.epoch {
+            s += &format!(", epoch={e}");
+        }
+        s + ")"
+    }
+}
+
 /// Declares a reader class over `syncscan_shm::$inner`: the struct, and with the methods given
 /// the ones every reader has (`writer_status`, `close`, the context manager).
 macro_rules! reader_class {
@@ -308,6 +498,7 @@ macro_rules! reader_class {
         #[pyclass(module = "syncscan._syncscan")]
         pub struct $name {
             pub(crate) inner: Option<syncscan_shm::$inner>,
+            topic: String,
         }
 
         impl $name {
@@ -320,15 +511,51 @@ macro_rules! reader_class {
         impl $name {
             $($methods)*
 
-            /// The writer's state: `Alive {..}`, `Closed` or `Dead {..}`.
+            /// The writer's state: a `WriterStatus` (`state` is `"alive"`, `"closed"` or
+            /// `"dead"`). Raises `ClosedError` after `close()`.
             #[getter]
-            fn writer_status(&mut self) -> PyResult<String> {
-                Ok(status(self.get()?.writer_status()))
+            fn writer_status(&mut self) -> PyResult<PyWriterStatus> {
+                Ok(self.get()?.writer_status().into())
             }
 
-            /// Closes the reader (entries still held stay valid). Idempotent.
+            /// Closes the reader (entries still held stay valid). Idempotent. The last one out
+            /// (writer or reader) removes a closed segment.
             fn close(&mut self) {
                 self.inner = None;
+            }
+
+            /// Whether `close()` was called.
+            #[getter]
+            fn closed(&self) -> bool {
+                self.inner.is_none()
+            }
+
+            fn __iter__(slf: Py<Self>) -> Py<Self> {
+                slf
+            }
+
+            /// The next entry, waiting as long as it takes (signals are seen); the iteration
+            /// ends when the writer closed and everything was read. `RecvError` for a dead
+            /// writer or a corrupt segment.
+            fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<Entry>> {
+                match self.wait_entry(py, None) {
+                    Err(e) if e.is_instance_of::<crate::error::RecvError>(py)
+                        && matches!(self.inner.as_ref().map(|r| r.writer_status()), Some(syncscan_shm::WriterStatus::Closed)) =>
+                    {
+                        Ok(None)
+                    }
+                    other => other,
+                }
+            }
+
+            fn __repr__(&self) -> String {
+                match &self.inner {
+                    None => format!("{}(topic={}, closed)", stringify!($name), crate::model::py_str(&self.topic)),
+                    Some(r) => {
+                        let status = PyWriterStatus::from(r.writer_status());
+                        format!("{}(topic={}, writer={})", stringify!($name), crate::model::py_str(&self.topic), status.__repr__())
+                    }
+                }
             }
 
             fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -364,7 +591,7 @@ reader_class!(
         fn new(topic: &str, spin: bool, trust_uids: Option<Vec<u32>>) -> PyResult<SyncReader> {
             let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin), trust: trust(trust_uids)? };
             let inner = syncscan_shm::SyncReader::open(topic, options).map_err(ToPyErr::to_py)?;
-            Ok(SyncReader { inner: Some(inner) })
+            Ok(SyncReader { inner: Some(inner), topic: topic.to_owned() })
         }
 
         /// The next new entry if one is ready, else `None`. Never blocks.
@@ -377,9 +604,7 @@ reader_class!(
         /// `None` on timeout. Raises `RecvError` when the writer closed or died.
         #[pyo3(signature = (timeout = None))]
         fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-            let reader = self.get()?;
-            let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
-            entry_of(py, got, Entry::from_lease)
+            self.wait_entry(py, timeout)
         }
 
         /// Entries skipped because this reader was slower than the writer.
@@ -421,7 +646,7 @@ reader_class!(
                 None => syncscan_shm::FifoReader::open(topic, options),
             }
             .map_err(ToPyErr::to_py)?;
-            Ok(FifoReader { inner: Some(inner) })
+            Ok(FifoReader { inner: Some(inner), topic: topic.to_owned() })
         }
 
         /// The next entry in order if one is ready, else `None`. Never blocks.
@@ -434,9 +659,7 @@ reader_class!(
         /// `None` on timeout. Raises `RecvError` when the writer closed or died and all is read.
         #[pyo3(signature = (timeout = None))]
         fn next(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-            let reader = self.get()?;
-            let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
-            entry_of(py, got, Entry::new)
+            self.wait_entry(py, timeout)
         }
 
         /// Entries lost (the spill bound was exceeded).
@@ -470,7 +693,7 @@ reader_class!(
         fn new(topic: &str, spin: bool, trust_uids: Option<Vec<u32>>) -> PyResult<LatestReader> {
             let options = syncscan_shm::ReaderOptions { wait: wait_mode(spin), trust: trust(trust_uids)? };
             let inner = syncscan_shm::LatestReader::open(topic, options).map_err(ToPyErr::to_py)?;
-            Ok(LatestReader { inner: Some(inner) })
+            Ok(LatestReader { inner: Some(inner), topic: topic.to_owned() })
         }
 
         /// The newest entry, or `None` if nothing was published yet. Never blocks.
@@ -483,25 +706,74 @@ reader_class!(
         /// than the last one returned; `None` on timeout.
         #[pyo3(signature = (timeout = None))]
         fn wait_newer(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
-            let reader = self.get()?;
-            let got = blocking(py, reader, timeout, |r, d| r.wait_newer(d))?.map_err(ToPyErr::to_py)?;
-            entry_of(py, got, Entry::from_lease)
+            self.wait_entry(py, timeout)
         }
     }
 );
 
-/// Waits (GIL released) until `topic`'s segment exists and is initialized, up to `timeout`
-/// seconds; raises `SegmentOpenError` otherwise.
+impl SyncReader {
+    fn wait_entry(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
+        entry_of(py, got, Entry::from_lease)
+    }
+}
+
+impl FifoReader {
+    fn wait_entry(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        let got = blocking(py, reader, timeout, |r, d| r.next_timeout(d))?.map_err(ToPyErr::to_py)?;
+        entry_of(py, got, Entry::new)
+    }
+}
+
+impl LatestReader {
+    fn wait_entry(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<Entry>> {
+        let reader = self.get()?;
+        let got = blocking(py, reader, timeout, |r, d| r.wait_newer(d))?.map_err(ToPyErr::to_py)?;
+        entry_of(py, got, Entry::from_lease)
+    }
+}
+
+/// Waits (GIL released, signals seen every few milliseconds) until `topic`'s segment exists
+/// and is initialized.
+///
+/// Args:
+///     topic: the topic name.
+///     timeout: seconds to wait; `None` or `inf` wait forever.
+///
+/// Raises:
+///     SegmentTimeoutError: the segment did not appear in time (also a `TimeoutError` and a
+///         `SegmentOpenError`).
+///     SegmentOpenError: the segment exists but cannot be opened (bad magic, owner, ...).
+///     ValueError: a negative or NaN timeout.
 #[pyfunction]
 #[pyo3(signature = (topic, timeout = 5.0))]
-pub fn wait_for_segment(py: Python<'_>, topic: &str, timeout: f64) -> PyResult<()> {
-    if !timeout.is_finite() || timeout < 0.0 {
-        return Err(PyValueError::new_err(format!(
-            "timeout must be a finite number >= 0, got {timeout}"
-        )));
+pub fn wait_for_segment(py: Python<'_>, topic: &str, timeout: Option<f64>) -> PyResult<()> {
+    let deadline = deadline(timeout)?;
+    loop {
+        let chunk = match deadline {
+            Some(d) => d.saturating_duration_since(Instant::now()).min(WAIT_CHUNK),
+            None => WAIT_CHUNK,
+        };
+        match py.allow_threads(|| syncscan_shm::wait_for_segment(topic, chunk)) {
+            Ok(()) => return Ok(()),
+            Err(
+                e @ (syncscan_shm::SegmentOpenError::DoesNotExist { .. }
+                | syncscan_shm::SegmentOpenError::NotInitialized { .. }),
+            ) => {
+                if deadline.is_some_and(|d| Instant::now() >= d) {
+                    return Err(SegmentTimeoutError::new_err(format!(
+                        "waited {}s for {}: {e}",
+                        timeout.unwrap_or_default(),
+                        syncscan_shm::segment_path(topic)
+                    )));
+                }
+            }
+            Err(e) => return Err(e.to_py()),
+        }
+        py.check_signals()?;
     }
-    py.allow_threads(|| syncscan_shm::wait_for_segment(topic, Duration::from_secs_f64(timeout)))
-        .map_err(ToPyErr::to_py)
 }
 
 /// The path of `topic`'s segment (`/dev/shm/syncscan.<topic>`).

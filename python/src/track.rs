@@ -1,7 +1,7 @@
 //! `PoseTrack`: one pose sensor's samples with lookup at any stamp (`syncscan_fusion::PoseTrack`),
 //! and reading a TUM trajectory file into one.
 
-use crate::error::{ConfigError, LookupError, TumError};
+use crate::error::{ConfigError, PoseLookupError, TumError};
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -12,7 +12,7 @@ use syncscan_fusion::{Interpolation, TrackConfig};
 /// One pose sensor's `world_T_local` samples, bounded by age and count; `lookup(stamp_ns)`
 /// interpolates between the bracketing samples (linear + SLERP, or cubic Hermite) and never
 /// extrapolates: a stamp outside the samples or across a gap longer than `max_gap_ns` raises
-/// `LookupError`.
+/// `PoseLookupError`.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct PoseTrack {
     inner: syncscan_fusion::PoseTrack,
@@ -74,7 +74,7 @@ impl PoseTrack {
     }
 
     /// Adds a sample (`matrix`: 4x4 float64 rigid transform); returns how it was stored
-    /// (e.g. `"Appended"`, `"Rejected..."`), as a string.
+    /// `"stored"`, `"replaced"`, `"low_quality"`, `"too_old"` or `"other_sensor"`.
     #[pyo3(signature = (stamp_ns, matrix, quality = 1.0))]
     fn push(&mut self, py: Python<'_>, stamp_ns: i64, matrix: &Bound<'_, PyAny>, quality: f32) -> PyResult<String> {
         let sample = PoseSample {
@@ -83,19 +83,19 @@ impl PoseTrack {
             quality,
             world_t_local: pose_from(py, matrix)?,
         };
-        Ok(format!("{:?}", self.inner.push(sample)))
+        Ok(crate::fuse::outcome_name(self.inner.push(sample)).to_owned())
     }
 
     /// `world_T_local` at `stamp_ns` as a dict: `pose` (4x4 float64), `method`, `before_ns`,
-    /// `after_ns`, `quality`. Raises `LookupError` (too old, not yet available, gap too large).
+    /// `after_ns`, `quality`. Raises `PoseLookupError` (too old, not yet available, gap too large).
     fn lookup<'py>(&self, py: Python<'py>, stamp_ns: i64) -> PyResult<Bound<'py, PyDict>> {
         let l = self
             .inner
             .lookup(Stamp::from_nanos(stamp_ns))
-            .map_err(|e| LookupError::new_err(e.to_string()))?;
+            .map_err(|e| PoseLookupError::new_err(e.to_string()))?;
         let d = PyDict::new(py);
         d.set_item("pose", matrix_of(py, &l.pose)?)?;
-        d.set_item("method", format!("{:?}", l.method))?;
+        d.set_item("method", crate::fuse::method_name(l.method))?;
         d.set_item("before_ns", l.before.nanos())?;
         d.set_item("after_ns", l.after.nanos())?;
         d.set_item("quality", l.quality)?;

@@ -22,6 +22,16 @@ pub(crate) fn sync_name(kind: SyncKind) -> &'static str {
     kind.name()
 }
 
+/// The wire name of a pixel format (the spelling `encode_image(format=...)` takes).
+pub(crate) fn format_name(f: PixelFormat) -> &'static str {
+    match f {
+        PixelFormat::Mono8 => "mono8",
+        PixelFormat::Mono16 => "mono16",
+        PixelFormat::Rgb8 => "rgb8",
+        _ => "bgr8",
+    }
+}
+
 fn contiguous<T: Element>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(PyBuffer<T>, Vec<usize>)> {
     let buffer = PyBuffer::<T>::get(obj)
         .map_err(|e| PyTypeError::new_err(format!("{what}: wrong dtype or not a buffer ({e})")))?;
@@ -261,17 +271,17 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
         }
         Message::Pose(p) => {
             d.set_item("quality", p.quality)?;
-            d.set_item("matrix", p.world_t_local.to_row_major().to_vec())?;
+            d.set_item("matrix", crate::np::pose(py, &p.world_t_local)?)?;
         }
         Message::Image(im) => {
             d.set_item("width", im.width)?;
             d.set_item("height", im.height)?;
             d.set_item("stride", im.stride)?;
-            d.set_item("format", format!("{:?}", im.format))?;
+            d.set_item("format", format_name(im.format))?;
             d.set_item("array", ("uint8", vec![im.data.len()], offset_of(im.data.as_ptr())))?;
         }
         Message::PointBatch(pb) => {
-            d.set_item("origin", pb.origin.to_vec())?;
+            d.set_item("origin", crate::np::from_slice(py, "float64", &[3], &pb.origin)?)?;
             let off = offset_of(pb.points.as_ptr() as *const u8);
             d.set_item("array", ("float32", vec![pb.points.len(), 3], off))?;
         }
@@ -285,10 +295,10 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
         Message::SensorInfo(info) => {
             d.set_item("id", info.id)?;
             d.set_item("name", info.name.clone())?;
-            d.set_item("kind", format!("{:?}", info.kind))?;
+            d.set_item("kind", info.kind.name())?;
             d.set_item("latency_ns", info.latency_ns)?;
-            d.set_item("local_t_sensor", info.local_t_sensor.to_row_major().to_vec())?;
-            d.set_item("model", format!("{:?}", info.model))?;
+            d.set_item("local_t_sensor", crate::np::pose(py, &info.local_t_sensor)?)?;
+            d.set_item("info", crate::model::SensorInfo { inner: info.clone().into_owned() })?;
         }
         #[allow(unreachable_patterns)]
         _ => {}

@@ -280,10 +280,12 @@ impl Writer {
 
     fn __repr__(&self) -> String {
         match &self.state {
-            State::Closed => "Writer(closed)".to_owned(),
+            State::Closed => format!("Writer(topic={}, closed)", crate::model::py_str(&self.topic)),
             _ => format!(
-                "Writer(topic={:?}, slots={}, capacity={})",
-                self.topic, self.slots, self.capacity
+                "Writer(topic={}, slots={}, capacity={})",
+                crate::model::py_str(&self.topic),
+                self.slots,
+                self.capacity
             ),
         }
     }

@@ -25,14 +25,14 @@ def test_frame_waits_for_the_bracketing_pose():
     ranges = np.full((3, 3), 2.0, np.float32)
     local = translation(0.1)
     fuser = syncscan.Fuser(7, model(), 1, local)
-    assert fuser.push_pose(10 * MS, translation(1.0)) == "Stored"
+    assert fuser.push_pose(10 * MS, translation(1.0)) == "stored"
     fuser.push_range(ranges, 15 * MS, sequence=4)
     assert fuser.poll() is None and fuser.pending == 1
     fuser.push_pose(20 * MS, translation(2.0))
     frame = fuser.poll()
     assert frame is not None and fuser.pending == 0
     assert (frame.sensor_id, frame.sequence, frame.stamp_ns, frame.pose_sensor) == (7, 4, 15 * MS, 1)
-    assert frame.method == "Linear" and (frame.before_ns, frame.after_ns) == (10 * MS, 20 * MS)
+    assert frame.method == "linear" and (frame.before_ns, frame.after_ns) == (10 * MS, 20 * MS)
     np.testing.assert_allclose(frame.world_t_local, translation(1.5))
     np.testing.assert_allclose(frame.world_t_sensor, translation(1.6))
     np.testing.assert_allclose(frame.origin, [1.6, 0, 0])
@@ -46,8 +46,8 @@ def test_frame_waits_for_the_bracketing_pose():
 def test_messages_and_fallback_and_drops():
     fuser = syncscan.Fuser(7, model(), pose_sources=[(1, None), (2, translation(0.5))], silence_ns=50 * MS)
     r = np.ones((3, 3), np.float32)
-    assert fuser.push_message(syncscan.encode_pose(translation(0.0), sensor_id=2, stamp_ns=0)) == "pose:Stored"
-    assert fuser.push_message(syncscan.encode_pose(translation(1.0), sensor_id=2, stamp_ns=100 * MS)) == "pose:Stored"
+    assert fuser.push_message(syncscan.encode_pose(translation(0.0), sensor_id=2, stamp_ns=0)) == "pose:stored"
+    assert fuser.push_message(syncscan.encode_pose(translation(1.0), sensor_id=2, stamp_ns=100 * MS)) == "pose:stored"
     assert fuser.push_message(syncscan.encode_range_image(r, sensor_id=7, stamp_ns=50 * MS)) == "range"
     assert fuser.push_message(syncscan.encode_range_image(r, sensor_id=9, stamp_ns=50 * MS)) == "ignored"
     assert fuser.push_message(syncscan.encode_bytes(b"x")) == "ignored"
@@ -88,7 +88,7 @@ def test_pump_readers_and_entries(topic):
             # an entry is decoded in place
             pw.publish(syncscan.encode_pose(translation(9.0), sensor_id=1, stamp_ns=900 * MS))
             with lr.wait_newer(5.0) as entry:
-                assert fuser.push_message(entry) == "pose:Stored"
+                assert fuser.push_message(entry) == "pose:stored"
             with pytest.raises(syncscan.ClosedError):
                 fuser.push_message(entry)
             rr.close()

@@ -26,7 +26,7 @@ def test_loan_publishes_in_place(topic):
         assert not loan.open and loan.views == 0
         with reader.next(5.0) as entry:
             assert entry.seq == loan.seq and entry.stamp_ns == 77 and len(entry) == ranges.nbytes
-            np.testing.assert_array_equal(entry.range_image(3, 4), ranges)
+            np.testing.assert_array_equal(entry.array(np.float32, (3, 4)), ranges)
 
 
 def writer_seq_next(reader):
@@ -47,7 +47,7 @@ def test_loan_array_and_nbytes(topic):
             loan.stamp_ns = 9
         with reader.next(5.0) as entry:
             assert len(entry) == 128 and entry.stamp_ns == 9
-            np.testing.assert_array_equal(entry.pose(), np.eye(4) * 2.0)
+            np.testing.assert_array_equal(entry.array(np.float64, (4, 4)), np.eye(4) * 2.0)
         # an explicit publish inside the block; the block's end then does nothing
         with writer.loan(8) as buf:
             buf[:] = b"abcdefgh"

@@ -42,10 +42,10 @@ def get(pattern, reader, timeout=5.0):
 
 @pytest.mark.parametrize("pattern", ["sync", "fifo", "latest"])
 def test_roundtrip_and_zero_copy(topic, pattern):
-    with syncscan.Writer(topic, slots=4, capacity=64 * 48 * 4) as writer:
+    with syncscan.Writer(topic, slots=4, capacity=64 * 48 * 4 + 1024) as writer:
         reader = readers(topic)[pattern]
         ranges = np.arange(64 * 48, dtype=np.float32).reshape(64, 48)
-        seq = writer.publish(ranges, stamp_ns=123)
+        seq = writer.publish(syncscan.encode_range_image(ranges, sensor_id=1), stamp_ns=123)
         entry = get(pattern, reader)
         assert entry is not None
         with entry:
@@ -66,16 +66,54 @@ def test_views_of_every_kind(topic):
     with syncscan.Writer(topic, slots=4, capacity=4096) as writer:
         reader = syncscan.FifoReader(topic)
         image = np.random.default_rng(1).integers(0, 255, (8, 10, 3), dtype=np.uint8)
+        mono16 = np.arange(8 * 10, dtype=np.uint16).reshape(8, 10)
         pose = np.eye(4)
         pose[:3, 3] = [1.0, 2.0, 3.0]
-        writer.publish(image)
-        writer.publish(pose)
+        points = np.arange(21, dtype=np.float32).reshape(7, 3)
+        writer.publish(syncscan.encode_image(image, format="rgb8"))
+        writer.publish(syncscan.encode_image(mono16, format="mono16"))
+        writer.publish(syncscan.encode_pose(pose, quality=0.5))
+        writer.publish(syncscan.encode_points(points, origin=(1.0, 2.0, 3.0)))
+        writer.publish(pose)  # raw bytes, no wire message
         with reader.next(5.0) as entry:
-            np.testing.assert_array_equal(entry.image(8, 10, 3), image)
+            view = entry.image()
+            assert view.shape == (8, 10, 3) and view.dtype == np.uint8 and not view.flags.writeable
+            np.testing.assert_array_equal(view, image)
+            assert entry.message()["format"] == "rgb8"
+            with pytest.raises(syncscan.MessageTypeError, match="holds a image message, not a pose"):
+                entry.pose()
+            with pytest.raises(TypeError):  # MessageTypeError is a TypeError too
+                entry.range_image()
+            del view
         with reader.next(5.0) as entry:
-            np.testing.assert_array_equal(entry.pose(), pose)
+            view = entry.image()
+            assert view.shape == (8, 10) and view.dtype == np.uint16
+            np.testing.assert_array_equal(view, mono16)
+            del view
+        with reader.next(5.0) as entry:
+            got = entry.pose()
+            assert got.shape == (4, 4) and got.dtype == np.float64
+            np.testing.assert_array_equal(got, pose)
+            msg = entry.message()
+            assert msg["quality"] == 0.5 and msg["matrix"].shape == (4, 4)
+            with pytest.raises(syncscan.MessageTypeError):
+                entry.points()
+        with reader.next(5.0) as entry:
+            view = entry.points()
+            assert view.shape == (7, 3) and view.dtype == np.float32
+            np.testing.assert_array_equal(view, points)
+            origin = entry.message()["origin"]
+            assert origin.shape == (3,) and origin.dtype == np.float64 and list(origin) == [1.0, 2.0, 3.0]
+            with pytest.raises(syncscan.MessageTypeError):
+                entry.image()
+            del view, origin
+        with reader.next(5.0) as entry:
+            # Raw bytes stay available under explicit names.
             assert entry.array("<f8", (16,))[3] == 1.0
+            np.testing.assert_array_equal(entry.array(np.float64, (4, 4)), pose)
             assert bytes(entry.memoryview()) == pose.tobytes() == entry.bytes()
+            with pytest.raises(syncscan.DecodeError, match="not a wire message"):
+                entry.pose()
 
 
 @pytest.mark.parametrize("pattern", ["sync", "fifo", "latest"])
@@ -147,10 +185,10 @@ def test_wrong_shapes_and_dtypes(topic):
         reader = syncscan.FifoReader(topic)
         writer.publish(np.zeros(4, dtype=np.float64))
         with reader.next(5.0) as entry:
+            with pytest.raises(syncscan.DecodeError, match="truncated"):
+                entry.pose()  # 32 raw bytes: no wire message
             with pytest.raises(ValueError):
-                entry.pose()  # 32 bytes, a pose needs 128
-            with pytest.raises(ValueError):
-                entry.range_image(3, 3)
+                entry.array(np.float64, (5,))  # 40 bytes do not fit 32
             with pytest.raises(ValueError):
                 entry.array(np.float64, (1,), offset=3)
             with pytest.raises(TypeError):
@@ -195,9 +233,11 @@ def test_exceptions_share_a_base():
 def test_bad_timeouts(topic):
     with syncscan.Writer(topic, slots=4, capacity=64):
         reader = syncscan.SyncReader(topic)
-        for bad in (-1.0, float("nan"), float("inf")):
+        for bad in (-1.0, float("nan")):
             with pytest.raises(ValueError):
                 reader.next(bad)
+            with pytest.raises(ValueError):
+                syncscan.wait_for_segment(topic, bad)
 
 
 def test_named_fifo_reader_resumes_after_its_last_entry(topic):

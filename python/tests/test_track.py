@@ -26,9 +26,9 @@ def test_lookup_errors_and_bad_input():
     track = syncscan.PoseTrack(max_gap_ns=5_000_000)
     track.push(10_000_000, translation(1.0))
     track.push(20_000_000, translation(2.0))
-    with pytest.raises(syncscan.LookupError):
+    with pytest.raises(syncscan.PoseLookupError):
         track.lookup(15_000_000)  # gap of 10 ms > 5 ms
-    with pytest.raises(syncscan.LookupError):
+    with pytest.raises(syncscan.PoseLookupError):
         track.lookup(30_000_000)  # not yet available; no extrapolation
     with pytest.raises(ValueError):
         track.push(1, np.eye(3))

@@ -74,18 +74,18 @@ def test_entry_message_is_zero_copy(topic):
 def test_image_points_and_pulse_round_trip():
     rgb = np.random.default_rng(2).integers(0, 255, (4, 5, 3), dtype=np.uint8)
     d = syncscan.decode_message(syncscan.encode_image(rgb, "bgr8", sensor_id=5, sequence=2, stamp_ns=7))
-    assert (d["type"], d["width"], d["height"], d["stride"], d["format"]) == ("image", 5, 4, 15, "Bgr8")
+    assert (d["type"], d["width"], d["height"], d["stride"], d["format"]) == ("image", 5, 4, 15, "bgr8")
     assert (d["sensor_id"], d["sequence"], d["stamp_ns"]) == (5, 2, 7)
     np.testing.assert_array_equal(d["array"].reshape(4, 5, 3), rgb)
     mono = np.arange(12, dtype=np.uint16).reshape(3, 4) * 1000
     d = syncscan.decode_message(syncscan.encode_image(mono, "mono16"))
-    assert d["stride"] == 8 and d["format"] == "Mono16"
+    assert d["stride"] == 8 and d["format"] == "mono16"
     np.testing.assert_array_equal(d["array"].view("<u2").reshape(3, 4), mono)
     d = syncscan.decode_message(syncscan.encode_image(np.zeros((2, 3, 1), np.uint8), "mono8"))
     assert (d["width"], d["height"]) == (3, 2)
     pts = np.arange(12, dtype=np.float32).reshape(4, 3)
     d = syncscan.decode_message(syncscan.encode_points(pts, origin=(1.0, 2.0, 3.0), sync="unsynced"))
-    assert d["type"] == "point_batch" and d["origin"] == [1.0, 2.0, 3.0] and d["sync"] == "unsynced"
+    assert d["type"] == "point_batch" and d["origin"].tolist() == [1.0, 2.0, 3.0] and d["sync"] == "unsynced"
     np.testing.assert_array_equal(d["array"], pts)
     d = syncscan.decode_message(syncscan.encode_sync_pulse(41, 123_456, sensor_id=9))
     assert (d["type"], d["index"], d["global_time_ns"], d["sensor_id"]) == ("sync_pulse", 41, 123_456, 9)

@@ -26,7 +26,7 @@ import subprocess
 import tempfile
 from typing import IO, Any, Optional, Sequence, Union
 
-from ._syncscan import SyncscanError  # type: ignore[import-not-found]  # (stubs: __init__.pyi)
+from .errors import SyncscanError
 
 __all__ = ["CliError", "Pipeline", "Process", "demo", "find_binary", "run_cli"]
 
