@@ -1,12 +1,12 @@
 //! `RangeModel` (every variant), `CameraModel`, `SensorInfo` (built, encoded, decoded, or read
 //! from a topic's companion buffer `<topic>.info`) and the mapping of range images to 3D points.
 
-use crate::error::{DecodeError, EncodeError, SegmentOpenError, ToPyErr};
+use crate::error::{DecodeError, EncodeError, SegmentTimeoutError, ToPyErr};
 use crate::np;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{range, MappingError, Pose, RangeImageView, SensorKind, SensorModel, Stamp};
 
@@ -532,31 +532,55 @@ impl SensorInfo {
     }
 
     /// Reads the `SensorInfo` of stream `topic` from its companion buffer `<topic>.info`
-    /// (`topic` may also name the `.info` buffer itself), waiting up to `timeout` seconds (GIL
-    /// released) for it to exist and hold an entry. `SegmentOpenError` if it does not appear,
-    /// `DecodeError` if it holds something else.
+    /// (`topic` may also name the `.info` buffer itself), waiting (GIL released, signals seen)
+    /// for it to exist and hold an entry.
+    ///
+    /// Args:
+    ///     topic: the stream's topic (or its `.info` topic).
+    ///     timeout: seconds to wait; `None` or `inf` wait forever.
+    ///
+    /// Returns:
+    ///     SensorInfo: the description published there.
+    ///
+    /// Raises:
+    ///     SegmentTimeoutError: nothing appeared in time (also `TimeoutError`, `SegmentOpenError`).
+    ///     SegmentOpenError: the buffer cannot be opened.
+    ///     DecodeError: it holds something else.
     #[staticmethod]
     #[pyo3(signature = (topic, timeout = 5.0))]
-    fn read(py: Python<'_>, topic: &str, timeout: f64) -> PyResult<SensorInfo> {
-        if !timeout.is_finite() || timeout < 0.0 {
-            return Err(PyValueError::new_err(format!(
-                "timeout must be a finite number >= 0, got {timeout}"
-            )));
-        }
+    fn read(py: Python<'_>, topic: &str, timeout: Option<f64>) -> PyResult<SensorInfo> {
         let info_topic = if syncscan_core::info_parent(topic).is_some() {
             topic.to_owned()
         } else {
             syncscan_core::info_topic(topic)
         };
-        let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+        let deadline = crate::reader::deadline(timeout)?;
         // Every wait runs without the GIL, in chunks, checking for Ctrl-C between them.
-        let chunk = Duration::from_millis(100);
+        let chunk = || match deadline {
+            Some(d) => d.saturating_duration_since(Instant::now()).min(crate::reader::WAIT_CHUNK),
+            None => crate::reader::WAIT_CHUNK,
+        };
+        let expired = || deadline.is_some_and(|d| Instant::now() >= d);
+        let timed_out = |what: &str| {
+            SegmentTimeoutError::new_err(format!(
+                "{}: {what} within {} s",
+                syncscan_shm::segment_path(&info_topic),
+                timeout.unwrap_or(f64::INFINITY)
+            ))
+        };
         loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match py.allow_threads(|| syncscan_shm::wait_for_segment(&info_topic, left.min(chunk))) {
+            let c = chunk();
+            match py.allow_threads(|| syncscan_shm::wait_for_segment(&info_topic, c)) {
                 Ok(()) => break,
-                Err(e) if left <= chunk => return Err(e.to_py()),
-                Err(_) => py.check_signals()?,
+                Err(
+                    syncscan_shm::SegmentOpenError::DoesNotExist { .. }
+                    | syncscan_shm::SegmentOpenError::NotInitialized { .. },
+                ) if expired() => return Err(timed_out("the buffer did not appear")),
+                Err(
+                    syncscan_shm::SegmentOpenError::DoesNotExist { .. }
+                    | syncscan_shm::SegmentOpenError::NotInitialized { .. },
+                ) => py.check_signals()?,
+                Err(e) => return Err(e.to_py()),
             }
         }
         let mut reader = syncscan_shm::LatestReader::open(&info_topic, Default::default()).map_err(ToPyErr::to_py)?;
@@ -564,16 +588,12 @@ impl SensorInfo {
             if let Some(lease) = reader.latest().map_err(ToPyErr::to_py)? {
                 break Some(lease.bytes().to_vec());
             }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            if expired() {
                 break None;
             }
+            let c = chunk();
             let newer = py
-                .allow_threads(|| {
-                    reader
-                        .wait_newer(left.min(chunk))
-                        .map(|l| l.map(|l| l.bytes().to_vec()))
-                })
+                .allow_threads(|| reader.wait_newer(c).map(|l| l.map(|l| l.bytes().to_vec())))
                 .map_err(ToPyErr::to_py)?;
             if newer.is_some() {
                 break newer;
@@ -582,10 +602,7 @@ impl SensorInfo {
         };
         match found {
             Some(bytes) => SensorInfo::from_bytes(wire::AlignedBuf::from_bytes(&bytes).as_slice()),
-            None => Err(SegmentOpenError::new_err(format!(
-                "{}: no sensor info was published within {timeout} s",
-                syncscan_shm::segment_path(&info_topic)
-            ))),
+            None => Err(timed_out("no sensor info was published")),
         }
     }
 
