@@ -167,50 +167,28 @@ fn interpolation(name: &str) -> PyResult<Interpolation> {
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Fuser {
     inner: syncscan_fusion::Fuser,
+    /// Every reader `pump` was last given had a closed (or dead) writer and was drained.
+    ended: bool,
 }
 
-impl Fuser {
-    fn frame(&mut self, py: Python<'_>, f: syncscan_fusion::FusedFrame) -> PyResult<FusedFrame> {
-        let image = np::from_slice(
-            py,
-            "float32",
-            &[f.image.nu() as usize, f.image.nv() as usize],
-            f.image.data(),
-        )?;
-        let frame = FusedFrame {
-            sensor_id: f.sensor_id,
-            sequence: f.sequence,
-            stamp_ns: f.stamp.nanos(),
-            pose_sensor: f.pose_sensor,
-            fell_back: f.fell_back,
-            method: method_name(f.lookup.method).to_owned(),
-            before_ns: f.lookup.before.nanos(),
-            after_ns: f.lookup.after.nanos(),
-            quality: f.lookup.quality,
-            origin: f.points.origin,
-            points: np::points(py, &f.points.points)?.unbind(),
-            image: image.unbind(),
-            world_t_local: np::pose(py, &f.world_t_local)?.unbind(),
-            world_t_sensor: np::pose(py, &f.world_t_sensor)?.unbind(),
-        };
-        // The arrays are copies: give the buffers back for the next frames.
-        self.inner.recycle(f);
-        Ok(frame)
-    }
-
-    fn push_bytes(&mut self, bytes: &[u8]) -> PyResult<String> {
-        let (header, msg) = wire::decode(bytes).map_err(|e| DecodeError::new_err(e.to_string()))?;
-        Ok(routed_name(self.inner.push_message(&header, &msg)))
-    }
+/// The configuration of a `Fuser`: the range sensor and its model, the pose sources, and the
+/// bounds of waiting and of the pose tracks. Immutable; `Fuser(config)` runs it.
+#[pyclass(module = "syncscan._syncscan", frozen, name = "FuserConfig")]
+pub struct PyFuserConfig {
+    inner: FuserConfig,
 }
 
 #[pymethods]
-impl Fuser {
-    /// A fuser for range sensor `range_sensor` with `model`, placed by pose sensor
-    /// `pose_sensor` through the calibrated `local_t_sensor` (4x4, default identity), or by
-    /// several `pose_sources` (a list of `(sensor_id, local_t_sensor)` in order of preference).
-    /// The track bounds (`max_age_ns`, `max_samples`, `max_gap_ns`, `interpolation` linear or
-    /// cubic, `min_quality`) apply to every source. `ConfigError` for an invalid configuration.
+impl PyFuserConfig {
+    /// The configuration of a fuser for range sensor `range_sensor` with `model`, placed by
+    /// pose sensor `pose_sensor` through the calibrated `local_t_sensor` (4x4, default
+    /// identity), or by several `pose_sources` (a list of `(sensor_id, local_t_sensor)` in order
+    /// of preference). The track bounds (`max_age_ns`, `max_samples`, `max_gap_ns`,
+    /// `interpolation` `"linear"` or `"cubic"`, `min_quality`) apply to every source.
+    ///
+    /// Raises:
+    ///     ConfigError: an invalid configuration (checked here, not only by `Fuser`).
+    ///     ValueError: neither or both of `pose_sensor` and `pose_sources`; a non-rigid pose.
     #[new]
     #[pyo3(signature = (range_sensor, model, pose_sensor = None, local_t_sensor = None, *, pose_sources = None,
         max_delay_ns = 200_000_000, silence_ns = 200_000_000, max_pending = 64, max_age_ns = 10_000_000_000,
@@ -231,7 +209,7 @@ impl Fuser {
         max_gap_ns: i64,
         interpolation: &str,
         min_quality: f32,
-    ) -> PyResult<Fuser> {
+    ) -> PyResult<PyFuserConfig> {
         let track = TrackConfig {
             max_age_ns,
             max_samples,
@@ -275,12 +253,137 @@ impl Fuser {
             silence_ns,
             max_pending,
         };
-        let inner = syncscan_fusion::Fuser::new(config).map_err(|e| ConfigError::new_err(e.to_string()))?;
-        Ok(Fuser { inner })
+        // Checked now, so that a bad configuration fails where it is written.
+        syncscan_fusion::Fuser::new(config.clone()).map_err(|e| ConfigError::new_err(e.to_string()))?;
+        Ok(PyFuserConfig { inner: config })
+    }
+
+
+    /// The range sensor's id.
+    #[getter]
+    fn range_sensor(&self) -> u32 {
+        self.inner.range_sensor
+    }
+
+    /// The range sensor's model.
+    #[getter]
+    fn model(&self) -> RangeModel {
+        RangeModel { inner: self.inner.model.clone() }
+    }
+
+    /// The pose sources in order of preference: `(sensor_id, local_t_sensor 4x4 float64)`.
+    #[getter]
+    fn pose_sources<'py>(&self, py: Python<'py>) -> PyResult<Vec<(u32, Bound<'py, PyAny>)>> {
+        self.inner
+            .pose_sources
+            .iter()
+            .map(|s| Ok((s.sensor_id, np::pose(py, &s.local_t_sensor)?)))
+            .collect()
+    }
+
+    /// How far (ns) a frame may fall behind the watermark while it waits for poses.
+    #[getter]
+    fn max_delay_ns(&self) -> i64 {
+        self.inner.max_delay_ns
+    }
+
+    /// A source whose newest sample is further (ns) behind the watermark is skipped.
+    #[getter]
+    fn silence_ns(&self) -> i64 {
+        self.inner.silence_ns
+    }
+
+    /// At most this many frames wait.
+    #[getter]
+    fn max_pending(&self) -> usize {
+        self.inner.max_pending
+    }
+
+    /// The pose-track interpolation: `"linear"` or `"cubic"`.
+    #[getter]
+    fn interpolation(&self) -> &'static str {
+        match self.inner.pose_sources.first().map(|s| s.track.interpolation) {
+            Some(Interpolation::CubicHermite) => "cubic",
+            _ => "linear",
+        }
+    }
+
+    fn __repr__(&self) -> String {
+        let c = &self.inner;
+        let sources: Vec<String> = c.pose_sources.iter().map(|s| s.sensor_id.to_string()).collect();
+        format!(
+            "FuserConfig(range_sensor={}, model={}, pose_sources=[{}], max_delay_ns={}, silence_ns={}, max_pending={}, interpolation={})",
+            c.range_sensor,
+            RangeModel { inner: c.model.clone() }.__repr__(),
+            sources.join(", "),
+            c.max_delay_ns,
+            c.silence_ns,
+            c.max_pending,
+            crate::model::py_str(self.interpolation())
+        )
+    }
+}
+
+impl Fuser {
+    fn frame(&mut self, py: Python<'_>, f: syncscan_fusion::FusedFrame) -> PyResult<FusedFrame> {
+        let image = np::from_slice(
+            py,
+            "float32",
+            &[f.image.nu() as usize, f.image.nv() as usize],
+            f.image.data(),
+        )?;
+        let frame = FusedFrame {
+            sensor_id: f.sensor_id,
+            sequence: f.sequence,
+            stamp_ns: f.stamp.nanos(),
+            pose_sensor: f.pose_sensor,
+            fell_back: f.fell_back,
+            method: method_name(f.lookup.method).to_owned(),
+            before_ns: f.lookup.before.nanos(),
+            after_ns: f.lookup.after.nanos(),
+            quality: f.lookup.quality,
+            origin: f.points.origin,
+            points: np::points(py, &f.points.points)?.unbind(),
+            image: image.unbind(),
+            world_t_local: np::pose(py, &f.world_t_local)?.unbind(),
+            world_t_sensor: np::pose(py, &f.world_t_sensor)?.unbind(),
+        };
+        // The arrays are copies: give the buffers back for the next frames.
+        self.inner.recycle(f);
+        Ok(frame)
+    }
+
+    fn push_bytes(&mut self, bytes: &[u8]) -> PyResult<String> {
+        let (header, msg) = wire::decode(bytes).map_err(|e| DecodeError::new_err(e.to_string()))?;
+        Ok(routed_name(self.inner.push_message(&header, &msg)))
+    }
+}
+
+#[pymethods]
+impl Fuser {
+    /// A fuser for `config` (a `FuserConfig`).
+    ///
+    /// Raises:
+    ///     ConfigError: the configuration is invalid.
+    #[new]
+    fn new(config: &Bound<'_, PyFuserConfig>) -> PyResult<Fuser> {
+        let inner = syncscan_fusion::Fuser::new(config.get().inner.clone())
+            .map_err(|e| ConfigError::new_err(e.to_string()))?;
+        Ok(Fuser { inner, ended: false })
+    }
+
+    /// The configuration this fuser runs with.
+    #[getter]
+    fn config(&self) -> PyFuserConfig {
+        PyFuserConfig { inner: self.inner.config().clone() }
     }
 
     /// A fuser for the range sensor `info` describes (its id, model and `local_t_sensor`),
-    /// placed by pose sensor `pose_sensor`; keyword arguments as for `Fuser(...)`.
+    /// placed by pose sensor `pose_sensor`; keyword arguments as for `FuserConfig(...)`.
+    ///
+    /// Raises:
+    ///     ValueError: `info` has no range model.
+    ///     ConfigError: the configuration is invalid.
     #[staticmethod]
     #[pyo3(signature = (info, pose_sensor, **kwargs))]
     fn from_info(
@@ -288,7 +391,7 @@ impl Fuser {
         info: &Bound<'_, SensorInfo>,
         pose_sensor: u32,
         kwargs: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Py<Fuser>> {
+    ) -> PyResult<Fuser> {
         let i = &info.get().inner;
         let SensorModel::Range { model, .. } = &i.model else {
             return Err(PyValueError::new_err(format!("sensor {:?} has no range model", i.name)));
@@ -299,16 +402,16 @@ impl Fuser {
             Some(k) => k.copy()?,
             None => PyDict::new(py),
         };
-        py.get_type::<Fuser>()
+        let config = py
+            .get_type::<PyFuserConfig>()
             .call((i.id, model, pose_sensor, local), Some(&kwargs))?
-            .downcast_into::<Fuser>()
-            .map(Bound::unbind)
-            .map_err(PyErr::from)
+            .downcast_into::<PyFuserConfig>()?;
+        Fuser::new(&config)
     }
 
     /// Routes one wire message (an `Entry`, decoded in place, or any bytes-like object):
     /// range images of the range sensor and poses of a pose source. Returns `"range"`,
-    /// `"pose:<outcome>"` (`Stored`, `Replaced`, `LowQuality`, `TooOld`) or `"ignored"`.
+    /// `"pose:<outcome>"` (`stored`, `replaced`, `low_quality`, `too_old`) or `"ignored"`.
     /// `DecodeError` for a bad message, `ClosedError` for a released entry.
     fn push_message(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<String> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
@@ -321,40 +424,75 @@ impl Fuser {
 
     /// Takes every entry that is ready on each reader (`SyncReader`, `FifoReader`: the next
     /// entries; `LatestReader`: the newest if unseen) and pushes it, decoded in shared memory;
-    /// never blocks. Returns how many entries were taken. `DecodeError` for a bad entry.
+    /// never blocks. When every reader's writer has closed (or died) and all was taken, the
+    /// streams ended: the fuser is finished once and `ended` becomes true.
+    ///
+    /// Returns:
+    ///     int: how many entries were taken.
+    ///
+    /// Raises:
+    ///     DecodeError: a bad entry.
+    ///     TypeError: an argument that is not a reader.
+    ///     ClosedError: a closed reader.
     #[pyo3(signature = (*readers))]
     fn pump(&mut self, readers: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<usize> {
+        fn gone(s: syncscan_shm::WriterStatus) -> bool {
+            !matches!(s, syncscan_shm::WriterStatus::Alive { .. })
+        }
         let mut taken = 0;
+        let mut all_ended = !readers.is_empty();
         for r in readers.iter() {
-            if let Ok(r) = r.downcast::<crate::reader::FifoReader>() {
+            // The writer's state is read before draining: a writer seen closed published
+            // everything before, so the drain below takes all of it.
+            let ended = if let Ok(r) = r.downcast::<crate::reader::FifoReader>() {
                 let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
+                let ended = gone(reader.writer_status());
                 while let Some(e) = reader.try_next().map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;
                     taken += 1;
                 }
+                ended
             } else if let Ok(r) = r.downcast::<crate::reader::SyncReader>() {
                 let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
+                let ended = gone(reader.writer_status());
                 while let Some(e) = reader.try_next().map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;
                     taken += 1;
                 }
+                ended
             } else if let Ok(r) = r.downcast::<crate::reader::LatestReader>() {
                 let mut r = r.try_borrow_mut()?;
                 let reader = r.inner.as_mut().ok_or_else(|| closed("reader"))?;
+                let ended = gone(reader.writer_status());
                 if let Some(e) = reader.wait_newer(Duration::ZERO).map_err(ToPyErr::to_py)? {
                     self.push_bytes(e.bytes())?;
                     taken += 1;
                 }
+                ended
             } else {
                 return Err(PyTypeError::new_err(format!(
                     "pump takes SyncReader, FifoReader or LatestReader objects, got {}",
                     r.get_type()
                 )));
-            }
+            };
+            all_ended &= ended;
         }
+        if all_ended && !self.ended {
+            // End of stream: frames still waiting are fused if their poses are there, else
+            // dropped as `end_of_stream`; `frames()` returns what is left.
+            self.inner.finish();
+        }
+        self.ended = all_ended;
         Ok(taken)
+    }
+
+    /// Whether the streams ended: the last `pump` found every reader's writer closed (or dead)
+    /// and drained, and finished the fuser (see `finish()`); `frames()` gives the rest.
+    #[getter]
+    fn ended(&self) -> bool {
+        self.ended
     }
 
     /// Adds a range frame of the range sensor: `ranges` is `(nu, nv)` float32 (copied only if
@@ -388,8 +526,8 @@ impl Fuser {
     }
 
     /// Adds a `world_T_local` sample (4x4 float64) of pose sensor `sensor_id` (default: the
-    /// most preferred source); returns the outcome (`Stored`, `Replaced`, `LowQuality`,
-    /// `TooOld`, `OtherSensor`).
+    /// most preferred source); returns the outcome (`"stored"`, `"replaced"`, `"low_quality"`,
+    /// `"too_old"`, `"other_sensor"`).
     #[pyo3(signature = (stamp_ns, matrix, sensor_id = None, quality = 1.0))]
     fn push_pose(
         &mut self,
@@ -435,6 +573,7 @@ impl Fuser {
     /// `end_of_stream`.
     fn finish(&mut self) {
         self.inner.finish();
+        self.ended = true;
     }
 
     /// Frames waiting for poses.

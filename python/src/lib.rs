@@ -46,6 +46,7 @@ fn _syncscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::CameraModel>()?;
     m.add_class::<model::SensorInfo>()?;
     m.add_class::<fuse::Fuser>()?;
+    m.add_class::<fuse::PyFuserConfig>()?;
     m.add_class::<fuse::FusedFrame>()?;
     m.add_function(wrap_pyfunction!(fuse::replay_tum, m)?)?;
     m.add_function(wrap_pyfunction!(reader::wait_for_segment, m)?)?;

@@ -312,7 +312,7 @@ impl RangeModel {
         map_points(py, &self.inner, ranges, Some(&wl.compose(&ls)))
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         match &self.inner {
             range::RangeModel::RayTable(t) => {
                 format!("RangeModel.ray_table(<{} rays>, z_depth={})", t.origins.len(), py_bool(t.z_depth))
@@ -396,7 +396,7 @@ impl CameraModel {
         Ok(self.inner.project(vec3(&p)?))
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         let c = &self.inner;
         format!(
             "CameraModel(width={}, height={}, fx={}, fy={}, cx={}, cy={})",
@@ -700,7 +700,7 @@ impl SensorInfo {
             && dr < 1e-9
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         let i = &self.inner;
         format!(
             "SensorInfo(id={}, name={}, kind={}, sync={}, latency_ns={}, model={})",

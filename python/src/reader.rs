@@ -626,7 +626,7 @@ reader_class!(
         /// reader is named: re-opened with the same name (say after a crash) it continues after
         /// the last entry it returned, counting what was overwritten meanwhile in `dropped`.
         #[new]
-        #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20, trust_uids = None, name = None))]
+        #[pyo3(signature = (topic, spin = false, spill = true, spill_limit = 256 << 20, trust_uids = None, name = None), text_signature = "(topic, spin=False, spill=True, spill_limit=268435456, trust_uids=None, name=None)")]
         fn new(
             topic: &str,
             spin: bool,

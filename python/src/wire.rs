@@ -195,7 +195,7 @@ pub fn encode_image<'py>(
 
 /// Encodes a batch of world points (`(n, 3)` float32) with the sensor origin (3 floats).
 #[pyfunction]
-#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
+#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"), text_signature = "(points, origin=(0.0, 0.0, 0.0), sensor_id=0, sequence=0, stamp_ns=0, sync='h_synced')")]
 pub fn encode_points<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,

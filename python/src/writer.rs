@@ -129,7 +129,7 @@ impl Drop for Writer {
 impl Writer {
     /// Creates the segment for `topic` with `slots` slots of `capacity` bytes each.
     #[new]
-    #[pyo3(signature = (topic, slots = 8, capacity = 1 << 20, group_access = false))]
+    #[pyo3(signature = (topic, slots = 8, capacity = 1 << 20, group_access = false), text_signature = "(topic, slots=8, capacity=1048576, group_access=False)")]
     fn new(py: Python<'_>, topic: &str, slots: u32, capacity: usize, group_access: bool) -> PyResult<Writer> {
         let options = syncscan_shm::WriterOptions::new(topic)
             .slots(slots)

@@ -24,7 +24,7 @@ def model():
 def test_frame_waits_for_the_bracketing_pose():
     ranges = np.full((3, 3), 2.0, np.float32)
     local = translation(0.1)
-    fuser = syncscan.Fuser(7, model(), 1, local)
+    fuser = syncscan.Fuser(syncscan.FuserConfig(7, model(), 1, local))
     assert fuser.push_pose(10 * MS, translation(1.0)) == "stored"
     fuser.push_range(ranges, 15 * MS, sequence=4)
     assert fuser.poll() is None and fuser.pending == 1
@@ -44,7 +44,7 @@ def test_frame_waits_for_the_bracketing_pose():
 
 
 def test_messages_and_fallback_and_drops():
-    fuser = syncscan.Fuser(7, model(), pose_sources=[(1, None), (2, translation(0.5))], silence_ns=50 * MS)
+    fuser = syncscan.Fuser(syncscan.FuserConfig(7, model(), pose_sources=[(1, None), (2, translation(0.5))], silence_ns=50 * MS))
     r = np.ones((3, 3), np.float32)
     assert fuser.push_message(syncscan.encode_pose(translation(0.0), sensor_id=2, stamp_ns=0)) == "pose:stored"
     assert fuser.push_message(syncscan.encode_pose(translation(1.0), sensor_id=2, stamp_ns=100 * MS)) == "pose:stored"
@@ -109,20 +109,20 @@ def test_pump_readers_and_entries(topic):
 
 def test_fuser_bad_input():
     with pytest.raises(syncscan.ConfigError):
-        syncscan.Fuser(7, model(), 1, max_pending=0)
+        syncscan.FuserConfig(7, model(), 1, max_pending=0)
     with pytest.raises(syncscan.ConfigError):
-        syncscan.Fuser(7, model(), pose_sources=[(1, None), (1, None)])
+        syncscan.FuserConfig(7, model(), pose_sources=[(1, None), (1, None)])
     with pytest.raises(syncscan.ConfigError):
-        syncscan.Fuser(7, model(), pose_sources=[])
+        syncscan.FuserConfig(7, model(), pose_sources=[])
     with pytest.raises(ValueError, match="either"):
-        syncscan.Fuser(7, model())
+        syncscan.FuserConfig(7, model())
     with pytest.raises(ValueError, match="interpolation"):
-        syncscan.Fuser(7, model(), 1, interpolation="quadratic")
+        syncscan.FuserConfig(7, model(), 1, interpolation="quadratic")
     with pytest.raises(TypeError):
-        syncscan.Fuser(7, "pinhole", 1)
+        syncscan.FuserConfig(7, "pinhole", 1)
     with pytest.raises(ValueError, match="no range model"):
         syncscan.Fuser.from_info(syncscan.SensorInfo(1, "t", "pose"), 1)
-    fuser = syncscan.Fuser(7, model(), 1)
+    fuser = syncscan.Fuser(syncscan.FuserConfig(7, model(), 1))
     with pytest.raises(TypeError, match="float32"):
         fuser.push_range(np.ones((3, 3)), 0)
     with pytest.raises(ValueError, match="2-D"):
@@ -140,8 +140,38 @@ def test_fuser_bad_input():
         fuser.pump(object())
     # a ray table of another size than the image: the frame is dropped as bad_image
     table = syncscan.RangeModel.ray_table(np.zeros((4, 3), np.float32), np.ones((4, 3), np.float32))
-    f = syncscan.Fuser(7, table, 1)
+    f = syncscan.Fuser(syncscan.FuserConfig(7, table, 1))
     f.push_pose(0, np.eye(4))
     f.push_pose(10, np.eye(4))
     f.push_range(np.ones((3, 3), np.float32), 5)
     assert f.poll() is None and f.stats["dropped"]["bad_image"] == 1
+
+
+def test_config_object_and_end_of_stream(topic):
+    range_topic, pose_topic = f"{topic}.range", f"{topic}.pose"
+    config = syncscan.FuserConfig(7, model(), 1, translation(0.25), max_delay_ns=500 * MS, interpolation="cubic")
+    assert config.range_sensor == 7 and config.interpolation == "cubic" and config.max_delay_ns == 500 * MS
+    [(pose_id, local)] = config.pose_sources
+    assert pose_id == 1 and local.shape == (4, 4) and local.dtype == np.float64
+    assert repr(config).startswith("FuserConfig(range_sensor=7, model=RangeModel.pinhole(fx=4")
+    fuser = syncscan.Fuser(config)
+    assert fuser.config.range_sensor == 7 and not fuser.ended
+    rw = syncscan.Writer(range_topic, slots=8, capacity=4096)
+    pw = syncscan.Writer(pose_topic, slots=8, capacity=4096)
+    rr, pr = syncscan.FifoReader(range_topic), syncscan.FifoReader(pose_topic)
+    try:
+        for k in range(2):
+            pw.publish(syncscan.encode_pose(translation(float(k)), sensor_id=1, stamp_ns=k * 100 * MS))
+        # a frame after the last pose: it waits for a bracketing pose that never comes
+        rw.publish(syncscan.encode_range_image(np.ones((3, 3), np.float32), sensor_id=7, stamp_ns=150 * MS))
+        assert fuser.pump(rr, pr) == 3 and not fuser.ended and fuser.pending == 1
+        rw.close()
+        assert fuser.pump(rr, pr) == 0 and not fuser.ended  # the pose writer is still alive
+        pw.close()
+        assert fuser.pump(rr, pr) == 0 and fuser.ended
+        assert fuser.pending == 0 and fuser.stats["dropped"]["end_of_stream"] == 1
+    finally:
+        rr.close()
+        pr.close()
+        rw.close()
+        pw.close()

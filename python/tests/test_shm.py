@@ -63,7 +63,7 @@ def test_roundtrip_and_zero_copy(topic, pattern):
 
 
 def test_views_of_every_kind(topic):
-    with syncscan.Writer(topic, slots=4, capacity=4096) as writer:
+    with syncscan.Writer(topic, slots=8, capacity=4096) as writer:
         reader = syncscan.FifoReader(topic)
         image = np.random.default_rng(1).integers(0, 255, (8, 10, 3), dtype=np.uint8)
         mono16 = np.arange(8 * 10, dtype=np.uint16).reshape(8, 10)
