@@ -59,6 +59,10 @@ step "Python package (maturin)"
 .venv/bin/pip install -q --disable-pip-version-check "maturin>=1.5,<2" "numpy>=1.21"
 .venv/bin/pip install -q --disable-pip-version-check --no-build-isolation ./python
 
+step "Python stub and examples typed (stubtest, mypy --strict)"
+.venv/bin/python -m mypy.stubtest syncscan --allowlist python/stubtest-allowlist.txt
+.venv/bin/python -m mypy --strict python/examples
+
 step "pytest"
 cargo build --workspace --bins   # same feature set as the test build: no rebuild
 export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"

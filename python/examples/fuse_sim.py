@@ -14,7 +14,7 @@ import numpy as np
 import syncscan
 
 
-def main():
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     a = ap.parse_args()

@@ -18,7 +18,7 @@ import syncscan
 NU, NV = 64, 48
 
 
-def main():
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--topic", default="demo-loan")
     ap.add_argument("--frames", type=int, default=100)

@@ -8,7 +8,7 @@ import numpy as np
 import syncscan
 
 
-def main():
+def main() -> None:
     world_t_sensor = np.eye(4)
     world_t_sensor[:3, 3] = [0.5, 0.0, 1.0]
     models = {

@@ -1,6 +1,6 @@
 """Reads the newest range image of a topic, zero-copy, until the writer closes.
 
-    python examples/reader.py demo-py
+    python python/examples/reader.py demo-py
 """
 
 import sys
@@ -10,7 +10,7 @@ import numpy as np
 import syncscan
 
 
-def main():
+def main() -> None:
     topic = sys.argv[1] if len(sys.argv) > 1 else "demo-py"
     syncscan.wait_for_segment(topic, timeout=30.0)
     reader = syncscan.LatestReader(topic)

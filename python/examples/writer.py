@@ -1,6 +1,6 @@
 """Publishes simulated 64x48 range images on a topic at 50 Hz, as wire messages.
 
-    python examples/writer.py demo-py 200      # then, elsewhere: python examples/reader.py demo-py
+    python python/examples/writer.py demo-py 200      # then, elsewhere: python python/examples/reader.py demo-py
 """
 
 import sys
@@ -11,7 +11,7 @@ import numpy as np
 import syncscan
 
 
-def main():
+def main() -> None:
     topic = sys.argv[1] if len(sys.argv) > 1 else "demo-py"
     count = int(sys.argv[2]) if len(sys.argv) > 2 else 200
     nu, nv = 64, 48
