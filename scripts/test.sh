@@ -56,16 +56,17 @@ RUSTFLAGS="--cfg loom" CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}/loom"
   cargo test -q --release -p syncscan-shm --test loom
 
 step "Python package (maturin)"
+cargo build --workspace --bins   # same feature set as the test build: no rebuild
+export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
 .venv/bin/pip install -q --disable-pip-version-check "maturin>=1.5,<2" "numpy>=1.21"
-.venv/bin/pip install -q --disable-pip-version-check --no-build-isolation ./python
+# The wheel bundles the syncscan binary; here the debug build above instead of a release build.
+SYNCSCAN_WHEEL_BIN="$SYNCSCAN_BIN" .venv/bin/pip install -q --disable-pip-version-check --no-build-isolation ./python
 
 step "Python stub and examples typed (stubtest, mypy --strict)"
 .venv/bin/python -m mypy.stubtest syncscan --allowlist python/stubtest-allowlist.txt
-.venv/bin/python -m mypy --strict python/examples
+.venv/bin/python -m mypy --strict python/examples python/python/syncscan
 
 step "pytest"
-cargo build --workspace --bins   # same feature set as the test build: no rebuild
-export SYNCSCAN_BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug/syncscan"
 .venv/bin/python -m pytest -q tests
 .venv/bin/python -m pytest -q python/tests
 

@@ -2,7 +2,9 @@
 tracker in Python: SensorInfo from the companion buffers, a Fuser pumped from fifo readers,
 world points as numpy arrays; then stop the simulation (SIGTERM).
 
-    SYNCSCAN_BIN=target/release/syncscan python python/examples/fuse_sim.py [--seconds 5]
+    python python/examples/fuse_sim.py [--seconds 5]
+
+It runs the `syncscan` binary the package bundles (`SYNCSCAN_BIN` overrides it).
 """
 
 import argparse

@@ -62,7 +62,7 @@ impl FusedFrame {
     fn fell_back(&self) -> bool {
         self.fell_back
     }
-    /// How the pose was looked up: `Exact`, `Linear` or `CubicHermite`.
+    /// How the pose was looked up: `"exact"`, `"linear"` or `"cubic"`.
     #[getter]
     fn method(&self) -> String {
         self.method.clone()
@@ -111,7 +111,11 @@ impl FusedFrame {
     fn __repr__(&self) -> String {
         format!(
             "FusedFrame(sensor_id={}, sequence={}, stamp_ns={}, pose_sensor={}, method={})",
-            self.sensor_id, self.sequence, self.stamp_ns, self.pose_sensor, crate::model::py_str(&self.method)
+            self.sensor_id,
+            self.sequence,
+            self.stamp_ns,
+            self.pose_sensor,
+            crate::model::py_str(&self.method)
         )
     }
 }
@@ -164,6 +168,12 @@ fn interpolation(name: &str) -> PyResult<Interpolation> {
 /// (bounded by `max_delay_ns` on the global clock) instead of failing; pose sources are tried
 /// in order of preference, falling back when one goes silent; every frame not fused is counted
 /// in `stats["dropped"]` by reason.
+///
+/// Args:
+///     config: a `FuserConfig` (or use `Fuser.from_info(info, pose_sensor, ...)`).
+///
+/// Raises:
+///     ConfigError: the configuration is invalid.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Fuser {
     inner: syncscan_fusion::Fuser,
@@ -173,6 +183,26 @@ pub struct Fuser {
 
 /// The configuration of a `Fuser`: the range sensor and its model, the pose sources, and the
 /// bounds of waiting and of the pose tracks. Immutable; `Fuser(config)` runs it.
+///
+/// Args:
+///     range_sensor: the range sensor's id.
+///     model: its `RangeModel`.
+///     pose_sensor: the pose sensor placing it (or give `pose_sources`).
+///     local_t_sensor: the calibrated 4x4 float64 `local_T_sensor` (default identity).
+///     pose_sources: several pose sources, `[(sensor_id, local_t_sensor or None), ...]` in
+///         order of preference (instead of `pose_sensor`).
+///     max_delay_ns: how far a frame may fall behind the watermark while it waits for poses.
+///     silence_ns: a source whose newest sample is further behind is skipped (fallback).
+///     max_pending: at most this many frames wait.
+///     max_age_ns: pose samples older than this (behind the newest) are dropped.
+///     max_samples: at most this many samples per pose track.
+///     max_gap_ns: no interpolation across a longer gap between samples.
+///     interpolation: `"linear"` (linear + SLERP) or `"cubic"` (cubic Hermite).
+///     min_quality: pose samples of a lower quality are ignored.
+///
+/// Raises:
+///     ConfigError: an invalid configuration (checked here, not only by `Fuser`).
+///     ValueError: neither or both of `pose_sensor` and `pose_sources`; a non-rigid pose.
 #[pyclass(module = "syncscan._syncscan", frozen, name = "FuserConfig")]
 pub struct PyFuserConfig {
     inner: FuserConfig,
@@ -258,7 +288,6 @@ impl PyFuserConfig {
         Ok(PyFuserConfig { inner: config })
     }
 
-
     /// The range sensor's id.
     #[getter]
     fn range_sensor(&self) -> u32 {
@@ -268,7 +297,9 @@ impl PyFuserConfig {
     /// The range sensor's model.
     #[getter]
     fn model(&self) -> RangeModel {
-        RangeModel { inner: self.inner.model.clone() }
+        RangeModel {
+            inner: self.inner.model.clone(),
+        }
     }
 
     /// The pose sources in order of preference: `(sensor_id, local_t_sensor 4x4 float64)`.
@@ -367,19 +398,28 @@ impl Fuser {
     ///     ConfigError: the configuration is invalid.
     #[new]
     fn new(config: &Bound<'_, PyFuserConfig>) -> PyResult<Fuser> {
-        let inner = syncscan_fusion::Fuser::new(config.get().inner.clone())
-            .map_err(|e| ConfigError::new_err(e.to_string()))?;
+        let inner =
+            syncscan_fusion::Fuser::new(config.get().inner.clone()).map_err(|e| ConfigError::new_err(e.to_string()))?;
         Ok(Fuser { inner, ended: false })
     }
 
     /// The configuration this fuser runs with.
     #[getter]
     fn config(&self) -> PyFuserConfig {
-        PyFuserConfig { inner: self.inner.config().clone() }
+        PyFuserConfig {
+            inner: self.inner.config().clone(),
+        }
     }
 
-    /// A fuser for the range sensor `info` describes (its id, model and `local_t_sensor`),
-    /// placed by pose sensor `pose_sensor`; keyword arguments as for `FuserConfig(...)`.
+    /// A fuser for the range sensor `info` describes (its id, model and `local_t_sensor`).
+    ///
+    /// Args:
+    ///     info: a range sensor's `SensorInfo`.
+    ///     pose_sensor: the pose sensor placing it.
+    ///     kwargs: the bounds, as for `FuserConfig(...)` (`max_delay_ns=...`).
+    ///
+    /// Returns:
+    ///     Fuser: the fuser.
     ///
     /// Raises:
     ///     ValueError: `info` has no range model.
@@ -409,10 +449,18 @@ impl Fuser {
         Fuser::new(&config)
     }
 
-    /// Routes one wire message (an `Entry`, decoded in place, or any bytes-like object):
-    /// range images of the range sensor and poses of a pose source. Returns `"range"`,
-    /// `"pose:<outcome>"` (`stored`, `replaced`, `low_quality`, `too_old`) or `"ignored"`.
-    /// `DecodeError` for a bad message, `ClosedError` for a released entry.
+    /// Routes one wire message: range images of the range sensor and poses of a pose source.
+    ///
+    /// Args:
+    ///     data: an `Entry` (decoded in place) or any bytes-like object.
+    ///
+    /// Returns:
+    ///     str: `"range"`, `"pose:<outcome>"` (`stored`, `replaced`, `low_quality`, `too_old`)
+    ///     or `"ignored"`.
+    ///
+    /// Raises:
+    ///     DecodeError: a bad message.
+    ///     ClosedError: a released entry.
     fn push_message(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<String> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
             return entry.try_borrow()?.with_bytes(py, |b| self.push_bytes(b));
@@ -422,10 +470,13 @@ impl Fuser {
         self.push_bytes(aligned.as_slice())
     }
 
-    /// Takes every entry that is ready on each reader (`SyncReader`, `FifoReader`: the next
-    /// entries; `LatestReader`: the newest if unseen) and pushes it, decoded in shared memory;
+    /// Takes every entry that is ready on each reader and pushes it, decoded in shared memory;
     /// never blocks. When every reader's writer has closed (or died) and all was taken, the
     /// streams ended: the fuser is finished once and `ended` becomes true.
+    ///
+    /// Args:
+    ///     readers: `SyncReader`s, `FifoReader`s (the next entries) or `LatestReader`s (the
+    ///         newest, if unseen).
     ///
     /// Returns:
     ///     int: how many entries were taken.
@@ -495,8 +546,17 @@ impl Fuser {
         self.ended
     }
 
-    /// Adds a range frame of the range sensor: `ranges` is `(nu, nv)` float32 (copied only if
-    /// the frame has to wait). `TypeError`/`ValueError` for a wrong dtype or shape.
+    /// Adds a range frame of the range sensor.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32 (copied only if the frame has to wait).
+    ///     stamp_ns: its acquisition stamp, ns of the global clock.
+    ///     sequence: its sequence number.
+    ///     sync: its sync kind (`"h_synced"`, `"s_synced"`, `"unsynced"`).
+    ///
+    /// Raises:
+    ///     TypeError: a wrong dtype.
+    ///     ValueError: a wrong shape or sync kind.
     #[pyo3(signature = (ranges, stamp_ns, sequence = 0, sync = "h_synced"))]
     fn push_range(
         &mut self,
@@ -525,9 +585,20 @@ impl Fuser {
         Ok(())
     }
 
-    /// Adds a `world_T_local` sample (4x4 float64) of pose sensor `sensor_id` (default: the
-    /// most preferred source); returns the outcome (`"stored"`, `"replaced"`, `"low_quality"`,
-    /// `"too_old"`, `"other_sensor"`).
+    /// Adds a pose sample.
+    ///
+    /// Args:
+    ///     stamp_ns: the sample's stamp, ns of the global clock.
+    ///     matrix: its `world_T_local`, 4x4 float64 rigid transform.
+    ///     sensor_id: the pose sensor (default: the most preferred source).
+    ///     quality: in [0, 1].
+    ///
+    /// Returns:
+    ///     str: `"stored"`, `"replaced"`, `"low_quality"`, `"too_old"` or `"other_sensor"`.
+    ///
+    /// Raises:
+    ///     TypeError: a wrong dtype.
+    ///     ValueError: not 4x4 or not rigid.
     #[pyo3(signature = (stamp_ns, matrix, sensor_id = None, quality = 1.0))]
     fn push_pose(
         &mut self,
@@ -633,8 +704,25 @@ fn intrinsics(arg: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Intrinsics>> {
 /// document as a dict (`sequence`, `intrinsics`, `frames`, `fused`, `dropped`, `points_out`,
 /// `max_bracket_gap_ms`, `consistency_mm`, `consistency_far_mm`, `nearest`, `out`), plus
 /// `skipped` (unusable images: `(file, line, why)`) and, with `cloud=True`, `cloud`: the
-/// voxel-downsampled `(n, 3)` float32 points. `out` writes them as a binary PLY. Runs with the
-/// GIL released. `TumError` for an unreadable sequence, `ValueError` for bad options.
+/// voxel-downsampled `(n, 3)` float32 points. Runs with the GIL released.
+///
+/// Args:
+///     dir: the sequence folder (`rgb.txt`, `depth.txt`, `groundtruth.txt`, ...).
+///     every: fuse every `every`-th depth frame.
+///     max_frames: stop after this many frames (`None`: all).
+///     intrinsics: `"fr1"`/`"fr2"`/`"fr3"`, or `[fx, fy, cx, cy]` (default: from the name).
+///     voxel: the voxel size of the downsampled cloud, metres.
+///     max_gap_ms: no pose interpolation across a longer gap of the ground truth.
+///     cubic: cubic Hermite instead of linear pose interpolation.
+///     out: write the cloud there as a binary PLY.
+///     cloud: add the cloud to the result.
+///
+/// Returns:
+///     dict: the document (see above).
+///
+/// Raises:
+///     TumError: an unreadable sequence.
+///     ValueError: bad options.
 #[pyfunction]
 #[pyo3(signature = (dir, every = 1, max_frames = None, intrinsics = None, voxel = 0.01, max_gap_ms = 100.0, cubic = false, out = None, cloud = false))]
 #[allow(clippy::too_many_arguments)]

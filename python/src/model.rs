@@ -279,15 +279,33 @@ impl RangeModel {
         })
     }
 
-    /// The valid cells of an `(nu, nv)` float32 range image as `(n, 3)` float32 points in the
-    /// sensor frame, row-major. `TypeError` for another dtype, `ValueError` for another shape or
-    /// a ray table of another size.
+    /// The valid cells of a range image as points in the sensor frame, row-major.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32 (a numpy array or an entry's view).
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32, a new array.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: not 2-D, or a ray table of another size.
     fn map_to_sensor<'py>(&self, py: Python<'py>, ranges: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         map_points(py, &self.inner, ranges, None)
     }
 
-    /// The valid cells as `(n, 3)` float32 world points, `p_w = world_T_sensor * p_s`
-    /// (`world_t_sensor`: 4x4 float64 rigid transform).
+    /// The valid cells as world points, `p_w = world_T_sensor * p_s`, row-major.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32 (a numpy array or an entry's view).
+    ///     world_t_sensor: 4x4 float64 rigid transform.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32, a new array.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: a wrong shape or a transform that is not rigid.
     fn map_to_world<'py>(
         &self,
         py: Python<'py>,
@@ -298,8 +316,20 @@ impl RangeModel {
         map_points(py, &self.inner, ranges, Some(&pose))
     }
 
-    /// World points from the pose sensor's `world_T_local` and the calibrated `local_T_sensor`:
+    /// World points from the pose sensor's pose and the calibration:
     /// `world_T_sensor = world_T_local * local_T_sensor`.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32.
+    ///     world_t_local: the pose sensor's 4x4 float64 `world_T_local`.
+    ///     local_t_sensor: the calibrated 4x4 float64 `local_T_sensor`.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32 world points.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: a wrong shape or a transform that is not rigid.
     fn map_to_world_via<'py>(
         &self,
         py: Python<'py>,
@@ -315,10 +345,23 @@ impl RangeModel {
     pub(crate) fn __repr__(&self) -> String {
         match &self.inner {
             range::RangeModel::RayTable(t) => {
-                format!("RangeModel.ray_table(<{} rays>, z_depth={})", t.origins.len(), py_bool(t.z_depth))
+                format!(
+                    "RangeModel.ray_table(<{} rays>, z_depth={})",
+                    t.origins.len(),
+                    py_bool(t.z_depth)
+                )
             }
-            range::RangeModel::Pinhole { fx, fy, cx, cy, z_depth } => {
-                format!("RangeModel.pinhole(fx={fx}, fy={fy}, cx={cx}, cy={cy}, z_depth={})", py_bool(*z_depth))
+            range::RangeModel::Pinhole {
+                fx,
+                fy,
+                cx,
+                cy,
+                z_depth,
+            } => {
+                format!(
+                    "RangeModel.pinhole(fx={fx}, fy={fy}, cx={cx}, cy={cy}, z_depth={})",
+                    py_bool(*z_depth)
+                )
             }
             range::RangeModel::Polar { angle0, step } => format!("RangeModel.polar(angle0={angle0}, step={step})"),
             range::RangeModel::LightPlane { fx, cx, normal, offset } => format!(
@@ -331,6 +374,17 @@ impl RangeModel {
 }
 
 /// Pinhole intrinsics of a camera (pixels); lens distortion is assumed removed by the driver.
+///
+/// Args:
+///     width: image width, pixels.
+///     height: image height, pixels.
+///     fx: focal length along x, pixels.
+///     fy: focal length along y, pixels.
+///     cx: principal point x, pixels.
+///     cy: principal point y, pixels.
+///
+/// Raises:
+///     ValueError: a non-finite intrinsic or a zero focal length.
 #[pyclass(module = "syncscan._syncscan", frozen, eq)]
 #[derive(Clone, PartialEq)]
 pub struct CameraModel {
@@ -391,7 +445,8 @@ impl CameraModel {
         self.inner.cy
     }
 
-    /// Pixel coordinates `(u, v)` of a point in the camera frame (z forward), `None` behind it.
+    /// Pixel coordinates `(u, v)` of a point `p` (3 floats, camera frame, z forward), `None`
+    /// behind the camera. `ValueError` for a `p` of another length.
     fn project(&self, p: Vec<f64>) -> PyResult<Option<(f64, f64)>> {
         Ok(self.inner.project(vec3(&p)?))
     }
@@ -411,6 +466,23 @@ impl CameraModel {
 ///
 /// A stream's `SensorInfo` is published in its companion buffer `<topic>.info`;
 /// `SensorInfo.read(topic)` reads it, `encode()`/`SensorInfo.decode()` give the wire message.
+///
+/// Args:
+///     id: the sensor id (the wire header's `sensor_id` of its stream).
+///     name: the sensor's name (at most 255 bytes).
+///     kind: `"range"`, `"pose"` or `"image"`.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///     latency_ns: calibrated constant latency, nanoseconds.
+///     local_t_sensor: 4x4 float64 rigid transform (default identity).
+///     model: a `RangeModel` (then `nu`, `nv` give the grid and `kind` should be `"range"`),
+///         a `CameraModel`, or `None`.
+///     nu: rows of a range sensor's grid.
+///     nv: columns of a range sensor's grid.
+///
+/// Raises:
+///     ValueError: bad values (a long name, an unknown kind or sync, a model that does not fit
+///         the grid, a non-rigid transform).
+///     TypeError: a wrong model type.
 #[pyclass(module = "syncscan._syncscan", frozen)]
 #[derive(Clone)]
 pub struct SensorInfo {
@@ -505,7 +577,8 @@ impl SensorInfo {
         })
     }
 
-    /// The wire message of this info (`sensor_id` = `id`, sync kind of the info).
+    /// The wire message of this info (`sensor_id` = `id`, sync kind of the info), with the
+    /// header's `sequence` and `stamp_ns`.
     #[pyo3(signature = (sequence = 0, stamp_ns = 0))]
     fn encode<'py>(&self, py: Python<'py>, sequence: u64, stamp_ns: i64) -> PyResult<Bound<'py, PyBytes>> {
         let meta = Meta {
@@ -519,8 +592,8 @@ impl SensorInfo {
         Ok(PyBytes::new(py, buf.as_slice()))
     }
 
-    /// Decodes a `sensor_info` wire message (bytes-like or an `Entry`); `DecodeError` for
-    /// anything else or a corrupt message.
+    /// Decodes `data`, a `sensor_info` wire message (bytes-like or an `Entry`); `DecodeError`
+    /// for anything else or a corrupt message.
     #[staticmethod]
     fn decode(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<SensorInfo> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
@@ -557,7 +630,9 @@ impl SensorInfo {
         let deadline = crate::reader::deadline(timeout)?;
         // Every wait runs without the GIL, in chunks, checking for Ctrl-C between them.
         let chunk = || match deadline {
-            Some(d) => d.saturating_duration_since(Instant::now()).min(crate::reader::WAIT_CHUNK),
+            Some(d) => d
+                .saturating_duration_since(Instant::now())
+                .min(crate::reader::WAIT_CHUNK),
             None => crate::reader::WAIT_CHUNK,
         };
         let expired = || deadline.is_some_and(|d| Instant::now() >= d);
@@ -662,15 +737,16 @@ impl SensorInfo {
         }
     }
 
-    /// A range sensor's image as `(n, 3)` float32 points in the sensor frame.
-    /// `ValueError` for a sensor without a range model or an image of another grid.
+    /// A range sensor's image `ranges` (`(nu, nv)` float32) as `(n, 3)` float32 points in the
+    /// sensor frame. `ValueError` for a sensor without a range model or an image of another grid.
     fn map_to_sensor<'py>(&self, py: Python<'py>, ranges: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let model = self.range_model(ranges)?;
         map_points(py, model, ranges, None)
     }
 
-    /// A range sensor's image as `(n, 3)` float32 world points given the pose sensor's
-    /// `world_T_local` (4x4): `world_T_sensor = world_T_local * local_T_sensor`.
+    /// A range sensor's image `ranges` (`(nu, nv)` float32) as `(n, 3)` float32 world points
+    /// given the pose sensor's `world_t_local` (4x4 float64): `world_T_sensor = world_T_local *
+    /// local_T_sensor`. `ValueError` as for `map_to_sensor`, or for a non-rigid pose.
     fn map_to_world<'py>(
         &self,
         py: Python<'py>,

@@ -13,13 +13,13 @@
 //! (`arr.copy()`) what you keep for long.
 
 use crate::error::{closed, DecodeError, MessageTypeError, SegmentTimeoutError, ToPyErr};
-use syncscan_core::wire::{self, Message};
-use syncscan_core::PixelFormat;
 use pyo3::exceptions::{PyBufferError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use std::ffi::{c_int, c_void};
 use std::time::{Duration, Instant};
+use syncscan_core::wire::{self, Message};
+use syncscan_core::PixelFormat;
 
 /// Longest single GIL-free wait; between chunks Python signals (Ctrl-C) are checked, so a
 /// signal handler's exception (`KeyboardInterrupt`) is raised within about this long.
@@ -158,7 +158,7 @@ impl Entry {
 
 #[pymethods]
 impl Entry {
-    /// Sequence number of the entry (0, 1, 2, ... per writer).
+    /// Sequence number of the entry (1, 2, 3, ... per writer).
     #[getter]
     fn seq(&self) -> u64 {
         self.seq
@@ -264,10 +264,17 @@ impl Entry {
     ///     ClosedError: the entry was released.
     fn image<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let ((w, h, stride, format), off) = self.decoded(py, "image", |_, m| match m {
-            Message::Image(im) => Some(((im.width as usize, im.height as usize, im.stride as usize, im.format), im.data.as_ptr() as usize)),
+            Message::Image(im) => Some((
+                (im.width as usize, im.height as usize, im.stride as usize, im.format),
+                im.data.as_ptr() as usize,
+            )),
             _ => None,
         })?;
-        let (dtype, item) = if format == PixelFormat::Mono16 { ("<u2", 2) } else { ("uint8", 1) };
+        let (dtype, item) = if format == PixelFormat::Mono16 {
+            ("<u2", 2)
+        } else {
+            ("uint8", 1)
+        };
         if stride % item != 0 {
             return Err(DecodeError::new_err(format!(
                 "entry {}: a mono16 image with an odd row stride of {stride} bytes cannot be viewed",
@@ -386,7 +393,9 @@ pub(crate) fn deadline(timeout: Option<f64>) -> PyResult<Option<Instant>> {
         Some(t) if t.is_nan() || t < 0.0 => Err(PyValueError::new_err(format!(
             "timeout must be a number of seconds >= 0, None or inf, got {t}"
         ))),
-        Some(t) => Ok(Duration::try_from_secs_f64(t).ok().and_then(|d| Instant::now().checked_add(d))),
+        Some(t) => Ok(Duration::try_from_secs_f64(t)
+            .ok()
+            .and_then(|d| Instant::now().checked_add(d))),
     }
 }
 
@@ -578,7 +587,19 @@ fn entry_of<T>(py: Python<'_>, got: Option<T>, make: fn(Python<'_>, T) -> PyResu
 
 reader_class!(
     /// Reader of the sync pattern: woken for each new entry; entries it was too slow for are
-    /// skipped and counted in `missed`.
+    /// skipped and counted in `missed`. Iterable: `for entry in reader:` waits for each entry
+    /// and ends once the writer closed.
+    ///
+    /// Args:
+    ///     topic: the topic (the segment must exist; see `wait_for_segment`).
+    ///     spin: busy-wait instead of sleeping on a futex (lower latency, a busy core).
+    ///     trust_uids: owners of segments to accept besides this process's effective uid (and
+    ///         root); any other owner raises `SegmentOpenError` naming the owner and mode.
+    ///
+    /// Raises:
+    ///     SegmentOpenError: the segment is missing, not initialized, or not trusted.
+    ///     ReaderOpenError: too many readers (`MAX_READERS`).
+    ///     ValueError: too many `trust_uids`.
     SyncReader,
     SyncReader,
     {
@@ -618,7 +639,23 @@ reader_class!(
 reader_class!(
     /// Reader of the fifo pattern: every entry in order; zero-copy while it keeps up, spilled to
     /// private memory (bounded by `spill_limit` bytes) when it falls behind; losses beyond that
-    /// are counted in `dropped`.
+    /// are counted in `dropped`. Iterable like `SyncReader`.
+    ///
+    /// Args:
+    ///     topic: the topic (the segment must exist).
+    ///     spin: busy-wait instead of sleeping on a futex.
+    ///     spill: copy entries to private memory when the reader falls behind (else count them
+    ///         as dropped).
+    ///     spill_limit: bytes of private memory the spilled entries may take.
+    ///     trust_uids: as for `SyncReader`.
+    ///     name: a named reader, re-opened with the same name (say after a crash), continues
+    ///         after the last entry it returned, counting what was overwritten meanwhile in
+    ///         `dropped`.
+    ///
+    /// Raises:
+    ///     SegmentOpenError: the segment is missing, not initialized, or not trusted.
+    ///     ReaderOpenError: too many readers, or a bad or live `name`.
+    ///     ValueError: too many `trust_uids`.
     FifoReader,
     FifoReader,
     {
@@ -683,7 +720,18 @@ reader_class!(
 );
 
 reader_class!(
-    /// Reader of the latest pattern: the newest entry on demand, never torn.
+    /// Reader of the latest pattern: the newest entry on demand, never torn. Iterating waits for
+    /// each newer entry and ends once the writer closed.
+    ///
+    /// Args:
+    ///     topic: the topic (the segment must exist).
+    ///     spin: busy-wait instead of sleeping on a futex.
+    ///     trust_uids: as for `SyncReader`.
+    ///
+    /// Raises:
+    ///     SegmentOpenError: the segment is missing, not initialized, or not trusted.
+    ///     ReaderOpenError: too many readers.
+    ///     ValueError: too many `trust_uids`.
     LatestReader,
     LatestReader,
     {

@@ -21,7 +21,7 @@ pub fn synthetic_fill(py: Python<'_>, length: usize, seq: u64) -> PyResult<Bound
     })
 }
 
-/// Checks a synthetic payload (any bytes-like object) and returns its sequence number; raises
+/// Checks a synthetic payload `data` (any bytes-like object) and returns its sequence number; raises
 /// `ValueError` for a short, torn or corrupt payload.
 #[pyfunction]
 pub fn synthetic_verify(data: &Bound<'_, PyAny>) -> PyResult<u64> {

@@ -13,6 +13,17 @@ use syncscan_fusion::{Interpolation, TrackConfig};
 /// interpolates between the bracketing samples (linear + SLERP, or cubic Hermite) and never
 /// extrapolates: a stamp outside the samples or across a gap longer than `max_gap_ns` raises
 /// `PoseLookupError`.
+///
+/// Args:
+///     sensor_id: the pose sensor whose samples it holds.
+///     max_age_ns: samples older than this behind the newest are dropped.
+///     max_samples: at most this many samples.
+///     max_gap_ns: no interpolation across a longer gap.
+///     interpolation: `"linear"` or `"cubic"`.
+///     min_quality: samples of a lower quality are not stored.
+///
+/// Raises:
+///     ConfigError: invalid bounds; `ValueError` for an unknown interpolation.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct PoseTrack {
     inner: syncscan_fusion::PoseTrack,
@@ -73,8 +84,9 @@ impl PoseTrack {
         Ok(PoseTrack { inner })
     }
 
-    /// Adds a sample (`matrix`: 4x4 float64 rigid transform); returns how it was stored
-    /// `"stored"`, `"replaced"`, `"low_quality"`, `"too_old"` or `"other_sensor"`.
+    /// Adds a sample at `stamp_ns` (`matrix`: 4x4 float64 rigid transform, `quality` in
+    /// [0, 1]); returns how it was stored: `"stored"`, `"replaced"`, `"low_quality"`,
+    /// `"too_old"` or `"other_sensor"`. `ValueError` for a matrix that is not 4x4 or not rigid.
     #[pyo3(signature = (stamp_ns, matrix, quality = 1.0))]
     fn push(&mut self, py: Python<'_>, stamp_ns: i64, matrix: &Bound<'_, PyAny>, quality: f32) -> PyResult<String> {
         let sample = PoseSample {
@@ -119,8 +131,9 @@ impl PoseTrack {
         self.inner.newest().map(Stamp::nanos)
     }
 
-    /// Reads a TUM trajectory file (`timestamp tx ty tz qx qy qz qw` lines) into a track that
-    /// holds all of it (no age or count bound). Raises `TumError`.
+    /// Reads the TUM trajectory file `path` (`timestamp tx ty tz qx qy qz qw` lines) into a
+    /// track of pose sensor `sensor_id` that holds all of it (no age or count bound; gaps up to
+    /// `max_gap_ns` interpolated). Raises `TumError`.
     #[staticmethod]
     #[pyo3(signature = (path, sensor_id = 0, max_gap_ns = 100_000_000))]
     fn from_tum(path: std::path::PathBuf, sensor_id: u32, max_gap_ns: i64) -> PyResult<PoseTrack> {

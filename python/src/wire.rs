@@ -47,7 +47,10 @@ fn finish<'py>(py: Python<'py>, msg: &Message<'_>, meta: &Meta) -> PyResult<Boun
     Ok(PyBytes::new(py, buf.as_slice()))
 }
 
-/// Encodes an `(nu, nv)` float32 range image (metres, NaN = no return) as a wire message.
+/// Encodes `ranges`, an `(nu, nv)` float32 range image (metres, NaN = no return), as a wire
+/// message. Every encoder takes the header fields `sensor_id`, `sequence`, `stamp_ns` (ns of the
+/// global clock) and `sync` (`"h_synced"`, `"s_synced"`, `"unsynced"`), and returns `bytes`;
+/// `TypeError` for a wrong dtype, `ValueError` for a wrong shape or sync kind.
 #[pyfunction]
 #[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_range_image<'py>(
@@ -75,7 +78,9 @@ pub fn encode_range_image<'py>(
     finish(py, &Message::RangeImage(view), &meta)
 }
 
-/// Encodes a 4x4 float64 homogeneous `world_T_local` pose with its quality in [0, 1].
+/// Encodes `matrix`, a 4x4 float64 homogeneous `world_T_local` pose, with its `quality` in
+/// [0, 1]; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
+/// `encode_range_image`. `ValueError` for a matrix that is not 4x4 or not rigid.
 #[pyfunction]
 #[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_pose<'py>(
@@ -109,7 +114,8 @@ pub fn encode_pose<'py>(
     )
 }
 
-/// Encodes opaque bytes as a wire message.
+/// Encodes `data` (any bytes-like object) as an opaque-bytes wire message; header fields
+/// `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
 #[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_bytes<'py>(
@@ -142,7 +148,8 @@ fn meta(sensor_id: u32, sequence: u64, stamp_ns: i64, sync: &str) -> PyResult<Me
 
 /// Encodes a camera image: `pixels` is `(h, w, 3)` uint8 for `rgb8`/`bgr8`, `(h, w)` (or
 /// `(h, w, 1)`) uint8 for `mono8`, `(h, w)` uint16 for `mono16`; rows are packed (stride = width
-/// times bytes per pixel). `TypeError` for another dtype, `ValueError` for another shape or format.
+/// times bytes per pixel). Header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
+/// `encode_range_image`. `TypeError` for another dtype, `ValueError` for another shape or format.
 #[pyfunction]
 #[pyo3(signature = (pixels, format = "rgb8", sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_image<'py>(
@@ -193,7 +200,8 @@ pub fn encode_image<'py>(
     finish(py, &Message::Image(view), &meta(sensor_id, sequence, stamp_ns, sync)?)
 }
 
-/// Encodes a batch of world points (`(n, 3)` float32) with the sensor origin (3 floats).
+/// Encodes a batch of world `points` (`(n, 3)` float32) with the sensor `origin` (3 floats);
+/// header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
 #[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"), text_signature = "(points, origin=(0.0, 0.0, 0.0), sensor_id=0, sequence=0, stamp_ns=0, sync='h_synced')")]
 pub fn encode_points<'py>(
@@ -224,7 +232,8 @@ pub fn encode_points<'py>(
     )
 }
 
-/// Encodes a sync bridge pulse: its index and its instant on the global clock.
+/// Encodes a sync bridge pulse: its `index` and `global_time_ns`, its instant on the global
+/// clock; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
 #[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_sync_pulse<'py>(
@@ -298,7 +307,12 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
             d.set_item("kind", info.kind.name())?;
             d.set_item("latency_ns", info.latency_ns)?;
             d.set_item("local_t_sensor", crate::np::pose(py, &info.local_t_sensor)?)?;
-            d.set_item("info", crate::model::SensorInfo { inner: info.clone().into_owned() })?;
+            d.set_item(
+                "info",
+                crate::model::SensorInfo {
+                    inner: info.clone().into_owned(),
+                },
+            )?;
         }
         #[allow(unreachable_patterns)]
         _ => {}
@@ -306,8 +320,10 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
-/// Decodes a whole message from any bytes-like object (copying it once); see `Entry.message()`
-/// for the zero-copy path on an entry.
+/// Decodes `data`, a whole message in any bytes-like object (copying it once), into a dict:
+/// the header fields (`type`, `sensor_id`, `sequence`, `stamp_ns`, `sync`, `payload_len`) and
+/// the type's fields (`array` the payload as a numpy array). See `Entry.message()` for the
+/// zero-copy path on an entry. Raises `DecodeError` for a bad message.
 #[pyfunction]
 pub fn decode_message<'py>(py: Python<'py>, data: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
     let (buffer, _) = contiguous::<u8>(data, "message (bytes)")?;

@@ -43,6 +43,16 @@ enum State {
 /// free slot and makes it visible to readers; `loan(nbytes, stamp_ns)` gives a slot to fill in
 /// place (no copy) and publishes it at the end of its `with` block. The writer never waits for a
 /// reader. Use as a context manager or call `close()`; readers then see `RecvError`.
+///
+/// Args:
+///     topic: the topic name (the segment is `/dev/shm/syncscan.<topic>`).
+///     slots: number of slots (2 to `syncscan_shm::MAX_SLOTS`).
+///     capacity: bytes per slot, the largest entry.
+///     group_access: create the segment with mode 0660 instead of 0600 (readers of the
+///         owner's group may open it).
+///
+/// Raises:
+///     WriterOpenError: bad configuration, another live writer, an incompatible takeover.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Writer {
     state: State,
@@ -147,9 +157,9 @@ impl Writer {
     }
 
     /// Publishes one entry: copies `data` (a C-contiguous bytes-like object, e.g. `bytes` or a
-    /// numpy array) into a slot. Returns the entry's sequence number. Raises `PublishError` if
-    /// `data` is larger than `capacity`, `TypeError`/`ValueError` for a non-contiguous buffer,
-    /// `LoanError` while a loan is open.
+    /// numpy array) into a slot, stamped `stamp_ns` (ns of the global clock). Returns the
+    /// entry's sequence number. Raises `PublishError` if `data` is larger than `capacity`,
+    /// `TypeError`/`ValueError` for a non-contiguous buffer, `LoanError` while a loan is open.
     #[pyo3(signature = (data, stamp_ns = 0))]
     fn publish(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>, stamp_ns: i64) -> PyResult<u64> {
         let writer = self.get()?;
@@ -479,7 +489,8 @@ impl Loan {
     /// Encodes a range-image wire message in place: writes the header for an `nu x nv` image
     /// into the slot, sets `loan.nbytes` to the message's length and returns a writable `(nu, nv)`
     /// float32 numpy view of its cells (initialised to NaN, "no return") to compute the
-    /// distances into: the zero-copy producer path. `sequence` defaults to the entry's `seq`,
+    /// distances into: the zero-copy producer path. `sensor_id` goes into the wire header,
+    /// `sequence` defaults to the entry's `seq`,
     /// `stamp_ns` to `loan.stamp_ns` (the wire header and the entry carry the same stamp). The
     /// view counts as a view of the loan: delete it before the block ends. `EncodeError` if the
     /// message does not fit the slot, `ValueError` for a bad `sync`.

@@ -23,6 +23,9 @@ def _find_bin():
     env = os.environ.get("SYNCSCAN_BIN")
     if env:
         return env
+    bundled = syncscan.cli.bundled_binary()  # the wheel's own
+    if bundled:
+        return bundled
     for d in [os.environ.get("CARGO_TARGET_DIR"), ROOT / "target"]:
         if not d:
             continue

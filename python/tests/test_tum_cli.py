@@ -84,8 +84,14 @@ def test_find_binary(monkeypatch, tmp_path):
         syncscan.find_binary()
     monkeypatch.delenv("SYNCSCAN_BIN")
     monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setattr(syncscan.cli, "bundled_binary", lambda: None)
     with pytest.raises(syncscan.CliError, match="SYNCSCAN_BIN"):
         syncscan.find_binary()
+    fake = tmp_path / "bundled"
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(syncscan.cli, "bundled_binary", lambda: str(fake))
+    assert syncscan.find_binary() == str(fake), "the bundled binary comes before PATH"
 
 
 @needs_bin

@@ -88,7 +88,16 @@ pub(crate) struct ReaderShared {
     pub mode: WaitMode,
     /// For a named reader that took over its previous entry: the last sequence delivered then.
     pub resumed: Option<u64>,
+    /// When the reader registered: the origin of `writer_checked_ns`.
+    opened: Instant,
+    /// When `wait_for` last looked whether the writer is alive (ns since `opened`). Kept across
+    /// calls, so that a caller waiting in short slices (the Python bindings wait in 20 ms
+    /// chunks to see signals) still notices a dead writer within the check period.
+    writer_checked_ns: std::sync::atomic::AtomicU64,
 }
+
+/// How often a waiting reader checks that the writer process is alive (a `/proc` read).
+const WRITER_CHECK_PERIOD: Duration = Duration::from_millis(100);
 
 impl ReaderShared {
     /// Opens the segment (if `access` accepts its owner), releases the leases of dead readers
@@ -131,6 +140,8 @@ impl ReaderShared {
                 local: Mutex::new(vec![0; slots]),
                 mode,
                 resumed,
+                opened: Instant::now(),
+                writer_checked_ns: std::sync::atomic::AtomicU64::new(0),
             })
         };
         // A fresh entry: counters from zero, our name (or none).
@@ -313,8 +324,10 @@ impl ReaderShared {
     pub fn wait_for(&self, target: u64, deadline: Option<Instant>) -> Result<bool, RecvError> {
         let n = &self.seg.header().notify;
         let w = &self.seg.header().wake;
-        let started = Instant::now();
-        let mut checked = started;
+        // The last check, possibly in an earlier call (0: at registration, so a reader opened
+        // on a dead writer's segment finds out within the first period).
+        let mut checked =
+            self.opened + Duration::from_nanos(self.writer_checked_ns.load(std::sync::atomic::Ordering::Relaxed));
         loop {
             // SeqCst (both loads): the futex value is read before the sequence, so a publish
             // after the sequence load changes the futex word and our FUTEX_WAIT returns.
@@ -325,9 +338,15 @@ impl ReaderShared {
             let now = Instant::now();
             // Acquire pairs with the Release store of WRITER_CLOSED in `Writer::drop`.
             if self.seg.header().writer.state.load(Ordering::Acquire) == WRITER_CLOSED
-                || now.duration_since(checked) >= Duration::from_millis(100)
+                || now.duration_since(checked) >= WRITER_CHECK_PERIOD
             {
                 checked = now;
+                let since = now.duration_since(self.opened).as_nanos();
+                // Relaxed: a rate limit, not a synchronization.
+                self.writer_checked_ns.store(
+                    u64::try_from(since).unwrap_or(u64::MAX),
+                    std::sync::atomic::Ordering::Relaxed,
+                );
                 match tend::writer_status(&self.seg) {
                     WriterStatus::Alive { .. } => {}
                     WriterStatus::Closed => {

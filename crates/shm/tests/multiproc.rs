@@ -388,7 +388,10 @@ fn writer_closing_first_the_last_reader_removes_the_segment() {
     assert!(segment_exists(&t), "a reader is still attached: the segment stays");
     assert!(matches!(r.writer_status(), WriterStatus::Closed));
     drop(r);
-    assert!(!segment_exists(&t), "the last reader out must remove the closed segment");
+    assert!(
+        !segment_exists(&t),
+        "the last reader out must remove the closed segment"
+    );
 }
 
 #[test]
@@ -422,7 +425,10 @@ fn killed_writer_the_last_reader_removes_the_segment() {
     });
     assert!(segment_exists(&t));
     drop(r);
-    assert!(!segment_exists(&t), "the last reader out must remove a dead writer's segment");
+    assert!(
+        !segment_exists(&t),
+        "the last reader out must remove a dead writer's segment"
+    );
 }
 
 #[test]
@@ -457,5 +463,30 @@ fn writer_and_reader_closing_in_process_leave_no_segment() {
             drop(w);
         }
         assert!(!segment_exists(&t), "writer_first={writer_first}: segment left");
+    }
+}
+
+#[test]
+fn killed_writer_is_seen_by_waits_shorter_than_the_check_period() {
+    // A caller waiting in short slices (the Python bindings wait in 20 ms chunks to see
+    // signals) must still get WriterDead: the liveness check period spans calls.
+    let t = topic("dead-short-waits");
+    let _c = Cleanup(t.clone());
+    let mut w = Helper::spawn(&format!("forever {t} 64 8"));
+    w.line("STARTED");
+    let mut r = SyncReader::open(&t, ReaderOptions::default()).unwrap();
+    w.kill9();
+    let _ = w.child.wait();
+    let started = Instant::now();
+    loop {
+        match r.next_timeout(Duration::from_millis(5)) {
+            Err(RecvError::WriterDead { .. }) => break,
+            Ok(_) => {}
+            other => panic!("{other:?}"),
+        }
+        assert!(
+            started.elapsed() < WATCHDOG,
+            "a dead writer never reported to 5 ms waits"
+        );
     }
 }

@@ -7,14 +7,14 @@
 - :func:`rosbag_play` plays a ROS 1 or ROS 2 bag into Multi-Buffers (each mapped topic a
   stream with its ``SensorInfo``) and returns ``{"streams": [...]}``.
 
-The binary is found as in :mod:`syncscan.cli` (``binary``, else ``$SYNCSCAN_BIN``, else
-``syncscan`` on ``PATH``); a failing command raises :class:`syncscan.CliError` with its stderr.
+The binary is found as in :mod:`syncscan.cli` (``binary``, else ``$SYNCSCAN_BIN``, else the
+bundled one, else ``syncscan`` on ``PATH``); a failing command raises :class:`syncscan.CliError` with its stderr.
 """
 
 from __future__ import annotations
 
 import os
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, List, Mapping, Optional, Sequence, Union
 
 from .cli import PathLike, run_cli
 
@@ -30,15 +30,28 @@ def export(
     timeout: Optional[float] = None,
     binary: Optional[PathLike] = None,
 ) -> Any:
-    """``syncscan rosbag export RECORDING... OUT_DIR --json``: the recording (one ``.mcap`` file,
-    which brings its split parts ``NAME_1.mcap``... beside it, or a list of the parts in order)
-    as the rosbag2 directory ``out_dir`` (new or empty). ``pose_stream`` names the pose stream
-    the sensors are mounted on (default: the recording's only one); ``compress=False`` writes
-    uncompressed chunks. Returns the parsed ``--json`` document."""
+    """``syncscan rosbag export RECORDING... OUT_DIR --json``: a recording as a rosbag2 directory.
+
+    Args:
+        recording: one ``.mcap`` file (which brings its split parts ``NAME_1.mcap``... beside
+            it), or a list of the parts in order.
+        out_dir: the rosbag2 directory to write (new or empty).
+        pose_stream: the pose stream the sensors are mounted on (default: the recording's only one).
+        compress: ``False`` writes uncompressed chunks.
+        timeout: seconds the command may take (``None``: no limit).
+        binary: the ``syncscan`` binary (default: as :func:`syncscan.find_binary`).
+
+    Returns:
+        The parsed ``--json`` document (``out_dir``, ``topics``, ``skipped``, ...).
+
+    Raises:
+        ValueError: no recording file given.
+        CliError: the binary is missing or the command failed.
+        subprocess.TimeoutExpired: the command ran longer than ``timeout``."""
     files = [recording] if isinstance(recording, (str, bytes, os.PathLike)) else list(recording)
     if not files:
         raise ValueError("export needs at least one recording file")
-    tail: list = [*files, out_dir]
+    tail: List[Any] = [*files, out_dir]
     if pose_stream is not None:
         tail += ["--pose-stream", pose_stream]
     if not compress:
@@ -56,17 +69,31 @@ def rosbag_play(
     timeout: Optional[float] = None,
     binary: Optional[PathLike] = None,
 ) -> Any:
-    """``syncscan rosbag play PATH --json``: publishes the bag's mapped topics into
-    Multi-Buffers. ``topics`` maps bag topics to stream names (``{"/scan": "lms"}``, or the
-    command's own ``"/scan=lms,/tf=tracker"``); ``prefix`` is prepended to every stream's
-    topic; ``rate`` scales the recorded timing (``fast=True``: no pauses; not both). Returns the
-    parsed ``--json`` document ``{"streams": [{"topic", "stream", "type", "kind", "messages",
-    "published", "skipped", "points"}]}``."""
+    """``syncscan rosbag play PATH --json``: publishes the bag's mapped topics into Multi-Buffers.
+
+    Args:
+        path: a ROS 1 ``.bag`` file or a ROS 2 bag directory.
+        topics: bag topics to stream names (``{"/scan": "lms"}``, or the command's own
+            ``"/scan=lms,/tf=tracker"``); default: the command's mapping.
+        prefix: prepended to every stream's topic.
+        rate: scales the recorded timing (not with ``fast``).
+        fast: ``True`` plays without pauses.
+        timeout: seconds the command may take (``None``: no limit).
+        binary: the ``syncscan`` binary (default: as :func:`syncscan.find_binary`).
+
+    Returns:
+        The parsed ``--json`` document ``{"streams": [{"topic", "stream", "type", "kind",
+        "messages", "published", "skipped", "points"}]}``.
+
+    Raises:
+        ValueError: both ``rate`` and ``fast``, a rate that is not positive, an empty mapping.
+        CliError: the binary is missing or the command failed.
+        subprocess.TimeoutExpired: the command ran longer than ``timeout``."""
     if fast and rate is not None:
         raise ValueError("rosbag_play takes rate or fast, not both")
     if rate is not None and not rate > 0:
         raise ValueError(f"rate must be positive, not {rate!r}")
-    args: list = ["rosbag", "play", path]
+    args: List[Any] = ["rosbag", "play", path]
     if topics is not None:
         spec = topics if isinstance(topics, str) else ",".join(f"{t}={s}" for t, s in topics.items())
         if not spec:
