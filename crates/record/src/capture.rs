@@ -11,11 +11,11 @@
 //! that is the timing a replay reproduces. Acquisition stamps stay inside the wire bytes.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use syncscan_shm::{admin, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
+use syncscan_shm::{admin, CommitPoint, FifoCommit, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
 
 use crate::convert::{BufferShape, Logger};
 use crate::RecordError;
@@ -27,6 +27,11 @@ pub struct CaptureOptions {
     pub wait_for_segment: Duration,
     /// How long a reader thread sleeps in one wait before checking the stop flag (default 50 ms).
     pub poll: Duration,
+    /// Whether the fifo readers' recorded positions (where named readers continue after a
+    /// restart) advance only through [`Capture::positions`] and [`CommitPoints::commit`]
+    /// instead of on delivery (default false; a [`crate::Recorder`] sets it and commits after
+    /// each write of its file).
+    pub commit_on_flush: bool,
 }
 
 impl Default for CaptureOptions {
@@ -34,6 +39,7 @@ impl Default for CaptureOptions {
         CaptureOptions {
             wait_for_segment: Duration::from_secs(5),
             poll: Duration::from_millis(50),
+            commit_on_flush: false,
         }
     }
 }
@@ -45,15 +51,41 @@ pub struct CaptureStats {
     pub topic: String,
     /// Entries captured.
     pub entries: u64,
-    /// Entries the fifo reader lost (it fell behind by more than its spill bound).
+    /// Entries the fifo reader lost (it fell behind by more than its spill bound, or they were
+    /// overwritten while a named reader was not running). For a named reader, the count of its
+    /// name across restarts (the earlier processes' losses included).
     pub dropped: u64,
 }
+
+/// The positions of a capture's fifo readers at one moment ([`Capture::positions`]): every
+/// entry up to them has been handed to the logger. [`CommitPoints::commit`] records them once
+/// those entries are durable.
+#[derive(Debug, Default)]
+pub struct CommitPoints(Vec<(FifoCommit, CommitPoint)>);
+
+impl CommitPoints {
+    /// Records each reader's position and the losses up to it (see [`FifoCommit::commit`]).
+    pub fn commit(self) {
+        for (c, point) in self.0 {
+            c.commit(point);
+        }
+    }
+}
+
+/// A fifo reader thread's commit handle and its position (with the losses up to it) after the
+/// last entry it logged.
+type Committer = (FifoCommit, Arc<Mutex<CommitPoint>>);
 
 /// Reader threads capturing topics into a [`Logger`] until [`Capture::stop`].
 #[derive(Debug)]
 pub struct Capture {
     stop: Arc<AtomicBool>,
     threads: Vec<(String, Arc<AtomicU64>, JoinHandle<u64>)>,
+    committers: Vec<Committer>,
+    /// Held shared by a reader thread while it logs an entry and stores its position, and
+    /// exclusively by [`Capture::flush_with`]: the positions taken there match what the flush
+    /// writes, entry for entry.
+    gate: Arc<RwLock<()>>,
 }
 
 /// Nanoseconds since the Unix epoch, now.
@@ -133,7 +165,9 @@ impl Capture {
             ));
         }
         let stop = Arc::new(AtomicBool::new(false));
+        let gate = Arc::new(RwLock::new(()));
         let mut threads = Vec::new();
+        let mut committers = Vec::new();
         for (topic, port) in ports {
             let (stop2, logger2, poll) = (stop.clone(), logger.clone(), options.poll);
             let dropped = Arc::new(AtomicU64::new(0));
@@ -141,7 +175,15 @@ impl Capture {
             let name = topic.clone();
             let spawn = std::thread::Builder::new().name(format!("record-{topic}"));
             let handle = match port {
-                Port::Fifo(reader) => spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2)),
+                Port::Fifo(mut reader) => {
+                    let commit = options.commit_on_flush.then(|| reader.defer_commit());
+                    let position = Arc::new(Mutex::new(reader.commit_point()));
+                    if let Some(c) = commit {
+                        committers.push((c, position.clone()));
+                    }
+                    let gate = gate.clone();
+                    spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate))
+                }
                 Port::Latest(reader, seen) => {
                     spawn.spawn(move || latest_loop(&name, reader, seen, &logger2, &stop2, poll))
                 }
@@ -154,7 +196,12 @@ impl Capture {
                 }
             }
         }
-        Ok(Capture { stop, threads })
+        Ok(Capture {
+            stop,
+            threads,
+            committers,
+            gate,
+        })
     }
 
     /// The topics being captured.
@@ -162,12 +209,38 @@ impl Capture {
         self.threads.iter().map(|t| t.0.clone()).collect()
     }
 
+    /// Runs `flush` (which makes every entry logged so far durable) while no reader thread
+    /// logs, and returns the fifo readers' positions as of that moment: commit them once
+    /// `flush` succeeded. The positions are empty without [`CaptureOptions::commit_on_flush`].
+    pub fn flush_with<T>(&self, flush: impl FnOnce() -> T) -> (T, CommitPoints) {
+        let _exclusive = self.gate.write().unwrap_or_else(|p| p.into_inner());
+        let points = self.positions();
+        (flush(), points)
+    }
+
+    /// The fifo readers' positions now (with [`CaptureOptions::commit_on_flush`]; empty
+    /// otherwise): every entry up to them has been handed to the logger, and possibly some
+    /// after them (use [`Capture::flush_with`] for positions that match a flush exactly).
+    pub fn positions(&self) -> CommitPoints {
+        CommitPoints(self.committers.iter().map(|(c, p)| (c.clone(), *lock(p))).collect())
+    }
+
     /// Stops the threads after they have logged what is already in their buffers (a fifo
     /// reader drains the entries published before the stop), and returns per-topic totals.
+    /// With [`CaptureOptions::commit_on_flush`], the final positions are committed: use
+    /// [`Capture::stop_uncommitted`] to commit them once the entries are durable.
     pub fn stop(self) -> Vec<CaptureStats> {
+        let (stats, points) = self.stop_uncommitted();
+        points.commit();
+        stats
+    }
+
+    /// [`Capture::stop`], returning the final positions of the readers uncommitted.
+    pub fn stop_uncommitted(self) -> (Vec<CaptureStats>, CommitPoints) {
         // Relaxed: the flag carries no data; each thread's results come back through join.
         self.stop.store(true, Ordering::Relaxed);
-        self.threads
+        let stats = self
+            .threads
             .into_iter()
             .map(|(topic, dropped, h)| {
                 let entries = h.join().unwrap_or(0);
@@ -177,8 +250,22 @@ impl Capture {
                     dropped: dropped.load(Ordering::Relaxed),
                 }
             })
-            .collect()
+            .collect();
+        let points = CommitPoints(
+            self.committers
+                .into_iter()
+                .map(|(c, p)| {
+                    let point = *lock(&p);
+                    (c, point)
+                })
+                .collect(),
+        );
+        (stats, points)
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 fn fifo_loop(
@@ -188,6 +275,8 @@ fn fifo_loop(
     stop: &AtomicBool,
     poll: Duration,
     dropped: &AtomicU64,
+    position: &Mutex<CommitPoint>,
+    gate: &RwLock<()>,
 ) -> u64 {
     let mut n = 0u64;
     loop {
@@ -200,11 +289,13 @@ fn fifo_loop(
         };
         match got {
             Ok(Some(entry)) => {
+                let _shared = gate.read().unwrap_or_else(|p| p.into_inner());
                 if let Err(e) = logger.log(topic, entry.bytes(), unix_nanos_now()) {
                     tracing::error!(topic, error = %e, "cannot log entry; stopping this topic");
                     break;
                 }
                 n += 1;
+                *lock(position) = reader.commit_point();
             }
             Ok(None) if stopping => break,
             Ok(None) => {}
@@ -220,9 +311,11 @@ fn fifo_loop(
                 break;
             }
         }
-        dropped.store(reader.dropped(), Ordering::Relaxed);
+        // Every entry up to the position has been logged (or counted lost).
+        *lock(position) = reader.commit_point();
+        dropped.store(reader.dropped_total(), Ordering::Relaxed);
     }
-    dropped.store(reader.dropped(), Ordering::Relaxed);
+    dropped.store(reader.dropped_total(), Ordering::Relaxed);
     n
 }
 

@@ -192,3 +192,70 @@ fn split_parts_are_named_listed_and_counted_across_the_set() {
     assert!(split::parts(&first).is_empty());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_part_torn_before_its_first_record_becomes_an_empty_recording_and_the_set_stays_whole() {
+    // A recorder killed before it wrote anything (empty file) or within the magic.
+    let dir = scratch("empty");
+    let first = dir.join("recording.mcap");
+    std::fs::write(&first, recording_bytes(7)).unwrap();
+    let empty = dir.join("recording_1.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let cut = dir.join("recording_2.mcap");
+    std::fs::write(&cut, &mcap::MAGIC[..3]).unwrap();
+    std::fs::write(dir.join("recording_3.mcap"), recording_bytes(4)).unwrap();
+    let fixed = split::repair_set(&first).unwrap();
+    assert_eq!(fixed.len(), 4);
+    for p in [&empty, &cut] {
+        let r = fixed
+            .iter()
+            .find(|(q, _)| q == p)
+            .unwrap()
+            .1
+            .clone()
+            .expect("recovered");
+        assert_eq!((r.messages, r.was_complete), (0, false), "{r:?}");
+        assert!(split::is_complete(p).unwrap(), "{} is a valid MCAP now", p.display());
+    }
+    assert_eq!(split::set_counts(&first).unwrap().values().sum::<u64>(), 11);
+    // Garbage in one part is an error naming it, and the parts after it are repaired anyway.
+    std::fs::write(&empty, b"hello, not a recording").unwrap();
+    let torn = recording_bytes(6);
+    std::fs::write(dir.join("recording_3.mcap"), &torn[..torn.len() - 30]).unwrap();
+    let e = split::repair_set(&first).unwrap_err();
+    assert!(e.to_string().contains("recording_1.mcap"), "{e}");
+    assert!(split::is_complete(&dir.join("recording_3.mcap")).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_cancelled_recovery_leaves_the_part_as_it_was_and_no_temporary_file() {
+    let dir = scratch("cancel");
+    let first = dir.join("recording.mcap");
+    let whole = recording_bytes(50);
+    let torn = &whole[..whole.len() - 30];
+    std::fs::write(&first, torn).unwrap();
+    // What a recovery killed midway leaves (no process has that pid).
+    let stale = dir.join(".recording.mcap.recover-999999999");
+    std::fs::write(&stale, b"half a recovery").unwrap();
+    let temporaries = || {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with(".recording.mcap.recover-"))
+            .count()
+    };
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let e = split::recover_cancellable(&first, &first, &cancel).unwrap_err();
+    assert!(matches!(e, RecoverError::Cancelled { .. }), "{e}");
+    assert!(e.to_string().contains("recording.mcap"), "{e}");
+    assert_eq!(std::fs::read(&first).unwrap(), torn, "the part is untouched");
+    assert_eq!(temporaries(), 0, "neither its own temporary nor the dead one's is left");
+    let e = split::repair_before_cancellable(&first, 1, &cancel).unwrap_err();
+    assert!(matches!(e, RecoverError::Cancelled { .. }), "{e}");
+    // Not cancelled, the same part is repaired.
+    let fixed = split::repair_set(&first).unwrap();
+    assert!(!fixed[0].1.as_ref().expect("recovered").was_complete);
+    assert!(split::is_complete(&first).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
