@@ -297,6 +297,22 @@ impl Clock {
         }
     }
 
+    /// The host instant of global time `t` in real time (`None` in virtual time), for APIs that
+    /// take a [`std::time::Instant`].
+    pub fn instant_of(&self, t: Stamp) -> Option<std::time::Instant> {
+        let Pace::RealTime { .. } = self.pace else {
+            return None;
+        };
+        let now = std::time::Instant::now();
+        let ahead = t.since(self.now());
+        let d = std::time::Duration::from_nanos(ahead.unsigned_abs());
+        if ahead >= 0 {
+            now.checked_add(d)
+        } else {
+            now.checked_sub(d)
+        }
+    }
+
     /// Waits until global time `t` (at once if it has passed) and returns the time after the
     /// wait, which in real time is a little later than `t` (the scheduler's wake-up latency).
     pub fn wait_until(&mut self, t: Stamp) -> Stamp {
@@ -386,6 +402,16 @@ mod tests {
         let ahead = Clock::real_time(monotonic_ns() + 1_000_000_000);
         assert!(ahead.now().0 < 0);
         assert!(ahead.now().0 >= -1_000_000_000);
+        // Its time 0 is an instant about a second from now.
+        let wait = ahead
+            .instant_of(Stamp(0))
+            .unwrap()
+            .saturating_duration_since(std::time::Instant::now());
+        assert!(
+            wait > std::time::Duration::from_millis(900) && wait <= std::time::Duration::from_secs(1),
+            "{wait:?}"
+        );
+        assert_eq!(Clock::virtual_time().instant_of(Stamp(0)), None);
     }
 
     #[test]

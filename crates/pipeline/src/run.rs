@@ -288,7 +288,7 @@ inputs = [ { topic = "lsp", pattern = "fifo" }, { topic = "tracker", pattern = "
 "#;
         let p = Pipeline::parse(&file, text).unwrap();
         let o = RunOptions::new(&p, &dir).unwrap();
-        let comps = components(&p, &o, GlobalClock { epoch_ns: 0 }, &file);
+        let comps = components(&p, &o, Clock::real_time(0), &file);
         let pre = &o.prefix;
         // The surface app and the recorder read lsp; only the app reads tracker losslessly; rgb
         // is read by the recorder (the app reads it with the latest pattern).

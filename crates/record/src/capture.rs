@@ -268,6 +268,9 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+// The per-topic state the capture thread shares with the recorder (its stop flag, drop count,
+// commit point and flush gate): one call site, spelled out rather than bundled.
+#[allow(clippy::too_many_arguments)]
 fn fifo_loop(
     topic: &str,
     mut reader: FifoReader,

@@ -167,7 +167,8 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
         Some(epoch_ns) => {
             // Not before every reader is there: a start in the past would publish the entries
             // due meanwhile at once.
-            let start = syncscan_pipeline::nodes::GlobalClock { epoch_ns }.start_instant() + delay;
+            let zero = syncscan_core::Clock::real_time(epoch_ns).instant_of(syncscan_core::Stamp(0));
+            let start = zero.unwrap_or_else(Instant::now) + delay;
             replayer.run_from(&stop, start.max(Instant::now()))?
         }
         None => {

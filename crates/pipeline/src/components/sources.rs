@@ -71,13 +71,14 @@ pub(super) fn replays(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                 syncscan_core::info_topic(&s.name),
                 "--prefix".into(),
                 format!("{}.", plan.prefix),
-                // The first recorded entry plays at global time 0 (the readers attach during
-                // the run's lead) or once they are all there: one timeline for every replayed
-                // stream, whichever process starts first.
-                "--epoch-ns".into(),
-                plan.clock.epoch_ns.to_string(),
-                "--json".into(),
             ];
+            // The first recorded entry plays at global time 0 (the readers attach during the
+            // run's lead) or once they are all there: one timeline for every replayed stream,
+            // whichever process starts first. (A run's clock is real time: it has an epoch.)
+            if let Some(epoch_ns) = plan.clock.epoch_ns() {
+                a.extend(["--epoch-ns".into(), epoch_ns.to_string()]);
+            }
+            a.push("--json".into());
             a.extend(wait_readers.iter().cloned());
             out.push(ComponentSpec {
                 name: name.clone(),
