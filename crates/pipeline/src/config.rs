@@ -101,6 +101,8 @@ struct RawRecord {
     out: S<String>,
     topics: Option<S<Vec<S<String>>>>,
     format: Option<S<String>>,
+    compression: Option<S<String>>,
+    fused: Option<S<bool>>,
 }
 
 /// `[live]`.
@@ -108,6 +110,7 @@ struct RawRecord {
 #[serde(deny_unknown_fields)]
 struct RawLive {
     addr: S<String>,
+    raw: Option<S<bool>>,
 }
 
 /// `[report]`.
@@ -299,6 +302,13 @@ pub struct RecordSpec {
     pub topics: Vec<String>,
     /// What the run leaves of the recording.
     pub format: RecordFormat,
+    /// Chunk compression (`compression = "zstd"` (default) or `"none"`).
+    pub compression: syncscan_record::Compression,
+    /// Also record each surface app's fused points `<app>.points` (`foxglove.PointCloud` in
+    /// `world`; `fused = true`, default false: they roughly double the range data).
+    pub fused: bool,
+    /// Serve the raw `syncscan/<topic>` channels on the live view too (`[live] raw = true`).
+    pub live_raw: bool,
 }
 
 /// A remote channel over Zenoh.
@@ -1057,14 +1067,32 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     )
                 })?,
             };
+            let compression = match &r.compression {
+                None => syncscan_record::Compression::default(),
+                Some(c) => syncscan_record::Compression::from_name(c.get_ref()).ok_or_else(|| {
+                    cx.err(
+                        c.span(),
+                        "record.compression",
+                        format!(
+                            "unknown compression {:?} (one of {})",
+                            c.get_ref(),
+                            syncscan_record::Compression::NAMES.join(", ")
+                        ),
+                    )
+                })?,
+            };
             Some(RecordSpec {
                 out: PathBuf::from(r.out.get_ref()),
                 topics,
                 format,
+                compression,
+                fused: r.fused.as_ref().is_some_and(|f| *f.get_ref()),
+                live_raw: false,
             })
         }
         None => None,
     };
+    let mut record = record;
     let live = match &raw.live {
         Some(l) => {
             if l.addr.get_ref().parse::<std::net::SocketAddr>().is_err() {
@@ -1080,6 +1108,9 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                     "live",
                     "the live view is served by the recorder: add a [record] section",
                 ));
+            }
+            if let Some(r) = record.as_mut() {
+                r.live_raw = l.raw.as_ref().is_some_and(|v| *v.get_ref());
             }
             Some(l.addr.get_ref().clone())
         }

@@ -22,6 +22,7 @@ pub mod nodes;
 pub mod run;
 pub mod summary;
 pub mod supervisor;
+pub mod wallclock;
 
 pub use config::{ConfigError, Pipeline};
 pub use run::{RunError, RunOptions};

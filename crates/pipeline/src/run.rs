@@ -269,10 +269,26 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
         if p.apps.iter().any(|a| a.node == NodeKind::Surface) {
             topics.push(format!("{}.mesh", o.prefix));
         }
+        // The fused points of every surface app (`[record] fused = true`).
+        if rec.fused {
+            for a in p.apps.iter().filter(|a| a.node == NodeKind::Surface) {
+                topics.push(format!("{}.{}.points", o.prefix, a.name));
+            }
+        }
         let mcap = files.dir.join(&rec.out);
+        let wall = crate::wallclock::offset_of(&files.dir, clock);
         let launch = if o.in_process {
             let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));
-            let body: ThreadBody = Arc::new(move |stop| record_thread(&topics, &mcap, live.as_deref(), &stats, &stop));
+            let options = syncscan_record::RecorderOptions {
+                compression: rec.compression,
+                logger: syncscan_record::LoggerOptions {
+                    wall_clock_offset_ns: Some(wall),
+                    local_frame: None,
+                },
+                live: syncscan_record::LiveOptions { raw: rec.live_raw },
+            };
+            let body: ThreadBody =
+                Arc::new(move |stop| record_thread(&topics, &mcap, live.as_deref(), &options, &stats, &stop));
             Launch::Thread(body)
         } else {
             let mut a: Vec<String> = vec!["record".into()];
@@ -286,10 +302,17 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                 "--json".into(),
                 "--component".into(),
                 "record".into(),
+                "--wall-clock-offset-ns".into(),
+                wall.to_string(),
+                "--compression".into(),
+                rec.compression.name().into(),
             ]);
             a.extend(trust.iter().cloned());
             if let Some(l) = &p.live {
                 a.push(format!("--live={l}"));
+                if rec.live_raw {
+                    a.push("--live-raw".into());
+                }
             }
             process(a, Some(files.stats("record")))
         };
@@ -459,6 +482,7 @@ fn record_thread(
     topics: &[String],
     mcap: &Path,
     live: Option<&str>,
+    options: &syncscan_record::RecorderOptions,
     stats: &Path,
     stop: &AtomicBool,
 ) -> Result<(), String> {
@@ -466,7 +490,7 @@ fn record_thread(
     // parts so far are made complete and kept, and this one records into the next part.
     let earlier = syncscan_record::split::parts(mcap).len();
     let part = syncscan_record::split::part_path(mcap, earlier);
-    let mut rec = syncscan_record::Recorder::create(&part).map_err(|e| e.to_string())?;
+    let mut rec = syncscan_record::Recorder::create_with(&part, options).map_err(|e| e.to_string())?;
     if let Some(addr) = live {
         rec.serve_live(addr).map_err(|e| e.to_string())?;
     }
@@ -648,6 +672,10 @@ pub fn run(
     let clock = GlobalClock {
         epoch_ns: nodes::mono_ns() + o.lead.as_nanos() as i64,
     };
+    // Global time 0 on the wall clock, for the recorder and the summary.
+    if let Err(e) = crate::wallclock::write(&files.dir, crate::wallclock::measure(clock)) {
+        tracing::warn!(error = %e, "cannot keep the wall-clock offset of global time 0");
+    }
     let comps = components(p, o, clock, &pipeline_file);
     let sensor_topics: Vec<String> = p.sensors.iter().map(|s| format!("{}.{}", o.prefix, s.name)).collect();
     let ready: Arc<dyn Fn() -> Result<(), String> + Send + Sync> = Arc::new(move || {

@@ -76,6 +76,9 @@ pub struct Summary {
     /// outputs are still written).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rosbag2_error: Option<String>,
+    /// Unix-epoch nanoseconds of the run's global time 0 (see [`crate::wallclock`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_clock_offset_ns: Option<i64>,
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
@@ -249,6 +252,7 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
         interrupted: outcome.interrupted,
         prefix: outcome.status.prefix.clone(),
         streams: rows,
+        wall_clock_offset_ns: crate::wallclock::read(&files.dir),
         ..Default::default()
     };
     for c in &outcome.status.components {

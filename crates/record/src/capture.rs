@@ -75,6 +75,7 @@ impl Capture {
             Latest(LatestReader, Option<u64>),
         }
         let mut ports = Vec::new();
+        logger.hold_statics();
         for topic in topics {
             syncscan_shm::wait_for_segment(topic, options.wait_for_segment).map_err(|source| RecordError::Segment {
                 topic: topic.clone(),
@@ -132,6 +133,12 @@ impl Capture {
                 Port::Fifo(FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?),
             ));
         }
+        // Every channel advertised now (a live client sees them before the first entry), and
+        // the static transforms written once, after every description.
+        for topic in topics {
+            logger.advertise(topic)?;
+        }
+        logger.release_statics()?;
         let stop = Arc::new(AtomicBool::new(false));
         let mut threads = Vec::new();
         for (topic, port) in ports {

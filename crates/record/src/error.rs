@@ -42,6 +42,15 @@ pub enum RecordError {
     /// The WebSocket server address is not `host:port`.
     #[error("bad live view address {0:?}: expected host:port")]
     BadAddress(String),
+    /// The live view could not listen on its address.
+    #[error("cannot serve the live view on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Why a replay could not be started or went wrong.

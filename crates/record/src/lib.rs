@@ -54,23 +54,29 @@
 //! # Design
 //! The log time of a captured entry is its arrival at the recorder (wall clock), not its
 //! acquisition stamp: replay reproduces the arrival timing the consumers saw, and the stamps
-//! travel unchanged inside the wire bytes. Chunks are written uncompressed, which keeps the
-//! build free of C code (no zstd or lz4) and the recorder's CPU cost at one copy per entry.
+//! travel unchanged inside the wire bytes. Log times are made non-decreasing across channels
+//! (one lock orders the writes), so every chunk is in log-time order. Chunks are zstd-compressed
+//! by default ([`Compression`]). Message timestamps for viewers are Unix-epoch ns (the stamp
+//! plus the run's wall-clock offset, also in the MCAP metadata record `syncscan`).
 #![deny(missing_docs)]
 
 pub mod capture;
 pub mod check;
 pub mod convert;
 mod error;
+pub mod front;
 mod live;
 mod recorder;
 pub mod replay;
 pub mod split;
 
 pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats};
-pub use convert::{BufferShape, Logger, TopicStats, WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WORLD_FRAME};
+pub use convert::{
+    BufferShape, Logger, LoggerOptions, TopicStats, METADATA_NAME, OFFSET_KEY, TF_STATIC_TOPIC, TF_TOPIC,
+    WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WIRE_SCHEMA_NAME, WIRE_SCHEMA_TEXT, WORLD_FRAME,
+};
 pub use error::{RecordError, ReplayError};
-pub use live::LiveView;
-pub use recorder::{RecordSummary, Recorder, TopicSummary};
+pub use live::{LiveOptions, LiveView};
+pub use recorder::{Compression, RecordSummary, Recorder, RecorderOptions, TopicSummary};
 pub use replay::{replay, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};
 pub use split::{recover, RecoverError, Recovered};

@@ -5,12 +5,55 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use foxglove::{McapWriteOptions, McapWriter, McapWriterHandle, WebSocketServer};
+use foxglove::{McapWriteOptions, McapWriter, McapWriterHandle};
 
 use crate::capture::{Capture, CaptureOptions, CaptureStats};
-use crate::convert::{Logger, TopicStats};
-use crate::live::parse_addr;
+use crate::convert::{Logger, LoggerOptions, TopicStats, METADATA_NAME, OFFSET_KEY};
+use crate::live::{start_server, LiveOptions};
 use crate::RecordError;
+
+/// How MCAP chunks are compressed (`[record] compression`, `syncscan record --compression`).
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub enum Compression {
+    /// zstd (default): mesh deltas and clouds compress several-fold.
+    #[default]
+    Zstd,
+    /// No compression: the least CPU per entry, the largest files.
+    None,
+}
+
+impl Compression {
+    /// The names [`Compression::from_name`] accepts.
+    pub const NAMES: [&'static str; 2] = ["zstd", "none"];
+
+    /// `"zstd"` or `"none"`.
+    pub fn from_name(name: &str) -> Option<Compression> {
+        match name {
+            "zstd" => Some(Compression::Zstd),
+            "none" => Some(Compression::None),
+            _ => None,
+        }
+    }
+
+    /// The name (as in [`Compression::NAMES`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            Compression::Zstd => "zstd",
+            Compression::None => "none",
+        }
+    }
+}
+
+/// Options of a [`Recorder`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RecorderOptions {
+    /// Chunk compression.
+    pub compression: Compression,
+    /// How messages are placed in time (the wall-clock offset) and space (the local frame).
+    pub logger: LoggerOptions,
+    /// Options of the live view ([`Recorder::serve_live`]).
+    pub live: LiveOptions,
+}
 
 /// What a finished recording holds, per topic.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -47,7 +90,9 @@ pub struct Recorder {
     logger: Arc<Logger>,
     mcap: Option<McapWriterHandle<BufWriter<File>>>,
     capture: Option<Capture>,
-    live: Option<foxglove::WebSocketServerHandle>,
+    live: Option<crate::live::LiveServer>,
+    live_options: LiveOptions,
+    offset_written: bool,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -63,24 +108,59 @@ impl Recorder {
     /// Creates (or truncates) `path` and starts an MCAP recording with zstd-compressed chunks
     /// (mesh deltas and clouds compress several-fold; a reader decompresses transparently).
     pub fn create(path: impl AsRef<Path>) -> Result<Recorder, RecordError> {
+        Recorder::create_with(path, &RecorderOptions::default())
+    }
+
+    /// [`Recorder::create`] with options. With a given wall-clock offset the MCAP metadata
+    /// record `syncscan` (`wall_clock_offset_ns`, `wall_clock_source` = `run`) is written at
+    /// once; otherwise at [`Recorder::finish`], with the offset taken from the first entry
+    /// (`wall_clock_source` = `first_entry`).
+    pub fn create_with(path: impl AsRef<Path>, options: &RecorderOptions) -> Result<Recorder, RecordError> {
         let path = path.as_ref().to_owned();
         let io = |source| RecordError::Io {
             path: path.clone(),
             source,
         };
         let file = File::create(&path).map_err(io)?;
-        let logger = Arc::new(Logger::new());
-        let options = McapWriteOptions::new().compression(Some(foxglove::McapCompression::Zstd));
-        let mcap = McapWriter::with_options(options)
+        let logger = Arc::new(Logger::with_options(foxglove::Context::new(), options.logger.clone()));
+        let compression = match options.compression {
+            Compression::Zstd => Some(foxglove::McapCompression::Zstd),
+            Compression::None => None,
+        };
+        let write_options = McapWriteOptions::new().compression(compression);
+        let mcap = McapWriter::with_options(write_options)
             .context(logger.context())
             .create(BufWriter::with_capacity(1 << 20, file))?;
-        Ok(Recorder {
+        let mut r = Recorder {
             path,
             logger,
             mcap: Some(mcap),
             capture: None,
             live: None,
-        })
+            live_options: options.live.clone(),
+            offset_written: false,
+        };
+        r.write_offset()?;
+        Ok(r)
+    }
+
+    /// Writes the wall-clock metadata record once the offset is known.
+    fn write_offset(&mut self) -> Result<(), RecordError> {
+        if self.offset_written {
+            return Ok(());
+        }
+        let (Some(mcap), Some((offset, given))) = (&self.mcap, self.logger.wall_clock_offset_ns()) else {
+            return Ok(());
+        };
+        let mut m = std::collections::BTreeMap::new();
+        m.insert(OFFSET_KEY.to_owned(), offset.to_string());
+        m.insert(
+            "wall_clock_source".to_owned(),
+            if given { "run" } else { "first_entry" }.to_owned(),
+        );
+        mcap.write_metadata(METADATA_NAME, m)?;
+        self.offset_written = true;
+        Ok(())
     }
 
     /// Creates `path` and captures `topics` from their Multi-Buffers until [`Recorder::finish`].
@@ -106,12 +186,7 @@ impl Recorder {
     /// Also serves the recorded channels over the Foxglove WebSocket protocol on `addr`
     /// (`host:port`; port 0 picks a free one). Returns the bound port.
     pub fn serve_live(&mut self, addr: &str) -> Result<u16, RecordError> {
-        let (host, port) = parse_addr(addr)?;
-        let handle = WebSocketServer::new()
-            .name("syncscan")
-            .bind(host, port)
-            .context(self.logger.context())
-            .start_blocking()?;
+        let handle = start_server(&self.logger, addr, &self.live_options)?;
         let port = handle.port();
         self.live = Some(handle);
         Ok(port)
@@ -147,8 +222,9 @@ impl Recorder {
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
         let captured = self.capture.take().map(Capture::stop).unwrap_or_default();
         if let Some(live) = self.live.take() {
-            live.stop().wait_blocking();
+            live.stop();
         }
+        self.write_offset()?;
         if let Some(mcap) = self.mcap.take() {
             mcap.close()?;
         }

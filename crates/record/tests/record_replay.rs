@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use foxglove::messages::{FrameTransform, PointCloud, PoseInFrame, RawImage};
+use foxglove::messages::{FrameTransforms, PointCloud, PoseInFrame, RawImage};
 use foxglove::Decode;
 use syncscan_core::wire::{self, Message, Meta, PoseMsg};
 use syncscan_core::{
@@ -209,9 +209,9 @@ fn recording_has_foxglove_schemas_and_round_trips_through_replay() {
     assert_eq!(poses[0].0, "foxglove.PoseInFrame");
     let p = PoseInFrame::decode(poses[3].2.as_slice()).unwrap();
     assert_eq!(p.pose.unwrap().position.unwrap().x, 3.0);
-    let tf: Vec<FrameTransform> = by_topic["/tf"]
+    let tf: Vec<_> = by_topic["/tf"]
         .iter()
-        .map(|m| FrameTransform::decode(m.2.as_slice()).unwrap())
+        .flat_map(|m| FrameTransforms::decode(m.2.as_slice()).unwrap().transforms)
         .collect();
     assert_eq!(tf.len(), 10);
     assert_eq!(

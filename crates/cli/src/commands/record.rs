@@ -41,7 +41,8 @@ pub struct Args {
     /// Stop after S seconds (default: until SIGINT or SIGTERM).
     #[arg(long, value_name = "S")]
     pub seconds: Option<f64>,
-    /// Also serve the topics over the Foxglove WebSocket protocol (`foxglove.sdk.v1`), at
+    /// Also serve the topics over the Foxglove WebSocket protocol (`foxglove.sdk.v1` or the
+    /// older `foxglove.websocket.v1`), at
     /// 127.0.0.1:8765 or at `--live=HOST:PORT`.
     #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
@@ -59,6 +60,22 @@ pub struct Args {
     /// entry they delivered.
     #[arg(long, value_name = "NAME")]
     pub component: Option<String>,
+    /// Unix-epoch ns of the producers' global time 0 (set by `syncscan run`): added to every
+    /// stamp written for viewers and kept in the MCAP metadata `syncscan`/`wall_clock_offset_ns`.
+    /// Default: the first entry's arrival minus its stamp.
+    #[arg(long, value_name = "NS", allow_negative_numbers = true)]
+    pub wall_clock_offset_ns: Option<i64>,
+    /// MCAP chunk compression: `zstd` or `none`.
+    #[arg(long, value_name = "NAME", default_value = "zstd")]
+    pub compression: String,
+    /// The local frame range and image sensors are mounted on in `/tf_static` (default: the
+    /// pose sensor's name, `world` without one).
+    #[arg(long, value_name = "FRAME")]
+    pub local_frame: Option<String>,
+    /// Also serve the raw `syncscan/<topic>` wire channels on the live view (the `.info`
+    /// channels are always served).
+    #[arg(long, requires = "live")]
+    pub live_raw: bool,
 }
 
 /// One topic in [`RecordJson`].
@@ -181,7 +198,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         wait_for_segment: Duration::from_secs_f64(args.wait),
         ..Default::default()
     };
-    let mut rec = Recorder::create(&out).with_context(|| format!("create {}", out.display()))?;
+    let compression = syncscan_record::Compression::from_name(&args.compression).with_context(|| {
+        format!(
+            "--compression {:?}: one of {}",
+            args.compression,
+            syncscan_record::Compression::NAMES.join(", ")
+        )
+    })?;
+    let rec_options = syncscan_record::RecorderOptions {
+        compression,
+        logger: syncscan_record::LoggerOptions {
+            wall_clock_offset_ns: args.wall_clock_offset_ns,
+            local_frame: args.local_frame.clone(),
+        },
+        live: syncscan_record::LiveOptions { raw: args.live_raw },
+    };
+    let mut rec = Recorder::create_with(&out, &rec_options).with_context(|| format!("create {}", out.display()))?;
     let live_port = match &args.live {
         Some(addr) => Some(
             rec.serve_live(addr)
