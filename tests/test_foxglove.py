@@ -18,6 +18,7 @@ import os
 import socket
 import struct
 import subprocess
+import sys
 import time
 
 import pytest
@@ -155,8 +156,10 @@ def decoded_messages(path):
             raw.append((channel.topic, message.log_time, message.data))
         f.seek(0)
         reader = mcap_reader.make_reader(f, decoder_factories=[protobuf_decoder.DecoderFactory()])
+        topics = sorted({c.topic for c in reader.get_summary().channels.values()
+                         if c.message_encoding == "protobuf"})
         for schema, channel, message, decoded in reader.iter_decoded_messages(
-                topics=None, log_time_order=False):
+                topics=topics, log_time_order=False):
             fox.append((channel.topic, schema.name, message.log_time, decoded))
     return fox, raw
 
@@ -279,6 +282,7 @@ def test_clouds_composed_through_the_transform_tree_lie_on_the_fused_points(sess
         err = float(np.max(np.linalg.norm(got - want, axis=1))) if len(got) else 0.0
         worst = max(worst, err)
         checked[sensor] += 1
+    print(f"transform tree: {checked} clouds, largest distance {worst * 1e3:.4f} mm", file=sys.stderr)
     assert checked["lsp"] > 10 and checked["stereo"] > 2, checked
     assert worst < 1e-3, f"largest distance to the fused points: {worst * 1e3:.3f} mm"
 
@@ -310,9 +314,7 @@ def test_log_times_never_decrease_and_chunk_crcs_hold(session):
                 chunks += 1
                 assert record.compression == "zstd"
                 inner_last = 0
-                for inner in mcap_stream.StreamReader(
-                        __import__("io").BytesIO(mcap_stream.get_chunk_data_stream(record, True).read()),
-                        skip_magic=True).records:
+                for inner in mcap_stream.breakup_chunk(record, validate_crc=True):
                     if isinstance(inner, mcap_records.Message):
                         assert inner.log_time >= inner_last, "log time decreases within a chunk"
                         assert inner.log_time >= last, "log time decreases from one chunk to the next"
