@@ -335,8 +335,8 @@ pub struct Pipeline {
     pub file: PathBuf,
     /// Its name.
     pub name: String,
-    /// Fixed topic prefix (default: `<name>-<pid>`, unique per run); needed when another
-    /// machine reads this pipeline's streams over a remote channel.
+    /// Topic prefix (default: the name; one run per prefix on a machine, see
+    /// [`crate::instance`]); a remote channel of another run names its streams with it.
     pub prefix: Option<String>,
     /// Run length, s.
     pub seconds: f64,

@@ -18,6 +18,7 @@
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
 
 pub mod config;
+pub mod instance;
 pub mod nodes;
 pub mod run;
 pub mod summary;

@@ -34,19 +34,23 @@ pub struct RunOptions {
 }
 
 impl RunOptions {
-    /// Options for a run of `pipeline` into `out_dir` with its topic prefix (default a fresh
-    /// `<name>-<pid>`) and this executable.
+    /// Options for a run of `pipeline` into `out_dir` with its topic prefix (default the
+    /// pipeline's name, the same in every run; see [`crate::instance`]) and this executable.
     pub fn new(pipeline: &Pipeline, out_dir: &Path) -> std::io::Result<RunOptions> {
         Ok(RunOptions {
             out_dir: out_dir.to_owned(),
             in_process: false,
             exe: std::env::current_exe()?,
-            prefix: pipeline
-                .prefix
-                .clone()
-                .unwrap_or_else(|| format!("{}-{}", pipeline.name, std::process::id())),
+            prefix: pipeline.prefix.clone().unwrap_or_else(|| pipeline.name.clone()),
             lead: Duration::from_millis(1500),
         })
+    }
+
+    /// Gives the run an instance name: topics `<prefix>-<instance>.<stream>`, so that it can
+    /// run beside another run of the same pipeline.
+    pub fn with_instance(mut self, instance: &str) -> Result<RunOptions, crate::instance::InstanceError> {
+        self.prefix = crate::instance::prefix(&self.prefix, Some(instance))?;
+        Ok(self)
     }
 }
 
@@ -72,6 +76,9 @@ pub enum RunError {
     /// `trust_uids` holds more uids than a reader takes.
     #[error("buffers.trust_uids: {0}")]
     Trust(#[from] syncscan_shm::TooManyTrustedUids),
+    /// Another run uses the topic prefix.
+    #[error(transparent)]
+    Instance(#[from] crate::instance::InstanceError),
 }
 
 /// Restarts of the bridge and of the recorder allowed within a minute (see
@@ -612,6 +619,8 @@ pub fn run(
     stop: &AtomicBool,
     mut tick: impl FnMut(f64, &Status),
 ) -> Result<(Summary, RunOutcome), RunError> {
+    // One run per prefix on this machine, held until the run returns.
+    let _claim = crate::instance::claim(&p.name, &o.prefix)?;
     let files = RunFiles { dir: o.out_dir.clone() };
     for d in [files.dir.clone(), files.dir.join("stats"), files.dir.join("logs")] {
         std::fs::create_dir_all(&d).map_err(|source| RunError::Io {

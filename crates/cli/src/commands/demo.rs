@@ -27,11 +27,16 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Instance name: topics `<pipeline>-NAME.<stream>` instead of `<pipeline>.<stream>`, so
+    /// that this run can run beside another run of the same pipeline on this machine (which is
+    /// otherwise refused).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
 }
 
 /// Runs `syncscan demo`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     let mut p = Pipeline::parse(Path::new("<built-in examples/modeller.toml>"), MODELLER_TOML)?;
     crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
-    crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
+    crate::commands::run::execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())
 }

@@ -38,6 +38,11 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Instance name: topics `<pipeline>-NAME.<stream>` instead of `<pipeline>.<stream>`, so
+    /// that this run can run beside another run of the same pipeline on this machine (which is
+    /// otherwise refused).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
 }
 
 /// Applies the command-line overrides to a validated pipeline.
@@ -59,8 +64,17 @@ pub fn apply_overrides(p: &mut Pipeline, seconds: Option<f64>, live: Option<Stri
 }
 
 /// Runs a validated pipeline with a progress bar and prints the summary.
-pub fn execute(p: &Pipeline, out: &std::path::Path, in_process: bool, json: bool) -> anyhow::Result<()> {
+pub fn execute(
+    p: &Pipeline,
+    out: &std::path::Path,
+    in_process: bool,
+    json: bool,
+    instance: Option<&str>,
+) -> anyhow::Result<()> {
     let mut opts = RunOptions::new(p, out).context("find the syncscan executable")?;
+    if let Some(i) = instance {
+        opts = opts.with_instance(i)?;
+    }
     opts.in_process = in_process;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -147,5 +161,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    execute(&p, &a.out, a.in_process, a.json)
+    execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())
 }
