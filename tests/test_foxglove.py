@@ -15,6 +15,8 @@ free port) gives a recording and a live server. Checked with other people's read
 import asyncio
 import json
 import os
+import pathlib
+import signal
 import socket
 import struct
 import subprocess
@@ -352,3 +354,63 @@ def test_a_late_live_client_gets_every_channel_and_the_latched_messages(session)
     for t in sorted(infos) + ["/tf_static"]:
         assert t in got, f"{t}: nothing delivered to the client that joined after 5 s"
         assert got[t][0] == recorded[t][-1], t
+
+
+TINY = """
+[pipeline]
+name = "{name}"
+seconds = {seconds}
+
+[[sensors]]
+name = "tracker"
+driver = "sim_tracker"
+
+[record]
+out = "recording.mcap"
+"""
+
+
+def channel_topics(path):
+    with open(path, "rb") as f:
+        return sorted(c.topic for c in mcap_reader.make_reader(f).get_summary().channels.values())
+
+
+def test_two_runs_have_the_same_names_and_a_concurrent_one_needs_an_instance(syncscan_bin, tmp_path):
+    name = f"test-names-{os.getpid()}"
+    short, long = tmp_path / "short.toml", tmp_path / "long.toml"
+    short.write_text(TINY.format(name=name, seconds=1.0))
+    long.write_text(TINY.format(name=name, seconds=30.0))
+    topics = []
+    for k in range(2):
+        proc = subprocess.run([str(syncscan_bin), "run", str(short), "--out", str(tmp_path / f"r{k}"), "--json"],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout)["prefix"] == name
+        topics.append(channel_topics(tmp_path / f"r{k}" / "recording.mcap"))
+    assert topics[0] == topics[1]
+    assert f"syncscan/{name}.tracker" in topics[0] and f"/{name}.tracker" in topics[0], topics[0]
+    # While one runs, a second run of the same pipeline is refused; with an instance name it runs.
+    first = subprocess.Popen([str(syncscan_bin), "run", str(long), "--out", str(tmp_path / "held")],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not os.path.exists(f"/dev/shm/syncscan.{name}.tracker"):
+            assert first.poll() is None and time.monotonic() < deadline, "watchdog: the first run never started"
+            time.sleep(0.05)
+        again = subprocess.run([str(syncscan_bin), "run", str(short), "--out", str(tmp_path / "again")],
+                               capture_output=True, text=True, timeout=120)
+        assert again.returncode != 0
+        assert f'pipeline "{name}" is already running' in again.stderr and "--instance" in again.stderr, again.stderr
+        assert "panicked" not in again.stderr
+        other = subprocess.run([str(syncscan_bin), "run", str(short), "--out", str(tmp_path / "other"),
+                                "--instance", "b", "--json"], capture_output=True, text=True, timeout=120)
+        assert other.returncode == 0, other.stderr
+        assert json.loads(other.stdout)["prefix"] == f"{name}-b"
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            first.kill()
+            first.wait()
+    assert not list(pathlib.Path("/dev/shm").glob(f"syncscan.{name}*"))
