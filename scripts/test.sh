@@ -42,6 +42,13 @@ if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
 export PATH="$ROOT/.venv/bin:$PATH"   # maturin's build backend calls the maturin binary
 .venv/bin/pip install -q --disable-pip-version-check -r tests/requirements.txt
 
+step "npm: the Foxglove WebSocket client the live-view test uses (tests/js)"
+if command -v npm >/dev/null 2>&1; then
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+else
+  echo "npm not found: tests/test_foxglove.py skips the @foxglove/ws-protocol client" >&2
+fi
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 

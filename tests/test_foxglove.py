@@ -10,7 +10,11 @@ free port) gives a recording and a live server. Checked with other people's read
   the offset is in the MCAP metadata and in `summary.json`;
 - MCAP order: log times never decrease (so never within a chunk), chunk CRCs hold;
 - a live client that connects 5 s after the start gets every channel advertised, and the
-  latched `/tf_static` and `.info` messages when it subscribes.
+  latched `/tf_static` and `.info` messages when it subscribes; the same with the npm
+  `@foxglove/ws-protocol` client (`tests/js`, legacy subprotocol `foxglove.websocket.v1`),
+  whose messages decode with the schemas it was advertised;
+- `syncscan replay mcap --live` shows the recording's original times, or with `--shift-time`
+  the same times moved to the replay's start.
 """
 import asyncio
 import json
@@ -22,6 +26,8 @@ import struct
 import subprocess
 import sys
 import time
+import base64
+import shutil
 
 import pytest
 
@@ -33,6 +39,8 @@ protobuf_decoder = pytest.importorskip("mcap_protobuf.decoder")
 websockets = pytest.importorskip("websockets")
 
 SECONDS = 9.0
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+JS_DIR = ROOT / "tests" / "js"
 
 PIPELINE = """
 [pipeline]
@@ -121,9 +129,37 @@ async def live_client(port, subprotocol, listen_s):
     return channels, got
 
 
+def skip(reason):
+    """Skips the test, logging the reason where `scripts/test.sh` lists the skips."""
+    log = os.environ.get("SYNCSCAN_SKIP_LOG")
+    if log:
+        test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
+        with open(log, "a", encoding="utf-8") as f:
+            f.write(f"pytest {test}: {reason}\n")
+    pytest.skip(reason)
+
+
+def node_client_missing():
+    """Why the npm client cannot run (None when it can)."""
+    if shutil.which("node") is None:
+        return "node is not installed"
+    if not (JS_DIR / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
+        return "tests/js has no node_modules (run `npm ci --prefix tests/js`)"
+    return None
+
+
+def start_node_client(port, seconds):
+    """Starts tests/js/live_client.mjs (the npm @foxglove/ws-protocol client), or None."""
+    if node_client_missing():
+        return None
+    return subprocess.Popen(["node", str(JS_DIR / "live_client.mjs"), f"ws://127.0.0.1:{port}", str(seconds)],
+                            cwd=JS_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 @pytest.fixture(scope="module")
 def session(syncscan_bin, tmp_path_factory):
-    """Runs the pipeline; a live client connects 5 s after the start. Returns a dict."""
+    """Runs the pipeline; two live clients (Python websockets with `foxglove.sdk.v1`, the npm
+    client with `foxglove.websocket.v1`) connect 5 s after the start. Returns a dict."""
     root = tmp_path_factory.mktemp("foxglove")
     port = free_port()
     pipeline = root / "fox.toml"
@@ -132,17 +168,26 @@ def session(syncscan_bin, tmp_path_factory):
     wall_before = time.time_ns()
     proc = subprocess.Popen([str(syncscan_bin), "run", str(pipeline), "--out", str(out), "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    node = None
     try:
         time.sleep(5.0)
         assert proc.poll() is None, proc.stderr.read()
+        node = start_node_client(port, 2.5)
         live = asyncio.run(live_client(port, "foxglove.sdk.v1", 2.0))
+        node_out = node.communicate(timeout=120) if node is not None else None
         stdout, stderr = proc.communicate(timeout=240)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        for p in (proc, node):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
     assert proc.returncode == 0, stderr
-    return {"summary": json.loads(stdout), "mcap": out / "recording.mcap", "live": live,
+    if node_out is not None:
+        assert node.returncode == 0, f"npm client failed: {node_out[1]}\n{node_out[0][:2000]}"
+        node_doc = json.loads(node_out[0])
+    else:
+        node_doc = node_client_missing()
+    return {"summary": json.loads(stdout), "mcap": out / "recording.mcap", "live": live, "node": node_doc,
             "wall_before": wall_before, "wall_after": time.time_ns()}
 
 
@@ -414,3 +459,114 @@ def test_two_runs_have_the_same_names_and_a_concurrent_one_needs_an_instance(syn
             first.kill()
             first.wait()
     assert not list(pathlib.Path("/dev/shm").glob(f"syncscan.{name}*"))
+
+
+def protobuf_decoder_for(schema_name, schema_b64):
+    """A decoder for a channel the live view advertised (protobuf, FileDescriptorSet base64)."""
+    schema = mcap_records.Schema(id=1, name=schema_name, encoding="protobuf", data=base64.b64decode(schema_b64))
+    return protobuf_decoder.DecoderFactory().decoder_for("protobuf", schema)
+
+
+def test_the_npm_ws_protocol_client_gets_every_channel_and_decodes_them(session):
+    doc = session["node"]
+    if isinstance(doc, str):
+        skip(doc)
+    assert doc["errors"] == [], doc["errors"]
+    assert doc["subprotocol"] == "foxglove.websocket.v1"
+    assert doc["serverInfo"]["name"] == "syncscan"
+    fox, raw = decoded_messages(session["mcap"])
+    prefix = session["summary"]["prefix"]
+    advertised = {c["topic"]: c for c in doc["channels"]}
+    # Every Foxglove channel of the recording was advertised and subscribed to.
+    assert {t for t, _, _, _ in fox} <= set(advertised), {t for t, _, _, _ in fox} - set(advertised)
+    # The latched messages reached a client that joined 5 s after the start.
+    infos = {f"syncscan/{prefix}.{s}.info" for s in ("lsp", "stereo", "rgb", "tracker")}
+    with open(session["mcap"], "rb") as f:
+        recorded = {}
+        for _, channel, message in mcap_reader.make_reader(f).iter_messages(topics=sorted(infos) + ["/tf_static"]):
+            recorded.setdefault(channel.topic, []).append(message.data)
+    for t in sorted(infos) + ["/tf_static"]:
+        assert t in doc["topics"], f"{t}: nothing delivered to the npm client"
+        assert base64.b64decode(doc["topics"][t]["messages"][0]) == recorded[t][-1], t
+    # The streams flowed, and each decodes with the schema it was advertised with.
+    lo, hi = session["wall_before"], session["wall_after"] + 60_000_000_000
+    decoded_topics = 0
+    for topic, ch in advertised.items():
+        if ch["encoding"] != "protobuf" or topic not in doc["topics"]:
+            continue
+        got = doc["topics"][topic]
+        msg = protobuf_decoder_for(ch["schemaName"], ch["schema"])(base64.b64decode(got["messages"][0]))
+        assert type(msg).DESCRIPTOR.full_name == ch["schemaName"]
+        if ch["schemaName"] in ("foxglove.PointCloud", "foxglove.RawImage"):
+            assert lo - 60_000_000_000 <= stamp_ns(msg.timestamp) <= hi, (topic, msg.timestamp)
+        assert lo <= int(got["firstLogTime"]) <= hi
+        decoded_topics += 1
+    for t in (f"/{prefix}.lsp", f"/{prefix}.stereo", f"/{prefix}.rgb", "/tf"):
+        assert doc["topics"].get(t, {}).get("count", 0) > 0, f"{t}: no messages in 2.5 s"
+    assert decoded_topics >= 6, decoded_topics
+
+
+def replay_live(syncscan_bin, mcap, shift, tag):
+    """Replays `mcap` with a live view; a websockets client listens. Returns (json doc,
+    {topic: [decoded protobuf message]}, wall ns before the replay)."""
+    port = free_port()
+    args = [str(syncscan_bin), "replay", "mcap", str(mcap), "--rate", "4", "--start-delay", "1.5",
+            "--linger", "1", "--prefix", f"test-rp{tag}-{os.getpid()}-", f"--live=127.0.0.1:{port}", "--json"]
+    if shift:
+        args.append("--shift-time")
+    wall = time.time_ns()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "watchdog: the replay's live view never listened"
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        channels, got = asyncio.run(live_client(port, "foxglove.sdk.v1", 4.5))
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    with open(mcap, "rb") as f:
+        summary = mcap_reader.make_reader(f).get_summary()
+    schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()
+               if c.message_encoding == "protobuf"}
+    decoded = {}
+    for topic, payloads in got.items():
+        if topic in schemas:
+            dec = protobuf_decoder.DecoderFactory().decoder_for("protobuf", schemas[topic])
+            decoded[topic] = [dec(p) for p in payloads]
+    return json.loads(stdout), decoded, wall
+
+
+def test_a_replay_keeps_the_original_times_unless_asked_to_shift_them(syncscan_bin, session):
+    fox, _ = decoded_messages(session["mcap"])
+    prefix = session["summary"]["prefix"]
+    cloud_topic = f"/{prefix}.lsp"
+    recorded = {stamp_ns(d.timestamp) for t, _, _, d in fox if t == cloud_topic}
+    recorded_tf = {stamp_ns(tf.timestamp) for t, _, _, d in fox if t == "/tf" for tf in d.transforms}
+    offset = session["summary"]["wall_clock_offset_ns"]
+
+    doc, got, _ = replay_live(syncscan_bin, session["mcap"], False, "k")
+    assert (doc["wall_clock_offset_ns"], doc["wall_clock_source"], doc["time_shift_ns"]) == (offset, "metadata", 0)
+    stamps = [stamp_ns(m.timestamp) for m in got.get(cloud_topic, [])]
+    assert len(stamps) > 5, got.keys()
+    assert set(stamps) <= recorded, "a replayed cloud's stamp is not one of the recording's"
+    tf = [stamp_ns(t.timestamp) for m in got["/tf"] for t in m.transforms]
+    assert tf and set(tf) <= recorded_tf
+
+    doc, got, wall = replay_live(syncscan_bin, session["mcap"], True, "s")
+    shift = doc["time_shift_ns"]
+    # The recording is older than this replay: its first arrival moves to the replay's start.
+    assert shift >= wall - session["wall_after"] > 0, (shift, wall, session["wall_after"])
+    stamps = [stamp_ns(m.timestamp) for m in got.get(cloud_topic, [])]
+    assert len(stamps) > 5
+    assert {s - shift for s in stamps} <= recorded, "shifted stamps are not the recording's plus one shift"
+    now = time.time_ns()
+    assert all(wall - 5_000_000_000 <= s <= now + 60_000_000_000 for s in stamps)

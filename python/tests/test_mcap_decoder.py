@@ -6,7 +6,6 @@ import io
 import os
 import pathlib
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -91,8 +90,12 @@ def test_a_whole_recording_decodes_with_the_factory_and_protobuf(tmp_path):
     protobuf = pytest.importorskip("mcap_protobuf.decoder")
     exe = syncscan_bin()
     if exe is None:
-        print("skipped: no syncscan binary (set SYNCSCAN_BIN or cargo build -p syncscan-cli)", file=sys.stderr)
-        return
+        reason = "no syncscan binary (set SYNCSCAN_BIN or cargo build -p syncscan-cli)"
+        log = os.environ.get("SYNCSCAN_SKIP_LOG")
+        if log:
+            with open(log, "a", encoding="utf-8") as f:
+                f.write(f"pytest {__name__}::test_a_whole_recording_decodes_with_the_factory_and_protobuf: {reason}\n")
+        pytest.skip(reason)
     out = tmp_path / "run"
     toml = tmp_path / "p.toml"
     toml.write_text((ROOT / "examples" / "modeller.toml").read_text().replace(

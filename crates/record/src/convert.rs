@@ -182,6 +182,11 @@ impl Logger {
         Logger::with_options(Context::new(), LoggerOptions::default())
     }
 
+    /// A logger on a fresh, private Foxglove context with `options`.
+    pub fn configured(options: LoggerOptions) -> Logger {
+        Logger::with_options(Context::new(), options)
+    }
+
     /// A logger on the given context.
     pub fn with_context(ctx: Arc<Context>) -> Logger {
         Logger::with_options(ctx, LoggerOptions::default())

@@ -8,6 +8,13 @@
 //! of at least the largest recorded entry). Readers can attach between `open` and
 //! [`Replayer::run`]. The file is read into memory whole (recordings of a demo are small; a
 //! streaming reader over the chunk index would lift that limit).
+//!
+//! **Time.** The entries are published unchanged: their stamps stay on the recorded run's
+//! global clock. [`Replayer::wall_clock_offset_ns`] is the recording's tie of that clock to the
+//! wall clock (the MCAP metadata `syncscan`/`wall_clock_offset_ns`), so a viewer of the replay
+//! (`syncscan replay mcap --live`, or `syncscan record --wall-clock-offset-ns` on the replayed
+//! buffers) shows the original times; [`Replayer::time_shift_ns`] is what a viewer adds to
+//! show them as if the recording were made now (`--shift-time`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,7 +24,7 @@ use std::time::{Duration, Instant};
 use syncscan_core::{wire, Stamp};
 use syncscan_shm::{Writer, WriterOptions};
 
-use crate::convert::{WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
+use crate::convert::{METADATA_NAME, OFFSET_KEY, WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
 use crate::ReplayError;
 
 /// Options of a replay.
@@ -86,6 +93,40 @@ pub struct Replayer {
     first_ns: u64,
     last_ns: u64,
     rate: f64,
+    /// The recording's wall-clock offset and where it came from.
+    offset: Option<(i64, OffsetSource)>,
+    /// The first message of every replayed sensor description (`*.info`): topic, bytes, log time.
+    infos: Vec<(String, Vec<u8>, u64)>,
+}
+
+/// Where [`Replayer::wall_clock_offset_ns`] came from.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum OffsetSource {
+    /// The recording's MCAP metadata `syncscan`/`wall_clock_offset_ns`.
+    Metadata,
+    /// No metadata (a recording older than the field): the smallest log time minus stamp over
+    /// its data entries (the earliest arrival at the recorder), as `rosbag export` does.
+    Entries,
+}
+
+impl OffsetSource {
+    /// `"metadata"` or `"entries"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            OffsetSource::Metadata => "metadata",
+            OffsetSource::Entries => "entries",
+        }
+    }
+}
+
+/// What one part contributes to the plan of a replay.
+#[derive(Default)]
+struct Scan {
+    first_ns: Option<u64>,
+    last_ns: u64,
+    metadata_offset: Option<i64>,
+    entries_offset: Option<i64>,
+    infos: BTreeMap<String, (Vec<u8>, u64)>,
 }
 
 impl std::fmt::Debug for Replayer {
@@ -128,10 +169,16 @@ impl Replayer {
             })?);
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
-        let (mut first_ns, mut last_ns) = (u64::MAX, 0u64);
+        let mut seen = Scan::default();
         for (part, path) in data.iter().zip(files) {
-            Self::scan(part, path, options, &mut plans, &mut first_ns, &mut last_ns)?;
+            Self::scan(part, path, options, &mut plans, &mut seen)?;
         }
+        let (first_ns, last_ns) = (seen.first_ns.unwrap_or(u64::MAX), seen.last_ns);
+        let offset = match (seen.metadata_offset, seen.entries_offset) {
+            (Some(o), _) => Some((o, OffsetSource::Metadata)),
+            (None, Some(o)) => Some((o, OffsetSource::Entries)),
+            (None, None) => None,
+        };
         if plans.is_empty() {
             return Err(ReplayError::NothingToReplay {
                 path,
@@ -158,6 +205,8 @@ impl Replayer {
             first_ns,
             last_ns,
             rate: options.rate,
+            offset,
+            infos: seen.infos.into_iter().map(|(t, (b, l))| (t, b, l)).collect(),
         })
     }
 
@@ -167,8 +216,7 @@ impl Replayer {
         path: PathBuf,
         options: &ReplayOptions,
         plans: &mut BTreeMap<String, Plan>,
-        first_ns: &mut u64,
-        last_ns: &mut u64,
+        seen: &mut Scan,
     ) -> Result<(), ReplayError> {
         let mcap_err = |source| ReplayError::Mcap {
             path: path.clone(),
@@ -202,6 +250,17 @@ impl Replayer {
                 return Err(ReplayError::Corrupt { path, detail });
             }
         }
+        // The first part's metadata ties its global clock to the wall clock (a restarted
+        // recorder's later parts carry the same offset).
+        if seen.metadata_offset.is_none() {
+            for rec in mcap::read::LinearReader::new(data).map_err(mcap_err)? {
+                if let mcap::records::Record::Metadata(md) = rec.map_err(mcap_err)? {
+                    if md.name == METADATA_NAME {
+                        seen.metadata_offset = md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse().ok());
+                    }
+                }
+            }
+        }
         for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
             let m = m.map_err(mcap_err)?;
             let Some(topic) = wire_topic(&m.channel) else {
@@ -209,6 +268,14 @@ impl Replayer {
             };
             if !options.only.is_empty() && !options.only.contains(&topic) {
                 continue;
+            }
+            if let Ok(h) = wire::decode_header(&m.data) {
+                if syncscan_core::info_parent(&topic).is_some() {
+                    seen.infos.entry(topic.clone()).or_insert_with(|| (m.data.to_vec(), m.log_time));
+                } else {
+                    let o = (m.log_time as i64).saturating_sub(h.meta.stamp.nanos());
+                    seen.entries_offset = Some(seen.entries_offset.map_or(o, |x: i64| x.min(o)));
+                }
             }
             let plan = plans.entry(topic.clone()).or_insert_with(|| {
                 let md = &m.channel.metadata;
@@ -226,8 +293,8 @@ impl Replayer {
             plan.entries += 1;
             plan.bytes += m.data.len() as u64;
             plan.capacity = plan.capacity.max(m.data.len());
-            *first_ns = (*first_ns).min(m.log_time);
-            *last_ns = (*last_ns).max(m.log_time);
+            seen.first_ns = Some(seen.first_ns.map_or(m.log_time, |f| f.min(m.log_time)));
+            seen.last_ns = seen.last_ns.max(m.log_time);
         }
         Ok(())
     }
@@ -244,15 +311,57 @@ impl Replayer {
             .collect()
     }
 
+    /// The recorded topics that are replayed (their names in the recording, before
+    /// [`ReplayOptions::topic_prefix`]), sorted.
+    pub fn source_topics(&self) -> Vec<String> {
+        self.plans.keys().cloned().collect()
+    }
+
     /// The time between the first and the last recorded entry.
     pub fn recorded_span(&self) -> Duration {
         Duration::from_nanos(self.last_ns.saturating_sub(self.first_ns))
+    }
+
+    /// The recording's wall-clock offset (Unix-epoch ns of its global time 0) and its source;
+    /// `None` for a recording without metadata or stamped entries.
+    pub fn wall_clock_offset_ns(&self) -> Option<(i64, OffsetSource)> {
+        self.offset
+    }
+
+    /// The log time of the first replayed entry (Unix-epoch ns of its arrival at the recorder).
+    pub fn first_log_time_ns(&self) -> Option<u64> {
+        (self.first_ns != u64::MAX).then_some(self.first_ns)
+    }
+
+    /// The shift that moves the recording's times to a replay starting at `start_unix_ns`: the
+    /// first entry's recorded arrival becomes `start_unix_ns`. A viewer that adds it to the
+    /// wall-clock offset and to every log time shows the replay as if it were recorded now.
+    pub fn time_shift_ns(&self, start_unix_ns: u64) -> i64 {
+        self.first_log_time_ns()
+            .map_or(0, |f| (start_unix_ns as i64).saturating_sub(f as i64))
+    }
+
+    /// The first recorded message of every replayed sensor description (`<topic>.info`):
+    /// `(topic, wire bytes, log time)`, sorted by topic. A viewer logs them before
+    /// [`Replayer::run`] so that it knows every stream's kind and mounting from the start.
+    pub fn sensor_infos(&self) -> &[(String, Vec<u8>, u64)] {
+        &self.infos
     }
 
     /// Publishes every entry at its recorded offset from the first one, divided by the rate,
     /// until the end or until `stop` is set. The writers close when the replayer is dropped
     /// (readers then see `WriterClosed` after the last entry).
     pub fn run(&mut self, stop: &AtomicBool) -> Result<ReplaySummary, ReplayError> {
+        self.run_with(stop, |_, _, _| {})
+    }
+
+    /// [`Replayer::run`], calling `on_entry(topic, wire bytes, recorded log time)` after each
+    /// entry is published (a live view of the replay logs it there).
+    pub fn run_with(
+        &mut self,
+        stop: &AtomicBool,
+        mut on_entry: impl FnMut(&str, &[u8], u64),
+    ) -> Result<ReplaySummary, ReplayError> {
         let start = Instant::now();
         let mut done: BTreeMap<String, ReplayedTopic> = BTreeMap::new();
         let mut stopped = false;
@@ -301,6 +410,7 @@ impl Replayer {
                     topic: topic.clone(),
                     source,
                 })?;
+            on_entry(&topic, &m.data, m.log_time);
             let t = done.entry(topic).or_insert_with_key(|k| ReplayedTopic {
                 topic: self.plans[k].target.clone(),
                 ..Default::default()

@@ -31,7 +31,8 @@ trajectory), :class:`Fuser` (range frames + poses from messages, entries or read
 
 The command-line tool: :func:`run_cli`, :class:`Process`, :class:`Pipeline` (``syncscan run``)
 and :func:`demo` (``syncscan demo``) in :mod:`syncscan.cli`; ROS bags: :func:`export` (a recording
-as a ROS 2 bag) and :func:`rosbag_play` (a bag into Multi-Buffers) in :mod:`syncscan.rosbag`.
+as a ROS 2 bag) and :func:`rosbag_play` (a bag into Multi-Buffers) in :mod:`syncscan.rosbag`;
+MCAP recordings: ``syncscan.mcap.DecoderFactory`` (the raw channels, for the ``mcap`` package).
 
 Every blocking wait releases the GIL. Errors derive from :class:`SyncscanError`, one class per
 Rust error enum.

@@ -1,7 +1,11 @@
-//! `syncscan replay mcap FILE [--rate X]`: publish a recording made by `syncscan record` back
-//! into Multi-Buffers, entry for entry, with the recorded inter-arrival timing divided by the
-//! rate (see `syncscan_record::Replayer`). The `--json` document ([`ReplayMcapJson`]) is a
-//! contract: fields may be added, not renamed.
+//! `syncscan replay mcap FILE [--rate X] [--live[=HOST:PORT]] [--shift-time]`: publish a
+//! recording made by `syncscan record` back into Multi-Buffers, entry for entry, with the
+//! recorded inter-arrival timing divided by the rate (see `syncscan_record::Replayer`). The
+//! `--json` document ([`ReplayMcapJson`]) is a contract: fields may be added, not renamed.
+//!
+//! Times: the entries keep their stamps, and a viewer of the replay (`--live`) shows the
+//! recording's original times (its `wall_clock_offset_ns`, log times as recorded) unless
+//! `--shift-time` moves them so that the first entry is at the replay's start.
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -10,7 +14,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use serde::Serialize;
-use syncscan_record::{ReplayOptions, Replayer};
+use syncscan_record::{LiveOptions, LiveView, Logger, LoggerOptions, ReplayOptions, Replayer};
 
 /// Arguments of `syncscan replay mcap`.
 #[derive(Debug, clap::Args)]
@@ -33,6 +37,16 @@ pub struct McapArgs {
     /// Seconds to keep the Multi-Buffers open after the last entry (readers drain them).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub linger: f64,
+    /// Also serve the replay over the Foxglove WebSocket protocol (the channels of a
+    /// recording: clouds, images, `/tf`, latched `/tf_static` and descriptions), at
+    /// 127.0.0.1:8765 or at `--live=HOST:PORT`.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// Show the replay as if it were recorded now: the times a viewer sees (message stamps, log
+    /// times) are shifted so that the first entry is at the replay's start. Default: the
+    /// recording's original times. The Multi-Buffer entries keep their stamps either way.
+    #[arg(long)]
+    pub shift_time: bool,
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
@@ -64,6 +78,15 @@ pub struct ReplayMcapJson {
     pub stopped: bool,
     /// Per topic.
     pub topics: Vec<TopicJson>,
+    /// The recording's wall-clock offset (Unix-epoch ns of its global time 0), if known.
+    pub wall_clock_offset_ns: Option<i64>,
+    /// Where it came from: `metadata` (the MCAP metadata `syncscan`) or `entries` (the
+    /// earliest arrival minus stamp, for recordings without the metadata).
+    pub wall_clock_source: Option<&'static str>,
+    /// Nanoseconds added to the times a viewer sees (0 unless `--shift-time`).
+    pub time_shift_ns: i64,
+    /// The live view's port, if served.
+    pub live_port: Option<u16>,
 }
 
 fn secs(s: f64, what: &str) -> anyhow::Result<Duration> {
@@ -88,14 +111,57 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let mut replayer = Replayer::open(&args.file, &options)?;
+    let offset = replayer.wall_clock_offset_ns();
+    // The shift is fixed at the first entry's due time: the start plus the delay.
+    let shift = if args.shift_time {
+        replayer.time_shift_ns(syncscan_record::unix_nanos_now() + delay.as_nanos() as u64)
+    } else {
+        0
+    };
+    let live = match &args.live {
+        Some(addr) => Some(serve_live(&replayer, addr, offset.map(|(o, _)| o), shift)?),
+        None => None,
+    };
     if !args.json {
         for t in replayer.topics() {
             eprintln!("replaying {} ({} entries)", t.topic, t.entries);
         }
+        match offset {
+            Some((o, src)) => eprintln!(
+                "times: {} (the recording's wall_clock_offset_ns {o}, from its {})",
+                if args.shift_time {
+                    format!("shifted by {:.3} s to now", shift as f64 * 1e-9)
+                } else {
+                    "original".to_string()
+                },
+                src.name()
+            ),
+            None => eprintln!("times: the recording has no wall-clock offset; stamps shown as recorded"),
+        }
+        if let Some(v) = &live {
+            eprintln!("live view: ws://127.0.0.1:{} (Foxglove: open connection, Foxglove WebSocket)", v.port());
+        }
     }
     std::thread::sleep(delay);
-    let summary = replayer.run(&stop)?;
+    let summary = match &live {
+        Some(v) => {
+            let mut failed = None;
+            let s = replayer.run_with(&stop, |topic, bytes, log_time| {
+                let t = (log_time as i64).saturating_add(shift).max(0) as u64;
+                if let Err(e) = v.log(topic, bytes, t) {
+                    failed.get_or_insert(e);
+                }
+            })?;
+            if let Some(e) = failed {
+                return Err(anyhow::Error::new(e).context("live view"));
+            }
+            s
+        }
+        None => replayer.run(&stop)?,
+    };
     std::thread::sleep(linger);
+    let live_port = live.as_ref().map(|v| v.port());
+    drop(live);
     drop(replayer);
     let doc = ReplayMcapJson {
         file: args.file.clone(),
@@ -112,6 +178,10 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
                 bytes: t.bytes,
             })
             .collect(),
+        wall_clock_offset_ns: offset.map(|(o, _)| o),
+        wall_clock_source: offset.map(|(_, s)| s.name()),
+        time_shift_ns: shift,
+        live_port,
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
@@ -125,4 +195,26 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A live view of the replay: a logger whose viewer times are the recording's (plus `shift`),
+/// with every sensor description logged and every channel advertised before the first entry.
+fn serve_live(replayer: &Replayer, addr: &str, offset: Option<i64>, shift: i64) -> anyhow::Result<LiveView> {
+    let logger = Arc::new(Logger::configured(LoggerOptions {
+        // Without a known offset the stamps are shown as recorded (global clock from 0).
+        wall_clock_offset_ns: Some(offset.unwrap_or(0).saturating_add(shift)),
+        local_frame: None,
+    }));
+    let view = LiveView::bind_with(addr, logger.clone(), &LiveOptions::default())
+        .with_context(|| format!("serve the live view on {addr}"))?;
+    logger.hold_statics();
+    for (topic, bytes, log_time) in replayer.sensor_infos() {
+        let t = (*log_time as i64).saturating_add(shift).max(0) as u64;
+        logger.log(topic, bytes, t)?;
+    }
+    for t in replayer.source_topics() {
+        logger.advertise(&t)?;
+    }
+    logger.release_statics()?;
+    Ok(view)
 }
