@@ -340,3 +340,99 @@ fn corrupt_or_foreign_files_are_clear_errors() {
         Err(ReplayError::NothingToReplay { .. })
     ));
 }
+
+#[test]
+fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
+    let r = record_sample("w");
+    let options = ReplayOptions {
+        topic_prefix: format!("wc{}.", std::process::id()),
+        ..Default::default()
+    };
+    let mut rp = Replayer::open(&r.path, &options).unwrap();
+    // No offset was given to the recorder: it took the first entry's arrival minus its stamp
+    // and kept it in the metadata, which the replay reads back.
+    let meta_offset = {
+        let data = std::fs::read(&r.path).unwrap();
+        let mut found = None;
+        for rec in mcap::read::LinearReader::new(&data).unwrap() {
+            if let mcap::records::Record::Metadata(m) = rec.unwrap() {
+                if m.name == syncscan_record::METADATA_NAME {
+                    found = m.metadata.get(syncscan_record::OFFSET_KEY).map(|v| v.parse::<i64>().unwrap());
+                }
+            }
+        }
+        found.expect("the recording has the syncscan metadata")
+    };
+    assert_eq!(
+        rp.wall_clock_offset_ns(),
+        Some((meta_offset, syncscan_record::OffsetSource::Metadata))
+    );
+    let first = rp.first_log_time_ns().unwrap();
+    // The first stamp is 1 s of the global clock: the offset is its arrival minus 1 s.
+    assert!(first as i64 - meta_offset >= 1_000_000_000, "{first} {meta_offset}");
+    assert_eq!(rp.time_shift_ns(first + 5_000_000_000), 5_000_000_000);
+    assert_eq!(rp.time_shift_ns(first), 0);
+    // The descriptions are there before the run, for a viewer to advertise every channel.
+    let infos: Vec<&str> = rp.sensor_infos().iter().map(|(t, _, _)| t.as_str()).collect();
+    assert_eq!(infos, vec![format!("{}.info", r.range_topic).as_str()]);
+    // The entries go out unchanged (original stamps), and the hook sees each with its
+    // recorded log time, in order.
+    let mut seen: Vec<(String, Vec<u8>, u64)> = Vec::new();
+    let s = rp
+        .run_with(&AtomicBool::new(false), |t, b, l| seen.push((t.to_owned(), b.to_vec(), l)))
+        .unwrap();
+    assert!(!s.stopped);
+    assert!(seen.windows(2).all(|w| w[0].2 <= w[1].2));
+    assert_eq!(seen.first().map(|e| e.2), Some(first));
+    for (topic, originals) in &r.originals {
+        let got: Vec<&Vec<u8>> = seen.iter().filter(|e| &e.0 == topic).map(|e| &e.1).collect();
+        assert_eq!(got, originals.iter().collect::<Vec<_>>(), "{topic}");
+    }
+}
+
+#[test]
+fn a_recording_without_the_metadata_gets_its_offset_from_the_entries() {
+    let path = tmp("no-metadata.mcap");
+    let stamps = [(5_000_000_000i64, 1_700_000_006_000_000_000u64), (6_000_000_000, 1_700_000_006_900_000_000)];
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+        let ch = w
+            .add_channel(0, "syncscan/old.tracker", syncscan_record::WIRE_ENCODING, &Default::default())
+            .unwrap();
+        for (i, (stamp, log_time)) in stamps.iter().enumerate() {
+            let pm = PoseMsg {
+                quality: 1.0,
+                world_t_local: Pose::identity(),
+            };
+            let meta = Meta {
+                sensor_id: 3,
+                sequence: i as u64,
+                stamp: Stamp(*stamp),
+                sync: SyncKind::SSynced,
+            };
+            let buf = wire::encode_to_buf(&Message::Pose(pm), &meta).unwrap();
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: i as u32,
+                    log_time: *log_time,
+                    publish_time: *log_time,
+                },
+                buf.as_slice(),
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let options = ReplayOptions {
+        topic_prefix: format!("nm{}.", std::process::id()),
+        ..Default::default()
+    };
+    let rp = Replayer::open(&path, &options).unwrap();
+    // The smallest arrival minus stamp: 1_700_000_000.9 s (the second entry came sooner).
+    assert_eq!(
+        rp.wall_clock_offset_ns(),
+        Some((1_700_000_000_900_000_000, syncscan_record::OffsetSource::Entries))
+    );
+    assert_eq!(rp.source_topics(), vec!["old.tracker".to_string()]);
+}
