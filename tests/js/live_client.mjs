@@ -9,8 +9,10 @@
 // every advertised channel (with its schema) and, per topic, the message count, the first and
 // last log times and the first message (base64; the first 3 messages of the latched channels).
 // Exits 1 on a protocol or connection error (the client's "error" event, a parse failure).
-import { FoxgloveClient } from "@foxglove/ws-protocol";
+import wsProtocol from "@foxglove/ws-protocol"; // a CommonJS package: named exports via the default
 import WebSocket from "ws";
+
+const { FoxgloveClient } = wsProtocol;
 
 const [url, secondsArg] = process.argv.slice(2);
 if (!url) {
@@ -60,6 +62,6 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   }
 });
 client.on("close", () => {
-  process.stdout.write(JSON.stringify(out) + "\n");
-  process.exit(out.errors.length ? 1 : 0);
+  // Exit once the whole document is written (a pipe is written asynchronously).
+  process.stdout.write(JSON.stringify(out) + "\n", () => process.exit(out.errors.length ? 1 : 0));
 });
