@@ -368,8 +368,6 @@ fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
         Some((meta_offset, syncscan_record::OffsetSource::Metadata))
     );
     let first = rp.first_log_time_ns().unwrap();
-    // The first stamp is 1 s of the global clock: the offset is its arrival minus 1 s.
-    assert!(first as i64 - meta_offset >= 1_000_000_000, "{first} {meta_offset}");
     assert_eq!(rp.time_shift_ns(first + 5_000_000_000), 5_000_000_000);
     assert_eq!(rp.time_shift_ns(first), 0);
     // The descriptions are there before the run, for a viewer to advertise every channel.
@@ -384,6 +382,11 @@ fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
     assert!(!s.stopped);
     assert!(seen.windows(2).all(|w| w[0].2 <= w[1].2));
     assert_eq!(seen.first().map(|e| e.2), Some(first));
+    // The first data stamp is 1 s of the global clock: the offset is its arrival minus 1 s
+    // (its written log time is that arrival or, made non-decreasing, a little later).
+    let first_data = seen.iter().find(|e| !e.0.ends_with(".info")).unwrap().2 as i64;
+    assert!(first_data - 1_000_000_000 >= meta_offset, "{first_data} {meta_offset}");
+    assert!(meta_offset > first as i64 - 61_000_000_000, "{first} {meta_offset}");
     for (topic, originals) in &r.originals {
         let got: Vec<&Vec<u8>> = seen.iter().filter(|e| &e.0 == topic).map(|e| &e.1).collect();
         assert_eq!(got, originals.iter().collect::<Vec<_>>(), "{topic}");
