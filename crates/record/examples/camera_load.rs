@@ -5,7 +5,9 @@
 //! `cargo run --release -p syncscan-record --example camera_load -- [SECONDS] [zstd|none]`
 //!
 //! The pixels are a moving gradient with noise (a real camera's content compresses less than
-//! zeros and more than random bytes). This is a measurement, not a test: nothing is asserted.
+//! zeros and more than random bytes), eight frames made up front and cycled, so that the
+//! publisher keeps 30 Hz even in a debug build. This is a measurement, not a test: nothing is
+//! asserted. The elapsed time printed shows whether the publisher kept the rate.
 
 use std::borrow::Cow;
 use std::time::{Duration, Instant};
@@ -69,6 +71,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
             .collect()
     };
+    // Eight distinct frames made up front, so that publishing is one copy per frame and the
+    // publisher (in a debug build too) keeps 30 Hz: what is measured is the recorder.
+    let frames: Vec<Vec<u8>> = (0..8u32)
+        .map(|i| {
+            let shift = (i as usize * 977) % noise.len();
+            (0..noise.len())
+                .map(|k| {
+                    let x = (k / 3) as u32 % w;
+                    ((x + i * 3) as u8).wrapping_add(noise[(k + shift) % noise.len()])
+                })
+                .collect()
+        })
+        .collect();
     let start = Instant::now();
     let period = Duration::from_secs_f64(1.0 / 30.0);
     let n = (seconds * 30.0) as u64;
@@ -84,12 +99,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..meta0
         };
         let mut loan = cam.loan()?;
+        let frame = &frames[i as usize % frames.len()];
         let len = wire::encode_image_with(&meta, w, h, w * 3, PixelFormat::Rgb8, loan.buf_mut(), |px| {
-            let shift = (i as usize * 977) % noise.len();
-            for (k, p) in px.iter_mut().enumerate() {
-                let x = (k / 3) as u32 % w;
-                *p = ((x + i as u32 * 3) as u8).wrapping_add(noise[(k + shift) % noise.len()]);
-            }
+            px.copy_from_slice(frame)
         })?;
         loan.publish(len, meta.stamp)?;
         if flushed.elapsed() >= Duration::from_millis(250) {

@@ -271,7 +271,9 @@ impl Replayer {
             }
             if let Ok(h) = wire::decode_header(&m.data) {
                 if syncscan_core::info_parent(&topic).is_some() {
-                    seen.infos.entry(topic.clone()).or_insert_with(|| (m.data.to_vec(), m.log_time));
+                    seen.infos
+                        .entry(topic.clone())
+                        .or_insert_with(|| (m.data.to_vec(), m.log_time));
                 } else {
                     let o = (m.log_time as i64).saturating_sub(h.meta.stamp.nanos());
                     seen.entries_offset = Some(seen.entries_offset.map_or(o, |x: i64| x.min(o)));

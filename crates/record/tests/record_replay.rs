@@ -357,7 +357,10 @@ fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
         for rec in mcap::read::LinearReader::new(&data).unwrap() {
             if let mcap::records::Record::Metadata(m) = rec.unwrap() {
                 if m.name == syncscan_record::METADATA_NAME {
-                    found = m.metadata.get(syncscan_record::OFFSET_KEY).map(|v| v.parse::<i64>().unwrap());
+                    found = m
+                        .metadata
+                        .get(syncscan_record::OFFSET_KEY)
+                        .map(|v| v.parse::<i64>().unwrap());
                 }
             }
         }
@@ -377,7 +380,9 @@ fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
     // recorded log time, in order.
     let mut seen: Vec<(String, Vec<u8>, u64)> = Vec::new();
     let s = rp
-        .run_with(&AtomicBool::new(false), |t, b, l| seen.push((t.to_owned(), b.to_vec(), l)))
+        .run_with(&AtomicBool::new(false), |t, b, l| {
+            seen.push((t.to_owned(), b.to_vec(), l))
+        })
         .unwrap();
     assert!(!s.stopped);
     assert!(seen.windows(2).all(|w| w[0].2 <= w[1].2));
@@ -396,11 +401,19 @@ fn a_replay_knows_the_recordings_wall_clock_and_shifts_only_when_asked() {
 #[test]
 fn a_recording_without_the_metadata_gets_its_offset_from_the_entries() {
     let path = tmp("no-metadata.mcap");
-    let stamps = [(5_000_000_000i64, 1_700_000_006_000_000_000u64), (6_000_000_000, 1_700_000_006_900_000_000)];
+    let stamps = [
+        (5_000_000_000i64, 1_700_000_006_000_000_000u64),
+        (6_000_000_000, 1_700_000_006_900_000_000),
+    ];
     {
         let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
         let ch = w
-            .add_channel(0, "syncscan/old.tracker", syncscan_record::WIRE_ENCODING, &Default::default())
+            .add_channel(
+                0,
+                "syncscan/old.tracker",
+                syncscan_record::WIRE_ENCODING,
+                &Default::default(),
+            )
             .unwrap();
         for (i, (stamp, log_time)) in stamps.iter().enumerate() {
             let pm = PoseMsg {

@@ -139,7 +139,10 @@ pub fn run(args: McapArgs) -> anyhow::Result<()> {
             None => eprintln!("times: the recording has no wall-clock offset; stamps shown as recorded"),
         }
         if let Some(v) = &live {
-            eprintln!("live view: ws://127.0.0.1:{} (Foxglove: open connection, Foxglove WebSocket)", v.port());
+            eprintln!(
+                "live view: ws://127.0.0.1:{} (Foxglove: open connection, Foxglove WebSocket)",
+                v.port()
+            );
         }
     }
     std::thread::sleep(delay);
