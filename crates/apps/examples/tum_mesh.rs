@@ -13,7 +13,7 @@
 //! cargo run --release -p syncscan-apps --example tum_mesh -- --dir DATASET_DIR [--voxel 0.01] [--out tum.ply]
 //! ```
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use syncscan_apps::surface::{ply, Reconstructor, ReconstructorConfig};
