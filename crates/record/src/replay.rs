@@ -92,6 +92,8 @@ pub struct Replayer {
     writers: BTreeMap<String, Writer>,
     first_ns: u64,
     last_ns: u64,
+    /// Log time of the recording's first wire entry of any topic: the replay's time origin.
+    origin_ns: u64,
     rate: f64,
     /// The recording's wall-clock offset and where it came from.
     offset: Option<(i64, OffsetSource)>,
@@ -119,11 +121,9 @@ impl OffsetSource {
     }
 }
 
-/// What one part contributes to the plan of a replay.
+/// What the parts of a recording tell about time and descriptions (besides the plans).
 #[derive(Default)]
 struct Scan {
-    first_ns: Option<u64>,
-    last_ns: u64,
     metadata_offset: Option<i64>,
     entries_offset: Option<i64>,
     infos: BTreeMap<String, (Vec<u8>, u64)>,
@@ -169,11 +169,18 @@ impl Replayer {
             })?);
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
+        let (mut first_ns, mut last_ns, mut origin_ns) = (u64::MAX, 0u64, u64::MAX);
         let mut seen = Scan::default();
         for (part, path) in data.iter().zip(files) {
-            Self::scan(part, path, options, &mut plans, &mut seen)?;
+            Self::scan(
+                part,
+                path,
+                options,
+                &mut plans,
+                (&mut first_ns, &mut last_ns, &mut origin_ns),
+                &mut seen,
+            )?;
         }
-        let (first_ns, last_ns) = (seen.first_ns.unwrap_or(u64::MAX), seen.last_ns);
         let offset = match (seen.metadata_offset, seen.entries_offset) {
             (Some(o), _) => Some((o, OffsetSource::Metadata)),
             (None, Some(o)) => Some((o, OffsetSource::Entries)),
@@ -204,6 +211,7 @@ impl Replayer {
             writers,
             first_ns,
             last_ns,
+            origin_ns,
             rate: options.rate,
             offset,
             infos: seen.infos.into_iter().map(|(t, (b, l))| (t, b, l)).collect(),
@@ -216,6 +224,7 @@ impl Replayer {
         path: PathBuf,
         options: &ReplayOptions,
         plans: &mut BTreeMap<String, Plan>,
+        (first_ns, last_ns, origin_ns): (&mut u64, &mut u64, &mut u64),
         seen: &mut Scan,
     ) -> Result<(), ReplayError> {
         let mcap_err = |source| ReplayError::Mcap {
@@ -266,18 +275,18 @@ impl Replayer {
             let Some(topic) = wire_topic(&m.channel) else {
                 continue;
             };
-            if !options.only.is_empty() && !options.only.contains(&topic) {
-                continue;
-            }
+            *origin_ns = (*origin_ns).min(m.log_time);
             if let Ok(h) = wire::decode_header(&m.data) {
-                if syncscan_core::info_parent(&topic).is_some() {
-                    seen.infos
-                        .entry(topic.clone())
-                        .or_insert_with(|| (m.data.to_vec(), m.log_time));
-                } else {
+                if syncscan_core::info_parent(&topic).is_none() {
                     let o = (m.log_time as i64).saturating_sub(h.meta.stamp.nanos());
                     seen.entries_offset = Some(seen.entries_offset.map_or(o, |x: i64| x.min(o)));
                 }
+            }
+            if !options.only.is_empty() && !options.only.contains(&topic) {
+                continue;
+            }
+            if syncscan_core::info_parent(&topic).is_some() && wire::decode_header(&m.data).is_ok() {
+                seen.infos.entry(topic.clone()).or_insert_with(|| (m.data.to_vec(), m.log_time));
             }
             let plan = plans.entry(topic.clone()).or_insert_with(|| {
                 let md = &m.channel.metadata;
@@ -295,8 +304,8 @@ impl Replayer {
             plan.entries += 1;
             plan.bytes += m.data.len() as u64;
             plan.capacity = plan.capacity.max(m.data.len());
-            seen.first_ns = Some(seen.first_ns.map_or(m.log_time, |f| f.min(m.log_time)));
-            seen.last_ns = seen.last_ns.max(m.log_time);
+            *first_ns = (*first_ns).min(m.log_time);
+            *last_ns = (*last_ns).max(m.log_time);
         }
         Ok(())
     }
@@ -319,11 +328,6 @@ impl Replayer {
         self.plans.keys().cloned().collect()
     }
 
-    /// The time between the first and the last recorded entry.
-    pub fn recorded_span(&self) -> Duration {
-        Duration::from_nanos(self.last_ns.saturating_sub(self.first_ns))
-    }
-
     /// The recording's wall-clock offset (Unix-epoch ns of its global time 0) and its source;
     /// `None` for a recording without metadata or stamped entries.
     pub fn wall_clock_offset_ns(&self) -> Option<(i64, OffsetSource)> {
@@ -335,12 +339,15 @@ impl Replayer {
         (self.first_ns != u64::MAX).then_some(self.first_ns)
     }
 
-    /// The shift that moves the recording's times to a replay starting at `start_unix_ns`: the
-    /// first entry's recorded arrival becomes `start_unix_ns`. A viewer that adds it to the
-    /// wall-clock offset and to every log time shows the replay as if it were recorded now.
+    /// The shift that moves the recording's times to a replay whose time origin (the
+    /// recording's first entry of any topic, see [`Replayer::run_from`]) plays at
+    /// `start_unix_ns`. A viewer that adds it to the wall-clock offset and to every log time
+    /// shows the replay as if it were recorded now.
     pub fn time_shift_ns(&self, start_unix_ns: u64) -> i64 {
-        self.first_log_time_ns()
-            .map_or(0, |f| (start_unix_ns as i64).saturating_sub(f as i64))
+        if self.origin_ns == u64::MAX {
+            return 0;
+        }
+        (start_unix_ns as i64).saturating_sub(self.origin_ns as i64)
     }
 
     /// The first recorded message of every replayed sensor description (`<topic>.info`):
@@ -350,21 +357,44 @@ impl Replayer {
         &self.infos
     }
 
-    /// Publishes every entry at its recorded offset from the first one, divided by the rate,
-    /// until the end or until `stop` is set. The writers close when the replayer is dropped
-    /// (readers then see `WriterClosed` after the last entry).
+    /// The time between the first and the last recorded entry.
+    pub fn recorded_span(&self) -> Duration {
+        Duration::from_nanos(self.last_ns.saturating_sub(self.first_ns))
+    }
+
+    /// Publishes every entry at its recorded offset from the recording's first entry (of any
+    /// topic, also when only some are replayed), divided by the rate, until the end or until
+    /// `stop` is set. The writers close when the replayer is dropped (readers then see
+    /// `WriterClosed` after the last entry).
     pub fn run(&mut self, stop: &AtomicBool) -> Result<ReplaySummary, ReplayError> {
-        self.run_with(stop, |_, _, _| {})
+        self.run_from(stop, Instant::now())
     }
 
     /// [`Replayer::run`], calling `on_entry(topic, wire bytes, recorded log time)` after each
-    /// entry is published (a live view of the replay logs it there).
+    /// entry is published.
     pub fn run_with(
         &mut self,
         stop: &AtomicBool,
+        on_entry: impl FnMut(&str, &[u8], u64),
+    ) -> Result<ReplaySummary, ReplayError> {
+        self.run_from_with(stop, Instant::now(), on_entry)
+    }
+
+    /// [`Replayer::run`] with the recording's first entry due at `start` (past entries are
+    /// published at once): replayers of the same recording in separate processes, given the
+    /// same instant, play one timeline, as the streams were recorded.
+    pub fn run_from(&mut self, stop: &AtomicBool, start: Instant) -> Result<ReplaySummary, ReplayError> {
+        self.run_from_with(stop, start, |_, _, _| {})
+    }
+
+    /// [`Replayer::run_from`], calling `on_entry(topic, wire bytes, recorded log time)` after
+    /// each entry is published (a live view of the replay logs it there).
+    pub fn run_from_with(
+        &mut self,
+        stop: &AtomicBool,
+        start: Instant,
         mut on_entry: impl FnMut(&str, &[u8], u64),
     ) -> Result<ReplaySummary, ReplayError> {
-        let start = Instant::now();
         let mut done: BTreeMap<String, ReplayedTopic> = BTreeMap::new();
         let mut stopped = false;
         let mcap_err = |source| ReplayError::Mcap {
@@ -387,7 +417,7 @@ impl Replayer {
                 continue;
             };
             if self.rate.is_finite() {
-                let offset = m.log_time.saturating_sub(self.first_ns) as f64 / self.rate;
+                let offset = m.log_time.saturating_sub(self.origin_ns) as f64 / self.rate;
                 let due = start + Duration::from_secs_f64(offset * 1e-9);
                 loop {
                     // Relaxed: the flag carries no data.
