@@ -286,7 +286,9 @@ impl Replayer {
                 continue;
             }
             if syncscan_core::info_parent(&topic).is_some() && wire::decode_header(&m.data).is_ok() {
-                seen.infos.entry(topic.clone()).or_insert_with(|| (m.data.to_vec(), m.log_time));
+                seen.infos
+                    .entry(topic.clone())
+                    .or_insert_with(|| (m.data.to_vec(), m.log_time));
             }
             let plan = plans.entry(topic.clone()).or_insert_with(|| {
                 let md = &m.channel.metadata;
