@@ -6,6 +6,7 @@ import hashlib
 import importlib.util
 import os
 import pathlib
+import shutil
 import stat
 import subprocess
 import sys
@@ -96,3 +97,29 @@ def test_the_installed_package_bundles_a_working_binary():
     assert script.exists(), "the console script is installed next to the interpreter"
     done = subprocess.run([str(script), "--help"], env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and "run" in done.stdout, done.stderr
+
+
+def test_backend_builds_the_release_cli_with_cargo(monkeypatch, tmp_path):
+    """Without SYNCSCAN_WHEEL_BIN the backend asks cargo for the workspace's target directory
+    and builds `syncscan-cli` in release mode (cargo's build step is stood in for here)."""
+    backend = load_backend()
+    cargo = shutil.which("cargo")
+    if cargo is None:
+        pytest.skip("cargo is not on PATH")
+    log = tmp_path / "cargo-args"
+    wrapper = tmp_path / "cargo"
+    wrapper.write_text(
+        "#!/bin/sh\n"
+        'if [ "$1" = build ]; then\n'
+        f'  echo "$*" > {log}\n'
+        '  mkdir -p "$CARGO_TARGET_DIR/release" && printf "#!/bin/sh\\n" > "$CARGO_TARGET_DIR/release/syncscan"\n'
+        '  chmod 755 "$CARGO_TARGET_DIR/release/syncscan"\n'
+        "else\n"
+        f'  exec {cargo} "$@"\n'
+        "fi\n")
+    wrapper.chmod(0o755)
+    monkeypatch.delenv("SYNCSCAN_WHEEL_BIN", raising=False)
+    monkeypatch.setenv("CARGO", str(wrapper))
+    monkeypatch.setenv("CARGO_TARGET_DIR", str(tmp_path / "target"))
+    assert backend._binary() == str(tmp_path / "target" / "release" / "syncscan")
+    assert log.read_text().split() == ["build", "--release", "-p", "syncscan-cli", "--bin", "syncscan"]
