@@ -27,6 +27,8 @@ def main() -> None:
         print(lsp)
         print(tracker)
         fuser = syncscan.Fuser.from_info(lsp, tracker.id)
+        for stream in ("lsp", "tracker"):  # the info can come before the stream's segment is ready
+            syncscan.wait_for_segment(f"{prefix}.{stream}", timeout=60)
         readers = [syncscan.FifoReader(f"{prefix}.lsp"), syncscan.FifoReader(f"{prefix}.tracker")]
         points = []
         end = time.monotonic() + a.seconds

@@ -47,10 +47,21 @@ fn finish<'py>(py: Python<'py>, msg: &Message<'_>, meta: &Meta) -> PyResult<Boun
     Ok(PyBytes::new(py, buf.as_slice()))
 }
 
-/// Encodes `ranges`, an `(nu, nv)` float32 range image (metres, NaN = no return), as a wire
-/// message. Every encoder takes the header fields `sensor_id`, `sequence`, `stamp_ns` (ns of the
-/// global clock) and `sync` (`"h_synced"`, `"s_synced"`, `"unsynced"`), and returns `bytes`;
-/// `TypeError` for a wrong dtype, `ValueError` for a wrong shape or sync kind.
+/// Encodes a range image as a wire message.
+///
+/// Args:
+///     ranges: `(nu, nv)` float32, metres (NaN = no return).
+///     sensor_id: the header's sensor id.
+///     sequence: the header's sequence number.
+///     stamp_ns: the header's stamp, ns of the global clock.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///
+/// Returns:
+///     bytes: the whole message.
+///
+/// Raises:
+///     TypeError: a dtype other than float32.
+///     ValueError: not 2-D, or an unknown sync kind.
 #[pyfunction]
 #[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_range_image<'py>(
@@ -78,9 +89,22 @@ pub fn encode_range_image<'py>(
     finish(py, &Message::RangeImage(view), &meta)
 }
 
-/// Encodes `matrix`, a 4x4 float64 homogeneous `world_T_local` pose, with its `quality` in
-/// [0, 1]; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
-/// `encode_range_image`. `ValueError` for a matrix that is not 4x4 or not rigid.
+/// Encodes a pose (`world_T_local`) as a wire message.
+///
+/// Args:
+///     matrix: 4x4 float64 homogeneous rigid transform.
+///     quality: in [0, 1].
+///     sensor_id: the header's sensor id.
+///     sequence: the header's sequence number.
+///     stamp_ns: the header's stamp, ns of the global clock.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///
+/// Returns:
+///     bytes: the whole message.
+///
+/// Raises:
+///     TypeError: a dtype other than float64.
+///     ValueError: not 4x4, not rigid, or an unknown sync kind.
 #[pyfunction]
 #[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_pose<'py>(
@@ -114,8 +138,22 @@ pub fn encode_pose<'py>(
     )
 }
 
-/// Encodes `data` (any bytes-like object) as an opaque-bytes wire message; header fields
-/// `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
+/// Encodes opaque bytes as a wire message.
+///
+/// Args:
+///     data: any bytes-like object.
+///     sensor_id: the header's sensor id.
+///     sequence: the header's sequence number.
+///     stamp_ns: the header's stamp, ns of the global clock.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///
+/// Returns:
+///     bytes: the whole message.
+///
+/// Raises:
+///     TypeError: not a bytes-like object.
+///     EncodeError: too long for a message.
+///     ValueError: an unknown sync kind.
 #[pyfunction]
 #[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_bytes<'py>(
@@ -200,8 +238,22 @@ pub fn encode_image<'py>(
     finish(py, &Message::Image(view), &meta(sensor_id, sequence, stamp_ns, sync)?)
 }
 
-/// Encodes a batch of world `points` (`(n, 3)` float32) with the sensor `origin` (3 floats);
-/// header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
+/// Encodes a batch of world points with the sensor origin (each point's line of sight).
+///
+/// Args:
+///     points: `(n, 3)` float32 world points.
+///     origin: the sensor origin in the world, 3 floats.
+///     sensor_id: the header's sensor id.
+///     sequence: the header's sequence number.
+///     stamp_ns: the header's stamp, ns of the global clock.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///
+/// Returns:
+///     bytes: the whole message.
+///
+/// Raises:
+///     TypeError: a dtype other than float32.
+///     ValueError: not `(n, 3)`, or an unknown sync kind.
 #[pyfunction]
 #[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"), text_signature = "(points, origin=(0.0, 0.0, 0.0), sensor_id=0, sequence=0, stamp_ns=0, sync='h_synced')")]
 pub fn encode_points<'py>(
@@ -232,8 +284,21 @@ pub fn encode_points<'py>(
     )
 }
 
-/// Encodes a sync bridge pulse: its `index` and `global_time_ns`, its instant on the global
-/// clock; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
+/// Encodes a sync bridge pulse.
+///
+/// Args:
+///     index: the pulse's index.
+///     global_time_ns: its instant on the global clock, ns.
+///     sensor_id: the header's sensor id.
+///     sequence: the header's sequence number.
+///     stamp_ns: the header's stamp, ns of the global clock.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///
+/// Returns:
+///     bytes: the whole message.
+///
+/// Raises:
+///     ValueError: an unknown sync kind.
 #[pyfunction]
 #[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_sync_pulse<'py>(

@@ -116,6 +116,9 @@ def test_process_stop_and_streams_from_python():
         assert lsp.kind == "range" and lsp.name == "lsp" and lsp.nu == 1 and lsp.model.kind == "light_plane"
         assert tracker.kind == "pose" and tracker.model is None
         fuser = syncscan.Fuser.from_info(lsp, tracker.id, max_delay_ns=500_000_000)
+        # The info can be there before its stream's segment is initialized.
+        syncscan.wait_for_segment(f"{prefix}.lsp", 60.0)
+        syncscan.wait_for_segment(f"{prefix}.tracker", 60.0)
         ranges = syncscan.FifoReader(f"{prefix}.lsp")
         poses = syncscan.FifoReader(f"{prefix}.tracker")
         fused = []

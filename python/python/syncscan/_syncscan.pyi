@@ -937,8 +937,22 @@ def decode_message(data: Any) -> dict[str, Any]:
     zero-copy path on an entry. Raises `DecodeError` for a bad message."""
 
 def encode_bytes(data: Any, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
-    """Encodes `data` (any bytes-like object) as an opaque-bytes wire message; header fields
-    `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`."""
+    """Encodes opaque bytes as a wire message.
+
+    Args:
+        data: any bytes-like object.
+        sensor_id: the header's sensor id.
+        sequence: the header's sequence number.
+        stamp_ns: the header's stamp, ns of the global clock.
+        sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+
+    Returns:
+        bytes: the whole message.
+
+    Raises:
+        TypeError: not a bytes-like object.
+        EncodeError: too long for a message.
+        ValueError: an unknown sync kind."""
 
 def encode_image(pixels: npt.NDArray[Any], format: PixelFormat = 'rgb8', sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
     """Encodes a camera image: `pixels` is `(h, w, 3)` uint8 for `rgb8`/`bgr8`, `(h, w)` (or
@@ -947,23 +961,74 @@ def encode_image(pixels: npt.NDArray[Any], format: PixelFormat = 'rgb8', sensor_
     `encode_range_image`. `TypeError` for another dtype, `ValueError` for another shape or format."""
 
 def encode_points(points: npt.NDArray[np.float32], origin: tuple[float, float, float] = (0.0, 0.0, 0.0), sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
-    """Encodes a batch of world `points` (`(n, 3)` float32) with the sensor `origin` (3 floats);
-    header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`."""
+    """Encodes a batch of world points with the sensor origin (each point's line of sight).
+
+    Args:
+        points: `(n, 3)` float32 world points.
+        origin: the sensor origin in the world, 3 floats.
+        sensor_id: the header's sensor id.
+        sequence: the header's sequence number.
+        stamp_ns: the header's stamp, ns of the global clock.
+        sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+
+    Returns:
+        bytes: the whole message.
+
+    Raises:
+        TypeError: a dtype other than float32.
+        ValueError: not `(n, 3)`, or an unknown sync kind."""
 
 def encode_pose(matrix: npt.NDArray[np.float64], quality: float = 1.0, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
-    """Encodes `matrix`, a 4x4 float64 homogeneous `world_T_local` pose, with its `quality` in
-    [0, 1]; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
-    `encode_range_image`. `ValueError` for a matrix that is not 4x4 or not rigid."""
+    """Encodes a pose (`world_T_local`) as a wire message.
+
+    Args:
+        matrix: 4x4 float64 homogeneous rigid transform.
+        quality: in [0, 1].
+        sensor_id: the header's sensor id.
+        sequence: the header's sequence number.
+        stamp_ns: the header's stamp, ns of the global clock.
+        sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+
+    Returns:
+        bytes: the whole message.
+
+    Raises:
+        TypeError: a dtype other than float64.
+        ValueError: not 4x4, not rigid, or an unknown sync kind."""
 
 def encode_range_image(ranges: npt.NDArray[np.float32], sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
-    """Encodes `ranges`, an `(nu, nv)` float32 range image (metres, NaN = no return), as a wire
-    message. Every encoder takes the header fields `sensor_id`, `sequence`, `stamp_ns` (ns of the
-    global clock) and `sync` (`"h_synced"`, `"s_synced"`, `"unsynced"`), and returns `bytes`;
-    `TypeError` for a wrong dtype, `ValueError` for a wrong shape or sync kind."""
+    """Encodes a range image as a wire message.
+
+    Args:
+        ranges: `(nu, nv)` float32, metres (NaN = no return).
+        sensor_id: the header's sensor id.
+        sequence: the header's sequence number.
+        stamp_ns: the header's stamp, ns of the global clock.
+        sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+
+    Returns:
+        bytes: the whole message.
+
+    Raises:
+        TypeError: a dtype other than float32.
+        ValueError: not 2-D, or an unknown sync kind."""
 
 def encode_sync_pulse(index: int, global_time_ns: int, sensor_id: int = 0, sequence: int = 0, stamp_ns: int = 0, sync: _Sync = 'h_synced') -> bytes:
-    """Encodes a sync bridge pulse: its `index` and `global_time_ns`, its instant on the global
-    clock; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`."""
+    """Encodes a sync bridge pulse.
+
+    Args:
+        index: the pulse's index.
+        global_time_ns: its instant on the global clock, ns.
+        sensor_id: the header's sensor id.
+        sequence: the header's sequence number.
+        stamp_ns: the header's stamp, ns of the global clock.
+        sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+
+    Returns:
+        bytes: the whole message.
+
+    Raises:
+        ValueError: an unknown sync kind."""
 
 def replay_tum(dir: Union[str, PathLike[str]], every: int = 1, max_frames: Optional[int] = None, intrinsics: Union[str, Sequence[float], None] = None, voxel: float = 0.01, max_gap_ms: float = 100.0, cubic: bool = False, out: Union[str, PathLike[str], None] = None, cloud: bool = False) -> dict[str, Any]:
     """Fuses a TUM RGB-D sequence folder like `syncscan replay tum DIR --json` and returns the same
