@@ -11,7 +11,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use crate::components::SOURCE_RESTARTS;
+pub use crate::components::{lossless_readers, SOURCE_RESTARTS};
 use crate::config::{NodeKind, Pattern, Pipeline};
 pub use crate::files::{export_rosbag2, model_path, RunFiles, ROSBAG2_DIR};
 use crate::nodes::{self, GlobalClock};
@@ -252,4 +252,72 @@ pub fn parse_input(s: &str) -> Result<(String, Pattern), InputError> {
         return Err(InputError::EmptyName);
     }
     Ok((name.to_string(), pattern))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::Launch;
+
+    #[test]
+    fn every_replay_waits_for_the_lossless_readers_of_every_replayed_stream() {
+        let dir = std::env::temp_dir().join(format!("syncscan-run-wait-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("rec.mcap"), b"").unwrap();
+        let file = dir.join("p.toml");
+        let text = r#"
+[pipeline]
+name = "w"
+[[sensors]]
+name = "lsp"
+replay = "rec.mcap"
+kind = "range"
+[[sensors]]
+name = "tracker"
+replay = "rec.mcap"
+kind = "pose"
+[[sensors]]
+name = "rgb"
+replay = "rec.mcap"
+kind = "image"
+[record]
+out = "r.mcap"
+topics = ["lsp", "rgb"]
+[[apps]]
+name = "surface"
+node = "surface"
+inputs = [ { topic = "lsp", pattern = "fifo" }, { topic = "tracker", pattern = "fifo" }, { topic = "rgb", pattern = "latest" } ]
+"#;
+        let p = Pipeline::parse(&file, text).unwrap();
+        let o = RunOptions::new(&p, &dir).unwrap();
+        let comps = components(&p, &o, GlobalClock { epoch_ns: 0 }, &file);
+        let pre = &o.prefix;
+        // The surface app and the recorder read lsp; only the app reads tracker losslessly; rgb
+        // is read by the recorder (the app reads it with the latest pattern).
+        let want: Vec<String> = vec![
+            format!("{pre}.lsp=2"),
+            format!("{pre}.tracker=1"),
+            format!("{pre}.rgb=1"),
+        ];
+        let mut replays = 0;
+        for c in &comps {
+            let Launch::Process { args, .. } = &c.launch else {
+                continue;
+            };
+            if !c.name.starts_with("replay-") {
+                continue;
+            }
+            replays += 1;
+            let args: Vec<String> = args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+            let waits: Vec<String> = args
+                .windows(2)
+                .filter(|w| w[0] == "--wait-readers")
+                .map(|w| w[1].clone())
+                .collect();
+            assert_eq!(waits, want, "{}: {args:?}", c.name);
+        }
+        assert_eq!(replays, 3);
+        assert_eq!(lossless_readers(&p, "nope"), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

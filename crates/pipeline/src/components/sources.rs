@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use super::{Plan, SOURCE_RESTARTS};
-use crate::config::Source;
+use crate::config::{Pattern, Pipeline, Source};
 use crate::nodes::{self, NodeCtx};
 use crate::supervisor::{ComponentError, ComponentSpec, Launch, Stage, ThreadBody};
 
@@ -41,11 +41,25 @@ pub(super) fn bridge(plan: &Plan<'_>) -> Option<ComponentSpec> {
 
 /// One replay process per replayed sensor (`replay-<sensor>`), with its description topic.
 pub(super) fn replays(plan: &Plan<'_>) -> Vec<ComponentSpec> {
+    let p = plan.p;
+    // Every replay waits, before its first entry, for the lossless readers of every replayed
+    // stream (a fifo reader gets only what is published after it attached): they start together
+    // once the apps, the recorder and the outbound channels are there.
+    let wait_readers: Vec<String> = p
+        .sensors
+        .iter()
+        .filter(|s| matches!(s.source, Source::Replay { .. }))
+        .filter_map(|s| {
+            let n = lossless_readers(p, &s.name);
+            (n > 0).then(|| format!("{}.{}={n}", plan.prefix, s.name))
+        })
+        .flat_map(|w| ["--wait-readers".to_string(), w])
+        .collect();
     let mut out = Vec::new();
-    for s in &plan.p.sensors {
+    for s in &p.sensors {
         if let Source::Replay { file, rate } = &s.source {
             let name = format!("replay-{}", s.name);
-            let a = vec![
+            let mut a = vec![
                 "replay".into(),
                 "mcap".into(),
                 file.display().to_string(),
@@ -57,10 +71,14 @@ pub(super) fn replays(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                 syncscan_core::info_topic(&s.name),
                 "--prefix".into(),
                 format!("{}.", plan.prefix),
-                "--start-delay".into(),
-                plan.lead.as_secs_f64().to_string(),
+                // The first recorded entry plays at global time 0 (the readers attach during
+                // the run's lead) or once they are all there: one timeline for every replayed
+                // stream, whichever process starts first.
+                "--epoch-ns".into(),
+                plan.clock.epoch_ns.to_string(),
                 "--json".into(),
             ];
+            a.extend(wait_readers.iter().cloned());
             out.push(ComponentSpec {
                 name: name.clone(),
                 launch: plan.process(a, Some(plan.files.stats(&name))),
@@ -71,4 +89,22 @@ pub(super) fn replays(plan: &Plan<'_>) -> Vec<ComponentSpec> {
         }
     }
     out
+}
+
+/// How many lossless (fifo or sync) readers the components of a run of `p` open on stream
+/// `stream`: the apps' fifo and sync inputs, the recorder, the outbound remote channels.
+pub fn lossless_readers(p: &Pipeline, stream: &str) -> usize {
+    let apps = p
+        .apps
+        .iter()
+        .flat_map(|a| &a.inputs)
+        .filter(|i| i.topic == stream && matches!(i.pattern, Pattern::Fifo | Pattern::Sync))
+        .count();
+    let recorder = p.record.as_ref().is_some_and(|r| r.topics.iter().any(|t| t == stream));
+    let remotes = p
+        .remote
+        .iter()
+        .filter(|r| r.outbound && r.topics.iter().any(|t| t == stream))
+        .count();
+    apps + usize::from(recorder) + remotes
 }
