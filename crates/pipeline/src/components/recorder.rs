@@ -21,11 +21,27 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
     if p.apps.iter().any(|a| a.node == NodeKind::Surface) {
         topics.push(format!("{}.mesh", plan.prefix));
     }
+    // The fused points of every surface app (`[record] fused = true`).
+    if rec.fused {
+        for a in p.apps.iter().filter(|a| a.node == NodeKind::Surface) {
+            topics.push(format!("{}.{}.points", plan.prefix, a.name));
+        }
+    }
     let mcap = files.dir.join(&rec.out);
+    // Global time 0 on the wall clock (`crate::wallclock`): every stamp for viewers is on it.
+    let wall = crate::wallclock::offset_of(&files.dir, plan.clock);
     let launch = if plan.in_process {
         let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));
+        let options = syncscan_record::RecorderOptions {
+            compression: rec.compression,
+            logger: syncscan_record::LoggerOptions {
+                wall_clock_offset_ns: Some(wall),
+                local_frame: None,
+            },
+            live: syncscan_record::LiveOptions { raw: rec.live_raw },
+        };
         let body: ThreadBody = Arc::new(move |stop| {
-            record_thread(&topics, &mcap, live.as_deref(), &stats, &stop).map_err(ComponentError::failed)
+            record_thread(&topics, &mcap, live.as_deref(), &options, &stats, &stop).map_err(ComponentError::failed)
         });
         Launch::Thread(body)
     } else {
@@ -40,10 +56,17 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
             "--json".into(),
             "--component".into(),
             "record".into(),
+            "--wall-clock-offset-ns".into(),
+            wall.to_string(),
+            "--compression".into(),
+            rec.compression.name().into(),
         ]);
         a.extend(plan.trust_args());
         if let Some(l) = &p.live {
             a.push(format!("--live={l}"));
+            if rec.live_raw {
+                a.push("--live-raw".into());
+            }
         }
         plan.process(a, Some(files.stats("record")))
     };
@@ -78,6 +101,7 @@ fn record_thread(
     topics: &[String],
     mcap: &Path,
     live: Option<&str>,
+    options: &syncscan_record::RecorderOptions,
     stats: &Path,
     stop: &AtomicBool,
 ) -> Result<(), RecorderError> {
@@ -85,7 +109,7 @@ fn record_thread(
     // parts so far are made complete and kept, and this one records into the next part.
     let earlier = syncscan_record::split::parts(mcap).len();
     let part = syncscan_record::split::part_path(mcap, earlier);
-    let mut rec = syncscan_record::Recorder::create(&part)?;
+    let mut rec = syncscan_record::Recorder::create_with(&part, options)?;
     if let Some(addr) = live {
         rec.serve_live(addr)?;
     }
