@@ -61,7 +61,7 @@ struct RawBuffers {
 }
 
 /// One `[[sensors]]`.
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSensor {
     name: S<String>,
@@ -634,7 +634,9 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         None
     };
     let mut sensors = Vec::new();
-    for (i, s) in raw.sensors.iter().enumerate() {
+    // A bag sensor with several topics is one sensor per topic.
+    let raw_sensors = rosbag_sensor::expand(cx, &raw.sensors, &base)?;
+    for &(i, ref s) in &raw_sensors {
         let f = |k: &str| format!("sensors[{i}].{k}");
         let name = s.name.get_ref();
         if !valid_name(name) {
@@ -1142,3 +1144,5 @@ pub const MODELLER_TOML: &str = include_str!("../../../examples/modeller.toml");
 
 #[cfg(test)]
 mod tests;
+
+mod rosbag_sensor;

@@ -5,4 +5,4 @@
 pub mod map;
 pub mod play;
 
-pub use play::{PlayError, PlayOptions, PlaySink, Player, StampMode, StreamReport};
+pub use play::{Converted, PlayEntry, PlayError, PlayOptions, PlaySink, Player, StampMode, StreamReport};

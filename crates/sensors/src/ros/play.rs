@@ -13,7 +13,9 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, AlignedBuf, Message, Meta, PoseMsg};
+use syncscan_core::wire::{
+    encode, encode_image_with, encode_range_image_with, AlignedBuf, EncodeError, Message, Meta, PoseMsg,
+};
 use syncscan_core::{PointBatchView, Pose, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
 use syncscan_rosbag::msg::{normalize_type, AnyMessage};
 use syncscan_rosbag::{Bag, BagError, RawMessage};
@@ -149,6 +151,10 @@ pub struct StreamReport {
     /// The stream's sensor description (skipped topics: none).
     #[serde(skip)]
     pub info: Option<SensorInfo>,
+    /// The largest entry of the stream, bytes (its Multi-Buffer's slot capacity; 0 for skipped
+    /// topics).
+    #[serde(skip)]
+    pub capacity: usize,
     /// Memory sink: every entry, in order.
     #[serde(skip)]
     pub kept: Vec<AlignedBuf>,
@@ -209,9 +215,7 @@ pub struct Player<'b> {
     tf_conns: Vec<usize>,
     tf: map::TfTree,
     opts: PlayOptions,
-    scratch_f: Vec<f32>,
-    scratch_b: Vec<u8>,
-    scratch_p: Vec<[f32; 3]>,
+    converted: Converted,
 }
 
 fn stream_name(topic: &str) -> String {
@@ -289,9 +293,7 @@ impl<'b> Player<'b> {
             tf_conns: Vec::new(),
             tf: map::TfTree::new(),
             opts: opts.clone(),
-            scratch_f: Vec::new(),
-            scratch_b: Vec::new(),
-            scratch_p: Vec::new(),
+            converted: Converted::default(),
         };
         // Topics of a type whose model comes from a first message.
         let ty = |ci: usize| normalize_type(&conns[ci].msgtype);
@@ -341,6 +343,7 @@ impl<'b> Player<'b> {
                 note: Some(note),
                 buffer: String::new(),
                 info: None,
+                capacity: 0,
                 kept: Vec::new(),
             };
             let first = cis.iter().find_map(|i| firsts.get(i));
@@ -457,7 +460,7 @@ impl<'b> Player<'b> {
                         SensorModel::None,
                         256,
                     )),
-                    _ => Err("a tf topic becomes a pose stream with --parent and --child".into()),
+                    _ => Err("a tf topic becomes a pose stream given a parent and a child frame (--parent, --child; params parent, child)".into()),
                 },
                 "sensor_msgs/msg/Imu" | "sensor_msgs/msg/NavSatFix" => {
                     Err("the wire format has no entry for this type (decoded, not published)".into())
@@ -509,6 +512,7 @@ impl<'b> Player<'b> {
                     note: None,
                     buffer,
                     info: Some(info.clone()),
+                    capacity,
                     kept: Vec::new(),
                 },
                 conv,
@@ -542,190 +546,283 @@ impl<'b> Player<'b> {
     /// Plays every message; returns the per-stream reports (played streams first, then the
     /// skipped topics) and the bag error that ended playing early, if any.
     pub fn run(mut self, stop: Option<&std::sync::atomic::AtomicBool>) -> (Vec<StreamReport>, Option<BagError>) {
-        let bag = self.bag;
         let wall0 = Instant::now();
         let mut t0: Option<i64> = None;
-        let mut error = None;
+        let rate = self.opts.rate;
+        let stamps = self.opts.stamps;
+        let error = self.each(stop, |s, e| {
+            if let Some(rate) = rate {
+                let t0 = *t0.get_or_insert(e.log_time);
+                let due = Duration::from_nanos(((e.log_time - t0).max(0) as f64 / rate) as u64);
+                if let Some(wait) = due.checked_sub(wall0.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            let stamp = match stamps {
+                StampMode::Record => Stamp(e.log_time),
+                StampMode::Header => Stamp(e.device_ns),
+                StampMode::Clock => s.stamper.stamp_ns(e.device_ns, Stamp(e.log_time)),
+            };
+            let meta = Meta {
+                sensor_id: s.info.id,
+                sequence: s.seq,
+                stamp,
+                sync: s.info.sync,
+            };
+            match &mut s.out {
+                Out::Shm { writer, .. } => {
+                    let mut loan = writer.loan().map_err(|e| e.to_string())?;
+                    let n = e.data.encode(&meta, loan.buf_mut()).map_err(|e| e.to_string())?;
+                    loan.publish(n, stamp).map_err(|e| e.to_string())?;
+                }
+                Out::Memory => {
+                    let mut buf = AlignedBuf::zeroed(s.capacity);
+                    let n = e.data.encode(&meta, buf.as_mut_slice()).map_err(|e| e.to_string())?;
+                    s.report.kept.push(AlignedBuf::from_bytes(&buf.as_slice()[..n]));
+                }
+            }
+            s.seq += 1;
+            s.report.published += 1;
+            s.report.points += e.data.valid;
+            Ok(true)
+        });
+        let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
+        out.extend(self.skipped);
+        (out, error)
+    }
+
+    /// Converts every message of the mapped topics, in record-time order, and hands each
+    /// convertible one to `f` (without pacing or stamping: the caller does both, as the
+    /// `rosbag` driver of the protocol bridge does); `f` returns `false` to stop. Messages that
+    /// fail to decode or convert are counted as skipped on their stream and logged (the first
+    /// few). Returns the per-stream reports (`published` counts the entries handed to `f`) and
+    /// the bag error that ended the pass early, if any.
+    pub fn convert_all(
+        mut self,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        mut f: impl FnMut(&PlayEntry<'_>) -> bool,
+    ) -> (Vec<StreamReport>, Option<BagError>) {
+        let error = self.each(stop, |s, e| {
+            s.report.published += 1;
+            s.report.points += e.data.valid;
+            Ok(f(e))
+        });
+        let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
+        out.extend(self.skipped);
+        (out, error)
+    }
+
+    /// The shared loop of [`Player::run`] and [`Player::convert_all`]: routes, decodes and
+    /// converts each message, then calls `f`; an error of either counts the message skipped,
+    /// `Ok(false)` from `f` ends the pass.
+    fn each(
+        &mut self,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        mut f: impl FnMut(&mut Stream, &PlayEntry<'_>) -> Result<bool, String>,
+    ) -> Option<BagError> {
+        let bag = self.bag;
+        let tf_stream = self.streams.iter().position(|s| matches!(s.conv, Conv::Tf { .. }));
         for m in bag.messages() {
             if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
                 break;
             }
             let m = match m {
                 Ok(m) => m,
-                Err(e) => {
-                    error = Some(e);
-                    break;
-                }
+                Err(e) => return Some(e),
             };
             // `/tf_static` feeds the tf stream's tree without being a mapped topic.
             let si = match self.by_conn.get(&m.conn) {
                 Some(&si) => si,
-                None if self.tf_conns.contains(&m.conn) => match self.tf_stream() {
+                None if self.tf_conns.contains(&m.conn) => match tf_stream {
                     Some(si) => si,
                     None => continue,
                 },
                 None => continue,
             };
-            if let Some(rate) = self.opts.rate {
-                let t0 = *t0.get_or_insert(m.log_time);
-                let due = Duration::from_nanos(((m.log_time - t0).max(0) as f64 / rate) as u64);
-                if let Some(wait) = due.checked_sub(wall0.elapsed()) {
-                    std::thread::sleep(wait);
+            let s = &mut self.streams[si];
+            let r = (|| {
+                let msg = bag.decode(&m).map_err(|e| e.to_string())?.ok_or("type not decodable")?;
+                let device_ns = match (&msg, msg.header().map(|h| h.stamp.as_nanos())) {
+                    (_, Some(h)) => h,
+                    (AnyMessage::TfMessage(tf), None) => {
+                        tf.transforms.last().map_or(m.log_time, |t| t.header.stamp.as_nanos())
+                    }
+                    _ => m.log_time,
+                };
+                convert(&s.conv, &mut self.tf, &msg, &mut self.converted)?;
+                if self.converted.is_empty() {
+                    return Ok(true);
                 }
-            }
-            if let Err(e) = self.play_one(si, &m) {
-                let s = &mut self.streams[si];
-                s.report.skipped += 1;
-                if s.report.note.is_none() {
-                    s.report.note = Some(e.clone());
-                }
-                if s.logged < 5 {
-                    s.logged += 1;
-                    tracing::warn!("rosbag play: {} message {}: {e}", s.report.topic, m.index);
+                let e = PlayEntry {
+                    stream: si,
+                    log_time: m.log_time,
+                    device_ns,
+                    index: m.index,
+                    data: &self.converted,
+                };
+                f(s, &e)
+            })();
+            match r {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => {
+                    s.report.skipped += 1;
+                    if s.report.note.is_none() {
+                        s.report.note = Some(e.clone());
+                    }
+                    if s.logged < 5 {
+                        s.logged += 1;
+                        tracing::warn!("rosbag play: {} message {}: {e}", s.report.topic, m.index);
+                    }
                 }
             }
         }
-        let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
-        out.extend(self.skipped);
-        (out, error)
+        None
+    }
+}
+
+/// One converted message, as [`Player::convert_all`] hands it out.
+#[derive(Debug)]
+pub struct PlayEntry<'a> {
+    /// The stream's index in [`Player::streams`].
+    pub stream: usize,
+    /// The bag's record time, ns.
+    pub log_time: i64,
+    /// The message's `header.stamp` (a tf message: its last transform's), else the record
+    /// time, ns.
+    pub device_ns: i64,
+    /// The message's position in the bag.
+    pub index: u64,
+    /// The converted payload.
+    pub data: &'a Converted,
+}
+
+#[derive(Clone, Debug, Default)]
+enum Shape {
+    #[default]
+    Nothing,
+    Range(u32, u32),
+    Points,
+    Image(u32, u32, syncscan_core::PixelFormat),
+    Pose(Pose),
+}
+
+/// A message converted to syncscan data, ready to be encoded into an entry (its buffers are
+/// reused from message to message; `clone_from` reuses the target's).
+#[derive(Debug, Default)]
+pub struct Converted {
+    shape: Shape,
+    cells: Vec<f32>,
+    points: Vec<[f32; 3]>,
+    pixels: Vec<u8>,
+    /// Points of a point batch, or cells with a valid range of a range image.
+    pub valid: u64,
+}
+
+impl Clone for Converted {
+    fn clone(&self) -> Self {
+        let mut c = Converted::default();
+        c.clone_from(self);
+        c
     }
 
-    fn tf_stream(&self) -> Option<usize> {
-        self.streams.iter().position(|s| matches!(s.conv, Conv::Tf { .. }))
+    fn clone_from(&mut self, src: &Self) {
+        self.shape = src.shape.clone();
+        self.valid = src.valid;
+        self.cells.clone_from(&src.cells);
+        self.points.clone_from(&src.points);
+        self.pixels.clone_from(&src.pixels);
+    }
+}
+
+impl Converted {
+    /// Whether there is nothing to publish (a tf message that did not touch the chain).
+    pub fn is_empty(&self) -> bool {
+        matches!(self.shape, Shape::Nothing)
     }
 
-    fn play_one(&mut self, si: usize, m: &RawMessage) -> Result<(), String> {
-        let bag = self.bag;
-        let msg = bag.decode(m).map_err(|e| e.to_string())?.ok_or("type not decodable")?;
-        let header_ns = msg.header().map(|h| h.stamp.as_nanos());
-        let s = &mut self.streams[si];
-        let device_ns = match (&msg, header_ns) {
-            (_, Some(h)) => h,
-            (AnyMessage::TfMessage(tf), None) => tf.transforms.last().map_or(m.log_time, |t| t.header.stamp.as_nanos()),
-            _ => m.log_time,
-        };
-        let stamp = match self.opts.stamps {
-            StampMode::Record => Stamp(m.log_time),
-            StampMode::Header => Stamp(device_ns),
-            StampMode::Clock => s.stamper.stamp_ns(device_ns, Stamp(m.log_time)),
-        };
-        let meta = Meta {
-            sensor_id: s.info.id,
-            sequence: s.seq,
-            stamp,
-            sync: s.info.sync,
-        };
-        let mut points = 0u64;
-        let sf = &mut self.scratch_f;
-        let sb = &mut self.scratch_b;
-        let sp = &mut self.scratch_p;
-        // Convert first (may fail), then encode into the slot.
-        enum Ready<'x> {
-            Range(u32, u32, &'x [f32]),
-            Points(&'x [[f32; 3]]),
-            Image(u32, u32, syncscan_core::PixelFormat, &'x [u8]),
-            Pose(Pose),
-            Nothing,
+    /// Encodes the entry with `meta` into `buf` (8-aligned); returns the bytes written.
+    pub fn encode(&self, meta: &Meta, buf: &mut [u8]) -> Result<usize, EncodeError> {
+        match &self.shape {
+            Shape::Range(nu, nv) => encode_range_image_with(meta, *nu, *nv, buf, |c| c.copy_from_slice(&self.cells)),
+            Shape::Points => encode(
+                &Message::PointBatch(PointBatchView {
+                    origin: [0.0; 3],
+                    points: &self.points,
+                }),
+                meta,
+                buf,
+            ),
+            Shape::Image(w, h, f) => encode_image_with(meta, *w, *h, *w * f.bytes_per_pixel() as u32, *f, buf, |d| {
+                d.copy_from_slice(&self.pixels)
+            }),
+            Shape::Pose(p) => encode(
+                &Message::Pose(PoseMsg {
+                    quality: 1.0,
+                    world_t_local: *p,
+                }),
+                meta,
+                buf,
+            ),
+            Shape::Nothing => Ok(0),
         }
-        let ready = match (&s.conv, &msg) {
-            (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
-                if x.ranges.len() != *n as usize {
-                    return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()));
-                }
-                sf.resize(*n as usize, 0.0);
-                points = map::laser_scan_cells(x, sf);
-                Ready::Range(1, *n, sf)
-            }
-            (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
-                sp.clear();
-                map::cloud_points(c, sp)?;
-                points = sp.len() as u64;
-                Ready::Points(sp)
-            }
-            (Conv::Depth { w, h }, AnyMessage::Image(img)) => {
-                sf.resize((*w * *h) as usize, 0.0);
-                points = map::depth_cells(img, sf)?;
-                Ready::Range(*h, *w, sf)
-            }
-            (Conv::Color { format, w, h }, AnyMessage::Image(img)) => {
-                if img.width != *w || img.height != *h || map::pixel_format(&img.encoding) != Some(*format) {
-                    return Err(format!(
-                        "image {} x {} {} differs from the stream's first",
-                        img.width, img.height, img.encoding
-                    ));
-                }
-                sb.resize((*w * *h) as usize * format.bytes_per_pixel(), 0);
-                map::image_pixels(img, *format, sb)?;
-                Ready::Image(*w, *h, *format, sb)
-            }
-            (Conv::Velodyne { columns }, AnyMessage::VelodyneScan(v)) => {
-                sf.resize(16 * *columns as usize, 0.0);
-                points = map::velodyne_cells(v, *columns, sf)?;
-                Ready::Range(16, *columns, sf)
-            }
-            (Conv::Pose, AnyMessage::PoseStamped(p)) => Ready::Pose(map::pose(&p.pose)?),
-            (Conv::Pose, AnyMessage::Odometry(o)) => Ready::Pose(map::pose(&o.pose.pose)?),
-            (Conv::Tf { parent, child }, AnyMessage::TfMessage(tf)) => {
-                let touched = self.tf.update(tf);
-                match self.tf.lookup(parent, child) {
-                    Some((p, chain)) if touched.iter().any(|t| chain.contains(t)) => Ready::Pose(p),
-                    _ => Ready::Nothing,
-                }
-            }
-            (_, other) => return Err(format!("unexpected {} on the stream", other.type_name())),
-        };
-        if matches!(ready, Ready::Nothing) {
-            return Ok(());
-        }
-        let enc = |buf: &mut [u8]| -> Result<usize, String> {
-            let r = match &ready {
-                Ready::Range(nu, nv, cells) => {
-                    encode_range_image_with(&meta, *nu, *nv, buf, |c| c.copy_from_slice(cells))
-                }
-                Ready::Points(p) => encode(
-                    &Message::PointBatch(PointBatchView {
-                        origin: [0.0; 3],
-                        points: p,
-                    }),
-                    &meta,
-                    buf,
-                ),
-                Ready::Image(w, h, f, px) => {
-                    encode_image_with(&meta, *w, *h, *w * f.bytes_per_pixel() as u32, *f, buf, |d| {
-                        d.copy_from_slice(px)
-                    })
-                }
-                Ready::Pose(p) => encode(
-                    &Message::Pose(PoseMsg {
-                        quality: 1.0,
-                        world_t_local: *p,
-                    }),
-                    &meta,
-                    buf,
-                ),
-                Ready::Nothing => Ok(0),
-            };
-            r.map_err(|e| e.to_string())
-        };
-        match &mut s.out {
-            Out::Shm { writer, .. } => {
-                let mut loan = writer.loan().map_err(|e| e.to_string())?;
-                let n = enc(loan.buf_mut())?;
-                loan.publish(n, stamp).map_err(|e| e.to_string())?;
-            }
-            Out::Memory => {
-                let mut buf = AlignedBuf::zeroed(s.capacity);
-                let n = enc(buf.as_mut_slice())?;
-                let mut b = AlignedBuf::zeroed(n);
-                b.as_mut_slice().copy_from_slice(&buf.as_slice()[..n]);
-                s.report.kept.push(b);
-            }
-        }
-        s.seq += 1;
-        s.report.published += 1;
-        s.report.points += points;
-        Ok(())
     }
+}
+
+/// Converts one decoded message for a stream into `out` (`Shape::Nothing`: nothing to publish).
+fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Converted) -> Result<(), String> {
+    out.shape = Shape::Nothing;
+    out.valid = 0;
+    let (sf, sb, sp) = (&mut out.cells, &mut out.pixels, &mut out.points);
+    let shape = match (conv, msg) {
+        (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
+            if x.ranges.len() != *n as usize {
+                return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()));
+            }
+            sf.resize(*n as usize, 0.0);
+            out.valid = map::laser_scan_cells(x, sf);
+            Shape::Range(1, *n)
+        }
+        (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
+            sp.clear();
+            map::cloud_points(c, sp)?;
+            out.valid = sp.len() as u64;
+            Shape::Points
+        }
+        (Conv::Depth { w, h }, AnyMessage::Image(img)) => {
+            sf.resize((*w * *h) as usize, 0.0);
+            out.valid = map::depth_cells(img, sf)?;
+            Shape::Range(*h, *w)
+        }
+        (Conv::Color { format, w, h }, AnyMessage::Image(img)) => {
+            if img.width != *w || img.height != *h || map::pixel_format(&img.encoding) != Some(*format) {
+                return Err(format!(
+                    "image {} x {} {} differs from the stream's first",
+                    img.width, img.height, img.encoding
+                ));
+            }
+            sb.resize((*w * *h) as usize * format.bytes_per_pixel(), 0);
+            map::image_pixels(img, *format, sb)?;
+            Shape::Image(*w, *h, *format)
+        }
+        (Conv::Velodyne { columns }, AnyMessage::VelodyneScan(v)) => {
+            sf.resize(16 * *columns as usize, 0.0);
+            out.valid = map::velodyne_cells(v, *columns, sf)?;
+            Shape::Range(16, *columns)
+        }
+        (Conv::Pose, AnyMessage::PoseStamped(p)) => Shape::Pose(map::pose(&p.pose)?),
+        (Conv::Pose, AnyMessage::Odometry(o)) => Shape::Pose(map::pose(&o.pose.pose)?),
+        (Conv::Tf { parent, child }, AnyMessage::TfMessage(m)) => {
+            let touched = tf.update(m);
+            match tf.lookup(parent, child) {
+                Some((p, chain)) if touched.iter().any(|t| chain.contains(t)) => Shape::Pose(p),
+                _ => Shape::Nothing,
+            }
+        }
+        (_, other) => return Err(format!("unexpected {} on the stream", other.type_name())),
+    };
+    out.shape = shape;
+    Ok(())
 }
 
 fn open_out(sink: &PlaySink, stream: &str, info: &SensorInfo, capacity: usize) -> Result<(Out, String), PlayError> {

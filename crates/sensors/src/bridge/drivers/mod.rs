@@ -28,7 +28,8 @@ registry! {
     velodyne,
     dtrack,
     sick_lms,
-    sick_cola;
+    sick_cola,
+    rosbag;
     aliases: velodyne::VLP16_ALIAS,
 }
 
