@@ -8,7 +8,8 @@ use std::path::Path;
 use syncscan_sensors::bridge::drivers::rosbag;
 use toml::Spanned;
 
-use super::{ConfigError, Ctx, RawSensor};
+use super::errors::{ConfigError, Ctx};
+use super::sensors::RawSensor;
 
 /// The sensors with every `rosbag` sensor's path resolved and its `topics` split, each with
 /// the index of the `[[sensors]]` table it comes from.
