@@ -335,3 +335,47 @@ def test_a_killed_bridge_is_restarted_and_resumes_on_the_same_clock(syncscan_bin
         assert r["stamp_err_p99_us"] <= limit, r
         assert r["recorded"] > 0.5 * r["nominal_hz"] * 8, r
     assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []
+
+
+def _scene_distance(p):
+    """Distance of a point (odom frame) to the push-broom bag's scene (`tests/data/laserscan/
+    make_pushbroom.py`): the ground z = 0, the wall y = 1.5 (z 0..2) and the box
+    x 1.2..1.8, y -1.4..-0.8, z 0..0.6; returns (distance, which surface)."""
+    x, y, z = p
+    lo, hi = (1.2, -1.4, 0.0), (1.8, -0.8, 0.6)
+    # Distance to the box's surface (outside: to the solid; inside: to the nearest face).
+    out = [max(lo[k] - v, 0.0, v - hi[k]) for k, v in enumerate((x, y, z))]
+    if any(out):
+        box = sum(d * d for d in out) ** 0.5
+    else:
+        box = min(min(v - lo[k], hi[k] - v) for k, v in enumerate((x, y, z)))
+    wall = abs(y - 1.5) if 0.0 <= z <= 2.0 else float("inf")
+    return min((abs(z), "ground"), (wall, "wall"), (box, "box"))
+
+
+def test_the_laserscan_bag_example_meshes_the_scanned_surfaces(run, tmp_path):
+    """`examples/rosbag_laserscan.toml` end to end: the LaserScan + tf bag replayed through the
+    `rosbag` driver into the surface node gives a mesh of the ground, the wall and the box the
+    bag's scans saw (the scene of `make_pushbroom.py`), in the tf chain's odom frame."""
+    out = tmp_path / "bagscan"
+    proc = run("run", str(EXAMPLES / "rosbag_laserscan.toml"), "--out", str(out), "--json", timeout=300)
+    summary = json.loads(proc.stdout)
+    rows = {r["stream"]: r for r in summary["streams"]}
+    # 10 s of scans at 20 Hz and tf at 50 Hz, all played.
+    assert rows["lms"]["entries"] >= 195, rows["lms"]
+    assert rows["pose"]["entries"] >= 490, rows["pose"]
+    from test_demo import parse_ply
+    (nv, verts), (nf, _) = parse_ply(out / "model.ply")
+    assert nv > 1000 and nf > 1000, (nv, nf)
+    near = [_scene_distance(v) for v in verts]
+    close = [w for d, w in near if d < 0.05]
+    # The mesh lies on the scanned surfaces (TSDF at 25 mm voxels, 5 mm noise) ...
+    assert len(close) >= 0.95 * len(near), f"{len(close)} of {len(near)} sampled vertices within 5 cm"
+    # ... and covers each of them.
+    for surface in ("ground", "wall", "box"):
+        assert close.count(surface) >= 0.02 * len(near), (surface, {s: close.count(s) for s in set(close)})
+    xs = sorted(v[0] for v in verts)
+    # The robot drove 3 m along +x.
+    assert xs[len(xs) // 50] < 0.5 and xs[-len(xs) // 50] > 2.5, (xs[0], xs[-1])
+    assert (out / "report.html").stat().st_size > 0
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []

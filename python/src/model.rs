@@ -388,8 +388,10 @@ fn kind_of(name: &str) -> PyResult<SensorKind> {
         "range" => Ok(SensorKind::Range),
         "pose" => Ok(SensorKind::Pose),
         "image" => Ok(SensorKind::Image),
+        "imu" => Ok(SensorKind::Imu),
+        "gnss" => Ok(SensorKind::Gnss),
         _ => Err(PyValueError::new_err(format!(
-            "kind must be range, pose or image, got {name:?}"
+            "kind must be range, pose, image, imu or gnss, got {name:?}"
         ))),
     }
 }

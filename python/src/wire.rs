@@ -206,6 +206,7 @@ pub fn encode_points<'py>(
     let batch = PointBatchView {
         origin: [origin.0, origin.1, origin.2],
         points: &pts,
+        intensity: &[],
     };
     finish(
         py,
@@ -274,6 +275,26 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
             d.set_item("origin", pb.origin.to_vec())?;
             let off = offset_of(pb.points.as_ptr() as *const u8);
             d.set_item("array", ("float32", vec![pb.points.len(), 3], off))?;
+            if !pb.intensity.is_empty() {
+                d.set_item("intensity", pb.intensity.to_vec())?;
+            }
+        }
+        Message::Imu(m) => {
+            d.set_item("orientation_xyzw", m.orientation_xyzw.to_vec())?;
+            d.set_item("orientation_covariance", m.orientation_covariance.to_vec())?;
+            d.set_item("angular_velocity", m.angular_velocity.to_vec())?;
+            d.set_item("angular_velocity_covariance", m.angular_velocity_covariance.to_vec())?;
+            d.set_item("linear_acceleration", m.linear_acceleration.to_vec())?;
+            d.set_item("linear_acceleration_covariance", m.linear_acceleration_covariance.to_vec())?;
+        }
+        Message::GnssFix(g) => {
+            d.set_item("status", g.status)?;
+            d.set_item("service", g.service)?;
+            d.set_item("latitude_deg", g.latitude_deg)?;
+            d.set_item("longitude_deg", g.longitude_deg)?;
+            d.set_item("altitude_m", g.altitude_m)?;
+            d.set_item("position_covariance", g.position_covariance.to_vec())?;
+            d.set_item("covariance_type", g.covariance_type)?;
         }
         Message::SyncPulse(s) => {
             d.set_item("index", s.index)?;

@@ -136,6 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let msg = Message::PointBatch(PointBatchView {
                 origin: *origin,
                 points: pts,
+                intensity: &[],
             });
             let meta = Meta {
                 sensor_id: 1,
@@ -220,6 +221,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         fresh.integrate_points(PointBatchView {
             origin: *origin,
             points: pts,
+            intensity: &[],
         });
         if k % 5 == 4 {
             fresh.update_mesh();

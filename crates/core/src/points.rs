@@ -8,6 +8,8 @@ pub struct PointBatchView<'a> {
     pub origin: [f64; 3],
     /// World points (metres).
     pub points: &'a [[f32; 3]],
+    /// Per-point intensities in the source's units, one per point, or empty (none measured).
+    pub intensity: &'a [f32],
 }
 
 impl PointBatchView<'_> {
@@ -16,6 +18,7 @@ impl PointBatchView<'_> {
         PointBatch {
             origin: self.origin,
             points: self.points.to_vec(),
+            intensity: self.intensity.to_vec(),
         }
     }
 }
@@ -27,6 +30,8 @@ pub struct PointBatch {
     pub origin: [f64; 3],
     /// World points (metres).
     pub points: Vec<[f32; 3]>,
+    /// Per-point intensities, one per point, or empty.
+    pub intensity: Vec<f32>,
 }
 
 impl PointBatch {
@@ -35,6 +40,7 @@ impl PointBatch {
         PointBatchView {
             origin: self.origin,
             points: &self.points,
+            intensity: &self.intensity,
         }
     }
 }

@@ -15,6 +15,10 @@ pub enum SensorKind {
     Pose = 2,
     /// Camera images.
     Image = 3,
+    /// Inertial measurements (orientation, angular velocity, linear acceleration).
+    Imu = 4,
+    /// Satellite navigation fixes (latitude, longitude, altitude).
+    Gnss = 5,
 }
 
 impl SensorKind {
@@ -29,26 +33,32 @@ impl SensorKind {
             1 => Some(SensorKind::Range),
             2 => Some(SensorKind::Pose),
             3 => Some(SensorKind::Image),
+            4 => Some(SensorKind::Imu),
+            5 => Some(SensorKind::Gnss),
             _ => None,
         }
     }
 
-    /// The kind named `range`, `pose` or `image` ([`SensorKind::name`]).
+    /// The kind named `range`, `pose`, `image`, `imu` or `gnss` ([`SensorKind::name`]).
     pub fn from_name(name: &str) -> Option<SensorKind> {
         match name {
             "range" => Some(SensorKind::Range),
             "pose" => Some(SensorKind::Pose),
             "image" => Some(SensorKind::Image),
+            "imu" => Some(SensorKind::Imu),
+            "gnss" => Some(SensorKind::Gnss),
             _ => None,
         }
     }
 
-    /// `range`, `pose` or `image`.
+    /// `range`, `pose`, `image`, `imu` or `gnss`.
     pub const fn name(self) -> &'static str {
         match self {
             SensorKind::Range => "range",
             SensorKind::Pose => "pose",
             SensorKind::Image => "image",
+            SensorKind::Imu => "imu",
+            SensorKind::Gnss => "gnss",
         }
     }
 }

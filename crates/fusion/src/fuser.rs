@@ -518,6 +518,7 @@ impl Fuser {
             points: PointBatch {
                 origin: [t.x, t.y, t.z],
                 points,
+                intensity: Vec::new(),
             },
         });
     }

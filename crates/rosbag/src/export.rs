@@ -22,9 +22,11 @@
 //! | range image | `/S` | `sensor_msgs/PointCloud2`: the valid cells mapped to the sensor frame (x y z float32), `frame_id` the sensor |
 //! | image | `/S/image`, `/S/camera_info` | `sensor_msgs/Image`, `sensor_msgs/CameraInfo` (pinhole, no distortion; only with a camera model) |
 //! | pose (quality > 0) | `/S`, `/tf` | `geometry_msgs/PoseStamped` in `world`; `tf2_msgs/TFMessage` `world` → the local frame |
-//! | point batch | `/S` | `sensor_msgs/PointCloud2` in `world` |
+//! | point batch | `/S` | `sensor_msgs/PointCloud2` in `world` (x y z float32, and intensity float32 when the batch has intensities) |
+//! | imu | `/S` | `sensor_msgs/Imu`, `frame_id` the sensor, every field as recorded |
+//! | gnss fix | `/S` | `sensor_msgs/NavSatFix`, `frame_id` the sensor, every field as recorded |
 //! | mesh chunk | `/S` | `visualization_msgs/Marker` `TRIANGLE_LIST` in `world`, ns `mesh`, `DELETE` for a removal |
-//! | sensor info (range, image) | `/tf_static` | `tf2_msgs/TFMessage`: every sensor's `local_T_sensor` known so far |
+//! | sensor info (range, image, imu, gnss) | `/tf_static` | `tf2_msgs/TFMessage`: every sensor's `local_T_sensor` known so far |
 //!
 //! A stream with entries of several of these kinds keeps `/S` for the first and gets
 //! `/S/<kind>` (`range_image`, `pose`, `point_batch`, `mesh_chunk`) for the others.
@@ -60,8 +62,9 @@ use std::path::{Path, PathBuf};
 use syncscan_core::wire::{self, AlignedBuf, Message, MsgType};
 use syncscan_core::{range, PixelFormat, Pose as CorePose, SensorInfo, SensorKind, SensorModel};
 use syncscan_rosmsg::{
-    defs, CameraInfo, ColorRgba, Encoding, Header, Image, Marker, MsgWriter, Point, PointCloud2, PointField, Pose,
-    PoseStamped, Quaternion, RegionOfInterest, RosMessage, TfMessage, Time, Transform, TransformStamped, Vector3,
+    defs, CameraInfo, ColorRgba, Encoding, Header, Image, Imu, Marker, MsgWriter, NavSatFix, NavSatStatus, Point,
+    PointCloud2, PointField, Pose, PoseStamped, Quaternion, RegionOfInterest, RosMessage, TfMessage, Time, Transform,
+    TransformStamped, Vector3,
 };
 
 /// The message encoding of the raw wire channels (`syncscan_record::WIRE_ENCODING`).
@@ -551,6 +554,41 @@ fn xyz_fields() -> Vec<PointField<'static>> {
         .collect()
 }
 
+/// The fields of an `x y z intensity` float32 cloud.
+fn xyzi_fields() -> Vec<PointField<'static>> {
+    let mut f = xyz_fields();
+    f.push(PointField {
+        name: Cow::Borrowed("intensity"),
+        offset: 12,
+        datatype: PointField::FLOAT32,
+        count: 1,
+    });
+    f
+}
+
+/// A cloud of points with one intensity each (`points.len() == intensity.len()`).
+fn cloud_bytes_i(stamp: Time, frame: &str, points: &[[f32; 3]], intensity: &[f32]) -> Vec<u8> {
+    let n = points.len() as u32;
+    let mut data = Vec::with_capacity(16 * points.len());
+    for (p, i) in points.iter().zip(intensity) {
+        for v in [p[0], p[1], p[2], *i] {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let msg = PointCloud2 {
+        header: header(stamp, frame),
+        height: 1,
+        width: n,
+        fields: xyzi_fields(),
+        is_bigendian: false,
+        point_step: 16,
+        row_step: 16 * n,
+        data: Cow::Owned(data),
+        is_dense: true,
+    };
+    encode(&msg, points.len() * 16 + 320)
+}
+
 fn encode<'a, M: RosMessage<'a>>(m: &M, cap: usize) -> Vec<u8> {
     let mut w = MsgWriter::with_capacity(Encoding::Cdr, cap);
     m.write(&mut w);
@@ -969,7 +1007,11 @@ pub fn export(
                 }
                 Message::PointBatch(b) => {
                     let topic = &topic_of(stream, MsgType::PointBatch);
-                    let bytes = cloud_bytes(stamp, WORLD_FRAME, b.points, &fields);
+                    let bytes = if !b.intensity.is_empty() && b.intensity.len() == b.points.len() {
+                        cloud_bytes_i(stamp, WORLD_FRAME, b.points, b.intensity)
+                    } else {
+                        cloud_bytes(stamp, WORLD_FRAME, b.points, &fields)
+                    };
                     bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
                 }
                 Message::MeshChunk(c) => {
@@ -1019,6 +1061,42 @@ pub fn export(
                     };
                     let cap = 40 * 3 * c.triangles.len() + 512;
                     bag.write(topic, Marker::TYPE, stream, e.log_time, &encode(&m, cap))?;
+                }
+                Message::Imu(m) => {
+                    let topic = &topic_of(stream, MsgType::Imu);
+                    let [qx, qy, qz, qw] = m.orientation_xyzw;
+                    let v = |a: [f64; 3]| Vector3 { x: a[0], y: a[1], z: a[2] };
+                    let msg = Imu {
+                        header: header(stamp, &frame),
+                        orientation: Quaternion {
+                            x: qx,
+                            y: qy,
+                            z: qz,
+                            w: qw,
+                        },
+                        orientation_covariance: m.orientation_covariance,
+                        angular_velocity: v(m.angular_velocity),
+                        angular_velocity_covariance: m.angular_velocity_covariance,
+                        linear_acceleration: v(m.linear_acceleration),
+                        linear_acceleration_covariance: m.linear_acceleration_covariance,
+                    };
+                    bag.write(topic, Imu::TYPE, stream, e.log_time, &encode(&msg, 384))?;
+                }
+                Message::GnssFix(g) => {
+                    let topic = &topic_of(stream, MsgType::GnssFix);
+                    let msg = NavSatFix {
+                        header: header(stamp, &frame),
+                        status: NavSatStatus {
+                            status: g.status,
+                            service: g.service,
+                        },
+                        latitude: g.latitude_deg,
+                        longitude: g.longitude_deg,
+                        altitude: g.altitude_m,
+                        position_covariance: g.position_covariance,
+                        position_covariance_type: g.covariance_type,
+                    };
+                    bag.write(topic, NavSatFix::TYPE, stream, e.log_time, &encode(&msg, 192))?;
                 }
                 Message::SyncPulse(_) => skip("sync_pulse"),
                 Message::Bytes(_) => skip("bytes"),

@@ -194,6 +194,7 @@ fn entries() -> Log {
         &Message::PointBatch(PointBatchView {
             origin: [0.0; 3],
             points: &pts,
+            intensity: &[],
         }),
         meta(7, 0, 50_000_000),
         MIN_LATENCY + 9_000_000,

@@ -231,3 +231,102 @@ fn topics_split_into_one_driver_each() {
     assert!(split_topics(&json!({ "topics": { "/a": 3 } })).is_err());
     assert!(split_topics(&json!({ "topic": "/a", "topics": { "/a": "a" } })).is_err());
 }
+
+/// Sums of `key`'s components over typed entries, as the reference sums them.
+fn sum3(v: &[[f64; 3]]) -> [f64; 3] {
+    v.iter().fold([0.0; 3], |a, x| [a[0] + x[0], a[1] + x[1], a[2] + x[2]])
+}
+
+fn assert_close_all(what: &str, got: &[f64], want: &Value) {
+    let want: Vec<f64> = want.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(got.len(), want.len(), "{what}");
+    for (i, (a, b)) in got.iter().zip(&want).enumerate() {
+        // The reference rounds sums to 6 decimals; single values are exact.
+        common::close(&format!("{what}[{i}]"), *a, *b, 1e-9);
+    }
+}
+
+#[test]
+fn husky_imu_and_navsatfix_play_as_typed_entries_equal_to_rosbags() {
+    if !common::need(&[HUSKY, "rosbags/robot_localization_test1.reference.json"]) {
+        return;
+    }
+    let path = common::data_path(HUSKY);
+    let r = reference();
+    let bag = Bag::open(&path).unwrap();
+    let opts = PlayOptions {
+        topics: vec![("/imu/data".into(), "imu".into()), ("/fix".into(), "gps".into())],
+        rate: None,
+        stamps: StampMode::Header,
+        sink: PlaySink::Memory,
+        ..PlayOptions::default()
+    };
+    let (reports, err) = Player::open(&bag, opts).unwrap().run(None);
+    assert!(err.is_none(), "{err:?}");
+    let rep = |t: &str| reports.iter().find(|s| s.topic == t).unwrap();
+
+    // Imu: every message an `imu` entry, header stamps exact, values equal rosbags'.
+    let want = &r["topics"]["/imu/data [sensor_msgs/msg/Imu]"];
+    let imu = rep("/imu/data");
+    assert_eq!((imu.kind, imu.skipped), ("imu", 0), "{:?}", imu.note);
+    assert_eq!(imu.info.as_ref().unwrap().kind, SensorKind::Imu);
+    assert_eq!(imu.published, want["count"].as_u64().unwrap());
+    let entries: Vec<(i64, syncscan_core::wire::ImuMsg)> = imu
+        .kept
+        .iter()
+        .map(|b| match decode(b.as_slice()).unwrap() {
+            (h, Message::Imu(m)) => (h.meta.stamp.0, m),
+            (_, other) => panic!("not an imu entry: {other:?}"),
+        })
+        .collect();
+    assert_eq!(entries[0].0, want["first_header_stamp_ns"].as_i64().unwrap());
+    assert_eq!(entries.last().unwrap().0, want["last_header_stamp_ns"].as_i64().unwrap());
+    for (k, ex) in want["examples"].as_array().unwrap().iter().enumerate() {
+        let (stamp, m) = &entries[k];
+        assert_eq!(*stamp, ex["stamp_ns"].as_i64().unwrap(), "imu example {k}");
+        assert_close_all("orientation_xyzw", &m.orientation_xyzw, &ex["orientation_xyzw"]);
+        assert_close_all("angular_velocity", &m.angular_velocity, &ex["angular_velocity"]);
+        assert_close_all("linear_acceleration", &m.linear_acceleration, &ex["linear_acceleration"]);
+    }
+    let sums = &want["sums"];
+    let av: Vec<[f64; 3]> = entries.iter().map(|e| e.1.angular_velocity).collect();
+    let la: Vec<[f64; 3]> = entries.iter().map(|e| e.1.linear_acceleration).collect();
+    let q = entries.iter().fold([0.0; 4], |a, e| {
+        let o = e.1.orientation_xyzw;
+        [a[0] + o[0], a[1] + o[1], a[2] + o[2], a[3] + o[3]]
+    });
+    let round6 = |v: &[f64]| v.iter().map(|x| (x * 1e6).round() / 1e6).collect::<Vec<_>>();
+    assert_close_all("sum angular_velocity", &round6(&sum3(&av)), &sums["angular_velocity"]);
+    assert_close_all("sum linear_acceleration", &round6(&sum3(&la)), &sums["linear_acceleration"]);
+    assert_close_all("sum orientation_xyzw", &round6(&q), &sums["orientation_xyzw"]);
+
+    // NavSatFix: every message a `gnss_fix` entry with rosbags' latitude, longitude, altitude
+    // and status.
+    let want = &r["topics"]["/fix [sensor_msgs/msg/NavSatFix]"];
+    let fix = rep("/fix");
+    assert_eq!((fix.kind, fix.skipped), ("gnss", 0), "{:?}", fix.note);
+    assert_eq!(fix.published, want["count"].as_u64().unwrap());
+    let fixes: Vec<(i64, syncscan_core::wire::GnssFixMsg)> = fix
+        .kept
+        .iter()
+        .map(|b| match decode(b.as_slice()).unwrap() {
+            (h, Message::GnssFix(g)) => (h.meta.stamp.0, g),
+            (_, other) => panic!("not a gnss fix: {other:?}"),
+        })
+        .collect();
+    assert_eq!(fixes[0].0, want["first_header_stamp_ns"].as_i64().unwrap());
+    assert_eq!(fixes.last().unwrap().0, want["last_header_stamp_ns"].as_i64().unwrap());
+    for (k, ex) in want["examples"].as_array().unwrap().iter().enumerate() {
+        let (stamp, g) = &fixes[k];
+        assert_eq!(*stamp, ex["stamp_ns"].as_i64().unwrap(), "fix example {k}");
+        assert_eq!(g.latitude_deg, ex["lat"].as_f64().unwrap());
+        assert_eq!(g.longitude_deg, ex["lon"].as_f64().unwrap());
+        assert_eq!(g.altitude_m, ex["alt"].as_f64().unwrap());
+        assert_eq!(i64::from(g.status), ex["status"].as_i64().unwrap());
+    }
+    let s = fixes.iter().fold([0.0; 3], |a, (_, g)| {
+        [a[0] + g.latitude_deg, a[1] + g.longitude_deg, a[2] + g.altitude_m]
+    });
+    let sums = &want["sums"];
+    assert_close_all("sum lat lon alt", &round6(&s), &json!([sums["latitude"], sums["longitude"], sums["altitude"]]));
+}

@@ -1,7 +1,8 @@
 //! `rosbag play` end to end: an MCAP bag written here (LaserScan, depth Image + CameraInfo,
 //! colour Image, PointCloud2, PoseStamped, /tf + /tf_static, VelodyneScan, Imu) played into
 //! memory and into Multi-Buffers read back by fifo readers: every entry decodes to the values of
-//! the bag, tf chains are composed, Imu is listed as skipped, stamps follow the chosen mode.
+//! the bag, tf chains are composed, a cloud's intensity is kept, Imu becomes typed entries,
+//! stamps follow the chosen mode.
 
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
@@ -157,7 +158,7 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
             .encode(cdr),
         ));
         let pts: Vec<u8> = (0..4)
-            .flat_map(|i| [i as f32, k as f32, if i == 3 { f32::NAN } else { 1.0 }, 7.0])
+            .flat_map(|i| [i as f32, k as f32, if i == 3 { f32::NAN } else { 1.0 }, 7.0 + i as f32])
             .flat_map(f32::to_le_bytes)
             .collect();
         msgs.push((
@@ -192,6 +193,14 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
             k,
             Imu {
                 header: hdr(k, "imu"),
+                orientation: q_id(),
+                angular_velocity: Vector3 {
+                    x: 0.1 * k as f64,
+                    y: 0.0,
+                    z: -1.0,
+                },
+                linear_acceleration: Vector3 { x: 0.0, y: 0.0, z: 9.81 },
+                orientation_covariance: [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 ..Default::default()
             }
             .encode(cdr),
@@ -346,6 +355,7 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
         panic!()
     };
     assert_eq!(b.points, &[[0.0, 2.0, 1.0], [1.0, 2.0, 1.0], [2.0, 2.0, 1.0]]);
+    assert_eq!(b.intensity, &[7.0, 8.0, 9.0], "the finite points' intensities");
 
     let pose = r("/pose");
     assert_eq!((pose.kind, pose.published), ("pose", 5));
@@ -382,8 +392,19 @@ fn every_mapped_type_plays_into_memory_with_the_bags_values() {
     assert_eq!(vel.points, 2 * 16 * 15, "azimuths 0 .. 14.2 degrees fill bins 0..=14");
 
     let imu = r("/imu");
-    assert_eq!((imu.kind, imu.published, imu.skipped), ("skipped", 0, 5));
-    assert!(imu.note.as_deref().unwrap().contains("no entry"), "{:?}", imu.note);
+    assert_eq!((imu.kind, imu.published, imu.skipped), ("imu", 5, 0));
+    assert_eq!(imu.info.as_ref().unwrap().kind, SensorKind::Imu);
+    for (i, e) in imu.kept.iter().enumerate() {
+        let k = i as i64 + 1;
+        let (h, Message::Imu(m)) = decode(e.as_slice()).unwrap() else {
+            panic!()
+        };
+        assert_eq!(h.meta.stamp.0, T0 + k * 50_000_000 - SKEW);
+        assert_eq!(m.orientation_xyzw, [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(m.angular_velocity, [0.1 * k as f64, 0.0, -1.0]);
+        assert_eq!(m.linear_acceleration, [0.0, 0.0, 9.81]);
+        assert_eq!(m.orientation_covariance[0], -1.0);
+    }
     assert_eq!(r("/camera/camera_info").kind, "skipped");
 }
 

@@ -173,6 +173,7 @@ impl<R: Robot> Scanner for LiveScanner<R> {
             return Ok(PointBatch {
                 origin: [t.x, t.y, t.z],
                 points: self.points[..n].to_vec(),
+                intensity: Vec::new(),
             });
         }
     }

@@ -230,6 +230,7 @@ impl Scanner for SimScanner {
         Ok(PointBatch {
             origin: [t.x, t.y, t.z],
             points: self.points[..n].to_vec(),
+            intensity: Vec::new(),
         })
     }
 }

@@ -328,6 +328,7 @@ impl VoxelBlockGrid {
                 let stats = self.integrate_points(PointBatchView {
                     origin: [t.x, t.y, t.z],
                     points: &pts[..n],
+                    intensity: &[],
                 });
                 self.scratch_points = pts;
                 Ok(stats)
@@ -1168,6 +1169,7 @@ mod tests {
         let stats = grid.integrate_points(PointBatchView {
             origin,
             points: &points,
+            intensity: &[],
         });
         assert!(stats.points_used > 50 && stats.points_used <= 200);
         // Voxel column x: centres at (g + 0.5) cm; g = 99 in front, g = 100 behind.
@@ -1192,6 +1194,7 @@ mod tests {
         let stats = grid.integrate_points(PointBatchView {
             origin: [0.0; 3],
             points: &points,
+            intensity: &[],
         });
         // 0.1 m of points at 5 mm spacing.
         assert!((19..=21).contains(&stats.points_used), "{stats:?}");

@@ -836,7 +836,11 @@ mod tests {
             let dir = [rr * th.cos(), rr * th.sin(), z];
             let origin = dir.map(|v| (v * 1.0) as f64);
             let p = dir.map(|v| v * r);
-            grid.integrate_points(PointBatchView { origin, points: &[p] });
+            grid.integrate_points(PointBatchView {
+                origin,
+                points: &[p],
+                intensity: &[],
+            });
         }
         grid
     }
@@ -906,6 +910,7 @@ mod tests {
         grid.integrate_points(PointBatchView {
             origin: [1.0, 0.0, 0.0],
             points: &[[0.105, 0.0, 0.0], [0.104, 0.01, 0.0]],
+            intensity: &[],
         });
         let up = inc.update(&mut grid);
         assert!(up.blocks_remeshed > 0 && up.blocks_remeshed < grid.block_count());

@@ -570,6 +570,7 @@ mod tests {
             let msg = Message::PointBatch(PointBatchView {
                 origin: [0.0; 3],
                 points: &pts,
+                intensity: &[],
             });
             let meta = Meta {
                 sensor_id: 1,

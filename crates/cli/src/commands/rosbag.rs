@@ -29,11 +29,12 @@ pub enum Cmd {
     #[command(after_help = "Examples:
   syncscan rosbag play scans.bag --topics /scan=lms --fast --json
   syncscan rosbag play tf_bag/ --topics /tf=base --parent odom --child base_link
-Mapping: LaserScan -> 1 x N polar range image; PointCloud2 -> point batch (x, y, z);
+Mapping: LaserScan -> 1 x N polar range image; PointCloud2 -> point batch (x, y, z, and
+intensity when the cloud has it);
 depth Image (16UC1 mm, 32FC1 m) + CameraInfo -> pinhole z-depth range image; rgb8 / bgr8 /
 mono8 / mono16 Image -> image; VelodyneScan -> 16 x columns range image; PoseStamped,
-Odometry, TFMessage (--parent/--child, chains composed) -> poses. Imu and NavSatFix have no
-wire entry and are listed as skipped, as are unknown types.")]
+Odometry, TFMessage (--parent/--child, chains composed) -> poses; Imu -> imu entries;
+NavSatFix -> gnss_fix entries. Unknown types are listed as skipped.")]
     Play(PlayArgs),
     /// A syncscan recording as a ROS 2 bag directory (metadata.yaml + MCAP, ros2msg / cdr):
     /// point clouds, images, tf, poses, the mesh as markers.

@@ -26,12 +26,20 @@
 //! - `RangeImage`: `nu: u32, nv: u32`, then `nu * nv` f32 distances, row-major.
 //! - `Pose`: `quality: f32, reserved: u32`, then `world_T_local` as 16 f64, row-major 4x4.
 //! - `Image`: `width, height, stride, format: u32`, then `stride * height` bytes.
-//! - `PointBatch`: `count: u32, reserved: u32, origin: [f64; 3]`, then `count` `[f32; 3]`.
+//! - `PointBatch`: `count: u32, flags: u32, origin: [f64; 3]`, then `count` `[f32; 3]`, then
+//!   with flag bit 0 ([`POINT_BATCH_INTENSITY`]) `count` f32 intensities (the sensor's
+//!   units, as the source gives them).
 //! - `SyncPulse`: `index: u64, global_time: i64`.
 //! - `Bytes`: opaque bytes.
 //! - `MeshChunk`: `key: [i32; 3], flags, vertex count V, triangle count T: u32`, then V u64
 //!   weld keys, V `[f32; 3]` positions, T `[u32; 3]` triangles, V `[u8; 3]` colours (see
 //!   [`mesh_chunk`]); V = T = 0 removes the chunk.
+//! - `Imu`: 37 f64: orientation `[x, y, z, w]`, its 3 x 3 covariance (row-major), angular
+//!   velocity (rad/s), its covariance, linear acceleration (m/s^2), its covariance: ROS
+//!   `sensor_msgs/Imu`'s fields in its order (covariance element 0 = -1: not estimated).
+//! - `GnssFix`: `status: i8, covariance_type: u8, service: u16, reserved: u32`, then latitude,
+//!   longitude (degrees), altitude (m above the WGS 84 ellipsoid) and the 3 x 3 position
+//!   covariance (east-north-up, m^2) as f64: ROS `sensor_msgs/NavSatFix`'s fields.
 //! - `SensorInfo`: a 224-byte fixed part (see [`sensor_info`]), the name padded to 8, and for
 //!   ray-table models the origins and then the directions, each padded to 8.
 //!
@@ -88,6 +96,10 @@ pub enum MsgType {
     Bytes = 7,
     /// One chunk of an incremental surface mesh (or its removal).
     MeshChunk = 8,
+    /// An inertial measurement.
+    Imu = 9,
+    /// A satellite navigation fix.
+    GnssFix = 10,
 }
 
 impl MsgType {
@@ -102,6 +114,8 @@ impl MsgType {
             6 => MsgType::SyncPulse,
             7 => MsgType::Bytes,
             8 => MsgType::MeshChunk,
+            9 => MsgType::Imu,
+            10 => MsgType::GnssFix,
             _ => return None,
         })
     }
@@ -117,6 +131,8 @@ impl MsgType {
             MsgType::SyncPulse => "sync_pulse",
             MsgType::Bytes => "bytes",
             MsgType::MeshChunk => "mesh_chunk",
+            MsgType::Imu => "imu",
+            MsgType::GnssFix => "gnss_fix",
         }
     }
 }
@@ -170,6 +186,48 @@ pub struct SyncPulse {
     pub global_time: Stamp,
 }
 
+/// An inertial measurement (the fields of ROS `sensor_msgs/Imu` without its header).
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub struct ImuMsg {
+    /// Orientation quaternion `[x, y, z, w]` (all 0 when the sensor gives none).
+    pub orientation_xyzw: [f64; 4],
+    /// Row-major 3 x 3 orientation covariance (element 0 = -1: no orientation estimate).
+    pub orientation_covariance: [f64; 9],
+    /// Angular velocity, rad/s.
+    pub angular_velocity: [f64; 3],
+    /// Row-major 3 x 3 angular velocity covariance.
+    pub angular_velocity_covariance: [f64; 9],
+    /// Linear acceleration, m/s^2.
+    pub linear_acceleration: [f64; 3],
+    /// Row-major 3 x 3 linear acceleration covariance.
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
+/// A satellite navigation fix (the fields of ROS `sensor_msgs/NavSatFix` without its header).
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub struct GnssFixMsg {
+    /// -1 no fix, 0 fix, 1 SBAS-augmented, 2 GBAS-augmented.
+    pub status: i8,
+    /// Bit mask of the services used (1 GPS, 2 GLONASS, 4 COMPASS, 8 GALILEO).
+    pub service: u16,
+    /// Degrees north.
+    pub latitude_deg: f64,
+    /// Degrees east.
+    pub longitude_deg: f64,
+    /// Metres above the WGS 84 ellipsoid.
+    pub altitude_m: f64,
+    /// Row-major 3 x 3 position covariance in east-north-up, m^2.
+    pub position_covariance: [f64; 9],
+    /// 0 unknown, 1 approximated, 2 diagonal known, 3 known.
+    pub covariance_type: u8,
+}
+
+const IMU_PAYLOAD: usize = 37 * 8;
+const GNSS_FIX_PAYLOAD: usize = 8 + 12 * 8;
+
+/// Flag bit of a point batch: per-point intensities follow the points.
+pub const POINT_BATCH_INTENSITY: u32 = 1;
+
 /// One message, borrowing its arrays (from the encoder's caller or from the decoded buffer).
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -190,6 +248,10 @@ pub enum Message<'a> {
     Bytes(&'a [u8]),
     /// One chunk of an incremental surface mesh (or its removal).
     MeshChunk(MeshChunkView<'a>),
+    /// An inertial measurement.
+    Imu(ImuMsg),
+    /// A satellite navigation fix.
+    GnssFix(GnssFixMsg),
 }
 
 impl Message<'_> {
@@ -204,6 +266,8 @@ impl Message<'_> {
             Message::SyncPulse(_) => MsgType::SyncPulse,
             Message::Bytes(_) => MsgType::Bytes,
             Message::MeshChunk(_) => MsgType::MeshChunk,
+            Message::Imu(_) => MsgType::Imu,
+            Message::GnssFix(_) => MsgType::GnssFix,
         }
     }
 
@@ -214,10 +278,12 @@ impl Message<'_> {
             Message::RangeImage(r) => 8 + 4 * r.data().len(),
             Message::Pose(_) => POSE_PAYLOAD,
             Message::Image(img) => 16 + img.data.len(),
-            Message::PointBatch(p) => 32 + 12 * p.points.len(),
+            Message::PointBatch(p) => 32 + 12 * p.points.len() + 4 * p.intensity.len(),
             Message::SyncPulse(_) => 16,
             Message::Bytes(b) => b.len(),
             Message::MeshChunk(c) => c.payload_len(),
+            Message::Imu(_) => IMU_PAYLOAD,
+            Message::GnssFix(_) => GNSS_FIX_PAYLOAD,
         }
     }
 
@@ -392,12 +458,22 @@ pub fn encode(msg: &Message<'_>, meta: &Meta, out: &mut [u8]) -> Result<usize, E
                 what: "point count",
                 detail: p.points.len().to_string(),
             })?;
+            let with_intensity = !p.intensity.is_empty();
+            if with_intensity && p.intensity.len() != p.points.len() {
+                return Err(EncodeError::Unrepresentable {
+                    what: "point intensities",
+                    detail: format!("{} intensities for {} points", p.intensity.len(), p.points.len()),
+                });
+            }
             w.u32(count);
-            w.u32(0);
+            w.u32(if with_intensity { POINT_BATCH_INTENSITY } else { 0 });
             for v in p.origin {
                 w.f64(v);
             }
             w.bytes(bytemuck::cast_slice(p.points));
+            if with_intensity {
+                w.bytes(bytemuck::cast_slice(p.intensity));
+            }
         }
         Message::SyncPulse(s) => {
             w.u64(s.index);
@@ -405,6 +481,29 @@ pub fn encode(msg: &Message<'_>, meta: &Meta, out: &mut [u8]) -> Result<usize, E
         }
         Message::Bytes(b) => w.bytes(b),
         Message::MeshChunk(c) => mesh_chunk::write(c, &mut w)?,
+        Message::Imu(m) => {
+            for v in m.orientation_xyzw.iter().chain(&m.orientation_covariance) {
+                w.f64(*v);
+            }
+            for v in m.angular_velocity.iter().chain(&m.angular_velocity_covariance) {
+                w.f64(*v);
+            }
+            for v in m.linear_acceleration.iter().chain(&m.linear_acceleration_covariance) {
+                w.f64(*v);
+            }
+        }
+        Message::GnssFix(g) => {
+            w.u8(g.status as u8);
+            w.u8(g.covariance_type);
+            w.u16(g.service);
+            w.u32(0);
+            for v in [g.latitude_deg, g.longitude_deg, g.altitude_m] {
+                w.f64(v);
+            }
+            for v in g.position_covariance {
+                w.f64(v);
+            }
+        }
     }
     Ok(w.finish())
 }
@@ -617,13 +716,30 @@ pub fn decode(buf: &[u8]) -> Result<(Header, Message<'_>), DecodeError> {
         }
         MsgType::PointBatch => {
             let count = r.u32("point count")? as usize;
-            let _reserved = r.u32("point batch reserved")?;
+            let flags = r.u32("point batch flags")?;
+            if flags & !POINT_BATCH_INTENSITY != 0 {
+                return Err(DecodeError::BadField {
+                    what: "point batch flags",
+                    value: flags as u64,
+                });
+            }
+            let with_intensity = flags & POINT_BATCH_INTENSITY != 0;
             let origin = [r.f64("origin")?, r.f64("origin")?, r.f64("origin")?];
-            expect(32 + 12 * count)?;
+            let extra = if with_intensity { 4 * count } else { 0 };
+            expect(32 + 12 * count + extra)?;
             let flat: &[f32] = r.cast_slice(3 * count, "points")?;
             let points: &[[f32; 3]] =
                 bytemuck::try_cast_slice(flat).map_err(|_| DecodeError::Misaligned { what: "points" })?;
-            Message::PointBatch(PointBatchView { origin, points })
+            let intensity: &[f32] = if with_intensity {
+                r.cast_slice(count, "point intensities")?
+            } else {
+                &[]
+            };
+            Message::PointBatch(PointBatchView {
+                origin,
+                points,
+                intensity,
+            })
         }
         MsgType::SyncPulse => {
             expect(16)?;
@@ -634,8 +750,47 @@ pub fn decode(buf: &[u8]) -> Result<(Header, Message<'_>), DecodeError> {
         }
         MsgType::Bytes => Message::Bytes(payload),
         MsgType::MeshChunk => Message::MeshChunk(mesh_chunk::read(&mut r, header.payload_len)?),
+        MsgType::Imu => {
+            expect(IMU_PAYLOAD)?;
+            Message::Imu(ImuMsg {
+                orientation_xyzw: f64s(&mut r, "imu orientation")?,
+                orientation_covariance: f64s(&mut r, "imu orientation covariance")?,
+                angular_velocity: f64s(&mut r, "imu angular velocity")?,
+                angular_velocity_covariance: f64s(&mut r, "imu angular velocity covariance")?,
+                linear_acceleration: f64s(&mut r, "imu linear acceleration")?,
+                linear_acceleration_covariance: f64s(&mut r, "imu linear acceleration covariance")?,
+            })
+        }
+        MsgType::GnssFix => {
+            expect(GNSS_FIX_PAYLOAD)?;
+            let status = r.u8("gnss status")? as i8;
+            let covariance_type = r.u8("gnss covariance type")?;
+            let service = r.u16("gnss service")?;
+            let _reserved = r.u32("gnss reserved")?;
+            let latitude_deg = r.f64("gnss latitude")?;
+            let longitude_deg = r.f64("gnss longitude")?;
+            let altitude_m = r.f64("gnss altitude")?;
+            let position_covariance = f64s(&mut r, "gnss covariance")?;
+            Message::GnssFix(GnssFixMsg {
+                status,
+                service,
+                latitude_deg,
+                longitude_deg,
+                altitude_m,
+                position_covariance,
+                covariance_type,
+            })
+        }
     };
     Ok((header, msg))
+}
+
+fn f64s<const N: usize>(r: &mut Reader<'_>, what: &'static str) -> Result<[f64; N], DecodeError> {
+    let mut v = [0.0; N];
+    for x in &mut v {
+        *x = r.f64(what)?;
+    }
+    Ok(v)
 }
 
 /// A heap buffer aligned to 8 bytes, for encoding or decoding outside a Multi-Buffer slot.

@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! offset size  field
-//!   0    1     sensor kind (1 range, 2 pose, 3 image)
+//!   0    1     sensor kind (1 range, 2 pose, 3 image, 4 imu, 5 gnss)
 //!   1    1     model tag (0 none, 1 pinhole, 2 polar, 3 light plane, 4 ray table, 5 camera)
 //!   2    1     z-depth flag (0 or 1)
 //!   3    1     reserved (0)

@@ -96,7 +96,13 @@ fn arb_info() -> impl Strategy<Value = SensorInfo> {
     ];
     (
         "[a-z0-9_]{0,40}",
-        prop_oneof![Just(SensorKind::Range), Just(SensorKind::Pose), Just(SensorKind::Image)],
+        prop_oneof![
+            Just(SensorKind::Range),
+            Just(SensorKind::Pose),
+            Just(SensorKind::Image),
+            Just(SensorKind::Imu),
+            Just(SensorKind::Gnss)
+        ],
         -1_000_000i64..1_000_000_000,
         arb_pose(),
         model,
@@ -123,6 +129,8 @@ enum Owned {
     Pulse(SyncPulse),
     Bytes(Vec<u8>),
     Chunk(OwnedChunk),
+    Imu(ImuMsg),
+    Gnss(GnssFixMsg),
 }
 
 #[derive(Clone, Debug)]
@@ -184,6 +192,8 @@ impl Owned {
             Owned::Pulse(p) => Message::SyncPulse(*p),
             Owned::Bytes(b) => Message::Bytes(b),
             Owned::Chunk(c) => Message::MeshChunk(c.view()),
+            Owned::Imu(m) => Message::Imu(*m),
+            Owned::Gnss(g) => Message::GnssFix(*g),
         }
     }
 }
@@ -222,9 +232,38 @@ fn arb_owned() -> impl Strategy<Value = Owned> {
             }),
         (
             prop::array::uniform3(-5.0f64..5.0),
-            prop::collection::vec(prop::array::uniform3(-5.0f32..5.0), 0..20)
+            prop::collection::vec((prop::array::uniform3(-5.0f32..5.0), 0.0f32..255.0), 0..20),
+            any::<bool>()
         )
-            .prop_map(|(origin, points)| Owned::Points(PointBatch { origin, points })),
+            .prop_map(|(origin, points, with_intensity)| Owned::Points(PointBatch {
+                origin,
+                intensity: if with_intensity { points.iter().map(|p| p.1).collect() } else { Vec::new() },
+                points: points.into_iter().map(|p| p.0).collect(),
+            })),
+        prop::collection::vec(-100.0f64..100.0, 37).prop_map(|v| Owned::Imu(ImuMsg {
+            orientation_xyzw: v[0..4].try_into().unwrap(),
+            orientation_covariance: v[4..13].try_into().unwrap(),
+            angular_velocity: v[13..16].try_into().unwrap(),
+            angular_velocity_covariance: v[16..25].try_into().unwrap(),
+            linear_acceleration: v[25..28].try_into().unwrap(),
+            linear_acceleration_covariance: v[28..37].try_into().unwrap(),
+        })),
+        (
+            -1i8..3,
+            any::<u16>(),
+            0u8..4,
+            prop::array::uniform3(-180.0f64..180.0),
+            prop::collection::vec(0.0f64..10.0, 9)
+        )
+            .prop_map(|(status, service, covariance_type, p, c)| Owned::Gnss(GnssFixMsg {
+                status,
+                service,
+                latitude_deg: p[0] / 2.0,
+                longitude_deg: p[1],
+                altitude_m: p[2] * 10.0,
+                position_covariance: c.try_into().unwrap(),
+                covariance_type,
+            })),
         (any::<u64>(), any::<i64>()).prop_map(|(index, t)| Owned::Pulse(SyncPulse {
             index,
             global_time: Stamp(t)
@@ -489,4 +528,79 @@ fn mesh_chunk_validation_names_what_is_wrong() {
     .unwrap();
     assert_eq!(gone.as_slice().len(), HEADER_LEN + 24);
     assert!(matches!(decode(gone.as_slice()), Ok((_, Message::MeshChunk(c))) if c.is_removal() && c.key == [1, 2, 3]));
+}
+
+#[test]
+fn point_batch_intensities_round_trip_and_must_match_the_points() {
+    let points = [[1.0f32, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]];
+    let intensity = [10.0f32, 20.0, 30.0];
+    let msg = Message::PointBatch(PointBatchView {
+        origin: [0.5, 0.0, 0.0],
+        points: &points,
+        intensity: &intensity,
+    });
+    let buf = encode_to_buf(&msg, &meta(SyncKind::HSynced)).unwrap();
+    assert_eq!(msg.payload_len(), 32 + 16 * 3);
+    match decode(buf.as_slice()).unwrap().1 {
+        Message::PointBatch(b) => {
+            assert_eq!(b.points, &points);
+            assert_eq!(b.intensity, &intensity);
+        }
+        other => panic!("decoded {other:?}"),
+    }
+    // One intensity short of the points: not encodable.
+    let bad = Message::PointBatch(PointBatchView {
+        origin: [0.0; 3],
+        points: &points,
+        intensity: &intensity[..2],
+    });
+    let mut out = AlignedBuf::zeroed(bad.encoded_len());
+    assert!(matches!(
+        encode(&bad, &meta(SyncKind::HSynced), out.as_mut_slice()),
+        Err(EncodeError::Unrepresentable { what: "point intensities", .. })
+    ));
+    // An unknown flag bit is rejected (payload offset 4 = header + 4).
+    let mut b = buf.clone();
+    b.as_mut_slice()[HEADER_LEN + 4] |= 2;
+    assert!(matches!(
+        decode(b.as_slice()),
+        Err(DecodeError::BadField { what: "point batch flags", .. })
+    ));
+}
+
+#[test]
+fn imu_and_gnss_fix_payloads_are_laid_out_as_documented() {
+    let imu = ImuMsg {
+        orientation_xyzw: [0.1, 0.2, 0.3, 0.9],
+        orientation_covariance: [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        angular_velocity: [1.0, 2.0, 3.0],
+        angular_velocity_covariance: [0.5; 9],
+        linear_acceleration: [0.0, 0.0, 9.81],
+        linear_acceleration_covariance: [0.25; 9],
+    };
+    let buf = encode_to_buf(&Message::Imu(imu), &meta(SyncKind::SSynced)).unwrap();
+    let p = &buf.as_slice()[HEADER_LEN..];
+    let f = |i: usize| f64::from_le_bytes(p[8 * i..8 * i + 8].try_into().unwrap());
+    assert_eq!((f(3), f(4), f(13), f(27)), (0.9, -1.0, 1.0, 9.81));
+    assert_eq!(decode(buf.as_slice()).unwrap().1, Message::Imu(imu));
+    let fix = GnssFixMsg {
+        status: -1,
+        service: 1,
+        latitude_deg: 40.5,
+        longitude_deg: -74.25,
+        altitude_m: 12.0,
+        position_covariance: [2.0; 9],
+        covariance_type: 2,
+    };
+    let buf = encode_to_buf(&Message::GnssFix(fix), &meta(SyncKind::SSynced)).unwrap();
+    let p = &buf.as_slice()[HEADER_LEN..];
+    assert_eq!(&p[..4], &[0xff, 2, 1, 0]);
+    assert_eq!(f64::from_le_bytes(p[8..16].try_into().unwrap()), 40.5);
+    assert_eq!(decode(buf.as_slice()).unwrap().1, Message::GnssFix(fix));
+    // The payload length is checked.
+    let mut b = buf.clone();
+    b.as_mut_slice()[32] -= 8;
+    let crc = crc32fast::hash(&b.as_slice()[..44]);
+    b.as_mut_slice()[44..48].copy_from_slice(&crc.to_le_bytes());
+    assert!(matches!(decode(b.as_slice()), Err(DecodeError::PayloadLength { .. })));
 }

@@ -131,6 +131,8 @@ impl NodeKind {
             (NodeKind::Surface, SensorKind::Image) => &[Latest],
             (NodeKind::Explore | NodeKind::Recognize, SensorKind::Range | SensorKind::Pose) => &[Latest],
             (NodeKind::Explore | NodeKind::Recognize, SensorKind::Image) => &[],
+            // Inertial and satellite fixes are for applications of their own (and the viewer).
+            (NodeKind::Surface | NodeKind::Explore | NodeKind::Recognize, SensorKind::Imu | SensorKind::Gnss) => &[],
             (NodeKind::View, _) => &[Latest, Fifo, Sync],
         }
     }

@@ -170,6 +170,7 @@ impl LiveFrames {
             PointBatch {
                 origin: [t.x, t.y, t.z],
                 points: self.points[..n].to_vec(),
+                intensity: Vec::new(),
             },
         )))
     }

@@ -115,6 +115,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let points_len = Message::PointBatch(PointBatchView {
         origin: [0.0; 3],
         points: &pts,
+        intensity: &[],
     })
     .encoded_len();
     let mut points_writer = WriterOptions::new(&points_topic)

@@ -4,8 +4,8 @@
 //! - `sensor_msgs/LaserScan`: a `1 x N` range image with `RangeModel::Polar` (`angle_min`,
 //!   `angle_increment`); ranges outside `[range_min, range_max]` or not finite are NaN.
 //! - `sensor_msgs/PointCloud2`: the finite `x`, `y`, `z` (float32 or float64, either byte order)
-//!   of every point, in the cloud's frame. The wire format's point batch has no intensity
-//!   channel, so intensity is not carried.
+//!   of every point, in the cloud's frame, with its `intensity` field (any numeric datatype,
+//!   as f32 in the source's units) when the cloud has one.
 //! - depth `sensor_msgs/Image` (`16UC1` millimetres, `32FC1` metres; 0 and NaN are no return)
 //!   with its `CameraInfo`: a pinhole z-depth range image (`K` gives fx, fy, cx, cy).
 //! - colour / grey `sensor_msgs/Image` (`rgb8`, `bgr8`, `mono8`, `mono16`): an image.
@@ -13,11 +13,16 @@
 //!   `16 x columns` image as the `vlp16` driver does ([`velodyne_cells`]).
 //! - `geometry_msgs/PoseStamped`, `nav_msgs/Odometry`: the pose; `tf2_msgs/TFMessage`: a
 //!   [`TfTree`] composing the chain from a parent frame to a child frame.
+//! - `sensor_msgs/Imu`, `sensor_msgs/NavSatFix`: the wire format's typed `Imu` and `GnssFix`
+//!   entries, every field as is ([`imu`], [`gnss_fix`]).
 
 use std::collections::HashMap;
 
 use syncscan_core::{PixelFormat, Pose, RangeModel};
-use syncscan_rosbag::msg::{CameraInfo, Image, LaserScan, PointCloud2, PointField, TfMessage, Transform, VelodyneScan};
+use syncscan_core::wire::{GnssFixMsg, ImuMsg};
+use syncscan_rosbag::msg::{
+    CameraInfo, Image, Imu, LaserScan, NavSatFix, PointCloud2, PointField, TfMessage, Transform, VelodyneScan,
+};
 
 // The Velodyne decoder behind VelodyneScan packets: one line to swap for another decoder with
 // the same `Packet` API.
@@ -72,6 +77,44 @@ fn field_reader(c: &PointCloud2<'_>, name: &str) -> Result<(usize, u8), String> 
     Ok((f.offset as usize, f.datatype))
 }
 
+/// The `intensity` field of a cloud, if it has one: its offset and datatype (any numeric one).
+fn intensity_reader(c: &PointCloud2<'_>) -> Result<Option<(usize, u8)>, String> {
+    let Some(f) = c.fields.iter().find(|f| f.name == "intensity") else {
+        return Ok(None);
+    };
+    let size = PointField::datatype_size(f.datatype)
+        .ok_or_else(|| format!("field \"intensity\" has the unknown datatype {}", f.datatype))?;
+    if f.offset as usize + size > c.point_step as usize {
+        return Err(format!(
+            "field \"intensity\" at offset {} runs past the point step {}",
+            f.offset, c.point_step
+        ));
+    }
+    Ok(Some((f.offset as usize, f.datatype)))
+}
+
+/// A numeric field of any datatype as f32 (the caller checked `off + size <= b.len()`).
+fn read_num(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
+    macro_rules! num {
+        ($t:ty) => {{
+            const N: usize = std::mem::size_of::<$t>();
+            let mut a = [0u8; N];
+            a.copy_from_slice(&b[off..off + N]);
+            (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f32
+        }};
+    }
+    match dt {
+        PointField::INT8 => b[off] as i8 as f32,
+        PointField::UINT8 => b[off] as f32,
+        PointField::INT16 => num!(i16),
+        PointField::UINT16 => num!(u16),
+        PointField::INT32 => num!(i32),
+        PointField::UINT32 => num!(u32),
+        PointField::FLOAT64 => num!(f64),
+        _ => num!(f32),
+    }
+}
+
 fn read_f(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
     if dt == PointField::FLOAT64 {
         let mut a = [0u8; 8];
@@ -91,9 +134,12 @@ fn read_f(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
     }
 }
 
-/// Appends the finite points of a cloud to `out` (its frame, metres).
-pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>) -> Result<(), String> {
+/// Appends the finite points of a cloud to `out` (its frame, metres) and, when the cloud has an
+/// `intensity` field, each one's intensity to `intensity` (else `intensity` is left as is).
+/// Returns whether the cloud has intensities.
+pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mut Vec<f32>) -> Result<bool, String> {
     let (x, y, z) = (field_reader(c, "x")?, field_reader(c, "y")?, field_reader(c, "z")?);
+    let inten = intensity_reader(c)?;
     let step = c.point_step as usize;
     let width = c.width as usize;
     if step == 0 {
@@ -112,21 +158,59 @@ pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>) -> Result<(), 
     if c.data.len() < need {
         return Err(format!("data has {} bytes, row_step x height is {need}", c.data.len()));
     }
-    out.reserve(width * c.height as usize);
+    let n = width * c.height as usize;
+    out.reserve(n);
+    if inten.is_some() {
+        intensity.reserve(n);
+    }
+    let big = c.is_bigendian;
+    // The common layout (little-endian float32 x, y, z) read without per-field dispatch.
+    let f32_xyz = !big && [x.1, y.1, z.1].iter().all(|&d| d == PointField::FLOAT32);
     for row in 0..c.height as usize {
         let r = &c.data[row * c.row_step as usize..][..row_bytes];
         for p in r.chunks_exact(step) {
-            let v = [
-                read_f(p, x.0, x.1, c.is_bigendian),
-                read_f(p, y.0, y.1, c.is_bigendian),
-                read_f(p, z.0, z.1, c.is_bigendian),
-            ];
+            let v = if f32_xyz {
+                let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
+                [f(x.0), f(y.0), f(z.0)]
+            } else {
+                [read_f(p, x.0, x.1, big), read_f(p, y.0, y.1, big), read_f(p, z.0, z.1, big)]
+            };
             if v.iter().all(|c| c.is_finite()) {
                 out.push(v);
+                if let Some((o, dt)) = inten {
+                    intensity.push(read_num(p, o, dt, big));
+                }
             }
         }
     }
-    Ok(())
+    Ok(inten.is_some())
+}
+
+/// The typed entry of an `Imu` message (every field as is).
+pub fn imu(m: &Imu<'_>) -> ImuMsg {
+    let q = &m.orientation;
+    let v = |v: &syncscan_rosbag::msg::Vector3| [v.x, v.y, v.z];
+    ImuMsg {
+        orientation_xyzw: [q.x, q.y, q.z, q.w],
+        orientation_covariance: m.orientation_covariance,
+        angular_velocity: v(&m.angular_velocity),
+        angular_velocity_covariance: m.angular_velocity_covariance,
+        linear_acceleration: v(&m.linear_acceleration),
+        linear_acceleration_covariance: m.linear_acceleration_covariance,
+    }
+}
+
+/// The typed entry of a `NavSatFix` message (every field as is).
+pub fn gnss_fix(m: &NavSatFix<'_>) -> GnssFixMsg {
+    GnssFixMsg {
+        status: m.status.status,
+        service: m.status.service,
+        latitude_deg: m.latitude,
+        longitude_deg: m.longitude,
+        altitude_m: m.altitude,
+        position_covariance: m.position_covariance,
+        covariance_type: m.position_covariance_type,
+    }
 }
 
 /// Whether an image encoding is a depth encoding this module maps.

@@ -7,14 +7,15 @@
 //! are `header.stamp` through a [`ClockStamper`] against the record time (default: a bag
 //! recorded with a skewed clock is corrected), or taken as is (`header` / `record`). Messages
 //! that cannot be decoded, converted or published are counted as `skipped` (the first few are
-//! logged); types without a mapping (`Imu`, `NavSatFix`: the wire format has no entry for them,
-//! and unknown types) are listed as skipped streams, never fatal.
+//! logged); `Imu` and `NavSatFix` become streams of typed `imu` / `gnss` entries; types without
+//! a mapping are listed as skipped streams, never fatal.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use syncscan_core::wire::{
-    encode, encode_image_with, encode_range_image_with, AlignedBuf, EncodeError, Message, Meta, PoseMsg,
+    encode, encode_image_with, encode_range_image_with, AlignedBuf, EncodeError, GnssFixMsg, ImuMsg, Message, Meta,
+    PoseMsg,
 };
 use syncscan_core::{PointBatchView, Pose, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
 use syncscan_rosbag::msg::{normalize_type, AnyMessage};
@@ -132,7 +133,7 @@ pub struct StreamReport {
     /// The ROS type.
     #[serde(rename = "type")]
     pub msgtype: String,
-    /// `range`, `pose`, `image` or `skipped`.
+    /// `range`, `pose`, `image`, `imu`, `gnss` or `skipped`.
     pub kind: &'static str,
     /// Messages of the topic in the bag (played part).
     pub messages: u64,
@@ -183,6 +184,8 @@ enum Conv {
         parent: String,
         child: String,
     },
+    Imu,
+    Gnss,
 }
 
 enum Out {
@@ -363,12 +366,13 @@ impl<'b> Player<'b> {
                 },
                 "sensor_msgs/msg/PointCloud2" => match &first_msg {
                     Some(AnyMessage::PointCloud2(c)) => {
+                        // Points and intensities; twice the first cloud for larger ones later.
                         let n = c.width as usize * c.height as usize;
                         Ok((
                             Conv::Cloud,
                             SensorKind::Range,
                             SensorModel::None,
-                            (64 + 32 + 12 * n) * 2 + 4096,
+                            (64 + 32 + 16 * n) * 2 + 4096,
                         ))
                     }
                     _ => Err("no decodable message".into()),
@@ -462,9 +466,8 @@ impl<'b> Player<'b> {
                     )),
                     _ => Err("a tf topic becomes a pose stream given a parent and a child frame (--parent, --child; params parent, child)".into()),
                 },
-                "sensor_msgs/msg/Imu" | "sensor_msgs/msg/NavSatFix" => {
-                    Err("the wire format has no entry for this type (decoded, not published)".into())
-                }
+                "sensor_msgs/msg/Imu" => Ok((Conv::Imu, SensorKind::Imu, SensorModel::None, 64 + 37 * 8)),
+                "sensor_msgs/msg/NavSatFix" => Ok((Conv::Gnss, SensorKind::Gnss, SensorModel::None, 64 + 13 * 8)),
                 _ => Err("type not mapped".into()),
             };
             let (conv, kind, model, capacity) = match planned {
@@ -705,6 +708,8 @@ enum Shape {
     Points,
     Image(u32, u32, syncscan_core::PixelFormat),
     Pose(Pose),
+    Imu(ImuMsg),
+    Gnss(GnssFixMsg),
 }
 
 /// A message converted to syncscan data, ready to be encoded into an entry (its buffers are
@@ -714,6 +719,8 @@ pub struct Converted {
     shape: Shape,
     cells: Vec<f32>,
     points: Vec<[f32; 3]>,
+    /// Per-point intensities of a point batch (empty: the cloud has none).
+    intensity: Vec<f32>,
     pixels: Vec<u8>,
     /// Points of a point batch, or cells with a valid range of a range image.
     pub valid: u64,
@@ -731,6 +738,7 @@ impl Clone for Converted {
         self.valid = src.valid;
         self.cells.clone_from(&src.cells);
         self.points.clone_from(&src.points);
+        self.intensity.clone_from(&src.intensity);
         self.pixels.clone_from(&src.pixels);
     }
 }
@@ -749,6 +757,7 @@ impl Converted {
                 &Message::PointBatch(PointBatchView {
                     origin: [0.0; 3],
                     points: &self.points,
+                    intensity: &self.intensity,
                 }),
                 meta,
                 buf,
@@ -764,6 +773,8 @@ impl Converted {
                 meta,
                 buf,
             ),
+            Shape::Imu(m) => encode(&Message::Imu(*m), meta, buf),
+            Shape::Gnss(g) => encode(&Message::GnssFix(*g), meta, buf),
             Shape::Nothing => Ok(0),
         }
     }
@@ -773,7 +784,7 @@ impl Converted {
 fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Converted) -> Result<(), String> {
     out.shape = Shape::Nothing;
     out.valid = 0;
-    let (sf, sb, sp) = (&mut out.cells, &mut out.pixels, &mut out.points);
+    let (sf, sb, sp, si) = (&mut out.cells, &mut out.pixels, &mut out.points, &mut out.intensity);
     let shape = match (conv, msg) {
         (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
             if x.ranges.len() != *n as usize {
@@ -785,7 +796,8 @@ fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Co
         }
         (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
             sp.clear();
-            map::cloud_points(c, sp)?;
+            si.clear();
+            map::cloud_points(c, sp, si)?;
             out.valid = sp.len() as u64;
             Shape::Points
         }
@@ -812,6 +824,8 @@ fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Co
         }
         (Conv::Pose, AnyMessage::PoseStamped(p)) => Shape::Pose(map::pose(&p.pose)?),
         (Conv::Pose, AnyMessage::Odometry(o)) => Shape::Pose(map::pose(&o.pose.pose)?),
+        (Conv::Imu, AnyMessage::Imu(m)) => Shape::Imu(map::imu(m)),
+        (Conv::Gnss, AnyMessage::NavSatFix(m)) => Shape::Gnss(map::gnss_fix(m)),
         (Conv::Tf { parent, child }, AnyMessage::TfMessage(m)) => {
             let touched = tf.update(m);
             match tf.lookup(parent, child) {
