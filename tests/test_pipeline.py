@@ -340,9 +340,9 @@ def test_a_killed_bridge_is_restarted_and_resumes_on_the_same_clock(syncscan_bin
 def _scene_distance(p):
     """Distance of a point (odom frame) to the push-broom bag's scene (`tests/data/laserscan/
     make_pushbroom.py`): the ground z = 0, the wall y = 1.5 (z 0..2) and the box
-    x 1.2..1.8, y -1.4..-0.8, z 0..0.6; returns (distance, which surface)."""
+    x 1.2..1.8, y 0.7..1.1, z 0..0.6; returns (distance, which surface)."""
     x, y, z = p
-    lo, hi = (1.2, -1.4, 0.0), (1.8, -0.8, 0.6)
+    lo, hi = (1.2, 0.7, 0.0), (1.8, 1.1, 0.6)
     # Distance to the box's surface (outside: to the solid; inside: to the nearest face).
     out = [max(lo[k] - v, 0.0, v - hi[k]) for k, v in enumerate((x, y, z))]
     if any(out):
@@ -372,8 +372,9 @@ def test_the_laserscan_bag_example_meshes_the_scanned_surfaces(run, tmp_path):
     # The mesh lies on the scanned surfaces (TSDF at 25 mm voxels, 5 mm noise) ...
     assert len(close) >= 0.95 * len(near), f"{len(close)} of {len(near)} sampled vertices within 5 cm"
     # ... and covers each of them.
-    for surface in ("ground", "wall", "box"):
-        assert close.count(surface) >= 0.02 * len(near), (surface, {s: close.count(s) for s in set(close)})
+    # (The box's face toward the robot is 0.6 x 0.6 m of the ~15 m^2 seen.)
+    for surface, share in (("ground", 0.2), ("wall", 0.2), ("box", 0.005)):
+        assert close.count(surface) >= share * len(near), (surface, {s: close.count(s) for s in set(close)})
     xs = sorted(v[0] for v in verts)
     # The robot drove 3 m along +x.
     assert xs[len(xs) // 50] < 0.5 and xs[-len(xs) // 50] > 2.5, (xs[0], xs[-1])

@@ -5,7 +5,8 @@ A robot drives along +x at 0.3 m/s for 10 s (odom -> base_link on /tf at 50 Hz, 
 yaw wobble) past a wall and a box. Its scanner (frame `laser`, 0.5 m above base_link on
 /tf_static) scans the vertical y-z plane of the base: 181 beams over 270 degrees at 20 Hz,
 ranges by exact ray casting against the ground (z = 0), a wall (y = +1.5 m) and a box
-(x 1.2..1.8 m, y -1.4..-0.8 m, z 0..0.6 m), with 5 mm Gaussian noise (seeded), beams beyond
+(x 1.2..1.8 m, y 0.7..1.1 m, z 0..0.6 m, between the robot and the wall, in the scan's
+270-degree field of view), with 5 mm Gaussian noise (seeded), beams beyond
 8 m or missing everything reported as +inf. The laser's header stamps lag its record time by
 30 ms (a skewed clock, for the clock stamper). Written with `rosbags` (PyPI) as a ROS 1 bag.
 
@@ -65,7 +66,7 @@ def cast(o, d):
         s = (1.5 - o[1]) / d[1]
         if 0 <= o[2] + s * d[2] <= 2.0:
             best = min(best, s)
-    lo, hi = np.array([1.2, -1.4, 0.0]), np.array([1.8, -0.8, 0.6])  # box, slab method
+    lo, hi = np.array([1.2, 0.7, 0.0]), np.array([1.8, 1.1, 0.6])  # box, slab method
     t0, t1 = 0.0, math.inf
     for k in range(3):
         if abs(d[k]) < 1e-12:
