@@ -285,7 +285,10 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
             d.set_item("angular_velocity", m.angular_velocity.to_vec())?;
             d.set_item("angular_velocity_covariance", m.angular_velocity_covariance.to_vec())?;
             d.set_item("linear_acceleration", m.linear_acceleration.to_vec())?;
-            d.set_item("linear_acceleration_covariance", m.linear_acceleration_covariance.to_vec())?;
+            d.set_item(
+                "linear_acceleration_covariance",
+                m.linear_acceleration_covariance.to_vec(),
+            )?;
         }
         Message::GnssFix(g) => {
             d.set_item("status", g.status)?;

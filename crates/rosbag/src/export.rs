@@ -1065,7 +1065,11 @@ pub fn export(
                 Message::Imu(m) => {
                     let topic = &topic_of(stream, MsgType::Imu);
                     let [qx, qy, qz, qw] = m.orientation_xyzw;
-                    let v = |a: [f64; 3]| Vector3 { x: a[0], y: a[1], z: a[2] };
+                    let v = |a: [f64; 3]| Vector3 {
+                        x: a[0],
+                        y: a[1],
+                        z: a[2],
+                    };
                     let msg = Imu {
                         header: header(stamp, &frame),
                         orientation: Quaternion {

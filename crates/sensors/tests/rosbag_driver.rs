@@ -280,13 +280,20 @@ fn husky_imu_and_navsatfix_play_as_typed_entries_equal_to_rosbags() {
         })
         .collect();
     assert_eq!(entries[0].0, want["first_header_stamp_ns"].as_i64().unwrap());
-    assert_eq!(entries.last().unwrap().0, want["last_header_stamp_ns"].as_i64().unwrap());
+    assert_eq!(
+        entries.last().unwrap().0,
+        want["last_header_stamp_ns"].as_i64().unwrap()
+    );
     for (k, ex) in want["examples"].as_array().unwrap().iter().enumerate() {
         let (stamp, m) = &entries[k];
         assert_eq!(*stamp, ex["stamp_ns"].as_i64().unwrap(), "imu example {k}");
         assert_close_all("orientation_xyzw", &m.orientation_xyzw, &ex["orientation_xyzw"]);
         assert_close_all("angular_velocity", &m.angular_velocity, &ex["angular_velocity"]);
-        assert_close_all("linear_acceleration", &m.linear_acceleration, &ex["linear_acceleration"]);
+        assert_close_all(
+            "linear_acceleration",
+            &m.linear_acceleration,
+            &ex["linear_acceleration"],
+        );
     }
     let sums = &want["sums"];
     let av: Vec<[f64; 3]> = entries.iter().map(|e| e.1.angular_velocity).collect();
@@ -297,7 +304,11 @@ fn husky_imu_and_navsatfix_play_as_typed_entries_equal_to_rosbags() {
     });
     let round6 = |v: &[f64]| v.iter().map(|x| (x * 1e6).round() / 1e6).collect::<Vec<_>>();
     assert_close_all("sum angular_velocity", &round6(&sum3(&av)), &sums["angular_velocity"]);
-    assert_close_all("sum linear_acceleration", &round6(&sum3(&la)), &sums["linear_acceleration"]);
+    assert_close_all(
+        "sum linear_acceleration",
+        &round6(&sum3(&la)),
+        &sums["linear_acceleration"],
+    );
     assert_close_all("sum orientation_xyzw", &round6(&q), &sums["orientation_xyzw"]);
 
     // NavSatFix: every message a `gnss_fix` entry with rosbags' latitude, longitude, altitude
@@ -328,5 +339,9 @@ fn husky_imu_and_navsatfix_play_as_typed_entries_equal_to_rosbags() {
         [a[0] + g.latitude_deg, a[1] + g.longitude_deg, a[2] + g.altitude_m]
     });
     let sums = &want["sums"];
-    assert_close_all("sum lat lon alt", &round6(&s), &json!([sums["latitude"], sums["longitude"], sums["altitude"]]));
+    assert_close_all(
+        "sum lat lon alt",
+        &round6(&s),
+        &json!([sums["latitude"], sums["longitude"], sums["altitude"]]),
+    );
 }

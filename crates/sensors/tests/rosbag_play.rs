@@ -199,7 +199,11 @@ fn write_bag(path: &Path) -> Vec<(&'static str, &'static str, i64, Vec<u8>)> {
                     y: 0.0,
                     z: -1.0,
                 },
-                linear_acceleration: Vector3 { x: 0.0, y: 0.0, z: 9.81 },
+                linear_acceleration: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 9.81,
+                },
                 orientation_covariance: [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 ..Default::default()
             }

@@ -237,7 +237,11 @@ fn arb_owned() -> impl Strategy<Value = Owned> {
         )
             .prop_map(|(origin, points, with_intensity)| Owned::Points(PointBatch {
                 origin,
-                intensity: if with_intensity { points.iter().map(|p| p.1).collect() } else { Vec::new() },
+                intensity: if with_intensity {
+                    points.iter().map(|p| p.1).collect()
+                } else {
+                    Vec::new()
+                },
                 points: points.into_iter().map(|p| p.0).collect(),
             })),
         prop::collection::vec(-100.0f64..100.0, 37).prop_map(|v| Owned::Imu(ImuMsg {
@@ -557,14 +561,20 @@ fn point_batch_intensities_round_trip_and_must_match_the_points() {
     let mut out = AlignedBuf::zeroed(bad.encoded_len());
     assert!(matches!(
         encode(&bad, &meta(SyncKind::HSynced), out.as_mut_slice()),
-        Err(EncodeError::Unrepresentable { what: "point intensities", .. })
+        Err(EncodeError::Unrepresentable {
+            what: "point intensities",
+            ..
+        })
     ));
     // An unknown flag bit is rejected (payload offset 4 = header + 4).
     let mut b = buf.clone();
     b.as_mut_slice()[HEADER_LEN + 4] |= 2;
     assert!(matches!(
         decode(b.as_slice()),
-        Err(DecodeError::BadField { what: "point batch flags", .. })
+        Err(DecodeError::BadField {
+            what: "point batch flags",
+            ..
+        })
     ));
 }
 

@@ -18,8 +18,8 @@
 
 use std::collections::HashMap;
 
-use syncscan_core::{PixelFormat, Pose, RangeModel};
 use syncscan_core::wire::{GnssFixMsg, ImuMsg};
+use syncscan_core::{PixelFormat, Pose, RangeModel};
 use syncscan_rosbag::msg::{
     CameraInfo, Image, Imu, LaserScan, NavSatFix, PointCloud2, PointField, TfMessage, Transform, VelodyneScan,
 };
@@ -100,7 +100,11 @@ fn read_num(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
             const N: usize = std::mem::size_of::<$t>();
             let mut a = [0u8; N];
             a.copy_from_slice(&b[off..off + N]);
-            (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f32
+            (if big {
+                <$t>::from_be_bytes(a)
+            } else {
+                <$t>::from_le_bytes(a)
+            }) as f32
         }};
     }
     match dt {
@@ -173,7 +177,11 @@ pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mu
                 let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
                 [f(x.0), f(y.0), f(z.0)]
             } else {
-                [read_f(p, x.0, x.1, big), read_f(p, y.0, y.1, big), read_f(p, z.0, z.1, big)]
+                [
+                    read_f(p, x.0, x.1, big),
+                    read_f(p, y.0, y.1, big),
+                    read_f(p, z.0, z.1, big),
+                ]
             };
             if v.iter().all(|c| c.is_finite()) {
                 out.push(v);
