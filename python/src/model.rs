@@ -1,14 +1,40 @@
 //! `RangeModel` (every variant), `CameraModel`, `SensorInfo` (built, encoded, decoded, or read
 //! from a topic's companion buffer `<topic>.info`) and the mapping of range images to 3D points.
 
-use crate::error::{DecodeError, EncodeError, SegmentOpenError, ToPyErr};
+use crate::error::{DecodeError, EncodeError, SegmentTimeoutError, ToPyErr};
 use crate::np;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{range, MappingError, Pose, RangeImageView, SensorKind, SensorModel, Stamp};
+
+/// A string as Python's `repr` writes it (single quotes).
+pub(crate) fn py_str(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('\'');
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '\'' => out.push_str("\\'"),
+            '\n' => out.push_str("\\n"),
+            c if c.is_control() => out.push_str(&format!("\\x{:02x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('\'');
+    out
+}
+
+/// `True`/`False`.
+pub(crate) fn py_bool(b: bool) -> &'static str {
+    if b {
+        "True"
+    } else {
+        "False"
+    }
+}
 
 fn mapping_err(e: MappingError) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -253,15 +279,33 @@ impl RangeModel {
         })
     }
 
-    /// The valid cells of an `(nu, nv)` float32 range image as `(n, 3)` float32 points in the
-    /// sensor frame, row-major. `TypeError` for another dtype, `ValueError` for another shape or
-    /// a ray table of another size.
+    /// The valid cells of a range image as points in the sensor frame, row-major.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32 (a numpy array or an entry's view).
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32, a new array.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: not 2-D, or a ray table of another size.
     fn map_to_sensor<'py>(&self, py: Python<'py>, ranges: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         map_points(py, &self.inner, ranges, None)
     }
 
-    /// The valid cells as `(n, 3)` float32 world points, `p_w = world_T_sensor * p_s`
-    /// (`world_t_sensor`: 4x4 float64 rigid transform).
+    /// The valid cells as world points, `p_w = world_T_sensor * p_s`, row-major.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32 (a numpy array or an entry's view).
+    ///     world_t_sensor: 4x4 float64 rigid transform.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32, a new array.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: a wrong shape or a transform that is not rigid.
     fn map_to_world<'py>(
         &self,
         py: Python<'py>,
@@ -272,8 +316,20 @@ impl RangeModel {
         map_points(py, &self.inner, ranges, Some(&pose))
     }
 
-    /// World points from the pose sensor's `world_T_local` and the calibrated `local_T_sensor`:
+    /// World points from the pose sensor's pose and the calibration:
     /// `world_T_sensor = world_T_local * local_T_sensor`.
+    ///
+    /// Args:
+    ///     ranges: `(nu, nv)` float32.
+    ///     world_t_local: the pose sensor's 4x4 float64 `world_T_local`.
+    ///     local_t_sensor: the calibrated 4x4 float64 `local_T_sensor`.
+    ///
+    /// Returns:
+    ///     numpy.ndarray: `(n, 3)` float32 world points.
+    ///
+    /// Raises:
+    ///     TypeError: another dtype.
+    ///     ValueError: a wrong shape or a transform that is not rigid.
     fn map_to_world_via<'py>(
         &self,
         py: Python<'py>,
@@ -286,17 +342,49 @@ impl RangeModel {
         map_points(py, &self.inner, ranges, Some(&wl.compose(&ls)))
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         match &self.inner {
             range::RangeModel::RayTable(t) => {
-                format!("RangeModel.ray_table({} cells, z_depth={})", t.origins.len(), t.z_depth)
+                format!(
+                    "RangeModel.ray_table(<{} rays>, z_depth={})",
+                    t.origins.len(),
+                    py_bool(t.z_depth)
+                )
             }
-            other => format!("RangeModel({other:?})"),
+            range::RangeModel::Pinhole {
+                fx,
+                fy,
+                cx,
+                cy,
+                z_depth,
+            } => {
+                format!(
+                    "RangeModel.pinhole(fx={fx}, fy={fy}, cx={cx}, cy={cy}, z_depth={})",
+                    py_bool(*z_depth)
+                )
+            }
+            range::RangeModel::Polar { angle0, step } => format!("RangeModel.polar(angle0={angle0}, step={step})"),
+            range::RangeModel::LightPlane { fx, cx, normal, offset } => format!(
+                "RangeModel.light_plane(fx={fx}, cx={cx}, normal=[{}, {}, {}], offset={offset})",
+                normal[0], normal[1], normal[2]
+            ),
+            _ => "RangeModel(<unknown kind>)".to_owned(),
         }
     }
 }
 
 /// Pinhole intrinsics of a camera (pixels); lens distortion is assumed removed by the driver.
+///
+/// Args:
+///     width: image width, pixels.
+///     height: image height, pixels.
+///     fx: focal length along x, pixels.
+///     fy: focal length along y, pixels.
+///     cx: principal point x, pixels.
+///     cy: principal point y, pixels.
+///
+/// Raises:
+///     ValueError: a non-finite intrinsic or a zero focal length.
 #[pyclass(module = "syncscan._syncscan", frozen, eq)]
 #[derive(Clone, PartialEq)]
 pub struct CameraModel {
@@ -357,12 +445,13 @@ impl CameraModel {
         self.inner.cy
     }
 
-    /// Pixel coordinates `(u, v)` of a point in the camera frame (z forward), `None` behind it.
+    /// Pixel coordinates `(u, v)` of a point `p` (3 floats, camera frame, z forward), `None`
+    /// behind the camera. `ValueError` for a `p` of another length.
     fn project(&self, p: Vec<f64>) -> PyResult<Option<(f64, f64)>> {
         Ok(self.inner.project(vec3(&p)?))
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         let c = &self.inner;
         format!(
             "CameraModel(width={}, height={}, fx={}, fy={}, cx={}, cy={})",
@@ -377,6 +466,23 @@ impl CameraModel {
 ///
 /// A stream's `SensorInfo` is published in its companion buffer `<topic>.info`;
 /// `SensorInfo.read(topic)` reads it, `encode()`/`SensorInfo.decode()` give the wire message.
+///
+/// Args:
+///     id: the sensor id (the wire header's `sensor_id` of its stream).
+///     name: the sensor's name (at most 255 bytes).
+///     kind: `"range"`, `"pose"` or `"image"`.
+///     sync: `"h_synced"`, `"s_synced"` or `"unsynced"`.
+///     latency_ns: calibrated constant latency, nanoseconds.
+///     local_t_sensor: 4x4 float64 rigid transform (default identity).
+///     model: a `RangeModel` (then `nu`, `nv` give the grid and `kind` should be `"range"`),
+///         a `CameraModel`, or `None`.
+///     nu: rows of a range sensor's grid.
+///     nv: columns of a range sensor's grid.
+///
+/// Raises:
+///     ValueError: bad values (a long name, an unknown kind or sync, a model that does not fit
+///         the grid, a non-rigid transform).
+///     TypeError: a wrong model type.
 #[pyclass(module = "syncscan._syncscan", frozen)]
 #[derive(Clone)]
 pub struct SensorInfo {
@@ -473,7 +579,8 @@ impl SensorInfo {
         })
     }
 
-    /// The wire message of this info (`sensor_id` = `id`, sync kind of the info).
+    /// The wire message of this info (`sensor_id` = `id`, sync kind of the info), with the
+    /// header's `sequence` and `stamp_ns`.
     #[pyo3(signature = (sequence = 0, stamp_ns = 0))]
     fn encode<'py>(&self, py: Python<'py>, sequence: u64, stamp_ns: i64) -> PyResult<Bound<'py, PyBytes>> {
         let meta = Meta {
@@ -487,8 +594,8 @@ impl SensorInfo {
         Ok(PyBytes::new(py, buf.as_slice()))
     }
 
-    /// Decodes a `sensor_info` wire message (bytes-like or an `Entry`); `DecodeError` for
-    /// anything else or a corrupt message.
+    /// Decodes `data`, a `sensor_info` wire message (bytes-like or an `Entry`); `DecodeError`
+    /// for anything else or a corrupt message.
     #[staticmethod]
     fn decode(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<SensorInfo> {
         if let Ok(entry) = data.downcast::<crate::reader::Entry>() {
@@ -500,31 +607,57 @@ impl SensorInfo {
     }
 
     /// Reads the `SensorInfo` of stream `topic` from its companion buffer `<topic>.info`
-    /// (`topic` may also name the `.info` buffer itself), waiting up to `timeout` seconds (GIL
-    /// released) for it to exist and hold an entry. `SegmentOpenError` if it does not appear,
-    /// `DecodeError` if it holds something else.
+    /// (`topic` may also name the `.info` buffer itself), waiting (GIL released, signals seen)
+    /// for it to exist and hold an entry.
+    ///
+    /// Args:
+    ///     topic: the stream's topic (or its `.info` topic).
+    ///     timeout: seconds to wait; `None` or `inf` wait forever.
+    ///
+    /// Returns:
+    ///     SensorInfo: the description published there.
+    ///
+    /// Raises:
+    ///     SegmentTimeoutError: nothing appeared in time (also `TimeoutError`, `SegmentOpenError`).
+    ///     SegmentOpenError: the buffer cannot be opened.
+    ///     DecodeError: it holds something else.
     #[staticmethod]
     #[pyo3(signature = (topic, timeout = 5.0))]
-    fn read(py: Python<'_>, topic: &str, timeout: f64) -> PyResult<SensorInfo> {
-        if !timeout.is_finite() || timeout < 0.0 {
-            return Err(PyValueError::new_err(format!(
-                "timeout must be a finite number >= 0, got {timeout}"
-            )));
-        }
+    fn read(py: Python<'_>, topic: &str, timeout: Option<f64>) -> PyResult<SensorInfo> {
         let info_topic = if syncscan_core::info_parent(topic).is_some() {
             topic.to_owned()
         } else {
             syncscan_core::info_topic(topic)
         };
-        let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+        let deadline = crate::reader::deadline(timeout)?;
         // Every wait runs without the GIL, in chunks, checking for Ctrl-C between them.
-        let chunk = Duration::from_millis(100);
+        let chunk = || match deadline {
+            Some(d) => d
+                .saturating_duration_since(Instant::now())
+                .min(crate::reader::WAIT_CHUNK),
+            None => crate::reader::WAIT_CHUNK,
+        };
+        let expired = || deadline.is_some_and(|d| Instant::now() >= d);
+        let timed_out = |what: &str| {
+            SegmentTimeoutError::new_err(format!(
+                "{}: {what} within {} s",
+                syncscan_shm::segment_path(&info_topic),
+                timeout.unwrap_or(f64::INFINITY)
+            ))
+        };
         loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match py.allow_threads(|| syncscan_shm::wait_for_segment(&info_topic, left.min(chunk))) {
+            let c = chunk();
+            match py.allow_threads(|| syncscan_shm::wait_for_segment(&info_topic, c)) {
                 Ok(()) => break,
-                Err(e) if left <= chunk => return Err(e.to_py()),
-                Err(_) => py.check_signals()?,
+                Err(
+                    syncscan_shm::SegmentOpenError::DoesNotExist { .. }
+                    | syncscan_shm::SegmentOpenError::NotInitialized { .. },
+                ) if expired() => return Err(timed_out("the buffer did not appear")),
+                Err(
+                    syncscan_shm::SegmentOpenError::DoesNotExist { .. }
+                    | syncscan_shm::SegmentOpenError::NotInitialized { .. },
+                ) => py.check_signals()?,
+                Err(e) => return Err(e.to_py()),
             }
         }
         let mut reader = syncscan_shm::LatestReader::open(&info_topic, Default::default()).map_err(ToPyErr::to_py)?;
@@ -532,16 +665,12 @@ impl SensorInfo {
             if let Some(lease) = reader.latest().map_err(ToPyErr::to_py)? {
                 break Some(lease.bytes().to_vec());
             }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            if expired() {
                 break None;
             }
+            let c = chunk();
             let newer = py
-                .allow_threads(|| {
-                    reader
-                        .wait_newer(left.min(chunk))
-                        .map(|l| l.map(|l| l.bytes().to_vec()))
-                })
+                .allow_threads(|| reader.wait_newer(c).map(|l| l.map(|l| l.bytes().to_vec())))
                 .map_err(ToPyErr::to_py)?;
             if newer.is_some() {
                 break newer;
@@ -550,10 +679,7 @@ impl SensorInfo {
         };
         match found {
             Some(bytes) => SensorInfo::from_bytes(wire::AlignedBuf::from_bytes(&bytes).as_slice()),
-            None => Err(SegmentOpenError::new_err(format!(
-                "{}: no sensor info was published within {timeout} s",
-                syncscan_shm::segment_path(&info_topic)
-            ))),
+            None => Err(timed_out("no sensor info was published")),
         }
     }
 
@@ -613,15 +739,16 @@ impl SensorInfo {
         }
     }
 
-    /// A range sensor's image as `(n, 3)` float32 points in the sensor frame.
-    /// `ValueError` for a sensor without a range model or an image of another grid.
+    /// A range sensor's image `ranges` (`(nu, nv)` float32) as `(n, 3)` float32 points in the
+    /// sensor frame. `ValueError` for a sensor without a range model or an image of another grid.
     fn map_to_sensor<'py>(&self, py: Python<'py>, ranges: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let model = self.range_model(ranges)?;
         map_points(py, model, ranges, None)
     }
 
-    /// A range sensor's image as `(n, 3)` float32 world points given the pose sensor's
-    /// `world_T_local` (4x4): `world_T_sensor = world_T_local * local_T_sensor`.
+    /// A range sensor's image `ranges` (`(nu, nv)` float32) as `(n, 3)` float32 world points
+    /// given the pose sensor's `world_t_local` (4x4 float64): `world_T_sensor = world_T_local *
+    /// local_T_sensor`. `ValueError` as for `map_to_sensor`, or for a non-rigid pose.
     fn map_to_world<'py>(
         &self,
         py: Python<'py>,
@@ -651,16 +778,22 @@ impl SensorInfo {
             && dr < 1e-9
     }
 
-    fn __repr__(&self) -> String {
+    pub(crate) fn __repr__(&self) -> String {
         let i = &self.inner;
         format!(
-            "SensorInfo(id={}, name={:?}, kind={}, sync={}, latency_ns={}, model={:?})",
+            "SensorInfo(id={}, name={}, kind={}, sync={}, latency_ns={}, model={})",
             i.id,
-            i.name,
-            i.kind.name(),
-            crate::wire::sync_name(i.sync),
+            py_str(&i.name),
+            py_str(i.kind.name()),
+            py_str(crate::wire::sync_name(i.sync)),
             i.latency_ns,
-            i.model
+            match &i.model {
+                SensorModel::Range { model, nu, nv } => {
+                    format!("{} on {nu} x {nv}", RangeModel { inner: model.clone() }.__repr__())
+                }
+                SensorModel::Camera(c) => CameraModel { inner: *c }.__repr__(),
+                _ => "None".to_owned(),
+            }
         )
     }
 }

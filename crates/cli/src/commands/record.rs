@@ -190,18 +190,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     rec.capture(&topics, &options).context("attach to the topics")?;
-    if earlier > 0 {
-        for (part, fixed) in syncscan_record::split::repair_before(&first, earlier)? {
-            if let Some(r) = fixed {
-                eprintln!(
-                    "recovered {} after a crash: kept {} messages ({})",
-                    part.display(),
-                    r.messages,
-                    r.torn.as_deref().unwrap_or("complete")
-                );
-            }
-        }
-    }
+    // The parts before this one are repaired on a thread of their own: the repair of a large
+    // torn part takes seconds (more in a debug build), and meanwhile the loop below must go on
+    // writing the file and committing the readers' positions, or a successor would find the
+    // entries of those seconds overwritten.
+    let cancel_repair = Arc::new(AtomicBool::new(false));
+    let repair = if earlier > 0 {
+        let (first, cancel) = (first.clone(), Arc::clone(&cancel_repair));
+        let h = std::thread::Builder::new()
+            .name("record-repair".into())
+            .spawn(move || repair_parts(&first, earlier, &cancel))
+            .context("start the repair of the earlier parts")?;
+        Some(h)
+    } else {
+        None
+    };
     if let Some(p) = live_port {
         eprintln!("live view: ws://127.0.0.1:{p} (Foxglove: open connection, Foxglove WebSocket)");
     }
@@ -225,7 +228,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let seconds = start.elapsed().as_secs_f64();
-    let summary = rec.finish().context("finish the recording")?;
+    let summary = rec.finish().context("finish the recording");
+    // A repair still running is cancelled (the stop must not wait for it; the run's summary
+    // repairs what is left torn) and waited for, so that it leaves no temporary file.
+    cancel_repair.store(true, Ordering::Relaxed);
+    if let Some(h) = repair {
+        let _ = h.join();
+    }
+    let summary = summary?;
     let doc = RecordJson {
         out: summary.path.clone(),
         file_bytes: summary.file_bytes,
@@ -258,4 +268,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Makes the parts of the set `first` before part `earlier` valid files (see
+/// [`syncscan_record::split::repair_before`]); what was recovered goes to stderr, and a part
+/// that cannot be repaired is reported and left as it is: recording goes on.
+fn repair_parts(first: &std::path::Path, earlier: usize, cancel: &AtomicBool) {
+    match syncscan_record::split::repair_before_cancellable(first, earlier, cancel) {
+        Ok(fixed) => {
+            for (part, r) in fixed.into_iter().filter_map(|(p, r)| r.map(|r| (p, r))) {
+                eprintln!(
+                    "recovered {} after a crash: kept {} messages ({})",
+                    part.display(),
+                    r.messages,
+                    r.torn.as_deref().unwrap_or("complete")
+                );
+            }
+        }
+        Err(syncscan_record::RecoverError::Cancelled { path }) => {
+            eprintln!("stopped before {} was repaired: it is left torn", path.display());
+        }
+        Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
+    }
 }

@@ -9,6 +9,8 @@ mod recorder;
 mod remote;
 mod sources;
 
+pub use sources::lossless_readers;
+
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
