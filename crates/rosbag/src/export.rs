@@ -29,7 +29,8 @@
 //! | sensor info (range, image, imu, gnss) | `/tf_static` | `tf2_msgs/TFMessage`: every sensor's `local_T_sensor` known so far |
 //!
 //! A stream with entries of several of these kinds keeps `/S` for the first and gets
-//! `/S/<kind>` (`range_image`, `pose`, `point_batch`, `mesh_chunk`) for the others.
+//! `/S/<kind>` (`range_image`, `pose`, `point_batch`, `mesh_chunk`, `imu`, `gnss_fix`) for the
+//! others.
 //!
 //! Skipped (no ROS counterpart), counted per reason in [`ExportSummary::skipped_by_reason`]:
 //! sync pulses, opaque bytes, entries that do not decode, poses of quality 0 (not valid), range
@@ -700,7 +701,9 @@ pub fn export(
                 | MsgType::Pose
                 | MsgType::Image
                 | MsgType::PointBatch
-                | MsgType::MeshChunk) => {
+                | MsgType::MeshChunk
+                | MsgType::Imu
+                | MsgType::GnssFix) => {
                     if !s.kinds.contains(&k) {
                         s.kinds.push(k);
                     }

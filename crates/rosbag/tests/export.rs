@@ -662,3 +662,114 @@ fn a_wall_clock_offset_in_the_metadata_is_used() {
     assert_eq!(m.log_time, 5_000_000_000);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn imu_gnss_fix_and_point_intensities_export_as_their_ros_messages() {
+    use syncscan_core::wire::{GnssFixMsg, ImuMsg};
+    use syncscan_rosbag::msg::{Imu, NavSatFix, PointCloud2, PointField};
+    let dir = tmp("typed");
+    let mut log: Log = Vec::new();
+    let mut push = |topic: &str, msg: &Message<'_>, m: Meta| {
+        let b = wire::encode_to_buf(msg, &m).unwrap();
+        log.push((
+            topic.to_string(),
+            b.as_slice().to_vec(),
+            EPOCH_UNIX + m.stamp.nanos() as u64 + MIN_LATENCY,
+        ));
+    };
+    let imu_info = info(1, "imu_link", SensorKind::Imu, mount(0.1), SensorModel::None);
+    push("r.imu.info", &Message::SensorInfo(Cow::Owned(imu_info)), meta(1, 0, 0));
+    let imu = |k: usize| ImuMsg {
+        orientation_xyzw: [0.0, 0.0, 0.6, 0.8],
+        orientation_covariance: [0.01 * k as f64; 9],
+        angular_velocity: [0.1, -0.2, k as f64],
+        angular_velocity_covariance: [0.02; 9],
+        linear_acceleration: [0.0, 0.5, 9.81],
+        linear_acceleration_covariance: [0.03; 9],
+    };
+    let fix = |k: usize| GnssFixMsg {
+        status: if k == 0 { -1 } else { 0 },
+        service: 1,
+        latitude_deg: 41.0 + 1e-6 * k as f64,
+        longitude_deg: -71.5,
+        altitude_m: 12.25,
+        position_covariance: [1.5; 9],
+        covariance_type: 2,
+    };
+    for k in 0..3 {
+        push("r.imu", &Message::Imu(imu(k)), meta(1, k as u64, 1_000_000 * k as i64));
+        push(
+            "r.gps",
+            &Message::GnssFix(fix(k)),
+            meta(2, k as u64, 1_000_000 * k as i64 + 500),
+        );
+    }
+    let pts = [[1.0f32, 2.0, 3.0], [4.0, 5.0, 6.5]];
+    push(
+        "r.cloud",
+        &Message::PointBatch(PointBatchView {
+            origin: [0.0; 3],
+            points: &pts,
+            intensity: &[17.0, 250.5],
+        }),
+        meta(3, 0, 5_000_000),
+    );
+    let files = record(&dir, &log, 1);
+    let out = dir.join("bag");
+    let s = export::export(&files, &out, &ExportOptions::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(s.skipped, 0, "{:?}", s.skipped_by_reason);
+    let bag = Bag::open(&out).unwrap();
+    let c = counts(&bag);
+    let n = |t: &str| c.get(t).copied().unwrap_or(0);
+    assert_eq!((n("/imu"), n("/gps"), n("/cloud")), (3, 3, 1), "{c:?}");
+    let (mut k_imu, mut k_fix) = (0, 0);
+    for m in bag.messages() {
+        let m = m.unwrap();
+        let conn = &bag.connections()[m.conn];
+        match conn.topic.as_str() {
+            "/imu" => {
+                assert_eq!(conn.msgtype, Imu::TYPE);
+                let x = Imu::decode(m.data.bytes(), Encoding::Cdr).unwrap();
+                let want = imu(k_imu);
+                assert_eq!(x.header.frame_id, "imu_link");
+                assert_eq!(x.header.stamp.as_nanos(), 1_000_000 * k_imu as i64 + s.time_offset_ns);
+                let q = &x.orientation;
+                assert_eq!([q.x, q.y, q.z, q.w], want.orientation_xyzw);
+                assert_eq!(x.orientation_covariance, want.orientation_covariance);
+                let v = &x.angular_velocity;
+                assert_eq!([v.x, v.y, v.z], want.angular_velocity);
+                let a = &x.linear_acceleration;
+                assert_eq!([a.x, a.y, a.z], want.linear_acceleration);
+                assert_eq!(x.linear_acceleration_covariance, want.linear_acceleration_covariance);
+                k_imu += 1;
+            }
+            "/gps" => {
+                assert_eq!(conn.msgtype, NavSatFix::TYPE);
+                let x = NavSatFix::decode(m.data.bytes(), Encoding::Cdr).unwrap();
+                let want = fix(k_fix);
+                assert_eq!((x.status.status, x.status.service), (want.status, want.service));
+                assert_eq!((x.latitude, x.longitude, x.altitude), (want.latitude_deg, -71.5, 12.25));
+                assert_eq!(x.position_covariance, want.position_covariance);
+                assert_eq!(x.position_covariance_type, 2);
+                k_fix += 1;
+            }
+            "/cloud" => {
+                let x = PointCloud2::decode(m.data.bytes(), Encoding::Cdr).unwrap();
+                let names: Vec<&str> = x.fields.iter().map(|f| f.name.as_ref()).collect();
+                assert_eq!(names, ["x", "y", "z", "intensity"]);
+                assert_eq!((x.fields[3].offset, x.fields[3].datatype), (12, PointField::FLOAT32));
+                assert_eq!((x.point_step, x.width), (16, 2));
+                let f: Vec<f32> = x
+                    .data
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                    .collect();
+                assert_eq!(f, [1.0, 2.0, 3.0, 17.0, 4.0, 5.0, 6.5, 250.5]);
+            }
+            "/tf_static" => {}
+            other => panic!("unexpected topic {other}"),
+        }
+    }
+    assert_eq!((k_imu, k_fix), (3, 3));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
