@@ -107,6 +107,7 @@ impl Capture {
             Latest(LatestReader, Option<u64>),
         }
         let mut ports = Vec::new();
+        logger.hold_statics();
         for topic in topics {
             syncscan_shm::wait_for_segment(topic, options.wait_for_segment).map_err(|source| RecordError::Segment {
                 topic: topic.clone(),
@@ -164,6 +165,12 @@ impl Capture {
                 Port::Fifo(FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?),
             ));
         }
+        // Every channel advertised now (a live client sees them before the first entry), and
+        // the static transforms written once, after every description.
+        for topic in topics {
+            logger.advertise(topic)?;
+        }
+        logger.release_statics()?;
         let stop = Arc::new(AtomicBool::new(false));
         let gate = Arc::new(RwLock::new(()));
         let mut threads = Vec::new();
@@ -268,6 +275,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+#[allow(clippy::too_many_arguments)] // one thread's shared state, each piece owned by a different part of the recorder
 fn fifo_loop(
     topic: &str,
     mut reader: FifoReader,

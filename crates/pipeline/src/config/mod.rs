@@ -202,6 +202,13 @@ pub struct RecordSpec {
     pub topics: Vec<String>,
     /// What the run leaves of the recording.
     pub format: RecordFormat,
+    /// Chunk compression (`compression = "zstd"` (default) or `"none"`).
+    pub compression: syncscan_record::Compression,
+    /// Also record each surface app's fused points `<app>.points` (`foxglove.PointCloud` in
+    /// `world`; `fused = true`, default false: they roughly double the range data).
+    pub fused: bool,
+    /// Serve the raw `syncscan/<topic>` channels on the live view too (`[live] raw = true`).
+    pub live_raw: bool,
 }
 
 /// A remote channel over Zenoh.
@@ -228,8 +235,8 @@ pub struct Pipeline {
     pub file: PathBuf,
     /// Its name.
     pub name: String,
-    /// Fixed topic prefix (default: `<name>-<pid>`, unique per run); needed when another
-    /// machine reads this pipeline's streams over a remote channel.
+    /// Topic prefix (default: the name; one run per prefix on a machine, see
+    /// [`crate::instance`]); a remote channel of another run names its streams with it.
     pub prefix: Option<String>,
     /// Run length, s.
     pub seconds: f64,
@@ -345,8 +352,11 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         streams.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
     }
     let apps = apps::validate(cx, &raw.apps, &streams)?;
-    let record = record::validate(cx, raw.record.as_ref(), &streams)?;
+    let mut record = record::validate(cx, raw.record.as_ref(), &streams)?;
     let live = record::validate_live(cx, raw.live.as_ref(), record.as_ref())?;
+    if let Some(r) = record.as_mut() {
+        r.live_raw = record::live_raw(raw.live.as_ref());
+    }
     let (report, report_model) = report::validate(cx, raw.report.as_ref(), &apps)?;
     if sensors.is_empty() && remote.iter().all(|r| r.outbound) {
         return Err(cx.err(
