@@ -272,7 +272,8 @@ impl Logger {
             None if topic.ends_with(".points") => {
                 ch.cloud.get_or_init(|| self.typed(&main_name(topic)));
             }
-            None => {}
+            // Inertial and satellite fixes have no Foxglove channel (kept raw).
+            Some(SensorKind::Imu | SensorKind::Gnss) | None => {}
         }
         self.tf_static_channel()?;
         Ok(())

@@ -708,8 +708,9 @@ enum Shape {
     Points,
     Image(u32, u32, syncscan_core::PixelFormat),
     Pose(Pose),
-    Imu(ImuMsg),
-    Gnss(GnssFixMsg),
+    // Boxed: the shape travels by value through the driver's queue.
+    Imu(Box<ImuMsg>),
+    Gnss(Box<GnssFixMsg>),
 }
 
 /// A message converted to syncscan data, ready to be encoded into an entry (its buffers are
@@ -773,8 +774,8 @@ impl Converted {
                 meta,
                 buf,
             ),
-            Shape::Imu(m) => encode(&Message::Imu(*m), meta, buf),
-            Shape::Gnss(g) => encode(&Message::GnssFix(*g), meta, buf),
+            Shape::Imu(m) => encode(&Message::Imu(**m), meta, buf),
+            Shape::Gnss(g) => encode(&Message::GnssFix(**g), meta, buf),
             Shape::Nothing => Ok(0),
         }
     }
@@ -824,8 +825,8 @@ fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Co
         }
         (Conv::Pose, AnyMessage::PoseStamped(p)) => Shape::Pose(map::pose(&p.pose)?),
         (Conv::Pose, AnyMessage::Odometry(o)) => Shape::Pose(map::pose(&o.pose.pose)?),
-        (Conv::Imu, AnyMessage::Imu(m)) => Shape::Imu(map::imu(m)),
-        (Conv::Gnss, AnyMessage::NavSatFix(m)) => Shape::Gnss(map::gnss_fix(m)),
+        (Conv::Imu, AnyMessage::Imu(m)) => Shape::Imu(Box::new(map::imu(m))),
+        (Conv::Gnss, AnyMessage::NavSatFix(m)) => Shape::Gnss(Box::new(map::gnss_fix(m))),
         (Conv::Tf { parent, child }, AnyMessage::TfMessage(m)) => {
             let touched = tf.update(m);
             match tf.lookup(parent, child) {
