@@ -14,12 +14,12 @@ use super::meta::Meta;
 use super::{parse_motion, Sensor, SensorKind, Source};
 
 /// One `[[sensors]]`.
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawSensor {
-    name: S<String>,
-    driver: Option<S<String>>,
-    params: Option<S<toml::Table>>,
+    pub(super) name: S<String>,
+    pub(super) driver: Option<S<String>>,
+    pub(super) params: Option<S<toml::Table>>,
     replay: Option<S<String>>,
     kind: Option<S<String>>,
     rate: Option<S<f64>>,
@@ -45,7 +45,9 @@ pub(super) fn validate(
         None
     };
     let mut sensors = Vec::new();
-    for (i, s) in raw.iter().enumerate() {
+    // A bag sensor with several topics is one sensor per topic.
+    let raw = super::rosbag_sensor::expand(cx, raw, base)?;
+    for &(i, ref s) in &raw {
         let f = |k: &str| format!("sensors[{i}].{k}");
         let name = s.name.get_ref();
         if !valid_name(name) {
