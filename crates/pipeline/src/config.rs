@@ -92,6 +92,7 @@ struct RawApp {
     resolution_mm: Option<S<f64>>,
     interval_ms: Option<S<i64>>,
     restarts: Option<S<i64>>,
+    goal: Option<S<String>>,
 }
 
 /// `[record]`.
@@ -263,6 +264,9 @@ pub struct App {
     pub interval_ms: u64,
     /// Restarts allowed after a crash.
     pub restarts: u32,
+    /// The goal stream an explore node commands the robot through (closed-loop
+    /// exploration, `nodes::explore_loop`); `None`: the node only suggests views.
+    pub goal: Option<String>,
 }
 
 /// What a run leaves of its recording (`[record] format`).
@@ -443,6 +447,7 @@ pub fn parse_motion(s: &str) -> Option<Motion> {
     match s {
         "sweep" => Some(Motion::Sweep),
         "robot" => Some(Motion::Robot),
+        "commanded" => Some(Motion::Commanded),
         _ => None,
     }
 }
@@ -582,7 +587,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                 return Err(cx.err(
                     s.span(),
                     "pipeline.motion",
-                    format!("unknown motion {:?} (sweep or robot)", s.get_ref()),
+                    format!("unknown motion {:?} (sweep, robot or commanded)", s.get_ref()),
                 ));
             }
             motion = s.get_ref().clone();
@@ -712,6 +717,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
                         id: 1,
                         params: &params,
                         world: world.as_ref(),
+                        prefix: None,
                     },
                 )
                 .map_err(|e| {
@@ -1011,6 +1017,13 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
             resolution_mm,
             interval_ms,
             restarts,
+            goal: match &a.goal {
+                None => None,
+                Some(g) => Some(
+                    crate::nodes::explore_loop::check_goal(g.get_ref(), node == NodeKind::Explore, &streams)
+                        .map_err(|m| cx.err(g.span(), f("goal"), m))?,
+                ),
+            },
         });
     }
 
@@ -1139,6 +1152,25 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
 
 /// The built-in pipeline of `syncscan demo` (`examples/modeller.toml`).
 pub const MODELLER_TOML: &str = include_str!("../../../examples/modeller.toml");
+
+/// The built-in pipeline of `syncscan demo --scene workcell` (`examples/workcell.toml`):
+/// closed-loop exploration of the work cell.
+pub const WORKCELL_TOML: &str = include_str!("../../../examples/workcell.toml");
+
+/// The name a built-in pipeline is parsed under (`<built-in examples/NAME.toml>`).
+pub fn builtin_path(name: &str) -> PathBuf {
+    PathBuf::from(format!("<built-in examples/{name}.toml>"))
+}
+
+/// The text of the built-in pipeline parsed under `file` ([`builtin_path`]; the modeller for
+/// any other name).
+pub fn builtin_text(file: &Path) -> &'static str {
+    if file == builtin_path("workcell") {
+        WORKCELL_TOML
+    } else {
+        MODELLER_TOML
+    }
+}
 
 #[cfg(test)]
 mod tests;

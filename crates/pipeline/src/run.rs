@@ -357,6 +357,9 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
                         a.extend(["--resolution-mm".into(), app.resolution_mm.to_string()]);
+                        if let Some(g) = &app.goal {
+                            a.extend(["--goal".into(), g.clone()]);
+                        }
                     }
                 }
                 NodeKind::View => {
@@ -427,6 +430,7 @@ fn run_app_in_process(
                 interval,
                 max_points: 5000,
                 candidates: 16,
+                goal: app.goal.clone(),
             },
             c,
         )
@@ -634,7 +638,7 @@ pub fn run(
             source,
         })?
     } else {
-        crate::config::MODELLER_TOML.to_string()
+        crate::config::builtin_text(&p.file).to_string()
     };
     std::fs::write(&copy, text).map_err(|source| RunError::Io {
         path: copy.clone(),

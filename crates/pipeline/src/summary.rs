@@ -324,6 +324,10 @@ fn write_report(
         if let Some(x) = extra.get("mesh_lag_max_ms").and_then(|v| v.as_f64()) {
             r.summary(format!("{app}: mesh lag (max)"), format!("{x:.0} ms"));
         }
+        if let Some(series) = crate::nodes::explore_loop::explored_plot(app, extra) {
+            r.summary(format!("{app}: views executed"), series.marks.len().to_string());
+            r.plot(series);
+        }
     }
     for row in &s.streams {
         r.stream(syncscan_report::StreamReport {

@@ -79,6 +79,48 @@ struct Frame {
     y1: f64,
 }
 
+/// One [`Series`](crate::Series) as an SVG line plot with its caption; `None` when it has no
+/// finite point.
+fn series_plot(series: &crate::Series, color: &str) -> Option<String> {
+    let pts: Vec<(f64, f64)> = series
+        .points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .collect();
+    if pts.is_empty() {
+        return None;
+    }
+    let (x0, x1, y0, y1) = pts.iter().fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |(a, b, c, d), &(x, y)| {
+        (a.min(x), b.max(x), c.min(y), d.max(y))
+    });
+    let f = Frame {
+        x0,
+        x1: if x1 > x0 { x1 } else { x0 + 1.0 },
+        y0: y0.min(0.0),
+        y1: if y1 > y0.min(0.0) { y1 * 1.05 } else { y0.min(0.0) + 1.0 },
+    };
+    let mut s = svg_open(&series.title);
+    f.axes(&mut s, &series.x_label, &series.y_label);
+    let step = pts.len().div_ceil(1500).max(1);
+    let mut d = String::new();
+    for (i, (x, y)) in pts.iter().step_by(step).enumerate() {
+        let _ = write!(d, "{}{:.1},{:.1}", if i == 0 { "M" } else { " L" }, f.x(*x), f.y(*y));
+    }
+    let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"/>"#);
+    for m in series.marks.iter().filter(|m| m.is_finite() && **m >= f.x0 && **m <= f.x1) {
+        let _ = write!(
+            s,
+            r##"<line class="mark" x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{b}" stroke="#999" stroke-dasharray="3 3"/>"##,
+            x = f.x(*m),
+            t = PAD_T,
+            b = H - PAD_B
+        );
+    }
+    let _ = write!(s, r#"</svg><p class="cap">{}</p>"#, esc(&series.caption));
+    Some(s)
+}
+
 impl Frame {
     fn x(&self, v: f64) -> f64 {
         PAD_L + (v - self.x0) / (self.x1 - self.x0).max(1e-12) * (W - PAD_L - PAD_R)
@@ -413,6 +455,7 @@ pub(crate) fn render(
     title: &str,
     summary: &[(String, String)],
     streams: &[StreamReport],
+    plots: &[crate::Series],
     model: Option<&Model>,
 ) -> String {
     let mut h = String::new();
@@ -465,6 +508,12 @@ pub(crate) fn render(
     h.push_str(&latency_plot(streams).unwrap_or_else(|| "<p class=\"cap\">No latency samples.</p>".into()));
     h.push_str("\n<h2>Rates and drops</h2>\n");
     h.push_str(&bars(streams).unwrap_or_else(|| "<p class=\"cap\">No streams.</p>".into()));
+    for (k, p) in plots.iter().enumerate() {
+        let _ = write!(h, "\n<h2>{}</h2>\n", esc(&p.title));
+        h.push_str(
+            &series_plot(p, PALETTE[k % PALETTE.len()]).unwrap_or_else(|| "<p class=\"cap\">No points.</p>".into()),
+        );
+    }
     h.push_str("\n<h2>Model</h2>\n");
     match model {
         Some(m) if !m.vertices.is_empty() => {
@@ -501,6 +550,27 @@ mod tests {
         ] {
             assert_eq!(base64(i.as_bytes()), o);
         }
+    }
+
+    #[test]
+    fn series_plots_draw_every_point_and_mark() {
+        let s = crate::Series {
+            title: "explored over time".into(),
+            x_label: "time (s)".into(),
+            y_label: "explored (%)".into(),
+            points: vec![(0.0, 1.0), (1.0, 5.0), (2.0, f64::NAN), (3.0, 9.0)],
+            marks: vec![1.0, 99.0],
+            caption: "3 views <executed>".into(),
+        };
+        let svg = series_plot(&s, "#000").unwrap();
+        // Three finite points: one move and two lines; one mark inside the range.
+        let path = svg.split("<path d=\"").nth(1).unwrap().split('"').next().unwrap();
+        assert_eq!(path.matches('M').count(), 1);
+        assert_eq!(path.matches('L').count(), 2);
+        assert_eq!(svg.matches("class=\"mark\"").count(), 1);
+        assert!(svg.contains("3 views &lt;executed&gt;"));
+        let empty = crate::Series { points: vec![(f64::NAN, 1.0)], ..s };
+        assert!(series_plot(&empty, "#000").is_none());
     }
 
     #[test]

@@ -91,12 +91,31 @@ pub struct StreamReport {
     pub latency_ms: Vec<(f64, f64)>,
 }
 
+/// A line plot of one quantity over another (e.g. the explored fraction over time), with
+/// optional vertical marks (e.g. the instants views were executed).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Series {
+    /// The section title (also the plot's label).
+    pub title: String,
+    /// The x axis label.
+    pub x_label: String,
+    /// The y axis label.
+    pub y_label: String,
+    /// The points, in drawing order; non-finite ones are skipped.
+    pub points: Vec<(f64, f64)>,
+    /// x positions marked by a dashed vertical line.
+    pub marks: Vec<f64>,
+    /// The caption under the plot.
+    pub caption: String,
+}
+
 /// The builder of a report (see the crate docs).
 #[derive(Clone, Debug, Default)]
 pub struct Report {
     title: String,
     summary: Vec<(String, String)>,
     streams: Vec<StreamReport>,
+    plots: Vec<Series>,
     model: Option<Model>,
 }
 
@@ -126,6 +145,12 @@ impl Report {
         self
     }
 
+    /// Adds a line plot (a section of its own, after the stream plots).
+    pub fn plot(&mut self, series: Series) -> &mut Report {
+        self.plots.push(series);
+        self
+    }
+
     /// Sets the model shown in the 3D preview.
     pub fn model(&mut self, model: Model) -> &mut Report {
         self.model = Some(model);
@@ -149,7 +174,7 @@ impl Report {
             .model
             .as_ref()
             .map(|m| m.decimate(Report::MAX_PREVIEW_POINTS, Report::MAX_PREVIEW_TRIANGLES));
-        html::render(&self.title, &self.summary, &self.streams, preview.as_ref())
+        html::render(&self.title, &self.summary, &self.streams, &self.plots, preview.as_ref())
     }
 
     /// Writes the page to `path`.

@@ -442,6 +442,7 @@ fn bad_configurations_name_what_is_wrong() {
             id: 1,
             params: &v,
             world: None,
+            prefix: None,
         },
     ) {
         Ok(_) => panic!("{v} accepted"),

@@ -235,6 +235,7 @@ fn bad_configurations_are_clear_errors() {
                 id: 1,
                 params: p,
                 world: Some(&w),
+                prefix: None,
             },
         )
         .err()

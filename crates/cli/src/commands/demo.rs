@@ -1,12 +1,19 @@
-//! `syncscan demo`: the simulated DLR 3D-Modeller end to end, with no configuration: the built-in
-//! pipeline `examples/modeller.toml` (sync bridge; stripe profiler, stereo scanner, RGB camera and
-//! tracker through the protocol bridge; surface reconstruction (fifo), a viewer (latest) and
-//! exploration (latest) as separate processes; the recorder). Writes `DIR/model.ply`,
-//! `DIR/recording.mcap` and `DIR/report.html`, and prints the per-stream summary.
+//! `syncscan demo`: a simulated pipeline end to end, with no configuration.
+//!
+//! - `--scene object` (default): the simulated DLR 3D-Modeller, the built-in pipeline
+//!   `examples/modeller.toml` (sync bridge; stripe profiler, stereo scanner, RGB camera and
+//!   tracker through the protocol bridge; surface reconstruction (fifo), a viewer (latest) and
+//!   exploration (latest) as separate processes; the recorder).
+//! - `--scene workcell`: closed-loop exploration of the work cell, `examples/workcell.toml` (a
+//!   ToF camera on a commanded robot; the explore node sends each next-best view as a goal and
+//!   the robot moves there while the camera measures).
+//!
+//! Writes `DIR/recording.mcap`, `DIR/report.html` (and `DIR/model.ply` for the modeller) and
+//! prints the per-stream summary.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use syncscan_pipeline::config::MODELLER_TOML;
+use syncscan_pipeline::config::{builtin_path, builtin_text};
 use syncscan_pipeline::Pipeline;
 
 /// Arguments of `syncscan demo`.
@@ -18,6 +25,10 @@ pub struct Args {
     /// Seconds to run.
     #[arg(long, value_name = "S", default_value_t = 20.0)]
     pub seconds: f64,
+    /// Which demo: `object` (the 3D-Modeller around an object) or `workcell` (closed-loop
+    /// exploration by the robot).
+    #[arg(long, default_value = "object", value_parser = ["object", "workcell"])]
+    pub scene: String,
     /// Serve the Foxglove WebSocket live view (at 127.0.0.1:8765 or `--live=HOST:PORT`).
     #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
@@ -31,7 +42,9 @@ pub struct Args {
 
 /// Runs `syncscan demo`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let mut p = Pipeline::parse(Path::new("<built-in examples/modeller.toml>"), MODELLER_TOML)?;
+    let name = if a.scene == "workcell" { "workcell" } else { "modeller" };
+    let path = builtin_path(name);
+    let mut p = Pipeline::parse(&path, builtin_text(&path))?;
     crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
     crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
 }

@@ -142,6 +142,10 @@ pub struct ExploreArgs {
     /// Candidate views scored per plan.
     #[arg(long, default_value_t = 16)]
     pub candidates: usize,
+    /// Command the robot through this goal stream (closed-loop exploration: the node sends
+    /// each next-best view as a goal and reads the robot's answers on `<goal>.status`).
+    #[arg(long, value_name = "STREAM")]
+    pub goal: Option<String>,
 }
 
 /// Arguments of `syncscan node recognize`.
@@ -269,6 +273,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 interval: Duration::from_millis(a.interval_ms),
                 max_points: a.max_points.max(1),
                 candidates: a.candidates.max(1),
+                goal: a.goal,
             };
             let r = nodes::explore::run(&args, &c).context("explore")?;
             print(a.common.json, &r)

@@ -182,6 +182,7 @@ pub fn run(pipeline: &Pipeline, ctx: &NodeCtx) -> Result<BridgeReport, NodeError
                 id: i as u32 + 1,
                 params,
                 world: Some(&world),
+                prefix: Some(&ctx.prefix),
             },
         )
         .map_err(|e| NodeError::Config(format!("sensor {:?}: {e}", sensor.name)))?;

@@ -177,6 +177,16 @@ impl LiveFrames {
     pub(crate) fn model(&self) -> (&RangeModel, u32, u32) {
         (&self.model, self.nu, self.nv)
     }
+
+    /// The range sensor's mounting on the pose stream's local frame.
+    pub(crate) fn local_t_sensor(&self) -> Pose {
+        self.local_t_sensor
+    }
+
+    /// The first pose sample of the track stamped at or after `t`, if it has one yet.
+    pub(crate) fn pose_at_or_after(&self, t: Stamp) -> Option<Pose> {
+        self.track.samples().find(|s| s.stamp >= t).map(|s| s.world_t_local)
+    }
 }
 
 /// Arguments of the explore node.
@@ -194,10 +204,16 @@ pub struct ExploreArgs {
     pub max_points: usize,
     /// Candidate views scored per plan.
     pub candidates: usize,
+    /// The goal stream to command the robot through (closed loop, [`super::explore_loop`]);
+    /// `None`: the node only suggests the next-best view.
+    pub goal: Option<String>,
 }
 
 /// Runs exploration until stop or until the range stream closes.
 pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
+    if let Some(goal) = &args.goal {
+        return super::explore_loop::run(args, goal, ctx);
+    }
     let mut live = LiveFrames::open(ctx, &args.range, &args.pose)?;
     let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution)
         .map_err(|e| NodeError::Config(e.to_string()))?;

@@ -9,6 +9,7 @@
 
 pub mod bridge;
 pub mod explore;
+pub mod explore_loop;
 pub mod recognize;
 pub mod surface;
 pub mod view;

@@ -192,6 +192,9 @@ pub struct DriverArgs<'a> {
     pub params: &'a serde_json::Value,
     /// The simulated world, for simulated drivers.
     pub world: Option<&'a std::sync::Arc<crate::sim::SimWorld>>,
+    /// The run's topic prefix, for drivers that read another stream of the run (the
+    /// commanded `sim_robot` reads its goals from `<prefix>.<goal>`); `None` outside a run.
+    pub prefix: Option<&'a str>,
 }
 
 impl<'a> DriverArgs<'a> {

@@ -15,6 +15,7 @@
 
 pub mod driver;
 pub mod drivers;
+pub mod goals;
 pub mod host;
 pub mod sim_driver;
 pub mod udp_driver;

@@ -526,6 +526,7 @@ mod tests {
             id: 1,
             params: &v,
             world: None,
+            prefix: None,
         };
         let (s, d): (SourceParams, Dev) = split_params(&args, "x").unwrap();
         assert_eq!(s.bind.as_deref(), Some("127.0.0.1:0"));
@@ -536,6 +537,7 @@ mod tests {
             id: 1,
             params: &v,
             world: None,
+            prefix: None,
         };
         let e = split_params::<Dev>(&args, "x").unwrap_err();
         assert!(e.to_string().contains("bnd"), "{e}");
@@ -544,6 +546,7 @@ mod tests {
             id: 1,
             params: &v,
             world: None,
+            prefix: None,
         };
         assert!(split_params::<Dev>(&args, "x").is_err());
     }

@@ -2,7 +2,8 @@
 //! [`Scene`](syncscan_scene::Scene).
 //!
 //! - [`SimWorld`] ([`world`]): the scene, the rig's and the robot's [`Trajectory`]
-//!   ([`trajectory`]: [`HandSweep`], [`RobotMoves`]), the simulated sync bridge and the seed.
+//!   ([`trajectory`]: [`HandSweep`], [`RobotMoves`]; [`commanded`]: [`CommandedMoves`], moves
+//!   appended at run time), the simulated sync bridge and the seed.
 //! - [`render`]: range images for every [`RangeModel`](syncscan_core::RangeModel) (pinhole,
 //!   light plane, polar) and RGB images, through a [`RangeNoise`] ([`noise`]: noise growing with
 //!   distance, dropouts at grazing angles and on dark surfaces).
@@ -16,6 +17,7 @@
 //! `sim_tracker`, `sim_robot`).
 
 pub mod clock;
+pub mod commanded;
 pub mod devices;
 pub mod noise;
 pub mod render;
@@ -24,8 +26,9 @@ pub mod trajectory;
 pub mod world;
 
 pub use clock::{Pace, SimClock};
+pub use commanded::{CommandedMoves, Move, MoveLimits};
 pub use devices::{ArrivalTiming, ClockTiming, HSyncedTiming, SSyncedTiming, SimTiming};
 pub use noise::RangeNoise;
 pub use timing::{event_rng, stream_id, HTrigger, SimSyncFeed};
 pub use trajectory::{look_at, Fixed, HandSweep, RobotMoves, Trajectory};
-pub use world::{Motion, SimWorld, WorldError};
+pub use world::{Motion, SimWorld, WorldError, COMMANDED_HOME_EYE, COMMANDED_HOME_TARGET};

@@ -9,7 +9,8 @@ use syncscan_scene::{Scene, SceneError, TABLE_HEIGHT};
 use syncscan_sync::{ConfigError, PulseTrain, SimBridge, Transport};
 
 use super::timing::SimSyncFeed;
-use super::trajectory::{HandSweep, RobotMoves, Trajectory};
+use super::commanded::{CommandedMoves, MoveLimits};
+use super::trajectory::{look_at, HandSweep, RobotMoves, Trajectory};
 
 /// The bridge's base rate in the default world, Hz.
 pub const BASE_RATE_HZ: u32 = 600;
@@ -31,7 +32,16 @@ pub enum Motion {
     Sweep,
     /// The rig is on the robot flange and follows the commanded moves.
     Robot,
+    /// The rig is on the robot flange, which goes where a planner tells it at run time
+    /// ([`CommandedMoves`], starting at [`COMMANDED_HOME_EYE`] looking at
+    /// [`COMMANDED_HOME_TARGET`]; the `sim_robot` driver with a `goal` stream commands it).
+    Commanded,
 }
+
+/// Where the flange of a [`Motion::Commanded`] world starts (the work cell's home view).
+pub const COMMANDED_HOME_EYE: [f64; 3] = [0.0, -0.6, 1.5];
+/// What the flange of a [`Motion::Commanded`] world looks at when it starts.
+pub const COMMANDED_HOME_TARGET: [f64; 3] = [0.0, 0.6, 0.6];
 
 /// Why a world cannot be built.
 #[derive(Debug, thiserror::Error)]
@@ -56,6 +66,9 @@ pub struct SimWorld {
     pub rig: Arc<dyn Trajectory>,
     /// `world_T_flange` of the robot (the same trajectory as `rig` under [`Motion::Robot`]).
     pub robot: Arc<dyn Trajectory>,
+    /// The commanded robot of a [`Motion::Commanded`] world (the same trajectory as `robot`
+    /// and `rig`); `None` otherwise.
+    pub commanded: Option<Arc<CommandedMoves>>,
     /// The simulated sync bridge (pulse edges with jitter).
     pub bridge: SimBridge,
     /// The link that carries sync messages to the host.
@@ -76,10 +89,19 @@ impl SimWorld {
     /// The default world around any scene, looking at a point 12 cm above the table centre.
     pub fn with_scene(name: &str, scene: Scene, motion: Motion, seed: u64) -> Result<SimWorld, WorldError> {
         let center = Vector3::new(0.0, 0.0, TABLE_HEIGHT + 0.12);
-        let robot: Arc<dyn Trajectory> = Arc::new(RobotMoves::stations(center, 6, 0.5, 0.35));
+        let mut robot: Arc<dyn Trajectory> = Arc::new(RobotMoves::stations(center, 6, 0.5, 0.35));
+        let mut commanded = None;
+        if motion == Motion::Commanded {
+            let [x, y, z] = COMMANDED_HOME_EYE;
+            let [tx, ty, tz] = COMMANDED_HOME_TARGET;
+            let home = look_at(Vector3::new(x, y, z), Vector3::new(tx, ty, tz), Vector3::z());
+            let c = Arc::new(CommandedMoves::new(home, MoveLimits::default()));
+            robot = c.clone();
+            commanded = Some(c);
+        }
         let rig: Arc<dyn Trajectory> = match motion {
             Motion::Sweep => Arc::new(HandSweep::around(center)),
-            Motion::Robot => robot.clone(),
+            Motion::Robot | Motion::Commanded => robot.clone(),
         };
         let train = PulseTrain::new(BASE_RATE_HZ, &DIVIDERS)?;
         Ok(SimWorld {
@@ -87,6 +109,7 @@ impl SimWorld {
             scene: Arc::new(scene),
             rig,
             robot,
+            commanded,
             bridge: SimBridge::new(train, 20.0, seed ^ 0xB41D),
             sync_link: Transport {
                 floor_ns: 100_000,

@@ -68,6 +68,7 @@ mod tests {
             id: 1,
             params: &serde_json::Value::Null,
             world: None,
+            prefix: None,
         };
         match create("nope", &args) {
             Err(DriverError::Unknown { known, .. }) => assert!(known.contains("sim_lsp")),
