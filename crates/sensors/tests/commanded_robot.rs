@@ -108,7 +108,9 @@ fn the_robot_reaches_each_goal_and_refuses_bad_ones() {
     publish_goal(&mut goals, 14, &ok, now);
     let s = link.poll(now).unwrap();
     assert_eq!(s.state, "accepted");
-    assert_eq!(robot.pose_at(Stamp(s.arrive_ns.unwrap())), ok);
+    // The goal went through the wire (matrix to quaternion): equal to rounding.
+    let (dt, da) = robot.pose_at(Stamp(s.arrive_ns.unwrap())).distance(&ok);
+    assert!(dt < 1e-12 && da < 1e-9, "{dt} {da}");
 
     // Two goals before the robot looks: the newest wins, the other is counted as skipped.
     publish_goal(&mut goals, 15, &flange(0.1, 0.1, 1.0), now);
