@@ -1,5 +1,6 @@
 """`syncscan demo --seconds 5` end to end: the simulated 3D-Modeller with surface reconstruction
-(fifo), a viewer and exploration (latest) as separate processes, the recorder and the report.
+(fifo), a viewer (with the augmented live image) and exploration (latest) as separate processes,
+the recorder and the report.
 
 Checks the three output files (the PLY parses, the MCAP read back with the `mcap` package holds
 every stream, the report passes the headless-browser check), zero fifo drops, and the stamp errors
@@ -100,6 +101,64 @@ def test_recording_holds_every_stream(demo):
         # Wire sequence numbers (header offset 16) are consecutive: nothing missing.
         numbers = [struct.unpack_from("<Q", d, 16)[0] for d in raw]
         assert numbers == list(range(numbers[0], numbers[0] + len(numbers))), stream
+
+
+def wire_image(data):
+    """(stamp, sequence, width, height, format, pixels) of a wire `Image` entry (see
+    crates/core/src/wire/mod.rs: 48-byte header, then width, height, stride, format)."""
+    seq, stamp = struct.unpack_from("<Qq", data, 16)
+    w, h, stride, fmt = struct.unpack_from("<4I", data, 48)
+    rows = [data[64 + y * stride: 64 + y * stride + 3 * w] for y in range(h)]
+    return stamp, seq, w, h, fmt, b"".join(rows)
+
+
+def test_the_augmented_image_is_recorded_at_the_camera_rate(demo):
+    out, summary, _ = demo
+    prefix = summary["prefix"]
+    schemas, raw = {}, {}
+    with open(out / "recording.mcap", "rb") as f:
+        for schema, channel, message in mcap_reader.make_reader(f).iter_messages():
+            schemas.setdefault(channel.topic, set()).add(schema.name if schema else None)
+            if channel.topic in (f"syncscan/{prefix}.augmented", f"syncscan/{prefix}.rgb"):
+                raw.setdefault(channel.topic, []).append(message.data)
+    # A foxglove.RawImage channel (live and recorded: the same logger feeds both sinks) with at
+    # least 90 % as many messages as the camera's.
+    assert schemas.get(f"/{prefix}.augmented") == {"foxglove.RawImage"}, sorted(schemas)
+    cams = [wire_image(d) for d in raw[f"syncscan/{prefix}.rgb"]]
+    augs = [wire_image(d) for d in raw[f"syncscan/{prefix}.augmented"]]
+    assert len(augs) >= 0.9 * len(cams), (len(augs), len(cams))
+    stats = summary["apps"]["view"]["augmented"]
+    assert stats["published"] == len(augs) and stats["errors"] == 0, stats
+    # Each augmented frame is its camera image (same stamp and sequence) with the model blended
+    # in: pixels the model does not cover are the camera's own; covered pixels are
+    # 0.4 * camera + 0.6 * shade * tint, with one shade for the three channels.
+    tint, alpha = (40.0, 210.0, 255.0), 0.6
+    by_stamp = {c[0]: c for c in cams}
+    covered_frames = 0
+    for stamp, seq, w, h, fmt, px in augs:
+        cam = by_stamp.get(stamp)
+        assert cam is not None, f"augmented frame {seq} has no camera image at its stamp"
+        assert (cam[1], cam[2], cam[3], fmt) == (seq, w, h, 3)
+        same = changed = 0
+        for k in range(0, len(px), 3 * 97):  # a sample of the pixels
+            a, c = px[k:k + 3], cam[5][k:k + 3]
+            if a == c:
+                same += 1
+                continue
+            changed += 1
+            shades = [(a[i] - (1 - alpha) * c[i]) / (alpha * tint[i]) for i in range(3)]
+            # Rounding to bytes: +-0.5 / (0.6 * tint), the coarsest for red's small tint.
+            ok = abs(shades[1] - shades[2]) < 0.015 and abs(shades[0] - shades[2]) < 0.05
+            assert ok and 0.2 < shades[2] <= 1.01, (seq, k, a, c, shades)
+        assert same > 0, "the whole image covered"
+        covered_frames += changed > 0
+    # The model grows into view: most frames show some of it.
+    assert covered_frames >= 0.5 * len(augs), (covered_frames, len(augs))
+    # The report shows one frame.
+    assert summary["files"]["augmented"] == str(out / "augmented.png")
+    assert (out / "augmented.png").read_bytes().startswith(b"\x89PNG")
+    html = (out / "report.html").read_text()
+    assert "Augmented live image" in html and "data:image/png;base64," in html
 
 
 def test_zero_fifo_drops_and_latencies(demo):

@@ -26,6 +26,10 @@ impl RunFiles {
     pub fn status(&self) -> PathBuf {
         self.dir.join("status.json")
     }
+    /// The newest frame of the augmented live image (PNG; view apps with `augment`).
+    pub fn augmented_png(&self) -> PathBuf {
+        self.dir.join("augmented.png")
+    }
     /// The pipeline file that ran.
     pub fn pipeline(&self) -> PathBuf {
         self.dir.join("pipeline.toml")

@@ -228,6 +228,11 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
         if p.apps.iter().any(|a| a.node == NodeKind::Surface) {
             topics.push(format!("{}.mesh", o.prefix));
         }
+        // The augmented live image of a view app (a `foxglove.RawImage` channel), created once
+        // the app has attached to its camera.
+        if p.apps.iter().any(|a| a.augment.is_some()) {
+            topics.push(format!("{}.{}", o.prefix, nodes::augment::AUGMENTED_STREAM));
+        }
         let mcap = files.dir.join(&rec.out);
         let launch = if o.in_process {
             let (topics, mcap, live, stats) = (topics.clone(), mcap.clone(), p.live.clone(), files.stats("record"));
@@ -277,9 +282,10 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             let app2 = app.clone();
             let model = model_path(p, &files, &app.name);
             let mesh_capacity = p.mesh_capacity;
+            let png = files.augmented_png();
             let body: ThreadBody = Arc::new(move |stop| {
                 let c = NodeCtx { stop, ..c.clone() };
-                run_app_in_process(&app2, &c, &model, mesh_capacity).map_err(|e| e.to_string())
+                run_app_in_process(&app2, &c, &model, &png, mesh_capacity).map_err(|e| e.to_string())
             });
             Launch::Thread(body)
         } else {
@@ -329,6 +335,16 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
                     if p.apps.iter().any(|x| x.node == NodeKind::Surface) {
                         a.push("--mesh".into());
                     }
+                    if let Some(cam) = &app.augment {
+                        a.extend([
+                            "--augment".into(),
+                            cam.clone(),
+                            "--augment-pose".into(),
+                            of(SensorKind::Pose)[0].into(),
+                            "--augment-png".into(),
+                            files.augmented_png().display().to_string(),
+                        ]);
+                    }
                 }
             }
             process(a, None)
@@ -349,6 +365,7 @@ fn run_app_in_process(
     app: &crate::config::App,
     c: &NodeCtx,
     model: &Path,
+    augmented_png: &Path,
     mesh_capacity: usize,
 ) -> Result<(), nodes::NodeError> {
     let of = |k: SensorKind| -> Vec<String> {
@@ -410,6 +427,14 @@ fn run_app_in_process(
                 mesh: true,
                 interval,
                 status: false,
+                augment: match &app.augment {
+                    Some(cam) => Some(nodes::augment::AugmentArgs {
+                        camera: cam.clone(),
+                        pose: first(SensorKind::Pose)?,
+                        png: Some(augmented_png.to_owned()),
+                    }),
+                    None => None,
+                },
             },
             c,
         )

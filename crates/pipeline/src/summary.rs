@@ -283,6 +283,9 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
     if let Some(a) = p.apps.iter().find(|a| a.node == NodeKind::Surface) {
         summary.files.insert("model".into(), model_path(p, files, &a.name));
     }
+    if p.apps.iter().any(|a| a.augment.is_some()) && files.augmented_png().is_file() {
+        summary.files.insert("augmented".into(), files.augmented_png());
+    }
     let summary_path = files.dir.join("summary.json");
     summary.files.insert("summary".into(), summary_path.clone());
     if let Some(out) = &p.report {
@@ -339,6 +342,24 @@ fn write_report(
             latency_p99_ms: row.latency_p99_ms,
             stamp_errors_us: errors.get(&row.stream).cloned().unwrap_or_default(),
             latency_ms: series.get(&row.stream).cloned().unwrap_or_default(),
+        });
+    }
+    if let Some(png) = s.files.get("augmented") {
+        let bytes = std::fs::read(png).map_err(|e| format!("{}: {e}", png.display()))?;
+        let view = s.apps.values().find_map(|e| e.get("augmented").filter(|a| a.is_object()));
+        let n = |k: &str| view.and_then(|a| a.get(k)).and_then(|v| v.as_u64()).unwrap_or(0);
+        let camera = view.and_then(|a| a.get("camera")).and_then(|v| v.as_str()).unwrap_or("camera");
+        let at = view.and_then(|a| a.get("newest_stamp_s")).and_then(|v| v.as_f64());
+        r.picture(syncscan_report::Picture {
+            title: "Augmented live image".into(),
+            png: bytes,
+            caption: format!(
+                "The model drawn into the {camera} image (tinted, shaded by the surface's angle to the line of sight) at the camera's pose at the image's stamp{}; {} of {} camera images augmented, {} without a pose.",
+                at.map_or(String::new(), |t| format!(" ({t:.2} s)")),
+                n("published"),
+                n("images"),
+                n("without_pose"),
+            ),
         });
     }
     if let Some(model) = s.files.get("model") {

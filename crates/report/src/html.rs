@@ -375,6 +375,7 @@ th{background:#eee}td:first-child,th:first-child{text-align:left}
 .cap{margin:2px 0 10px;color:#555;font-size:12px}.key{display:inline-block;width:10px;height:10px;margin:0 4px 0 8px}
 #view{background:#fff;border:1px solid #ddd;cursor:grab;touch-action:none}
 .warn{color:#c00}
+.picture{border:1px solid #ddd;image-rendering:pixelated;width:640px;max-width:100%}
 "##;
 
 const SCRIPT: &str = r##"
@@ -450,12 +451,16 @@ const SCRIPT: &str = r##"
 })();
 "##;
 
+/// The first bytes of every PNG file.
+const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
 /// Renders the whole page.
 pub(crate) fn render(
     title: &str,
     summary: &[(String, String)],
     streams: &[StreamReport],
     plots: &[crate::Series],
+    pictures: &[crate::Picture],
     model: Option<&Model>,
 ) -> String {
     let mut h = String::new();
@@ -514,6 +519,20 @@ pub(crate) fn render(
             &series_plot(p, PALETTE[k % PALETTE.len()]).unwrap_or_else(|| "<p class=\"cap\">No points.</p>".into()),
         );
     }
+    for p in pictures {
+        let _ = write!(h, "\n<h2>{}</h2>\n", esc(&p.title));
+        if p.png.starts_with(PNG_SIGNATURE) {
+            let _ = write!(
+                h,
+                "<img class=\"picture\" alt=\"{}\" src=\"data:image/png;base64,{}\">",
+                esc(&p.title),
+                base64(&p.png)
+            );
+        } else {
+            h.push_str("<p class=\"cap\">No image (not a PNG file).</p>");
+        }
+        let _ = write!(h, "<p class=\"cap\">{}</p>\n", esc(&p.caption));
+    }
     h.push_str("\n<h2>Model</h2>\n");
     match model {
         Some(m) if !m.vertices.is_empty() => {
@@ -571,6 +590,24 @@ mod tests {
         assert!(svg.contains("3 views &lt;executed&gt;"));
         let empty = crate::Series { points: vec![(f64::NAN, 1.0)], ..s };
         assert!(series_plot(&empty, "#000").is_none());
+    }
+
+    #[test]
+    fn pictures_are_embedded_png_only() {
+        let png = crate::Picture {
+            title: "augmented <live> image".into(),
+            png: b"\x89PNG\r\n\x1a\nrest".to_vec(),
+            caption: "frame at 10.0 s".into(),
+        };
+        let not = crate::Picture {
+            png: b"GIF89a".to_vec(),
+            ..png.clone()
+        };
+        let h = render("t", &[], &[], &[], &[png, not], None);
+        assert!(h.contains("<h2>augmented &lt;live&gt; image</h2>"));
+        assert_eq!(h.matches("src=\"data:image/png;base64,").count(), 1);
+        assert!(h.contains(&base64(b"\x89PNG\r\n\x1a\nrest")));
+        assert!(h.contains("not a PNG file") && h.contains("frame at 10.0 s"));
     }
 
     #[test]

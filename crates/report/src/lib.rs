@@ -7,8 +7,9 @@
 //! - [`Report::write`] (or [`Report::to_html`]) renders a page with: a table of rate, entries,
 //!   drops and latency p50/p99 per stream; a stamp error histogram per sensor; latency over time
 //!   for every stream; rates and drops as bars (all inline SVG); and an interactive 3D preview
-//!   of the model (a `<canvas>` drawn by a small inline script: drag to rotate, wheel to zoom).
-//! - Nothing is loaded from the network: no CDN, no fonts, no images. The page works from
+//!   of the model (a `<canvas>` drawn by a small inline script: drag to rotate, wheel to zoom);
+//!   line plots ([`Report::plot`]) and still images ([`Report::picture`], embedded PNG).
+//! - Nothing is loaded from the network: no CDN, no fonts, no linked images. The page works from
 //!   `file://` and in an e-mail attachment.
 //!
 //! # Example
@@ -109,6 +110,18 @@ pub struct Series {
     pub caption: String,
 }
 
+/// A still image shown in the report (e.g. one frame of the augmented live image), embedded in
+/// the page as a PNG `data:` URI.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Picture {
+    /// The section title.
+    pub title: String,
+    /// The PNG file's bytes (starting with the PNG signature; anything else is not shown).
+    pub png: Vec<u8>,
+    /// The caption under the image.
+    pub caption: String,
+}
+
 /// The builder of a report (see the crate docs).
 #[derive(Clone, Debug, Default)]
 pub struct Report {
@@ -116,6 +129,7 @@ pub struct Report {
     summary: Vec<(String, String)>,
     streams: Vec<StreamReport>,
     plots: Vec<Series>,
+    pictures: Vec<Picture>,
     model: Option<Model>,
 }
 
@@ -151,6 +165,12 @@ impl Report {
         self
     }
 
+    /// Adds a still image (a section of its own, after the plots).
+    pub fn picture(&mut self, picture: Picture) -> &mut Report {
+        self.pictures.push(picture);
+        self
+    }
+
     /// Sets the model shown in the 3D preview.
     pub fn model(&mut self, model: Model) -> &mut Report {
         self.model = Some(model);
@@ -174,7 +194,14 @@ impl Report {
             .model
             .as_ref()
             .map(|m| m.decimate(Report::MAX_PREVIEW_POINTS, Report::MAX_PREVIEW_TRIANGLES));
-        html::render(&self.title, &self.summary, &self.streams, &self.plots, preview.as_ref())
+        html::render(
+            &self.title,
+            &self.summary,
+            &self.streams,
+            &self.plots,
+            &self.pictures,
+            preview.as_ref(),
+        )
     }
 
     /// Writes the page to `path`.

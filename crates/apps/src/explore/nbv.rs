@@ -175,6 +175,21 @@ impl NbvPlanner {
         gain
     }
 
+    /// The candidates that gain something (expected volume above 0), best first, as
+    /// `(index into candidates, gain)`; ties keep the candidates' order. The first is what
+    /// [`NbvPlanner::best`] picks; a robot that refuses it is sent the next.
+    pub fn rank(&mut self, map: &OccupancyMap, candidates: &[Pose]) -> Vec<(usize, ViewGain)> {
+        let mut scored: Vec<(usize, ViewGain)> = candidates
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (k, self.gain(map, c)))
+            .filter(|(_, g)| g.expected_volume > 0.0)
+            .collect();
+        // Stable: equal gains stay in candidate order.
+        scored.sort_by(|a, b| b.1.expected_volume.total_cmp(&a.1.expected_volume));
+        scored
+    }
+
     /// The candidate with the largest expected gain and that gain; `None` for no candidates.
     /// Ties go to the earlier candidate.
     pub fn best(&mut self, map: &OccupancyMap, candidates: &[Pose]) -> Option<(usize, ViewGain)> {
@@ -406,6 +421,26 @@ mod tests {
             g_walled.unknown_voxels * 5 < g_fresh.unknown_voxels,
             "{g_walled:?} vs {g_fresh:?}"
         );
+    }
+
+    #[test]
+    fn ranking_is_best_first_and_agrees_with_best() {
+        let spec = GridSpec::new([0.0; 3], 0.05, [80, 80, 20]).unwrap();
+        let map = OccupancyMap::new(spec, OccupancyParams::default()).unwrap();
+        let eye = [1.0, 2.0, 0.5];
+        let mut planner = NbvPlanner::new(camera());
+        let back = look_at(eye, [0.0, 2.0, 0.5]).unwrap();
+        let ahead = look_at(eye, [3.0, 2.0, 0.5]).unwrap();
+        // Outside the grid, looking away from it: nothing to gain, left out.
+        let away = look_at([10.0, 10.0, 10.0], [20.0, 20.0, 20.0]).unwrap();
+        let c = [back, away, ahead, back];
+        let r = planner.rank(&map, &c);
+        let order: Vec<usize> = r.iter().map(|x| x.0).collect();
+        assert_eq!(order, vec![2, 0, 3], "ahead first, then the two equal views in order");
+        assert!(r.windows(2).all(|w| w[0].1.expected_volume >= w[1].1.expected_volume));
+        assert_eq!(planner.best(&map, &c).map(|b| b.0), Some(r[0].0));
+        assert_eq!(r[0].1, planner.gain(&map, &ahead));
+        assert!(planner.rank(&map, &[away]).is_empty());
     }
 
     #[test]

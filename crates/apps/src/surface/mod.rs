@@ -16,6 +16,8 @@
 //!   point batches and camera images from any source; [`node`] wires it to Multi-Buffers (fifo
 //!   for range data, latest for the camera, and mesh deltas out: one `MeshChunk` entry per
 //!   changed chunk of [`CHUNK_BLOCKS`]^3 blocks, which a [`ChunkModel`] turns back into the mesh).
+//! - [`augment`]: the augmented live image, the current model drawn into a camera image with
+//!   the camera's pose at the image's stamp ([`Augmenter`]).
 //! - [`ply`]: binary PLY out (with vertex colours), any PLY in. [`eval`]: accuracy and
 //!   completeness against a ground truth ([`eval::SceneTruth`] for a virtual scene).
 //!   [`frames`]: the on-disk depth-frame sequences used by comparative runs.
@@ -48,6 +50,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod augment;
 pub mod color;
 pub mod error;
 pub mod eval;
@@ -59,6 +62,7 @@ pub mod node;
 pub mod ply;
 pub mod recon;
 
+pub use augment::{AugmentStats, Augmenter};
 pub use color::ColorStats;
 pub use error::{ConfigError, EvalError, FramesError, PlyError, SurfaceError};
 pub use grid::{BlockKey, IntegrationStats, TsdfConfig, Voxel, VoxelBlockGrid};

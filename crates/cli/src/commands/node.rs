@@ -186,6 +186,16 @@ pub struct ViewArgs {
     /// No status line.
     #[arg(long)]
     pub quiet: bool,
+    /// Publish the augmented live image on `<prefix>.augmented`: this camera stream's images
+    /// with the model (from `--mesh`) drawn in, at the camera's pose at each image's stamp.
+    #[arg(long, value_name = "CAMERA", requires = "augment_pose")]
+    pub augment: Option<String>,
+    /// The pose stream the augmented camera is mounted on (read with the fifo pattern).
+    #[arg(long, value_name = "POSE", requires = "augment")]
+    pub augment_pose: Option<String>,
+    /// Write the newest augmented frame here as PNG (every few seconds and at exit).
+    #[arg(long, value_name = "FILE", requires = "augment")]
+    pub augment_png: Option<PathBuf>,
 }
 
 fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
@@ -296,6 +306,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 mesh: a.mesh,
                 interval: Duration::from_millis(a.interval_ms.max(1)),
                 status: !a.quiet,
+                augment: match (a.augment, a.augment_pose) {
+                    (Some(camera), Some(pose)) => Some(nodes::augment::AugmentArgs {
+                        camera,
+                        pose,
+                        png: a.augment_png,
+                    }),
+                    _ => None,
+                },
             };
             let r = nodes::view::run(&args, &c).context("view")?;
             print(a.common.json, &r)

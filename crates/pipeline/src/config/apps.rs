@@ -29,6 +29,7 @@ pub(super) struct RawApp {
     interval_ms: Option<S<i64>>,
     restarts: Option<S<i64>>,
     goal: Option<S<String>>,
+    augment: Option<S<String>>,
 }
 
 /// Validates the `[[apps]]` against the `streams` the run has (sensors and `in` topics).
@@ -172,6 +173,12 @@ pub(super) fn validate(
             Some(v) => positive_int(cx, v, &f("restarts"), 100)?,
             None => 3,
         };
+        let augment = match &a.augment {
+            None => None,
+            Some(c) => Some(
+                check_augment(c.get_ref(), node, &inputs, streams).map_err(|m| cx.err(c.span(), f("augment"), m))?,
+            ),
+        };
         apps.push(App {
             name: name.clone(),
             node,
@@ -187,7 +194,33 @@ pub(super) fn validate(
                         .map_err(|m| cx.err(g.span(), f("goal"), m))?,
                 ),
             },
+            augment,
         });
     }
     Ok(apps)
+}
+
+/// Checks a view app's `augment` (the camera whose images get the model drawn in): a camera
+/// input of the app, which also has exactly one pose input (the camera's mounting), and no
+/// stream of the run is already called `augmented`.
+fn check_augment(
+    camera: &str,
+    node: NodeKind,
+    inputs: &[Input],
+    streams: &BTreeMap<String, SensorKind>,
+) -> Result<String, String> {
+    if node != NodeKind::View {
+        return Err("applies to view nodes only".into());
+    }
+    if !inputs.iter().any(|i| i.topic == camera && i.kind == SensorKind::Image) {
+        return Err(format!("{camera:?} is not a camera input of this app"));
+    }
+    if inputs.iter().filter(|i| i.kind == SensorKind::Pose).count() != 1 {
+        return Err("needs exactly one pose input (the pose the camera is mounted on)".into());
+    }
+    let out = crate::nodes::augment::AUGMENTED_STREAM;
+    if streams.contains_key(out) {
+        return Err(format!("the output stream {out:?} is already a stream of the pipeline"));
+    }
+    Ok(camera.to_string())
 }

@@ -166,6 +166,9 @@ pub struct App {
     /// The goal stream an explore node commands the robot through (closed-loop
     /// exploration, `nodes::explore_loop`); `None`: the node only suggests views.
     pub goal: Option<String>,
+    /// The camera input a view app draws the model into (the augmented live image, stream
+    /// `augmented`, `nodes::augment`); `None`: no augmented image.
+    pub augment: Option<String>,
 }
 
 /// What a run leaves of its recording (`[record] format`).

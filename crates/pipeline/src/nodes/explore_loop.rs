@@ -28,9 +28,9 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use serde_json::json;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use serde_json::json;
 use syncscan_apps::explore::{
     look_at, Exploration, ExploreConfig, GridSpec, NbvPlanner, OccupancyMap, OccupancyParams, Reach, ViewModel,
 };
@@ -226,12 +226,8 @@ pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, 
                     let t0 = Instant::now();
                     let map = exploration.map();
                     let c = reach.sample(map, candidates, 1.5, &mut rng).map_err(app_err)?;
-                    let mut scored: Vec<(f64, Pose)> =
-                        c.into_iter().map(|p| (planner.gain(map, &p).expected_volume, p)).collect();
                     // Best last (popped first); only views that gain something.
-                    scored.retain(|(g, _)| *g > 0.0);
-                    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    ranked = scored.into_iter().map(|(_, p)| p).collect();
+                    ranked = planner.rank(map, &c).into_iter().rev().map(|(k, _)| c[k]).collect();
                     tally.plan_seconds += t0.elapsed().as_secs_f64();
                 }
                 match ranked.pop() {

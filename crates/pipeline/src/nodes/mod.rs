@@ -7,6 +7,7 @@
 //! SIGTERM/SIGINT; `syncscan run --in-process` calls it in a thread with the supervisor's flag.
 //! On stop a node drains what it has, flushes its outputs and drops its readers.
 
+pub mod augment;
 pub mod bridge;
 pub mod explore;
 pub mod explore_loop;

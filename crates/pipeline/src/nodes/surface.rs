@@ -10,7 +10,12 @@
 //! its inputs, publishes the last deltas and writes the whole mesh as binary PLY.
 //!
 //! Its `extra` figures: `mesh_lag_p50_ms` / `_p99_ms` / `_max_ms` (from a range frame's stamp
-//! to the publication of the first delta of the update that integrated it), `deltas`,
+//! to the publication of the first delta of the update that integrated it), per range stream
+//! in `mesh_lag_by_stream` together with the part of it the node is responsible for,
+//! `node_p50_ms` / `node_p99_ms` (from the frame's arrival in this node to that publication;
+//! the rest is the sensor's own delivery latency, e.g. the stereo scanner's matching, and the
+//! wait for the pose after the stamp), and over all streams `mesh_node_lag_p50_ms` /
+//! `_p99_ms`; `deltas`,
 //! `delta_bytes_p99`, `too_large` (0: every entry is one chunk), and the node's resident memory
 //! over time (`rss_mb_over_time`, every 10 s).
 
@@ -166,12 +171,22 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let published = Arc::new(AtomicU64::new(0));
     let done = Arc::new(AtomicBool::new(false));
     let shared = Arc::new(Mutex::new(RecState::default()));
+    // When each range frame arrived here (global ns), for the node's part of the mesh lag.
+    let arrivals: Arc<Mutex<Arrivals>> = Arc::default();
     let recon = {
         let (published, done, shared) = (published.clone(), done.clone(), shared.clone());
-        let (clock, drain, out) = (ctx.clock, args.drain, args.out.clone());
+        let (clock, drain, out, arrivals) = (ctx.clock, args.drain, args.out.clone(), arrivals.clone());
         std::thread::Builder::new()
             .name("surface-recon".into())
-            .spawn(move || reconstruct(node, &clock, &published, &done, &shared, drain, out.as_deref()))
+            .spawn(move || {
+                let sh = Shared {
+                    published: &published,
+                    done: &done,
+                    state: &shared,
+                    arrivals: &arrivals,
+                };
+                reconstruct(node, &clock, &sh, drain, out.as_deref())
+            })
             .map_err(|e| NodeError::App(format!("cannot start the reconstruction thread: {e}")))?
     };
 
@@ -224,6 +239,10 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                         if let Ok((h, Message::RangeImage(view))) = wire::decode(b.bytes()) {
                             if h.meta.sensor_id == r.id {
                                 r.fuser.push_range(&h.meta, view);
+                                arrivals
+                                    .lock()
+                                    .unwrap_or_else(|p| p.into_inner())
+                                    .insert(r.id, h.meta.stamp, now);
                                 if let Some(st) = report.inputs.get_mut(&r.name) {
                                     st.consumed(h.meta.stamp, now);
                                 }
@@ -293,6 +312,42 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     Ok(report)
 }
 
+/// Arrival times (global ns) of range frames in this node, by stamp and sensor, until their
+/// first delta is published. Frames that changed nothing never get one: entries more than
+/// [`Arrivals::KEEP_NS`] older than the newest are forgotten, so the map stays bounded.
+#[derive(Debug, Default)]
+struct Arrivals {
+    map: BTreeMap<(i64, u32), i64>,
+    newest: i64,
+}
+
+impl Arrivals {
+    const KEEP_NS: i64 = 30_000_000_000;
+
+    fn insert(&mut self, sensor: u32, stamp: Stamp, now: Stamp) {
+        self.map.insert((stamp.0, sensor), now.0);
+        if stamp.0 > self.newest {
+            self.newest = stamp.0;
+            let cutoff = self.newest - Self::KEEP_NS;
+            if self.map.first_key_value().is_some_and(|(k, _)| k.0 < cutoff) {
+                self.map = self.map.split_off(&(cutoff, 0));
+            }
+        }
+    }
+
+    fn take(&mut self, sensor: u32, stamp: Stamp) -> Option<i64> {
+        self.map.remove(&(stamp.0, sensor))
+    }
+}
+
+/// What the fusion loop and the reconstruction thread share.
+struct Shared<'a> {
+    published: &'a AtomicU64,
+    done: &'a AtomicBool,
+    state: &'a Mutex<RecState>,
+    arrivals: &'a Mutex<Arrivals>,
+}
+
 /// What the reconstruction thread reports.
 #[derive(Clone, Debug, Default)]
 struct RecState {
@@ -301,6 +356,10 @@ struct RecState {
     mesh_lag: Histogram,
     /// Mesh lag by range sensor id.
     mesh_lag_by_sensor: BTreeMap<u32, Histogram>,
+    /// The node's part of the mesh lag (arrival here to the first delta), ns.
+    node_lag: Histogram,
+    /// The same by range sensor id.
+    node_lag_by_sensor: BTreeMap<u32, Histogram>,
     delta_bytes_p99: Option<u64>,
     delta_bytes_max: Option<u64>,
 }
@@ -355,21 +414,29 @@ fn rss_mb() -> Option<f64> {
 fn reconstruct(
     mut node: SurfaceNode,
     clock: &super::GlobalClock,
-    published: &AtomicU64,
-    done: &AtomicBool,
-    shared: &Mutex<RecState>,
+    sh: &Shared<'_>,
     drain: Duration,
     out: Option<&std::path::Path>,
 ) -> Result<(), NodeError> {
+    let (published, done, shared) = (sh.published, sh.done, sh.state);
     let app = |e: syncscan_apps::surface::node::NodeError| NodeError::App(e.to_string());
     let report = |node: &mut SurfaceNode| {
         let delivered = node.take_delivered();
         let now = clock.now();
+        let arrived: Vec<Option<i64>> = {
+            let mut a = sh.arrivals.lock().unwrap_or_else(|p| p.into_inner());
+            delivered.iter().map(|(id, s)| a.take(*id, *s)).collect()
+        };
         let mut st = shared.lock().unwrap_or_else(|p| p.into_inner());
-        for (id, s) in delivered {
+        for ((id, s), at) in delivered.into_iter().zip(arrived) {
             let lag = (now.0 - s.0).max(0) as u64;
             st.mesh_lag.record(lag);
             st.mesh_lag_by_sensor.entry(id).or_default().record(lag);
+            if let Some(at) = at {
+                let lag = (now.0 - at).max(0) as u64;
+                st.node_lag.record(lag);
+                st.node_lag_by_sensor.entry(id).or_default().record(lag);
+            }
         }
         st.stats = node.stats();
         st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
@@ -418,9 +485,17 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
     let mut by_stream = BTreeMap::new();
     for r in ranges {
         if let Some(h) = rec.mesh_lag_by_sensor.get(&r.id) {
+            let node = rec.node_lag_by_sensor.get(&r.id);
             by_stream.insert(
                 r.name.clone(),
-                json!({"p50_ms": ms(h.quantile(0.5)), "p99_ms": ms(h.quantile(0.99)), "frames": h.count()}),
+                json!({
+                    "p50_ms": ms(h.quantile(0.5)),
+                    "p99_ms": ms(h.quantile(0.99)),
+                    "max_ms": ms(h.max()),
+                    "frames": h.count(),
+                    "node_p50_ms": ms(node.and_then(|n| n.quantile(0.5))),
+                    "node_p99_ms": ms(node.and_then(|n| n.quantile(0.99))),
+                }),
             );
         }
     }
@@ -445,6 +520,8 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "mesh_lag_p99_ms": ms(rec.mesh_lag.quantile(0.99)),
         "mesh_lag_max_ms": ms(rec.mesh_lag.max()),
         "mesh_lag_by_stream": by_stream,
+        "mesh_node_lag_p50_ms": ms(rec.node_lag.quantile(0.5)),
+        "mesh_node_lag_p99_ms": ms(rec.node_lag.quantile(0.99)),
         "rss_mb": rss.points.last().map(|p| p.1),
         "rss_mb_over_time": rss.points,
     })

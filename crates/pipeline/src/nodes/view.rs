@@ -2,7 +2,9 @@
 //! (normally **latest**: the newest entry each turn, skipping the rest), measures the latency
 //! from acquisition to consumption, follows the mesh deltas if there are any (fifo, into a
 //! [`ChunkModel`]: the model a live viewer shows), and prints a status line about once a second
-//! (rate and latency per stream, triangles and chunks of the model).
+//! (rate and latency per stream, triangles and chunks of the model). With `augment` it also
+//! publishes the augmented live image: each camera image with that model drawn into it
+//! ([`super::augment`], the stream `augmented`).
 
 use std::time::{Duration, Instant};
 
@@ -24,6 +26,8 @@ pub struct ViewArgs {
     pub interval: Duration,
     /// Print the status line (stderr).
     pub status: bool,
+    /// Publish the augmented live image (the model drawn into this camera's images).
+    pub augment: Option<super::augment::AugmentArgs>,
 }
 
 enum Reader {
@@ -66,6 +70,10 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
             window: 0,
         });
     }
+    let mut augment = match &args.augment {
+        Some(a) => Some(super::augment::Augment::open(ctx, a)?),
+        None => None,
+    };
     let mesh_topic = ctx.topic("mesh");
     let mut mesh: Option<FifoReader> = None;
     let mut model = ChunkModel::new();
@@ -150,6 +158,9 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                 }
             }
         }
+        if let Some(a) = &mut augment {
+            a.turn(ctx, &model)?;
+        }
         let all_closed = ins.iter().all(|i| i.closed);
         let finishing = stopping || all_closed;
         if args.status && last_line.elapsed() >= Duration::from_secs(1) {
@@ -179,7 +190,13 @@ pub fn run(args: &ViewArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
             "mesh_dropped": mesh.as_ref().map_or(0, |m| m.dropped()),
             "triangles": model.triangle_count(),
             "chunks": model.chunk_count(),
+            "augmented": augment.as_ref().map(|a| a.stats()),
         });
+        if finishing {
+            if let Some(a) = &mut augment {
+                a.write_png()?;
+            }
+        }
         stats.maybe_write(&mut report, finishing)?;
         if finishing {
             break;
