@@ -279,3 +279,29 @@ fn record_format_is_mcap_by_default_and_ros2_on_request() {
     assert_eq!(e.line, line_of(&text, "format = \"bag\""), "{e}");
     assert!(e.message.contains("\"bag\"") && e.message.contains("mcap, ros2"), "{e}");
 }
+
+#[test]
+fn augment_names_a_camera_input_of_a_view_app_with_one_pose() {
+    let p = parse(MODELLER_TOML).unwrap();
+    let view = p.apps.iter().find(|a| a.node == NodeKind::View).unwrap();
+    assert_eq!(view.augment.as_deref(), Some("rgb"));
+    assert!(p.apps.iter().filter(|a| a.node != NodeKind::View).all(|a| a.augment.is_none()));
+    let bad = |from: &str, to: &str| {
+        let text = MODELLER_TOML.replacen(from, to, 1);
+        assert_ne!(text, MODELLER_TOML, "{from}");
+        err(&text).to_string()
+    };
+    let e = bad("augment = \"rgb\"", "augment = \"tracker\"");
+    assert!(e.contains("apps[1].augment") && e.contains("not a camera input"), "{e}");
+    let e = bad("augment = \"rgb\"", "augment = \"nothing\"");
+    assert!(e.contains("not a camera input"), "{e}");
+    // Only view nodes draw the model into the camera image.
+    let e = bad("voxel_mm = 4.0", "voxel_mm = 4.0\naugment = \"rgb\"");
+    assert!(e.contains("apps[0].augment") && e.contains("view nodes only"), "{e}");
+    // The camera's pose comes from the app's one pose input.
+    let e = bad(
+        "  { topic = \"rgb\", pattern = \"latest\" },\n  { topic = \"tracker\", pattern = \"latest\" },\n]\n\n# Exploration",
+        "  { topic = \"rgb\", pattern = \"latest\" },\n]\n\n# Exploration",
+    );
+    assert!(e.contains("exactly one pose input"), "{e}");
+}
