@@ -22,6 +22,16 @@ pub(crate) fn sync_name(kind: SyncKind) -> &'static str {
     kind.name()
 }
 
+/// The wire name of a pixel format (the spelling `encode_image(format=...)` takes).
+pub(crate) fn format_name(f: PixelFormat) -> &'static str {
+    match f {
+        PixelFormat::Mono8 => "mono8",
+        PixelFormat::Mono16 => "mono16",
+        PixelFormat::Rgb8 => "rgb8",
+        _ => "bgr8",
+    }
+}
+
 fn contiguous<T: Element>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(PyBuffer<T>, Vec<usize>)> {
     let buffer = PyBuffer::<T>::get(obj)
         .map_err(|e| PyTypeError::new_err(format!("{what}: wrong dtype or not a buffer ({e})")))?;
@@ -37,7 +47,10 @@ fn finish<'py>(py: Python<'py>, msg: &Message<'_>, meta: &Meta) -> PyResult<Boun
     Ok(PyBytes::new(py, buf.as_slice()))
 }
 
-/// Encodes an `(nu, nv)` float32 range image (metres, NaN = no return) as a wire message.
+/// Encodes `ranges`, an `(nu, nv)` float32 range image (metres, NaN = no return), as a wire
+/// message. Every encoder takes the header fields `sensor_id`, `sequence`, `stamp_ns` (ns of the
+/// global clock) and `sync` (`"h_synced"`, `"s_synced"`, `"unsynced"`), and returns `bytes`;
+/// `TypeError` for a wrong dtype, `ValueError` for a wrong shape or sync kind.
 #[pyfunction]
 #[pyo3(signature = (ranges, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_range_image<'py>(
@@ -65,7 +78,9 @@ pub fn encode_range_image<'py>(
     finish(py, &Message::RangeImage(view), &meta)
 }
 
-/// Encodes a 4x4 float64 homogeneous `world_T_local` pose with its quality in [0, 1].
+/// Encodes `matrix`, a 4x4 float64 homogeneous `world_T_local` pose, with its `quality` in
+/// [0, 1]; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
+/// `encode_range_image`. `ValueError` for a matrix that is not 4x4 or not rigid.
 #[pyfunction]
 #[pyo3(signature = (matrix, quality = 1.0, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_pose<'py>(
@@ -99,7 +114,8 @@ pub fn encode_pose<'py>(
     )
 }
 
-/// Encodes opaque bytes as a wire message.
+/// Encodes `data` (any bytes-like object) as an opaque-bytes wire message; header fields
+/// `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
 #[pyo3(signature = (data, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_bytes<'py>(
@@ -132,7 +148,8 @@ fn meta(sensor_id: u32, sequence: u64, stamp_ns: i64, sync: &str) -> PyResult<Me
 
 /// Encodes a camera image: `pixels` is `(h, w, 3)` uint8 for `rgb8`/`bgr8`, `(h, w)` (or
 /// `(h, w, 1)`) uint8 for `mono8`, `(h, w)` uint16 for `mono16`; rows are packed (stride = width
-/// times bytes per pixel). `TypeError` for another dtype, `ValueError` for another shape or format.
+/// times bytes per pixel). Header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for
+/// `encode_range_image`. `TypeError` for another dtype, `ValueError` for another shape or format.
 #[pyfunction]
 #[pyo3(signature = (pixels, format = "rgb8", sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_image<'py>(
@@ -183,9 +200,10 @@ pub fn encode_image<'py>(
     finish(py, &Message::Image(view), &meta(sensor_id, sequence, stamp_ns, sync)?)
 }
 
-/// Encodes a batch of world points (`(n, 3)` float32) with the sensor origin (3 floats).
+/// Encodes a batch of world `points` (`(n, 3)` float32) with the sensor `origin` (3 floats);
+/// header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
-#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
+#[pyo3(signature = (points, origin = (0.0, 0.0, 0.0), sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"), text_signature = "(points, origin=(0.0, 0.0, 0.0), sensor_id=0, sequence=0, stamp_ns=0, sync='h_synced')")]
 pub fn encode_points<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,
@@ -214,7 +232,8 @@ pub fn encode_points<'py>(
     )
 }
 
-/// Encodes a sync bridge pulse: its index and its instant on the global clock.
+/// Encodes a sync bridge pulse: its `index` and `global_time_ns`, its instant on the global
+/// clock; header fields `sensor_id`, `sequence`, `stamp_ns`, `sync` as for `encode_range_image`.
 #[pyfunction]
 #[pyo3(signature = (index, global_time_ns, sensor_id = 0, sequence = 0, stamp_ns = 0, sync = "h_synced"))]
 pub fn encode_sync_pulse<'py>(
@@ -261,17 +280,17 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
         }
         Message::Pose(p) => {
             d.set_item("quality", p.quality)?;
-            d.set_item("matrix", p.world_t_local.to_row_major().to_vec())?;
+            d.set_item("matrix", crate::np::pose(py, &p.world_t_local)?)?;
         }
         Message::Image(im) => {
             d.set_item("width", im.width)?;
             d.set_item("height", im.height)?;
             d.set_item("stride", im.stride)?;
-            d.set_item("format", format!("{:?}", im.format))?;
+            d.set_item("format", format_name(im.format))?;
             d.set_item("array", ("uint8", vec![im.data.len()], offset_of(im.data.as_ptr())))?;
         }
         Message::PointBatch(pb) => {
-            d.set_item("origin", pb.origin.to_vec())?;
+            d.set_item("origin", crate::np::from_slice(py, "float64", &[3], &pb.origin)?)?;
             let off = offset_of(pb.points.as_ptr() as *const u8);
             d.set_item("array", ("float32", vec![pb.points.len(), 3], off))?;
         }
@@ -285,10 +304,15 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
         Message::SensorInfo(info) => {
             d.set_item("id", info.id)?;
             d.set_item("name", info.name.clone())?;
-            d.set_item("kind", format!("{:?}", info.kind))?;
+            d.set_item("kind", info.kind.name())?;
             d.set_item("latency_ns", info.latency_ns)?;
-            d.set_item("local_t_sensor", info.local_t_sensor.to_row_major().to_vec())?;
-            d.set_item("model", format!("{:?}", info.model))?;
+            d.set_item("local_t_sensor", crate::np::pose(py, &info.local_t_sensor)?)?;
+            d.set_item(
+                "info",
+                crate::model::SensorInfo {
+                    inner: info.clone().into_owned(),
+                },
+            )?;
         }
         #[allow(unreachable_patterns)]
         _ => {}
@@ -296,8 +320,10 @@ pub fn decode_dict<'py>(py: Python<'py>, bytes: &[u8]) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
-/// Decodes a whole message from any bytes-like object (copying it once); see `Entry.message()`
-/// for the zero-copy path on an entry.
+/// Decodes `data`, a whole message in any bytes-like object (copying it once), into a dict:
+/// the header fields (`type`, `sensor_id`, `sequence`, `stamp_ns`, `sync`, `payload_len`) and
+/// the type's fields (`array` the payload as a numpy array). See `Entry.message()` for the
+/// zero-copy path on an entry. Raises `DecodeError` for a bad message.
 #[pyfunction]
 pub fn decode_message<'py>(py: Python<'py>, data: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
     let (buffer, _) = contiguous::<u8>(data, "message (bytes)")?;

@@ -70,9 +70,9 @@ enum RecorderError {
     /// Recording failed.
     #[error(transparent)]
     Record(#[from] syncscan_record::RecordError),
-    /// The parts of an earlier recorder of the run could not be made complete.
-    #[error(transparent)]
-    Repair(#[from] syncscan_record::RecoverError),
+    /// The thread repairing the parts of an earlier recorder of the run could not start.
+    #[error("cannot start the repair of the earlier parts: {0}")]
+    Thread(std::io::Error),
     /// The stats file could not be written.
     #[error(transparent)]
     Stats(#[from] nodes::NodeError),
@@ -99,7 +99,21 @@ fn record_thread(
         ..Default::default()
     };
     rec.capture(topics, &options)?;
-    syncscan_record::split::repair_before(mcap, earlier)?;
+    // On a thread of its own (as `syncscan record` does): the flushes below, which commit the
+    // readers' positions, must not wait for the repair of a large torn part. A part that
+    // cannot be repaired is reported and left as it is: recording goes on.
+    let first = mcap.to_owned();
+    let cancel = Arc::new(AtomicBool::new(false));
+    let cancel2 = Arc::clone(&cancel);
+    let repair = std::thread::Builder::new()
+        .name("record-repair".into())
+        .spawn(
+            move || match syncscan_record::split::repair_before_cancellable(&first, earlier, &cancel2) {
+                Ok(_) | Err(syncscan_record::RecoverError::Cancelled { .. }) => {}
+                Err(e) => tracing::warn!(error = %e, "cannot repair an earlier part of the recording"),
+            },
+        )
+        .map_err(RecorderError::Thread)?;
     let mut flushed = std::time::Instant::now();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
@@ -109,7 +123,11 @@ fn record_thread(
             rec.flush()?;
         }
     }
-    let s = rec.finish()?;
+    let s = rec.finish();
+    // Cancelled if still running: the stop does not wait for it (the summary repairs the rest).
+    cancel.store(true, Ordering::Relaxed);
+    let _ = repair.join();
+    let s = s?;
     let doc = serde_json::json!({
         "out": s.path,
         "file_bytes": s.file_bytes,

@@ -44,6 +44,8 @@ pub(super) fn channels(plan: &Plan<'_>) -> Vec<ComponentSpec> {
         a.extend(["--stats".into(), plan.files.stats(&name).display().to_string()]);
         if r.outbound {
             a.extend(plan.trust_args());
+            // Named fifo readers: a restarted channel resumes after what it forwarded.
+            a.extend(["--component".into(), name.clone()]);
         }
         out.push(ComponentSpec {
             name: name.clone(),
