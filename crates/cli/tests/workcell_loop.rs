@@ -52,7 +52,9 @@ fn the_robot_executes_the_planned_views_and_refuses_what_it_cannot_reach() {
     assert!(n("goals_refused") >= 1, "{e}");
     let messages = e["goal_messages"].as_array().unwrap();
     assert!(
-        messages.iter().any(|m| m.as_str().unwrap().contains("outside the reach")),
+        messages
+            .iter()
+            .any(|m| m.as_str().unwrap().contains("outside the reach")),
         "{e}"
     );
     // Every goal sent was refused, executed, or is the one in flight at the end.

@@ -388,9 +388,15 @@ fn write_report(
             path: png.clone(),
             source,
         })?;
-        let view = s.apps.values().find_map(|e| e.get("augmented").filter(|a| a.is_object()));
+        let view = s
+            .apps
+            .values()
+            .find_map(|e| e.get("augmented").filter(|a| a.is_object()));
         let n = |k: &str| view.and_then(|a| a.get(k)).and_then(|v| v.as_u64()).unwrap_or(0);
-        let camera = view.and_then(|a| a.get("camera")).and_then(|v| v.as_str()).unwrap_or("camera");
+        let camera = view
+            .and_then(|a| a.get("camera"))
+            .and_then(|v| v.as_str())
+            .unwrap_or("camera");
         let at = view.and_then(|a| a.get("newest_stamp_s")).and_then(|v| v.as_f64());
         r.picture(syncscan_report::Picture {
             title: "Augmented live image".into(),

@@ -91,9 +91,11 @@ fn series_plot(series: &crate::Series, color: &str) -> Option<String> {
     if pts.is_empty() {
         return None;
     }
-    let (x0, x1, y0, y1) = pts.iter().fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |(a, b, c, d), &(x, y)| {
-        (a.min(x), b.max(x), c.min(y), d.max(y))
-    });
+    let (x0, x1, y0, y1) = pts
+        .iter()
+        .fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |(a, b, c, d), &(x, y)| {
+            (a.min(x), b.max(x), c.min(y), d.max(y))
+        });
     let f = Frame {
         x0,
         x1: if x1 > x0 { x1 } else { x0 + 1.0 },
@@ -108,7 +110,11 @@ fn series_plot(series: &crate::Series, color: &str) -> Option<String> {
         let _ = write!(d, "{}{:.1},{:.1}", if i == 0 { "M" } else { " L" }, f.x(*x), f.y(*y));
     }
     let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"/>"#);
-    for m in series.marks.iter().filter(|m| m.is_finite() && **m >= f.x0 && **m <= f.x1) {
+    for m in series
+        .marks
+        .iter()
+        .filter(|m| m.is_finite() && **m >= f.x0 && **m <= f.x1)
+    {
         let _ = write!(
             s,
             r##"<line class="mark" x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{b}" stroke="#999" stroke-dasharray="3 3"/>"##,
@@ -588,7 +594,10 @@ mod tests {
         assert_eq!(path.matches('L').count(), 2);
         assert_eq!(svg.matches("class=\"mark\"").count(), 1);
         assert!(svg.contains("3 views &lt;executed&gt;"));
-        let empty = crate::Series { points: vec![(f64::NAN, 1.0)], ..s };
+        let empty = crate::Series {
+            points: vec![(f64::NAN, 1.0)],
+            ..s
+        };
         assert!(series_plot(&empty, "#000").is_none());
     }
 

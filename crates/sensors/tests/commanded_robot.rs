@@ -13,10 +13,7 @@ use syncscan_shm::{LatestReader, ReaderOptions, Writer, WriterOptions};
 use syncscan_testdata::SegmentGuard;
 
 fn flange(x: f64, y: f64, z: f64) -> Pose {
-    Pose::new(
-        Vector3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(-2.0, 0.1, 0.3),
-    )
+    Pose::new(Vector3::new(x, y, z), UnitQuaternion::from_euler_angles(-2.0, 0.1, 0.3))
 }
 
 fn publish_goal(w: &mut Writer, id: u64, pose: &Pose, now: Stamp) {
@@ -37,7 +34,11 @@ fn the_robot_reaches_each_goal_and_refuses_bad_ones() {
     let home = flange(0.0, -0.6, 1.5);
     let robot = Arc::new(CommandedMoves::new(home, MoveLimits::default()));
     let mut link = GoalLink::open(&topic, Workspace::default(), robot.clone()).unwrap();
-    let mut goals = WriterOptions::new(topic.as_str()).slots(8).capacity(512).create().unwrap();
+    let mut goals = WriterOptions::new(topic.as_str())
+        .slots(8)
+        .capacity(512)
+        .create()
+        .unwrap();
     let mut status = LatestReader::open(&status_topic(&topic), ReaderOptions::default()).unwrap();
 
     // Nothing published yet: no answer.
@@ -50,7 +51,10 @@ fn the_robot_reaches_each_goal_and_refuses_bad_ones() {
         publish_goal(&mut goals, id as u64, goal, now);
         let s = link.poll(now).expect("an answer");
         assert_eq!(s, statuses(&mut status).unwrap(), "the answer is on the status topic");
-        assert_eq!((s.goal, s.state.as_str(), s.error.as_deref()), (id as u64, "accepted", None));
+        assert_eq!(
+            (s.goal, s.state.as_str(), s.error.as_deref()),
+            (id as u64, "accepted", None)
+        );
         let (start, arrive) = (Stamp(s.start_ns.unwrap()), Stamp(s.arrive_ns.unwrap()));
         assert!(start > now && arrive > start);
         // The stated bound: 1 mm and 0.1 degrees at the arrival (exact here, no noise).
@@ -70,7 +74,10 @@ fn the_robot_reaches_each_goal_and_refuses_bad_ones() {
     let s = link.poll(now).unwrap();
     assert_eq!(s.state, "refused");
     let msg = s.error.unwrap();
-    assert!(msg.contains("goal 10 refused") && msg.contains("outside the reach"), "{msg}");
+    assert!(
+        msg.contains("goal 10 refused") && msg.contains("outside the reach"),
+        "{msg}"
+    );
     assert_eq!(robot.final_pose(), before);
     // Too low: refused naming the heights.
     publish_goal(&mut goals, 11, &flange(0.0, -0.5, 0.05), now);
@@ -182,7 +189,11 @@ fn the_commanded_driver_needs_a_commanded_world_and_publishes_the_flange() {
     .unwrap();
     d.open(&mut clock).unwrap();
     let topic = format!("{prefix}.goal");
-    let mut goals = WriterOptions::new(topic.as_str()).slots(8).capacity(512).create().unwrap();
+    let mut goals = WriterOptions::new(topic.as_str())
+        .slots(8)
+        .capacity(512)
+        .create()
+        .unwrap();
     let mut status = LatestReader::open(&status_topic(&topic), ReaderOptions::default()).unwrap();
     let goal = flange(0.3, -0.2, 1.1);
     publish_goal(&mut goals, 0, &goal, clock.now());

@@ -696,7 +696,7 @@ fn bad_configurations_name_what_is_wrong() {
                 id: 1,
                 params: &p,
                 world: None,
-            prefix: None,
+                prefix: None,
             },
         )
         .err()

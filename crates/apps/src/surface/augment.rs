@@ -217,7 +217,11 @@ fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
 }
 
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -274,7 +278,9 @@ mod tests {
         // the optical axis: it covers 10 pixels either side of the principal point.
         let model = square(0.0, 0.0, 1.0, 0.1);
         let mut out = Vec::new();
-        let st = a.render(&img.view().unwrap(), &Pose::identity(), &model, &mut out).unwrap();
+        let st = a
+            .render(&img.view().unwrap(), &Pose::identity(), &model, &mut out)
+            .unwrap();
         assert_eq!(out.len(), 64 * 48 * 3);
         assert_eq!((st.triangles, st.drawn), (2, 2));
         // Pixel centres 26.5 - 5 .. : u = 50 x + 31.5 for x in [-0.1, 0.1] gives [26.5, 36.5],
@@ -297,7 +303,10 @@ mod tests {
         let img = grey();
         let mut out = Vec::new();
         // The camera 0.5 m to the right: the square moves left in the image by 25 pixels.
-        let right = Pose::new(nalgebra::Vector3::new(0.5, 0.0, 0.0), nalgebra::UnitQuaternion::identity());
+        let right = Pose::new(
+            nalgebra::Vector3::new(0.5, 0.0, 0.0),
+            nalgebra::UnitQuaternion::identity(),
+        );
         let model = square(0.0, 0.0, 1.0, 0.1);
         a.render(&img.view().unwrap(), &right, &model, &mut out).unwrap();
         let at = |out: &[u8], x: usize, y: usize| out[(y * 64 + x) * 3];
@@ -305,7 +314,9 @@ mod tests {
         assert_eq!(at(&out, 31, 23), 100);
         // Behind the camera: nothing is drawn.
         let behind = square(0.0, 0.0, -1.0, 0.1);
-        let st = a.render(&img.view().unwrap(), &Pose::identity(), &behind, &mut out).unwrap();
+        let st = a
+            .render(&img.view().unwrap(), &Pose::identity(), &behind, &mut out)
+            .unwrap();
         assert_eq!((st.drawn, st.pixels), (0, 0));
         assert!(out.iter().all(|&b| b == 100));
         // Two chunks overlapping: the nearer, tilted one wins where both are (its shade is
@@ -332,13 +343,18 @@ mod tests {
         let e = a
             .render(&small.view().unwrap(), &Pose::identity(), &ChunkModel::new(), &mut out)
             .unwrap_err();
-        assert!(e.to_string().contains("32x24") && e.to_string().contains("64x48"), "{e}");
+        assert!(
+            e.to_string().contains("32x24") && e.to_string().contains("64x48"),
+            "{e}"
+        );
         let nan = Pose::new(
             nalgebra::Vector3::new(f64::NAN, 0.0, 0.0),
             nalgebra::UnitQuaternion::identity(),
         );
         let img = grey();
-        assert!(a.render(&img.view().unwrap(), &nan, &ChunkModel::new(), &mut out).is_err());
+        assert!(a
+            .render(&img.view().unwrap(), &nan, &ChunkModel::new(), &mut out)
+            .is_err());
         assert!(Augmenter::new(CameraModel { fx: 0.0, ..camera() }).is_err());
         // Mono images come out as grey RGB.
         let mut mono = ImageFrame::new(64, 48, PixelFormat::Mono8);

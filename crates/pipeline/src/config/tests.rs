@@ -285,7 +285,11 @@ fn augment_names_a_camera_input_of_a_view_app_with_one_pose() {
     let p = parse(MODELLER_TOML).unwrap();
     let view = p.apps.iter().find(|a| a.node == NodeKind::View).unwrap();
     assert_eq!(view.augment.as_deref(), Some("rgb"));
-    assert!(p.apps.iter().filter(|a| a.node != NodeKind::View).all(|a| a.augment.is_none()));
+    assert!(p
+        .apps
+        .iter()
+        .filter(|a| a.node != NodeKind::View)
+        .all(|a| a.augment.is_none()));
     let bad = |from: &str, to: &str| {
         let text = MODELLER_TOML.replacen(from, to, 1);
         assert_ne!(text, MODELLER_TOML, "{from}");

@@ -100,7 +100,8 @@ impl Augment {
             topic: pose_topic.clone(),
             detail: e.to_string(),
         })?;
-        let track = PoseTrack::new(pose_info.id, TrackConfig::default()).map_err(|e| NodeError::Config(e.to_string()))?;
+        let track =
+            PoseTrack::new(pose_info.id, TrackConfig::default()).map_err(|e| NodeError::Config(e.to_string()))?;
         let topic = ctx.topic(AUGMENTED_STREAM);
         let (w, h) = (model.width, model.height);
         let probe = vec![0u8; w as usize * h as usize * 3];
@@ -249,8 +250,10 @@ impl Augment {
         };
         let meta = Meta { ..h.meta };
         let mut loan = self.writer.loan().map_err(|e| format!("{}: {e}", self.topic))?;
-        let n = wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| format!("{}: {e}", self.topic))?;
-        loan.publish(n, meta.stamp).map_err(|e| format!("{}: {e}", self.topic))?;
+        let n =
+            wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| format!("{}: {e}", self.topic))?;
+        loan.publish(n, meta.stamp)
+            .map_err(|e| format!("{}: {e}", self.topic))?;
         self.published += 1;
         match &mut self.newest {
             Some((s, buf)) => {
@@ -270,7 +273,8 @@ impl Augment {
         };
         self.png_written = Some(Instant::now());
         let cam = self.augmenter.camera();
-        let bytes = encode_png(cam.width, cam.height, rgb).map_err(|e| NodeError::App(format!("augmented PNG: {e}")))?;
+        let bytes =
+            encode_png(cam.width, cam.height, rgb).map_err(|e| NodeError::App(format!("augmented PNG: {e}")))?;
         write_atomic(path, &bytes)
     }
 

@@ -59,11 +59,7 @@ const CURVE_STEP_S: f64 = 0.5;
 
 /// Checks an app's `goal` (config validation): only explore nodes take one, and it must be a
 /// stream name that no sensor uses.
-pub fn check_goal(
-    goal: &str,
-    is_explore: bool,
-    streams: &BTreeMap<String, SensorKind>,
-) -> Result<String, String> {
+pub fn check_goal(goal: &str, is_explore: bool, streams: &BTreeMap<String, SensorKind>) -> Result<String, String> {
     if !is_explore {
         return Err("applies to explore nodes only".into());
     }
@@ -137,7 +133,8 @@ pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, 
     let (model, nu, nv) = live.model();
     let stride = (nu.max(nv) / 40).max(1);
     let view = ViewModel::from_range_model(model, nu, nv, stride, 0.2, 4.0, 0.2).map_err(app_err)?;
-    let home = look_at(COMMANDED_HOME_EYE, COMMANDED_HOME_TARGET).ok_or_else(|| NodeError::Config("home view".into()))?;
+    let home =
+        look_at(COMMANDED_HOME_EYE, COMMANDED_HOME_TARGET).ok_or_else(|| NodeError::Config("home view".into()))?;
     // The exploration keeps the map; this node ranks the candidates itself, so that after a
     // refusal it proposes the next-best of the same plan.
     let mut planner = NbvPlanner::new(view.clone());
@@ -337,7 +334,10 @@ pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, 
                     }
                 }
                 None if since.elapsed() >= VIEW_TIMEOUT => {
-                    tally.message(format!("no robot pose after the arrival at {:.3} s", arrive.as_secs_f64()));
+                    tally.message(format!(
+                        "no robot pose after the arrival at {:.3} s",
+                        arrive.as_secs_f64()
+                    ));
                     Phase::Plan
                 }
                 None => Phase::Arrived {
@@ -462,7 +462,11 @@ mod tests {
         let s = super::explored_plot("explore", &extra).unwrap();
         assert_eq!(s.points, vec![(1.0, 10.0), (2.0, 20.0), (3.0, 30.0)]);
         assert_eq!(s.marks, vec![2.0, 3.0]);
-        assert!(s.caption.contains("30.0 % explored after 2 executed views"), "{}", s.caption);
+        assert!(
+            s.caption.contains("30.0 % explored after 2 executed views"),
+            "{}",
+            s.caption
+        );
         assert!(s.caption.contains("1 goals refused"));
         // An open-loop explore node (no views_executed) has no such plot.
         assert!(super::explored_plot("explore", &serde_json::json!({ "explored": 0.1 })).is_none());

@@ -74,8 +74,9 @@ impl Workspace {
 
     /// `None` when `p` is reachable, else why not.
     pub fn check(&self, p: [f64; 3]) -> Option<String> {
-        let d = ((p[0] - self.shoulder[0]).powi(2) + (p[1] - self.shoulder[1]).powi(2) + (p[2] - self.shoulder[2]).powi(2))
-            .sqrt();
+        let d =
+            ((p[0] - self.shoulder[0]).powi(2) + (p[1] - self.shoulder[1]).powi(2) + (p[2] - self.shoulder[2]).powi(2))
+                .sqrt();
         let at = format!("flange position ({:.3}, {:.3}, {:.3}) m", p[0], p[1], p[2]);
         if d < self.min_reach || d > self.max_reach {
             return Some(format!(
@@ -84,7 +85,10 @@ impl Workspace {
             ));
         }
         if p[2] < self.min_z || p[2] > self.max_z {
-            return Some(format!("{at} is outside the heights [{}, {}] m", self.min_z, self.max_z));
+            return Some(format!(
+                "{at} is outside the heights [{}, {}] m",
+                self.min_z, self.max_z
+            ));
         }
         None
     }
@@ -240,13 +244,21 @@ impl GoalLink {
                 self.counts.errors += 1;
                 status.goal = h.meta.sequence;
                 status.error = Some(format!("goal is a {} message, not a pose", h.msg_type.name()));
-                tracing::warn!("goal topic {:?}: {}", self.goal_topic, status.error.as_deref().unwrap_or(""));
+                tracing::warn!(
+                    "goal topic {:?}: {}",
+                    self.goal_topic,
+                    status.error.as_deref().unwrap_or("")
+                );
                 return status;
             }
             Err(e) => {
                 self.counts.errors += 1;
                 status.error = Some(format!("goal entry {entry_seq} does not decode: {e}"));
-                tracing::warn!("goal topic {:?}: {}", self.goal_topic, status.error.as_deref().unwrap_or(""));
+                tracing::warn!(
+                    "goal topic {:?}: {}",
+                    self.goal_topic,
+                    status.error.as_deref().unwrap_or("")
+                );
                 return status;
             }
         };

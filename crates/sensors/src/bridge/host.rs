@@ -171,7 +171,16 @@ impl ProtocolBridge {
         world: Option<&Arc<SimWorld>>,
     ) -> Result<(), BridgeError> {
         let id = self.streams.len() as u32 + 1;
-        let d = drivers::create(driver, &DriverArgs { id, params, world, prefix: None }).map_err(|source| BridgeError::Driver {
+        let d = drivers::create(
+            driver,
+            &DriverArgs {
+                id,
+                params,
+                world,
+                prefix: None,
+            },
+        )
+        .map_err(|source| BridgeError::Driver {
             stream: driver.to_string(),
             source,
         })?;

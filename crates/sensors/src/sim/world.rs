@@ -8,8 +8,8 @@ use syncscan_core::Stamp;
 use syncscan_scene::{Scene, SceneError, TABLE_HEIGHT};
 use syncscan_sync::{ConfigError, PulseTrain, SimBridge, Transport};
 
-use super::timing::SimSyncFeed;
 use super::commanded::{CommandedMoves, MoveLimits};
+use super::timing::SimSyncFeed;
 use super::trajectory::{look_at, HandSweep, RobotMoves, Trajectory};
 
 /// The bridge's base rate in the default world, Hz.
