@@ -35,19 +35,23 @@ pub struct RunOptions {
 }
 
 impl RunOptions {
-    /// Options for a run of `pipeline` into `out_dir` with its topic prefix (default a fresh
-    /// `<name>-<pid>`) and this executable.
+    /// Options for a run of `pipeline` into `out_dir` with its topic prefix (default the
+    /// pipeline's name, the same in every run; see [`crate::instance`]) and this executable.
     pub fn new(pipeline: &Pipeline, out_dir: &Path) -> std::io::Result<RunOptions> {
         Ok(RunOptions {
             out_dir: out_dir.to_owned(),
             in_process: false,
             exe: std::env::current_exe()?,
-            prefix: pipeline
-                .prefix
-                .clone()
-                .unwrap_or_else(|| format!("{}-{}", pipeline.name, std::process::id())),
+            prefix: pipeline.prefix.clone().unwrap_or_else(|| pipeline.name.clone()),
             lead: Duration::from_millis(1500),
         })
+    }
+
+    /// Gives the run an instance name: topics `<prefix>-<instance>.<stream>`, so that it can
+    /// run beside another run of the same pipeline.
+    pub fn with_instance(mut self, instance: &str) -> Result<RunOptions, crate::instance::InstanceError> {
+        self.prefix = crate::instance::prefix(&self.prefix, Some(instance))?;
+        Ok(self)
     }
 }
 
@@ -73,6 +77,9 @@ pub enum RunError {
     /// `trust_uids` holds more uids than a reader takes.
     #[error("buffers.trust_uids: {0}")]
     Trust(#[from] syncscan_shm::TooManyTrustedUids),
+    /// Another run uses the topic prefix.
+    #[error(transparent)]
+    Instance(#[from] crate::instance::InstanceError),
 }
 
 /// The components of a run of `p`: the bridge, the replays, the remote channels, the recorder
@@ -142,6 +149,8 @@ pub fn run(
     stop: &AtomicBool,
     mut tick: impl FnMut(f64, &Status),
 ) -> Result<(Summary, RunOutcome), RunError> {
+    // One run per prefix on this machine, held until the run returns.
+    let _claim = crate::instance::claim(&p.name, &o.prefix)?;
     let files = RunFiles { dir: o.out_dir.clone() };
     for d in [files.dir.clone(), files.dir.join("stats"), files.dir.join("logs")] {
         std::fs::create_dir_all(&d).map_err(|source| RunError::Io {
@@ -202,6 +211,10 @@ pub fn run(
     let clock = GlobalClock {
         epoch_ns: nodes::mono_ns() + o.lead.as_nanos() as i64,
     };
+    // Global time 0 on the wall clock, for the recorder and the summary.
+    if let Err(e) = crate::wallclock::write(&files.dir, crate::wallclock::measure(clock)) {
+        tracing::warn!(error = %e, "cannot keep the wall-clock offset of global time 0");
+    }
     let comps = components(p, o, clock, &pipeline_file);
     let sensor_topics: Vec<String> = p.sensors.iter().map(|s| format!("{}.{}", o.prefix, s.name)).collect();
     let ready: ReadyCheck = Arc::new(move || {

@@ -38,6 +38,11 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Instance name: topics `<pipeline>-NAME.<stream>` instead of `<pipeline>.<stream>`, so
+    /// that this run can run beside another run of the same pipeline on this machine (which is
+    /// otherwise refused).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
 }
 
 /// Runs `syncscan demo`.
@@ -46,5 +51,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let path = builtin_path(name);
     let mut p = Pipeline::parse(&path, builtin_text(&path))?;
     crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
-    crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
+    crate::commands::run::execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())
 }

@@ -1,4 +1,5 @@
-//! `[record]` (the recording, its topics and format) and `[live]` (the Foxglove live view the
+//! `[record]` (the recording, its topics, format, compression and whether the fused points are
+//! recorded) and `[live]` (the Foxglove live view the
 //! recorder serves).
 
 use std::collections::BTreeMap;
@@ -16,6 +17,8 @@ pub(super) struct RawRecord {
     out: S<String>,
     topics: Option<S<Vec<S<String>>>>,
     format: Option<S<String>>,
+    compression: Option<S<String>>,
+    fused: Option<S<bool>>,
 }
 
 /// `[live]`.
@@ -23,6 +26,12 @@ pub(super) struct RawRecord {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawLive {
     addr: S<String>,
+    raw: Option<S<bool>>,
+}
+
+/// `[live] raw`: whether the raw wire channels are served live too (default false).
+pub(super) fn live_raw(raw: Option<&RawLive>) -> bool {
+    raw.and_then(|l| l.raw.as_ref()).is_some_and(|v| *v.get_ref())
 }
 
 /// Validates `[record]` against the `streams` the run has.
@@ -74,10 +83,27 @@ pub(super) fn validate(
                     )
                 })?,
             };
+            let compression = match &r.compression {
+                None => syncscan_record::Compression::default(),
+                Some(c) => syncscan_record::Compression::from_name(c.get_ref()).ok_or_else(|| {
+                    cx.err(
+                        c.span(),
+                        "record.compression",
+                        format!(
+                            "unknown compression {:?} (one of {})",
+                            c.get_ref(),
+                            syncscan_record::Compression::NAMES.join(", ")
+                        ),
+                    )
+                })?,
+            };
             Some(RecordSpec {
                 out: PathBuf::from(r.out.get_ref()),
                 topics,
                 format,
+                compression,
+                fused: r.fused.as_ref().is_some_and(|f| *f.get_ref()),
+                live_raw: false,
             })
         }
         None => None,
