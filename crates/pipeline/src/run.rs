@@ -197,7 +197,7 @@ pub fn run(
             source,
         })?
     } else {
-        crate::config::MODELLER_TOML.to_string()
+        crate::config::builtin_text(&p.file).to_string()
     };
     std::fs::write(&copy, text).map_err(|source| RunError::Io {
         path: copy.clone(),

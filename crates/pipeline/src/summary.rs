@@ -147,6 +147,15 @@ pub enum SummaryError {
         #[source]
         source: syncscan_apps::surface::PlyError,
     },
+    /// The augmented image frame could not be read for the report.
+    #[error("{}: {source}", path.display())]
+    ReadImage {
+        /// The PNG file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
     /// The report could not be written.
     #[error(transparent)]
     Report(#[from] syncscan_report::ReportError),
@@ -317,6 +326,9 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
     if let Some(a) = p.apps.iter().find(|a| a.node == NodeKind::Surface) {
         summary.files.insert("model".into(), model_path(p, files, &a.name));
     }
+    if p.apps.iter().any(|a| a.augment.is_some()) && files.augmented_png().is_file() {
+        summary.files.insert("augmented".into(), files.augmented_png());
+    }
     let summary_path = files.dir.join("summary.json");
     summary.files.insert("summary".into(), summary_path.clone());
     if let Some(out) = &p.report {
@@ -358,6 +370,10 @@ fn write_report(
         if let Some(x) = extra.get("mesh_lag_max_ms").and_then(|v| v.as_f64()) {
             r.summary(format!("{app}: mesh lag (max)"), format!("{x:.0} ms"));
         }
+        if let Some(series) = crate::nodes::explore_loop::explored_plot(app, extra) {
+            r.summary(format!("{app}: views executed"), series.marks.len().to_string());
+            r.plot(series);
+        }
     }
     for row in &s.streams {
         r.stream(syncscan_report::StreamReport {
@@ -369,6 +385,33 @@ fn write_report(
             latency_p99_ms: row.latency_p99_ms,
             stamp_errors_us: errors.get(&row.stream).cloned().unwrap_or_default(),
             latency_ms: series.get(&row.stream).cloned().unwrap_or_default(),
+        });
+    }
+    if let Some(png) = s.files.get("augmented") {
+        let bytes = std::fs::read(png).map_err(|source| SummaryError::ReadImage {
+            path: png.clone(),
+            source,
+        })?;
+        let view = s
+            .apps
+            .values()
+            .find_map(|e| e.get("augmented").filter(|a| a.is_object()));
+        let n = |k: &str| view.and_then(|a| a.get(k)).and_then(|v| v.as_u64()).unwrap_or(0);
+        let camera = view
+            .and_then(|a| a.get("camera"))
+            .and_then(|v| v.as_str())
+            .unwrap_or("camera");
+        let at = view.and_then(|a| a.get("newest_stamp_s")).and_then(|v| v.as_f64());
+        r.picture(syncscan_report::Picture {
+            title: "Augmented live image".into(),
+            png: bytes,
+            caption: format!(
+                "The model drawn into the {camera} image (tinted, shaded by the surface's angle to the line of sight) at the camera's pose at the image's stamp{}; {} of {} camera images augmented, {} without a pose.",
+                at.map_or(String::new(), |t| format!(" ({t:.2} s)")),
+                n("published"),
+                n("images"),
+                n("without_pose"),
+            ),
         });
     }
     if let Some(model) = s.files.get("model") {

@@ -79,6 +79,54 @@ struct Frame {
     y1: f64,
 }
 
+/// One [`Series`](crate::Series) as an SVG line plot with its caption; `None` when it has no
+/// finite point.
+fn series_plot(series: &crate::Series, color: &str) -> Option<String> {
+    let pts: Vec<(f64, f64)> = series
+        .points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .collect();
+    if pts.is_empty() {
+        return None;
+    }
+    let (x0, x1, y0, y1) = pts
+        .iter()
+        .fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |(a, b, c, d), &(x, y)| {
+            (a.min(x), b.max(x), c.min(y), d.max(y))
+        });
+    let f = Frame {
+        x0,
+        x1: if x1 > x0 { x1 } else { x0 + 1.0 },
+        y0: y0.min(0.0),
+        y1: if y1 > y0.min(0.0) { y1 * 1.05 } else { y0.min(0.0) + 1.0 },
+    };
+    let mut s = svg_open(&series.title);
+    f.axes(&mut s, &series.x_label, &series.y_label);
+    let step = pts.len().div_ceil(1500).max(1);
+    let mut d = String::new();
+    for (i, (x, y)) in pts.iter().step_by(step).enumerate() {
+        let _ = write!(d, "{}{:.1},{:.1}", if i == 0 { "M" } else { " L" }, f.x(*x), f.y(*y));
+    }
+    let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"/>"#);
+    for m in series
+        .marks
+        .iter()
+        .filter(|m| m.is_finite() && **m >= f.x0 && **m <= f.x1)
+    {
+        let _ = write!(
+            s,
+            r##"<line class="mark" x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{b}" stroke="#999" stroke-dasharray="3 3"/>"##,
+            x = f.x(*m),
+            t = PAD_T,
+            b = H - PAD_B
+        );
+    }
+    let _ = write!(s, r#"</svg><p class="cap">{}</p>"#, esc(&series.caption));
+    Some(s)
+}
+
 impl Frame {
     fn x(&self, v: f64) -> f64 {
         PAD_L + (v - self.x0) / (self.x1 - self.x0).max(1e-12) * (W - PAD_L - PAD_R)
@@ -333,6 +381,7 @@ th{background:#eee}td:first-child,th:first-child{text-align:left}
 .cap{margin:2px 0 10px;color:#555;font-size:12px}.key{display:inline-block;width:10px;height:10px;margin:0 4px 0 8px}
 #view{background:#fff;border:1px solid #ddd;cursor:grab;touch-action:none}
 .warn{color:#c00}
+.picture{border:1px solid #ddd;image-rendering:pixelated;width:640px;max-width:100%}
 "##;
 
 const SCRIPT: &str = r##"
@@ -408,11 +457,16 @@ const SCRIPT: &str = r##"
 })();
 "##;
 
+/// The first bytes of every PNG file.
+const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
 /// Renders the whole page.
 pub(crate) fn render(
     title: &str,
     summary: &[(String, String)],
     streams: &[StreamReport],
+    plots: &[crate::Series],
+    pictures: &[crate::Picture],
     model: Option<&Model>,
 ) -> String {
     let mut h = String::new();
@@ -465,6 +519,26 @@ pub(crate) fn render(
     h.push_str(&latency_plot(streams).unwrap_or_else(|| "<p class=\"cap\">No latency samples.</p>".into()));
     h.push_str("\n<h2>Rates and drops</h2>\n");
     h.push_str(&bars(streams).unwrap_or_else(|| "<p class=\"cap\">No streams.</p>".into()));
+    for (k, p) in plots.iter().enumerate() {
+        let _ = write!(h, "\n<h2>{}</h2>\n", esc(&p.title));
+        h.push_str(
+            &series_plot(p, PALETTE[k % PALETTE.len()]).unwrap_or_else(|| "<p class=\"cap\">No points.</p>".into()),
+        );
+    }
+    for p in pictures {
+        let _ = write!(h, "\n<h2>{}</h2>\n", esc(&p.title));
+        if p.png.starts_with(PNG_SIGNATURE) {
+            let _ = write!(
+                h,
+                "<img class=\"picture\" alt=\"{}\" src=\"data:image/png;base64,{}\">",
+                esc(&p.title),
+                base64(&p.png)
+            );
+        } else {
+            h.push_str("<p class=\"cap\">No image (not a PNG file).</p>");
+        }
+        let _ = write!(h, "<p class=\"cap\">{}</p>\n", esc(&p.caption));
+    }
     h.push_str("\n<h2>Model</h2>\n");
     match model {
         Some(m) if !m.vertices.is_empty() => {
@@ -501,6 +575,48 @@ mod tests {
         ] {
             assert_eq!(base64(i.as_bytes()), o);
         }
+    }
+
+    #[test]
+    fn series_plots_draw_every_point_and_mark() {
+        let s = crate::Series {
+            title: "explored over time".into(),
+            x_label: "time (s)".into(),
+            y_label: "explored (%)".into(),
+            points: vec![(0.0, 1.0), (1.0, 5.0), (2.0, f64::NAN), (3.0, 9.0)],
+            marks: vec![1.0, 99.0],
+            caption: "3 views <executed>".into(),
+        };
+        let svg = series_plot(&s, "#000").unwrap();
+        // Three finite points: one move and two lines; one mark inside the range.
+        let path = svg.split("<path d=\"").nth(1).unwrap().split('"').next().unwrap();
+        assert_eq!(path.matches('M').count(), 1);
+        assert_eq!(path.matches('L').count(), 2);
+        assert_eq!(svg.matches("class=\"mark\"").count(), 1);
+        assert!(svg.contains("3 views &lt;executed&gt;"));
+        let empty = crate::Series {
+            points: vec![(f64::NAN, 1.0)],
+            ..s
+        };
+        assert!(series_plot(&empty, "#000").is_none());
+    }
+
+    #[test]
+    fn pictures_are_embedded_png_only() {
+        let png = crate::Picture {
+            title: "augmented <live> image".into(),
+            png: b"\x89PNG\r\n\x1a\nrest".to_vec(),
+            caption: "frame at 10.0 s".into(),
+        };
+        let not = crate::Picture {
+            png: b"GIF89a".to_vec(),
+            ..png.clone()
+        };
+        let h = render("t", &[], &[], &[], &[png, not], None);
+        assert!(h.contains("<h2>augmented &lt;live&gt; image</h2>"));
+        assert_eq!(h.matches("src=\"data:image/png;base64,").count(), 1);
+        assert!(h.contains(&base64(b"\x89PNG\r\n\x1a\nrest")));
+        assert!(h.contains("not a PNG file") && h.contains("frame at 10.0 s"));
     }
 
     #[test]

@@ -184,6 +184,7 @@ fn create_err(params: Value) -> String {
             id: 1,
             params: &params,
             world: None,
+            prefix: None,
         },
     ) {
         Err(e @ DriverError::Config { .. }) => e.to_string(),

@@ -28,9 +28,10 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
             let app2 = app.clone();
             let model = model_path(p, files, &app.name);
             let mesh_capacity = p.mesh_capacity;
+            let png = files.augmented_png();
             let body: ThreadBody = Arc::new(move |stop| {
                 let c = NodeCtx { stop, ..c.clone() };
-                run_app_in_process(&app2, &c, &model, mesh_capacity).map_err(ComponentError::failed)
+                run_app_in_process(&app2, &c, &model, &png, mesh_capacity).map_err(ComponentError::failed)
             });
             Launch::Thread(body)
         } else {
@@ -67,6 +68,9 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
                         a.extend(["--resolution-mm".into(), app.resolution_mm.to_string()]);
+                        if let Some(g) = &app.goal {
+                            a.extend(["--goal".into(), g.clone()]);
+                        }
                     }
                 }
                 NodeKind::View => {
@@ -76,6 +80,16 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if p.apps.iter().any(|x| x.node == NodeKind::Surface) {
                         a.push("--mesh".into());
+                    }
+                    if let Some(cam) = &app.augment {
+                        a.extend([
+                            "--augment".into(),
+                            cam.clone(),
+                            "--augment-pose".into(),
+                            of(SensorKind::Pose)[0].into(),
+                            "--augment-png".into(),
+                            files.augmented_png().display().to_string(),
+                        ]);
                     }
                 }
             }
@@ -97,6 +111,7 @@ fn run_app_in_process(
     app: &crate::config::App,
     c: &NodeCtx,
     model: &Path,
+    augmented_png: &Path,
     mesh_capacity: usize,
 ) -> Result<(), nodes::NodeError> {
     let of = |k: SensorKind| -> Vec<String> {
@@ -137,6 +152,7 @@ fn run_app_in_process(
                 interval,
                 max_points: 5000,
                 candidates: 16,
+                goal: app.goal.clone(),
             },
             c,
         )
@@ -157,6 +173,14 @@ fn run_app_in_process(
                 mesh: true,
                 interval,
                 status: false,
+                augment: match &app.augment {
+                    Some(cam) => Some(nodes::augment::AugmentArgs {
+                        camera: cam.clone(),
+                        pose: first(SensorKind::Pose)?,
+                        png: Some(augmented_png.to_owned()),
+                    }),
+                    None => None,
+                },
             },
             c,
         )

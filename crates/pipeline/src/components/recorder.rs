@@ -27,6 +27,11 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
             topics.push(format!("{}.{}.points", plan.prefix, a.name));
         }
     }
+    // The augmented live image of a view app (a `foxglove.RawImage` channel), created once
+    // the app has attached to its camera.
+    if p.apps.iter().any(|a| a.augment.is_some()) {
+        topics.push(format!("{}.{}", plan.prefix, nodes::augment::AUGMENTED_STREAM));
+    }
     let mcap = files.dir.join(&rec.out);
     // Global time 0 on the wall clock (`crate::wallclock`): every stamp for viewers is on it.
     let wall = crate::wallclock::offset_of(&files.dir, plan.clock);

@@ -97,7 +97,7 @@ pub(super) fn validate(cx: &Ctx<'_>, meta: Option<&RawMeta>) -> Result<Meta, Con
                 return Err(cx.err(
                     s.span(),
                     "pipeline.motion",
-                    format!("unknown motion {:?} (sweep or robot)", s.get_ref()),
+                    format!("unknown motion {:?} (sweep, robot or commanded)", s.get_ref()),
                 ));
             }
             motion = s.get_ref().clone();

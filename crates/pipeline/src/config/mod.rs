@@ -166,6 +166,12 @@ pub struct App {
     pub interval_ms: u64,
     /// Restarts allowed after a crash.
     pub restarts: u32,
+    /// The goal stream an explore node commands the robot through (closed-loop
+    /// exploration, `nodes::explore_loop`); `None`: the node only suggests views.
+    pub goal: Option<String>,
+    /// The camera input a view app draws the model into (the augmented live image, stream
+    /// `augmented`, `nodes::augment`); `None`: no augmented image.
+    pub augment: Option<String>,
 }
 
 /// What a run leaves of its recording (`[record] format`).
@@ -334,6 +340,7 @@ pub fn parse_motion(s: &str) -> Option<Motion> {
     match s {
         "sweep" => Some(Motion::Sweep),
         "robot" => Some(Motion::Robot),
+        "commanded" => Some(Motion::Commanded),
         _ => None,
     }
 }
@@ -388,6 +395,25 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
 
 /// The built-in pipeline of `syncscan demo` (`examples/modeller.toml`).
 pub const MODELLER_TOML: &str = include_str!("../../../../examples/modeller.toml");
+
+/// The built-in pipeline of `syncscan demo --scene workcell` (`examples/workcell.toml`):
+/// closed-loop exploration of the work cell.
+pub const WORKCELL_TOML: &str = include_str!("../../../../examples/workcell.toml");
+
+/// The name a built-in pipeline is parsed under (`<built-in examples/NAME.toml>`).
+pub fn builtin_path(name: &str) -> PathBuf {
+    PathBuf::from(format!("<built-in examples/{name}.toml>"))
+}
+
+/// The text of the built-in pipeline parsed under `file` ([`builtin_path`]; the modeller for
+/// any other name).
+pub fn builtin_text(file: &Path) -> &'static str {
+    if file == builtin_path("workcell") {
+        WORKCELL_TOML
+    } else {
+        MODELLER_TOML
+    }
+}
 
 #[cfg(test)]
 mod tests;

@@ -125,6 +125,7 @@ pub(super) fn validate(
                         id: 1,
                         params: &params,
                         world: world.as_ref(),
+                        prefix: None,
                     },
                 )
                 .map_err(|e| {

@@ -7,8 +7,10 @@
 //! SIGTERM/SIGINT; `syncscan run --in-process` calls it in a thread with the supervisor's flag.
 //! On stop a node drains what it has, flushes its outputs and drops its readers.
 
+pub mod augment;
 pub mod bridge;
 pub mod explore;
+pub mod explore_loop;
 pub mod recognize;
 pub mod surface;
 pub mod view;

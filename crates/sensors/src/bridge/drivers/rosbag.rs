@@ -29,7 +29,7 @@ use crate::bridge::driver::{
     non_negative, positive, DeviceTime, Driver, DriverArgs, DriverEntry, DriverError, Reading, StampMethod, Timing,
 };
 use crate::ros::{Converted, PlayOptions, PlaySink, Player, StampMode};
-use crate::sim::SimClock;
+use syncscan_core::Clock;
 
 /// The registry entry.
 pub const ENTRY: DriverEntry = DriverEntry {
@@ -260,7 +260,7 @@ impl Driver for BagDriver {
         self.capacity
     }
 
-    fn open(&mut self, _clock: &mut SimClock) -> Result<(), DriverError> {
+    fn open(&mut self, _clock: &mut Clock) -> Result<(), DriverError> {
         let Some(bag) = self.bag.take() else {
             return Ok(());
         };
@@ -299,7 +299,7 @@ impl Driver for BagDriver {
         Ok(())
     }
 
-    fn read(&mut self, clock: &mut SimClock) -> Result<Option<Reading>, DriverError> {
+    fn read(&mut self, clock: &mut Clock) -> Result<Option<Reading>, DriverError> {
         if let (Some(old), Some(back)) = (self.pending.take(), &self.recycle) {
             let _ = back.send(old.data);
         }
