@@ -1,0 +1,24 @@
+//! syncscan streams as live ROS 2 topics over rmw_zenoh, and ROS 2 topics as syncscan streams,
+//! with no ROS installation: the protocol of ROS 2's `rmw_zenoh` middleware (its
+//! `docs/design.md`) spoken on a Zenoh session.
+//!
+//! - [`names`]: data key expressions, liveliness tokens (node, publisher, subscription), the
+//!   compact QoS string, the entity GID; and their parsers (malformed input is an error).
+//! - [`attachment`]: the 33-byte attachment of every sample (sequence number, source
+//!   timestamp, publisher GID).
+//! - [`map`]: syncscan wire entries as ROS 2 messages, the mapping of `syncscan rosbag export`.
+//! - [`node`]: a ROS 2 node on a Zenoh session ([`RosNode`]): its tokens, publishers (an
+//!   advanced publisher with a cache for transient-local topics such as `/tf_static`),
+//!   subscriptions and a view of the graph.
+//!
+//! Payloads are CDR with the 4-byte encapsulation header, encoded and decoded by
+//! `syncscan-rosmsg` (whose definitions give the RIHS01 type hashes of the keys).
+
+pub mod attachment;
+pub mod map;
+pub mod names;
+pub mod node;
+
+pub use attachment::{Attachment, AttachmentError};
+pub use names::{Entity, EntityKind, NameError, QosProfile};
+pub use node::{unix_now_ns, Graph, NodeOptions, RosError, RosNode, RosPublisher, RosSubscription};
