@@ -430,6 +430,13 @@ impl StaticFrames {
         }
     }
 
+    /// Mounts the sensors on `parent` from now on.
+    pub fn set_parent(&mut self, parent: &str) {
+        if self.parent != parent {
+            self.parent = parent.into();
+        }
+    }
+
     /// Adds or replaces `frame`; returns whether anything changed.
     pub fn set(&mut self, frame: &str, local_t_sensor: CorePose) -> bool {
         self.frames.insert(frame.into(), local_t_sensor) != Some(local_t_sensor)

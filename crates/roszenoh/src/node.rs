@@ -222,18 +222,42 @@ impl RosNode {
     where
         F: Fn(&[u8], Option<&[u8]>) + Send + Sync + 'static,
     {
+        let domain = self.name.domain;
+        self.subscribe_key(
+            topic,
+            ros_type,
+            qos,
+            |t| names::topic_key(domain, &t.name, &t.dds_type, &t.type_hash),
+            move |_, p, a| on_sample(p, a),
+        )
+    }
+
+    /// Like [`RosNode::subscribe`], with the key expression made by `key(topic)`
+    /// (e.g. with a wildcard type hash); `on_sample` gets each sample's key too.
+    pub fn subscribe_key<K, F>(
+        &self,
+        topic: &str,
+        ros_type: &str,
+        qos: QosProfile,
+        key: K,
+        on_sample: F,
+    ) -> Result<RosSubscription, RosError>
+    where
+        K: FnOnce(&TopicName) -> String,
+        F: Fn(&str, &[u8], Option<&[u8]>) + Send + Sync + 'static,
+    {
         let entity = self.endpoint(EntityKind::Subscription, topic, ros_type, qos)?;
         let Some(t) = entity.topic.as_ref() else {
             unreachable!("an endpoint has a topic")
         };
-        let key = names::topic_key(self.name.domain, &t.name, &t.dds_type, &t.type_hash);
+        let key = key(t);
         let sub = self
             .session
             .declare_subscriber(key.clone())
             .callback(move |s| {
                 let payload = s.payload().to_bytes();
                 let att = s.attachment().map(|a| a.to_bytes());
-                on_sample(&payload, att.as_deref());
+                on_sample(s.key_expr().as_str(), &payload, att.as_deref());
             })
             .wait()
             .map_err(|e| zerr(format!("declare subscriber on {key}"), e))?;

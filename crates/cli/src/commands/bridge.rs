@@ -28,6 +28,9 @@ pub enum Side {
     Out(OutArgs),
     /// Write remote topics into local Multi-Buffers of the same names.
     In(InArgs),
+    /// Live ROS 2 topics over rmw_zenoh (`bridge ros out`: streams as ROS 2 topics; `bridge ros
+    /// in`: ROS 2 topics as streams).
+    Ros(super::bridge_ros::Args),
 }
 
 /// Flags shared by both sides.
@@ -134,6 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.side {
         Side::Out(a) => run_out(a),
         Side::In(a) => run_in(a),
+        Side::Ros(a) => super::bridge_ros::run(a),
     }
 }
 

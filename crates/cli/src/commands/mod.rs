@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bridge;
+pub mod bridge_ros;
 pub mod decode;
 pub mod decode_sick_cola;
 pub mod demo;

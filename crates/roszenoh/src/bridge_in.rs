@@ -1,0 +1,556 @@
+//! `bridge ros in`: ROS 2 topics as Multi-Buffer streams, with the mapping of `rosbag play`
+//! (`syncscan_sensors::ros::map`).
+//!
+//! Each topic's type is discovered from the publishers' liveliness tokens (the node's
+//! [`Graph`]); then a subscription is declared (with its `MS` token) on the data key with a
+//! wildcard type hash, so samples of a publisher whose hash differs from the definition's are
+//! seen and rejected (counted as `type_hash_mismatch`) instead of silently missed. Mapped
+//! types: `geometry_msgs/PoseStamped` (pose stream), `sensor_msgs/PointCloud2` (point batches
+//! in the cloud's frame), `sensor_msgs/LaserScan` (a `1 x N` polar range image), colour and grey
+//! `sensor_msgs/Image` (images). The stream's `SensorInfo` goes to `<topic>.info` before the
+//! first entry (built from the first message). Stamps are `header.stamp` through a
+//! [`ClockStamper`] against the arrival on the Unix clock (the global clock of a standalone
+//! bridge), so a publisher with a skewed clock is corrected.
+//!
+//! Rejected, counted per reason and warned about at a rate-limited pace (the 1st, 2nd, 4th,
+//! 8th, ... of each reason): a sample whose key's type hash is not the definition's, a CDR
+//! payload that does not decode (truncated, wrong encapsulation), a missing or malformed
+//! attachment, a message that does not fit the stream (image size changed). Gaps in the
+//! publishers' sequence numbers are counted (`gaps`), e.g. across a router restart.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, Message, Meta, PoseMsg};
+use syncscan_core::{CameraModel, PixelFormat, PointBatchView, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
+use syncscan_rosmsg::{normalize_type, AnyMessage, Encoding};
+use syncscan_sensors::ros::map as rmap;
+use syncscan_shm::{Writer, WriterOptions};
+use syncscan_sync::{ClockStamper, HullEstimator};
+use zenoh::Session;
+
+use crate::attachment::Attachment;
+use crate::names::{self, QosProfile};
+use crate::node::{type_hash, unix_now_ns, Graph, NodeOptions, RosError, RosNode, RosSubscription};
+
+/// One ROS topic to read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InTopic {
+    /// The ROS topic (fully qualified, or relative to the node's namespace).
+    pub ros_topic: String,
+    /// The Multi-Buffer topic to write.
+    pub stream: String,
+}
+
+impl InTopic {
+    /// Parses `ROS_TOPIC=STREAM`.
+    pub fn parse(spec: &str) -> Result<InTopic, String> {
+        match spec.split_once('=') {
+            Some((r, s)) if !r.is_empty() && !s.is_empty() => Ok(InTopic {
+                ros_topic: r.into(),
+                stream: s.into(),
+            }),
+            _ => Err(format!("{spec:?}: ROS_TOPIC=STREAM expected")),
+        }
+    }
+}
+
+/// Configuration of a [`RosBridgeIn`].
+#[derive(Debug, Clone)]
+pub struct RosInOptions {
+    /// The node.
+    pub node: NodeOptions,
+    /// The topics.
+    pub topics: Vec<InTopic>,
+    /// Slots of each stream's buffer.
+    pub slots: u32,
+    /// First sensor id; streams are numbered from it.
+    pub first_id: u32,
+}
+
+impl Default for RosInOptions {
+    fn default() -> RosInOptions {
+        RosInOptions {
+            node: NodeOptions::default(),
+            topics: Vec::new(),
+            slots: 16,
+            first_id: 1,
+        }
+    }
+}
+
+/// One topic's counters (`bridge ros in --json`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct InReport {
+    /// The fully qualified ROS topic.
+    pub ros_topic: String,
+    /// The Multi-Buffer topic.
+    pub stream: String,
+    /// The discovered ROS 2 type (empty until a publisher is seen).
+    #[serde(rename = "type")]
+    pub msg_type: String,
+    /// The subscribed key expression (empty until subscribed).
+    pub key: String,
+    /// Samples received.
+    pub received: u64,
+    /// Entries written.
+    pub published: u64,
+    /// Samples rejected, per reason.
+    pub rejected: BTreeMap<String, u64>,
+    /// Messages missing from the publishers' sequence numbers.
+    pub gaps: u64,
+    /// The last rejection's message.
+    pub last_error: Option<String>,
+}
+
+#[derive(Default)]
+struct TopicLive {
+    msg_type: Mutex<String>,
+    key: Mutex<String>,
+    received: AtomicU64,
+    published: AtomicU64,
+    gaps: AtomicU64,
+    rejected: Mutex<BTreeMap<String, u64>>,
+    last_error: Mutex<Option<String>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl TopicLive {
+    fn reject(&self, topic: &str, reason: &'static str, detail: String) {
+        let n = {
+            let mut r = lock(&self.rejected);
+            let n = r.entry(reason.to_string()).or_insert(0);
+            *n += 1;
+            *n
+        };
+        if n.is_power_of_two() {
+            tracing::warn!(topic, reason, count = n, "bridge ros in rejected a sample: {detail}");
+        }
+        *lock(&self.last_error) = Some(format!("{reason}: {detail}"));
+    }
+}
+
+/// How a type becomes entries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Conv {
+    Pose,
+    Cloud,
+    Scan { n: u32 },
+    Color { format: PixelFormat, w: u32, h: u32 },
+}
+
+/// The stream of one topic, made from its first message.
+struct Stream {
+    conv: Conv,
+    info: SensorInfo,
+    writer: Writer,
+    _info_writer: Writer,
+    seq: u64,
+    stamper: ClockStamper<HullEstimator>,
+}
+
+struct Sub {
+    expected_hash: String,
+    last_seq: HashMap<[u8; 16], i64>,
+    stream: Option<Stream>,
+    scratch_f: Vec<f32>,
+    scratch_b: Vec<u8>,
+    scratch_p: Vec<[f32; 3]>,
+}
+
+struct Shared {
+    node: RosNode,
+    graph: Graph,
+    stop: AtomicBool,
+}
+
+/// A running `bridge ros in`.
+pub struct RosBridgeIn {
+    shared: Arc<Shared>,
+    topics: Vec<(InTopic, String, Arc<TopicLive>)>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for RosBridgeIn {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RosBridgeIn").field("node", &self.shared.node).finish()
+    }
+}
+
+impl RosBridgeIn {
+    /// Declares the node on `session`, follows the graph and starts one thread per topic that
+    /// waits for the topic's publishers, then subscribes.
+    pub fn start(session: Session, opts: RosInOptions) -> Result<RosBridgeIn, RosError> {
+        let node = RosNode::new(session, &opts.node)?;
+        let graph = node.graph()?;
+        let shared = Arc::new(Shared {
+            node,
+            graph,
+            stop: AtomicBool::new(false),
+        });
+        let mut topics = Vec::new();
+        let mut threads = Vec::new();
+        for (i, t) in opts.topics.into_iter().enumerate() {
+            let fq = shared.node.qualify(&t.ros_topic);
+            names::check_ros_name(&fq)?;
+            let live = Arc::new(TopicLive::default());
+            let (sh, lv, fq2, stream) = (Arc::clone(&shared), Arc::clone(&live), fq.clone(), t.stream.clone());
+            let (slots, id) = (opts.slots, opts.first_id + i as u32);
+            let h = std::thread::Builder::new()
+                .name(format!("ros-in-{}", t.stream))
+                .spawn(move || run_topic(&sh, &lv, &fq2, &stream, slots, id))
+                .map_err(|e| RosError::Zenoh {
+                    what: format!("spawn the thread of {fq}"),
+                    detail: e.to_string(),
+                })?;
+            topics.push((t, fq, live));
+            threads.push(h);
+        }
+        Ok(RosBridgeIn {
+            shared,
+            topics,
+            threads,
+        })
+    }
+
+    /// The node.
+    pub fn node(&self) -> &RosNode {
+        &self.shared.node
+    }
+
+    /// Liveliness tokens of the domain that did not parse.
+    pub fn malformed_tokens(&self) -> u64 {
+        self.shared.graph.malformed()
+    }
+
+    /// Per-topic counters.
+    pub fn topics(&self) -> Vec<InReport> {
+        self.topics
+            .iter()
+            .map(|(t, fq, l)| InReport {
+                ros_topic: fq.clone(),
+                stream: t.stream.clone(),
+                msg_type: lock(&l.msg_type).clone(),
+                key: lock(&l.key).clone(),
+                received: l.received.load(Relaxed),
+                published: l.published.load(Relaxed),
+                rejected: lock(&l.rejected).clone(),
+                gaps: l.gaps.load(Relaxed),
+                last_error: lock(&l.last_error).clone(),
+            })
+            .collect()
+    }
+
+    /// Stops and undeclares everything (the streams' writers close their buffers).
+    pub fn shutdown(mut self) {
+        self.stop();
+    }
+
+    fn stop(&mut self) {
+        self.shared.stop.store(true, Relaxed);
+        for h in self.threads.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for RosBridgeIn {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+const MAPPED: &[&str] = &[
+    "geometry_msgs/msg/PoseStamped",
+    "sensor_msgs/msg/PointCloud2",
+    "sensor_msgs/msg/LaserScan",
+    "sensor_msgs/msg/Image",
+];
+
+fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: u32, id: u32) {
+    // Discover the type.
+    let mut noted = Instant::now() - Duration::from_secs(60);
+    let ros_type = loop {
+        if sh.stop.load(Relaxed) {
+            return;
+        }
+        let pubs = sh.graph.publishers_of(fq);
+        let found = pubs.iter().find_map(|e| {
+            let t = e.topic.as_ref()?;
+            let ty = names::ros_type_name(&t.dds_type).ok()?;
+            MAPPED.contains(&ty.as_str()).then_some(ty)
+        });
+        if let Some(t) = found {
+            break t;
+        }
+        if !pubs.is_empty() && noted.elapsed() > Duration::from_secs(10) {
+            noted = Instant::now();
+            let types: Vec<String> = pubs.iter().filter_map(|e| e.topic.as_ref().map(|t| t.dds_type.clone())).collect();
+            *lock(&live.last_error) = Some(format!("publishers of {fq} have no mapped type: {types:?}"));
+            tracing::warn!(topic = fq, ?types, "bridge ros in: no mapped type among the publishers");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let hash = match type_hash(&ros_type) {
+        Ok(h) => h,
+        Err(e) => {
+            *lock(&live.last_error) = Some(e.to_string());
+            return;
+        }
+    };
+    *lock(&live.msg_type) = ros_type.clone();
+    let state = Arc::new(Mutex::new(Sub {
+        expected_hash: hash,
+        last_seq: HashMap::new(),
+        stream: None,
+        scratch_f: Vec::new(),
+        scratch_b: Vec::new(),
+        scratch_p: Vec::new(),
+    }));
+    let (st, lv, topic, stream_name, ty) = (
+        Arc::clone(&state),
+        Arc::clone(live),
+        fq.to_string(),
+        stream.to_string(),
+        ros_type.clone(),
+    );
+    // The data key with a wildcard hash: mismatching publishers are seen and rejected.
+    let sub: Result<RosSubscription, RosError> = sh.node.subscribe_key(
+        fq,
+        &ros_type,
+        QosProfile::reliable(10),
+        |t| names::topic_key(sh.node.name().domain, &t.name, &t.dds_type, "*"),
+        move |key, payload, att| {
+            let mut s = lock(&st);
+            on_sample(&mut s, &lv, &topic, &stream_name, &ty, slots, id, key, payload, att);
+        },
+    );
+    match sub {
+        Ok(sub) => {
+            *lock(&live.key) = sub.key().to_string();
+            while !sh.stop.load(Relaxed) {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            drop(sub);
+        }
+        Err(e) => *lock(&live.last_error) = Some(e.to_string()),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn on_sample(
+    s: &mut Sub,
+    live: &TopicLive,
+    topic: &str,
+    stream_name: &str,
+    ros_type: &str,
+    slots: u32,
+    id: u32,
+    key: &str,
+    payload: &[u8],
+    att: Option<&[u8]>,
+) {
+    live.received.fetch_add(1, Relaxed);
+    let arrival = Stamp(unix_now_ns());
+    match names::parse_data_key(key) {
+        Ok(k) if k.type_hash == s.expected_hash => {}
+        Ok(k) => {
+            return live.reject(
+                topic,
+                "type_hash_mismatch",
+                format!("key {key}: hash {} is not {}'s {}", k.type_hash, ros_type, s.expected_hash),
+            )
+        }
+        Err(e) => return live.reject(topic, "bad_key", e.to_string()),
+    }
+    match att.map(Attachment::decode) {
+        Some(Ok(a)) => {
+            if let Some(last) = s.last_seq.insert(a.source_gid, a.sequence_number) {
+                if a.sequence_number > last + 1 {
+                    live.gaps.fetch_add((a.sequence_number - last - 1) as u64, Relaxed);
+                }
+            }
+        }
+        Some(Err(e)) => return live.reject(topic, "bad_attachment", e.to_string()),
+        None => return live.reject(topic, "no_attachment", "a sample without rmw_zenoh's attachment".into()),
+    }
+    let msg = match AnyMessage::decode(ros_type, payload, Encoding::Cdr) {
+        Ok(Some(m)) => m,
+        Ok(None) => return live.reject(topic, "unmapped_type", format!("{ros_type} is not decoded")),
+        Err(e) => return live.reject(topic, "undecodable", format!("{ros_type}: {e}")),
+    };
+    if s.stream.is_none() {
+        match open_stream(&msg, stream_name, slots, id) {
+            Ok(st) => s.stream = Some(st),
+            Err(e) => return live.reject(topic, "unmappable", e),
+        }
+    }
+    match write_entry(s, &msg, arrival) {
+        Ok(()) => {
+            live.published.fetch_add(1, Relaxed);
+        }
+        Err(e) => live.reject(topic, "unmappable", e),
+    }
+}
+
+fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result<Stream, String> {
+    let frame = msg.header().map(|h| h.frame_id.to_string()).unwrap_or_default();
+    let name = if frame.is_empty() { topic.to_string() } else { frame };
+    let (conv, kind, model, capacity) = match msg {
+        AnyMessage::PoseStamped(_) => (Conv::Pose, SensorKind::Pose, SensorModel::None, 256),
+        AnyMessage::PointCloud2(c) => {
+            let n = c.width as usize * c.height as usize;
+            (Conv::Cloud, SensorKind::Range, SensorModel::None, (64 + 32 + 12 * n) * 2 + 4096)
+        }
+        AnyMessage::LaserScan(sc) => {
+            let (nu, nv, model) = rmap::laser_scan_model(sc);
+            (
+                Conv::Scan { n: nv },
+                SensorKind::Range,
+                SensorModel::Range { nu, nv, model },
+                64 + 8 + 4 * nv as usize,
+            )
+        }
+        AnyMessage::Image(img) => {
+            let format = rmap::pixel_format(&img.encoding)
+                .ok_or_else(|| format!("image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16)", img.encoding))?;
+            let (w, h) = (img.width, img.height);
+            (
+                Conv::Color { format, w, h },
+                SensorKind::Image,
+                SensorModel::Camera(CameraModel {
+                    width: w,
+                    height: h,
+                    fx: 0.0,
+                    fy: 0.0,
+                    cx: 0.0,
+                    cy: 0.0,
+                }),
+                64 + 16 + (w * h) as usize * format.bytes_per_pixel(),
+            )
+        }
+        other => return Err(format!("{} has no mapping", other.type_name())),
+    };
+    let info = SensorInfo {
+        id,
+        name,
+        kind,
+        sync: SyncKind::SSynced,
+        latency_ns: 0,
+        local_t_sensor: syncscan_core::Pose::identity(),
+        model,
+    };
+    let err = |t: &str, e: String| format!("Multi-Buffer {t}: {e}");
+    let info_topic = syncscan_core::info_topic(topic);
+    let mut info_writer = WriterOptions::new(&info_topic)
+        .slots(2)
+        .capacity(m_len(&info))
+        .create()
+        .map_err(|e| err(&info_topic, e.to_string()))?;
+    let meta = Meta {
+        sensor_id: id,
+        sequence: 0,
+        stamp: Stamp(0),
+        sync: info.sync,
+    };
+    let m = Message::SensorInfo(std::borrow::Cow::Borrowed(&info));
+    let mut loan = info_writer.loan().map_err(|e| err(&info_topic, e.to_string()))?;
+    let n = encode(&m, &meta, loan.buf_mut()).map_err(|e| err(&info_topic, e.to_string()))?;
+    loan.publish(n, Stamp(0)).map_err(|e| err(&info_topic, e.to_string()))?;
+    let writer = WriterOptions::new(topic)
+        .slots(slots)
+        .capacity(capacity.max(256))
+        .create()
+        .map_err(|e| err(topic, e.to_string()))?;
+    Ok(Stream {
+        conv,
+        info,
+        writer,
+        _info_writer: info_writer,
+        seq: 0,
+        stamper: ClockStamper::new(HullEstimator::default(), 0),
+    })
+}
+
+fn m_len(info: &SensorInfo) -> usize {
+    Message::SensorInfo(std::borrow::Cow::Borrowed(info)).encoded_len().max(64)
+}
+
+fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), String> {
+    let Some(st) = s.stream.as_mut() else {
+        return Err("no stream".into());
+    };
+    let device_ns = msg.header().map_or(arrival.0, |h| h.stamp.as_nanos());
+    let stamp = st.stamper.stamp_ns(device_ns, arrival);
+    let meta = Meta {
+        sensor_id: st.info.id,
+        sequence: st.seq,
+        stamp,
+        sync: st.info.sync,
+    };
+    let (sf, sb, sp) = (&mut s.scratch_f, &mut s.scratch_b, &mut s.scratch_p);
+    let mut loan = st.writer.loan().map_err(|e| e.to_string())?;
+    let buf = loan.buf_mut();
+    let n = match (st.conv, msg) {
+        (Conv::Pose, AnyMessage::PoseStamped(p)) => {
+            let pose = rmap::pose(&p.pose)?;
+            encode(
+                &Message::Pose(PoseMsg {
+                    quality: 1.0,
+                    world_t_local: pose,
+                }),
+                &meta,
+                buf,
+            )
+        }
+        (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
+            sp.clear();
+            rmap::cloud_points(c, sp)?;
+            encode(
+                &Message::PointBatch(PointBatchView {
+                    origin: [0.0; 3],
+                    points: sp,
+                }),
+                &meta,
+                buf,
+            )
+        }
+        (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
+            if x.ranges.len() != n as usize {
+                return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()));
+            }
+            sf.resize(n as usize, 0.0);
+            rmap::laser_scan_cells(x, sf);
+            encode_range_image_with(&meta, 1, n, buf, |c| c.copy_from_slice(sf))
+        }
+        (Conv::Color { format, w, h }, AnyMessage::Image(img)) => {
+            if img.width != w || img.height != h || rmap::pixel_format(&img.encoding) != Some(format) {
+                return Err(format!(
+                    "image {} x {} {} differs from the stream's first",
+                    img.width, img.height, img.encoding
+                ));
+            }
+            sb.resize((w * h) as usize * format.bytes_per_pixel(), 0);
+            rmap::image_pixels(img, format, sb)?;
+            encode_image_with(&meta, w, h, w * format.bytes_per_pixel() as u32, format, buf, |d| {
+                d.copy_from_slice(sb)
+            })
+        }
+        (_, other) => return Err(format!("unexpected {} on the stream", other.type_name())),
+    }
+    .map_err(|e| e.to_string())?;
+    loan.publish(n, stamp).map_err(|e| e.to_string())?;
+    st.seq += 1;
+    Ok(())
+}
+
+/// Whether `ros_type` (either spelling) is a type `bridge ros in` maps.
+pub fn is_mapped(ros_type: &str) -> bool {
+    MAPPED.contains(&normalize_type(ros_type).as_str())
+}
