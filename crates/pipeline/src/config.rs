@@ -4,7 +4,8 @@
 //! (slots of the sensor buffers, `trust_uids`: other owners of segments the run's readers
 //! accept), `[[sensors]]` (a driver of the protocol bridge's registry, or a
 //! replayed MCAP file), `[[apps]]` (an application node with the coupling pattern of each input),
-//! `[record]`, `[live]`, `[report]` and `[[remote]]` (Zenoh `bridge out` / `bridge in`). Every
+//! `[record]`, `[live]`, `[report]`, `[[remote]]` (Zenoh `bridge out` / `bridge in`) and `[[ros]]`
+//! (live ROS 2 topics, `bridge ros out` / `bridge ros in`). Every
 //! table rejects unknown fields, and every error names the file, the line and column, and the
 //! field (`sensors[2].driver`). See `examples/*.toml` for complete files.
 
@@ -34,6 +35,9 @@ pub struct ConfigError {
     /// What is wrong.
     pub message: String,
 }
+
+mod ros;
+pub use ros::Ros;
 
 /// A value in the file with its byte range.
 type S<T> = Spanned<T>;
@@ -145,6 +149,8 @@ struct RawPipeline {
     report: Option<RawReport>,
     #[serde(default)]
     remote: Vec<RawRemote>,
+    #[serde(default)]
+    ros: Vec<ros::RawRos>,
 }
 
 pub use syncscan_core::SensorKind;
@@ -357,6 +363,8 @@ pub struct Pipeline {
     pub report_model: Option<PathBuf>,
     /// Remote channels.
     pub remote: Vec<Remote>,
+    /// ROS 2 bridges (`[[ros]]`, see `config/ros.rs`).
+    pub ros: Vec<Ros>,
 }
 
 /// Line and column (1-based) of byte `offset` in `text`.
@@ -867,6 +875,12 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
     for r in remote.iter().filter(|r| !r.outbound) {
         streams.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
     }
+    // ROS 2 bridges: `in` topics become streams; `out` may also publish a surface's mesh.
+    let surface = raw.apps.iter().any(|a| a.node.get_ref() == "surface");
+    let ros = ros::validate(cx, &raw.ros, &|s| streams.contains_key(s) || (s == "mesh" && surface))?;
+    for r in ros.iter().filter(|r| !r.outbound) {
+        streams.extend(r.topics.iter().map(|(s, _)| s.clone()).zip(r.kinds.iter().copied()));
+    }
 
     // Applications.
     let mut apps: Vec<App> = Vec::new();
@@ -1106,7 +1120,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         }
         None => (None, None),
     };
-    if sensors.is_empty() && remote.iter().all(|r| r.outbound) {
+    if sensors.is_empty() && remote.iter().all(|r| r.outbound) && ros.iter().all(|r| r.outbound) {
         return Err(cx.err(
             0..0,
             "sensors",
@@ -1134,6 +1148,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         report,
         report_model,
         remote,
+        ros,
     })
 }
 

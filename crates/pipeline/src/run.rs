@@ -261,6 +261,21 @@ pub fn components(p: &Pipeline, o: &RunOptions, clock: GlobalClock, pipeline_fil
             log: Some(files.log(&name)),
         });
     }
+    // ROS 2 bridges (`[[ros]]`, crate `roszenoh`): an outbound one follows the run.
+    for (k, r) in p.ros.iter().enumerate() {
+        let name = format!("ros-{k}");
+        let mut a = r.bridge_args(&o.prefix, &epoch, p.seconds + o.lead.as_secs_f64() + 5.0);
+        if r.outbound {
+            a.extend(trust.iter().cloned());
+        }
+        out.push(ComponentSpec {
+            name: name.clone(),
+            launch: process(a, None),
+            stage: if r.outbound { Stage::Recorder } else { Stage::Source },
+            max_restarts: 3,
+            log: Some(files.log(&name)),
+        });
+    }
     // The recorder.
     if let Some(rec) = &p.record {
         let mut topics: Vec<String> = rec.topics.iter().map(|t| format!("{}.{t}", o.prefix)).collect();

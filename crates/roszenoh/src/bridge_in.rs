@@ -9,8 +9,9 @@
 //! in the cloud's frame), `sensor_msgs/LaserScan` (a `1 x N` polar range image), colour and grey
 //! `sensor_msgs/Image` (images). The stream's `SensorInfo` goes to `<topic>.info` before the
 //! first entry (built from the first message). Stamps are `header.stamp` through a
-//! [`ClockStamper`] against the arrival on the Unix clock (the global clock of a standalone
-//! bridge), so a publisher with a skewed clock is corrected.
+//! [`ClockStamper`] against the arrival on the global clock (the Unix clock less
+//! [`RosInOptions::epoch_ns`]; a standalone bridge's global clock is the Unix clock), so a
+//! publisher with a skewed clock is corrected.
 //!
 //! Rejected, counted per reason and warned about at a rate-limited pace (the 1st, 2nd, 4th,
 //! 8th, ... of each reason): a sample whose key's type hash is not the definition's, a CDR
@@ -69,6 +70,8 @@ pub struct RosInOptions {
     pub slots: u32,
     /// First sensor id; streams are numbered from it.
     pub first_id: u32,
+    /// Unix ns of global time 0 (0: the global clock is the Unix clock).
+    pub epoch_ns: i64,
 }
 
 impl Default for RosInOptions {
@@ -78,6 +81,7 @@ impl Default for RosInOptions {
             topics: Vec::new(),
             slots: 16,
             first_id: 1,
+            epoch_ns: 0,
         }
     }
 }
@@ -167,6 +171,7 @@ struct Sub {
 struct Shared {
     node: RosNode,
     graph: Graph,
+    epoch_ns: i64,
     stop: AtomicBool,
 }
 
@@ -192,6 +197,7 @@ impl RosBridgeIn {
         let shared = Arc::new(Shared {
             node,
             graph,
+            epoch_ns: opts.epoch_ns,
             stop: AtomicBool::new(false),
         });
         let mut topics = Vec::new();
@@ -313,6 +319,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         scratch_b: Vec::new(),
         scratch_p: Vec::new(),
     }));
+    let epoch = sh.epoch_ns;
     let (st, lv, topic, stream_name, ty) = (
         Arc::clone(&state),
         Arc::clone(live),
@@ -328,7 +335,8 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         |t| names::topic_key(sh.node.name().domain, &t.name, &t.dds_type, "*"),
         move |key, payload, att| {
             let mut s = lock(&st);
-            on_sample(&mut s, &lv, &topic, &stream_name, &ty, slots, id, key, payload, att);
+            let arrival = Stamp(unix_now_ns().saturating_sub(epoch));
+            on_sample(&mut s, &lv, &topic, &stream_name, &ty, (slots, id), arrival, key, payload, att);
         },
     );
     match sub {
@@ -350,14 +358,13 @@ fn on_sample(
     topic: &str,
     stream_name: &str,
     ros_type: &str,
-    slots: u32,
-    id: u32,
+    (slots, id): (u32, u32),
+    arrival: Stamp,
     key: &str,
     payload: &[u8],
     att: Option<&[u8]>,
 ) {
     live.received.fetch_add(1, Relaxed);
-    let arrival = Stamp(unix_now_ns());
     match names::parse_data_key(key) {
         Ok(k) if k.type_hash == s.expected_hash => {}
         Ok(k) => {
@@ -486,6 +493,7 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
     let Some(st) = s.stream.as_mut() else {
         return Err("no stream".into());
     };
+    // header.stamp is Unix time; the stamper maps it onto the global clock of `arrival`.
     let device_ns = msg.header().map_or(arrival.0, |h| h.stamp.as_nanos());
     let stamp = st.stamper.stamp_ns(device_ns, arrival);
     let meta = Meta {

@@ -12,7 +12,8 @@
 //!   sensor's mounting known so far). The parent frame is the local frame of *the* pose stream
 //!   when exactly one bridged stream is a pose stream, else `world`.
 //!
-//! `header.stamp` is the entry's global stamp plus the bridge's wall-clock offset: the smallest
+//! `header.stamp` is the entry's global stamp plus the run's epoch ([`RosOutOptions::epoch_ns`])
+//! when given, else plus the bridge's wall-clock offset: the smallest
 //! `arrival (Unix clock) - stamp` met so far (arrival is never before acquisition, so the offset
 //! settles within the smallest latency and stamps keep their spacing once it has).
 
@@ -115,6 +116,9 @@ pub struct RosOutOptions {
     pub streams: Vec<OutStream>,
     /// Extra owners of buffers to trust.
     pub trust: TrustUids,
+    /// Unix ns of global time 0, when known (a pipeline run's epoch); else the offset is
+    /// estimated from arrivals (see the module docs).
+    pub epoch_ns: Option<i64>,
 }
 
 #[derive(Default)]
@@ -133,6 +137,7 @@ struct Shared {
     pubs: Mutex<Vec<(String, Arc<RosPublisher>)>>,
     statics: Mutex<(StaticFrames, BTreeMap<String, String>)>,
     offset: AtomicI64,
+    epoch_ns: Option<i64>,
     stop: AtomicBool,
 }
 
@@ -160,6 +165,9 @@ impl Shared {
 
     /// The Unix time of global stamp `stamp_ns`.
     fn unix_of(&self, stamp_ns: i64) -> i64 {
+        if let Some(e) = self.epoch_ns {
+            return stamp_ns.saturating_add(e);
+        }
         let d = unix_now_ns().saturating_sub(stamp_ns);
         let prev = self.offset.fetch_min(d, Relaxed);
         stamp_ns.saturating_add(prev.min(d))
@@ -192,6 +200,7 @@ impl RosBridgeOut {
             pubs: Mutex::new(Vec::new()),
             statics: Mutex::new((StaticFrames::new(WORLD_FRAME), BTreeMap::new())),
             offset: AtomicI64::new(i64::MAX),
+            epoch_ns: opts.epoch_ns,
             stop: AtomicBool::new(false),
         });
         let mut streams = Vec::new();

@@ -62,6 +62,10 @@ pub struct Common {
     /// Print one JSON document with the topics and counters on stdout at exit.
     #[arg(long)]
     pub json: bool,
+    /// Unix ns of global time 0 (set by `syncscan run`); out: default estimated from arrivals,
+    /// in: default 0 (the global clock is the Unix clock).
+    #[arg(long, value_name = "NS", allow_hyphen_values = true)]
+    pub epoch_ns: Option<i64>,
 }
 
 /// Arguments of `syncscan bridge ros out`.
@@ -173,6 +177,7 @@ fn run_out(a: OutArgs) -> anyhow::Result<()> {
             node: node_options(&a.common),
             streams,
             trust,
+            epoch_ns: a.common.epoch_ns,
         },
     )
     .context("start bridge ros out")?;
@@ -211,6 +216,7 @@ fn run_in(a: InArgs) -> anyhow::Result<()> {
             node: node_options(&a.common),
             topics,
             slots: a.slots,
+            epoch_ns: a.common.epoch_ns.unwrap_or(0),
             ..RosInOptions::default()
         },
     )

@@ -27,11 +27,29 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Also publish the demo's streams and the mesh as ROS 2 topics over rmw_zenoh, connecting
+    /// to this Zenoh endpoint (e.g. `tcp/localhost:7447`, the ROS 2 machine's router).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub ros: Option<String>,
 }
 
 /// Runs `syncscan demo`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     let mut p = Pipeline::parse(Path::new("<built-in examples/modeller.toml>"), MODELLER_TOML)?;
     crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
+    if let Some(endpoint) = a.ros {
+        // Every sensor stream and the surface's mesh, under their own names.
+        let mut topics: Vec<(String, String)> = p.sensors.iter().map(|s| (s.name.clone(), String::new())).collect();
+        topics.push(("mesh".into(), String::new()));
+        p.ros.push(syncscan_pipeline::config::Ros {
+            outbound: true,
+            topics,
+            kinds: Vec::new(),
+            latest: Vec::new(),
+            connect: vec![endpoint],
+            domain: 0,
+            node: "syncscan_demo".into(),
+        });
+    }
     crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
 }

@@ -1,0 +1,291 @@
+//! `[[ros]]`: live ROS 2 topics over rmw_zenoh (`syncscan bridge ros out|in`).
+//!
+//! ```toml
+//! [[ros]]
+//! direction = "out"                 # the pipeline's streams as ROS 2 topics
+//! topics = ["lsp", "tracker:/robot/pose", "mesh"]   # STREAM or STREAM:ROS_NAME
+//! latest = ["lsp"]                  # optional: newest entry only, best effort
+//! connect = ["tcp/localhost:7447"]  # optional (rmw_zenoh's router by default)
+//! domain = 0                        # optional, ROS_DOMAIN_ID
+//! node = "syncscan"                 # optional, the ROS 2 node name
+//!
+//! [[ros]]
+//! direction = "in"                  # ROS 2 topics as streams
+//! topics = ["/odom_pose=robot"]     # ROS_TOPIC=STREAM
+//! kinds = ["pose"]                  # one kind per topic (range, pose, image)
+//! ```
+
+use super::{valid_name, Ctx, SensorKind, S};
+use crate::ConfigError;
+use serde::Deserialize;
+
+/// One `[[ros]]` as written.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRos {
+    direction: S<String>,
+    topics: S<Vec<S<String>>>,
+    kinds: Option<S<Vec<S<String>>>>,
+    latest: Option<Vec<S<String>>>,
+    connect: Option<Vec<String>>,
+    domain: Option<S<i64>>,
+    node: Option<S<String>>,
+}
+
+/// A ROS 2 bridge of the pipeline.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ros {
+    /// `out` (streams as ROS 2 topics) or `in` (ROS 2 topics as streams).
+    pub outbound: bool,
+    /// `out`: `(stream, ROS name)` (the ROS name empty: `rosbag export`'s name of the stream);
+    /// `in`: `(stream, ROS topic)`.
+    pub topics: Vec<(String, String)>,
+    /// `in`: the kind of each stream.
+    pub kinds: Vec<SensorKind>,
+    /// `out`: streams read with a latest reader and published best effort.
+    pub latest: Vec<String>,
+    /// Endpoints to connect to (empty: `tcp/localhost:7447`).
+    pub connect: Vec<String>,
+    /// `ROS_DOMAIN_ID`.
+    pub domain: u32,
+    /// The node name.
+    pub node: String,
+}
+
+impl Ros {
+    /// The arguments of its `syncscan bridge ros out|in` component in a run with topic prefix
+    /// `prefix`, global time 0 at Unix `epoch_ns`, lasting `seconds`.
+    pub fn bridge_args(&self, prefix: &str, epoch_ns: &str, seconds: f64) -> Vec<String> {
+        let mut a: Vec<String> = vec!["bridge".into(), "ros".into(), if self.outbound { "out" } else { "in" }.into()];
+        for c in &self.connect {
+            a.extend(["--connect".into(), c.clone()]);
+        }
+        a.extend([
+            "--domain".into(),
+            self.domain.to_string(),
+            "--node".into(),
+            self.node.clone(),
+            "--epoch-ns".into(),
+            epoch_ns.to_string(),
+            "--seconds".into(),
+            seconds.to_string(),
+        ]);
+        for (stream, ros) in &self.topics {
+            let topic = format!("{prefix}.{stream}");
+            a.push(match (self.outbound, ros.is_empty()) {
+                (true, true) => format!("{topic}:{}", default_ros_name(stream)),
+                (true, false) => format!("{topic}:{ros}"),
+                (false, _) => format!("{ros}={topic}"),
+            });
+        }
+        for l in &self.latest {
+            a.extend(["--latest".into(), format!("{prefix}.{l}")]);
+        }
+        a
+    }
+}
+
+/// The ROS name `rosbag export` gives a stream (`/` + dotted parts, other characters `_`).
+fn default_ros_name(stream: &str) -> String {
+    let mut name = String::new();
+    for part in stream.split(['.', '/']).filter(|p| !p.is_empty()) {
+        name.push('/');
+        if part.starts_with(|c: char| c.is_ascii_digit()) {
+            name.push('_');
+        }
+        name.extend(part.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }));
+    }
+    if name.is_empty() {
+        name.push_str("/_");
+    }
+    name
+}
+
+fn ros_name_ok(n: &str) -> bool {
+    let Some(rest) = n.strip_prefix('/') else {
+        return false;
+    };
+    !rest.is_empty()
+        && rest.split('/').all(|t| {
+            !t.is_empty()
+                && !t.starts_with(|c: char| c.is_ascii_digit())
+                && t.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        })
+}
+
+/// Validates the `[[ros]]` tables; `is_stream` says whether a stream exists (for `out`).
+pub(super) fn validate(cx: &Ctx<'_>, raw: &[RawRos], is_stream: &dyn Fn(&str) -> bool) -> Result<Vec<Ros>, ConfigError> {
+    let mut out = Vec::new();
+    for (i, r) in raw.iter().enumerate() {
+        let f = |k: &str| format!("ros[{i}].{k}");
+        let outbound = match r.direction.get_ref().as_str() {
+            "out" => true,
+            "in" => false,
+            other => {
+                return Err(cx.err(
+                    r.direction.span(),
+                    f("direction"),
+                    format!("{other:?}: use \"out\" or \"in\""),
+                ))
+            }
+        };
+        if r.topics.get_ref().is_empty() {
+            return Err(cx.err(r.topics.span(), f("topics"), "list at least one topic"));
+        }
+        let mut topics = Vec::new();
+        for (j, t) in r.topics.get_ref().iter().enumerate() {
+            let field = format!("ros[{i}].topics[{j}]");
+            let (stream, ros) = if outbound {
+                match t.get_ref().split_once(':') {
+                    Some((s, n)) => (s.to_string(), n.to_string()),
+                    None => (t.get_ref().clone(), String::new()),
+                }
+            } else {
+                match t.get_ref().split_once('=') {
+                    Some((n, s)) => (s.to_string(), n.to_string()),
+                    None => return Err(cx.err(t.span(), field, "an `in` topic is ROS_TOPIC=STREAM")),
+                }
+            };
+            if !valid_name(&stream) {
+                return Err(cx.err(t.span(), field, format!("stream {stream:?}: use 1-64 of [A-Za-z0-9_.-]")));
+            }
+            if (!outbound || !ros.is_empty()) && !ros_name_ok(&ros) {
+                return Err(cx.err(
+                    t.span(),
+                    field,
+                    format!("ROS name {ros:?}: / then tokens of [A-Za-z0-9_] (not starting with a digit)"),
+                ));
+            }
+            if outbound && !is_stream(&stream) {
+                return Err(cx.err(t.span(), field, format!("no sensor or app produces {stream:?}")));
+            }
+            if !outbound && is_stream(&stream) {
+                return Err(cx.err(t.span(), field, format!("{stream:?} is also a local stream")));
+            }
+            topics.push((stream, ros));
+        }
+        let mut kinds = Vec::new();
+        match (&r.kinds, outbound) {
+            (Some(k), true) => return Err(cx.err(k.span(), f("kinds"), "only `in` bridges declare kinds")),
+            (None, false) => {
+                return Err(cx.err(
+                    r.topics.span(),
+                    f("kinds"),
+                    "missing: an `in` bridge declares the kind of each topic",
+                ))
+            }
+            (Some(k), false) => {
+                if k.get_ref().len() != topics.len() {
+                    return Err(cx.err(k.span(), f("kinds"), "give one kind per topic"));
+                }
+                for (j, kk) in k.get_ref().iter().enumerate() {
+                    kinds.push(SensorKind::from_name(kk.get_ref()).ok_or_else(|| {
+                        cx.err(
+                            kk.span(),
+                            format!("ros[{i}].kinds[{j}]"),
+                            format!("unknown kind {:?} (range, pose or image)", kk.get_ref()),
+                        )
+                    })?);
+                }
+            }
+            (None, true) => {}
+        }
+        let mut latest = Vec::new();
+        for (j, l) in r.latest.iter().flatten().enumerate() {
+            if !outbound || !topics.iter().any(|(s, _)| s == l.get_ref()) {
+                return Err(cx.err(
+                    l.span(),
+                    format!("ros[{i}].latest[{j}]"),
+                    "name one of the topics of an `out` bridge",
+                ));
+            }
+            latest.push(l.get_ref().clone());
+        }
+        let domain = match &r.domain {
+            Some(d) => u32::try_from(*d.get_ref())
+                .ok()
+                .filter(|d| *d <= 232)
+                .ok_or_else(|| cx.err(d.span(), f("domain"), "a ROS domain id is 0..=232"))?,
+            None => 0,
+        };
+        let node = match &r.node {
+            Some(n) => {
+                let ok = !n.get_ref().is_empty() && n.get_ref().chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+                if !ok {
+                    return Err(cx.err(n.span(), f("node"), "a node name is one token of [A-Za-z0-9_]"));
+                }
+                n.get_ref().clone()
+            }
+            None => "syncscan".into(),
+        };
+        out.push(Ros {
+            outbound,
+            topics,
+            kinds,
+            latest,
+            connect: r.connect.clone().unwrap_or_default(),
+            domain,
+            node,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn parse(text: &str) -> Result<Vec<Ros>, ConfigError> {
+        #[derive(Deserialize)]
+        struct F {
+            ros: Vec<RawRos>,
+        }
+        let f: F = toml::from_str(text).unwrap();
+        let cx = Ctx {
+            file: Path::new("t.toml"),
+            text,
+        };
+        validate(&cx, &f.ros, &|s| s == "lsp" || s == "tracker")
+    }
+
+    #[test]
+    fn out_and_in() {
+        let r = parse(
+            "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\", \"tracker:/robot/pose\"]\nlatest = [\"lsp\"]\n\n\
+             [[ros]]\ndirection = \"in\"\ntopics = [\"/odom=robot\"]\nkinds = [\"pose\"]\ndomain = 3\nnode = \"n1\"\n",
+        )
+        .unwrap();
+        assert!(r[0].outbound);
+        assert_eq!(r[0].topics, vec![("lsp".into(), String::new()), ("tracker".into(), "/robot/pose".into())]);
+        assert_eq!(r[0].latest, vec!["lsp".to_string()]);
+        assert_eq!((r[1].outbound, r[1].domain, r[1].node.as_str()), (false, 3, "n1"));
+        assert_eq!(r[1].topics, vec![("robot".into(), "/odom".into())]);
+        assert_eq!(r[1].kinds, vec![SensorKind::Pose]);
+        let a = r[0].bridge_args("p", "5", 10.0);
+        assert_eq!(&a[..3], &["bridge", "ros", "out"]);
+        assert!(a.contains(&"p.lsp:/lsp".to_string()) && a.contains(&"p.tracker:/robot/pose".to_string()), "{a:?}");
+        assert_eq!(a[a.len() - 2..], ["--latest".to_string(), "p.lsp".to_string()]);
+        let a = r[1].bridge_args("p", "5", 10.0);
+        assert!(a.contains(&"/odom=p.robot".to_string()), "{a:?}");
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let cases = [
+            ("[[ros]]\ndirection = \"up\"\ntopics = [\"lsp\"]\n", "ros[0].direction"),
+            ("[[ros]]\ndirection = \"out\"\ntopics = [\"nope\"]\n", "ros[0].topics[0]"),
+            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp:bad\"]\n", "ros[0].topics[0]"),
+            ("[[ros]]\ndirection = \"in\"\ntopics = [\"/a=b\"]\n", "ros[0].kinds"),
+            ("[[ros]]\ndirection = \"in\"\ntopics = [\"a\"]\nkinds = [\"pose\"]\n", "ros[0].topics[0]"),
+            ("[[ros]]\ndirection = \"in\"\ntopics = [\"/a=lsp\"]\nkinds = [\"pose\"]\n", "ros[0].topics[0]"),
+            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\ndomain = 999\n", "ros[0].domain"),
+            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nlatest = [\"x\"]\n", "ros[0].latest[0]"),
+            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nnode = \"a/b\"\n", "ros[0].node"),
+        ];
+        for (text, field) in cases {
+            let e = parse(text).unwrap_err();
+            assert_eq!(e.field, field, "{text}: {e}");
+        }
+    }
+}
