@@ -4,7 +4,8 @@ payloads, `rosbags` decodes the CDR payloads and computes the RIHS01 type hashes
 recomputes the GIDs (rmw_zenoh: XXH3-128 of the entity's token, low then high 64 bits, little
 endian). The expected names come from rmw_zenoh's `docs/design.md`, not from syncscan.
 
-The stream is real data: a VLP-16 capture (tests/data/velodyne) replayed by `syncscan drive`.
+The stream is real data: a VLP-16 capture (`velodyne/` of the test data) replayed by
+`syncscan drive`.
 """
 import collections
 import json
@@ -24,8 +25,7 @@ zenoh_ext = pytest.importorskip("zenoh.ext")
 xxhash = pytest.importorskip("xxhash")
 typesys = pytest.importorskip("rosbags.typesys")
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-PCAP = ROOT / "tests" / "data" / "velodyne" / "mrpt_sample_velodyne_vlp16_gps.pcap"
+PCAP = "velodyne/mrpt_sample_velodyne_vlp16_gps.pcap"
 TYPESTORE = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 
 
@@ -67,11 +67,8 @@ def clean_segments(prefix):
             pass
 
 
-def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin):
-    if not PCAP.exists():
-        import sys
-        print(f"skipped: {PCAP} is missing", file=sys.stderr)
-        return
+def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin, test_data):
+    pcap = test_data(PCAP)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"test-roslive-{os.getpid()}"
@@ -102,7 +99,7 @@ def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin):
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_for(lambda: any(t.endswith("/NN/%/%/scanner") for t in tokens), 30, "the node token")
         drive = subprocess.run(
-            [str(syncscan_bin), "drive", "velodyne", "--capture", str(PCAP), "--prefix", prefix,
+            [str(syncscan_bin), "drive", "velodyne", "--capture", str(pcap), "--prefix", prefix,
              "--name", "velodyne", "--json"],
             capture_output=True, text=True, timeout=300)
         assert drive.returncode == 0, drive.stderr
@@ -183,14 +180,11 @@ def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin):
     assert static[-1][1][17:] == static_gid
 
 
-def test_tf_static_reaches_a_late_joiner(syncscan_bin):
+def test_tf_static_reaches_a_late_joiner(syncscan_bin, test_data):
     """A subscriber that joins after /tf_static was published gets it (advanced publisher's
     cache, queried by zenoh-ext's advanced subscriber, as rmw_zenoh's transient-local
     subscriptions do)."""
-    if not PCAP.exists():
-        import sys
-        print(f"skipped: {PCAP} is missing", file=sys.stderr)
-        return
+    pcap = test_data(PCAP)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"test-roslate-{os.getpid()}"
@@ -203,7 +197,7 @@ def test_tf_static_reaches_a_late_joiner(syncscan_bin):
              "--json"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         drive = subprocess.run(
-            [str(syncscan_bin), "drive", "velodyne", "--capture", str(PCAP), "--prefix", prefix,
+            [str(syncscan_bin), "drive", "velodyne", "--capture", str(pcap), "--prefix", prefix,
              "--name", "velodyne", "--fast", "--json"],
             capture_output=True, text=True, timeout=300)
         assert drive.returncode == 0, drive.stderr

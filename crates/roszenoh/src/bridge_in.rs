@@ -281,7 +281,7 @@ const MAPPED: &[&str] = &[
 
 fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: u32, id: u32) {
     // Discover the type.
-    let mut noted = Instant::now() - Duration::from_secs(60);
+    let mut noted: Option<Instant> = None;
     let ros_type = loop {
         if sh.stop.load(Relaxed) {
             return;
@@ -295,8 +295,8 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         if let Some(t) = found {
             break t;
         }
-        if !pubs.is_empty() && noted.elapsed() > Duration::from_secs(10) {
-            noted = Instant::now();
+        if !pubs.is_empty() && noted.is_none_or(|t| t.elapsed() > Duration::from_secs(10)) {
+            noted = Some(Instant::now());
             let types: Vec<String> = pubs.iter().filter_map(|e| e.topic.as_ref().map(|t| t.dds_type.clone())).collect();
             *lock(&live.last_error) = Some(format!("publishers of {fq} have no mapped type: {types:?}"));
             tracing::warn!(topic = fq, ?types, "bridge ros in: no mapped type among the publishers");

@@ -285,7 +285,7 @@ impl StreamMapper {
                 let model = model.clone();
                 self.scratch.clear();
                 self.scratch.resize(view.data().len(), [0.0; 3]);
-                match range::map_to_sensor(&model, view, &mut self.scratch) {
+                match range::map_to_sensor(&model, *view, &mut self.scratch) {
                     Ok(n) => one(base, PointCloud2::TYPE, cloud_bytes(stamp, &frame, &self.scratch[..n])),
                     Err(_) => Converted::Skipped(Skip::RangeNotFittingModel),
                 }

@@ -12,7 +12,11 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::qos::{CongestionControl, Reliability as ZReliability};
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
-use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig};
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+
+/// The sample-miss heartbeat period of reliable transient-local publishers (rmw_zenoh's
+/// `SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD`).
+const MISS_HEARTBEAT: std::time::Duration = std::time::Duration::from_millis(500);
 
 use crate::attachment::Attachment;
 use crate::names::{self, Durability, Entity, EntityKind, NameError, NodeName, QosProfile, Reliability, TopicName};
@@ -175,13 +179,22 @@ impl RosNode {
             Reliability::BestEffort => (CongestionControl::Drop, ZReliability::BestEffort),
         };
         let inner = if qos.durability == Durability::TransientLocal {
-            let p = self
+            // As rmw_zenoh: a cache of `depth` samples, detectable through liveliness, and for
+            // a reliable topic sample-miss detection with a sporadic heartbeat every 500 ms (a
+            // subscriber that missed samples gets them from the cache).
+            let b = self
                 .session
                 .declare_publisher(key.clone())
                 .congestion_control(cc)
                 .reliability(rel)
                 .cache(CacheConfig::default().max_samples(qos.depth().max(1) as usize))
-                .publisher_detection()
+                .publisher_detection();
+            let b = if qos.reliability == Reliability::Reliable {
+                b.sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(MISS_HEARTBEAT))
+            } else {
+                b
+            };
+            let p = b
                 .wait()
                 .map_err(|e| zerr(format!("declare advanced publisher on {key}"), e))?;
             PubKind::Advanced(p)
@@ -298,7 +311,12 @@ impl RosNode {
                         }
                     }
                     Err(err) => {
-                        i2.malformed.fetch_add(1, Relaxed);
+                        // Counted; warned about at the 1st, 2nd, 4th, 8th, ... (a foreign
+                        // process declaring many bad tokens does not flood the log).
+                        let n = i2.malformed.fetch_add(1, Relaxed) + 1;
+                        if n.is_power_of_two() {
+                            tracing::warn!(token = %k, count = n, "ignored a malformed ROS 2 liveliness token: {err}");
+                        }
                         *i2.last_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(err.to_string());
                     }
                 }
