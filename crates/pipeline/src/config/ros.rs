@@ -15,9 +15,10 @@
 //! kinds = ["pose"]                  # one kind per topic (range, pose, image)
 //! ```
 
-use super::{valid_name, Ctx, SensorKind, S};
-use crate::ConfigError;
 use serde::Deserialize;
+
+use super::errors::{valid_name, ConfigError, Ctx, S};
+use super::SensorKind;
 
 /// One `[[ros]]` as written.
 #[derive(Debug, Deserialize)]
