@@ -592,7 +592,8 @@ pub fn parse_token(token: &str) -> Result<Entity, NameError> {
         domain,
         session_id: parts[2].into(),
         node_id: number("node id", parts[3])?,
-        enclave: demangle(parts[6]),
+        // No enclave (`%`) is the empty one, as `NodeName` spells it.
+        enclave: if parts[6] == "%" { String::new() } else { demangle(parts[6]) },
         namespace: demangle(parts[7]),
         name: demangle(parts[8]),
     };

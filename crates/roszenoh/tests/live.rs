@@ -79,8 +79,10 @@ fn bridge_in_writes_poses_and_rejects_bad_samples() {
     let port = free_port();
     let stream = format!("test-rosin-{}", std::process::id());
     let router = open(config("router", Some(port), None));
+    // Peers listening on an ephemeral port, as rmw_zenoh's default session configuration has
+    // them (`tcp/localhost:0`), so that they connect to each other.
     let bridge = RosBridgeIn::start(
-        open(config("peer", None, Some(port))),
+        open(config("peer", Some(0), Some(port))),
         RosInOptions {
             node: NodeOptions {
                 name: "syncscan_in".into(),
@@ -91,7 +93,7 @@ fn bridge_in_writes_poses_and_rejects_bad_samples() {
         },
     )
     .unwrap();
-    let talker_session = open(config("peer", None, Some(port)));
+    let talker_session = open(config("peer", Some(0), Some(port)));
     let talker = RosNode::new(
         talker_session.clone(),
         &NodeOptions {
