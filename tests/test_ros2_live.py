@@ -73,13 +73,15 @@ def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin, test_dat
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"test-roslive-{os.getpid()}"
     lock = threading.Lock()
-    tokens = set()
+    tokens = set()  # live now
+    seen = set()  # ever declared
     samples = collections.defaultdict(list)
 
     def on_token(s):
         with lock:
             if s.kind == zenoh.SampleKind.PUT:
                 tokens.add(str(s.key_expr))
+                seen.add(str(s.key_expr))
             else:
                 tokens.discard(str(s.key_expr))
 
@@ -116,7 +118,8 @@ def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin, test_dat
         time.sleep(0.5)
         with lock:
             got = {k: list(v) for k, v in samples.items()}
-            toks = set(tokens)
+            toks = set(seen)
+            live_after_exit = set(tokens)
         liv.undeclare()
         sub.undeclare()
     finally:
@@ -131,6 +134,8 @@ def test_bridge_ros_out_read_by_eclipse_zenoh_and_rosbags(syncscan_bin, test_dat
     # (rmw_zenoh's default profile: reliable, volatile, keep last 42).
     node_token = f"@ros2_lv/0/{zid}/0/0/NN/%/%/scanner"
     assert node_token in toks, toks
+    # The bridge undeclared every token of its session when it exited.
+    assert not [t for t in live_after_exit if f"/{zid}/" in t], live_after_exit
     by_topic = {}
     for t in toks:
         parts = t.split("/")

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use syncscan_net::NetConfig;
+use syncscan_net::{Mode, NetConfig};
 use syncscan_roszenoh::{InTopic, NodeOptions, OutStream, RosBridgeIn, RosBridgeOut, RosInOptions, RosOutOptions};
 use syncscan_roszenoh::zenoh::{self, Wait};
 
@@ -41,7 +41,8 @@ pub struct Common {
     /// machine's `rmw_zenohd` router.
     #[arg(long, value_name = "ENDPOINT", default_value = "tcp/localhost:7447")]
     pub connect: Vec<String>,
-    /// Endpoint to listen on as well (repeatable; default none).
+    /// Endpoint to listen on as well (repeatable; default none: the bridge is then a Zenoh
+    /// client of the endpoints it connects to, else a peer).
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Zenoh JSON5 configuration file (TLS, access control, ...).
@@ -128,7 +129,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The Zenoh session of either side.
 fn open_session(c: &Common) -> anyhow::Result<zenoh::Session> {
-    let mut net = NetConfig::new();
+    // Without a listen endpoint the bridge is a client of what it connects to (rmw_zenoh's
+    // router): all its traffic goes through it. With one, it is a peer that ROS 2 nodes (peers
+    // listening on `tcp/localhost:0`, rmw_zenoh's default) can connect to directly.
+    let mode = if c.listen.is_empty() { Mode::Client } else { Mode::Peer };
+    let mut net = NetConfig::new().mode(mode);
     if let Some(f) = &c.config {
         net = net.config_file(f);
     }
