@@ -201,9 +201,16 @@ def test_tf_static_reaches_a_late_joiner(syncscan_bin, test_data):
             [str(syncscan_bin), "bridge", "ros", "out", "--connect", endpoint, f"{prefix}.velodyne:/lidar",
              "--json"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # The bridge is up (its node token) before the capture plays, with its timing (a fast
+        # replay can end before the bridge has attached to the stream).
+        nodes = []
+        liv = router.liveliness().declare_subscriber(
+            "@ros2_lv/0/**", lambda s: nodes.append(str(s.key_expr)), history=True)
+        wait_for(lambda: any("/NN/" in t for t in nodes), 30, "the node token")
+        liv.undeclare()
         drive = subprocess.run(
             [str(syncscan_bin), "drive", "velodyne", "--capture", str(pcap), "--prefix", prefix,
-             "--name", "velodyne", "--fast", "--json"],
+             "--name", "velodyne", "--json"],
             capture_output=True, text=True, timeout=300)
         assert drive.returncode == 0, drive.stderr
         time.sleep(2.0)
@@ -215,7 +222,12 @@ def test_tf_static_reaches_a_late_joiner(syncscan_bin, test_data):
         sub = zenoh_ext.declare_advanced_subscriber(
             late, key, lambda s: got.append(s.payload.to_bytes()),
             history=zenoh_ext.HistoryConfig(detect_late_publishers=True))
-        wait_for(lambda: got, 20, "the cached /tf_static")
+        try:
+            wait_for(lambda: got, 20, "the cached /tf_static")
+        except AssertionError:
+            bridge.send_signal(signal.SIGINT)
+            out, err = bridge.communicate(timeout=60)
+            raise AssertionError(f"no cached /tf_static; the bridge reported {out} {err[-2000:]}")
         tf = TYPESTORE.deserialize_cdr(got[0], "tf2_msgs/msg/TFMessage")
         assert len(tf.transforms) == 1 and tf.transforms[0].header.frame_id == "world"
         sub.undeclare()
