@@ -43,6 +43,16 @@ enum State {
 /// free slot and makes it visible to readers; `loan(nbytes, stamp_ns)` gives a slot to fill in
 /// place (no copy) and publishes it at the end of its `with` block. The writer never waits for a
 /// reader. Use as a context manager or call `close()`; readers then see `RecvError`.
+///
+/// Args:
+///     topic: the topic name (the segment is `/dev/shm/syncscan.<topic>`).
+///     slots: number of slots (2 to `syncscan_shm::MAX_SLOTS`).
+///     capacity: bytes per slot, the largest entry.
+///     group_access: create the segment with mode 0660 instead of 0600 (readers of the
+///         owner's group may open it).
+///
+/// Raises:
+///     WriterOpenError: bad configuration, another live writer, an incompatible takeover.
 #[pyclass(module = "syncscan._syncscan")]
 pub struct Writer {
     state: State,
@@ -129,7 +139,7 @@ impl Drop for Writer {
 impl Writer {
     /// Creates the segment for `topic` with `slots` slots of `capacity` bytes each.
     #[new]
-    #[pyo3(signature = (topic, slots = 8, capacity = 1 << 20, group_access = false))]
+    #[pyo3(signature = (topic, slots = 8, capacity = 1 << 20, group_access = false), text_signature = "(topic, slots=8, capacity=1048576, group_access=False)")]
     fn new(py: Python<'_>, topic: &str, slots: u32, capacity: usize, group_access: bool) -> PyResult<Writer> {
         let options = syncscan_shm::WriterOptions::new(topic)
             .slots(slots)
@@ -147,9 +157,9 @@ impl Writer {
     }
 
     /// Publishes one entry: copies `data` (a C-contiguous bytes-like object, e.g. `bytes` or a
-    /// numpy array) into a slot. Returns the entry's sequence number. Raises `PublishError` if
-    /// `data` is larger than `capacity`, `TypeError`/`ValueError` for a non-contiguous buffer,
-    /// `LoanError` while a loan is open.
+    /// numpy array) into a slot, stamped `stamp_ns` (ns of the global clock). Returns the
+    /// entry's sequence number. Raises `PublishError` if `data` is larger than `capacity`,
+    /// `TypeError`/`ValueError` for a non-contiguous buffer, `LoanError` while a loan is open.
     #[pyo3(signature = (data, stamp_ns = 0))]
     fn publish(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>, stamp_ns: i64) -> PyResult<u64> {
         let writer = self.get()?;
@@ -280,10 +290,12 @@ impl Writer {
 
     fn __repr__(&self) -> String {
         match &self.state {
-            State::Closed => "Writer(closed)".to_owned(),
+            State::Closed => format!("Writer(topic={}, closed)", crate::model::py_str(&self.topic)),
             _ => format!(
-                "Writer(topic={:?}, slots={}, capacity={})",
-                self.topic, self.slots, self.capacity
+                "Writer(topic={}, slots={}, capacity={})",
+                crate::model::py_str(&self.topic),
+                self.slots,
+                self.capacity
             ),
         }
     }
@@ -477,7 +489,8 @@ impl Loan {
     /// Encodes a range-image wire message in place: writes the header for an `nu x nv` image
     /// into the slot, sets `loan.nbytes` to the message's length and returns a writable `(nu, nv)`
     /// float32 numpy view of its cells (initialised to NaN, "no return") to compute the
-    /// distances into: the zero-copy producer path. `sequence` defaults to the entry's `seq`,
+    /// distances into: the zero-copy producer path. `sensor_id` goes into the wire header,
+    /// `sequence` defaults to the entry's `seq`,
     /// `stamp_ns` to `loan.stamp_ns` (the wire header and the entry carry the same stamp). The
     /// view counts as a view of the loan: delete it before the block ends. `EncodeError` if the
     /// message does not fit the slot, `ValueError` for a bad `sync`.

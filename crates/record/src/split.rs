@@ -9,11 +9,14 @@
 //! indexes, statistics) holding every complete message of it, in order. It reads the file with the
 //! `mcap` crate's sans-io `LinearReader`, which streams the records inside a chunk one by one, so
 //! the complete messages of the torn last chunk are kept too; what the recorder held in memory
-//! (its current chunk buffer) when it was killed is lost.
+//! (its current chunk buffer) when it was killed is lost. Recovery, [`is_complete`] and the
+//! counts stream the file (a recorder restarted after a crash repairs a part of any size in a
+//! few MiB of memory): the whole file is never read into memory.
 
 use std::collections::{BTreeMap, HashSet};
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -47,7 +50,16 @@ pub enum RecoverError {
         /// The cause.
         source: mcap::McapError,
     },
+    /// The recovery was cancelled ([`recover_cancellable`]); the file is left as it was.
+    #[error("{path}: recovery cancelled")]
+    Cancelled {
+        /// The file.
+        path: PathBuf,
+    },
 }
+
+/// A flag that is never set (for the recoveries that cannot be cancelled).
+static NEVER: AtomicBool = AtomicBool::new(false);
 
 /// Part `n` of the split recording whose first file is `first` (`n = 0`: `first` itself;
 /// otherwise `<stem>_<n>.<ext>`).
@@ -119,30 +131,59 @@ fn wire_topic(topic: &str, encoding: &str, metadata: &BTreeMap<String, String>) 
 /// new file is written beside it and renamed over it) with every complete message, its schemas
 /// and channels (same ids), and a summary with statistics and indexes.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
+    recover_cancellable(input, output, &NEVER)
+}
+
+/// [`recover`], stopping with [`RecoverError::Cancelled`] (the input untouched, the temporary
+/// file removed) soon after `cancel` is set: a recorder that stops does not wait for the repair
+/// of a large part (the run's summary repairs what is left torn).
+pub fn recover_cancellable(input: &Path, output: &Path, cancel: &AtomicBool) -> Result<Recovered, RecoverError> {
     let io = |path: &Path| {
         let path = path.to_owned();
         move |source| RecoverError::Io { path, source }
     };
-    let mut data = std::fs::read(input).map_err(io(input))?;
-    if !data.starts_with(mcap::MAGIC) {
+    let mut file = std::fs::File::open(input).map_err(io(input))?;
+    let size = file.metadata().map_err(io(input))?.len();
+    let mut head = Vec::with_capacity(8);
+    (&mut file).take(8).read_to_end(&mut head).map_err(io(input))?;
+    // A recorder killed before its first write leaves an empty file (or a cut magic): torn
+    // before its first record, it is recovered as a valid MCAP holding nothing.
+    let cut_in_magic = size < 8 && mcap::MAGIC.starts_with(&head);
+    if !cut_in_magic && head != *mcap::MAGIC {
         return Err(RecoverError::NotMcap {
             path: input.to_owned(),
             detail: "no MCAP magic at the start".into(),
         });
     }
     // A chunk claiming an absurd size would abort the reader's allocation: what comes from it
-    // on is as torn as a cut file.
-    if let Err(bad) = crate::check::check_chunk_sizes(&data) {
-        tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
-        data.truncate(bad.offset);
+    // on is as torn as a cut file. The check streams the file chunk by chunk.
+    let mut limit = size;
+    if cut_in_magic {
+        limit = 0;
     }
-    let tmp = output.with_file_name(format!(
-        ".{}.recover-{}",
-        output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
-        std::process::id()
-    ));
+    match crate::check::check_chunk_sizes_in(&mut file, limit) {
+        Ok(()) => {}
+        Err(crate::check::CheckError::Implausible(bad)) => {
+            tracing::warn!(file = %input.display(), detail = %bad.detail, "recovering the records before a corrupt chunk");
+            limit = bad.offset as u64;
+        }
+        Err(crate::check::CheckError::Io(source)) => {
+            return Err(RecoverError::Io {
+                path: input.to_owned(),
+                source,
+            })
+        }
+    }
+    file.seek(std::io::SeekFrom::Start(0)).map_err(io(input))?;
+    let data = BufReader::with_capacity(1 << 16, file.take(limit));
+    let tmp_prefix = format!(
+        ".{}.recover-",
+        output.file_name().map(|s| s.to_string_lossy()).unwrap_or_default()
+    );
+    remove_dead_temporaries(output, &tmp_prefix);
+    let tmp = output.with_file_name(format!("{tmp_prefix}{}", std::process::id()));
     let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    let result = rewrite(&data, BufWriter::new(file), &tmp);
+    let result = rewrite(data, limit, BufWriter::new(file), &tmp, input, cancel);
     let mut rec = match result {
         Ok(r) => r,
         Err(e) => {
@@ -153,11 +194,39 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
     std::fs::rename(&tmp, output).map_err(io(output))?;
     rec.input = input.to_owned();
     rec.output = output.to_owned();
-    rec.input_bytes = data.len() as u64;
+    rec.input_bytes = limit;
     Ok(rec)
 }
 
-fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, RecoverError> {
+/// Removes the temporary files `<prefix><pid>` beside `output` that a recovery killed midway
+/// (a recorder killed while repairing a part) left, those whose process is gone.
+fn remove_dead_temporaries(output: &Path, prefix: &str) {
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+            continue;
+        };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Streams the first `len` bytes of an MCAP file from `data` into `w` (see [`recover`]): the
+/// reader holds one record (or one chunk's records, decompressed one by one) at a time.
+fn rewrite<R: Read, W: Write + Seek>(
+    mut data: R,
+    len: u64,
+    w: W,
+    out: &Path,
+    input: &Path,
+    cancel: &AtomicBool,
+) -> Result<Recovered, RecoverError> {
     let werr = |source| RecoverError::Write {
         path: out.to_owned(),
         source,
@@ -167,23 +236,37 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_end_magic(false)
-            .with_record_length_limit(data.len()),
+            .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX)),
     );
     let mut rec = Recovered::default();
     let mut schemas = HashSet::new();
     let mut channels: BTreeMap<u16, Option<String>> = BTreeMap::new();
-    let mut fed = 0usize;
     let mut seen_footer = false;
     loop {
+        // Relaxed: the flag carries no data.
+        if cancel.load(Ordering::Relaxed) {
+            return Err(RecoverError::Cancelled { path: input.to_owned() });
+        }
         let Some(event) = reader.next_event() else {
             break;
         };
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.min(data.len() - fed);
-                reader.insert(n).copy_from_slice(&data[fed..fed + n]);
+                // At most 1 MiB per request: a record's stated length is only a bound.
+                let buf = reader.insert(need.min(1 << 20));
+                let n = loop {
+                    match data.read(buf) {
+                        Ok(n) => break n,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        Err(source) => {
+                            return Err(RecoverError::Io {
+                                path: input.to_owned(),
+                                source,
+                            })
+                        }
+                    }
+                };
                 reader.notify_read(n);
-                fed += n;
             }
             Ok(LinearReadEvent::Record { data: body, opcode }) => {
                 let record = match mcap::parse_record(opcode, body) {
@@ -250,13 +333,50 @@ fn rewrite<W: Write + Seek>(data: &[u8], w: W, out: &Path) -> Result<Recovered, 
     Ok(rec)
 }
 
-/// Whether `path` is a complete MCAP (footer and a readable summary).
+/// Whether `path` is a complete MCAP (footer and a readable summary). Reads the footer and the
+/// summary section only.
 pub fn is_complete(path: &Path) -> Result<bool, RecoverError> {
-    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+    let file = std::fs::File::open(path).map_err(|source| RecoverError::Io {
         path: path.to_owned(),
         source,
     })?;
-    Ok(catch(|| mcap::Summary::read(&data)).is_some_and(|r| matches!(r, Ok(Some(_)))))
+    Ok(catch(move || read_summary(file)).is_some_and(|r| matches!(r, Ok(Some(_)))))
+}
+
+/// The summary section of an MCAP file, read through its footer (seeks; never the whole file).
+fn read_summary(file: std::fs::File) -> mcap::McapResult<Option<mcap::Summary>> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    let size = file.metadata()?.len();
+    let mut file = BufReader::with_capacity(1 << 16, file);
+    // The end magic is checked first: a torn file (no footer) is not complete.
+    let mut tail = [0u8; 8];
+    if size < 8 + 8 + 29 {
+        return Ok(None);
+    }
+    file.seek(std::io::SeekFrom::Start(size - 8))?;
+    file.read_exact(&mut tail)?;
+    if tail != *mcap::MAGIC {
+        return Ok(None);
+    }
+    file.seek(std::io::SeekFrom::Start(0))?;
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(size)
+            .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX)),
+    );
+    while let Some(event) = reader.next_event() {
+        match event? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n))?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to)?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
 }
 
 /// Runs `f`, turning a panic of the `mcap` crate on a damaged file into `None` (silenced).
@@ -271,7 +391,7 @@ fn catch<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Option<T> {
 /// Entries per Multi-Buffer topic (raw wire channels) of one complete MCAP file, from its
 /// summary's statistics.
 pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
-    let data = std::fs::read(path).map_err(|source| RecoverError::Io {
+    let file = std::fs::File::open(path).map_err(|source| RecoverError::Io {
         path: path.to_owned(),
         source,
     })?;
@@ -279,7 +399,7 @@ pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
         path: path.to_owned(),
         detail,
     };
-    let summary = catch(|| mcap::Summary::read(&data))
+    let summary = catch(move || read_summary(file))
         .ok_or_else(|| bad("the reader panicked".into()))?
         .map_err(|e| bad(e.to_string()))?
         .ok_or_else(|| bad("no summary section".into()))?;
@@ -296,31 +416,47 @@ pub fn wire_counts(path: &Path) -> Result<BTreeMap<String, u64>, RecoverError> {
 /// Makes every part of the set `first` a complete MCAP ([`recover`] in place of each torn one)
 /// and returns, per part, what was recovered (None: it was complete already).
 pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
-    let mut out = Vec::new();
-    for p in parts(first) {
-        if is_complete(&p)? {
-            out.push((p, None));
-        } else {
-            let r = recover(&p, &p)?;
-            out.push((p, Some(r)));
-        }
-    }
-    Ok(out)
+    repair_before(first, usize::MAX)
 }
 
 /// Like [`repair_set`], for the parts before part `n` only (a restarted recorder that already
 /// records into part `n` repairs the ones before it).
+/// Every part is tried: one that cannot be repaired does not keep the others torn (the first
+/// such error is returned once all were tried).
 pub fn repair_before(first: &Path, n: usize) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
+    repair_before_cancellable(first, n, &NEVER)
+}
+
+/// [`repair_before`], giving up (with [`RecoverError::Cancelled`] for the part being repaired
+/// and the ones after it) soon after `cancel` is set.
+pub fn repair_before_cancellable(
+    first: &Path,
+    n: usize,
+    cancel: &AtomicBool,
+) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
     let mut out = Vec::new();
+    let mut failed = None;
     for p in parts(first).into_iter().take(n) {
-        if is_complete(&p)? {
-            out.push((p, None));
-        } else {
-            let r = recover(&p, &p)?;
-            out.push((p, Some(r)));
+        if cancel.load(Ordering::Relaxed) {
+            failed.get_or_insert(RecoverError::Cancelled { path: p });
+            break;
+        }
+        let fixed = match is_complete(&p) {
+            Ok(true) => Ok(None),
+            Ok(false) => recover_cancellable(&p, &p, cancel).map(Some),
+            Err(e) => Err(e),
+        };
+        match fixed {
+            Ok(r) => out.push((p, r)),
+            Err(e) => {
+                failed.get_or_insert(e);
+            }
         }
     }
-    Ok(out)
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
 }
 
 /// Entries per Multi-Buffer topic across every part of the set `first` (each must be complete:

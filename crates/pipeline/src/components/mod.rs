@@ -11,6 +11,8 @@ mod remote;
 mod ros;
 mod sources;
 
+pub use sources::lossless_readers;
+
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
