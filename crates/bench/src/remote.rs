@@ -50,6 +50,10 @@ use zenoh::Wait;
 
 type Res<T> = Result<T, Box<dyn Error + Send + Sync>>;
 
+/// The `syncscan-ros` rows (issue 19): the same path with rmw_zenoh's protocol on the wire.
+#[path = "remote_ros.rs"]
+mod ros;
+
 /// The payload sizes of the benchmark: a small message and a 640 x 528 f32 range image.
 pub const SIZES: [usize; 2] = [16, 1_351_680];
 /// How long a child may take to come up, and the path to carry its first message.
@@ -69,7 +73,7 @@ const THROUGHPUT: u32 = 2;
 /// One row of `--json`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Row {
-    /// `syncscan` or `zenoh`.
+    /// `syncscan`, `zenoh` or `syncscan-ros`.
     #[serde(rename = "impl")]
     pub imp: String,
     /// Payload bytes per message.
@@ -136,13 +140,17 @@ Latency is one-way (CLOCK_MONOTONIC stamp in the message); throughput is measure
 receiver over a burst in which every message must arrive. Targets: syncscan latency at most
 1.2x raw Zenoh plus one shared-memory hop (measured too), throughput at least 0.8x raw Zenoh.
 
-  --json   print a list of rows {\"impl\": \"syncscan\"|\"zenoh\", \"payload_bytes\", \"p50_ns\",
+  --json   print a list of rows {\"impl\": \"syncscan\"|\"zenoh\"|\"syncscan-ros\", \"payload_bytes\", \"p50_ns\",
            \"p99_ns\", \"throughput_bytes_s\"}; syncscan rows add shm_hop_p50_ns, shm_hop_p99_ns
   --quick  a shorter run (fewer messages, one round)
   --rounds N             rounds, the two sides interleaved; every field is the median over
                          the rounds (default 3; 1 with --quick)
   --size BYTES           only this payload size
-  --only syncscan|zenoh  only one side (for profiling)";
+  --only syncscan|zenoh|syncscan-ros
+                         only one side (for profiling); syncscan-ros rows: the syncscan path
+                         through bridge ros out -> bridge ros in (rmw_zenoh's protocol, image
+                         entries as sensor_msgs/Image), target 1.1x syncscan's latency and
+                         0.9x its throughput";
 
 /// Runs `remote` with the arguments after it.
 pub fn run(args: &[String]) -> Res<()> {
@@ -185,8 +193,10 @@ pub fn run(args: &[String]) -> Res<()> {
             };
             let only = match kv.get("only").map(String::as_str) {
                 None => None,
-                Some(i @ ("syncscan" | "zenoh")) => Some(i.to_owned()),
-                Some(other) => return Err(format!("--only {other:?}: expected syncscan or zenoh").into()),
+                Some(i @ ("syncscan" | "zenoh" | ros::IMPL)) => Some(i.to_owned()),
+                Some(other) => {
+                    return Err(format!("--only {other:?}: expected syncscan, zenoh or {}", ros::IMPL).into())
+                }
             };
             let rounds = match kv.get("rounds") {
                 None => {
@@ -206,13 +216,15 @@ pub fn run(args: &[String]) -> Res<()> {
         Some("bridge-out") => role_bridge_out(&get("endpoint")?, &get("topic")?),
         Some("bridge-in") => role_bridge_in(&get("endpoint")?, &get("topic")?, &get("prefix")?),
         Some("zenoh-sub") => role_zenoh_sub(&get("endpoint")?, &get("key")?, num("lat")?, num("thr")?),
+        Some("ros-out") => ros::role_out(&get("endpoint")?, &get("topic")?),
+        Some("ros-in") => ros::role_in(&get("endpoint")?, &get("topic")?, u32::try_from(num("slots")?)?),
         Some(r) => Err(format!("unknown role {r}").into()),
     }
 }
 
 fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>, rounds: usize) -> Res<()> {
     let runs = |imp: &str| only.is_none_or(|o| o == imp);
-    let steps = if runs("syncscan") { 2 } else { 0 } + u64::from(runs("zenoh"));
+    let steps = if runs("syncscan") { 2 } else { 0 } + u64::from(runs("zenoh")) + u64::from(runs(ros::IMPL));
     let bar = indicatif::ProgressBar::new(steps * (sizes.len() * rounds) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ({elapsed})")
@@ -239,6 +251,11 @@ fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>, roun
                 let z = bench_zenoh(size, p).map_err(|e| format!("raw zenoh, {size} B: {e}"))?;
                 bar.inc(1);
                 rows.push(z);
+            }
+            if runs(ros::IMPL) {
+                bar.set_message(format!("round {round}: syncscan ROS 2 bridges, {size} B"));
+                rows.push(ros::bench(size, p).map_err(|e| format!("{}, {size} B: {e}", ros::IMPL))?);
+                bar.inc(1);
             }
         }
         all.push(rows);
@@ -337,7 +354,7 @@ fn report(rows: &[Row]) -> String {
             verdict(thr >= 0.8),
         );
     }
-    s
+    s + &ros::report(rows)
 }
 
 fn cores() -> usize {

@@ -23,7 +23,9 @@ pub struct Attachment {
 #[non_exhaustive]
 pub enum AttachmentError {
     /// Shorter than the fixed fields.
-    #[error("attachment of {0} bytes, at least {ATTACHMENT_LEN} expected (seq i64, timestamp i64, GID length, 16-byte GID)")]
+    #[error(
+        "attachment of {0} bytes, at least {ATTACHMENT_LEN} expected (seq i64, timestamp i64, GID length, 16-byte GID)"
+    )]
     Short(usize),
     /// The GID length is not 16.
     #[error("attachment GID length byte is {0}, 16 expected")]

@@ -297,7 +297,10 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         }
         if !pubs.is_empty() && noted.is_none_or(|t| t.elapsed() > Duration::from_secs(10)) {
             noted = Some(Instant::now());
-            let types: Vec<String> = pubs.iter().filter_map(|e| e.topic.as_ref().map(|t| t.dds_type.clone())).collect();
+            let types: Vec<String> = pubs
+                .iter()
+                .filter_map(|e| e.topic.as_ref().map(|t| t.dds_type.clone()))
+                .collect();
             *lock(&live.last_error) = Some(format!("publishers of {fq} have no mapped type: {types:?}"));
             tracing::warn!(topic = fq, ?types, "bridge ros in: no mapped type among the publishers");
         }
@@ -336,7 +339,18 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         move |key, payload, att| {
             let mut s = lock(&st);
             let arrival = Stamp(unix_now_ns().saturating_sub(epoch));
-            on_sample(&mut s, &lv, &topic, &stream_name, &ty, (slots, id), arrival, key, payload, att);
+            on_sample(
+                &mut s,
+                &lv,
+                &topic,
+                &stream_name,
+                &ty,
+                (slots, id),
+                arrival,
+                key,
+                payload,
+                att,
+            );
         },
     );
     match sub {
@@ -371,7 +385,10 @@ fn on_sample(
             return live.reject(
                 topic,
                 "type_hash_mismatch",
-                format!("key {key}: hash {} is not {}'s {}", k.type_hash, ros_type, s.expected_hash),
+                format!(
+                    "key {key}: hash {} is not {}'s {}",
+                    k.type_hash, ros_type, s.expected_hash
+                ),
             )
         }
         Err(e) => return live.reject(topic, "bad_key", e.to_string()),
@@ -413,7 +430,12 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result
         AnyMessage::PoseStamped(_) => (Conv::Pose, SensorKind::Pose, SensorModel::None, 256),
         AnyMessage::PointCloud2(c) => {
             let n = c.width as usize * c.height as usize;
-            (Conv::Cloud, SensorKind::Range, SensorModel::None, (64 + 32 + 12 * n) * 2 + 4096)
+            (
+                Conv::Cloud,
+                SensorKind::Range,
+                SensorModel::None,
+                (64 + 32 + 12 * n) * 2 + 4096,
+            )
         }
         AnyMessage::LaserScan(sc) => {
             let (nu, nv, model) = rmap::laser_scan_model(sc);
@@ -425,8 +447,12 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result
             )
         }
         AnyMessage::Image(img) => {
-            let format = rmap::pixel_format(&img.encoding)
-                .ok_or_else(|| format!("image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16)", img.encoding))?;
+            let format = rmap::pixel_format(&img.encoding).ok_or_else(|| {
+                format!(
+                    "image encoding {:?} is not mapped (rgb8, bgr8, mono8, mono16)",
+                    img.encoding
+                )
+            })?;
             let (w, h) = (img.width, img.height);
             (
                 Conv::Color { format, w, h },
@@ -486,7 +512,9 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result
 }
 
 fn m_len(info: &SensorInfo) -> usize {
-    Message::SensorInfo(std::borrow::Cow::Borrowed(info)).encoded_len().max(64)
+    Message::SensorInfo(std::borrow::Cow::Borrowed(info))
+        .encoded_len()
+        .max(64)
 }
 
 fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), String> {

@@ -147,7 +147,13 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 impl Shared {
     /// The publisher of `ros_topic`, declared on first use.
-    fn publisher(&self, source: &str, ros_topic: &str, ros_type: &str, latest: bool) -> Result<Arc<RosPublisher>, RosError> {
+    fn publisher(
+        &self,
+        source: &str,
+        ros_topic: &str,
+        ros_type: &str,
+        latest: bool,
+    ) -> Result<Arc<RosPublisher>, RosError> {
         let mut pubs = lock(&self.pubs);
         if let Some((_, p)) = pubs.iter().find(|(_, p)| p.topic() == ros_topic) {
             return Ok(Arc::clone(p));
@@ -321,7 +327,9 @@ fn run_stream(sh: &Shared, live: &StreamLive, spec: &OutStream, trust: TrustUids
     while !sh.stop.load(Relaxed) {
         let mut src = match open(spec, &trust) {
             Ok(s) => s,
-            Err(ReaderOpenError::Open(SegmentOpenError::DoesNotExist { .. } | SegmentOpenError::NotInitialized { .. })) => {
+            Err(ReaderOpenError::Open(
+                SegmentOpenError::DoesNotExist { .. } | SegmentOpenError::NotInitialized { .. },
+            )) => {
                 std::thread::sleep(Duration::from_millis(20));
                 continue;
             }
@@ -346,8 +354,12 @@ fn run_stream(sh: &Shared, live: &StreamLive, spec: &OutStream, trust: TrustUids
         }
         while !sh.stop.load(Relaxed) {
             let r = match &mut src {
-                Source::Fifo(r) => r.next_timeout(POLL).map(|o| o.map(|e| handle(sh, live, spec, &mut mapper, &mut aligned, e.bytes(), &mut warned))),
-                Source::Latest(r) => r.wait_newer(POLL).map(|o| o.map(|l| handle(sh, live, spec, &mut mapper, &mut aligned, l.bytes(), &mut warned))),
+                Source::Fifo(r) => r
+                    .next_timeout(POLL)
+                    .map(|o| o.map(|e| handle(sh, live, spec, &mut mapper, &mut aligned, e.bytes(), &mut warned))),
+                Source::Latest(r) => r
+                    .wait_newer(POLL)
+                    .map(|o| o.map(|l| handle(sh, live, spec, &mut mapper, &mut aligned, l.bytes(), &mut warned))),
             };
             match r {
                 Ok(_) => {}
@@ -428,7 +440,12 @@ fn handle(
                 frames.message(unix)
             };
             let r = sh
-                .publisher(source, map::TF_STATIC, <syncscan_rosmsg::TfMessage<'_> as syncscan_rosmsg::RosMessage<'_>>::TYPE, false)
+                .publisher(
+                    source,
+                    map::TF_STATIC,
+                    <syncscan_rosmsg::TfMessage<'_> as syncscan_rosmsg::RosMessage<'_>>::TYPE,
+                    false,
+                )
                 .and_then(|p| p.put(doc));
             if let Err(e) = r {
                 live.errors.fetch_add(1, Relaxed);
@@ -438,7 +455,11 @@ fn handle(
         Converted::Skipped(why) => {
             if why == map::Skip::PoseSensorInfo {
                 if let Some(i) = mapper.info().filter(|i| i.kind == SensorKind::Pose) {
-                    let frame = if i.name.is_empty() { mapper.frame() } else { i.name.clone() };
+                    let frame = if i.name.is_empty() {
+                        mapper.frame()
+                    } else {
+                        i.name.clone()
+                    };
                     lock(&sh.statics).1.insert(spec.topic.clone(), frame);
                 }
             }

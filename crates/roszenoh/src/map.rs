@@ -493,14 +493,21 @@ mod tests {
             panic!("no messages");
         };
         assert_eq!(out.len(), 2);
-        assert_eq!((out[0].topic.as_str(), out[0].msg_type), ("/tracker", PoseStamped::TYPE));
+        assert_eq!(
+            (out[0].topic.as_str(), out[0].msg_type),
+            ("/tracker", PoseStamped::TYPE)
+        );
         assert_eq!(&out[0].cdr[..4], &[0, 1, 0, 0]);
-        let Some(AnyMessage::PoseStamped(ps)) = AnyMessage::decode(out[0].msg_type, &out[0].cdr, Encoding::Cdr).unwrap()
+        let Some(AnyMessage::PoseStamped(ps)) =
+            AnyMessage::decode(out[0].msg_type, &out[0].cdr, Encoding::Cdr).unwrap()
         else {
             panic!("not a pose");
         };
         assert_eq!(ps.header.stamp.as_nanos(), 1_700_000_000_000_000_123);
-        assert_eq!((ps.pose.position.x, ps.pose.position.y, ps.pose.position.z), (1.0, 2.0, 3.0));
+        assert_eq!(
+            (ps.pose.position.x, ps.pose.position.y, ps.pose.position.z),
+            (1.0, 2.0, 3.0)
+        );
         assert_eq!(out[1].topic, TF);
         let bad = pose_entry(0.0);
         let (_, msg) = wire::decode(bad.as_slice()).unwrap();

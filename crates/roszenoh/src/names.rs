@@ -178,7 +178,10 @@ pub struct DataKey {
 /// Splits a data key expression (the type name is the part containing `::dds_::`, the hash
 /// the last part).
 pub fn parse_data_key(key: &str) -> Result<DataKey, NameError> {
-    let bad = |detail| NameError::BadDataKey { key: key.into(), detail };
+    let bad = |detail| NameError::BadDataKey {
+        key: key.into(),
+        detail,
+    };
     let parts: Vec<&str> = key.split('/').collect();
     if parts.len() < 4 {
         return Err(bad("fewer than 4 parts"));
@@ -362,7 +365,10 @@ pub fn qos_string(q: &QosProfile) -> String {
 
 /// Parses a compact QoS string (empty fields take the default profile's values).
 pub fn parse_qos(qos: &str) -> Result<QosProfile, NameError> {
-    let bad = |detail: String| NameError::BadQos { qos: qos.into(), detail };
+    let bad = |detail: String| NameError::BadQos {
+        qos: qos.into(),
+        detail,
+    };
     let groups: Vec<&str> = qos.split(':').collect();
     if groups.len() != 6 {
         return Err(bad(format!("{} groups separated by ':', 6 expected", groups.len())));
@@ -378,7 +384,9 @@ pub fn parse_qos(qos: &str) -> Result<QosProfile, NameError> {
         if s.is_empty() {
             Ok(None)
         } else {
-            s.parse().map(Some).map_err(|_| NameError::BadNumber { what, value: s.into() })
+            s.parse()
+                .map(Some)
+                .map_err(|_| NameError::BadNumber { what, value: s.into() })
         }
     };
     let d = QosProfile::DEFAULT;
@@ -593,7 +601,11 @@ pub fn parse_token(token: &str) -> Result<Entity, NameError> {
         session_id: parts[2].into(),
         node_id: number("node id", parts[3])?,
         // No enclave (`%`) is the empty one, as `NodeName` spells it.
-        enclave: if parts[6] == "%" { String::new() } else { demangle(parts[6]) },
+        enclave: if parts[6] == "%" {
+            String::new()
+        } else {
+            demangle(parts[6])
+        },
         namespace: demangle(parts[7]),
         name: demangle(parts[8]),
     };
@@ -786,6 +798,9 @@ mod tests {
         want[..8].copy_from_slice(&(h as u64).to_le_bytes());
         want[8..].copy_from_slice(&((h >> 64) as u64).to_le_bytes());
         assert_eq!(gid_of_token(token), want);
-        assert_eq!(Entity::node(node(2, "aac3178e146ba6f1fc6e6a4085e77f21", "listener")).gid(), want);
+        assert_eq!(
+            Entity::node(node(2, "aac3178e146ba6f1fc6e6a4085e77f21", "listener")).gid(),
+            want
+        );
     }
 }

@@ -169,7 +169,10 @@ impl RosNode {
     /// Declares a publisher of `ros_type` (a built-in type) on `topic`.
     pub fn publisher(&self, topic: &str, ros_type: &str, qos: QosProfile) -> Result<RosPublisher, RosError> {
         let entity = self.endpoint(EntityKind::Publisher, topic, ros_type, qos)?;
-        let t = entity.topic.as_ref().map(|t| (t.name.clone(), t.dds_type.clone(), t.type_hash.clone()));
+        let t = entity
+            .topic
+            .as_ref()
+            .map(|t| (t.name.clone(), t.dds_type.clone(), t.type_hash.clone()));
         let Some((fq, dds, hash)) = t else {
             unreachable!("an endpoint has a topic")
         };
@@ -231,7 +234,13 @@ impl RosNode {
 
     /// Declares a subscription of `ros_type` on `topic` (its `MS` token and a subscriber on the
     /// data key); `on_sample` gets each sample's payload and attachment bytes.
-    pub fn subscribe<F>(&self, topic: &str, ros_type: &str, qos: QosProfile, on_sample: F) -> Result<RosSubscription, RosError>
+    pub fn subscribe<F>(
+        &self,
+        topic: &str,
+        ros_type: &str,
+        qos: QosProfile,
+        on_sample: F,
+    ) -> Result<RosSubscription, RosError>
     where
         F: Fn(&[u8], Option<&[u8]>) + Send + Sync + 'static,
     {

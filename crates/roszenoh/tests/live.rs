@@ -16,7 +16,11 @@ use syncscan_roszenoh::{Attachment, InTopic, NodeOptions, RosBridgeIn, RosInOpti
 use syncscan_shm::{LatestReader, ReaderOptions};
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn config(mode: &str, listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
@@ -24,9 +28,11 @@ fn config(mode: &str, listen: Option<u16>, connect: Option<u16>) -> zenoh::Confi
     c.insert_json5("mode", &format!("{mode:?}")).unwrap();
     c.insert_json5("scouting/multicast/enabled", "false").unwrap();
     let l: Vec<String> = listen.map(|p| format!("tcp/127.0.0.1:{p}")).into_iter().collect();
-    c.insert_json5("listen/endpoints", &serde_json::to_string(&l).unwrap()).unwrap();
+    c.insert_json5("listen/endpoints", &serde_json::to_string(&l).unwrap())
+        .unwrap();
     if let Some(p) = connect {
-        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]")).unwrap();
+        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]"))
+            .unwrap();
         c.insert_json5("connect/timeout_ms", "-1").unwrap();
         c.insert_json5("connect/exit_on_failure", "false").unwrap();
     }
@@ -102,7 +108,9 @@ fn bridge_in_writes_poses_and_rejects_bad_samples() {
         },
     )
     .unwrap();
-    let publisher = talker.publisher("/tracker", PoseStamped::TYPE, QosProfile::reliable(10)).unwrap();
+    let publisher = talker
+        .publisher("/tracker", PoseStamped::TYPE, QosProfile::reliable(10))
+        .unwrap();
     // A foreign token with a malformed name.
     let _bad_token = talker_session
         .liveliness()
@@ -173,7 +181,10 @@ fn bridge_in_writes_poses_and_rejects_bad_samples() {
     assert_eq!(p.world_t_local.translation().x, 10.0);
     assert!((h.meta.stamp.nanos() - (t0 + 100_000_000)).abs() < 5_000_000_000);
     let mut info = LatestReader::open(&syncscan_core::info_topic(&stream), ReaderOptions::default()).unwrap();
-    let lease = info.wait_newer(Duration::from_secs(2)).unwrap().expect("the sensor info");
+    let lease = info
+        .wait_newer(Duration::from_secs(2))
+        .unwrap()
+        .expect("the sensor info");
     let Ok((_, Message::SensorInfo(i))) = wire::decode(lease.bytes()) else {
         panic!("no sensor info");
     };
@@ -210,7 +221,9 @@ fn router_restart_resumes_and_counts_gaps() {
         },
     )
     .unwrap();
-    let publisher = talker.publisher("/tracker", PoseStamped::TYPE, QosProfile::reliable(10)).unwrap();
+    let publisher = talker
+        .publisher("/tracker", PoseStamped::TYPE, QosProfile::reliable(10))
+        .unwrap();
     wait_until("the subscription", 20, || !bridge.topics()[0].key.is_empty());
     let mut sent = 0u64;
     let received = || bridge.topics()[0].published;

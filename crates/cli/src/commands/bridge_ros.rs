@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use syncscan_net::{Mode, NetConfig};
-use syncscan_roszenoh::{InTopic, NodeOptions, OutStream, RosBridgeIn, RosBridgeOut, RosInOptions, RosOutOptions};
 use syncscan_roszenoh::zenoh::{self, Wait};
+use syncscan_roszenoh::{InTopic, NodeOptions, OutStream, RosBridgeIn, RosBridgeOut, RosInOptions, RosOutOptions};
 
 /// Arguments of `syncscan bridge ros`.
 #[derive(Debug, clap::Args)]

@@ -57,7 +57,11 @@ impl Ros {
     /// The arguments of its `syncscan bridge ros out|in` component in a run with topic prefix
     /// `prefix`, global time 0 at Unix `epoch_ns`, lasting `seconds`.
     pub fn bridge_args(&self, prefix: &str, epoch_ns: &str, seconds: f64) -> Vec<String> {
-        let mut a: Vec<String> = vec!["bridge".into(), "ros".into(), if self.outbound { "out" } else { "in" }.into()];
+        let mut a: Vec<String> = vec![
+            "bridge".into(),
+            "ros".into(),
+            if self.outbound { "out" } else { "in" }.into(),
+        ];
         for c in &self.connect {
             a.extend(["--connect".into(), c.clone()]);
         }
@@ -94,7 +98,10 @@ fn default_ros_name(stream: &str) -> String {
         if part.starts_with(|c: char| c.is_ascii_digit()) {
             name.push('_');
         }
-        name.extend(part.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }));
+        name.extend(
+            part.chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
+        );
     }
     if name.is_empty() {
         name.push_str("/_");
@@ -115,7 +122,11 @@ fn ros_name_ok(n: &str) -> bool {
 }
 
 /// Validates the `[[ros]]` tables; `is_stream` says whether a stream exists (for `out`).
-pub(super) fn validate(cx: &Ctx<'_>, raw: &[RawRos], is_stream: &dyn Fn(&str) -> bool) -> Result<Vec<Ros>, ConfigError> {
+pub(super) fn validate(
+    cx: &Ctx<'_>,
+    raw: &[RawRos],
+    is_stream: &dyn Fn(&str) -> bool,
+) -> Result<Vec<Ros>, ConfigError> {
     let mut out = Vec::new();
     for (i, r) in raw.iter().enumerate() {
         let f = |k: &str| format!("ros[{i}].{k}");
@@ -148,7 +159,11 @@ pub(super) fn validate(cx: &Ctx<'_>, raw: &[RawRos], is_stream: &dyn Fn(&str) ->
                 }
             };
             if !valid_name(&stream) {
-                return Err(cx.err(t.span(), field, format!("stream {stream:?}: use 1-64 of [A-Za-z0-9_.-]")));
+                return Err(cx.err(
+                    t.span(),
+                    field,
+                    format!("stream {stream:?}: use 1-64 of [A-Za-z0-9_.-]"),
+                ));
             }
             if (!outbound || !ros.is_empty()) && !ros_name_ok(&ros) {
                 return Err(cx.err(
@@ -258,14 +273,20 @@ mod tests {
         )
         .unwrap();
         assert!(r[0].outbound);
-        assert_eq!(r[0].topics, vec![("lsp".into(), String::new()), ("tracker".into(), "/robot/pose".into())]);
+        assert_eq!(
+            r[0].topics,
+            vec![("lsp".into(), String::new()), ("tracker".into(), "/robot/pose".into())]
+        );
         assert_eq!(r[0].latest, vec!["lsp".to_string()]);
         assert_eq!((r[1].outbound, r[1].domain, r[1].node.as_str()), (false, 3, "n1"));
         assert_eq!(r[1].topics, vec![("robot".into(), "/odom".into())]);
         assert_eq!(r[1].kinds, vec![SensorKind::Pose]);
         let a = r[0].bridge_args("p", "5", 10.0);
         assert_eq!(&a[..3], &["bridge", "ros", "out"]);
-        assert!(a.contains(&"p.lsp:/lsp".to_string()) && a.contains(&"p.tracker:/robot/pose".to_string()), "{a:?}");
+        assert!(
+            a.contains(&"p.lsp:/lsp".to_string()) && a.contains(&"p.tracker:/robot/pose".to_string()),
+            "{a:?}"
+        );
         assert_eq!(a[a.len() - 2..], ["--latest".to_string(), "p.lsp".to_string()]);
         let a = r[1].bridge_args("p", "5", 10.0);
         assert!(a.contains(&"/odom=p.robot".to_string()), "{a:?}");
@@ -275,14 +296,35 @@ mod tests {
     fn errors_name_the_field() {
         let cases = [
             ("[[ros]]\ndirection = \"up\"\ntopics = [\"lsp\"]\n", "ros[0].direction"),
-            ("[[ros]]\ndirection = \"out\"\ntopics = [\"nope\"]\n", "ros[0].topics[0]"),
-            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp:bad\"]\n", "ros[0].topics[0]"),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"nope\"]\n",
+                "ros[0].topics[0]",
+            ),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp:bad\"]\n",
+                "ros[0].topics[0]",
+            ),
             ("[[ros]]\ndirection = \"in\"\ntopics = [\"/a=b\"]\n", "ros[0].kinds"),
-            ("[[ros]]\ndirection = \"in\"\ntopics = [\"a\"]\nkinds = [\"pose\"]\n", "ros[0].topics[0]"),
-            ("[[ros]]\ndirection = \"in\"\ntopics = [\"/a=lsp\"]\nkinds = [\"pose\"]\n", "ros[0].topics[0]"),
-            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\ndomain = 999\n", "ros[0].domain"),
-            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nlatest = [\"x\"]\n", "ros[0].latest[0]"),
-            ("[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nnode = \"a/b\"\n", "ros[0].node"),
+            (
+                "[[ros]]\ndirection = \"in\"\ntopics = [\"a\"]\nkinds = [\"pose\"]\n",
+                "ros[0].topics[0]",
+            ),
+            (
+                "[[ros]]\ndirection = \"in\"\ntopics = [\"/a=lsp\"]\nkinds = [\"pose\"]\n",
+                "ros[0].topics[0]",
+            ),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\ndomain = 999\n",
+                "ros[0].domain",
+            ),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nlatest = [\"x\"]\n",
+                "ros[0].latest[0]",
+            ),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nnode = \"a/b\"\n",
+                "ros[0].node",
+            ),
         ];
         for (text, field) in cases {
             let e = parse(text).unwrap_err();
