@@ -21,10 +21,12 @@
 mod components;
 pub mod config;
 pub mod files;
+pub mod instance;
 pub mod nodes;
 pub mod run;
 pub mod summary;
 pub mod supervisor;
+pub mod wallclock;
 
 pub use config::{ConfigError, Pipeline};
 pub use run::{RunError, RunOptions};

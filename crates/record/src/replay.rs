@@ -8,6 +8,13 @@
 //! of at least the largest recorded entry). Readers can attach between `open` and
 //! [`Replayer::run`]. The file is read into memory whole (recordings of a demo are small; a
 //! streaming reader over the chunk index would lift that limit).
+//!
+//! **Time.** The entries are published unchanged: their stamps stay on the recorded run's
+//! global clock. [`Replayer::wall_clock_offset_ns`] is the recording's tie of that clock to the
+//! wall clock (the MCAP metadata `syncscan`/`wall_clock_offset_ns`), so a viewer of the replay
+//! (`syncscan replay mcap --live`, or `syncscan record --wall-clock-offset-ns` on the replayed
+//! buffers) shows the original times; [`Replayer::time_shift_ns`] is what a viewer adds to
+//! show them as if the recording were made now (`--shift-time`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,7 +24,7 @@ use std::time::{Duration, Instant};
 use syncscan_core::{wire, Stamp};
 use syncscan_shm::{Writer, WriterOptions};
 
-use crate::convert::{WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
+use crate::convert::{METADATA_NAME, OFFSET_KEY, WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
 use crate::ReplayError;
 
 /// Options of a replay.
@@ -88,6 +95,38 @@ pub struct Replayer {
     /// Log time of the recording's first wire entry of any topic: the replay's time origin.
     origin_ns: u64,
     rate: f64,
+    /// The recording's wall-clock offset and where it came from.
+    offset: Option<(i64, OffsetSource)>,
+    /// The first message of every replayed sensor description (`*.info`): topic, bytes, log time.
+    infos: Vec<(String, Vec<u8>, u64)>,
+}
+
+/// Where [`Replayer::wall_clock_offset_ns`] came from.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum OffsetSource {
+    /// The recording's MCAP metadata `syncscan`/`wall_clock_offset_ns`.
+    Metadata,
+    /// No metadata (a recording older than the field): the smallest log time minus stamp over
+    /// its data entries (the earliest arrival at the recorder), as `rosbag export` does.
+    Entries,
+}
+
+impl OffsetSource {
+    /// `"metadata"` or `"entries"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            OffsetSource::Metadata => "metadata",
+            OffsetSource::Entries => "entries",
+        }
+    }
+}
+
+/// What the parts of a recording tell about time and descriptions (besides the plans).
+#[derive(Default)]
+struct Scan {
+    metadata_offset: Option<i64>,
+    entries_offset: Option<i64>,
+    infos: BTreeMap<String, (Vec<u8>, u64)>,
 }
 
 impl std::fmt::Debug for Replayer {
@@ -131,17 +170,22 @@ impl Replayer {
         }
         let mut plans: BTreeMap<String, Plan> = BTreeMap::new();
         let (mut first_ns, mut last_ns, mut origin_ns) = (u64::MAX, 0u64, u64::MAX);
+        let mut seen = Scan::default();
         for (part, path) in data.iter().zip(files) {
             Self::scan(
                 part,
                 path,
                 options,
                 &mut plans,
-                &mut first_ns,
-                &mut last_ns,
-                &mut origin_ns,
+                (&mut first_ns, &mut last_ns, &mut origin_ns),
+                &mut seen,
             )?;
         }
+        let offset = match (seen.metadata_offset, seen.entries_offset) {
+            (Some(o), _) => Some((o, OffsetSource::Metadata)),
+            (None, Some(o)) => Some((o, OffsetSource::Entries)),
+            (None, None) => None,
+        };
         if plans.is_empty() {
             return Err(ReplayError::NothingToReplay {
                 path,
@@ -169,6 +213,8 @@ impl Replayer {
             last_ns,
             origin_ns,
             rate: options.rate,
+            offset,
+            infos: seen.infos.into_iter().map(|(t, (b, l))| (t, b, l)).collect(),
         })
     }
 
@@ -178,9 +224,8 @@ impl Replayer {
         path: PathBuf,
         options: &ReplayOptions,
         plans: &mut BTreeMap<String, Plan>,
-        first_ns: &mut u64,
-        last_ns: &mut u64,
-        origin_ns: &mut u64,
+        (first_ns, last_ns, origin_ns): (&mut u64, &mut u64, &mut u64),
+        seen: &mut Scan,
     ) -> Result<(), ReplayError> {
         let mcap_err = |source| ReplayError::Mcap {
             path: path.clone(),
@@ -214,14 +259,36 @@ impl Replayer {
                 return Err(ReplayError::Corrupt { path, detail });
             }
         }
+        // The first part's metadata ties its global clock to the wall clock (a restarted
+        // recorder's later parts carry the same offset).
+        if seen.metadata_offset.is_none() {
+            for rec in mcap::read::LinearReader::new(data).map_err(mcap_err)? {
+                if let mcap::records::Record::Metadata(md) = rec.map_err(mcap_err)? {
+                    if md.name == METADATA_NAME {
+                        seen.metadata_offset = md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse().ok());
+                    }
+                }
+            }
+        }
         for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
             let m = m.map_err(mcap_err)?;
             let Some(topic) = wire_topic(&m.channel) else {
                 continue;
             };
             *origin_ns = (*origin_ns).min(m.log_time);
+            if let Ok(h) = wire::decode_header(&m.data) {
+                if syncscan_core::info_parent(&topic).is_none() {
+                    let o = (m.log_time as i64).saturating_sub(h.meta.stamp.nanos());
+                    seen.entries_offset = Some(seen.entries_offset.map_or(o, |x: i64| x.min(o)));
+                }
+            }
             if !options.only.is_empty() && !options.only.contains(&topic) {
                 continue;
+            }
+            if syncscan_core::info_parent(&topic).is_some() && wire::decode_header(&m.data).is_ok() {
+                seen.infos
+                    .entry(topic.clone())
+                    .or_insert_with(|| (m.data.to_vec(), m.log_time));
             }
             let plan = plans.entry(topic.clone()).or_insert_with(|| {
                 let md = &m.channel.metadata;
@@ -257,6 +324,41 @@ impl Replayer {
             .collect()
     }
 
+    /// The recorded topics that are replayed (their names in the recording, before
+    /// [`ReplayOptions::topic_prefix`]), sorted.
+    pub fn source_topics(&self) -> Vec<String> {
+        self.plans.keys().cloned().collect()
+    }
+
+    /// The recording's wall-clock offset (Unix-epoch ns of its global time 0) and its source;
+    /// `None` for a recording without metadata or stamped entries.
+    pub fn wall_clock_offset_ns(&self) -> Option<(i64, OffsetSource)> {
+        self.offset
+    }
+
+    /// The log time of the first replayed entry (Unix-epoch ns of its arrival at the recorder).
+    pub fn first_log_time_ns(&self) -> Option<u64> {
+        (self.first_ns != u64::MAX).then_some(self.first_ns)
+    }
+
+    /// The shift that moves the recording's times to a replay whose time origin (the
+    /// recording's first entry of any topic, see [`Replayer::run_from`]) plays at
+    /// `start_unix_ns`. A viewer that adds it to the wall-clock offset and to every log time
+    /// shows the replay as if it were recorded now.
+    pub fn time_shift_ns(&self, start_unix_ns: u64) -> i64 {
+        if self.origin_ns == u64::MAX {
+            return 0;
+        }
+        (start_unix_ns as i64).saturating_sub(self.origin_ns as i64)
+    }
+
+    /// The first recorded message of every replayed sensor description (`<topic>.info`):
+    /// `(topic, wire bytes, log time)`, sorted by topic. A viewer logs them before
+    /// [`Replayer::run`] so that it knows every stream's kind and mounting from the start.
+    pub fn sensor_infos(&self) -> &[(String, Vec<u8>, u64)] {
+        &self.infos
+    }
+
     /// The time between the first and the last recorded entry.
     pub fn recorded_span(&self) -> Duration {
         Duration::from_nanos(self.last_ns.saturating_sub(self.first_ns))
@@ -270,10 +372,31 @@ impl Replayer {
         self.run_from(stop, Instant::now())
     }
 
+    /// [`Replayer::run`], calling `on_entry(topic, wire bytes, recorded log time)` after each
+    /// entry is published.
+    pub fn run_with(
+        &mut self,
+        stop: &AtomicBool,
+        on_entry: impl FnMut(&str, &[u8], u64),
+    ) -> Result<ReplaySummary, ReplayError> {
+        self.run_from_with(stop, Instant::now(), on_entry)
+    }
+
     /// [`Replayer::run`] with the recording's first entry due at `start` (past entries are
     /// published at once): replayers of the same recording in separate processes, given the
     /// same instant, play one timeline, as the streams were recorded.
     pub fn run_from(&mut self, stop: &AtomicBool, start: Instant) -> Result<ReplaySummary, ReplayError> {
+        self.run_from_with(stop, start, |_, _, _| {})
+    }
+
+    /// [`Replayer::run_from`], calling `on_entry(topic, wire bytes, recorded log time)` after
+    /// each entry is published (a live view of the replay logs it there).
+    pub fn run_from_with(
+        &mut self,
+        stop: &AtomicBool,
+        start: Instant,
+        mut on_entry: impl FnMut(&str, &[u8], u64),
+    ) -> Result<ReplaySummary, ReplayError> {
         let mut done: BTreeMap<String, ReplayedTopic> = BTreeMap::new();
         let mut stopped = false;
         let mcap_err = |source| ReplayError::Mcap {
@@ -321,6 +444,7 @@ impl Replayer {
                     topic: topic.clone(),
                     source,
                 })?;
+            on_entry(&topic, &m.data, m.log_time);
             let t = done.entry(topic).or_insert_with_key(|k| ReplayedTopic {
                 topic: self.plans[k].target.clone(),
                 ..Default::default()

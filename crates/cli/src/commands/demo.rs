@@ -31,6 +31,11 @@ pub struct Args {
     /// to this Zenoh endpoint (e.g. `tcp/localhost:7447`, the ROS 2 machine's router).
     #[arg(long, value_name = "ENDPOINT")]
     pub ros: Option<String>,
+    /// Instance name: topics `<pipeline>-NAME.<stream>` instead of `<pipeline>.<stream>`, so
+    /// that this run can run beside another run of the same pipeline on this machine (which is
+    /// otherwise refused).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
 }
 
 /// Runs `syncscan demo`.
@@ -51,5 +56,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             node: "syncscan_demo".into(),
         });
     }
-    crate::commands::run::execute(&p, &a.out, a.in_process, a.json)
+    crate::commands::run::execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())
 }
