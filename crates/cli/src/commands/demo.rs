@@ -38,6 +38,10 @@ pub struct Args {
     /// Print the summary as one JSON document on stdout (no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Also publish the demo's streams and the mesh as ROS 2 topics over rmw_zenoh, connecting
+    /// to this Zenoh endpoint (e.g. `tcp/localhost:7447`, the ROS 2 machine's router).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub ros: Option<String>,
     /// Instance name: topics `<pipeline>-NAME.<stream>` instead of `<pipeline>.<stream>`, so
     /// that this run can run beside another run of the same pipeline on this machine (which is
     /// otherwise refused).
@@ -51,5 +55,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let path = builtin_path(name);
     let mut p = Pipeline::parse(&path, builtin_text(&path))?;
     crate::commands::run::apply_overrides(&mut p, Some(a.seconds), a.live)?;
+    if let Some(endpoint) = a.ros {
+        // Every sensor stream and the surface's mesh, under their own names.
+        let mut topics: Vec<(String, String)> = p.sensors.iter().map(|s| (s.name.clone(), String::new())).collect();
+        topics.push(("mesh".into(), String::new()));
+        p.ros.push(syncscan_pipeline::config::Ros {
+            outbound: true,
+            topics,
+            kinds: Vec::new(),
+            latest: Vec::new(),
+            connect: vec![endpoint],
+            domain: 0,
+            node: "syncscan_demo".into(),
+        });
+    }
     crate::commands::run::execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())
 }

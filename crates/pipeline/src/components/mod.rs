@@ -1,5 +1,6 @@
 //! The components of a run, by kind: the sources ([`sources`]: the bridge over the driver
-//! sensors, one replay per replayed sensor), the remote channels ([`remote`]), the recorder
+//! sensors, one replay per replayed sensor), the remote channels ([`remote`]), the ROS 2 bridges
+//! ([`ros`]), the recorder
 //! ([`recorder`]) and the applications ([`apps`]). Each kind turns its part of the pipeline into
 //! [`ComponentSpec`]s for the supervisor: a child process of the `syncscan` executable or, for
 //! `--in-process` runs, a thread.
@@ -7,6 +8,7 @@
 mod apps;
 mod recorder;
 mod remote;
+mod ros;
 mod sources;
 
 pub use sources::lossless_readers;
@@ -104,6 +106,7 @@ pub(crate) fn all(plan: &Plan<'_>) -> Vec<ComponentSpec> {
     out.extend(sources::bridge(plan));
     out.extend(sources::replays(plan));
     out.extend(remote::channels(plan));
+    out.extend(ros::bridges(plan));
     out.extend(recorder::recorder(plan));
     out.extend(apps::apps(plan));
     out

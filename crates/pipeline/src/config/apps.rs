@@ -32,6 +32,12 @@ pub(super) struct RawApp {
     augment: Option<S<String>>,
 }
 
+/// Whether a `surface` app is declared (it writes the stream `mesh`, which `[[ros]] direction =
+/// "out"` may publish).
+pub(super) fn declares_surface(raw: &[RawApp]) -> bool {
+    raw.iter().any(|a| a.node.get_ref() == "surface")
+}
+
 /// Validates the `[[apps]]` against the `streams` the run has (sensors and `in` topics).
 pub(super) fn validate(
     cx: &Ctx<'_>,

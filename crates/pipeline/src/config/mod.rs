@@ -4,13 +4,14 @@
 //! (slots of the sensor buffers, `trust_uids`: other owners of segments the run's readers
 //! accept), `[[sensors]]` (a driver of the protocol bridge's registry, or a
 //! replayed MCAP file), `[[apps]]` (an application node with the coupling pattern of each input),
-//! `[record]`, `[live]`, `[report]` and `[[remote]]` (Zenoh `bridge out` / `bridge in`). Every
+//! `[record]`, `[live]`, `[report]`, `[[remote]]` (Zenoh `bridge out` / `bridge in`) and `[[ros]]`
+//! (live ROS 2 topics, `bridge ros out` / `bridge ros in`). Every
 //! table rejects unknown fields, and every error names the file, the line and column, and the
 //! field (`sensors[2].driver`). See `examples/*.toml` for complete files.
 
 //!
 //! One module per table: [`meta`] (`[pipeline]`), [`buffers`], [`sensors`], [`remote`],
-//! [`apps`], [`record`] (`[record]` and `[live]`) and [`report`], each with its raw
+//! [`apps`], [`record`] (`[record]` and `[live]`), [`report`] and [`ros`], each with its raw
 //! (deserialized, spanned) form and its validator; [`errors`] places errors in the file.
 
 mod apps;
@@ -20,8 +21,11 @@ mod meta;
 mod record;
 mod remote;
 mod report;
+mod ros;
 mod rosbag_sensor;
 mod sensors;
+
+pub use ros::Ros;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -49,6 +53,8 @@ struct RawPipeline {
     report: Option<report::RawReport>,
     #[serde(default)]
     remote: Vec<remote::RawRemote>,
+    #[serde(default)]
+    ros: Vec<ros::RawRos>,
 }
 
 pub use syncscan_core::SensorKind;
@@ -273,6 +279,8 @@ pub struct Pipeline {
     pub report_model: Option<PathBuf>,
     /// Remote channels.
     pub remote: Vec<Remote>,
+    /// ROS 2 bridges (`[[ros]]`).
+    pub ros: Vec<Ros>,
 }
 
 impl Pipeline {
@@ -299,11 +307,15 @@ impl Pipeline {
         validate(&cx, raw)
     }
 
-    /// Every stream an application may read: sensors and remote-in topics, with their kinds.
+    /// Every stream an application may read: sensors, remote-in and ROS-in topics, with their
+    /// kinds.
     pub fn streams(&self) -> Vec<(String, SensorKind)> {
         let mut out: Vec<(String, SensorKind)> = self.sensors.iter().map(|s| (s.name.clone(), s.kind)).collect();
         for r in self.remote.iter().filter(|r| !r.outbound) {
             out.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
+        }
+        for r in self.ros.iter().filter(|r| !r.outbound) {
+            out.extend(r.topics.iter().map(|(s, _)| s.clone()).zip(r.kinds.iter().copied()));
         }
         out
     }
@@ -358,6 +370,12 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
     for r in remote.iter().filter(|r| !r.outbound) {
         streams.extend(r.topics.iter().cloned().zip(r.kinds.iter().copied()));
     }
+    // ROS 2 bridges: `in` topics become streams; `out` may also publish a surface's mesh.
+    let surface = apps::declares_surface(&raw.apps);
+    let ros = ros::validate(cx, &raw.ros, &|s| streams.contains_key(s) || (s == "mesh" && surface))?;
+    for r in ros.iter().filter(|r| !r.outbound) {
+        streams.extend(r.topics.iter().map(|(s, _)| s.clone()).zip(r.kinds.iter().copied()));
+    }
     let apps = apps::validate(cx, &raw.apps, &streams)?;
     let mut record = record::validate(cx, raw.record.as_ref(), &streams)?;
     let live = record::validate_live(cx, raw.live.as_ref(), record.as_ref())?;
@@ -365,7 +383,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         r.live_raw = record::live_raw(raw.live.as_ref());
     }
     let (report, report_model) = report::validate(cx, raw.report.as_ref(), &apps)?;
-    if sensors.is_empty() && remote.iter().all(|r| r.outbound) {
+    if sensors.is_empty() && remote.iter().all(|r| r.outbound) && ros.iter().all(|r| r.outbound) {
         return Err(cx.err(
             0..0,
             "sensors",
@@ -390,6 +408,7 @@ fn validate(cx: &Ctx<'_>, raw: RawPipeline) -> Result<Pipeline, ConfigError> {
         report,
         report_model,
         remote,
+        ros,
     })
 }
 
