@@ -13,8 +13,10 @@
 //! separate processes (this binary re-executed as `syncscan-bench peer ...`).
 
 mod ctl;
+mod limit;
 mod peers;
 mod remote;
+mod scale;
 
 use ctl::Ctl;
 use peers::Spec;
@@ -38,11 +40,17 @@ fn main() {
                 std::process::exit(1);
             }
         }
+        Some("scale") => {
+            if let Err(e) = scale::run(&args[1..]) {
+                eprintln!("error: bench scale: {e}");
+                std::process::exit(1);
+            }
+        }
         Some("ipc") => {
             let flag = |f: &str| args.iter().any(|a| a == f);
             if flag("--help") || flag("-h") {
                 println!(
-                    "usage: syncscan bench ipc [--json] [--quick] [--pin] [--impl A,B] \
+                    "usage: syncscan bench ipc [--json] [--quick] [--pin] [--rounds N] [--impl A,B] \
                      [--pattern notify|spin] [--bytes N,M] [--readers N,M] [--touch yes|no]\n\n{}",
                     HELP
                 );
@@ -57,16 +65,21 @@ fn main() {
             }
         }
         _ => {
-            eprintln!("usage: syncscan bench ipc|remote [--json] [--quick]\n\n{HELP}");
+            eprintln!("usage: syncscan bench ipc|remote|scale [--json] [--quick]\n\n{HELP}");
             std::process::exit(2);
         }
     }
 }
 
 const HELP: &str = "Measures the Multi-Buffer against iceoryx2 (publish-subscribe; event + \
-publish-subscribe when notified) and a shared-memory copy baseline, across processes. \
+publish-subscribe when notified), a shared-memory copy baseline and the machine's limits \
+(impl limit: a raw futex ping-pong for notified rows, a cache-line ping-pong for spinning rows, \
+and a memcpy of the payload, mode memcpy), across processes. \
 --json prints a list of rows {impl, pattern, payload_bytes, readers, touch, p50_ns, p99_ns, \
-rate_hz, publish_p50_ns}; --quick is a shorter run with every row. --pin pins each process to one \
+rate_hz, publish_p50_ns, rounds, p50_spread_ns, p50_vs_limit, ...}; --quick is a shorter run \
+with every row. --rounds N (default 1) runs every row N times, the implementations of a row \
+interleaved round by round; each field is then the median over the rounds, and p50_spread_ns \
+the [lowest, highest] of the rounds' p50s. --pin pins each process to one \
 CPU (the writer to the first, reader i to the (1 + i)-th modulo the CPU count), the same for every \
 implementation; by default the scheduler places (and may pack) them, as it would in use. --impl, --pattern, --bytes, \
 --readers and --touch (comma-separated lists) run only the rows they select, e.g. while tuning one \
@@ -75,9 +88,13 @@ With SYNCSCAN_BENCH_RANKS=1 in the environment, each run with several readers al
 stderr the median latency of the fastest, second fastest, ... reader of a cycle (the profile of \
 the wake-up order).";
 
-/// Which rows of the grid `ipc` runs (each `None` means all).
+/// The implementations of a row, in the order each round runs them.
+const IMPS: [&str; 4] = ["syncscan", "iceoryx2", "copy", "limit"];
+
+/// Which rows of the grid `ipc` runs (each `None` means all), and how often.
 #[derive(Default)]
 struct Filter {
+    rounds: Option<usize>,
     imps: Option<Vec<String>>,
     patterns: Option<Vec<String>>,
     bytes: Option<Vec<usize>>,
@@ -98,13 +115,18 @@ impl Filter {
             let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
             match a.as_str() {
                 "--json" | "--quick" | "--pin" => {}
+                "--rounds" => {
+                    let v = value()?;
+                    out.rounds = Some(
+                        v.parse()
+                            .ok()
+                            .filter(|&n: &usize| n >= 1)
+                            .ok_or_else(|| format!("--rounds {v:?}: expected a whole number of at least 1"))?,
+                    );
+                }
                 "--impl" => {
                     let v = value()?;
-                    out.imps = Some(list(
-                        &v,
-                        |x| ["syncscan", "iceoryx2", "copy"].contains(&x).then(|| x.to_string()),
-                        "--impl",
-                    )?);
+                    out.imps = Some(list(&v, |x| IMPS.contains(&x).then(|| x.to_string()), "--impl")?);
                 }
                 "--pattern" => {
                     let v = value()?;
@@ -171,6 +193,15 @@ struct Row {
     dropped: Option<u64>,
     /// Latency cycles published while a reader was not asleep (notified runs only).
     awake: Option<u64>,
+    /// Rounds this row is the median of.
+    rounds: usize,
+    /// Lowest and highest p50 of the rounds.
+    p50_spread: Option<(u64, u64)>,
+    /// Which limit a `limit` row measures (`futex`, `cacheline`, `memcpy`).
+    limit: Option<&'static str>,
+    /// This row's p50 over the p50 of the limit row of the same pattern, size, readers and
+    /// touch (for `copy` rows: over that row's p50 plus the memcpy of the payload).
+    vs_limit: Option<f64>,
 }
 
 impl Row {
@@ -181,7 +212,9 @@ impl Row {
             "p99_ns": self.p99, "rate_hz": self.rate, "publish_p50_ns": self.publish_p50,
             "publish_cpu_p50_ns": self.publish_cpu_p50,
             "cycles": self.cycles, "mode": self.mode, "dropped": self.dropped,
-            "awake_cycles": self.awake,
+            "awake_cycles": self.awake, "rounds": self.rounds,
+            "p50_spread_ns": self.p50_spread.map(|(a, b)| [a, b]),
+            "limit": self.limit, "p50_vs_limit": self.vs_limit,
         })
     }
 }
@@ -305,6 +338,7 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
     }
     drop(ctl);
     let _ = std::fs::remove_file(&s.ctl);
+    let _ = std::fs::remove_file(limit::path(&s));
     let _ = syncscan_shm::admin::remove(&s.topic);
     if !ok {
         eprintln!(
@@ -331,7 +365,98 @@ fn run_one(n: usize, imp: &str, spin: bool, bytes: usize, readers: usize, touch:
         mode: "lockstep",
         dropped: None,
         awake: (!spin).then_some(awake),
+        rounds: 1,
+        p50_spread: None,
+        limit: (imp == "limit").then_some(if spin { "cacheline" } else { "futex" }),
+        vs_limit: None,
     }
+}
+
+/// The copy limit: one process, placed as reader 0, times copies of the payload out of shared
+/// memory (see [`limit::memcpy`]).
+fn run_memcpy(n: usize, bytes: usize, quick: bool, pin: bool) -> Row {
+    let cycles: u64 = if quick { 400 } else { 4000 };
+    let pid = std::process::id();
+    let s = Spec {
+        imp: "limit".into(),
+        spin: false,
+        bytes,
+        readers: 1,
+        touch: false,
+        ctl: format!("/dev/shm/syncscan-bench-ctl-{pid}-{n}"),
+        cap: cycles as usize,
+        topic: format!("bench-{pid}-{n}"),
+        cycles,
+        secs: 0.0,
+        pin,
+    };
+    let ctl = Ctl::create(&s.ctl, s.cap).expect("control file");
+    let ok = wait_all(vec![spawn("memcpy", 0, &s)], Duration::from_secs(60));
+    let done = (ctl.word(ctl::CYCLES).load(SeqCst) as usize).min(s.cap);
+    let mut v: Vec<u64> = (0..done)
+        .map(|i| ctl.sample(1, i).load(SeqCst))
+        .filter(|&x| x > 0)
+        .collect();
+    v.sort_unstable();
+    drop(ctl);
+    let _ = std::fs::remove_file(&s.ctl);
+    let _ = std::fs::remove_file(limit::path(&s));
+    if !ok {
+        eprintln!("warning: memcpy run of {bytes} B did not finish cleanly");
+    }
+    Row {
+        imp: "limit".into(),
+        pattern: "copy",
+        bytes,
+        readers: 1,
+        touch: false,
+        p50: percentile(&v, 0.5),
+        p99: percentile(&v, 0.99),
+        rate: 0.0,
+        publish_p50: None,
+        publish_cpu_p50: None,
+        cycles: done as u64,
+        mode: "memcpy",
+        dropped: None,
+        awake: None,
+        rounds: 1,
+        p50_spread: None,
+        limit: Some("memcpy"),
+        vs_limit: None,
+    }
+}
+
+/// The median over rounds of the same row: every measured field the median, the counts summed,
+/// the p50 spread the lowest and highest round.
+fn median_row(mut rounds: Vec<Row>) -> Row {
+    fn med(mut v: Vec<u64>) -> Option<u64> {
+        v.sort_unstable();
+        v.get(v.len() / 2).copied()
+    }
+    let opt = |rs: &[Row], f: fn(&Row) -> Option<u64>| med(rs.iter().filter_map(f).collect());
+    let p50s: Vec<u64> = rounds.iter().filter_map(|r| r.p50).collect();
+    let mut rates: Vec<f64> = rounds.iter().map(|r| r.rate).collect();
+    rates.sort_by(f64::total_cmp);
+    let n = rounds.len();
+    let p50 = opt(&rounds, |r| r.p50);
+    let p99 = opt(&rounds, |r| r.p99);
+    let publish_p50 = opt(&rounds, |r| r.publish_p50);
+    let publish_cpu_p50 = opt(&rounds, |r| r.publish_cpu_p50);
+    let cycles = rounds.iter().map(|r| r.cycles).sum();
+    let dropped = rounds.iter().map(|r| r.dropped).sum::<Option<u64>>();
+    let awake = rounds.iter().map(|r| r.awake).sum::<Option<u64>>();
+    let mut row = rounds.swap_remove(0);
+    row.p50 = p50;
+    row.p99 = p99;
+    row.rate = rates[rates.len() / 2];
+    row.publish_p50 = publish_p50;
+    row.publish_cpu_p50 = publish_cpu_p50;
+    row.cycles = cycles;
+    row.dropped = dropped;
+    row.awake = awake;
+    row.rounds = n;
+    row.p50_spread = p50s.iter().min().zip(p50s.iter().max()).map(|(a, b)| (*a, *b));
+    row
 }
 
 fn run_stream(n: usize, quick: bool, pin: bool) -> Row {
@@ -378,44 +503,106 @@ fn run_stream(n: usize, quick: bool, pin: bool) -> Row {
         mode: "fifo_stream",
         dropped: Some(dropped),
         awake: None,
+        rounds: 1,
+        p50_spread: None,
+        limit: None,
+        vs_limit: None,
     }
 }
 
 fn ipc(json: bool, quick: bool, pin: bool, filter: &Filter) {
     let mut rows = Vec::new();
     let mut n = 0;
+    let rounds = filter.rounds.unwrap_or(1);
     let sizes: Vec<usize> = filter.bytes.clone().unwrap_or(vec![16, FRAME]);
+    let emit = |row: Row, rows: &mut Vec<Row>| {
+        if !json {
+            print_row(&row);
+        }
+        rows.push(row);
+    };
     for touch in [false, true] {
         for spin in [false, true] {
             for &bytes in &sizes {
                 for readers in [1, 2, 4, 8] {
-                    for imp in ["syncscan", "iceoryx2", "copy"] {
-                        if !filter.keeps(imp, spin, bytes, readers, touch) {
-                            continue;
+                    let imps: Vec<&str> = IMPS
+                        .into_iter()
+                        .filter(|imp| filter.keeps(imp, spin, bytes, readers, touch))
+                        .collect();
+                    // Round by round, every implementation once: a disturbance of the machine
+                    // hits all of them alike.
+                    let mut per: Vec<Vec<Row>> = imps.iter().map(|_| Vec::new()).collect();
+                    for _ in 0..rounds {
+                        for (k, imp) in imps.iter().enumerate() {
+                            n += 1;
+                            per[k].push(run_one(n, imp, spin, bytes, readers, touch, quick, pin));
                         }
-                        n += 1;
-                        let row = run_one(n, imp, spin, bytes, readers, touch, quick, pin);
-                        if !json {
-                            print_row(&row);
-                        }
-                        rows.push(row);
+                    }
+                    for rs in per {
+                        emit(median_row(rs), &mut rows);
                     }
                 }
             }
         }
     }
-    if filter.keeps("syncscan", false, 16, 1, false) {
-        n += 1;
-        let stream = run_stream(n, quick, pin);
-        if !json {
-            print_row(&stream);
+    for &bytes in &sizes {
+        if filter.imps.as_ref().is_none_or(|v| v.iter().any(|x| x == "limit"))
+            && filter.touch.as_ref().is_none_or(|v| v.contains(&false))
+        {
+            let rs = (0..rounds)
+                .map(|_| {
+                    n += 1;
+                    run_memcpy(n, bytes, quick, pin)
+                })
+                .collect();
+            emit(median_row(rs), &mut rows);
         }
-        rows.push(stream);
     }
+    if filter.keeps("syncscan", false, 16, 1, false) {
+        let rs = (0..rounds)
+            .map(|_| {
+                n += 1;
+                run_stream(n, quick, pin)
+            })
+            .collect();
+        emit(median_row(rs), &mut rows);
+    }
+    set_vs_limit(&mut rows);
     if json {
         println!("{}", serde_json::Value::Array(rows.iter().map(Row::json).collect()));
     } else {
         print_ratios(&rows);
+        println!("(each field the median of {rounds} interleaved round(s); [a-b] the lowest and highest p50)");
+    }
+}
+
+/// The limit a row's p50 is compared with: the limit row of the same pattern, size, readers and
+/// touch; for `copy` rows that row's p50 plus one memcpy of the payload.
+fn limit_p50(rows: &[Row], r: &Row) -> Option<u64> {
+    let base = find(rows, "limit", r.pattern, r.bytes, r.readers, r.touch)?.p50?;
+    if r.imp == "copy" {
+        let m = rows
+            .iter()
+            .find(|m| m.mode == "memcpy" && m.bytes == r.bytes)
+            .and_then(|m| m.p50)?;
+        return Some(base + m);
+    }
+    Some(base)
+}
+
+fn set_vs_limit(rows: &mut [Row]) {
+    let ratios: Vec<Option<f64>> = rows
+        .iter()
+        .map(|r| {
+            if r.mode != "lockstep" {
+                return None;
+            }
+            let l = limit_p50(rows, r)?;
+            Some(r.p50? as f64 / l.max(1) as f64)
+        })
+        .collect();
+    for (r, v) in rows.iter_mut().zip(ratios) {
+        r.vs_limit = v.map(|x| (x * 100.0).round() / 100.0);
     }
 }
 
@@ -430,9 +617,16 @@ fn fmt_ns(v: Option<u64>) -> String {
 }
 
 fn print_row(r: &Row) {
+    let spread = r.p50_spread.filter(|_| r.rounds > 1).map_or(String::new(), |(a, b)| {
+        format!(" [{}-{}]", fmt_ns(Some(a)), fmt_ns(Some(b)))
+    });
+    let imp = match r.limit {
+        Some(l) => format!("limit:{l}"),
+        None => r.imp.clone(),
+    };
     println!(
-        "{:<9} {:<6} {:>8} B  {} rd  {:<5} p50 {:>9}  p99 {:>9}  rate {:>10.0} Hz  publish p50 {:>8} (cpu {:>7})  ({} {}{})",
-        r.imp,
+        "{:<15} {:<6} {:>8} B  {} rd  {:<5} p50 {:>9}{spread}  p99 {:>9}  rate {:>10.0} Hz  publish p50 {:>8} (cpu {:>7})  ({} {}{})",
+        imp,
         r.pattern,
         r.bytes,
         r.readers,
@@ -470,6 +664,26 @@ fn ratio(a: Option<u64>, b: Option<u64>) -> String {
 }
 
 fn print_ratios(rows: &[Row]) {
+    let limited: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.vs_limit.is_some() && r.imp != "limit")
+        .collect();
+    if !limited.is_empty() {
+        println!(
+            "\np50 / limit in this run (futex ping-pong for notify, cache-line ping-pong for spin; copy: + memcpy):"
+        );
+        for r in limited {
+            println!(
+                "  {:<9} {:<6} {:>8} B {} rd {:<5}: {:.2}x",
+                r.imp,
+                r.pattern,
+                r.bytes,
+                r.readers,
+                if r.touch { "touch" } else { "-" },
+                r.vs_limit.unwrap_or(0.0)
+            );
+        }
+    }
     println!("\nratios in this run (syncscan / peer):");
     for touch in [false, true] {
         for bytes in [16, FRAME] {
@@ -503,5 +717,85 @@ fn print_ratios(rows: &[Row]) {
                 ),
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(imp: &str, pattern: &'static str, readers: usize, p50: u64) -> Row {
+        Row {
+            imp: imp.into(),
+            pattern,
+            bytes: FRAME,
+            readers,
+            touch: false,
+            p50: Some(p50),
+            p99: Some(p50 * 2),
+            rate: p50 as f64,
+            publish_p50: Some(p50 / 10),
+            publish_cpu_p50: None,
+            cycles: 100,
+            mode: "lockstep",
+            dropped: None,
+            awake: Some(1),
+            rounds: 1,
+            p50_spread: None,
+            limit: None,
+            vs_limit: None,
+        }
+    }
+
+    #[test]
+    fn median_row_takes_the_median_and_the_spread_of_the_rounds() {
+        let m = median_row(vec![
+            row("syncscan", "notify", 1, 30),
+            row("syncscan", "notify", 1, 10),
+            row("syncscan", "notify", 1, 20),
+        ]);
+        assert_eq!((m.p50, m.p99, m.publish_p50), (Some(20), Some(40), Some(2)));
+        assert_eq!(m.rate, 20.0);
+        assert_eq!(
+            (m.rounds, m.p50_spread, m.cycles, m.awake),
+            (3, Some((10, 30)), 300, Some(3))
+        );
+        assert_eq!(m.publish_cpu_p50, None);
+        let one = median_row(vec![row("copy", "spin", 2, 7)]);
+        assert_eq!((one.p50, one.rounds, one.p50_spread), (Some(7), 1, Some((7, 7))));
+    }
+
+    #[test]
+    fn ratios_to_the_limit_use_the_matching_limit_row() {
+        let mut memcpy = row("limit", "copy", 1, 100);
+        memcpy.mode = "memcpy";
+        let mut rows = vec![
+            row("syncscan", "notify", 1, 130),
+            row("syncscan", "notify", 8, 500),
+            row("copy", "notify", 1, 300),
+            row("iceoryx2", "spin", 1, 90),
+            row("limit", "notify", 1, 100),
+            row("limit", "spin", 1, 60),
+            memcpy,
+        ];
+        set_vs_limit(&mut rows);
+        let v: Vec<Option<f64>> = rows.iter().map(|r| r.vs_limit).collect();
+        // 8 readers have no limit row here; copy rows are over futex + memcpy; the memcpy row
+        // itself has no ratio.
+        assert_eq!(
+            v,
+            vec![Some(1.3), None, Some(1.5), Some(1.5), Some(1.0), Some(1.0), None]
+        );
+    }
+
+    #[test]
+    fn rounds_and_the_limit_impl_are_parsed() {
+        let args = |a: &[&str]| a.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
+        let f = Filter::parse(&args(&["--rounds", "5", "--impl", "limit,syncscan"])).unwrap();
+        assert_eq!(f.rounds, Some(5));
+        assert!(f.keeps("limit", true, 16, 1, false) && !f.keeps("copy", true, 16, 1, false));
+        assert!(Filter::parse(&args(&["--rounds", "0"])).is_err());
+        assert!(Filter::parse(&args(&["--rounds"])).is_err());
+        assert!(Filter::parse(&args(&["--impl", "other"])).is_err());
     }
 }

@@ -70,7 +70,8 @@ const WARMUP: u64 = 20;
 const MIN_SAMPLES: u64 = 200;
 const SLOTS: u32 = 8;
 
-fn header(c: u64) -> [u8; 16] {
+/// The 16-byte header every implementation writes: cycle number and send time.
+pub(crate) fn header(c: u64) -> [u8; 16] {
     let mut h = [0u8; 16];
     h[..8].copy_from_slice(&c.to_le_bytes());
     h[8..].copy_from_slice(&now_ns().to_le_bytes());
@@ -89,7 +90,8 @@ fn checksum(b: &[u8]) -> u64 {
     s
 }
 
-fn wait_word(ctl: &Ctl, w: usize, at_least: u64) {
+/// Waits until control word `w` reaches `at_least` (peer start-up).
+pub(crate) fn wait_word(ctl: &Ctl, w: usize, at_least: u64) {
     let t0 = Instant::now();
     while ctl.word(w).load(SeqCst) < at_least {
         assert!(t0.elapsed() < Duration::from_secs(60), "peer start-up timed out");
@@ -133,7 +135,7 @@ fn wait_readers_asleep(ctl: &Ctl, readers: usize) -> bool {
 ///
 /// Two phases: `cycles` latency cycles (samples of latency and publish cost; notified runs
 /// settle first, see [`SETTLE`]), then up to `cycles` back-to-back cycles that give the rate.
-fn writer_loop(ctl: &Ctl, s: &Spec, mut publish: impl FnMut(u64)) {
+pub(crate) fn writer_loop(ctl: &Ctl, s: &Spec, mut publish: impl FnMut(u64)) {
     ctl.word(ctl::WRITER_READY).store(1, SeqCst);
     wait_word(ctl, ctl::READERS_READY, s.readers as u64);
     let phase = Duration::from_secs_f64(s.secs / 2.0) + Duration::from_millis(100);
@@ -212,7 +214,7 @@ fn writer_loop(ctl: &Ctl, s: &Spec, mut publish: impl FnMut(u64)) {
 
 /// The reader side: `recv` hands each received payload to the closure it is given and
 /// returns whether it received one.
-fn reader_loop(ctl: &Ctl, s: &Spec, idx: usize, mut recv: impl FnMut(&mut dyn FnMut(&[u8])) -> bool) {
+pub(crate) fn reader_loop(ctl: &Ctl, s: &Spec, idx: usize, mut recv: impl FnMut(&mut dyn FnMut(&[u8])) -> bool) {
     ctl.reader_pid(idx).store(u64::from(std::process::id()), SeqCst);
     ctl.word(ctl::READERS_READY).fetch_add(1, SeqCst);
     let mut private = if s.imp == "copy" {
@@ -297,6 +299,9 @@ pub fn run_peer(role: &str, idx: usize, s: &Spec) {
         ("reader", "syncscan" | "copy") => syncscan_reader(&ctl, s, idx),
         ("writer", "iceoryx2") => iox_writer(&ctl, s),
         ("reader", "iceoryx2") => iox_reader(&ctl, s, idx),
+        ("writer", "limit") => crate::limit::writer(&ctl, s),
+        ("reader", "limit") => crate::limit::reader(&ctl, s, idx),
+        ("memcpy", "limit") => crate::limit::memcpy(&ctl, s),
         ("stream-writer", _) => stream_writer(&ctl, s),
         ("stream-reader", _) => stream_reader(&ctl, s),
         other => panic!("unknown peer {other:?}"),

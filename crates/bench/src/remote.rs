@@ -244,18 +244,52 @@ fn coordinate(json: bool, quick: bool, sizes: &[usize], only: Option<&str>, roun
         all.push(rows);
     }
     let rows = median_rows(&all);
+    let spreads = p50_spreads(&all);
     bar.finish_and_clear();
     if json {
-        println!("{}", serde_json::to_string(&rows)?);
+        let mut v = serde_json::to_value(&rows)?;
+        if let Some(list) = v.as_array_mut() {
+            for (row, (lo, hi)) in list.iter_mut().zip(&spreads) {
+                if let Some(o) = row.as_object_mut() {
+                    o.insert("p50_spread_ns".into(), serde_json::json!([lo, hi]));
+                    o.insert("rounds".into(), serde_json::json!(rounds));
+                }
+            }
+        }
+        println!("{v}");
         return Ok(());
     }
     print!("{}", report(&rows));
+    for (r, (lo, hi)) in rows.iter().zip(&spreads) {
+        println!(
+            "  {} {} B: p50 over the rounds {:.1}-{:.1} us",
+            r.imp,
+            r.payload_bytes,
+            *lo as f64 / 1e3,
+            *hi as f64 / 1e3
+        );
+    }
     println!("(medians of {rounds} interleaved round(s))");
     println!(
         "machine: {} cores; zenoh 1.10 over tcp/127.0.0.1; one-way latency from CLOCK_MONOTONIC stamps",
         cores()
     );
     Ok(())
+}
+
+/// The lowest and highest p50 of each row over the rounds (rounds hold the same rows in the
+/// same order).
+fn p50_spreads(rounds: &[Vec<Row>]) -> Vec<(u64, u64)> {
+    let Some(first) = rounds.first() else {
+        return Vec::new();
+    };
+    (0..first.len())
+        .map(|i| {
+            let col = rounds.iter().filter_map(|r| r.get(i)).map(|r| r.p50_ns);
+            let (lo, hi) = col.fold((u64::MAX, 0), |(lo, hi), v| (lo.min(v), hi.max(v)));
+            (lo.min(hi), hi)
+        })
+        .collect()
 }
 
 /// Each field the median over the rounds (rounds hold the same rows in the same order).
@@ -1221,6 +1255,9 @@ mod tests {
             }]
         );
         assert!(median_rows(&[]).is_empty());
+        let rounds = [vec![row(30, 1.0, 7)], vec![row(10, 3.0, 9)], vec![row(20, 2.0, 8)]];
+        assert_eq!(p50_spreads(&rounds), vec![(10, 30)]);
+        assert!(p50_spreads(&[]).is_empty());
     }
 
     #[test]
