@@ -11,13 +11,16 @@
 //! - [`supervisor`]: child processes (or threads), restarts with backoff, ordered shutdown,
 //!   a status file.
 //! - [`run`]: a pipeline's components, a whole run and its clean-up (no stale segments);
+//!   [`files`]: the paths of a run's files (stats, logs, model) and the rosbag2 export;
 //!   [`summary`]: the per-stream table, `summary.json` and the HTML report.
 //!
 //! Every process of a run shares one global clock: global time 0 is a `CLOCK_MONOTONIC`
 //! instant chosen by the supervisor ([`nodes::GlobalClock`]), passed to each component as
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
 
+mod components;
 pub mod config;
+pub mod files;
 pub mod nodes;
 pub mod run;
 pub mod summary;
