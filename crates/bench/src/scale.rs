@@ -435,15 +435,8 @@ fn run_in(n: usize, window: f64, prefix: &str, dir: &Path) -> Res<Row> {
     let out = out?;
     if !out.status.success() {
         let log = std::fs::read_to_string(dir.join("run.log")).unwrap_or_default();
-        let tail: String = log
-            .lines()
-            .rev()
-            .take(15)
-            .collect::<Vec<_>>()
-            .into_iter()
-            .rev()
-            .collect::<Vec<_>>()
-            .join("\n");
+        let lines: Vec<&str> = log.lines().collect();
+        let tail = lines[lines.len().saturating_sub(15)..].join("\n");
         return Err(format!("`syncscan run` failed ({}):\n{tail}", out.status).into());
     }
     let summary: serde_json::Value =
@@ -458,13 +451,12 @@ fn run_in(n: usize, window: f64, prefix: &str, dir: &Path) -> Res<Row> {
     }
     let fuse = summary["apps"]["surface"]["mesh_lag_by_stream"]
         .as_object()
-        .map(|m| {
+        .and_then(|m| {
             m.iter()
                 .filter(|(k, _)| lidar(k))
                 .filter_map(|(_, v)| v["p99_ms"].as_f64())
-                .fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.max(v))))
-        })
-        .unwrap_or(None);
+                .reduce(f64::max)
+        });
     Ok(Row {
         lidars: n,
         points_per_s: points as f64 / wall,
