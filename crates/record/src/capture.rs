@@ -268,6 +268,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn fifo_loop(
     topic: &str,
     mut reader: FifoReader,

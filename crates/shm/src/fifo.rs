@@ -402,7 +402,7 @@ impl FifoReader {
                         return Ok(Some(Entry::Owned(e)));
                     }
                     None => {
-                        pass_lost(&mut *g, 1);
+                        pass_lost(&mut g, 1);
                         continue;
                     }
                 }
@@ -427,7 +427,7 @@ impl FifoReader {
                 g.next += skip;
                 g.end = g.next;
                 st.lost(&self.shared, skip, why(s));
-                pass_lost(&mut *g, skip);
+                pass_lost(&mut g, skip);
                 mark(g.next);
                 continue;
             }
@@ -441,12 +441,12 @@ impl FifoReader {
                 }
                 Ok(None) => {
                     st.lost(&self.shared, 1, why(s));
-                    pass_lost(&mut *g, 1);
+                    pass_lost(&mut g, 1);
                     mark(g.next);
                 }
                 Err(e) => {
                     st.lost(&self.shared, 1, "corrupt entry");
-                    pass_lost(&mut *g, 1);
+                    pass_lost(&mut g, 1);
                     mark(g.next);
                     return Err(e);
                 }
