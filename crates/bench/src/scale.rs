@@ -242,11 +242,12 @@ pub fn scan_template(lidar: usize) -> Vec<Vec<u8>> {
 
 /// Sets the frame id and the column timestamps (sensor clock, ns) of packet `p` of scan `frame`.
 pub fn stamp_packet(b: &mut [u8], frame: u64, p: usize, sensor_t0_ns: u64) {
-    let col_ns = 1_000_000_000 / RATE_HZ / COLUMNS as u64;
+    // Exact scan period per frame (a truncated column period would drift 256 ns a scan).
+    let period_ns = 1_000_000_000 / RATE_HZ;
     for c in 0..COLUMNS_PER_PACKET {
         let o = c * COLUMN_BYTES;
         let m = (p * COLUMNS_PER_PACKET + c) as u64;
-        let t = sensor_t0_ns + (frame * COLUMNS as u64 + m) * col_ns;
+        let t = sensor_t0_ns + frame * period_ns + m * period_ns / COLUMNS as u64;
         b[o..o + 8].copy_from_slice(&t.to_le_bytes());
         b[o + 10..o + 12].copy_from_slice(&(frame as u16).to_le_bytes());
     }
@@ -569,12 +570,14 @@ mod tests {
 
     #[test]
     fn the_cpu_of_this_process_tree_is_counted() {
-        let t = Instant::now();
+        // Burn 300 ms of this thread's CPU time (not wall time: the machine may be loaded); the
+        // process's figure, in clock ticks, includes it.
+        let t0 = crate::ctl::thread_cpu_ns();
         let mut x = 0u64;
-        while t.elapsed() < Duration::from_millis(300) {
+        while crate::ctl::thread_cpu_ns() - t0 < 300_000_000 {
             x = std::hint::black_box(x.wrapping_add(1));
         }
-        assert!(tree_cpu_ns(std::process::id()) >= 100_000_000);
+        assert!(tree_cpu_ns(std::process::id()) >= 250_000_000);
         assert_eq!(tree_cpu_ns(u32::MAX), 0);
     }
 
