@@ -537,7 +537,7 @@ pub(crate) fn render(
         } else {
             h.push_str("<p class=\"cap\">No image (not a PNG file).</p>");
         }
-        let _ = write!(h, "<p class=\"cap\">{}</p>\n", esc(&p.caption));
+        let _ = writeln!(h, "<p class=\"cap\">{}</p>", esc(&p.caption));
     }
     h.push_str("\n<h2>Model</h2>\n");
     match model {

@@ -117,7 +117,7 @@ impl Augmenter {
                 else {
                     continue;
                 };
-                if v.iter().any(|p| !(p[2] >= NEAR_M)) {
+                if v.iter().any(|p| p[2].is_nan() || p[2] < NEAR_M) {
                     continue;
                 }
                 let s: [[f32; 2]; 3] = [0, 1, 2].map(|k| [fx * v[k][0] / v[k][2] + cx, fy * v[k][1] / v[k][2] + cy]);
@@ -132,7 +132,7 @@ impl Augmenter {
                     continue;
                 }
                 let area = edge(s[0], s[1], s[2]);
-                if !(area.abs() > 1e-12) {
+                if area.is_nan() || area.abs() <= 1e-12 {
                     continue;
                 }
                 // Shade: |cos| between the face normal and the ray to the face's centre.

@@ -87,7 +87,7 @@ impl Augment {
             });
         };
         let pose_info = ctx.sensor_info(&args.pose)?;
-        let augmenter = Augmenter::new(model.clone()).map_err(|e| NodeError::Config(e.to_string()))?;
+        let augmenter = Augmenter::new(model).map_err(|e| NodeError::Config(e.to_string()))?;
         let cam_topic = ctx.topic(&args.camera);
         ctx.wait_for(&cam_topic)?;
         let image = LatestReader::open(&cam_topic, ReaderOptions::default()).map_err(|e| NodeError::Buffer {
