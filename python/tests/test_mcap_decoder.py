@@ -55,7 +55,7 @@ def test_raw_channels_decode_with_the_factory():
     poses = [d for _, c, _, d in decoded if c.topic == "syncscan/t.tracker"]
     ranges = [d for _, c, _, d in decoded if c.topic == "syncscan/t.lsp"]
     assert [p["type"] for p in poses] == ["pose"] * 5
-    assert [p["matrix"][3] for p in poses] == [0.0, 0.5, 1.0, 1.5, 2.0]
+    assert [float(p["matrix"][0, 3]) for p in poses] == [0.0, 0.5, 1.0, 1.5, 2.0]  # 4x4 world_T_local: x translation
     assert [p["unix_ns"] - p["stamp_ns"] for p in poses] == [OFFSET] * 5
     assert ranges[2]["type"] == "range_image" and ranges[2]["array"].shape == (2, 3)
     assert float(ranges[2]["array"][1, 2]) == 3.5

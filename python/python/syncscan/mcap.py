@@ -62,7 +62,7 @@ def wall_clock_offset_ns(stream: BinaryIO) -> Optional[int]:
         stream.seek(pos)
 
 
-class DecoderFactory(_McapDecoderFactory):  # type: ignore[misc,valid-type]
+class DecoderFactory(_McapDecoderFactory):  # type: ignore[misc,valid-type,unused-ignore]
     """An ``mcap`` decoder factory for the ``syncscan-wire-v1`` channels.
 
     ``wall_clock_offset_ns``: the recording's offset (see :func:`wall_clock_offset_ns`); when
@@ -80,7 +80,7 @@ class DecoderFactory(_McapDecoderFactory):  # type: ignore[misc,valid-type]
             return None
         offset = self.wall_clock_offset_ns
 
-        def decode(data: bytes) -> dict:
+        def decode(data: bytes) -> dict[str, Any]:
             d = decode_message(data)
             if offset is not None and "stamp_ns" in d:
                 d["unix_ns"] = d["stamp_ns"] + offset
