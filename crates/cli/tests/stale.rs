@@ -56,8 +56,9 @@ fn a_run_removes_the_segments_of_a_supervisor_killed_with_kill_9() {
     )
     .unwrap();
 
-    // Run 1, with an outside reader on its stream (so that its bridge, stopped by PDEATHSIG,
-    // leaves the segment behind, as a recorder or app that is still attached would).
+    // Run 1, with an outside reader process on its stream (`syncscan echo`). The reader, the
+    // run's bridge (the writer) and the supervisor are all killed with SIGKILL, so nobody
+    // closes the segment (whoever closes last removes it) and it is left behind.
     let mut first = syncscan()
         .arg("run")
         .arg(&pipeline)
@@ -68,18 +69,35 @@ fn a_run_removes_the_segments_of_a_supervisor_killed_with_kill_9() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let old = format!("{name}-{}.tracker", first.id());
+    // Stable names: `<pipeline>.<stream>`, the same in every run.
+    let old = format!("{name}.tracker");
     cleanup.topics.extend([old.clone(), format!("{old}.info")]);
     wait_until("run 1 creates its buffer", || exists(&old));
     syncscan_shm::wait_for_segment(&old, WATCHDOG).unwrap();
-    let reader = syncscan_shm::FifoReader::open(&old, Default::default()).unwrap();
-    // SAFETY: SIGKILL to our own child, which we reap right after.
-    unsafe { libc::kill(first.id() as i32, libc::SIGKILL) };
-    first.wait().unwrap();
-    wait_until("run 1's bridge closed its writer", || {
-        !matches!(reader.writer_status(), syncscan_shm::WriterStatus::Alive { .. })
+    let mut echo = syncscan()
+        .args(["echo", "--quiet", &old])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let echo_pid = u64::from(echo.id());
+    wait_until("the outside reader attaches", || {
+        syncscan_shm::admin::inspect(&old).is_ok_and(|i| i.readers.iter().any(|r| r.pid == echo_pid && r.alive))
     });
-    drop(reader);
+    let writer_pid = syncscan_shm::admin::inspect(&old).unwrap().writer_pid;
+    // SAFETY: SIGKILL to our own children (reaped right after) and to run 1's bridge, the
+    // writer of a segment this test created the pipeline for (its pid read from the segment;
+    // a grandchild of this test).
+    unsafe {
+        libc::kill(echo.id() as i32, libc::SIGKILL);
+        libc::kill(writer_pid as i32, libc::SIGKILL);
+        libc::kill(first.id() as i32, libc::SIGKILL);
+    }
+    echo.wait().unwrap();
+    first.wait().unwrap();
+    wait_until("run 1's bridge is gone", || {
+        !Path::new(&format!("/proc/{writer_pid}")).exists()
+    });
     assert!(
         exists(&old),
         "the killed run left its buffer (the precondition of this test)"

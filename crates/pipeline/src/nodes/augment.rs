@@ -1,5 +1,6 @@
 //! The augmented live image of a view node (issue #17; the seed's live view): every new image
-//! of the colour camera (read with the **latest** pattern) with the current model drawn into
+//! of the colour camera (read with the **fifo** pattern, so none is skipped while a frame is
+//! drawn) with the current model drawn into
 //! it ([`syncscan_apps::surface::Augmenter`]), from the camera's model and its pose at that
 //! image's stamp. The pose comes from the pose stream, read with the **fifo** pattern into a
 //! pose track (every sample, so the image's stamp is bracketed and interpolated), composed with
@@ -22,7 +23,7 @@ use syncscan_apps::surface::{Augmenter, ChunkModel, Histogram};
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{ImageView, PixelFormat, Pose, PoseSample, SensorModel, Stamp};
 use syncscan_fusion::{PoseTrack, TrackConfig};
-use syncscan_shm::{FifoOptions, FifoReader, LatestReader, ReaderOptions, Writer, WriterOptions};
+use syncscan_shm::{FifoOptions, FifoReader, Writer, WriterOptions};
 
 use super::{aligned, is_closed, write_atomic, NodeCtx, NodeError};
 
@@ -39,7 +40,7 @@ const PNG_EVERY: Duration = Duration::from_secs(5);
 /// What to augment: the camera stream, the pose stream, where to write the PNG frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AugmentArgs {
-    /// The colour camera stream (latest).
+    /// The colour camera stream (fifo).
     pub camera: String,
     /// The pose stream the camera is mounted on (fifo).
     pub pose: String,
@@ -52,8 +53,8 @@ pub(crate) struct Augment {
     args: AugmentArgs,
     camera_id: u32,
     local_t_camera: Pose,
-    image: LatestReader,
-    last_image: Option<u64>,
+    image: FifoReader,
+    image_closed: bool,
     pose: FifoReader,
     pose_topic: String,
     pose_closed: bool,
@@ -90,7 +91,7 @@ impl Augment {
         let augmenter = Augmenter::new(model).map_err(|e| NodeError::Config(e.to_string()))?;
         let cam_topic = ctx.topic(&args.camera);
         ctx.wait_for(&cam_topic)?;
-        let image = LatestReader::open(&cam_topic, ReaderOptions::default()).map_err(|e| NodeError::Buffer {
+        let image = FifoReader::open(&cam_topic, FifoOptions::default()).map_err(|e| NodeError::Buffer {
             topic: cam_topic.clone(),
             detail: e.to_string(),
         })?;
@@ -126,7 +127,7 @@ impl Augment {
             camera_id: info.id,
             local_t_camera: info.local_t_sensor,
             image,
-            last_image: None,
+            image_closed: false,
             pose,
             pose_topic,
             pose_closed: false,
@@ -169,23 +170,24 @@ impl Augment {
                 }
             }
         }
-        match self.image.latest() {
-            Ok(Some(l)) if self.last_image != Some(l.seq()) => {
-                self.last_image = Some(l.seq());
-                self.images += 1;
-                if self.pending.len() == MAX_PENDING {
-                    self.pending.pop_front();
-                    self.without_pose += 1;
+        while !self.image_closed {
+            match self.image.try_next() {
+                Ok(Some(l)) => {
+                    self.images += 1;
+                    if self.pending.len() == MAX_PENDING {
+                        self.pending.pop_front();
+                        self.without_pose += 1;
+                    }
+                    self.pending.push_back((l.stamp(), l.bytes().to_vec()));
                 }
-                self.pending.push_back((l.stamp(), l.bytes().to_vec()));
-            }
-            Ok(_) | Err(syncscan_shm::RecvError::WriterDead { .. }) => {}
-            Err(e) if is_closed(&e) => {}
-            Err(e) => {
-                return Err(NodeError::Buffer {
-                    topic: ctx.topic(&self.args.camera),
-                    detail: e.to_string(),
-                })
+                Ok(None) | Err(syncscan_shm::RecvError::WriterDead { .. }) => break,
+                Err(e) if is_closed(&e) => self.image_closed = true,
+                Err(e) => {
+                    return Err(NodeError::Buffer {
+                        topic: ctx.topic(&self.args.camera),
+                        detail: e.to_string(),
+                    })
+                }
             }
         }
         while let Some((stamp, _)) = self.pending.front() {
