@@ -133,11 +133,12 @@ def test_the_augmented_image_is_recorded_at_the_camera_rate(demo):
     # in: pixels the model does not cover are the camera's own; covered pixels are
     # 0.4 * camera + 0.6 * shade * tint, with one shade for the three channels.
     tint, alpha = (40.0, 210.0, 255.0), 0.6
-    by_stamp = {c[0]: c for c in cams}
+    # Keyed by (stamp, sequence): under load the simulated camera can stamp two frames alike.
+    by_key = {(c[0], c[1]): c for c in cams}
     covered_frames = 0
     for stamp, seq, w, h, fmt, px in augs:
-        cam = by_stamp.get(stamp)
-        assert cam is not None, f"augmented frame {seq} has no camera image at its stamp"
+        cam = by_key.get((stamp, seq))
+        assert cam is not None, f"augmented frame {seq} has no camera image with its stamp and sequence"
         assert (cam[1], cam[2], cam[3], fmt) == (seq, w, h, 3)
         same = changed = 0
         for k in range(0, len(px), 3 * 97):  # a sample of the pixels
