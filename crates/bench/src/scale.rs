@@ -276,9 +276,8 @@ pub fn pipeline_toml(n: usize, prefix: &str, ports: &[u16], metadata: &Path, sec
         s += &format!("  {{ topic = \"lidar{i}\", pattern = \"fifo\" }},\n");
     }
     s += "  { topic = \"tracker\", pattern = \"fifo\" },\n";
-    for i in 0..n {
-        s += &format!("  {{ topic = \"cam{i}\", pattern = \"latest\" }},\n");
-    }
+    // The surface node takes at most one camera; the other cameras still run through the bridge.
+    s += "  { topic = \"cam0\", pattern = \"latest\" },\n";
     s += "]\n";
     s
 }

@@ -63,6 +63,11 @@ fn small_params(driver: &str) -> serde_json::Value {
             ),
             "replay": "fast",
         }),
+        // A bag in the repository: its LaserScan topic.
+        "rosbag" => serde_json::json!({
+            "path": concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/laserscan/pushbroom.bag"),
+            "topic": "/scan",
+        }),
         _ => serde_json::Value::Null,
     }
 }
