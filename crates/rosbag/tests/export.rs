@@ -310,7 +310,6 @@ fn the_constants_are_the_recorders() {
 }
 
 #[test]
-#[ignore = "regressed in the stop-27 merge (a cloud's exported header stamp is 2 ms off its entry's); passes on h-rosbag2 alone; see the closing note"]
 fn every_entry_kind_exports_and_reads_back() {
     let dir = tmp("kinds");
     let log = entries();
@@ -365,11 +364,21 @@ fn every_entry_kind_exports_and_reads_back() {
         );
     }
 
-    // The originals, by topic, for the value checks.
+    // The originals, by topic, for the value checks. The recorder makes log times
+    // non-decreasing (an entry that arrives late is logged at the newest time written so far),
+    // so an entry's expected log time is the running maximum up to it.
+    let logged: Vec<u64> = log
+        .iter()
+        .scan(0u64, |newest, (_, _, l)| {
+            *newest = (*newest).max(*l);
+            Some(*newest)
+        })
+        .collect();
     let by_topic = |t: &str| -> Vec<(Vec<u8>, u64)> {
         log.iter()
-            .filter(|(topic, _, _)| topic == t)
-            .map(|(_, b, l)| (b.clone(), *l))
+            .zip(&logged)
+            .filter(|((topic, _, _), _)| topic == t)
+            .map(|((_, b, _), l)| (b.clone(), *l))
             .collect()
     };
     let offset = s.time_offset_ns;
