@@ -7,7 +7,8 @@
 //!   data is a zstd frame).
 //! - sqlite3: tables `topics(id, name, type, serialization_format, ...)` and
 //!   `messages(id, topic_id, timestamp, data)`; newer versions add `message_definitions`. The
-//!   message list is read ordered by `(timestamp, id)`, each message's data fetched by id.
+//!   messages are read by one statement ordered by `(timestamp, id)`, on a reader thread that
+//!   hands rows over in batches.
 //! - MCAP (through the `mcap` crate): channels with `ros2msg` schemas (the definition) and `cdr`
 //!   messages (also `ros1` messages). The file is read into memory; messages are borrowed from it
 //!   (uncompressed chunks) and ordered by log time.
@@ -250,9 +251,16 @@ impl Ros2Bag {
             }
             Storage::Mcap => {
                 let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
-                let mut index = HashMap::new();
-                let list = mcap_messages(&buf, path, &mut bag.connections, &mut index, true)?;
-                bag.range = list.iter().map(|m| m.0).min().zip(list.iter().map(|m| m.0).max());
+                // The summary's statistics give the topics, counts and time range without
+                // reading a message; a file without them (or with inconsistent ones) is read.
+                if let Some((conns, range)) = mcap_summary(&buf) {
+                    bag.connections = conns;
+                    bag.range = range;
+                } else {
+                    let mut index = HashMap::new();
+                    let list = mcap_messages(&buf, path, &mut bag.connections, &mut index, true)?;
+                    bag.range = list.iter().map(|m| m.0).min().zip(list.iter().map(|m| m.0).max());
+                }
             }
         }
         Ok(bag)
@@ -274,6 +282,7 @@ impl Ros2Bag {
             bag: self,
             next_file: 0,
             current: None,
+            path: PathBuf::new(),
             index: 0,
             done: false,
         }
@@ -319,8 +328,9 @@ impl Ros2Bag {
                     buf
                 };
                 let buf = Arc::new(buf);
-                // Channels are listed afresh; a bare file's were listed the same way at open, in
-                // the same order, so their positions are the bag's connection indices.
+                // Channels are listed afresh and matched to the bag's connections: by topic and
+                // type for a bag directory, by channel id for a bare file (whose connections were
+                // listed from this file at open).
                 let mut conns = Vec::new();
                 let mut index = HashMap::new();
                 let mut list = mcap_messages(&buf, path, &mut conns, &mut index, self.metadata.is_none())?;
@@ -331,7 +341,7 @@ impl Ros2Bag {
                     let target = if self.metadata.is_some() {
                         lookup(&c.topic, &c.msgtype)
                     } else {
-                        Some(*ci)
+                        self.connections.iter().position(|b| b.id == u32::from(*chan))
                     };
                     if let Some(t) = target {
                         map.insert(*chan, t);
@@ -351,10 +361,7 @@ impl Ros2Bag {
                     };
                     out.push((t, conn, payload));
                 }
-                Ok(FileIter::Mcap {
-                    path: path.to_path_buf(),
-                    list: out.into_iter(),
-                })
+                Ok(FileIter::Mcap { list: out.into_iter() })
             }
             Storage::Sqlite => {
                 let (db_path, tmp) = if self.file_zstd {
@@ -387,35 +394,93 @@ impl Ros2Bag {
                         map.insert(t.id as i64, ci);
                     }
                 }
-                let mut rows = Vec::new();
-                {
-                    let mut st = db
-                        .prepare("SELECT id, topic_id, timestamp FROM messages ORDER BY timestamp, id")
-                        .map_err(|e| sqlite_err(path, e))?;
-                    let it = st
-                        .query_map([], |r| {
-                            Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?))
-                        })
-                        .map_err(|e| sqlite_err(path, e))?;
-                    for r in it {
-                        let (id, topic_id, t) = r.map_err(|e| sqlite_err(path, e))?;
-                        let Some(&conn) = map.get(&topic_id) else {
-                            return Err(BagError::Sqlite {
-                                path: path.to_path_buf(),
-                                detail: format!("message {id} has topic_id {topic_id}, which no listed topic has"),
-                            });
-                        };
-                        rows.push((id, conn, t));
-                    }
-                }
+                // The statement is prepared here so a malformed table fails before the first
+                // message; the rows are then read by one thread, in timestamp order.
+                db.prepare(SQLITE_MESSAGES).map_err(|e| sqlite_err(path, e))?;
+                let (tx, rx) = std::sync::mpsc::sync_channel(SQLITE_BATCHES);
+                let thread_path = path.to_path_buf();
+                std::thread::Builder::new()
+                    .name("rosbag sqlite3".into())
+                    .spawn(move || {
+                        // The decompressed copy lives as long as the reader needs it.
+                        let _tmp = tmp;
+                        sqlite_rows(&db, &thread_path, &map, &tx);
+                    })
+                    .map_err(|e| BagError::io(path, e))?;
                 Ok(FileIter::Sqlite {
-                    path: path.to_path_buf(),
-                    db,
-                    rows: rows.into_iter(),
-                    _tmp: tmp,
+                    rows: rx,
+                    batch: Vec::new().into_iter(),
                 })
             }
         }
+    }
+}
+
+/// Every message of a sqlite3 storage file in the bag's order, read by one statement.
+const SQLITE_MESSAGES: &str = "SELECT id, topic_id, timestamp, data FROM messages ORDER BY timestamp, id";
+
+/// Batches of rows a sqlite3 reader thread may have ready ahead of the player.
+const SQLITE_BATCHES: usize = 4;
+
+/// Payload bytes (or [`SQLITE_BATCH_ROWS`] rows) per batch a sqlite3 reader thread hands over.
+const SQLITE_BATCH_BYTES: usize = 4 << 20;
+
+/// Rows per batch at most.
+const SQLITE_BATCH_ROWS: usize = 256;
+
+/// One message row: `(connection index, timestamp, data)`.
+type SqliteRow = (usize, i64, Vec<u8>);
+
+/// The reader thread of a sqlite3 storage file: runs [`SQLITE_MESSAGES`] once and sends its
+/// rows in batches until they end, an error (sent as the last item) or the receiver is gone.
+/// `map`: topic id to connection index; a row with any other topic id is an error.
+fn sqlite_rows(
+    db: &rusqlite::Connection,
+    path: &Path,
+    map: &HashMap<i64, usize>,
+    tx: &std::sync::mpsc::SyncSender<Result<Vec<SqliteRow>, BagError>>,
+) {
+    let run = || -> Result<(), BagError> {
+        let mut st = db.prepare(SQLITE_MESSAGES).map_err(|e| sqlite_err(path, e))?;
+        let mut rows = st.query([]).map_err(|e| sqlite_err(path, e))?;
+        let mut batch = Vec::new();
+        let mut bytes = 0usize;
+        while let Some(r) = rows.next().map_err(|e| sqlite_err(path, e))? {
+            let id: i64 = r.get(0).map_err(|e| sqlite_err(path, e))?;
+            let topic_id: i64 = r.get(1).map_err(|e| sqlite_err(path, e))?;
+            let t: i64 = r.get(2).map_err(|e| sqlite_err(path, e))?;
+            let Some(&conn) = map.get(&topic_id) else {
+                return Err(BagError::Sqlite {
+                    path: path.to_path_buf(),
+                    detail: format!("message {id} has topic_id {topic_id}, which no listed topic has"),
+                });
+            };
+            let data = match r.get_ref(3).map_err(|e| sqlite_err(path, e))? {
+                rusqlite::types::ValueRef::Blob(b) => b.to_vec(),
+                rusqlite::types::ValueRef::Null => Vec::new(),
+                other => {
+                    return Err(BagError::Sqlite {
+                        path: path.to_path_buf(),
+                        detail: format!("message {id}: data is {:?}, not a blob", other.data_type()),
+                    })
+                }
+            };
+            bytes += data.len();
+            batch.push((conn, t, data));
+            if bytes >= SQLITE_BATCH_BYTES || batch.len() >= SQLITE_BATCH_ROWS {
+                bytes = 0;
+                if tx.send(Ok(std::mem::take(&mut batch))).is_err() {
+                    return Ok(());
+                }
+            }
+        }
+        if !batch.is_empty() {
+            let _ = tx.send(Ok(batch));
+        }
+        Ok(())
+    };
+    if let Err(e) = run() {
+        let _ = tx.send(Err(e));
     }
 }
 
@@ -468,6 +533,58 @@ fn sqlite_topics(db: &rusqlite::Connection, path: &Path) -> Result<Vec<Connectio
     Ok(out)
 }
 
+/// A connection for an MCAP channel (count 0).
+fn mcap_connection(ch: &mcap::Channel<'_>) -> Connection {
+    let (msgtype, definition) = match &ch.schema {
+        Some(s) => (s.name.clone(), String::from_utf8_lossy(&s.data).into_owned()),
+        None => (String::new(), String::new()),
+    };
+    Connection {
+        id: u32::from(ch.id),
+        topic: ch.topic.clone(),
+        msgtype,
+        encoding: encoding_of(&ch.message_encoding).filter(|_| !ch.message_encoding.is_empty()),
+        md5sum: ch.metadata.get("md5sum").cloned().unwrap_or_default(),
+        type_hash: String::new(),
+        definition,
+        count: 0,
+    }
+}
+
+/// The connections (ordered by channel id, with their message counts) and time range of an
+/// MCAP file from its summary section, when it has statistics whose per-channel counts add up
+/// to its message count and name only listed channels; `None` otherwise.
+fn mcap_summary(buf: &[u8]) -> Option<(Vec<Connection>, Option<(i64, i64)>)> {
+    let summary = mcap::Summary::read(buf).ok()??;
+    let stats = summary.stats.as_ref()?;
+    let counted: u64 = stats.channel_message_counts.values().sum();
+    if counted != stats.message_count
+        || stats
+            .channel_message_counts
+            .keys()
+            .any(|id| !summary.channels.contains_key(id))
+    {
+        return None;
+    }
+    let mut ids: Vec<u16> = summary.channels.keys().copied().collect();
+    ids.sort_unstable();
+    let conns = ids
+        .iter()
+        .map(|id| {
+            let mut c = mcap_connection(&summary.channels[id]);
+            c.count = stats.channel_message_counts.get(id).copied().unwrap_or(0);
+            c
+        })
+        .collect();
+    let range = (stats.message_count > 0).then(|| {
+        (
+            i64::try_from(stats.message_start_time).unwrap_or(i64::MAX),
+            i64::try_from(stats.message_end_time).unwrap_or(i64::MAX),
+        )
+    });
+    Some((conns, range))
+}
+
 enum McapData {
     Range(usize, usize),
     Owned(Vec<u8>),
@@ -497,20 +614,7 @@ fn mcap_messages(
         let m = m.map_err(|e| mcap_err(path, e))?;
         let ch = &m.channel;
         let ci = *index.entry(ch.id).or_insert_with(|| {
-            let (msgtype, definition) = match &ch.schema {
-                Some(s) => (s.name.clone(), String::from_utf8_lossy(&s.data).into_owned()),
-                None => (String::new(), String::new()),
-            };
-            conns.push(Connection {
-                id: ch.id as u32,
-                topic: ch.topic.clone(),
-                msgtype,
-                encoding: encoding_of(&ch.message_encoding).filter(|_| !ch.message_encoding.is_empty()),
-                md5sum: ch.metadata.get("md5sum").cloned().unwrap_or_default(),
-                type_hash: String::new(),
-                definition,
-                count: 0,
-            });
+            conns.push(mcap_connection(ch));
             conns.len() - 1
         });
         if count {
@@ -530,14 +634,12 @@ fn mcap_messages(
 }
 
 enum FileIter {
+    /// Batches from a [`sqlite_rows`] thread; it stops when this is dropped.
     Sqlite {
-        path: PathBuf,
-        db: rusqlite::Connection,
-        rows: std::vec::IntoIter<(i64, usize, i64)>,
-        _tmp: Option<TempFile>,
+        rows: std::sync::mpsc::Receiver<Result<Vec<SqliteRow>, BagError>>,
+        batch: std::vec::IntoIter<SqliteRow>,
     },
     Mcap {
-        path: PathBuf,
         list: std::vec::IntoIter<(i64, usize, Payload)>,
     },
 }
@@ -547,24 +649,26 @@ pub(crate) struct Ros2Messages<'b> {
     bag: &'b Ros2Bag,
     next_file: usize,
     current: Option<FileIter>,
+    /// The file being read.
+    path: PathBuf,
     index: u64,
     done: bool,
 }
 
 impl Ros2Messages<'_> {
-    fn next_in_file(&mut self) -> Option<Result<(PathBuf, usize, i64, Payload), BagError>> {
+    fn next_in_file(&mut self) -> Option<Result<(usize, i64, Payload), BagError>> {
         match self.current.as_mut()? {
-            FileIter::Mcap { path, list } => list.next().map(|(t, c, p)| Ok((path.clone(), c, t, p))),
-            FileIter::Sqlite { path, db, rows, .. } => {
-                let (id, conn, t) = rows.next()?;
-                let r = db
-                    .prepare_cached("SELECT data FROM messages WHERE id = ?1")
-                    .and_then(|mut st| st.query_row([id], |r| r.get::<_, Vec<u8>>(0)));
-                Some(match r {
-                    Ok(data) => Ok((path.clone(), conn, t, Payload::owned(data))),
-                    Err(e) => Err(sqlite_err(path, e)),
-                })
-            }
+            FileIter::Mcap { list } => list.next().map(|(t, c, p)| Ok((c, t, p))),
+            FileIter::Sqlite { rows, batch } => loop {
+                if let Some((conn, t, data)) = batch.next() {
+                    return Some(Ok((conn, t, Payload::owned(data))));
+                }
+                // The reader ends its batches with an error, or by dropping its sender.
+                match rows.recv().ok()? {
+                    Ok(b) => *batch = b.into_iter(),
+                    Err(e) => return Some(Err(e)),
+                }
+            },
         }
     }
 }
@@ -578,7 +682,7 @@ impl Iterator for Ros2Messages<'_> {
                 return None;
             }
             match self.next_in_file() {
-                Some(Ok((path, conn, t, data))) => {
+                Some(Ok((conn, t, data))) => {
                     let index = self.index;
                     self.index += 1;
                     let data = if self.bag.message_zstd {
@@ -587,7 +691,7 @@ impl Iterator for Ros2Messages<'_> {
                             Err(detail) => {
                                 self.done = true;
                                 return Some(Err(BagError::Message {
-                                    path,
+                                    path: self.path.clone(),
                                     index,
                                     topic: self.bag.connections[conn].topic.clone(),
                                     detail,
@@ -617,7 +721,10 @@ impl Iterator for Ros2Messages<'_> {
                     let n = self.next_file;
                     self.next_file += 1;
                     match self.bag.open_storage(&path, n) {
-                        Ok(f) => self.current = Some(f),
+                        Ok(f) => {
+                            self.current = Some(f);
+                            self.path = path;
+                        }
                         Err(e) => {
                             self.done = true;
                             return Some(Err(e));

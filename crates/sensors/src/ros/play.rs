@@ -219,6 +219,8 @@ pub struct Player<'b> {
     tf: map::TfTree,
     opts: PlayOptions,
     converted: Converted,
+    /// The read-ahead's messages and the rest of its pass.
+    ahead: Ahead<'b>,
 }
 
 fn stream_name(topic: &str) -> String {
@@ -244,22 +246,69 @@ fn kind_name(k: SensorKind) -> &'static str {
     k.name()
 }
 
-/// Reads ahead for the first decoded message of each wanted connection.
-fn first_messages(bag: &Bag, wanted: &[usize]) -> HashMap<usize, RawMessage> {
+/// The messages of a bag as one pass: what [`first_messages`] read ahead, then the rest of the
+/// same iteration, so a bag is read (and, for MCAP, parsed and sorted) once, not once for the
+/// read-ahead and again for playing.
+type BagIter<'b> = Box<dyn Iterator<Item = Result<RawMessage, BagError>> + 'b>;
+
+/// What the read-ahead left for playing.
+enum Ahead<'b> {
+    /// Nothing read yet (or the read-ahead gave up keeping what it read): play from the start.
+    Fresh,
+    /// The messages read ahead, in order, then the rest of that iteration (`None`: it ended).
+    Read(std::collections::VecDeque<Result<RawMessage, BagError>>, Option<BagIter<'b>>),
+}
+
+/// Payload bytes the read-ahead keeps for playing; past this it drops them and playing reads
+/// the bag again from the start (a topic whose first message comes late in a big bag).
+const READ_AHEAD_KEEP: usize = 256 << 20;
+
+/// Reads ahead for the first decoded message of each wanted connection, keeping what it read
+/// (up to [`READ_AHEAD_KEEP`] bytes) so playing continues the same pass.
+fn first_messages<'b>(bag: &'b Bag, wanted: &[usize]) -> (HashMap<usize, RawMessage>, Ahead<'b>) {
     let mut found = HashMap::new();
     if wanted.is_empty() {
-        return found;
+        return (found, Ahead::Fresh);
     }
-    for m in bag.messages() {
-        let Ok(m) = m else { break };
-        if wanted.contains(&m.conn) && !found.contains_key(&m.conn) && bag.decode(&m).ok().flatten().is_some() {
-            found.insert(m.conn, m);
-            if found.len() == wanted.len() {
+    let mut it = bag.messages();
+    let mut kept = std::collections::VecDeque::new();
+    let mut bytes = 0usize;
+    let mut keep = true;
+    let mut ended = true;
+    while let Some(m) = it.next() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                if keep {
+                    kept.push_back(Err(e));
+                }
                 break;
             }
+        };
+        let first = wanted.contains(&m.conn) && !found.contains_key(&m.conn) && bag.decode(&m).ok().flatten().is_some();
+        if first {
+            found.insert(m.conn, m.clone());
+        }
+        if keep {
+            bytes = bytes.saturating_add(m.data.bytes().len());
+            if bytes > READ_AHEAD_KEEP {
+                keep = false;
+                kept.clear();
+            } else {
+                kept.push_back(Ok(m));
+            }
+        }
+        if first && found.len() == wanted.len() {
+            ended = false;
+            break;
         }
     }
-    found
+    let ahead = if keep {
+        Ahead::Read(kept, (!ended).then_some(it))
+    } else {
+        Ahead::Fresh
+    };
+    (found, ahead)
 }
 
 impl<'b> Player<'b> {
@@ -297,6 +346,7 @@ impl<'b> Player<'b> {
             tf: map::TfTree::new(),
             opts: opts.clone(),
             converted: Converted::default(),
+            ahead: Ahead::Fresh,
         };
         // Topics of a type whose model comes from a first message.
         let ty = |ci: usize| normalize_type(&conns[ci].msgtype);
@@ -327,7 +377,8 @@ impl<'b> Player<'b> {
         }
         need.sort_unstable();
         need.dedup();
-        let firsts = first_messages(bag, &need);
+        let (firsts, ahead) = first_messages(bag, &need);
+        player.ahead = ahead;
         let mut next_id = opts.first_id;
         for (topic, stream) in wanted {
             let cis: Vec<usize> = (0..conns.len()).filter(|&i| conns[i].topic == topic).collect();
@@ -625,7 +676,12 @@ impl<'b> Player<'b> {
     ) -> Option<BagError> {
         let bag = self.bag;
         let tf_stream = self.streams.iter().position(|s| matches!(s.conv, Conv::Tf { .. }));
-        for m in bag.messages() {
+        let messages: BagIter<'_> = match std::mem::replace(&mut self.ahead, Ahead::Fresh) {
+            Ahead::Fresh => bag.messages(),
+            Ahead::Read(kept, Some(rest)) => Box::new(kept.into_iter().chain(rest)),
+            Ahead::Read(kept, None) => Box::new(kept.into_iter()),
+        };
+        for m in messages {
             if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
                 break;
             }
