@@ -10,8 +10,11 @@
 //!   messages are read by one statement ordered by `(timestamp, id)`, on a reader thread that
 //!   hands rows over in batches.
 //! - MCAP (through the `mcap` crate): channels with `ros2msg` schemas (the definition) and `cdr`
-//!   messages (also `ros1` messages). The file is read into memory; messages are borrowed from it
-//!   (uncompressed chunks) and ordered by log time.
+//!   messages (also `ros1` messages), in log-time order. A file with a summary and chunk indexes
+//!   (what rosbag2, `rosbags` and the `mcap` writers leave) is streamed chunk by chunk through
+//!   the crate's indexed reader, its topics and counts taken from the summary's statistics;
+//!   any other file (no summary, cut, whole-file zstd) is read into memory, its messages
+//!   borrowed from it (uncompressed chunks) and sorted by log time.
 //!
 //! Files are opened one after another during iteration, so a missing or corrupt file is an
 //! error after the messages of the files before it.
@@ -250,13 +253,13 @@ impl Ros2Bag {
                 }
             }
             Storage::Mcap => {
-                let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
                 // The summary's statistics give the topics, counts and time range without
                 // reading a message; a file without them (or with inconsistent ones) is read.
-                if let Some((conns, range)) = mcap_summary(&buf) {
+                if let Some((conns, range)) = mcap_file_summary(path)?.1.as_ref().and_then(mcap_summary) {
                     bag.connections = conns;
                     bag.range = range;
                 } else {
+                    let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
                     let mut index = HashMap::new();
                     let list = mcap_messages(&buf, path, &mut bag.connections, &mut index, true)?;
                     bag.range = list.iter().map(|m| m.0).min().zip(list.iter().map(|m| m.0).max());
@@ -316,53 +319,19 @@ impl Ros2Bag {
                 .copied()
         };
         match self.storage {
-            Storage::Mcap => {
-                let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
-                let buf = if self.file_zstd {
-                    unzstd(&buf, MAX_DECOMPRESSED).map_err(|detail| BagError::Decompress {
-                        path: path.to_path_buf(),
-                        offset: 0,
-                        detail,
-                    })?
-                } else {
-                    buf
-                };
-                let buf = Arc::new(buf);
-                // Channels are listed afresh and matched to the bag's connections: by topic and
-                // type for a bag directory, by channel id for a bare file (whose connections were
-                // listed from this file at open).
-                let mut conns = Vec::new();
-                let mut index = HashMap::new();
-                let mut list = mcap_messages(&buf, path, &mut conns, &mut index, self.metadata.is_none())?;
-                // Channel ids of this file to the bag's connections.
-                let mut map = HashMap::new();
-                for (chan, ci) in &index {
-                    let c = &conns[*ci];
-                    let target = if self.metadata.is_some() {
-                        lookup(&c.topic, &c.msgtype)
+            Storage::Mcap if !self.file_zstd => {
+                if let Some(stream) = McapStream::open(path, |topic, ty, id| {
+                    if self.metadata.is_some() {
+                        lookup(topic, ty)
                     } else {
-                        self.connections.iter().position(|b| b.id == u32::from(*chan))
-                    };
-                    if let Some(t) = target {
-                        map.insert(*chan, t);
+                        self.connections.iter().position(|b| b.id == u32::from(id))
                     }
+                })? {
+                    return Ok(FileIter::McapStream(Box::new(stream)));
                 }
-                let mut out = Vec::with_capacity(list.len());
-                for (t, chan, data) in list.drain(..) {
-                    let Some(&conn) = map.get(&chan) else {
-                        return Err(BagError::Mcap {
-                            path: path.to_path_buf(),
-                            detail: format!("channel {chan} is on a topic metadata.yaml does not list"),
-                        });
-                    };
-                    let payload = match data {
-                        McapData::Range(s, e) => Payload::new(buf.clone(), s, e),
-                        McapData::Owned(v) => Payload::owned(v),
-                    };
-                    out.push((t, conn, payload));
-                }
-                Ok(FileIter::Mcap { list: out.into_iter() })
+                self.read_mcap(path, lookup)
             }
+            Storage::Mcap => self.read_mcap(path, lookup),
             Storage::Sqlite => {
                 let (db_path, tmp) = if self.file_zstd {
                     let raw = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
@@ -413,6 +382,60 @@ impl Ros2Bag {
                 })
             }
         }
+    }
+
+    /// Reads a whole MCAP file (a zstd-compressed one, one without a summary or chunk indexes)
+    /// into memory and lists its messages in log-time order.
+    fn read_mcap(
+        &self,
+        path: &Path,
+        lookup: impl Fn(&str, &str) -> Option<usize>,
+    ) -> Result<FileIter, BagError> {
+        let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
+        let buf = if self.file_zstd {
+            unzstd(&buf, MAX_DECOMPRESSED).map_err(|detail| BagError::Decompress {
+                path: path.to_path_buf(),
+                offset: 0,
+                detail,
+            })?
+        } else {
+            buf
+        };
+        let buf = Arc::new(buf);
+        // Channels are listed afresh and matched to the bag's connections: by topic and
+        // type for a bag directory, by channel id for a bare file (whose connections were
+        // listed from this file at open).
+        let mut conns = Vec::new();
+        let mut index = HashMap::new();
+        let mut list = mcap_messages(&buf, path, &mut conns, &mut index, self.metadata.is_none())?;
+        // Channel ids of this file to the bag's connections.
+        let mut map = HashMap::new();
+        for (chan, ci) in &index {
+            let c = &conns[*ci];
+            let target = if self.metadata.is_some() {
+                lookup(&c.topic, &c.msgtype)
+            } else {
+                self.connections.iter().position(|b| b.id == u32::from(*chan))
+            };
+            if let Some(t) = target {
+                map.insert(*chan, t);
+            }
+        }
+        let mut out = Vec::with_capacity(list.len());
+        for (t, chan, data) in list.drain(..) {
+            let Some(&conn) = map.get(&chan) else {
+                return Err(BagError::Mcap {
+                    path: path.to_path_buf(),
+                    detail: format!("channel {chan} is on a topic metadata.yaml does not list"),
+                });
+            };
+            let payload = match data {
+                McapData::Range(s, e) => Payload::new(buf.clone(), s, e),
+                McapData::Owned(v) => Payload::owned(v),
+            };
+            out.push((t, conn, payload));
+        }
+        Ok(FileIter::Mcap { list: out.into_iter() })
     }
 }
 
@@ -554,8 +577,7 @@ fn mcap_connection(ch: &mcap::Channel<'_>) -> Connection {
 /// The connections (ordered by channel id, with their message counts) and time range of an
 /// MCAP file from its summary section, when it has statistics whose per-channel counts add up
 /// to its message count and name only listed channels; `None` otherwise.
-fn mcap_summary(buf: &[u8]) -> Option<(Vec<Connection>, Option<(i64, i64)>)> {
-    let summary = mcap::Summary::read(buf).ok()??;
+fn mcap_summary(summary: &mcap::Summary) -> Option<(Vec<Connection>, Option<(i64, i64)>)> {
     let stats = summary.stats.as_ref()?;
     let counted: u64 = stats.channel_message_counts.values().sum();
     if counted != stats.message_count
@@ -633,6 +655,153 @@ fn mcap_messages(
     Ok(out)
 }
 
+/// The summary section of an MCAP file (`None`: it has none, or it does not read) and the open
+/// file; only the footer and the summary are read.
+fn mcap_file_summary(path: &Path) -> Result<(std::fs::File, Option<mcap::Summary>), BagError> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::Seek;
+    let mut file = std::fs::File::open(path).map_err(|e| BagError::io(path, e))?;
+    let len = file.metadata().map_err(|e| BagError::io(path, e))?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(len)
+            .with_record_length_limit(MCAP_RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        // A file without a readable summary (cut, corrupt) is read whole, which names what is
+        // wrong with it.
+        let Ok(event) = event else {
+            return Ok((file, None));
+        };
+        match event {
+            SummaryReadEvent::ReadRequest(n) => {
+                let got = file.read(reader.insert(n)).map_err(|e| BagError::io(path, e))?;
+                reader.notify_read(got);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to).map_err(|e| BagError::io(path, e))?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok((file, reader.finish()))
+}
+
+/// The largest MCAP record (a chunk's compressed or decompressed content included) the
+/// streaming reader accepts: a corrupt length is an error, never an allocation of it.
+const MCAP_RECORD_LIMIT: usize = 1 << 31;
+
+/// An indexed MCAP file (a summary with chunk indexes) read in log-time order one chunk at a
+/// time through the `mcap` crate's [`IndexedReader`](mcap::sans_io::IndexedReader): only the
+/// chunks that overlap in time are held, never the whole file.
+struct McapStream {
+    path: PathBuf,
+    file: std::fs::File,
+    reader: mcap::sans_io::IndexedReader,
+    /// Channel id to connection index (channels of no listed topic: none).
+    map: HashMap<u16, usize>,
+    buf: Vec<u8>,
+    /// The summary's message count, checked at the end (messages outside chunks are not
+    /// indexed).
+    expected: u64,
+    yielded: u64,
+}
+
+impl McapStream {
+    /// Opens `path` for streaming when it has a summary with statistics and chunk indexes
+    /// (`Ok(None)`: it has not, read it whole). `conn(topic, schema name, channel id)` maps a
+    /// channel to its connection.
+    fn open(
+        path: &Path,
+        conn: impl Fn(&str, &str, u16) -> Option<usize>,
+    ) -> Result<Option<McapStream>, BagError> {
+        let (file, summary) = match mcap_file_summary(path)? {
+            (f, Some(s)) => (f, s),
+            (_, None) => return Ok(None),
+        };
+        let Some(stats) = summary.stats.as_ref() else { return Ok(None) };
+        if summary.chunk_indexes.is_empty() && stats.message_count > 0 {
+            return Ok(None);
+        }
+        let mut map = HashMap::new();
+        for (id, ch) in &summary.channels {
+            let ty = ch.schema.as_ref().map_or("", |s| s.name.as_str());
+            if let Some(c) = conn(&ch.topic, ty, *id) {
+                map.insert(*id, c);
+            }
+        }
+        let options = mcap::sans_io::IndexedReaderOptions::new().with_record_length_limit(MCAP_RECORD_LIMIT);
+        let reader = mcap::sans_io::IndexedReader::new_with_options(&summary, options).map_err(|e| mcap_err(path, e))?;
+        Ok(Some(McapStream {
+            path: path.to_path_buf(),
+            file,
+            reader,
+            map,
+            buf: Vec::new(),
+            expected: stats.message_count,
+            yielded: 0,
+        }))
+    }
+
+    fn next(&mut self) -> Option<Result<(usize, i64, Payload), BagError>> {
+        use mcap::sans_io::IndexedReadEvent;
+        use std::io::{Seek, SeekFrom};
+        loop {
+            let event = match self.reader.next_event() {
+                Some(Ok(e)) => e,
+                Some(Err(e)) => return Some(Err(mcap_err(&self.path, e))),
+                None if self.yielded != self.expected => {
+                    let (yielded, expected) = (self.yielded, self.expected);
+                    self.expected = yielded;
+                    return Some(Err(BagError::Mcap {
+                        path: self.path.clone(),
+                        detail: format!("the chunk indexes hold {yielded} messages, the summary counts {expected}"),
+                    }));
+                }
+                None => return None,
+            };
+            match event {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    self.buf.clear();
+                    let read = self
+                        .file
+                        .seek(SeekFrom::Start(offset))
+                        .and_then(|_| (&self.file).take(length as u64).read_to_end(&mut self.buf));
+                    match read {
+                        Ok(n) if n == length => {}
+                        Ok(_) => {
+                            return Some(Err(BagError::Truncated {
+                                path: self.path.clone(),
+                                offset,
+                                what: "an MCAP chunk",
+                            }))
+                        }
+                        Err(e) => return Some(Err(BagError::io(&self.path, e))),
+                    }
+                    if let Err(e) = self.reader.insert_chunk_record_data(offset, &self.buf) {
+                        return Some(Err(BagError::BadRecord {
+                            path: self.path.clone(),
+                            offset,
+                            detail: format!("MCAP chunk: {e}"),
+                        }));
+                    }
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    self.yielded += 1;
+                    let Some(&conn) = self.map.get(&header.channel_id) else {
+                        return Some(Err(BagError::Mcap {
+                            path: self.path.clone(),
+                            detail: format!("channel {} is on a topic the bag does not list", header.channel_id),
+                        }));
+                    };
+                    let t = i64::try_from(header.log_time).unwrap_or(i64::MAX);
+                    return Some(Ok((conn, t, Payload::owned(data.to_vec()))));
+                }
+            }
+        }
+    }
+}
+
 enum FileIter {
     /// Batches from a [`sqlite_rows`] thread; it stops when this is dropped.
     Sqlite {
@@ -642,6 +811,8 @@ enum FileIter {
     Mcap {
         list: std::vec::IntoIter<(i64, usize, Payload)>,
     },
+    /// An indexed MCAP file read chunk by chunk.
+    McapStream(Box<McapStream>),
 }
 
 /// The message iterator of a [`Ros2Bag`].
@@ -659,6 +830,7 @@ impl Ros2Messages<'_> {
     fn next_in_file(&mut self) -> Option<Result<(usize, i64, Payload), BagError>> {
         match self.current.as_mut()? {
             FileIter::Mcap { list } => list.next().map(|(t, c, p)| Ok((c, t, p))),
+            FileIter::McapStream(m) => m.next(),
             FileIter::Sqlite { rows, batch } => loop {
                 if let Some((conn, t, data)) = batch.next() {
                     return Some(Ok((conn, t, Payload::owned(data))));

@@ -161,12 +161,12 @@ fn sqlite_bags_plain_and_message_compressed_and_a_missing_file() {
 }
 
 fn write_mcap(path: &Path, msgs: &[(i64, Vec<u8>)]) {
+    write_mcap_with(path, msgs, mcap::WriteOptions::new().compression(None));
+}
+
+fn write_mcap_with(path: &Path, msgs: &[(i64, Vec<u8>)], options: mcap::WriteOptions) {
     let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(None)
-        .create(f)
-        .unwrap();
+    let mut w = options.profile("ros2").create(f).unwrap();
     let def = syncscan_rosbag::msg::defs::full_definition("sensor_msgs/msg/LaserScan").unwrap();
     let schema = w
         .add_schema("sensor_msgs/msg/LaserScan", "ros2msg", def.as_bytes())
@@ -203,6 +203,28 @@ fn mcap_bags_and_bare_mcap_files() {
     assert_eq!((info.start_ns, info.end_ns), (T0, T0 + 900_000_000));
     assert!(bare.connections()[0].definition.contains("MSG: std_msgs/Header"));
     assert_eq!(scans(&bare).0, want(0..10));
+    // Small zstd chunks whose time ranges overlap (messages written out of order): streamed
+    // chunk by chunk, still in log-time order; the same without a summary (read whole).
+    let mut shuffled = msgs.clone();
+    shuffled.swap(1, 7);
+    shuffled.swap(2, 5);
+    shuffled.reverse();
+    for (name, summary) in [("zstd.mcap", true), ("nosummary.mcap", false)] {
+        let options = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(600))
+            .emit_summary_records(summary)
+            .emit_summary_offsets(summary)
+            .emit_statistics(summary)
+            .emit_chunk_indexes(summary);
+        write_mcap_with(&d.0.join(name), &shuffled, options);
+        let b = Bag::open(d.0.join(name)).unwrap();
+        assert_eq!(b.info().messages, 10, "{name}");
+        assert_eq!(b.time_range(), Some((T0, T0 + 900_000_000)), "{name}");
+        let (got, err) = scans(&b);
+        assert!(err.is_none(), "{name}: {err:?}");
+        assert_eq!(got, want(0..10), "{name}");
+    }
     // A cut MCAP file: an error naming it, never a panic.
     let raw = std::fs::read(d.0.join("m_0.mcap")).unwrap();
     std::fs::write(d.0.join("cut.mcap"), &raw[..raw.len() / 2]).unwrap();

@@ -168,21 +168,48 @@ pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mu
         intensity.reserve(n);
     }
     let big = c.is_bigendian;
-    // The common layout (little-endian float32 x, y, z) read without per-field dispatch.
+    // The common layout (little-endian float32 x, y, z, a float32 intensity or none): written
+    // into place without per-field dispatch, then cut to the finite points.
     let f32_xyz = !big && [x.1, y.1, z.1].iter().all(|&d| d == PointField::FLOAT32);
+    if f32_xyz && inten.is_none_or(|(_, dt)| dt == PointField::FLOAT32) {
+        let (ox, oy, oz) = (x.0, y.0, z.0);
+        let base = out.len();
+        out.resize(base + n, [0.0; 3]);
+        let ibase = intensity.len();
+        if inten.is_some() {
+            intensity.resize(ibase + n, 0.0);
+        }
+        let (pts, ints) = (&mut out[base..], &mut intensity[ibase..]);
+        let mut k = 0;
+        // Offsets were checked against the point step, and every `p` is one step long.
+        let at = |p: &[u8], o: usize| p.get(o..o + 4).map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        for row in 0..c.height as usize {
+            let r = &c.data[row * c.row_step as usize..][..row_bytes];
+            for p in r.chunks_exact(step) {
+                let v = [at(p, ox), at(p, oy), at(p, oz)];
+                if v[0].is_finite() & v[1].is_finite() & v[2].is_finite() {
+                    if let (Some(slot), Some((oi, _))) = (ints.get_mut(k), inten) {
+                        *slot = at(p, oi);
+                    }
+                    pts[k] = v;
+                    k += 1;
+                }
+            }
+        }
+        out.truncate(base + k);
+        if inten.is_some() {
+            intensity.truncate(ibase + k);
+        }
+        return Ok(inten.is_some());
+    }
     for row in 0..c.height as usize {
         let r = &c.data[row * c.row_step as usize..][..row_bytes];
         for p in r.chunks_exact(step) {
-            let v = if f32_xyz {
-                let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
-                [f(x.0), f(y.0), f(z.0)]
-            } else {
-                [
-                    read_f(p, x.0, x.1, big),
-                    read_f(p, y.0, y.1, big),
-                    read_f(p, z.0, z.1, big),
-                ]
-            };
+            let v = [
+                read_f(p, x.0, x.1, big),
+                read_f(p, y.0, y.1, big),
+                read_f(p, z.0, z.1, big),
+            ];
             if v.iter().all(|c| c.is_finite()) {
                 out.push(v);
                 if let Some((o, dt)) = inten {
