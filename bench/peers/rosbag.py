@@ -18,7 +18,9 @@ rounds. The machine may be loaded: the ratio of the two, measured side by side, 
 
 Prints one JSON line: {"syncscan_msgs_per_s", "rosbags_msgs_per_s", "ratio", "messages",
 "points", "storage", "rounds": [[syncscan, rosbags], ...]}; `ratio` is syncscan / rosbags (the
-goal is >= 5).
+goal is >= 5). Also per CPU second (`syncscan_msgs_per_cpu_s`, `rosbags_msgs_per_cpu_s`,
+`cpu_ratio`: the syncscan process's user + system time, every thread, against the Python
+process's), the steadier figure on a loaded machine.
 
 Needs `pip install rosbags numpy` and a built `syncscan` (SYNCSCAN_BIN, else
 target/release/syncscan, else target/debug/syncscan).
@@ -30,6 +32,7 @@ import argparse
 import json
 import os
 import pathlib
+import resource
 import statistics
 import subprocess
 import sys
@@ -94,27 +97,33 @@ def run_rosbags(path, topics):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = 0
     with AnyReader([pathlib.Path(path)], default_typestore=ts) as r:
         conns = [c for c in r.connections if topics is None or c.topic in topics]
         for c, _, raw in r.messages(connections=conns):
             r.deserialize(raw, c.msgtype)
             n += 1
-    return n, time.perf_counter() - t0
+    return n, time.perf_counter() - t0, time.process_time() - c0
+
+
+def child_cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def run_syncscan(binary, path, prefix):
-    t0 = time.perf_counter()
+    """Plays the bag; returns (entries published, wall s, CPU s of the process, topics played)."""
+    t0, c0 = time.perf_counter(), child_cpu()
     try:
         out = subprocess.run([str(binary), "rosbag", "play", str(path), "--fast", "--json", "--prefix", prefix, "--slots", "8"],
                              capture_output=True, text=True, check=True).stdout
     finally:
         for f in pathlib.Path("/dev/shm").glob(f"syncscan.{prefix}.*"):
             f.unlink()
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, child_cpu() - c0
     streams = json.loads(out)["streams"]
-    return sum(s["published"] for s in streams), dt, {s["topic"] for s in streams if s["published"] > 0}
+    return sum(s["published"] for s in streams), dt, cpu, {s["topic"] for s in streams if s["published"] > 0}
 
 
 def main():
@@ -132,17 +141,21 @@ def main():
         else:
             path = make_bag(pathlib.Path(d) / "bag", a.messages, a.points, a.storage)
             storage, points = a.storage, a.points
-        s_rates, r_rates = [], []
+        s_rates, r_rates, s_cpu, r_cpu = [], [], [], []
         for i in range(a.repeats):
-            n, dt, topics = run_syncscan(binary, path, f"bench-rosbag-{os.getpid()}-{i}")
+            n, dt, cpu, topics = run_syncscan(binary, path, f"bench-rosbag-{os.getpid()}-{i}")
             if not a.bag:
                 assert n == a.messages, (n, a.messages)
             s_rates.append(n / dt)
-            m, dt = run_rosbags(path, topics)
+            s_cpu.append(n / cpu)
+            m, dt, cpu = run_rosbags(path, topics)
             assert m == n, f"rosbags read {m} messages of {sorted(topics)}, syncscan published {n}"
             r_rates.append(m / dt)
+            r_cpu.append(m / cpu)
     s, r = statistics.median(s_rates), statistics.median(r_rates)
+    sc, rc = statistics.median(s_cpu), statistics.median(r_cpu)
     print(json.dumps({"syncscan_msgs_per_s": round(s, 1), "rosbags_msgs_per_s": round(r, 1), "ratio": round(s / r, 2),
+                      "syncscan_msgs_per_cpu_s": round(sc, 1), "rosbags_msgs_per_cpu_s": round(rc, 1), "cpu_ratio": round(sc / rc, 2),
                       "messages": n, "points": points, "storage": storage, "bag": str(a.bag) if a.bag else None,
                       "rounds": [[round(x, 1), round(y, 1)] for x, y in zip(s_rates, r_rates)],
                       "syncscan_bin": str(binary)}))

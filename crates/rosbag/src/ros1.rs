@@ -212,9 +212,31 @@ fn read_at(file: &File, path: &Path, pos: u64, n: usize, what: &'static str, len
             what,
         });
     }
-    let mut buf = vec![0u8; n];
-    file.read_exact_at(&mut buf, pos).map_err(|e| BagError::io(path, e))?;
+    let mut buf = Vec::new();
+    read_at_into(file, path, pos, n, what, len, &mut buf)?;
     Ok(buf)
+}
+
+/// [`read_at`] into `buf` (replacing its content; its allocation is reused).
+fn read_at_into(
+    file: &File,
+    path: &Path,
+    pos: u64,
+    n: usize,
+    what: &'static str,
+    len: u64,
+    buf: &mut Vec<u8>,
+) -> Result<(), BagError> {
+    if pos.checked_add(n as u64).is_none_or(|e| e > len) {
+        return Err(BagError::Truncated {
+            path: path.to_path_buf(),
+            offset: pos,
+            what,
+        });
+    }
+    buf.clear();
+    buf.resize(n, 0);
+    file.read_exact_at(buf, pos).map_err(|e| BagError::io(path, e))
 }
 
 /// A top-level record of the file: header fields (owned bytes) and where its data is.
@@ -520,6 +542,14 @@ impl Ros1Bag {
 
     /// Reads and decompresses the chunk record at `pos`.
     fn chunk_bytes(&self, pos: u64) -> Result<(Arc<Vec<u8>>, u64), BagError> {
+        let mut out = Vec::new();
+        let next = self.chunk_bytes_into(pos, &mut out, &mut Vec::new())?;
+        Ok((Arc::new(out), next))
+    }
+
+    /// The decompressed content of the chunk at `pos` into `out` (`scratch` holds the compressed
+    /// bytes; both allocations are reused); returns the offset of the next record.
+    fn chunk_bytes_into(&self, pos: u64, out: &mut Vec<u8>, scratch: &mut Vec<u8>) -> Result<u64, BagError> {
         let rec = self.record_at(pos)?;
         let f = Fields::parse(&rec.header).ok_or_else(|| self.bad(pos, "malformed chunk header"))?;
         if f.op() != Some(OP_CHUNK) {
@@ -529,15 +559,30 @@ impl Ros1Bag {
             .string("compression")
             .ok_or_else(|| self.bad(pos, "chunk without compression"))?;
         let size = f.u32("size").ok_or_else(|| self.bad(pos, "chunk without size"))? as usize;
-        let raw = read_at(
+        // An uncompressed chunk is read straight into `out`.
+        let raw = if compression == "none" { &mut *out } else { &mut *scratch };
+        read_at_into(
             &self.file,
             &self.path,
             rec.data_pos,
             rec.data_len as usize,
             "chunk data",
             self.len,
+            raw,
         )?;
-        let out = decompress_chunk(&compression, &raw, size).map_err(|e| match e {
+        let r = if compression == "none" {
+            if out.len() == size {
+                Ok(())
+            } else {
+                Err(ChunkError::Bad(format!(
+                    "none: {} bytes stored, the chunk header says {size}",
+                    out.len()
+                )))
+            }
+        } else {
+            decompress_chunk_into(&compression, scratch, size, out)
+        };
+        r.map_err(|e| match e {
             ChunkError::Unknown => BagError::UnknownCompression {
                 path: self.path.clone(),
                 offset: pos,
@@ -549,7 +594,7 @@ impl Ros1Bag {
                 detail,
             },
         })?;
-        Ok((Arc::new(out), rec.next))
+        Ok(rec.next)
     }
 
     /// The bag's time range from the index (or the scan), ns; `None` without messages.
@@ -574,6 +619,8 @@ impl Ros1Bag {
             done: false,
             conn_index: self.conn_index.clone(),
             index: 0,
+            pool: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 }
@@ -589,18 +636,24 @@ pub enum ChunkError {
 
 /// Decompresses chunk data compressed with `compression` to its announced `size`.
 pub fn decompress_chunk(compression: &str, raw: &[u8], size: usize) -> Result<Vec<u8>, ChunkError> {
+    let mut out = Vec::new();
+    decompress_chunk_into(compression, raw, size, &mut out)?;
+    Ok(out)
+}
+
+/// [`decompress_chunk`] into `out` (replacing its content; its allocation is reused).
+pub fn decompress_chunk_into(compression: &str, raw: &[u8], size: usize, out: &mut Vec<u8>) -> Result<(), ChunkError> {
     let limit = size as u64 + 1;
+    out.clear();
     // Capacity is bounded so a lying size cannot allocate much up front.
-    let mut out = Vec::with_capacity(size.min(raw.len().saturating_mul(8)).min(256 << 20));
+    out.reserve(size.min(raw.len().saturating_mul(8)).min(256 << 20));
     let r = match compression {
         "none" => {
             out.extend_from_slice(raw);
             Ok(raw.len())
         }
-        "bz2" => bzip2::read::BzDecoder::new(raw).take(limit).read_to_end(&mut out),
-        "lz4" => lz4_flex::frame::FrameDecoder::new(raw)
-            .take(limit)
-            .read_to_end(&mut out),
+        "bz2" => bzip2::read::BzDecoder::new(raw).take(limit).read_to_end(out),
+        "lz4" => lz4_flex::frame::FrameDecoder::new(raw).take(limit).read_to_end(out),
         _ => return Err(ChunkError::Unknown),
     };
     r.map_err(|e| ChunkError::Bad(format!("{compression}: {e}")))?;
@@ -610,7 +663,7 @@ pub fn decompress_chunk(compression: &str, raw: &[u8], size: usize) -> Result<Ve
             out.len()
         )));
     }
-    Ok(out)
+    Ok(())
 }
 
 /// A message waiting in the merge: ordered by time, then by chunk, then by position.
@@ -652,13 +705,30 @@ pub(crate) struct Ros1Messages<'b> {
     done: bool,
     conn_index: HashMap<u32, usize>,
     index: u64,
+    /// Chunk buffers handed out before: one no message refers to any more is reused (a fresh
+    /// buffer per chunk costs its page faults again).
+    pool: Vec<Arc<Vec<u8>>>,
+    /// The compressed bytes of the chunk being loaded.
+    scratch: Vec<u8>,
 }
+
+/// Chunk buffers a [`Ros1Messages`] keeps for reuse.
+const CHUNK_POOL: usize = 4;
 
 impl Ros1Messages<'_> {
     fn load(&mut self, ci: usize) -> Result<(), BagError> {
         let bag = self.bag;
         let pos = bag.chunks[ci].pos;
-        let (buf, _) = bag.chunk_bytes(pos)?;
+        let mut out = match self.pool.iter().position(|b| Arc::strong_count(b) == 1) {
+            Some(i) => Arc::try_unwrap(self.pool.swap_remove(i)).unwrap_or_default(),
+            None => Vec::new(),
+        };
+        bag.chunk_bytes_into(pos, &mut out, &mut self.scratch)?;
+        let buf = Arc::new(out);
+        if self.pool.len() >= CHUNK_POOL {
+            self.pool.remove(0);
+        }
+        self.pool.push(buf.clone());
         for r in parse_records(&buf) {
             let r = r.map_err(|e| bag.in_chunk(pos, e))?;
             if r.fields.op() != Some(OP_MSG_DATA) {
