@@ -363,6 +363,11 @@ impl Ros2Bag {
                         map.insert(t.id as i64, ci);
                     }
                 }
+                // Blobs span overflow pages: read through a memory map, not one pread() per
+                // page (half the time of a lidar bag). SQLite falls back to reads where it
+                // cannot map; like any mapped file, truncating it while it is read is not
+                // survived, which a bag being played does not see.
+                db.pragma_update(None, "mmap_size", SQLITE_MMAP).map_err(|e| sqlite_err(path, e))?;
                 // The statement is prepared here so a malformed table fails before the first
                 // message; the rows are then read by one thread, in timestamp order.
                 db.prepare(SQLITE_MESSAGES).map_err(|e| sqlite_err(path, e))?;
@@ -441,6 +446,9 @@ impl Ros2Bag {
 
 /// Every message of a sqlite3 storage file in the bag's order, read by one statement.
 const SQLITE_MESSAGES: &str = "SELECT id, topic_id, timestamp, data FROM messages ORDER BY timestamp, id";
+
+/// The most of a sqlite3 file SQLite maps into memory for reading (`PRAGMA mmap_size`).
+const SQLITE_MMAP: i64 = 1 << 40;
 
 /// Batches of rows a sqlite3 reader thread may have ready ahead of the player.
 const SQLITE_BATCHES: usize = 4;
