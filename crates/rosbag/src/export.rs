@@ -240,12 +240,15 @@ fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
 }
 
 /// Calls `f` with every wire entry of `data` (the file `path`), then returns the file's
-/// `syncscan` metadata offset if it has one. The `mcap` crate can panic on some malformed
+/// `syncscan` metadata offset if it has one. `checked`: `data` already passed
+/// [`check_chunk_sizes`](syncscan_record::check::check_chunk_sizes) (which decompresses every
+/// chunk: done once per file read, not once per pass). The `mcap` crate can panic on some malformed
 /// inputs: the iteration runs under `catch_unwind` (panic message silenced) so a bad file is
 /// an error.
 fn for_each_entry(
     path: &Path,
     data: &[u8],
+    checked: bool,
     f: &mut dyn FnMut(Entry<'_>) -> Result<(), ExportError>,
 ) -> Result<Option<i64>, ExportError> {
     let mcap_err = |e: mcap::McapError| ExportError::Mcap {
@@ -253,10 +256,12 @@ fn for_each_entry(
         detail: e.to_string(),
     };
     // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
-    syncscan_record::check::check_chunk_sizes(data).map_err(|bad| ExportError::Mcap {
-        path: path.to_path_buf(),
-        detail: bad.detail,
-    })?;
+    if !checked {
+        syncscan_record::check::check_chunk_sizes(data).map_err(|bad| ExportError::Mcap {
+            path: path.to_path_buf(),
+            detail: bad.detail,
+        })?;
+    }
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Option<i64>, ExportError> {
@@ -677,7 +682,7 @@ pub fn export(
     let mut kept: Option<Vec<u8>> = None;
     for path in inputs {
         let data = std::fs::read(path).map_err(|e| io_err(path, e))?;
-        let off = for_each_entry(path, &data, &mut |e| {
+        let off = for_each_entry(path, &data, false, &mut |e| {
             total += 1;
             let (stream, _) = stream_of(e.topic);
             let s = match scans.entry(stream.to_string()) {
@@ -822,7 +827,11 @@ pub fn export(
     let mut opts = mcap::WriteOptions::new()
         .profile("ros2")
         .library(concat!("syncscan-rosbag ", env!("CARGO_PKG_VERSION")));
-    opts = opts.compression(options.compress.then_some(mcap::Compression::Zstd));
+    // zstd level 1: a third of the default level's time for a few percent more bytes (the
+    // export of a recording is dominated by compressing it again).
+    opts = opts
+        .compression(options.compress.then_some(mcap::Compression::Zstd))
+        .compression_level(1);
     let w = opts
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(|e| ExportError::Write {
@@ -862,10 +871,10 @@ pub fn export(
     let fields = xyz_fields();
     let mut done = 0u64;
     for path in inputs {
-        let data = match kept.take() {
-            Some(d) => d,
+        let (data, checked) = match kept.take() {
+            Some(d) => (d, true),
             None => match std::fs::read(path) {
-                Ok(d) => d,
+                Ok(d) => (d, false),
                 Err(e) => {
                     drop(bag);
                     let _ = std::fs::remove_file(&storage);
@@ -873,7 +882,7 @@ pub fn export(
                 }
             },
         };
-        let r = for_each_entry(path, &data, &mut |e| {
+        let r = for_each_entry(path, &data, checked, &mut |e| {
             done += 1;
             if done % 256 == 0 {
                 progress(done, total);
