@@ -3,7 +3,8 @@
 //! paced by record time (`rate`) or as fast as possible.
 //!
 //! A stream's model comes from its first message (a scan's angles, a depth image's
-//! `CameraInfo`), so [`Player::open`] reads ahead until every mapped topic has shown one. Stamps
+//! `CameraInfo`), so [`Player::open`] reads ahead until every mapped topic has shown one; what it
+//! read is kept (up to 256 MiB) and playing goes on with the same pass, so a bag is read once. Stamps
 //! are `header.stamp` through a [`ClockStamper`] against the record time (default: a bag
 //! recorded with a skewed clock is corrected), or taken as is (`header` / `record`). Messages
 //! that cannot be decoded, converted or published are counted as `skipped` (the first few are
