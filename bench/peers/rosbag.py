@@ -144,6 +144,8 @@ def main():
         s_rates, r_rates, s_cpu, r_cpu = [], [], [], []
         for i in range(a.repeats):
             n, dt, cpu, topics = run_syncscan(binary, path, f"bench-rosbag-{os.getpid()}-{i}")
+            if n == 0:
+                sys.exit(f"syncscan rosbag play published nothing from {path} (a tf-only bag needs --parent/--child)")
             if not a.bag:
                 assert n == a.messages, (n, a.messages)
             s_rates.append(n / dt)
