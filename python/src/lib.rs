@@ -1,15 +1,15 @@
 //! syncscan-python: the `syncscan` Python module (PyO3).
 //!
 //! # Brief overview
-//! - [`writer::Writer`] wraps `syncscan_shm::Writer`: `publish(data, stamp_ns)` copies one
+//! - `writer::Writer` wraps `syncscan_shm::Writer`: `publish(data, stamp_ns)` copies one
 //!   entry into a loaned slot and publishes it.
-//! - [`reader::SyncReader`], [`reader::FifoReader`], [`reader::LatestReader`] wrap the three
+//! - `reader::SyncReader`, `reader::FifoReader`, `reader::LatestReader` wrap the three
 //!   reader patterns. Every blocking wait releases the GIL.
-//! - [`reader::Entry`] is what a reader returns: a context manager over a pinned entry. Its
-//!   bytes are exported through the buffer protocol by a private [`reader::Pin`] object that owns
+//! - `reader::Entry` is what a reader returns: a context manager over a pinned entry. Its
+//!   bytes are exported through the buffer protocol by a private `reader::Pin` object that owns
 //!   the lease; every numpy array built on the entry keeps that `Pin` alive as its base, so the
-//!   slot stays pinned while any view exists (see the module docs of [`reader`]).
-//! - [`error`] maps each Rust error enum to one Python exception class (defined in
+//!   slot stays pinned while any view exists (see the module docs of `reader`).
+//! - `error` maps each Rust error enum to one Python exception class (defined in
 //!   `syncscan/errors.py`).
 //!
 //! The numpy-facing helpers (`Entry.range_image`, `.image`, `.pose`, `.array`) live in

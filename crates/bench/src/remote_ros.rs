@@ -9,7 +9,7 @@
 //! the topic from the liveliness tokens, decodes the CDR and writes image entries into
 //! `bench-rdst-<pid>-<size>`), and a fifo reader thread in this process reads them. Path, as
 //! for the syncscan rows: shared memory -> Zenoh TCP loopback -> shared memory, three
-//! processes; pacing, windows, probes and deadlines are the syncscan rows' ([`super::Plan`]).
+//! processes; pacing, windows, probes and deadlines are the syncscan rows' (`remote::Plan`).
 //!
 //! The send stamp travels in the pixels, not in the wire header: `bridge ros in` stamps entries
 //! from `header.stamp` through the sync layer's clock estimator, which is right for sensors but

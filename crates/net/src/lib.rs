@@ -87,7 +87,7 @@
 //! client.json5 --topics scan`.
 //!
 //! # Design
-//! See [`out`](crate::out) and [`inbound`](crate::inbound) (module docs in the source) for
+//! See the private modules `out` and `inbound` (module docs in the source) for
 //! the per-entry paths, and [`keys`] for the key space.
 #![deny(missing_docs)]
 

@@ -17,6 +17,7 @@
 //! Every process of a run shares one global clock: global time 0 is a `CLOCK_MONOTONIC`
 //! instant chosen by the supervisor ([`syncscan_core::Clock`]), passed to each component as
 //! `--epoch-ns`, so latencies measured in one process against stamps made in another are exact.
+#![warn(missing_docs)]
 
 mod components;
 pub mod config;

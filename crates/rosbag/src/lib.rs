@@ -10,6 +10,7 @@
 //! and nothing panics on a malformed file.
 //!
 //! [`export`] writes the other way: a syncscan MCAP recording as a rosbag2 directory.
+#![warn(missing_docs)]
 
 pub mod export;
 pub mod ros1;

@@ -13,6 +13,7 @@
 //!
 //! Pure bytes in, values out: no I/O. Nothing here panics on any input; every error names the
 //! byte offset. Used by `syncscan-rosbag` (bags) and meant for live ROS 2 topics as well.
+#![warn(missing_docs)]
 
 pub mod codec;
 pub mod defs;

@@ -17,6 +17,7 @@
 //!
 //! Payloads are CDR with the 4-byte encapsulation header, encoded and decoded by
 //! `syncscan-rosmsg` (whose definitions give the RIHS01 type hashes of the keys).
+#![warn(missing_docs)]
 
 pub mod attachment;
 pub mod bridge_in;

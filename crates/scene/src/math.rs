@@ -2,7 +2,7 @@
 //!
 //! The scene works in f32 metres: a scene spans a few metres, where f32 resolves well below a
 //! micrometre, and f32 halves the memory traffic of the BVH. Poses come in as the core crate's
-//! f64 [`Pose`](syncscan_core::Pose) and are converted once per object or per sensor reading.
+//! f64 [`Pose`] and are converted once per object or per sensor reading.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use syncscan_core::Pose;

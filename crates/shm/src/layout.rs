@@ -45,7 +45,7 @@ pub(crate) const WRITER_CLOSED: u32 = 2;
 
 /// Reader entry `pid` value while a reclaimer owns the entry.
 pub(crate) const PID_RECLAIMING: u64 = crate::protocol::ENTRY_RECLAIMING;
-/// Longest reader name in bytes (the `name` words of a [`ReaderEntry`]).
+/// Longest reader name in bytes (the `name` words of a `ReaderEntry`).
 pub const MAX_READER_NAME: usize = 80;
 
 /// Marker for types that may be placed in, and read from, shared memory.

@@ -10,6 +10,7 @@
 //! ```no_run
 //! let Some(pcap) = syncscan_testdata::path("lidar/OS-1-32-G_v2.1.1_1024x10.pcap") else { return };
 //! ```
+#![warn(missing_docs)]
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -10,9 +10,9 @@
 //! field (`sensors[2].driver`). See `examples/*.toml` for complete files.
 
 //!
-//! One module per table: [`meta`] (`[pipeline]`), [`buffers`], [`sensors`], [`remote`],
-//! [`apps`], [`record`] (`[record]` and `[live]`), [`report`] and [`ros`], each with its raw
-//! (deserialized, spanned) form and its validator; [`errors`] places errors in the file.
+//! One private module per table: `meta` (`[pipeline]`), `buffers`, `sensors`, `remote`,
+//! `apps`, `record` (`[record]` and `[live]`), `report` and `ros`, each with its raw
+//! (deserialized, spanned) form and its validator; `errors` places errors in the file.
 
 mod apps;
 mod buffers;

@@ -3,7 +3,7 @@
 //! at the end (the run's length, or stop) the node writes per stream the rate, entries and the
 //! stamp errors against the simulation's truth.
 //!
-//! Each driver is wrapped in a [`Tap`] that ends its stream when the node is stopped (so the
+//! Each driver is wrapped in a `Tap` that ends its stream when the node is stopped (so the
 //! bridge's threads finish and drop their writers), records every stamp error (for the report's
 //! histograms), and after a restart runs the device in virtual time through the span the crashed
 //! bridge already published (stamping but not publishing), then on in real time.
