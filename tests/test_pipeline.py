@@ -208,7 +208,8 @@ def test_a_recording_replayed_as_sensors_feeds_the_apps(syncscan_bin, tmp_path):
     proc = subprocess.run([str(syncscan_bin), "demo", "--seconds", "3", "--out", str(demo), "--json"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    prefix = json.loads(proc.stdout)["prefix"]
+    recorded = json.loads(proc.stdout)
+    prefix = recorded["prefix"]
     pipeline = tmp_path / "replay.toml"
     pipeline.write_text(f"""
 [pipeline]
@@ -237,6 +238,10 @@ inputs = [ {{ topic = "{prefix}.lsp", pattern = "fifo" }}, {{ topic = "{prefix}.
     lsp = rows[f"{prefix}.lsp"]
     assert lsp["entries"] == 150 and lsp["fifo_drops"] == 0, lsp
     assert lsp["latency_p50_ms"] is None  # stamps of the recorded run's clock
+    # ...and so the run takes the recording's tie of that clock to the wall clock: what it
+    # records or shows is at the session's original times.
+    assert recorded["wall_clock_offset_ns"] is not None
+    assert summary["wall_clock_offset_ns"] == recorded["wall_clock_offset_ns"]
     fusion = summary["apps"]["surface"]["fusion"][f"{prefix}.lsp"]
     assert fusion["received"] == 150 and fusion["fused"] >= 148, fusion
     assert (tmp_path / "out" / "model.ply").stat().st_size > 0

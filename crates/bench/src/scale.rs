@@ -24,7 +24,9 @@
 //!   the publication of the mesh update that integrated it (the surface node's
 //!   `mesh_lag_by_stream`);
 //! - `scans_sent`, `scans_published`: complete scans this process sent and the bridge published
-//!   (a difference is UDP loss: an incomplete scan is not published).
+//!   over the whole run (scans sent before the bridge bound its port count as sent);
+//! - `window_scans_sent`, `window_scans_published`: the same within the window, where a
+//!   difference of more than one scan per lidar is loss (UDP or an incomplete scan).
 
 use std::error::Error;
 use std::io::Write;
@@ -58,7 +60,8 @@ Runs a pipeline (syncscan run, generated configuration) of N simulated lidars (O
 geometry, 1024 x 64 at 10 Hz, UDP packets into the protocol bridge's ouster driver), one camera
 per lidar, a tracker and the surface node (one fuser per lidar, fifo readers), for each N, and
 prints rows {lidars, points_per_s, cpu_percent, cpu_ns_per_point, fifo_drops,
-fuse_latency_p99_ms, scans_sent, scans_published, window_s}.
+fuse_latency_p99_ms, scans_sent, scans_published, window_scans_sent, window_scans_published,
+window_s}.
   --seconds S   the measured window per count (default 10; --quick: 4)
   --lidars L    comma-separated counts (default 1,2,4,8; at most 16)";
 
@@ -81,6 +84,10 @@ pub struct Row {
     pub scans_sent: u64,
     /// Scans the bridge published (whole run).
     pub scans_published: u64,
+    /// Complete scans sent within the window.
+    pub window_scans_sent: u64,
+    /// Scans the bridge published within the window.
+    pub window_scans_published: u64,
     /// The measured window, s.
     pub window_s: f64,
 }
@@ -135,7 +142,7 @@ pub fn run(args: &[String]) -> Res<()> {
 
 fn print_row(r: &Row) {
     println!(
-        "{:>2} lidar(s): {:>10.0} points/s  cpu {:>6.1} %  {:>6.1} ns/point  fifo drops {}  fuse p99 {}  scans {}/{} published  ({:.1} s window)",
+        "{:>2} lidar(s): {:>10.0} points/s  cpu {:>6.1} %  {:>6.1} ns/point  fifo drops {}  fuse p99 {}  scans {}/{} published ({}/{} in the {:.1} s window)",
         r.lidars,
         r.points_per_s,
         r.cpu_percent,
@@ -144,8 +151,16 @@ fn print_row(r: &Row) {
         r.fuse_latency_p99_ms.map_or("-".into(), |v| format!("{v:.1} ms")),
         r.scans_published,
         r.scans_sent,
+        r.window_scans_published,
+        r.window_scans_sent,
         r.window_s,
     );
+}
+
+/// No fifo reader lost a lidar entry, and the bridge published every scan sent within the window
+/// (give or take the one per lidar that straddles each end of the window).
+fn sustained(r: &Row) -> bool {
+    r.fifo_drops == 0 && r.window_scans_published + r.lidars as u64 >= r.window_scans_sent
 }
 
 fn print_summary(rows: &[Row]) {
@@ -161,10 +176,7 @@ fn print_summary(rows: &[Row]) {
             );
         }
     }
-    let sustained = rows
-        .iter()
-        .filter(|r| r.fifo_drops == 0 && r.scans_published + 2 * r.lidars as u64 >= r.scans_sent)
-        .max_by_key(|r| r.lidars);
+    let sustained = rows.iter().filter(|r| sustained(r)).max_by_key(|r| r.lidars);
     match sustained {
         Some(r) => println!(
             "largest count sustained without loss: {} lidar(s), {:.0} points/s",
@@ -271,7 +283,8 @@ pub fn pipeline_toml(n: usize, prefix: &str, ports: &[u16], metadata: &Path, sec
         );
     }
     s += "[[sensors]]\nname = \"tracker\"\ndriver = \"sim_tracker\"\nslots = 256\n\n";
-    s += "[[apps]]\nname = \"surface\"\nnode = \"surface\"\nvoxel_mm = 50.0\ninputs = [\n";
+    // The room's walls are 4 to 6 m away: beyond the surface node's default range of 3 m.
+    s += "[[apps]]\nname = \"surface\"\nnode = \"surface\"\nvoxel_mm = 50.0\nmax_range_m = 10.0\ninputs = [\n";
     for i in 0..n {
         s += &format!("  {{ topic = \"lidar{i}\", pattern = \"fifo\" }},\n");
     }
@@ -386,7 +399,12 @@ fn run_count(n: usize, window: f64) -> Res<Row> {
     let dir = std::env::temp_dir().join(format!("syncscan-bench-scale-{pid}-{n}"));
     std::fs::create_dir_all(&dir)?;
     let result = run_in(n, window, &prefix, &dir);
-    let _ = std::fs::remove_dir_all(&dir);
+    // SYNCSCAN_BENCH_KEEP=1 keeps the run's directory (configuration, logs, summary) to look at.
+    if std::env::var_os("SYNCSCAN_BENCH_KEEP").is_some() {
+        eprintln!("kept {}", dir.display());
+    } else {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
     // The supervisor removes the run's segments; a crashed run may leave some.
     if let Ok(topics) = syncscan_shm::admin::list_topics() {
         for t in topics.iter().filter(|t| t.starts_with(&format!("{prefix}."))) {
@@ -426,11 +444,11 @@ fn run_in(n: usize, window: f64, prefix: &str, dir: &Path) -> Res<Row> {
         let (ports, stop, scans, cpu) = (ports.clone(), stop.clone(), scans.clone(), sender_cpu.clone());
         std::thread::spawn(move || sender(ports, stop, scans, cpu))
     };
-    let measured = measure(n, window, WARMUP, prefix, child.id(), &sender_cpu, &mut child);
+    let measured = measure(n, window, WARMUP, prefix, child.id(), (&sender_cpu, &scans), &mut child);
     let out = child.wait_with_output();
     stop.store(true, Ordering::Relaxed);
     let send_result = send.join().map_err(|_| "the packet sender panicked")?;
-    let (cpu_ns, points, wall) = measured?;
+    let m = measured?;
     send_result?;
     let out = out?;
     if !out.status.success() {
@@ -449,38 +467,63 @@ fn run_in(n: usize, window: f64, prefix: &str, dir: &Path) -> Res<Row> {
         fifo_drops += s["fifo_drops"].as_u64().unwrap_or(0);
         published += s["entries"].as_u64().unwrap_or(0);
     }
-    let fuse = summary["apps"]["surface"]["mesh_lag_by_stream"]
-        .as_object()
-        .and_then(|m| {
-            m.iter()
-                .filter(|(k, _)| lidar(k))
-                .filter_map(|(_, v)| v["p99_ms"].as_f64())
-                .reduce(f64::max)
-        });
+    let fuse = fuse_p99(&summary);
+    let points = m.scans_published * (BEAMS * COLUMNS) as u64;
     Ok(Row {
         lidars: n,
-        points_per_s: points as f64 / wall,
-        cpu_percent: cpu_ns as f64 / (wall * 1e9) * 100.0,
-        cpu_ns_per_point: if points > 0 { cpu_ns as f64 / points as f64 } else { 0.0 },
+        points_per_s: points as f64 / m.wall_s,
+        cpu_percent: m.cpu_ns as f64 / (m.wall_s * 1e9) * 100.0,
+        cpu_ns_per_point: if points > 0 {
+            m.cpu_ns as f64 / points as f64
+        } else {
+            0.0
+        },
         fifo_drops,
         fuse_latency_p99_ms: fuse,
         scans_sent: scans.load(Ordering::Relaxed),
         scans_published: published,
-        window_s: wall,
+        window_scans_sent: m.scans_sent,
+        window_scans_published: m.scans_published,
+        window_s: m.wall_s,
     })
 }
 
-/// Waits for the run's lidar segments, then the warm-up, and measures the window: (CPU ns of
-/// the run's processes and the sender, points published, wall seconds).
+/// The worst lidar's p99 scan-to-mesh lag from a run summary: `apps.surface.mesh_lag_by_stream`
+/// is keyed by the range stream's name, which is the sensor name (`lidar0`) or the run's topic
+/// (`<pipeline>.lidar0`), so the last dot-separated part is matched.
+fn fuse_p99(summary: &serde_json::Value) -> Option<f64> {
+    summary["apps"]["surface"]["mesh_lag_by_stream"]
+        .as_object()
+        .and_then(|m| {
+            m.iter()
+                .filter(|(k, _)| k.rsplit('.').next().is_some_and(|s| s.starts_with("lidar")))
+                .filter_map(|(_, v)| v["p99_ms"].as_f64())
+                .reduce(f64::max)
+        })
+}
+
+/// What [`measure`] saw in the window.
+struct Window {
+    /// CPU ns of the run's processes and the packet sender.
+    cpu_ns: u64,
+    /// Scans the bridge published (the lidar segments' write counters).
+    scans_published: u64,
+    /// Complete scans the sender sent.
+    scans_sent: u64,
+    /// Wall seconds.
+    wall_s: f64,
+}
+
+/// Waits for the run's lidar segments, then the warm-up, and measures the window.
 fn measure(
     n: usize,
     window: f64,
     warmup: f64,
     prefix: &str,
     run_pid: u32,
-    sender_cpu: &AtomicU64,
+    (sender_cpu, scans): (&AtomicU64, &AtomicU64),
     child: &mut std::process::Child,
-) -> Res<(u64, u64, f64)> {
+) -> Res<Window> {
     let topics: Vec<String> = (0..n).map(|i| format!("{prefix}.lidar{i}")).collect();
     let t = Instant::now();
     while topics.iter().any(|t| syncscan_shm::admin::inspect(t).is_err()) {
@@ -493,25 +536,27 @@ fn measure(
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_secs_f64(warmup));
-    let (c0, s0, w0, t0) = (
+    let (c0, s0, w0, n0, t0) = (
         tree_cpu_ns(run_pid),
         sender_cpu.load(Ordering::Relaxed),
         written(&topics),
+        scans.load(Ordering::Relaxed),
         Instant::now(),
     );
     std::thread::sleep(Duration::from_secs_f64(window));
-    let (c1, s1, w1, wall) = (
+    let (c1, s1, w1, n1, wall) = (
         tree_cpu_ns(run_pid),
         sender_cpu.load(Ordering::Relaxed),
         written(&topics),
+        scans.load(Ordering::Relaxed),
         t0.elapsed(),
     );
-    let points = w1.saturating_sub(w0) * (BEAMS * COLUMNS) as u64;
-    Ok((
-        c1.saturating_sub(c0) + s1.saturating_sub(s0),
-        points,
-        wall.as_secs_f64(),
-    ))
+    Ok(Window {
+        cpu_ns: c1.saturating_sub(c0) + s1.saturating_sub(s0),
+        scans_published: w1.saturating_sub(w0),
+        scans_sent: n1.saturating_sub(n0),
+        wall_s: wall.as_secs_f64(),
+    })
 }
 
 #[cfg(test)]
@@ -578,6 +623,47 @@ mod tests {
         }
         assert!(tree_cpu_ns(std::process::id()) >= 250_000_000);
         assert_eq!(tree_cpu_ns(u32::MAX), 0);
+    }
+
+    #[test]
+    fn the_fuse_latency_is_read_from_the_summary_by_sensor_or_topic_name() {
+        let summary = |keys: [&str; 3]| {
+            serde_json::json!({"apps": {"surface": {"mesh_lag_by_stream": {
+                keys[0]: {"p99_ms": 12.5}, keys[1]: {"p99_ms": 40.0}, keys[2]: {"p99_ms": 99.0},
+            }}}})
+        };
+        assert_eq!(fuse_p99(&summary(["lidar0", "lidar1", "tracker"])), Some(40.0));
+        assert_eq!(
+            fuse_p99(&summary([
+                "bench-scale-2.lidar0",
+                "bench-scale-2.lidar1",
+                "bench-scale-2.cam0"
+            ])),
+            Some(40.0)
+        );
+        assert_eq!(fuse_p99(&serde_json::json!({"apps": {}})), None);
+    }
+
+    #[test]
+    fn a_count_is_sustained_when_the_window_lost_nothing() {
+        let row = |drops, sent, published| Row {
+            lidars: 2,
+            points_per_s: 0.0,
+            cpu_percent: 0.0,
+            cpu_ns_per_point: 0.0,
+            fifo_drops: drops,
+            fuse_latency_p99_ms: None,
+            // Scans sent before the bridge listened make the whole-run counts differ.
+            scans_sent: 500,
+            scans_published: 420,
+            window_scans_sent: sent,
+            window_scans_published: published,
+            window_s: 10.0,
+        };
+        assert!(sustained(&row(0, 200, 200)));
+        assert!(sustained(&row(0, 200, 198)));
+        assert!(!sustained(&row(0, 200, 197)));
+        assert!(!sustained(&row(1, 200, 200)));
     }
 
     #[test]

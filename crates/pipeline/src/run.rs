@@ -210,7 +210,11 @@ pub fn run(
     remove_stale_segments();
     let clock = Clock::real_time(monotonic_ns() + o.lead.as_nanos() as i64);
     // Global time 0 on the wall clock, for the recorder and the summary.
-    if let Err(e) = crate::wallclock::write(&files.dir, crate::wallclock::measure(clock)) {
+    let (wall, from) = crate::wallclock::for_run(p, clock);
+    if let Some(f) = from {
+        tracing::info!(recording = %f.display(), offset_ns = wall, "every sensor is replayed: the recording's wall-clock offset is the run's");
+    }
+    if let Err(e) = crate::wallclock::write(&files.dir, wall) {
         tracing::warn!(error = %e, "cannot keep the wall-clock offset of global time 0");
     }
     let comps = components(p, o, clock, &pipeline_file);

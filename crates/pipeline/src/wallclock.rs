@@ -26,6 +26,48 @@ pub fn measure(clock: Clock) -> i64 {
     wall - clock.now().0
 }
 
+/// The offset a run of `p` takes: when every sensor is replayed and the recordings agree on
+/// their wall-clock offset (parts of one session), that offset, so that the run's recording,
+/// live view and ROS export show the session's original times (the replayed entries keep their
+/// stamps); else `clock` measured now. The second value names the recording it came from.
+pub fn for_run(p: &crate::config::Pipeline, clock: Clock) -> (i64, Option<PathBuf>) {
+    use crate::config::Source;
+    let files: Vec<&Path> = p
+        .sensors
+        .iter()
+        .map(|s| match &s.source {
+            Source::Replay { file, .. } => Some(file.as_path()),
+            Source::Driver { .. } => None,
+        })
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    let Some(first) = files.first() else {
+        return (measure(clock), None);
+    };
+    let mut offsets = Vec::new();
+    for f in &files {
+        match syncscan_record::recorded_wall_clock_offset(f) {
+            Ok(Some(o)) => offsets.push(o),
+            Ok(None) => {
+                tracing::info!(recording = %f.display(), "no wall-clock offset recorded: the run's own is used");
+                return (measure(clock), None);
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot read the recording's wall-clock offset: the run's own is used");
+                return (measure(clock), None);
+            }
+        }
+    }
+    if offsets.windows(2).any(|w| w[0] != w[1]) {
+        tracing::warn!(
+            ?offsets,
+            "the replayed recordings come from runs with different wall-clock offsets: the run's own is used"
+        );
+        return (measure(clock), None);
+    }
+    (offsets[0], Some(first.to_path_buf()))
+}
+
 /// Writes `offset_ns` for the components of the run in `out_dir`.
 pub fn write(out_dir: &Path, offset_ns: i64) -> std::io::Result<()> {
     let doc = serde_json::json!({ "wall_clock_offset_ns": offset_ns });

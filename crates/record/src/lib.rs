@@ -78,5 +78,7 @@ pub use convert::{
 pub use error::{RecordError, ReplayError};
 pub use live::{LiveOptions, LiveView};
 pub use recorder::{Compression, RecordSummary, Recorder, RecorderOptions, TopicSummary};
-pub use replay::{replay, OffsetSource, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};
+pub use replay::{
+    recorded_wall_clock_offset, replay, OffsetSource, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer,
+};
 pub use split::{recover, RecoverError, Recovered};

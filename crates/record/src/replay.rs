@@ -129,6 +129,44 @@ struct Scan {
     infos: BTreeMap<String, (Vec<u8>, u64)>,
 }
 
+/// The wall-clock offset a recording carries (the MCAP metadata
+/// `syncscan`/`wall_clock_offset_ns` of its first part), read without replaying it: what a run
+/// whose every sensor is replayed from it takes as its own, so that what it records shows the
+/// session's original times. `Ok(None)` when the recording has no such metadata.
+pub fn recorded_wall_clock_offset(path: &Path) -> Result<Option<i64>, ReplayError> {
+    let path = path.to_owned();
+    let data = std::fs::read(&path).map_err(|source| ReplayError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
+    crate::check::check_chunk_sizes(&data).map_err(|e| ReplayError::Corrupt {
+        path: path.clone(),
+        detail: e.detail,
+    })?;
+    // The `mcap` crate can panic on some malformed inputs (see `Replayer::scan`).
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let found = std::panic::catch_unwind(|| -> Result<Option<i64>, mcap::McapError> {
+        for rec in mcap::read::LinearReader::new(&data)? {
+            if let mcap::records::Record::Metadata(md) = rec? {
+                if md.name == METADATA_NAME {
+                    return Ok(md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse().ok()));
+                }
+            }
+        }
+        Ok(None)
+    });
+    std::panic::set_hook(hook);
+    match found {
+        Ok(r) => r.map_err(|source| ReplayError::Mcap { path, source }),
+        Err(_) => Err(ReplayError::Corrupt {
+            path,
+            detail: "the MCAP reader failed on malformed data".into(),
+        }),
+    }
+}
+
 impl std::fmt::Debug for Replayer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Replayer")

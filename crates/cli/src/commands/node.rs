@@ -104,6 +104,9 @@ pub struct SurfaceArgs {
     /// Voxel edge, mm.
     #[arg(long, default_value_t = 4.0)]
     pub voxel_mm: f64,
+    /// Measurements farther than this from their sensor are not integrated, m.
+    #[arg(long, default_value_t = 3.0)]
+    pub max_range_m: f64,
     /// Slot capacity of the mesh buffer, MiB (raised to the largest possible chunk, about
     /// 0.42 MiB, if smaller).
     #[arg(long, default_value_t = 1)]
@@ -248,6 +251,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "--voxel-mm must lie in [0.5, 100]"
             );
             anyhow::ensure!(
+                a.max_range_m.is_finite() && (0.2..=1000.0).contains(&a.max_range_m),
+                "--max-range-m must lie in [0.2, 1000]"
+            );
+            anyhow::ensure!(
                 a.drain.is_finite() && a.drain >= 0.0,
                 "--drain must be a non-negative number of seconds"
             );
@@ -261,6 +268,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 pose: a.pose,
                 camera: a.camera,
                 voxel: (a.voxel_mm * 1e-3) as f32,
+                max_range: a.max_range_m as f32,
                 mesh_capacity: a.mesh_capacity_mib << 20,
                 out: a.out,
                 publish_interval: Duration::from_millis(a.publish_ms),

@@ -50,6 +50,8 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                     a.extend([
                         "--voxel-mm".into(),
                         app.voxel_mm.to_string(),
+                        "--max-range-m".into(),
+                        app.max_range_m.to_string(),
                         "--mesh-capacity-mib".into(),
                         (p.mesh_capacity >> 20).to_string(),
                         "--out".into(),
@@ -136,6 +138,7 @@ fn run_app_in_process(
                 pose: first(SensorKind::Pose)?,
                 camera: of(SensorKind::Image).into_iter().next(),
                 voxel: (app.voxel_mm * 1e-3) as f32,
+                max_range: app.max_range_m as f32,
                 mesh_capacity,
                 out: Some(model.to_owned()),
                 publish_interval: Duration::from_millis(app.interval_ms),

@@ -25,6 +25,7 @@ pub(super) struct RawApp {
     node: S<String>,
     inputs: S<Vec<RawInput>>,
     voxel_mm: Option<S<f64>>,
+    max_range_m: Option<S<f64>>,
     resolution_mm: Option<S<f64>>,
     interval_ms: Option<S<i64>>,
     restarts: Option<S<i64>>,
@@ -159,12 +160,19 @@ pub(super) fn validate(
             "surface",
         )?;
         only(
+            node == NodeKind::Surface,
+            a.max_range_m.as_ref().map(|v| v.span()),
+            "max_range_m",
+            "surface",
+        )?;
+        only(
             node == NodeKind::Explore,
             a.resolution_mm.as_ref().map(|v| v.span()),
             "resolution_mm",
             "explore",
         )?;
         let voxel_mm = float(&a.voxel_mm, "voxel_mm", 4.0, 0.5, 100.0)?;
+        let max_range_m = float(&a.max_range_m, "max_range_m", 3.0, 0.2, 1000.0)?;
         let resolution_mm = float(&a.resolution_mm, "resolution_mm", 20.0, 5.0, 500.0)?;
         let interval_ms = match &a.interval_ms {
             Some(v) => positive_int(cx, v, &f("interval_ms"), 60_000)? as u64,
@@ -190,6 +198,7 @@ pub(super) fn validate(
             node,
             inputs,
             voxel_mm,
+            max_range_m,
             resolution_mm,
             interval_ms,
             restarts,

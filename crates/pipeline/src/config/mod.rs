@@ -166,6 +166,8 @@ pub struct App {
     pub inputs: Vec<Input>,
     /// Voxel edge (surface), mm.
     pub voxel_mm: f64,
+    /// Measurements farther than this from their sensor are not integrated (surface), m.
+    pub max_range_m: f64,
     /// Map resolution (explore), mm.
     pub resolution_mm: f64,
     /// Processing interval (explore, recognize, view), ms.

@@ -196,6 +196,27 @@ fn bad_values_and_types() {
 }
 
 #[test]
+fn the_surface_range_limit_is_checked_and_surface_only() {
+    let p = parse(SMALL).unwrap();
+    assert_eq!(p.apps[0].max_range_m, 3.0);
+    let text = SMALL.replace("node = \"surface\"", "node = \"surface\"\nmax_range_m = 25.0");
+    assert_eq!(parse(&text).unwrap().apps[0].max_range_m, 25.0);
+    let text = SMALL.replace("node = \"surface\"", "node = \"surface\"\nmax_range_m = 0.05");
+    let e = err(&text);
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&text, "max_range_m"), "apps[0].max_range_m"),
+        "{e}"
+    );
+    assert!(e.message.contains("must lie in"), "{e}");
+    let text = SMALL
+        .replace("node = \"surface\"", "node = \"explore\"\nmax_range_m = 25.0")
+        .replace("pattern = \"fifo\"", "pattern = \"latest\"");
+    let e = err(&text);
+    assert!(e.message.contains("applies to surface nodes only"), "{e}");
+}
+
+#[test]
 fn structural_rules() {
     // A surface node without a pose.
     let text = SMALL.replace("  { topic = \"tracker\", pattern = \"fifo\" },\n", "");

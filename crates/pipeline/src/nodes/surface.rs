@@ -48,6 +48,9 @@ pub struct SurfaceArgs {
     pub camera: Option<String>,
     /// Voxel edge, m.
     pub voxel: f32,
+    /// Measurements farther than this from their sensor are not integrated, m (the TSDF's
+    /// `depth_max`: 3 m suits the modeller's close-range sensors; a lidar wants more).
+    pub max_range: f32,
     /// Slot capacity of the mesh buffer, bytes.
     pub mesh_capacity: usize,
     /// Where to write the final mesh.
@@ -82,6 +85,12 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     }
     if !(args.voxel.is_finite() && args.voxel > 0.0) {
         return Err(NodeError::Config(format!("voxel size {} must be positive", args.voxel)));
+    }
+    if !(args.max_range.is_finite() && args.max_range > 0.1) {
+        return Err(NodeError::Config(format!(
+            "maximum range {} m must be more than the minimum depth, 0.1 m",
+            args.max_range
+        )));
     }
     let pose_info = ctx.sensor_info(&args.pose)?;
     let pose_topic = ctx.topic(&args.pose);
@@ -131,6 +140,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     drop(pts);
 
     let mut cfg = SurfaceNodeConfig::new(&ctx.prefix, args.voxel);
+    cfg.recon.tsdf.depth_max = args.max_range;
     cfg.points_topic = points_topic.clone();
     cfg.mesh_topic = ctx.topic("mesh");
     cfg.mesh_capacity = args.mesh_capacity;
