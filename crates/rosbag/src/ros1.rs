@@ -560,7 +560,11 @@ impl Ros1Bag {
             .ok_or_else(|| self.bad(pos, "chunk without compression"))?;
         let size = f.u32("size").ok_or_else(|| self.bad(pos, "chunk without size"))? as usize;
         // An uncompressed chunk is read straight into `out`.
-        let raw = if compression == "none" { &mut *out } else { &mut *scratch };
+        let raw = if compression == "none" {
+            &mut *out
+        } else {
+            &mut *scratch
+        };
         read_at_into(
             &self.file,
             &self.path,

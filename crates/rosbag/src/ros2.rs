@@ -367,7 +367,8 @@ impl Ros2Bag {
                 // page (half the time of a lidar bag). SQLite falls back to reads where it
                 // cannot map; like any mapped file, truncating it while it is read is not
                 // survived, which a bag being played does not see.
-                db.pragma_update(None, "mmap_size", SQLITE_MMAP).map_err(|e| sqlite_err(path, e))?;
+                db.pragma_update(None, "mmap_size", SQLITE_MMAP)
+                    .map_err(|e| sqlite_err(path, e))?;
                 // The statement is prepared here so a malformed table fails before the first
                 // message; the rows are then read by one thread, in timestamp order.
                 db.prepare(SQLITE_MESSAGES).map_err(|e| sqlite_err(path, e))?;
@@ -391,11 +392,7 @@ impl Ros2Bag {
 
     /// Reads a whole MCAP file (a zstd-compressed one, one without a summary or chunk indexes)
     /// into memory and lists its messages in log-time order.
-    fn read_mcap(
-        &self,
-        path: &Path,
-        lookup: impl Fn(&str, &str) -> Option<usize>,
-    ) -> Result<FileIter, BagError> {
+    fn read_mcap(&self, path: &Path, lookup: impl Fn(&str, &str) -> Option<usize>) -> Result<FileIter, BagError> {
         let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
         let buf = if self.file_zstd {
             unzstd(&buf, MAX_DECOMPRESSED).map_err(|detail| BagError::Decompress {
@@ -582,10 +579,13 @@ fn mcap_connection(ch: &mcap::Channel<'_>) -> Connection {
     }
 }
 
+/// First and last message time, ns (`None` without messages).
+type TimeRange = Option<(i64, i64)>;
+
 /// The connections (ordered by channel id, with their message counts) and time range of an
 /// MCAP file from its summary section, when it has statistics whose per-channel counts add up
 /// to its message count and name only listed channels; `None` otherwise.
-fn mcap_summary(summary: &mcap::Summary) -> Option<(Vec<Connection>, Option<(i64, i64)>)> {
+fn mcap_summary(summary: &mcap::Summary) -> Option<(Vec<Connection>, TimeRange)> {
     let stats = summary.stats.as_ref()?;
     let counted: u64 = stats.channel_message_counts.values().sum();
     if counted != stats.message_count
@@ -719,15 +719,14 @@ impl McapStream {
     /// Opens `path` for streaming when it has a summary with statistics and chunk indexes
     /// (`Ok(None)`: it has not, read it whole). `conn(topic, schema name, channel id)` maps a
     /// channel to its connection.
-    fn open(
-        path: &Path,
-        conn: impl Fn(&str, &str, u16) -> Option<usize>,
-    ) -> Result<Option<McapStream>, BagError> {
+    fn open(path: &Path, conn: impl Fn(&str, &str, u16) -> Option<usize>) -> Result<Option<McapStream>, BagError> {
         let (file, summary) = match mcap_file_summary(path)? {
             (f, Some(s)) => (f, s),
             (_, None) => return Ok(None),
         };
-        let Some(stats) = summary.stats.as_ref() else { return Ok(None) };
+        let Some(stats) = summary.stats.as_ref() else {
+            return Ok(None);
+        };
         if summary.chunk_indexes.is_empty() && stats.message_count > 0 {
             return Ok(None);
         }
@@ -739,7 +738,8 @@ impl McapStream {
             }
         }
         let options = mcap::sans_io::IndexedReaderOptions::new().with_record_length_limit(MCAP_RECORD_LIMIT);
-        let reader = mcap::sans_io::IndexedReader::new_with_options(&summary, options).map_err(|e| mcap_err(path, e))?;
+        let reader =
+            mcap::sans_io::IndexedReader::new_with_options(&summary, options).map_err(|e| mcap_err(path, e))?;
         Ok(Some(McapStream {
             path: path.to_path_buf(),
             file,

@@ -182,7 +182,10 @@ pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mu
         let (pts, ints) = (&mut out[base..], &mut intensity[ibase..]);
         let mut k = 0;
         // Offsets were checked against the point step, and every `p` is one step long.
-        let at = |p: &[u8], o: usize| p.get(o..o + 4).map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let at = |p: &[u8], o: usize| {
+            p.get(o..o + 4)
+                .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        };
         for row in 0..c.height as usize {
             let r = &c.data[row * c.row_step as usize..][..row_bytes];
             for p in r.chunks_exact(step) {

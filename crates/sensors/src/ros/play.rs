@@ -257,7 +257,10 @@ enum Ahead<'b> {
     /// Nothing read yet (or the read-ahead gave up keeping what it read): play from the start.
     Fresh,
     /// The messages read ahead, in order, then the rest of that iteration (`None`: it ended).
-    Read(std::collections::VecDeque<Result<RawMessage, BagError>>, Option<BagIter<'b>>),
+    Read(
+        std::collections::VecDeque<Result<RawMessage, BagError>>,
+        Option<BagIter<'b>>,
+    ),
 }
 
 /// Payload bytes the read-ahead keeps for playing; past this it drops them and playing reads
@@ -276,7 +279,7 @@ fn first_messages<'b>(bag: &'b Bag, wanted: &[usize]) -> (HashMap<usize, RawMess
     let mut bytes = 0usize;
     let mut keep = true;
     let mut ended = true;
-    while let Some(m) = it.next() {
+    for m in it.by_ref() {
         let m = match m {
             Ok(m) => m,
             Err(e) => {
