@@ -205,7 +205,8 @@ def test_a_recording_replayed_as_sensors_feeds_the_apps(syncscan_bin, tmp_path):
     """A pipeline whose sensors are a recording of the demo: the surface app integrates every
     replayed range frame."""
     demo = tmp_path / "demo"
-    proc = subprocess.run([str(syncscan_bin), "demo", "--seconds", "3", "--out", str(demo), "--json"],
+    proc = subprocess.run([str(syncscan_bin), "demo", "--seconds", "3", "--out", str(demo), "--json",
+                           "--instance", f"replayed{os.getpid()}"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     recorded = json.loads(proc.stdout)

@@ -199,6 +199,8 @@ impl Block {
 pub struct IntegrationStats {
     /// Measurements used (valid, in range, kept by density limitation).
     pub points_used: usize,
+    /// Valid measurements farther than [`TsdfConfig::depth_max`] (not integrated).
+    pub beyond_range: usize,
     /// Blocks allocated by this call.
     pub blocks_allocated: usize,
     /// Blocks whose voxels this call visited.
@@ -359,12 +361,25 @@ impl VoxelBlockGrid {
         // Valid (finite, > 0) and in range; NaN and infinities fail the comparisons (depth_max
         // is finite).
         let keep = |z: f32| if z > 0.0 && z >= dmin && z <= dmax { z } else { f32::NAN };
+        let mut beyond_range = 0usize;
         for (row, &y) in depth.data().chunks_exact(w).zip(&ys) {
+            let start = zbuf.len();
             if z_depth {
                 zbuf.extend(row.iter().map(|&d| keep(d)));
             } else {
                 let y2 = y * y + 1.0;
                 zbuf.extend(row.iter().zip(&xs).map(|(&d, &x)| keep(d / (x * x + y2).sqrt())));
+            }
+            // Only rows with a dropped cell are looked at again.
+            if zbuf[start..].iter().any(|z| z.is_nan()) {
+                beyond_range += row
+                    .iter()
+                    .zip(&xs)
+                    .filter(|(&d, &x)| {
+                        let z = if z_depth { d } else { d / (x * x + y * y + 1.0).sqrt() };
+                        z.is_finite() && z > dmax
+                    })
+                    .count();
             }
         }
         debug_assert!(zbuf.iter().all(|&z| z.is_nan() || is_valid(z)));
@@ -608,6 +623,7 @@ impl VoxelBlockGrid {
         };
         let mut stats = IntegrationStats {
             points_used: used,
+            beyond_range,
             ..Default::default()
         };
         let mut touched: Vec<u32> = Vec::new();
@@ -721,6 +737,7 @@ impl VoxelBlockGrid {
             let ray = sub(*p, o);
             let dist = dot(ray, ray).sqrt();
             if dist < cfg.depth_min || dist > cfg.depth_max {
+                stats.beyond_range += usize::from(dist > cfg.depth_max);
                 continue;
             }
             last_kept = *p;
@@ -1198,6 +1215,39 @@ mod tests {
         });
         // 0.1 m of points at 5 mm spacing.
         assert!((19..=21).contains(&stats.points_used), "{stats:?}");
+        assert_eq!(stats.beyond_range, 0);
+    }
+
+    #[test]
+    fn measurements_beyond_the_range_limit_are_counted_not_integrated() {
+        let mut grid = VoxelBlockGrid::new(TsdfConfig::new(0.01)).unwrap();
+        // 10 points at 1 m, 30 at 5 m (beyond the default 3 m).
+        let points: Vec<[f32; 3]> = (0..40)
+            .map(|k| [k as f32 * 0.02, 0.0, if k < 10 { 1.0 } else { 5.0 }])
+            .collect();
+        let stats = grid.integrate_points(PointBatchView {
+            origin: [0.0; 3],
+            points: &points,
+            intensity: &[],
+        });
+        assert_eq!((stats.points_used, stats.beyond_range), (10, 30), "{stats:?}");
+        // The projective path: a plane at 4 m, then the limit raised to 5 m.
+        let model = RangeModel::Pinhole {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 10.0,
+            cy: 10.0,
+            z_depth: true,
+        };
+        let img = plane_depth(20, 20, 4.0);
+        let pose = Pose::identity();
+        let stats = grid.integrate_depth(img.view(), &model, &pose).unwrap();
+        assert_eq!((stats.points_used, stats.beyond_range), (0, 400), "{stats:?}");
+        let mut cfg = TsdfConfig::new(0.01);
+        cfg.depth_max = 5.0;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        let stats = grid.integrate_depth(img.view(), &model, &pose).unwrap();
+        assert_eq!((stats.points_used, stats.beyond_range), (400, 0), "{stats:?}");
     }
 
     #[test]

@@ -143,6 +143,9 @@ pub struct NodeStats {
     pub skipped: u64,
     /// Entries the fifo reader lost beyond its spill bound.
     pub dropped: u64,
+    /// Measurements farther than the reconstruction's range limit (`depth_max`), not
+    /// integrated; the node warns once when most of a frame is.
+    pub beyond_range: u64,
     /// Camera images integrated.
     pub images: u64,
     /// Publications (turns that sent at least one delta).
@@ -199,6 +202,8 @@ pub struct SurfaceNode {
     /// Frames whose first delta has been published (drained by the caller).
     delivered: Vec<(u32, Stamp)>,
     delta_sizes: Histogram,
+    /// Whether the node warned that most of a frame was beyond the range limit.
+    warned_range: bool,
 }
 
 impl std::fmt::Debug for SurfaceNode {
@@ -244,6 +249,7 @@ impl SurfaceNode {
             last_publish: None,
             newest_stamp: None,
             dirty: false,
+            warned_range: false,
             stats: NodeStats::default(),
             seq: 0,
             pending: BTreeSet::new(),
@@ -355,7 +361,17 @@ impl SurfaceNode {
         };
         match wire::decode(bytes) {
             Ok((h, Message::PointBatch(batch))) => {
-                self.rec.integrate_points(batch);
+                let s = self.rec.integrate_points(batch);
+                self.stats.beyond_range += s.beyond_range as u64;
+                if s.beyond_range > s.points_used && !self.warned_range {
+                    self.warned_range = true;
+                    tracing::warn!(
+                        beyond = s.beyond_range,
+                        used = s.points_used,
+                        max_range_m = self.cfg.recon.tsdf.depth_max,
+                        "most measurements of a frame are beyond the surface node's range limit and not integrated (raise [[apps]] max_range_m)"
+                    );
+                }
                 self.stats.frames += 1;
                 self.newest_stamp = Some(self.newest_stamp.map_or(h.meta.stamp, |s| s.max(h.meta.stamp)));
                 self.integrated.push((h.meta.sensor_id, h.meta.stamp));

@@ -517,6 +517,7 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "triangles": st.triangles,
         "chunks": st.chunks,
         "points_dropped": st.dropped,
+        "points_beyond_range": st.beyond_range,
         "deltas": st.deltas,
         "delta_removals": st.removals,
         "delta_refreshes": st.refreshes,
