@@ -137,8 +137,9 @@ pub struct ExploreArgs {
     /// Least time between two map updates, ms.
     #[arg(long, default_value_t = 500)]
     pub interval_ms: u64,
-    /// At most this many points of a frame are inserted (evenly thinned).
-    #[arg(long, default_value_t = 5000)]
+    /// At most this many points of a frame are inserted (evenly thinned above it; the default
+    /// takes a whole 160 x 120 ToF frame, as `syncscan explore` does).
+    #[arg(long, default_value_t = syncscan_pipeline::config::DEFAULT_EXPLORE_MAX_POINTS)]
     pub max_points: usize,
     /// Candidate views scored per plan.
     #[arg(long, default_value_t = 16)]

@@ -68,6 +68,7 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
                         a.extend(["--resolution-mm".into(), app.resolution_mm.to_string()]);
+                        a.extend(["--max-points".into(), app.max_points.to_string()]);
                         if let Some(g) = &app.goal {
                             a.extend(["--goal".into(), g.clone()]);
                         }
@@ -150,7 +151,7 @@ fn run_app_in_process(
                 pose: first(SensorKind::Pose)?,
                 resolution: app.resolution_mm * 1e-3,
                 interval,
-                max_points: 5000,
+                max_points: app.max_points,
                 candidates: 16,
                 goal: app.goal.clone(),
             },

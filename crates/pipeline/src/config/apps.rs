@@ -26,6 +26,7 @@ pub(super) struct RawApp {
     inputs: S<Vec<RawInput>>,
     voxel_mm: Option<S<f64>>,
     resolution_mm: Option<S<f64>>,
+    max_points: Option<S<i64>>,
     interval_ms: Option<S<i64>>,
     restarts: Option<S<i64>>,
     goal: Option<S<String>>,
@@ -164,6 +165,16 @@ pub(super) fn validate(
             "resolution_mm",
             "explore",
         )?;
+        only(
+            node == NodeKind::Explore,
+            a.max_points.as_ref().map(|v| v.span()),
+            "max_points",
+            "explore",
+        )?;
+        let max_points = match &a.max_points {
+            Some(v) => positive_int(cx, v, &f("max_points"), 10_000_000)? as usize,
+            None => super::DEFAULT_EXPLORE_MAX_POINTS,
+        };
         let voxel_mm = float(&a.voxel_mm, "voxel_mm", 4.0, 0.5, 100.0)?;
         let resolution_mm = float(&a.resolution_mm, "resolution_mm", 20.0, 5.0, 500.0)?;
         let interval_ms = match &a.interval_ms {
@@ -182,7 +193,8 @@ pub(super) fn validate(
         let augment = match &a.augment {
             None => None,
             Some(c) => Some(
-                check_augment(c.get_ref(), node, &inputs, streams).map_err(|m| cx.err(c.span(), f("augment"), m))?,
+                check_augment(c.get_ref(), node, &inputs, streams)
+                    .map_err(|m| cx.err(c.span(), f("augment"), m.to_string()))?,
             ),
         };
         apps.push(App {
@@ -191,19 +203,37 @@ pub(super) fn validate(
             inputs,
             voxel_mm,
             resolution_mm,
+            max_points,
             interval_ms,
             restarts,
             goal: match &a.goal {
                 None => None,
                 Some(g) => Some(
                     crate::nodes::explore_loop::check_goal(g.get_ref(), node == NodeKind::Explore, streams)
-                        .map_err(|m| cx.err(g.span(), f("goal"), m))?,
+                        .map_err(|m| cx.err(g.span(), f("goal"), m.to_string()))?,
                 ),
             },
             augment,
         });
     }
     Ok(apps)
+}
+
+/// Why a view app's `augment` was refused (config validation).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AugmentConfigError {
+    /// The app is not a view node.
+    #[error("applies to view nodes only")]
+    NotView,
+    /// The named stream is not one of the app's camera inputs.
+    #[error("{0:?} is not a camera input of this app")]
+    NotACameraInput(String),
+    /// The app does not have exactly one pose input.
+    #[error("needs exactly one pose input (the pose the camera is mounted on), the app has {0}")]
+    PoseInputs(usize),
+    /// A stream of the run already has the output's name.
+    #[error("the output stream {0:?} is already a stream of the pipeline")]
+    OutputTaken(&'static str),
 }
 
 /// Checks a view app's `augment` (the camera whose images get the model drawn in): a camera
@@ -214,19 +244,20 @@ fn check_augment(
     node: NodeKind,
     inputs: &[Input],
     streams: &BTreeMap<String, SensorKind>,
-) -> Result<String, String> {
+) -> Result<String, AugmentConfigError> {
     if node != NodeKind::View {
-        return Err("applies to view nodes only".into());
+        return Err(AugmentConfigError::NotView);
     }
     if !inputs.iter().any(|i| i.topic == camera && i.kind == SensorKind::Image) {
-        return Err(format!("{camera:?} is not a camera input of this app"));
+        return Err(AugmentConfigError::NotACameraInput(camera.to_string()));
     }
-    if inputs.iter().filter(|i| i.kind == SensorKind::Pose).count() != 1 {
-        return Err("needs exactly one pose input (the pose the camera is mounted on)".into());
+    let poses = inputs.iter().filter(|i| i.kind == SensorKind::Pose).count();
+    if poses != 1 {
+        return Err(AugmentConfigError::PoseInputs(poses));
     }
     let out = crate::nodes::augment::AUGMENTED_STREAM;
     if streams.contains_key(out) {
-        return Err(format!("the output stream {out:?} is already a stream of the pipeline"));
+        return Err(AugmentConfigError::OutputTaken(out));
     }
     Ok(camera.to_string())
 }

@@ -168,6 +168,9 @@ pub struct App {
     pub voxel_mm: f64,
     /// Map resolution (explore), mm.
     pub resolution_mm: f64,
+    /// At most this many points of a range frame go into the explore node's map (evenly
+    /// thinned above it); default [`DEFAULT_EXPLORE_MAX_POINTS`], a whole 160 x 120 ToF frame.
+    pub max_points: usize,
     /// Processing interval (explore, recognize, view), ms.
     pub interval_ms: u64,
     /// Restarts allowed after a crash.
@@ -179,6 +182,11 @@ pub struct App {
     /// `augmented`, `nodes::augment`); `None`: no augmented image.
     pub augment: Option<String>,
 }
+
+/// The explore node's default cap on the points of a frame it inserts (`[[apps]] max_points`,
+/// `syncscan node explore --max-points`): above a whole ToF frame (19,200 cells), so the live
+/// map sees every ray, as `syncscan explore` does; larger frames are thinned evenly.
+pub const DEFAULT_EXPLORE_MAX_POINTS: usize = 50_000;
 
 /// What a run leaves of its recording (`[record] format`).
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]

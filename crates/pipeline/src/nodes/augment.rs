@@ -37,6 +37,37 @@ const MAX_PENDING: usize = 8;
 /// The PNG of the newest frame is rewritten at most this often.
 const PNG_EVERY: Duration = Duration::from_secs(5);
 
+/// Why one camera image could not be augmented (counted in `errors`, the newest kept as
+/// `last_error`).
+#[derive(Debug, thiserror::Error)]
+pub enum DrawError {
+    /// The camera entry holds another message type.
+    #[error("camera entry is a {0} message")]
+    NotAnImage(&'static str),
+    /// The camera entry does not decode.
+    #[error("camera entry does not decode: {0}")]
+    Decode(#[from] wire::DecodeError),
+    /// The entry comes from another sensor than the camera's description.
+    #[error("camera entry from sensor {got}, expected {expected}")]
+    WrongSensor {
+        /// The entry's sensor id.
+        got: u32,
+        /// The camera's sensor id.
+        expected: u32,
+    },
+    /// The model could not be drawn into the image (wrong size, pose not finite, ...).
+    #[error(transparent)]
+    Render(#[from] syncscan_apps::surface::SurfaceError),
+    /// The augmented image could not be written to its stream.
+    #[error("{topic}: {detail}")]
+    Publish {
+        /// The output topic.
+        topic: String,
+        /// What failed.
+        detail: String,
+    },
+}
+
 /// What to augment: the camera stream, the pose stream, where to write the PNG frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AugmentArgs {
@@ -213,7 +244,7 @@ impl Augment {
                 if self.errors <= 3 {
                     tracing::warn!("augmented image: {m}");
                 }
-                self.last_error = Some(m);
+                self.last_error = Some(m.to_string());
             }
         }
         if self.png_written.is_none_or(|t| t.elapsed() >= PNG_EVERY) {
@@ -222,24 +253,21 @@ impl Augment {
         Ok(())
     }
 
-    fn draw(&mut self, entry: &[u8], world_t_camera: &Pose, model: &ChunkModel) -> Result<(), String> {
+    fn draw(&mut self, entry: &[u8], world_t_camera: &Pose, model: &ChunkModel) -> Result<(), DrawError> {
         let b = aligned(entry);
         let (h, img) = match wire::decode(b.bytes()) {
             Ok((h, Message::Image(img))) => (h, img),
-            Ok((h, _)) => return Err(format!("camera entry is a {} message", h.msg_type.name())),
-            Err(e) => return Err(format!("camera entry does not decode: {e}")),
+            Ok((h, _)) => return Err(DrawError::NotAnImage(h.msg_type.name())),
+            Err(e) => return Err(DrawError::Decode(e)),
         };
         if h.meta.sensor_id != self.camera_id {
-            return Err(format!(
-                "camera entry from sensor {}, expected {}",
-                h.meta.sensor_id, self.camera_id
-            ));
+            return Err(DrawError::WrongSensor {
+                got: h.meta.sensor_id,
+                expected: self.camera_id,
+            });
         }
         let t0 = Instant::now();
-        let st = self
-            .augmenter
-            .render(&img, world_t_camera, model, &mut self.out)
-            .map_err(|e| e.to_string())?;
+        let st = self.augmenter.render(&img, world_t_camera, model, &mut self.out)?;
         self.render_ns.record(t0.elapsed().as_nanos() as u64);
         self.pixels_last = st.pixels;
         let cam = self.augmenter.camera();
@@ -251,11 +279,13 @@ impl Augment {
             data: &self.out,
         };
         let meta = Meta { ..h.meta };
-        let mut loan = self.writer.loan().map_err(|e| format!("{}: {e}", self.topic))?;
-        let n =
-            wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| format!("{}: {e}", self.topic))?;
-        loan.publish(n, meta.stamp)
-            .map_err(|e| format!("{}: {e}", self.topic))?;
+        let publish = |detail: String| DrawError::Publish {
+            topic: self.topic.clone(),
+            detail,
+        };
+        let mut loan = self.writer.loan().map_err(|e| publish(e.to_string()))?;
+        let n = wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| publish(e.to_string()))?;
+        loan.publish(n, meta.stamp).map_err(|e| publish(e.to_string()))?;
         self.published += 1;
         match &mut self.newest {
             Some((s, buf)) => {

@@ -201,13 +201,23 @@ pub struct ExploreArgs {
     pub resolution: f64,
     /// Least time between two map updates.
     pub interval: Duration,
-    /// At most this many points of a frame are inserted (evenly thinned).
+    /// At most this many points of a frame are inserted (evenly thinned above it;
+    /// [`crate::config::DEFAULT_EXPLORE_MAX_POINTS`] by default).
     pub max_points: usize,
     /// Candidate views scored per plan.
     pub candidates: usize,
     /// The goal stream to command the robot through (closed loop, [`super::explore_loop`]);
     /// `None`: the node only suggests the next-best view.
     pub goal: Option<String>,
+}
+
+/// Thins a frame to at most `max_points` points by taking every k-th (k the smallest step that
+/// fits); a frame within the cap is left whole.
+pub(crate) fn thin(batch: &mut PointBatch, max_points: usize) {
+    let k = batch.points.len().div_ceil(max_points.max(1)).max(1);
+    if k > 1 {
+        batch.points = batch.points.iter().step_by(k).copied().collect();
+    }
 }
 
 /// Runs exploration until stop or until the range stream closes.
@@ -248,10 +258,7 @@ pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         if last_update.is_none_or(|t| t.elapsed() >= args.interval) {
             if let Some((stamp, pose, mut batch)) = live.newest(ctx, &mut report)? {
                 last_update = Some(Instant::now());
-                let k = batch.points.len().div_ceil(args.max_points.max(1)).max(1);
-                if k > 1 {
-                    batch.points = batch.points.iter().step_by(k).copied().collect();
-                }
+                thin(&mut batch, args.max_points);
                 let rec = exploration
                     .integrate(pose, None, &batch)
                     .map_err(|e| NodeError::App(e.to_string()))?;
@@ -271,6 +278,7 @@ pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
             "explored": explored.last().map(|x| x.1).unwrap_or(0.0),
             "explored_over_time": explored,
             "insert_points_per_s": if secs > 0.0 { points as f64 / secs } else { 0.0 },
+            "max_points": args.max_points,
             "next_best_view": suggestion,
             "frames_without_pose": live.unposed,
         });

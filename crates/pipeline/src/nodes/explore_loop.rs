@@ -39,7 +39,7 @@ use syncscan_sensors::bridge::goals::{encode_goal, status_topic, GoalStatus};
 use syncscan_sensors::sim::{COMMANDED_HOME_EYE, COMMANDED_HOME_TARGET};
 use syncscan_shm::{LatestReader, ReaderOptions, Writer, WriterOptions};
 
-use super::explore::{ExploreArgs, LiveFrames};
+use super::explore::{thin, ExploreArgs, LiveFrames};
 use super::{NodeCtx, NodeError, NodeReport, StatsWriter};
 
 /// How long the planner waits for the robot's answer to a goal.
@@ -57,17 +57,31 @@ const KEEP_MESSAGES: usize = 5;
 /// At most one `explored_over_time` point per this many seconds (plus one per executed view).
 const CURVE_STEP_S: f64 = 0.5;
 
+/// Why an app's `goal` was refused (config validation, [`check_goal`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum GoalError {
+    /// The app is not an explore node.
+    #[error("applies to explore nodes only")]
+    NotExplore,
+    /// The name is not a stream name.
+    #[error("{0:?} is not a stream name (letters, digits, '_', '-')")]
+    NotAStreamName(String),
+    /// A sensor of the pipeline already writes that stream.
+    #[error("{0:?} is already a stream of the pipeline")]
+    StreamTaken(String),
+}
+
 /// Checks an app's `goal` (config validation): only explore nodes take one, and it must be a
 /// stream name that no sensor uses.
-pub fn check_goal(goal: &str, is_explore: bool, streams: &BTreeMap<String, SensorKind>) -> Result<String, String> {
+pub fn check_goal(goal: &str, is_explore: bool, streams: &BTreeMap<String, SensorKind>) -> Result<String, GoalError> {
     if !is_explore {
-        return Err("applies to explore nodes only".into());
+        return Err(GoalError::NotExplore);
     }
     if goal.is_empty() || !goal.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-        return Err(format!("{goal:?} is not a stream name (letters, digits, '_', '-')"));
+        return Err(GoalError::NotAStreamName(goal.to_string()));
     }
     if streams.contains_key(goal) {
-        return Err(format!("{goal:?} is already a stream of the pipeline"));
+        return Err(GoalError::StreamTaken(goal.to_string()));
     }
     Ok(goal.to_string())
 }
@@ -190,10 +204,7 @@ pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, 
         if want_view_frame || last_update.is_none_or(|t| t.elapsed() >= args.interval) {
             if let Some((stamp, pose, mut batch)) = live.newest(ctx, &mut report)? {
                 last_update = Some(Instant::now());
-                let k = batch.points.len().div_ceil(args.max_points.max(1)).max(1);
-                if k > 1 {
-                    batch.points = batch.points.iter().step_by(k).copied().collect();
-                }
+                thin(&mut batch, args.max_points);
                 explored = exploration.integrate(pose, None, &batch).map_err(app_err)?.explored;
                 let t = stamp.as_secs_f64();
                 let view_done = match &phase {
@@ -379,6 +390,7 @@ pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, 
                 .filter(|(m, d)| **m <= ARRIVAL_BOUND_MM && **d <= ARRIVAL_BOUND_DEG).count(),
             "plan_seconds": tally.plan_seconds,
             "insert_points_per_s": if secs > 0.0 { points as f64 / secs } else { 0.0 },
+            "max_points": args.max_points,
             "frames_without_pose": live.unposed,
         });
         stats.maybe_write(&mut report, finishing)?;
@@ -449,6 +461,52 @@ mod tests {
         assert!(e.contains("commanded"), "{e}");
         let e = bad("motion = \"commanded\"", "motion = \"flying\"");
         assert!(e.contains("sweep, robot or commanded"), "{e}");
+    }
+
+    #[test]
+    fn max_points_defaults_to_a_whole_tof_frame_and_is_checked() {
+        let p = Pipeline::parse(&builtin_path("workcell"), WORKCELL_TOML).unwrap();
+        let explore = p.apps.iter().find(|a| a.node == NodeKind::Explore).unwrap();
+        assert_eq!(explore.max_points, crate::config::DEFAULT_EXPLORE_MAX_POINTS);
+        assert!(explore.max_points >= 160 * 120);
+        let with = |v: &str| {
+            WORKCELL_TOML.replacen(
+                "goal = \"goal\"\ninputs",
+                &format!("goal = \"goal\"\nmax_points = {v}\ninputs"),
+                1,
+            )
+        };
+        let p = Pipeline::parse(Path::new("w.toml"), &with("4000")).unwrap();
+        assert_eq!(
+            p.apps.iter().find(|a| a.node == NodeKind::Explore).unwrap().max_points,
+            4000
+        );
+        let e = Pipeline::parse(Path::new("w.toml"), &with("0"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("apps[0].max_points") && e.contains("between 1 and"), "{e}");
+        // Only explore nodes take it.
+        let text =
+            crate::config::MODELLER_TOML.replacen("node = \"surface\"", "node = \"surface\"\nmax_points = 10", 1);
+        assert_ne!(text, crate::config::MODELLER_TOML);
+        let e = Pipeline::parse(Path::new("m.toml"), &text).unwrap_err().to_string();
+        assert!(e.contains("max_points") && e.contains("explore nodes only"), "{e}");
+    }
+
+    #[test]
+    fn thinning_keeps_a_frame_within_the_cap_whole() {
+        let batch = |n: usize| syncscan_core::PointBatch {
+            origin: [0.0; 3],
+            points: (0..n).map(|i| [i as f32, 0.0, 0.0]).collect(),
+            intensity: Vec::new(),
+        };
+        let mut b = batch(19_200);
+        super::thin(&mut b, crate::config::DEFAULT_EXPLORE_MAX_POINTS);
+        assert_eq!(b.points.len(), 19_200);
+        super::thin(&mut b, 5000);
+        // Every 4th point: 4800, evenly spread over the frame.
+        assert_eq!(b.points.len(), 4800);
+        assert_eq!((b.points[1][0], b.points[4799][0]), (4.0, 19_196.0));
     }
 
     #[test]
