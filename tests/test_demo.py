@@ -126,8 +126,8 @@ def test_the_augmented_image_is_recorded_at_the_camera_rate(demo):
     assert schemas.get(f"/{prefix}.augmented") == {"foxglove.RawImage"}, sorted(schemas)
     cams = [wire_image(d) for d in raw[f"syncscan/{prefix}.rgb"]]
     augs = [wire_image(d) for d in raw[f"syncscan/{prefix}.augmented"]]
-    assert len(augs) >= 0.9 * len(cams), (len(augs), len(cams))
     stats = summary["apps"]["view"]["augmented"]
+    assert len(augs) >= 0.9 * len(cams), (len(augs), len(cams), stats)
     assert stats["published"] == len(augs) and stats["errors"] == 0, stats
     # Each augmented frame is its camera image (same stamp and sequence) with the model blended
     # in: pixels the model does not cover are the camera's own; covered pixels are
