@@ -406,11 +406,12 @@ fn write_report(
             title: "Augmented live image".into(),
             png: bytes,
             caption: format!(
-                "The model drawn into the {camera} image (tinted, shaded by the surface's angle to the line of sight) at the camera's pose at the image's stamp{}; {} of {} camera images augmented, {} without a pose.",
+                "The model drawn into the {camera} image (tinted, shaded by the surface's angle to the line of sight) at the camera's pose at the image's stamp{}; {} of {} camera images augmented, {} without a pose, {} skipped while drawing was behind.",
                 at.map_or(String::new(), |t| format!(" ({t:.2} s)")),
                 n("published"),
                 n("images"),
                 n("without_pose"),
+                n("skipped_busy"),
             ),
         });
     }

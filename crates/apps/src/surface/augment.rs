@@ -34,6 +34,8 @@ pub struct AugmentStats {
     pub drawn: usize,
     /// Pixels covered by the model.
     pub pixels: usize,
+    /// Chunks skipped whole because their bounding box lies out of the camera's view.
+    pub culled_chunks: usize,
 }
 
 /// Draws a model into camera images; see the [module docs](self). Keeps its buffers between
@@ -104,19 +106,26 @@ impl Augmenter {
             self.camera.cy as f32,
         );
         let mut stats = AugmentStats::default();
-        for (_, chunk) in model.chunks() {
+        for (key, chunk) in model.chunks() {
             stats.triangles += chunk.triangles.len();
+            if let Some(b) = model.chunk_bounds(key) {
+                if !self.box_in_view(&inv, b) {
+                    stats.culled_chunks += 1;
+                    continue;
+                }
+            }
             self.cam_points.clear();
             self.cam_points.extend(chunk.positions.iter().map(|p| inv.apply(*p)));
             for tri in &chunk.triangles {
                 // A delta is validated on decode; indices out of range are skipped all the same.
-                let Some(v) = tri
-                    .iter()
-                    .map(|&i| self.cam_points.get(i as usize).copied())
-                    .collect::<Option<Vec<[f32; 3]>>>()
-                else {
+                let (Some(a), Some(b), Some(c)) = (
+                    self.cam_points.get(tri[0] as usize),
+                    self.cam_points.get(tri[1] as usize),
+                    self.cam_points.get(tri[2] as usize),
+                ) else {
                     continue;
                 };
+                let v = [*a, *b, *c];
                 if v.iter().any(|p| p[2].is_nan() || p[2] < NEAR_M) {
                     continue;
                 }
@@ -195,6 +204,45 @@ impl Augmenter {
     }
 }
 
+impl Augmenter {
+    /// Whether any part of the box `(lo, hi)` (world) may be in the camera's view: false only
+    /// when all eight corners are behind the near plane, or all project beyond the same side
+    /// of the image (a conservative test: a box that straddles the near plane counts as in
+    /// view). An empty or non-finite box is out of view.
+    fn box_in_view(&self, camera_t_world: &Affine32, (lo, hi): ([f32; 3], [f32; 3])) -> bool {
+        if !(0..3).all(|k| lo[k].is_finite() && hi[k].is_finite() && lo[k] <= hi[k]) {
+            return false;
+        }
+        let (w, h) = (self.camera.width as f32, self.camera.height as f32);
+        let (fx, fy, cx, cy) = (
+            self.camera.fx as f32,
+            self.camera.fy as f32,
+            self.camera.cx as f32,
+            self.camera.cy as f32,
+        );
+        // Bits: behind, left, right, above, below; a side is out if every corner has its bit.
+        let mut all = 0b11111u8;
+        for c in 0..8 {
+            let p = [0, 1, 2].map(|k| if c >> k & 1 == 0 { lo[k] } else { hi[k] });
+            let q = camera_t_world.apply(p);
+            let mut bits = 0u8;
+            if q[2] < NEAR_M {
+                bits |= 1;
+            } else {
+                let (x, y) = (fx * q[0] / q[2] + cx, fy * q[1] / q[2] + cy);
+                bits |= u8::from(x < -0.5) << 1 | u8::from(x > w - 0.5) << 2;
+                bits |= u8::from(y < -0.5) << 3 | u8::from(y > h - 0.5) << 4;
+            }
+            all &= bits;
+            if all == 0 {
+                return true;
+            }
+        }
+        // Corners behind the camera have no side bits: only the behind bit can be common then.
+        all == 0
+    }
+}
+
 /// The RGB value of pixel `x` of a row.
 fn pixel(row: &[u8], format: PixelFormat, x: usize) -> Option<[u8; 3]> {
     let bpp = format.bytes_per_pixel();
@@ -268,6 +316,44 @@ mod tests {
         let mut img = ImageFrame::new(64, 48, PixelFormat::Rgb8);
         img.data.fill(100);
         img
+    }
+
+    #[test]
+    fn chunks_out_of_view_are_skipped_whole_and_the_image_is_the_same() {
+        // One chunk in view, one behind the camera, one far to the right, one straddling the
+        // image's left edge (partly visible: must be drawn).
+        let mut model = ChunkModel::new();
+        let parts = [
+            ([0, 0, 0], square(0.0, 0.0, 1.0, 0.1)),
+            ([1, 0, 0], square(0.0, 0.0, -1.0, 0.1)),
+            ([2, 0, 0], square(5.0, 0.0, 1.0, 0.1)),
+            ([3, 0, 0], square(-0.65, 0.0, 1.0, 0.1)),
+        ];
+        for (key, m) in &parts {
+            let (_, mesh) = m.chunks().next().unwrap();
+            model.apply(&mesh.view(*key, false));
+        }
+        assert_eq!(model.chunk_bounds(&[2, 0, 0]), Some(([4.9, -0.1, 1.0], [5.1, 0.1, 1.0])));
+        let mut a = Augmenter::new(camera()).unwrap();
+        let img = grey();
+        let mut out = Vec::new();
+        let st = a.render(&img.view().unwrap(), &Pose::identity(), &model, &mut out).unwrap();
+        assert_eq!((st.triangles, st.culled_chunks), (8, 2), "{st:?}");
+        // The left square spans u = 50 x + 31.5 for x in [-0.75, -0.55]: columns 0..=4 are in.
+        assert_eq!(st.pixels, 100 + 5 * 10, "{st:?}");
+        // The same pixels as drawing the two visible chunks alone.
+        let mut visible = ChunkModel::new();
+        for (key, m) in [&parts[0], &parts[3]] {
+            let (_, mesh) = m.chunks().next().unwrap();
+            visible.apply(&mesh.view(*key, false));
+        }
+        let mut alone = Vec::new();
+        a.render(&img.view().unwrap(), &Pose::identity(), &visible, &mut alone).unwrap();
+        assert_eq!(out, alone);
+        // A removal forgets the bounds.
+        let removal = ChunkMesh::default();
+        model.apply(&removal.view([2, 0, 0], false));
+        assert_eq!(model.chunk_bounds(&[2, 0, 0]), None);
     }
 
     #[test]

@@ -99,6 +99,9 @@ impl ChunkMesh {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ChunkModel {
     chunks: BTreeMap<ChunkKey, ChunkMesh>,
+    /// The axis-aligned bounds (min, max corner, world) of each chunk's vertices, kept with
+    /// the chunk so a renderer can skip the chunks out of view without reading their vertices.
+    bounds: BTreeMap<ChunkKey, ([f32; 3], [f32; 3])>,
     triangles: usize,
 }
 
@@ -111,9 +114,18 @@ impl ChunkModel {
     /// Applies one delta: replaces the chunk's mesh, or removes the chunk.
     pub fn apply(&mut self, delta: &MeshChunkView<'_>) {
         let old = if delta.is_removal() {
+            self.bounds.remove(&delta.key);
             self.chunks.remove(&delta.key)
         } else {
             self.triangles += delta.triangles.len();
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for p in delta.positions {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            self.bounds.insert(delta.key, (lo, hi));
             self.chunks.insert(delta.key, ChunkMesh::from_view(delta))
         };
         if let Some(old) = old {
@@ -129,6 +141,13 @@ impl ChunkModel {
     /// Triangles of all chunks.
     pub fn triangle_count(&self) -> usize {
         self.triangles
+    }
+
+    /// The bounds of a chunk's vertices (min and max corner, world frame; NaN coordinates are
+    /// ignored, and a chunk without finite vertices has an empty box, min above max). `None`
+    /// if the model has no such chunk.
+    pub fn chunk_bounds(&self, key: &ChunkKey) -> Option<([f32; 3], [f32; 3])> {
+        self.bounds.get(key).copied()
     }
 
     /// The chunks, in key order.

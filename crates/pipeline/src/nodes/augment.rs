@@ -11,8 +11,11 @@
 //! sequence as the camera image), which the recorder and the live view turn into a
 //! `foxglove.RawImage` channel, and the newest frame is written as a PNG about every 5 s and
 //! at exit (the report shows it). An image whose pose is not known within
-//! [`POSE_WAIT_NS`] of its stamp is counted (`without_pose`) and skipped; one that cannot be
-//! drawn (wrong size, not finite) is counted with its message (`errors`).
+//! [`POSE_WAIT_NS`] of its stamp is counted (`without_pose`) and skipped; when drawing falls
+//! behind the camera, the oldest of more than 8 waiting images is given up (`skipped_busy`);
+//! one that cannot be drawn (wrong size, not finite) is counted with its message (`errors`).
+//! Chunks whose bounding box is out of the camera's view are not drawn (`culled_chunks`), so
+//! the cost follows the part of the model in view, not the whole model.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -102,6 +105,8 @@ pub(crate) struct Augment {
     images: u64,
     published: u64,
     without_pose: u64,
+    skipped_busy: u64,
+    culled_chunks: u64,
     errors: u64,
     last_error: Option<String>,
     render_ns: Histogram,
@@ -173,6 +178,8 @@ impl Augment {
             images: 0,
             published: 0,
             without_pose: 0,
+            skipped_busy: 0,
+            culled_chunks: 0,
             errors: 0,
             last_error: None,
             render_ns: Histogram::default(),
@@ -206,8 +213,10 @@ impl Augment {
                 Ok(Some(l)) => {
                     self.images += 1;
                     if self.pending.len() == MAX_PENDING {
+                        // The node is behind (drawing is slower than the camera): the oldest
+                        // waiting image is given up, counted apart from those without a pose.
                         self.pending.pop_front();
-                        self.without_pose += 1;
+                        self.skipped_busy += 1;
                     }
                     self.pending.push_back((l.stamp(), l.bytes().to_vec()));
                 }
@@ -270,6 +279,7 @@ impl Augment {
         let st = self.augmenter.render(&img, world_t_camera, model, &mut self.out)?;
         self.render_ns.record(t0.elapsed().as_nanos() as u64);
         self.pixels_last = st.pixels;
+        self.culled_chunks += st.culled_chunks as u64;
         let cam = self.augmenter.camera();
         let view = ImageView {
             width: cam.width,
@@ -319,6 +329,8 @@ impl Augment {
             "images": self.images,
             "published": self.published,
             "without_pose": self.without_pose,
+            "skipped_busy": self.skipped_busy,
+            "culled_chunks": self.culled_chunks,
             "errors": self.errors,
             "last_error": self.last_error,
             "render_p50_ms": ms(self.render_ns.quantile(0.5)),
