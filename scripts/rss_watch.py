@@ -7,9 +7,11 @@ command line's words after the binary, up to the first flag).
     scripts/rss_watch.py [--every 10] [--out samples.jsonl] -- target/release/syncscan demo --seconds 600 --json
 
 Each sample is one JSON line on --out: {"t_s": seconds since start, "pid", "component",
-"rss_mib", "anon_mib", "shmem_mib"}. At the end a table goes to stderr: per component, the
+"rss_mib", "anon_mib", "shmem_mib", "cpu_cores" (CPU time since the previous sample of that
+process over the wall time, null at its first), "load1" (the machine's 1-minute load)}. At the end a table goes to stderr: per component, the
 summed VmRSS (MiB) at a few times, and the ratio of the last sample to the one nearest 120 s
-(the issue's "memory flat" check: at most 1.3). The command's stdout and exit code pass
+(the issue's "memory flat" check: at most 1.3), and the median and largest CPU use in cores
+(the issue's "within one core"). The command's stdout and exit code pass
 through.
 """
 
@@ -72,6 +74,17 @@ def mem(pid):
         return None
 
 
+def cpu_s(pid):
+    """utime + stime of a process, seconds (from /proc/PID/stat), or None."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            s = f.read()
+        fields = s[s.rindex(")") + 2:].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--every", type=float, default=10.0, help="seconds between samples (default 10)")
@@ -86,6 +99,9 @@ def main():
     proc = subprocess.Popen(cmd)
     # totals[component][t] = summed VmRSS of its processes at sample time t.
     totals = defaultdict(dict)
+    # cpu[component][t] = summed CPU use (cores) of its processes since the previous sample.
+    cpu = defaultdict(dict)
+    last_cpu = {}
     next_t = 0.0
     while proc.poll() is None:
         now = time.monotonic() - t0
@@ -97,9 +113,17 @@ def main():
                 if name is None or m is None:
                     continue
                 totals[name][t] = totals[name].get(t, 0.0) + m[0]
+                c, cores = cpu_s(pid), None
+                if c is not None and pid in last_cpu and t > last_cpu[pid][0]:
+                    cores = (c - last_cpu[pid][1]) / (t - last_cpu[pid][0])
+                    cpu[name][t] = cpu[name].get(t, 0.0) + cores
+                if c is not None:
+                    last_cpu[pid] = (t, c)
                 if out:
                     out.write(json.dumps({"t_s": t, "pid": pid, "component": name, "rss_mib": round(m[0], 1),
-                                          "anon_mib": round(m[1], 1), "shmem_mib": round(m[2], 1)}) + "\n")
+                                          "anon_mib": round(m[1], 1), "shmem_mib": round(m[2], 1),
+                                          "cpu_cores": None if cores is None else round(cores, 3),
+                                          "load1": float(open("/proc/loadavg").read().split()[0])}) + "\n")
                     out.flush()
         time.sleep(0.2)
     if out:
@@ -113,7 +137,9 @@ def main():
         at120 = min(series, key=lambda s: abs(s[0] - 120.0))
         ratio = series[-1][1] / at120[1] if at120[1] > 0 else float("nan")
         cells = "  ".join(f"{t:.0f}s {v:.0f}" for t, v in picks)
-        print(f"  {name:<22} {cells}  last/{at120[0]:.0f}s {ratio:.2f}  peak {max(v for _, v in series):.0f}",
+        c = sorted(cpu[name].values())
+        cores = f"  cpu cores median {c[len(c) // 2]:.2f} max {c[-1]:.2f}" if c else ""
+        print(f"  {name:<22} {cells}  last/{at120[0]:.0f}s {ratio:.2f}  peak {max(v for _, v in series):.0f}{cores}",
               file=sys.stderr)
     return proc.returncode
 
