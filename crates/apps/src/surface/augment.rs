@@ -333,11 +333,16 @@ mod tests {
             let (_, mesh) = m.chunks().next().unwrap();
             model.apply(&mesh.view(*key, false));
         }
-        assert_eq!(model.chunk_bounds(&[2, 0, 0]), Some(([4.9, -0.1, 1.0], [5.1, 0.1, 1.0])));
+        assert_eq!(
+            model.chunk_bounds(&[2, 0, 0]),
+            Some(([4.9, -0.1, 1.0], [5.1, 0.1, 1.0]))
+        );
         let mut a = Augmenter::new(camera()).unwrap();
         let img = grey();
         let mut out = Vec::new();
-        let st = a.render(&img.view().unwrap(), &Pose::identity(), &model, &mut out).unwrap();
+        let st = a
+            .render(&img.view().unwrap(), &Pose::identity(), &model, &mut out)
+            .unwrap();
         assert_eq!((st.triangles, st.culled_chunks), (8, 2), "{st:?}");
         // The left square spans u = 50 x + 31.5 for x in [-0.75, -0.55]: columns 0..=4 are in.
         assert_eq!(st.pixels, 100 + 5 * 10, "{st:?}");
@@ -348,7 +353,8 @@ mod tests {
             visible.apply(&mesh.view(*key, false));
         }
         let mut alone = Vec::new();
-        a.render(&img.view().unwrap(), &Pose::identity(), &visible, &mut alone).unwrap();
+        a.render(&img.view().unwrap(), &Pose::identity(), &visible, &mut alone)
+            .unwrap();
         assert_eq!(out, alone);
         // A removal forgets the bounds.
         let removal = ChunkMesh::default();
