@@ -25,6 +25,7 @@ pub(super) struct RawApp {
     node: S<String>,
     inputs: S<Vec<RawInput>>,
     voxel_mm: Option<S<f64>>,
+    max_range_m: Option<S<f64>>,
     resolution_mm: Option<S<f64>>,
     max_points: Option<S<i64>>,
     interval_ms: Option<S<i64>>,
@@ -160,6 +161,12 @@ pub(super) fn validate(
             "surface",
         )?;
         only(
+            node == NodeKind::Surface,
+            a.max_range_m.as_ref().map(|v| v.span()),
+            "max_range_m",
+            "surface",
+        )?;
+        only(
             node == NodeKind::Explore,
             a.resolution_mm.as_ref().map(|v| v.span()),
             "resolution_mm",
@@ -176,6 +183,7 @@ pub(super) fn validate(
             None => super::DEFAULT_EXPLORE_MAX_POINTS,
         };
         let voxel_mm = float(&a.voxel_mm, "voxel_mm", 4.0, 0.5, 100.0)?;
+        let max_range_m = float(&a.max_range_m, "max_range_m", 3.0, 0.2, 1000.0)?;
         let resolution_mm = float(&a.resolution_mm, "resolution_mm", 20.0, 5.0, 500.0)?;
         let interval_ms = match &a.interval_ms {
             Some(v) => positive_int(cx, v, &f("interval_ms"), 60_000)? as u64,
@@ -202,6 +210,7 @@ pub(super) fn validate(
             node,
             inputs,
             voxel_mm,
+            max_range_m,
             resolution_mm,
             max_points,
             interval_ms,

@@ -10,9 +10,9 @@
 //! field (`sensors[2].driver`). See `examples/*.toml` for complete files.
 
 //!
-//! One module per table: [`meta`] (`[pipeline]`), [`buffers`], [`sensors`], [`remote`],
-//! [`apps`], [`record`] (`[record]` and `[live]`), [`report`] and [`ros`], each with its raw
-//! (deserialized, spanned) form and its validator; [`errors`] places errors in the file.
+//! One private module per table: `meta` (`[pipeline]`), `buffers`, `sensors`, `remote`,
+//! `apps`, `record` (`[record]` and `[live]`), `report` and `ros`, each with its raw
+//! (deserialized, spanned) form and its validator; `errors` places errors in the file.
 
 mod apps;
 mod buffers;
@@ -166,6 +166,8 @@ pub struct App {
     pub inputs: Vec<Input>,
     /// Voxel edge (surface), mm.
     pub voxel_mm: f64,
+    /// Measurements farther than this from their sensor are not integrated (surface), m.
+    pub max_range_m: f64,
     /// Map resolution (explore), mm.
     pub resolution_mm: f64,
     /// At most this many points of a range frame go into the explore node's map (evenly
