@@ -1,7 +1,8 @@
 //! `syncscan node explore`: work-cell exploration as its own process (issue #9). It reads the
 //! newest range frame with the **latest** pattern (processing is slower than the sensor cycle,
-//! so only the newest readings are used), places it in the world with the pose stream (also
-//! latest, polled into a short pose track so the frame's pose is interpolated at its stamp),
+//! so only the newest readings are used), places it in the world with the pose stream (every
+//! sample, read fifo into a pose track, so the frame's pose is interpolated at its stamp between
+//! neighbouring samples however slow the node's turns are),
 //! inserts it into the occupancy map and plans the next best view from reachable candidates.
 
 use std::time::{Duration, Instant};
@@ -14,7 +15,7 @@ use syncscan_apps::explore::{
 use syncscan_core::wire::{self, Message};
 use syncscan_core::{range, PointBatch, Pose, PoseSample, RangeModel, SensorModel, Stamp};
 use syncscan_fusion::{PoseTrack, TrackConfig};
-use syncscan_shm::{LatestReader, ReaderOptions};
+use syncscan_shm::{FifoOptions, FifoReader, LatestReader, ReaderOptions};
 
 use super::{is_closed, InputStats, NodeCtx, NodeError, NodeReport, StatsWriter};
 
@@ -23,7 +24,10 @@ pub(crate) struct LiveFrames {
     range_name: String,
     pose_name: String,
     range: LatestReader,
-    pose: LatestReader,
+    /// Every pose sample (fifo), so the track around a frame's stamp is dense also when the
+    /// node's turns are slow (the latest sample per turn left gaps of a turn's length, and a
+    /// frame taken during a motion was interpolated across them).
+    pose: FifoReader,
     track: PoseTrack,
     model: RangeModel,
     nu: u32,
@@ -31,7 +35,6 @@ pub(crate) struct LiveFrames {
     range_id: u32,
     local_t_sensor: Pose,
     last_range: Option<u64>,
-    last_pose: Option<u64>,
     /// A frame waiting for a pose sample after its stamp.
     waiting: Option<(Stamp, Vec<f32>)>,
     points: Vec<[f32; 3]>,
@@ -61,7 +64,14 @@ impl LiveFrames {
             range_name: range_name.into(),
             pose_name: pose_name.into(),
             range: open(range_name)?,
-            pose: open(pose_name)?,
+            pose: {
+                let topic = ctx.topic(pose_name);
+                ctx.wait_for(&topic)?;
+                FifoReader::open(&topic, FifoOptions::default()).map_err(|e| NodeError::Buffer {
+                    topic,
+                    detail: e.to_string(),
+                })?
+            },
             track: PoseTrack::new(pose_info.id, TrackConfig::default())
                 .map_err(|e| NodeError::Config(e.to_string()))?,
             model,
@@ -70,7 +80,6 @@ impl LiveFrames {
             range_id: info.id,
             local_t_sensor: info.local_t_sensor,
             last_range: None,
-            last_pose: None,
             waiting: None,
             points: Vec::new(),
             range_closed: false,
@@ -81,31 +90,38 @@ impl LiveFrames {
     pub(crate) fn inputs(&self) -> [(String, InputStats); 2] {
         [
             (self.range_name.clone(), InputStats::new("latest")),
-            (self.pose_name.clone(), InputStats::new("latest")),
+            (self.pose_name.clone(), InputStats::new("fifo")),
         ]
     }
 
-    /// Takes the newest pose sample into the track (call often).
+    /// Takes every new pose sample into the track (call often; samples the fifo lost while
+    /// the node was slow are counted as the input's drops).
     pub(crate) fn poll_pose(&mut self, ctx: &NodeCtx, report: &mut NodeReport) -> Result<(), NodeError> {
-        match self.pose.latest() {
-            Ok(Some(l)) if self.last_pose != Some(l.seq()) => {
-                self.last_pose = Some(l.seq());
-                let b = wire::AlignedBuf::from_bytes(l.bytes());
-                if let Ok((h, Message::Pose(p))) = wire::decode(b.as_slice()) {
-                    if let Some(st) = report.inputs.get_mut(&self.pose_name) {
-                        st.consumed(h.meta.stamp, ctx.clock.now());
+        loop {
+            match self.pose.try_next() {
+                Ok(Some(e)) => {
+                    let b = wire::AlignedBuf::from_bytes(e.bytes());
+                    if let Ok((h, Message::Pose(p))) = wire::decode(b.as_slice()) {
+                        if let Some(st) = report.inputs.get_mut(&self.pose_name) {
+                            st.consumed(h.meta.stamp, ctx.clock.now());
+                        }
+                        self.track.push(PoseSample::from_message(&h, &p));
                     }
-                    self.track.push(PoseSample::from_message(&h, &p));
                 }
-                Ok(())
+                Ok(None) | Err(syncscan_shm::RecvError::WriterDead { .. }) => break,
+                Err(e) if is_closed(&e) => break,
+                Err(e) => {
+                    return Err(NodeError::Buffer {
+                        topic: ctx.topic(&self.pose_name),
+                        detail: e.to_string(),
+                    })
+                }
             }
-            Ok(_) | Err(syncscan_shm::RecvError::WriterDead { .. }) => Ok(()),
-            Err(e) if is_closed(&e) => Ok(()),
-            Err(e) => Err(NodeError::Buffer {
-                topic: ctx.topic(&self.pose_name),
-                detail: e.to_string(),
-            }),
         }
+        if let Some(st) = report.inputs.get_mut(&self.pose_name) {
+            st.drops = self.pose.dropped();
+        }
+        Ok(())
     }
 
     /// The newest range frame in world coordinates, once its pose is known.

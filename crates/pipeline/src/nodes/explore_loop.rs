@@ -6,7 +6,7 @@
 //! `<prefix>.<goal>.status` (the `sim_robot` driver's [`GoalLink`](syncscan_sensors::bridge::goals)
 //! in the bridge process; two processes under the supervisor). The loop:
 //! 1. **Map, always.** Every `interval` the newest range frame (latest pattern) is placed at its
-//!    stamp with the robot's pose stream (interpolated in a short track) and inserted, also while
+//!    stamp with the robot's pose stream (every sample, fifo, interpolated in a track) and inserted, also while
 //!    the robot moves: the scanner measures during the motion.
 //! 2. **Plan** from the map so far: the candidates of the work-cell arm's reach ranked by
 //!    expected information gain, as `syncscan explore` scores them; the goal sent is the best
