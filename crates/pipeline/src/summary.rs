@@ -173,8 +173,14 @@ pub fn build(p: &Pipeline, files: &RunFiles, outcome: &RunOutcome) -> Result<Sum
     // complete MCAP, and each stream's recorded entries are counted across all of them.
     let recorded: Option<BTreeMap<String, u64>> = p.record.as_ref().and_then(|r| {
         let first = files.dir.join(&r.out);
-        if let Err(e) = syncscan_record::split::repair_set(&first) {
-            tracing::warn!(recording = %first.display(), error = %e, "cannot repair the recording");
+        match syncscan_record::split::repair_set(&first) {
+            // Every part complete, no recorder left: the commit logs have done their work.
+            Ok(_) => {
+                if let Err(e) = syncscan_record::split::remove_commit_logs(&first) {
+                    tracing::warn!(recording = %first.display(), error = %e, "cannot remove the commit logs");
+                }
+            }
+            Err(e) => tracing::warn!(recording = %first.display(), error = %e, "cannot repair the recording"),
         }
         match syncscan_record::split::set_counts(&first) {
             Ok(c) => Some(c),

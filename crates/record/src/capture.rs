@@ -10,6 +10,7 @@
 //! The log time of an entry is its arrival at the capture thread (wall clock, Unix epoch):
 //! that is the timing a replay reproduces. Acquisition stamps stay inside the wire bytes.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
@@ -18,6 +19,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use syncscan_shm::{admin, CommitPoint, FifoCommit, FifoOptions, FifoReader, LatestReader, ReaderOptions, RecvError};
 
 use crate::convert::{BufferShape, Logger};
+use crate::split::TopicCommit;
 use crate::RecordError;
 
 /// Options of a [`Capture`].
@@ -32,6 +34,12 @@ pub struct CaptureOptions {
     /// instead of on delivery (default false; a [`crate::Recorder`] sets it and commits after
     /// each write of its file).
     pub commit_on_flush: bool,
+    /// Where the named fifo readers of a recorder restarted into the next part of a split
+    /// recording resume: the predecessor's last commit ([`crate::split::last_commit_before`]).
+    /// A reader whose record in the Multi-Buffer is older (its predecessor was killed after
+    /// making the entries durable and before committing them there) is brought up to it before
+    /// its first entry, so the entries already in the earlier part are not received again.
+    pub resume: BTreeMap<String, TopicCommit>,
 }
 
 impl Default for CaptureOptions {
@@ -40,6 +48,7 @@ impl Default for CaptureOptions {
             wait_for_segment: Duration::from_secs(5),
             poll: Duration::from_millis(50),
             commit_on_flush: false,
+            resume: BTreeMap::new(),
         }
     }
 }
@@ -61,27 +70,51 @@ pub struct CaptureStats {
 /// entry up to them has been handed to the logger. [`CommitPoints::commit`] records them once
 /// those entries are durable.
 #[derive(Debug, Default)]
-pub struct CommitPoints(Vec<(FifoCommit, CommitPoint)>);
+pub struct CommitPoints(Vec<(Arc<Committer>, CommitPoint)>);
 
 impl CommitPoints {
     /// Records each reader's position and the losses up to it (see [`FifoCommit::commit`]).
     pub fn commit(self) {
         for (c, point) in self.0 {
-            c.commit(point);
+            c.commit.commit(point);
         }
+    }
+
+    /// Per topic, the position and the reader name's loss count up to it (across its
+    /// restarts): a line of the part's commit log ([`crate::split::CommitRecord`]).
+    pub fn topics(&self) -> BTreeMap<String, TopicCommit> {
+        self.0
+            .iter()
+            .map(|(c, p)| {
+                (
+                    c.topic.clone(),
+                    TopicCommit {
+                        position: p.position,
+                        dropped: c.base_dropped + p.lost,
+                    },
+                )
+            })
+            .collect()
     }
 }
 
 /// A fifo reader thread's commit handle and its position (with the losses up to it) after the
 /// last entry it logged.
-type Committer = (FifoCommit, Arc<Mutex<CommitPoint>>);
+#[derive(Debug)]
+struct Committer {
+    topic: String,
+    commit: FifoCommit,
+    /// The loss count of the reader's name when it opened (the earlier processes').
+    base_dropped: u64,
+    position: Arc<Mutex<CommitPoint>>,
+}
 
 /// Reader threads capturing topics into a [`Logger`] until [`Capture::stop`].
 #[derive(Debug)]
 pub struct Capture {
     stop: Arc<AtomicBool>,
     threads: Vec<(String, Arc<AtomicU64>, JoinHandle<u64>)>,
-    committers: Vec<Committer>,
+    committers: Vec<Arc<Committer>>,
     /// Held shared by a reader thread while it logs an entry and stores its position, and
     /// exclusively by [`Capture::flush_with`]: the positions taken there match what the flush
     /// writes, entry for entry.
@@ -160,10 +193,15 @@ impl Capture {
                     }
                 }
             }
-            ports.push((
-                topic.clone(),
-                Port::Fifo(FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?),
-            ));
+            let mut reader = FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?;
+            if let Some(to) = options.resume.get(topic) {
+                if let Some(r) = catch_up(reader, topic, *to) {
+                    reader = r;
+                } else {
+                    reader = FifoReader::open_as_component(topic, FifoOptions::default()).map_err(reader_err)?;
+                }
+            }
+            ports.push((topic.clone(), Port::Fifo(reader)));
         }
         // Every channel advertised now (a live client sees them before the first entry), and
         // the static transforms written once, after every description.
@@ -183,10 +221,16 @@ impl Capture {
             let spawn = std::thread::Builder::new().name(format!("record-{topic}"));
             let handle = match port {
                 Port::Fifo(mut reader) => {
+                    let base_dropped = reader.dropped_total();
                     let commit = options.commit_on_flush.then(|| reader.defer_commit());
                     let position = Arc::new(Mutex::new(reader.commit_point()));
-                    if let Some(c) = commit {
-                        committers.push((c, position.clone()));
+                    if let Some(commit) = commit {
+                        committers.push(Arc::new(Committer {
+                            topic: topic.clone(),
+                            commit,
+                            base_dropped,
+                            position: position.clone(),
+                        }));
                     }
                     let gate = gate.clone();
                     spawn.spawn(move || fifo_loop(&name, reader, &logger2, &stop2, poll, &dropped2, &position, &gate))
@@ -229,7 +273,12 @@ impl Capture {
     /// otherwise): every entry up to them has been handed to the logger, and possibly some
     /// after them (use [`Capture::flush_with`] for positions that match a flush exactly).
     pub fn positions(&self) -> CommitPoints {
-        CommitPoints(self.committers.iter().map(|(c, p)| (c.clone(), *lock(p))).collect())
+        CommitPoints(
+            self.committers
+                .iter()
+                .map(|c| (Arc::clone(c), *lock(&c.position)))
+                .collect(),
+        )
     }
 
     /// Stops the threads after they have logged what is already in their buffers (a fifo
@@ -261,14 +310,42 @@ impl Capture {
         let points = CommitPoints(
             self.committers
                 .into_iter()
-                .map(|(c, p)| {
-                    let point = *lock(&p);
+                .map(|c| {
+                    let point = *lock(&c.position);
                     (c, point)
                 })
                 .collect(),
         );
         (stats, points)
     }
+}
+
+/// Brings the reader record of a named fifo reader (just opened) up to `to`, the last commit of
+/// its predecessor in the part's commit log, if the record is older. Returns the reader if it
+/// can be kept (the record was up to date), or None once the record was advanced: the reader
+/// must then be opened again, to resume after `to` with the loss count there.
+///
+/// The advance is only made for a reader that resumed a record (the same name in the same
+/// Multi-Buffer) behind `to`: a first open, or a record already past `to`, keeps the reader.
+fn catch_up(mut reader: FifoReader, topic: &str, to: TopicCommit) -> Option<FifoReader> {
+    match reader.resumed_after() {
+        Some(last) if last < to.position => {}
+        _ => return Some(reader),
+    }
+    let base = reader.dropped_total();
+    let commit = reader.defer_commit();
+    commit.commit(CommitPoint {
+        position: to.position,
+        lost: to.dropped.saturating_sub(base),
+    });
+    tracing::info!(
+        topic,
+        from = reader.resumed_after().unwrap_or(0),
+        to = to.position,
+        "the predecessor made entries durable without committing them: resuming after its last commit"
+    );
+    drop(reader);
+    None
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {

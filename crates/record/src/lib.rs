@@ -70,13 +70,13 @@ mod recorder;
 pub mod replay;
 pub mod split;
 
-pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats};
+pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats, CommitPoints};
 pub use convert::{
     BufferShape, Logger, LoggerOptions, TopicStats, METADATA_NAME, OFFSET_KEY, TF_STATIC_TOPIC, TF_TOPIC,
     WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WIRE_SCHEMA_NAME, WIRE_SCHEMA_TEXT, WORLD_FRAME,
 };
 pub use error::{RecordError, ReplayError};
 pub use live::{LiveOptions, LiveView};
-pub use recorder::{Compression, RecordSummary, Recorder, RecorderOptions, TopicSummary};
+pub use recorder::{Compression, PendingCommit, RecordSummary, Recorder, RecorderOptions, TopicSummary};
 pub use replay::{replay, OffsetSource, ReplayOptions, ReplaySummary, ReplayedTopic, Replayer};
 pub use split::{recover, RecoverError, Recovered};

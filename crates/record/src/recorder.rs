@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use foxglove::{McapWriteOptions, McapWriter, McapWriterHandle};
 
-use crate::capture::{Capture, CaptureOptions, CaptureStats};
+use crate::capture::{Capture, CaptureOptions, CaptureStats, CommitPoints};
 use crate::convert::{Logger, LoggerOptions, TopicStats, METADATA_NAME, OFFSET_KEY};
 use crate::live::{start_server, LiveOptions};
 use crate::RecordError;
@@ -190,7 +190,9 @@ impl Recorder {
         if let Some(old) = self.capture.replace(c) {
             old.stop();
         }
-        Ok(())
+        // The first line of the commit log: the part as it starts (what a successor cuts a
+        // part back to if this recorder dies before its first flush).
+        self.flush()
     }
 
     /// Also serves the recorded channels over the Foxglove WebSocket protocol on `addr`
@@ -222,18 +224,51 @@ impl Recorder {
     /// killed before a write leaves those entries to its successor, which receives them again
     /// (those still in the ring; the others it counts as lost), instead of losing them silently.
     pub fn flush(&self) -> Result<(), RecordError> {
+        self.flush_uncommitted()?.commit()
+    }
+
+    /// The first half of [`Recorder::flush`]: writes the chunk to the file and returns the
+    /// readers' positions that it made durable, for [`PendingCommit::commit`]. A recorder killed
+    /// between the two leaves its successor the same state as dropping the [`PendingCommit`]
+    /// and [`Recorder::abandon`]ing the recorder (what the crash tests do).
+    pub fn flush_uncommitted(&self) -> Result<PendingCommit, RecordError> {
         let Some(m) = &self.mcap else {
-            return Ok(());
+            return Ok(PendingCommit::default());
         };
-        match &self.capture {
-            Some(c) => {
-                let (written, points) = c.flush_with(|| m.flush());
-                written?;
-                points.commit();
-            }
-            None => m.flush()?,
+        let Some(c) = &self.capture else {
+            m.flush()?;
+            return Ok(PendingCommit::default());
+        };
+        let (len, points) = c.flush_with(|| -> Result<u64, RecordError> {
+            m.flush()?;
+            self.file_len()
+        });
+        Ok(PendingCommit {
+            log: Some((self.path.clone(), len?)),
+            points: Some(points),
+            logged: false,
+        })
+    }
+
+    fn file_len(&self) -> Result<u64, RecordError> {
+        Ok(std::fs::metadata(&self.path)
+            .map_err(|source| RecordError::Io {
+                path: self.path.clone(),
+                source,
+            })?
+            .len())
+    }
+
+    /// What `kill -9` leaves, for tests of the recovery: stops the capture without committing
+    /// the readers' positions, and leaves the file as the last flush wrote it (torn: no summary;
+    /// what was held in memory since is lost).
+    pub fn abandon(mut self) {
+        drop(self.capture.take().map(|c| c.stop_uncommitted()));
+        if let Some(live) = self.live.take() {
+            live.stop();
         }
-        Ok(())
+        // The writer would complete the file on drop: a crash does not.
+        std::mem::forget(self.mcap.take());
     }
 
     /// The MCAP file.
@@ -261,15 +296,15 @@ impl Recorder {
                 source,
             })?;
         }
-        if let Some(p) = points {
-            p.commit();
+        let file_bytes = self.file_len()?;
+        if let Some(points) = points {
+            PendingCommit {
+                log: Some((self.path.clone(), file_bytes)),
+                points: Some(points),
+                logged: false,
+            }
+            .commit()?;
         }
-        let file_bytes = std::fs::metadata(&self.path)
-            .map_err(|source| RecordError::Io {
-                path: self.path.clone(),
-                source,
-            })?
-            .len();
         Ok(RecordSummary {
             topics: self
                 .logger
@@ -300,9 +335,57 @@ impl Drop for Recorder {
                 return;
             }
         }
-        if let Some(p) = points {
-            p.commit();
+        if let Some(points) = points {
+            let log = self.file_len().ok().map(|len| (self.path.clone(), len));
+            let _ = PendingCommit {
+                log,
+                points: Some(points),
+                logged: false,
+            }
+            .commit();
         }
+    }
+}
+
+/// A flush's write done, its commit not yet ([`Recorder::flush_uncommitted`]).
+#[derive(Debug, Default)]
+#[must_use = "the positions are committed by `commit`"]
+pub struct PendingCommit {
+    /// The part and its length after the write.
+    log: Option<(PathBuf, u64)>,
+    points: Option<CommitPoints>,
+    logged: bool,
+}
+
+impl PendingCommit {
+    /// Appends the line of the part's commit log ([`crate::split::CommitRecord`]): from here
+    /// the entries up to the positions are committed, whatever happens to the process.
+    pub fn log(&mut self) -> Result<(), RecordError> {
+        if self.logged {
+            return Ok(());
+        }
+        if let (Some((path, len)), Some(points)) = (&self.log, &self.points) {
+            let record = crate::split::CommitRecord {
+                len: *len,
+                topics: points.topics(),
+            };
+            crate::split::append_commit(path, &record).map_err(|source| RecordError::Io {
+                path: crate::split::commit_log_path(path),
+                source,
+            })?;
+        }
+        self.logged = true;
+        Ok(())
+    }
+
+    /// [`PendingCommit::log`], then records the positions in the Multi-Buffers' reader tables
+    /// (where a restarted named reader resumes, and what `syncscan topics` shows).
+    pub fn commit(mut self) -> Result<(), RecordError> {
+        self.log()?;
+        if let Some(points) = self.points.take() {
+            points.commit();
+        }
+        Ok(())
     }
 }
 

@@ -12,6 +12,17 @@
 //! (its current chunk buffer) when it was killed is lost. Recovery, [`is_complete`] and the
 //! counts stream the file (a recorder restarted after a crash repairs a part of any size in a
 //! few MiB of memory): the whole file is never read into memory.
+//!
+//! A part's *commit log* (`.<part>.commits` beside it, one JSON line per flush: [`CommitRecord`])
+//! says what of the part is committed: its length after the flush's write, and each fifo
+//! reader's position and loss count as of that write. A recorder appends the line after the
+//! write and before it commits the positions in the Multi-Buffers, so the log is the truth and
+//! the Multi-Buffers' reader records can only lag it. A repair within a set
+//! ([`repair_before`]) cuts a torn part back to its last logged length: what a recorder killed
+//! in the middle of a flush wrote after its last commit is received again by its successor,
+//! and would be recorded twice otherwise. The successor first brings the reader records up to
+//! the predecessor's last line ([`last_commit_before`], [`crate::CaptureOptions::resume`]),
+//! for a kill between the line and the commit.
 
 use std::collections::{BTreeMap, HashSet};
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
@@ -89,12 +100,134 @@ pub fn next_part(first: &Path) -> PathBuf {
     part_path(first, parts(first).len())
 }
 
-/// Removes every part of the set `first` (a new run starting in the same directory).
+/// Removes every part of the set `first` (a new run starting in the same directory), and
+/// their commit logs.
 pub fn remove_parts(first: &Path) -> std::io::Result<()> {
     for p in parts(first) {
-        std::fs::remove_file(p)?;
+        std::fs::remove_file(&p)?;
+        remove_commit_log(&p)?;
     }
     Ok(())
+}
+
+/// The commit log of the part `part`: `.<file name>.commits` beside it.
+pub fn commit_log_path(part: &Path) -> PathBuf {
+    let name = part.file_name().map(|s| s.to_string_lossy()).unwrap_or_default();
+    part.with_file_name(format!(".{name}.commits"))
+}
+
+/// Removes the commit log of `part` if there is one.
+pub fn remove_commit_log(part: &Path) -> std::io::Result<()> {
+    match std::fs::remove_file(commit_log_path(part)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
+
+/// Removes the commit logs of every part of the set `first` (once every part is complete and
+/// no recorder of the set runs any more: the run's summary).
+pub fn remove_commit_logs(first: &Path) -> std::io::Result<()> {
+    for p in parts(first) {
+        remove_commit_log(&p)?;
+    }
+    Ok(())
+}
+
+/// A fifo reader's committed state in a [`CommitRecord`].
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct TopicCommit {
+    /// The last entry recorded or counted lost (the Multi-Buffer sequence number).
+    pub position: u64,
+    /// The reader name's loss count up to `position`, across its restarts.
+    pub dropped: u64,
+}
+
+/// One line of a part's commit log: after a flush, the part held `len` bytes, which hold every
+/// entry of each topic up to its position (and none after it).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct CommitRecord {
+    /// Bytes of the part after the flush's write.
+    pub len: u64,
+    /// Per Multi-Buffer topic.
+    pub topics: BTreeMap<String, TopicCommit>,
+}
+
+impl CommitRecord {
+    fn to_line(&self) -> String {
+        let topics: serde_json::Map<String, serde_json::Value> = self
+            .topics
+            .iter()
+            .map(|(t, c)| (t.clone(), serde_json::json!([c.position, c.dropped])))
+            .collect();
+        let mut line = serde_json::json!({ "len": self.len, "topics": topics }).to_string();
+        line.push('\n');
+        line
+    }
+
+    /// A line written by [`CommitRecord::to_line`]; None for anything else (a line cut by a
+    /// kill, or damage: the log is a file anyone with access to the directory can edit).
+    fn from_line(line: &str) -> Option<CommitRecord> {
+        let v: serde_json::Value = serde_json::from_str(line).ok()?;
+        let len = v.get("len")?.as_u64()?;
+        let mut topics = BTreeMap::new();
+        for (t, c) in v.get("topics")?.as_object()? {
+            let c = c.as_array()?;
+            let [position, dropped] = c.as_slice() else {
+                return None;
+            };
+            topics.insert(
+                t.clone(),
+                TopicCommit {
+                    position: position.as_u64()?,
+                    dropped: dropped.as_u64()?,
+                },
+            );
+        }
+        Some(CommitRecord { len, topics })
+    }
+}
+
+/// Appends `record` to the commit log of `part` (one `write` of one line, so that a kill leaves
+/// whole lines and at most one cut last line, which [`last_commit`] ignores).
+pub fn append_commit(part: &Path, record: &CommitRecord) -> std::io::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(commit_log_path(part))?;
+    f.write_all(record.to_line().as_bytes())
+}
+
+/// The last complete line of the commit log of `part`; None if it has no log or no complete
+/// line in it (a recorder killed before its first flush).
+pub fn last_commit(part: &Path) -> Result<Option<CommitRecord>, RecoverError> {
+    let path = commit_log_path(part);
+    let text = match std::fs::read(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(RecoverError::Io { path, source }),
+    };
+    // Only newline-terminated lines are whole; a damaged line is skipped.
+    let whole = text
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(&text[..0], |end| &text[..end]);
+    Ok(whole
+        .split(|&b| b == b'\n')
+        .rev()
+        .filter_map(|l| std::str::from_utf8(l).ok())
+        .find_map(CommitRecord::from_line))
+}
+
+/// The last commit of the parts of `first` before part `n` (the latest part that has one): a
+/// recorder that starts part `n` of a set resumes its readers there (see
+/// [`crate::CaptureOptions::resume`]).
+pub fn last_commit_before(first: &Path, n: usize) -> Result<Option<CommitRecord>, RecoverError> {
+    for p in parts(first).into_iter().take(n).rev() {
+        if let Some(r) = last_commit(&p)? {
+            return Ok(Some(r));
+        }
+    }
+    Ok(None)
 }
 
 /// What [`recover`] found and kept.
@@ -114,6 +247,9 @@ pub struct Recovered {
     pub topics: BTreeMap<String, u64>,
     /// Why reading stopped before the footer (None for a complete file).
     pub torn: Option<String>,
+    /// Bytes after the part's last commit that were dropped (a repair within a set, see
+    /// [`repair_before`]; 0 otherwise).
+    pub uncommitted_bytes: u64,
 }
 
 /// The Multi-Buffer topic of a raw wire channel, if `ch` is one.
@@ -138,6 +274,23 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecoverError> {
 /// file removed) soon after `cancel` is set: a recorder that stops does not wait for the repair
 /// of a large part (the run's summary repairs what is left torn).
 pub fn recover_cancellable(input: &Path, output: &Path, cancel: &AtomicBool) -> Result<Recovered, RecoverError> {
+    recover_with(input, output, cancel, None)
+}
+
+/// [`recover_cancellable`] of a part of a set, cut back to its last commit: the complete
+/// messages after the last line of its commit log are not kept (the recorder's successor
+/// received them again). A part without a commit log is recovered whole.
+pub fn recover_committed(input: &Path, output: &Path, cancel: &AtomicBool) -> Result<Recovered, RecoverError> {
+    let committed = last_commit(input)?.map(|r| r.len);
+    recover_with(input, output, cancel, committed)
+}
+
+fn recover_with(
+    input: &Path,
+    output: &Path,
+    cancel: &AtomicBool,
+    committed: Option<u64>,
+) -> Result<Recovered, RecoverError> {
     let io = |path: &Path| {
         let path = path.to_owned();
         move |source| RecoverError::Io { path, source }
@@ -174,6 +327,13 @@ pub fn recover_cancellable(input: &Path, output: &Path, cancel: &AtomicBool) -> 
             })
         }
     }
+    let mut uncommitted_bytes = 0;
+    if let Some(c) = committed {
+        if c < limit {
+            uncommitted_bytes = limit - c;
+            limit = c;
+        }
+    }
     file.seek(std::io::SeekFrom::Start(0)).map_err(io(input))?;
     let data = BufReader::with_capacity(1 << 16, file.take(limit));
     let tmp_prefix = format!(
@@ -195,6 +355,7 @@ pub fn recover_cancellable(input: &Path, output: &Path, cancel: &AtomicBool) -> 
     rec.input = input.to_owned();
     rec.output = output.to_owned();
     rec.input_bytes = limit;
+    rec.uncommitted_bytes = uncommitted_bytes;
     Ok(rec)
 }
 
@@ -420,7 +581,8 @@ pub fn repair_set(first: &Path) -> Result<Vec<(PathBuf, Option<Recovered>)>, Rec
 }
 
 /// Like [`repair_set`], for the parts before part `n` only (a restarted recorder that already
-/// records into part `n` repairs the ones before it).
+/// records into part `n` repairs the ones before it). A torn part is cut back to its last
+/// commit ([`recover_committed`]).
 /// Every part is tried: one that cannot be repaired does not keep the others torn (the first
 /// such error is returned once all were tried).
 pub fn repair_before(first: &Path, n: usize) -> Result<Vec<(PathBuf, Option<Recovered>)>, RecoverError> {
@@ -443,7 +605,7 @@ pub fn repair_before_cancellable(
         }
         let fixed = match is_complete(&p) {
             Ok(true) => Ok(None),
-            Ok(false) => recover_cancellable(&p, &p, cancel).map(Some),
+            Ok(false) => recover_committed(&p, &p, cancel).map(Some),
             Err(e) => Err(e),
         };
         match fixed {

@@ -194,8 +194,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("install signal handler")?;
     }
+    // A restart: the readers resume where the last recorder committed (its part's commit log).
+    let resume = if earlier > 0 {
+        syncscan_record::split::last_commit_before(&first, earlier)
+            .unwrap_or_else(|e| {
+                tracing::warn!(error = %e, "cannot read the commit log of the earlier part");
+                None
+            })
+            .map(|r| r.topics)
+            .unwrap_or_default()
+    } else {
+        Default::default()
+    };
     let options = CaptureOptions {
         wait_for_segment: Duration::from_secs_f64(args.wait),
+        resume,
         ..Default::default()
     };
     let compression = syncscan_record::Compression::from_name(&args.compression).with_context(|| {

@@ -118,8 +118,17 @@ fn record_thread(
     if let Some(addr) = live {
         rec.serve_live(addr)?;
     }
+    // The readers resume where the last recorder committed (its part's commit log).
+    let resume = syncscan_record::split::last_commit_before(mcap, earlier)
+        .unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "cannot read the commit log of the earlier part");
+            None
+        })
+        .map(|r| r.topics)
+        .unwrap_or_default();
     let options = syncscan_record::CaptureOptions {
         wait_for_segment: Duration::from_secs(20),
+        resume,
         ..Default::default()
     };
     rec.capture(topics, &options)?;
