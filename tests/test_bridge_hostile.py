@@ -1,7 +1,8 @@
 """`syncscan bridge in` against a hostile peer: a raw Zenoh session of the independent Python
 implementation (PyPI `eclipse-zenoh`) plays `bridge out` for the stream description and then
 publishes garbage, truncated frames, frames with a bad checksum, oversized samples and broken
-batches on the stream's key, and answers another stream's description query with garbage.
+batches on the stream's key, answers another stream's description query with garbage, and a
+third's with a description asking for a 1 TiB local buffer (over `--max-segment-bytes`).
 Everything must be rejected and counted, warned about at a limited rate (not once per sample),
 and nothing may be written into the local Multi-Buffer; a well-formed frame afterwards shows the
 path was open all along.
@@ -26,6 +27,7 @@ zenoh = pytest.importorskip("zenoh", reason="the PyPI package eclipse-zenoh is n
 WATCHDOG = 60.0
 CAPACITY = 4096
 MSG_BYTES = 7  # MsgType::Bytes
+MAX_SEGMENT = 64 << 20  # bridge in's --max-segment-bytes here; the good stream asks 16 x 4096
 
 
 def frame(seq, payload, *, msg_type=MSG_BYTES, sensor_id=3, stamp=1_000, claimed=None):
@@ -82,7 +84,7 @@ def local_entries(syncscan_bin, topic):
 
 def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, tmp_path):
     pid = os.getpid()
-    good, evil = f"hostile-{pid}", f"hostile-info-{pid}"
+    good, evil, huge = f"hostile-{pid}", f"hostile-info-{pid}", f"hostile-huge-{pid}"
     local = f"pytest-{pid}-"  # the suite checks that no pytest-* segment is left
     port = free_port()
     stats = tmp_path / "in.json"
@@ -106,11 +108,18 @@ def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, 
             # Not a stream description at all.
             query.reply(query.key_expr, b"\xff" * 64, attachment=b"{ not json")
 
+        # Well-formed, but 256 slots of 4 GiB: a 1 TiB (sparse) segment if it were believed.
+        huge_desc = json.dumps({"topic": huge, "qos": "fifo", "slots": 256, "capacity": 1 << 32}).encode()
+
+        def answer_huge(query):
+            query.reply(query.key_expr, b"", attachment=huge_desc)
+
         queryables = [session.declare_queryable(f"syncscan/{good}/@info", answer),
-                      session.declare_queryable(f"syncscan/{evil}/@info", answer_evil)]
+                      session.declare_queryable(f"syncscan/{evil}/@info", answer_evil),
+                      session.declare_queryable(f"syncscan/{huge}/@info", answer_huge)]
         proc = subprocess.Popen(
-            [str(syncscan_bin), "bridge", "in", "--topics", f"{good},{evil}", "--connect", f"tcp/127.0.0.1:{port}",
-             "--local-prefix", local, "--stats", str(stats), "--stats-interval", "0.1", "--seconds", "120"],
+            [str(syncscan_bin), "bridge", "in", "--topics", f"{good},{evil},{huge}", "--connect",
+             f"tcp/127.0.0.1:{port}", "--local-prefix", local, "--max-segment-bytes", str(MAX_SEGMENT), "--stats", str(stats), "--stats-interval", "0.1", "--seconds", "120"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
         publisher = session.declare_publisher(f"syncscan/{good}", reliability=zenoh.Reliability.RELIABLE,
                                               congestion_control=zenoh.CongestionControl.BLOCK)
@@ -162,6 +171,15 @@ def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, 
         assert not e["writer_ready"] and e["written"] == 0, e
         assert "info reply rejected" in (e.get("last_error") or ""), e
         assert local_entries(syncscan_bin, local + evil) is None
+        # The oversized description: rejected, counted, with an error naming the stream, the size
+        # asked and the limit; no local buffer.
+        h = wait_for("the oversized description counted", lambda: (lambda s: s if s and s["rejected"] > 0 else None)(
+            topic_stats(stats, huge)), proc)
+        assert not h["writer_ready"] and h["written"] == 0, h
+        why = h.get("last_error") or ""
+        assert huge in why and str(256 * (1 << 32)) in why and str(MAX_SEGMENT) in why, h
+        assert local_entries(syncscan_bin, local + huge) is None
+        assert not os.path.exists(f"/dev/shm/syncscan.{local}{huge}")
         # The path was open: a well-formed frame is written.
         publisher.put(frame(10, b"legit payload bytes!"))
         wait_for("the valid frame written", lambda: (topic_stats(stats, good) or {}).get("written") == 1, proc)
@@ -181,7 +199,7 @@ def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, 
             session.close()
         stderr.close()
         # The local buffers this test made (bridge in leaves them for its successor).
-        for t in (good, evil):
+        for t in (good, evil, huge):
             try:
                 os.unlink(f"/dev/shm/syncscan.{local}{t}")
             except FileNotFoundError:
@@ -193,6 +211,9 @@ def test_bridge_in_rejects_counts_and_rate_limits_hostile_samples(syncscan_bin, 
     assert 1 <= len(warnings) <= n.bit_length() + 1, (len(warnings), n, log[-3000:])
     assert len(warnings) < n // 4, log[-3000:]
     # The garbage description came back to every query (four a second): warned at the same rate.
-    info_warnings = [l for l in log.splitlines() if " WARN " in l and "rejected a stream description" in l]
-    bad_descriptions = topic_stats(stats, evil)["rejected"]
-    assert 1 <= len(info_warnings) <= bad_descriptions.bit_length() + 1, (bad_descriptions, log[-3000:])
+    for t in (evil, huge):
+        info_warnings = [l for l in log.splitlines()
+                         if " WARN " in l and "rejected a stream description" in l and t in l]
+        bad_descriptions = topic_stats(stats, t)["rejected"]
+        assert 1 <= len(info_warnings) <= bad_descriptions.bit_length() + 1, (t, bad_descriptions, log[-3000:])
+    assert any("over the limit" in l and huge in l for l in log.splitlines()), log[-3000:]

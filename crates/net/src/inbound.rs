@@ -56,6 +56,18 @@ const INFO_TIMEOUT: Duration = Duration::from_millis(1000);
 /// from Zenoh's slices straight into a slot.
 const FRAMED_MAX: usize = 64 * 1024;
 
+/// Default of [`BridgeInOptions::max_segment_bytes`]: 4 GiB of slots (a 4K RGB camera with 64
+/// slots of 25 MB needs 1.6 GiB).
+pub const DEFAULT_MAX_SEGMENT_BYTES: u64 = 4 << 30;
+
+/// How the local buffers are sized: the source's layout unless overridden, within a bound.
+#[derive(Debug, Clone, Copy)]
+struct Sizing {
+    slots: Option<u32>,
+    capacity: Option<usize>,
+    max_segment_bytes: u64,
+}
+
 /// Configuration of a [`BridgeIn`]; validated by [`BridgeInOptions::start`].
 #[derive(Debug, Clone)]
 pub struct BridgeInOptions {
@@ -65,6 +77,7 @@ pub struct BridgeInOptions {
     local_prefix: String,
     slots: Option<u32>,
     capacity: Option<usize>,
+    max_segment_bytes: u64,
 }
 
 impl BridgeInOptions {
@@ -77,6 +90,7 @@ impl BridgeInOptions {
             local_prefix: String::new(),
             slots: None,
             capacity: None,
+            max_segment_bytes: DEFAULT_MAX_SEGMENT_BYTES,
         }
     }
 
@@ -102,6 +116,16 @@ impl BridgeInOptions {
     /// Slot capacity of the local buffers (default: the source buffer's).
     pub fn capacity(mut self, bytes: usize) -> BridgeInOptions {
         self.capacity = Some(bytes);
+        self
+    }
+
+    /// The largest local buffer a stream description may ask for, in bytes of slots (slot
+    /// count × slot capacity, after [`BridgeInOptions::slots`] and
+    /// [`BridgeInOptions::capacity`]); default [`DEFAULT_MAX_SEGMENT_BYTES`]. The description
+    /// comes from the network: a larger one is rejected and counted, naming the stream and
+    /// the size asked, and no buffer is created for it.
+    pub fn max_segment_bytes(mut self, bytes: u64) -> BridgeInOptions {
+        self.max_segment_bytes = bytes;
         self
     }
 
@@ -170,10 +194,14 @@ impl BridgeInOptions {
         let stop = Arc::new(AtomicBool::new(false));
         let worker = {
             let (session, shared, stop, keys) = (session.clone(), shared.clone(), Arc::clone(&stop), self.keys.clone());
-            let (slots, capacity) = (self.slots, self.capacity);
+            let sizing = Sizing {
+                slots: self.slots,
+                capacity: self.capacity,
+                max_segment_bytes: self.max_segment_bytes,
+            };
             std::thread::Builder::new()
                 .name("syncscan-in-worker".into())
-                .spawn(move || work(&session, &shared, &keys, slots, capacity, &stop))
+                .spawn(move || work(&session, &shared, &keys, sizing, &stop))
                 .map_err(|source| NetError::Spawn {
                     name: "syncscan-in-worker".into(),
                     source,
@@ -495,13 +523,7 @@ impl InShared {
     }
 
     /// Asks for the stream description; creates the writer and writes the `SensorInfo`.
-    fn fetch_info(
-        &self,
-        session: &zenoh::Session,
-        keys: &KeySpace,
-        slots: Option<u32>,
-        capacity: Option<usize>,
-    ) -> bool {
+    fn fetch_info(&self, session: &zenoh::Session, keys: &KeySpace, sizing: Sizing) -> bool {
         let key = keys.info(&self.spec.name);
         let replies = match session.get(key.clone()).timeout(INFO_TIMEOUT).wait() {
             Ok(r) => r,
@@ -537,7 +559,18 @@ impl InShared {
                     }
                 }
             };
-            if !self.ensure_writer(&desc, slots, capacity) {
+            let slots = sizing.slots.unwrap_or(desc.slots);
+            let capacity = sizing.capacity.unwrap_or(desc.capacity as usize);
+            let asked = u64::from(slots).saturating_mul(capacity as u64);
+            if asked > sizing.max_segment_bytes {
+                self.reject_info(&format!(
+                    "stream {:?} asks for a local buffer of {slots} slots x {capacity} bytes = {asked} bytes, \
+                     over the limit of {} bytes (--max-segment-bytes)",
+                    self.spec.name, sizing.max_segment_bytes
+                ));
+                continue;
+            }
+            if !self.ensure_writer(slots, capacity) {
                 return false;
             }
             if let Some(info) = info {
@@ -581,7 +614,7 @@ impl InShared {
         }
     }
 
-    fn ensure_writer(&self, desc: &StreamDesc, slots: Option<u32>, capacity: Option<usize>) -> bool {
+    fn ensure_writer(&self, slots: u32, capacity: usize) -> bool {
         if lock(&self.writer).is_some() {
             return true;
         }
@@ -596,8 +629,7 @@ impl InShared {
                 }
             }
         }
-        let mut slots = slots.unwrap_or(desc.slots);
-        let mut cap = capacity.unwrap_or(desc.capacity as usize);
+        let (mut slots, mut cap) = (slots, capacity);
         for _ in 0..2 {
             match WriterOptions::new(topic).slots(slots).capacity(cap).create() {
                 Ok(w) => {
@@ -643,14 +675,7 @@ impl InShared {
     }
 }
 
-fn work(
-    session: &zenoh::Session,
-    shared: &[Arc<InShared>],
-    keys: &KeySpace,
-    slots: Option<u32>,
-    capacity: Option<usize>,
-    stop: &AtomicBool,
-) {
+fn work(session: &zenoh::Session, shared: &[Arc<InShared>], keys: &KeySpace, sizing: Sizing, stop: &AtomicBool) {
     let mut asked: Vec<Option<Instant>> = vec![None; shared.len()];
     let mut refreshed = Instant::now();
     while !stop.load(Relaxed) {
@@ -661,7 +686,7 @@ fn work(
             }
             *asked = Some(Instant::now());
             s.need_info.set(false);
-            if !s.fetch_info(session, keys, slots, capacity) {
+            if !s.fetch_info(session, keys, sizing) {
                 s.need_info.set(true);
             }
         }

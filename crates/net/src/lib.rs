@@ -100,7 +100,7 @@ mod stats;
 
 pub use config::{Mode, NetConfig};
 pub use error::{ConfigError, NetError, Reject, ZenohError};
-pub use inbound::{BridgeIn, BridgeInOptions};
+pub use inbound::{BridgeIn, BridgeInOptions, DEFAULT_MAX_SEGMENT_BYTES};
 pub use keys::{parse_topics, KeySpace, Qos, TopicSpec};
 pub use out::{BridgeOut, BridgeOutOptions, StreamDesc, DEFAULT_SPIN};
 pub use stats::{InCounters, OutCounters};

@@ -118,6 +118,10 @@ pub struct InArgs {
     /// Slot capacity of the local buffers in bytes (default: the source buffer's).
     #[arg(long)]
     pub capacity: Option<usize>,
+    /// The largest local buffer a remote stream description may ask for, in bytes (slots x
+    /// slot capacity); a larger one is rejected, naming the stream and the size.
+    #[arg(long, value_name = "BYTES", default_value_t = syncscan_net::DEFAULT_MAX_SEGMENT_BYTES)]
+    pub max_segment_bytes: u64,
 }
 
 /// The JSON document of `syncscan bridge out --json`.
@@ -198,7 +202,8 @@ fn run_in(a: InArgs) -> anyhow::Result<()> {
     let net = net_config(&a.common, &a.listen, &a.connect);
     let mut opts = BridgeInOptions::new(net, topics)
         .keys(KeySpace::new(&a.common.key_prefix)?)
-        .local_prefix(a.local_prefix.clone());
+        .local_prefix(a.local_prefix.clone())
+        .max_segment_bytes(a.max_segment_bytes);
     if let Some(s) = a.slots {
         opts = opts.slots(s);
     }
