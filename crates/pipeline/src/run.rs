@@ -169,12 +169,11 @@ pub fn run(
     let mut outputs = vec![files.status(), files.dir.join("summary.json")];
     outputs.extend(p.record.as_ref().map(|r| files.dir.join(&r.out)));
     outputs.extend(p.report.as_ref().map(|r| files.dir.join(r)));
-    outputs.extend(
-        p.apps
-            .iter()
-            .filter(|a| a.node == NodeKind::Surface)
-            .map(|a| model_path(p, &files, &a.name)),
-    );
+    outputs.extend(p.apps.iter().filter(|a| a.node == NodeKind::Surface).flat_map(|a| {
+        let model = model_path(p, &files, &a.name);
+        // An earlier run's model checkpoint would be restored by this run's node.
+        [syncscan_apps::surface::checkpoint::path_for(&model), model]
+    }));
     for f in outputs {
         let _ = std::fs::remove_file(f);
     }

@@ -278,6 +278,19 @@ impl VoxelBlockGrid {
         out
     }
 
+    /// Sets a block from a checkpoint ([`super::checkpoint`]), allocating it if needed, and
+    /// marks it changed.
+    pub(crate) fn restore_block(
+        &mut self,
+        key: BlockKey,
+        voxels: Box<[Voxel; BLOCK_VOXELS]>,
+        color: Option<Box<[VoxelColor; BLOCK_VOXELS]>>,
+    ) {
+        let id = self.get_or_alloc(key, &mut 0);
+        self.blocks[id] = Block { voxels, color };
+        self.mark_modified(id);
+    }
+
     pub(crate) fn mark_modified(&mut self, id: usize) {
         if !self.modified[id] {
             self.modified[id] = true;

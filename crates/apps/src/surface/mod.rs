@@ -51,6 +51,7 @@
 //! ```
 
 pub mod augment;
+pub mod checkpoint;
 pub mod color;
 pub mod error;
 pub mod eval;

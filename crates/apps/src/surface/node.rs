@@ -278,6 +278,12 @@ impl SurfaceNode {
         &self.rec
     }
 
+    /// Replaces the model before the first step (a checkpoint restored after a restart, see
+    /// [`super::checkpoint`]): its first publication sends every chunk of it.
+    pub fn restore(&mut self, rec: Reconstructor) {
+        self.rec = rec;
+    }
+
     /// The counters.
     pub fn stats(&self) -> NodeStats {
         NodeStats {

@@ -126,6 +126,22 @@ impl Reconstructor {
         self.images
     }
 
+    /// Sets a block of the model from a checkpoint ([`super::checkpoint::load`]).
+    pub(crate) fn restore_block(
+        &mut self,
+        key: super::grid::BlockKey,
+        voxels: Box<[super::grid::Voxel; super::grid::BLOCK_VOXELS]>,
+        color: Option<Box<[super::grid::VoxelColor; super::grid::BLOCK_VOXELS]>>,
+    ) {
+        self.grid.restore_block(key, voxels, color);
+    }
+
+    /// Sets the counters from a checkpoint.
+    pub(crate) fn restore_counts(&mut self, frames: u64, images: u64) {
+        self.frames = frames;
+        self.images = images;
+    }
+
     /// The `comment` lines syncscan writes into its PLY files.
     pub fn ply_comments(&self) -> Vec<String> {
         vec![

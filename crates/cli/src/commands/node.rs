@@ -265,6 +265,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 out: a.out,
                 publish_interval: Duration::from_millis(a.publish_ms),
                 drain: Duration::from_secs_f64(a.drain.clamp(0.0, 600.0)),
+                checkpoint: None,
             };
             let r = nodes::surface::run(&args, &c).context("surface")?;
             print(a.common.json, &r)

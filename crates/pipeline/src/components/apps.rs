@@ -140,6 +140,7 @@ fn run_app_in_process(
                 out: Some(model.to_owned()),
                 publish_interval: Duration::from_millis(app.interval_ms),
                 drain: Duration::from_secs(5),
+                checkpoint: Some(syncscan_apps::surface::checkpoint::path_for(model)),
             },
             c,
         )

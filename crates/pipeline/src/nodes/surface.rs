@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use syncscan_apps::surface::node::{NodeStats, SurfaceNode, SurfaceNodeConfig};
-use syncscan_apps::surface::{ply, Histogram};
+use syncscan_apps::surface::{checkpoint, ply, Histogram};
 use syncscan_core::wire::{self, Message, Meta};
 use syncscan_core::{PointBatchView, PoseSample, SensorModel, Stamp, SyncKind};
 use syncscan_fusion::{Fuser, FuserConfig, PoseTrack, TrackConfig};
@@ -56,7 +56,15 @@ pub struct SurfaceArgs {
     pub publish_interval: Duration,
     /// On stop, at most this long is spent integrating what is still queued.
     pub drain: Duration,
+    /// Where the model is checkpointed (every [`CHECKPOINT_INTERVAL`] while it changes) and
+    /// restored from at start, so that a node restarted after a crash continues its model
+    /// instead of rebuilding it (under `syncscan run`; removed at a clean stop). What was
+    /// integrated after the last checkpoint is not in the restored model.
+    pub checkpoint: Option<PathBuf>,
 }
+
+/// How often the surface node checkpoints a changing model ([`SurfaceArgs::checkpoint`]).
+pub const CHECKPOINT_INTERVAL: Duration = Duration::from_secs(10);
 
 struct RangeIn {
     name: String,
@@ -136,7 +144,25 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     cfg.mesh_capacity = args.mesh_capacity;
     cfg.publish_interval = args.publish_interval;
     cfg.camera_topic = args.camera.as_ref().map(|c| ctx.topic(c));
+    let recon_cfg = cfg.recon.clone();
     let mut node = SurfaceNode::open(cfg).map_err(|e| NodeError::App(e.to_string()))?;
+    if let Some(path) = &args.checkpoint {
+        // A restart: the model of the crashed node. A checkpoint that cannot be used is
+        // reported, and the model starts empty.
+        match checkpoint::load(&recon_cfg, path) {
+            Ok(Some(rec)) => {
+                tracing::info!(
+                    checkpoint = %path.display(),
+                    blocks = rec.grid().block_count(),
+                    frames = rec.frames(),
+                    "restored the model of the previous surface node"
+                );
+                node.restore(rec);
+            }
+            Ok(None) => {}
+            Err(e) => tracing::warn!(error = %e, "cannot restore the model; starting from an empty one"),
+        }
+    }
     // Camera poses come from the same pose stream (kept in a track shared with the node).
     let track = Arc::new(Mutex::new(
         PoseTrack::new(pose_info.id, TrackConfig::default()).map_err(|e| NodeError::Config(e.to_string()))?,
@@ -177,6 +203,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let recon = {
         let (published, done, shared) = (published.clone(), done.clone(), shared.clone());
         let (clock, drain, out, arrivals) = (ctx.clock, args.drain, args.out.clone(), arrivals.clone());
+        let ckpt = args.checkpoint.clone();
         std::thread::Builder::new()
             .name("surface-recon".into())
             .spawn(move || {
@@ -186,7 +213,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                     state: &shared,
                     arrivals: &arrivals,
                 };
-                reconstruct(node, &clock, &sh, drain, out.as_deref())
+                reconstruct(node, &clock, &sh, drain, out.as_deref(), ckpt.as_deref())
             })
             .map_err(|e| NodeError::App(format!("cannot start the reconstruction thread: {e}")))?
     };
@@ -418,6 +445,7 @@ fn reconstruct(
     sh: &Shared<'_>,
     drain: Duration,
     out: Option<&std::path::Path>,
+    ckpt: Option<&std::path::Path>,
 ) -> Result<(), NodeError> {
     let (published, done, shared) = (sh.published, sh.done, sh.state);
     let app = |e: syncscan_apps::surface::node::NodeError| NodeError::App(e.to_string());
@@ -443,12 +471,22 @@ fn reconstruct(
         st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
         st.delta_bytes_max = node.delta_sizes().max();
     };
+    let mut saved = (Instant::now(), node.reconstructor().frames());
     loop {
         let finishing = done.load(Ordering::Acquire);
         node.step(Duration::from_millis(20)).map_err(app)?;
         report(&mut node);
         if finishing {
             break;
+        }
+        if let Some(path) = ckpt {
+            let frames = node.reconstructor().frames();
+            if saved.0.elapsed() >= CHECKPOINT_INTERVAL && frames != saved.1 {
+                if let Err(e) = checkpoint::save(node.reconstructor(), path) {
+                    tracing::warn!(error = %e, "cannot checkpoint the model");
+                }
+                saved = (Instant::now(), frames);
+            }
         }
     }
     let until = Instant::now() + drain;
@@ -467,6 +505,10 @@ fn reconstruct(
     if let Some(out) = out {
         let rec = node.reconstructor();
         write_atomic(out, &ply::to_binary(&rec.mesh(), &rec.ply_comments()))?;
+    }
+    // A clean stop: no successor will need the model.
+    if let Some(path) = ckpt {
+        let _ = std::fs::remove_file(path);
     }
     Ok(())
 }
