@@ -98,7 +98,9 @@ pub fn save(rec: &Reconstructor, path: &Path) -> Result<u64, CheckpointError> {
                 bytes += COLORS_LEN as u64;
             }
         }
-        w.into_inner().map_err(|e| e.into_error())?.sync_data()?;
+        // No fsync: the checkpoint is for a process that crashed, not a machine (and a sync of
+        // a large model would stall the reconstruction on a busy disk).
+        w.into_inner().map_err(|e| e.into_error())?;
         Ok(bytes)
     };
     match write() {

@@ -117,6 +117,11 @@ pub struct SurfaceArgs {
     /// On stop, at most this many seconds are spent integrating what is still queued.
     #[arg(long, default_value_t = 5.0)]
     pub drain: f64,
+    /// Checkpoint the model to this file every 10 s while it changes, and restore it from
+    /// there at start (`syncscan run` passes it: a node restarted after a crash continues its
+    /// model). Removed at a clean stop.
+    #[arg(long, value_name = "FILE")]
+    pub checkpoint: Option<PathBuf>,
 }
 
 /// Arguments of `syncscan node explore`.
@@ -265,7 +270,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 out: a.out,
                 publish_interval: Duration::from_millis(a.publish_ms),
                 drain: Duration::from_secs_f64(a.drain.clamp(0.0, 600.0)),
-                checkpoint: None,
+                checkpoint: a.checkpoint,
             };
             let r = nodes::surface::run(&args, &c).context("surface")?;
             print(a.common.json, &r)

@@ -56,6 +56,10 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                         model_path(p, files, &app.name).display().to_string(),
                         "--publish-ms".into(),
                         app.interval_ms.to_string(),
+                        "--checkpoint".into(),
+                        syncscan_apps::surface::checkpoint::path_for(&model_path(p, files, &app.name))
+                            .display()
+                            .to_string(),
                     ]);
                 }
                 NodeKind::Explore | NodeKind::Recognize => {
