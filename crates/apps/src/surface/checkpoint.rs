@@ -190,10 +190,9 @@ pub fn load(cfg: &ReconstructorConfig, path: &Path) -> Result<Option<Reconstruct
         let mut voxels = Box::new([Voxel::default(); BLOCK_VOXELS]);
         for (i, v) in voxels.iter_mut().enumerate() {
             let (tsdf, weight) = (f32_at(&vox, 8 * i), f32_at(&vox, 8 * i + 4));
-            // A weight may exceed the cap by the last observation's share, never by more.
-            if !(tsdf.is_finite() && (-1.0..=1.0).contains(&tsdf))
-                || !(weight.is_finite() && (0.0..=max_weight + 1.0).contains(&weight))
-            {
+            // A weight may exceed the cap by the last observation's share, never by more (a NaN
+            // or an infinity is in no range).
+            if !((-1.0..=1.0).contains(&tsdf) && (0.0..=max_weight + 1.0).contains(&weight)) {
                 return Err(bad(format!(
                     "block {key:?} voxel {i}: tsdf {tsdf}, weight {weight} out of range"
                 )));
