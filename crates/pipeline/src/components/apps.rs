@@ -58,6 +58,10 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                         model_path(p, files, &app.name).display().to_string(),
                         "--publish-ms".into(),
                         app.interval_ms.to_string(),
+                        "--checkpoint".into(),
+                        syncscan_apps::surface::checkpoint::path_for(&model_path(p, files, &app.name))
+                            .display()
+                            .to_string(),
                     ]);
                 }
                 NodeKind::Explore | NodeKind::Recognize => {
@@ -144,6 +148,7 @@ fn run_app_in_process(
                 out: Some(model.to_owned()),
                 publish_interval: Duration::from_millis(app.interval_ms),
                 drain: Duration::from_secs(5),
+                checkpoint: Some(syncscan_apps::surface::checkpoint::path_for(model)),
             },
             c,
         )
