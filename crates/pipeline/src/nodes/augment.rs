@@ -11,8 +11,11 @@
 //! sequence as the camera image), which the recorder and the live view turn into a
 //! `foxglove.RawImage` channel, and the newest frame is written as a PNG about every 5 s and
 //! at exit (the report shows it). An image whose pose is not known within
-//! [`POSE_WAIT_NS`] of its stamp is counted (`without_pose`) and skipped; one that cannot be
-//! drawn (wrong size, not finite) is counted with its message (`errors`).
+//! [`POSE_WAIT_NS`] of its stamp is counted (`without_pose`) and skipped; when drawing falls
+//! behind the camera, the oldest of more than 8 waiting images is given up (`skipped_busy`);
+//! one that cannot be drawn (wrong size, not finite) is counted with its message (`errors`).
+//! Chunks whose bounding box is out of the camera's view are not drawn (`culled_chunks`), so
+//! the cost follows the part of the model in view, not the whole model.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -36,6 +39,37 @@ pub const POSE_WAIT_NS: i64 = 1_000_000_000;
 const MAX_PENDING: usize = 8;
 /// The PNG of the newest frame is rewritten at most this often.
 const PNG_EVERY: Duration = Duration::from_secs(5);
+
+/// Why one camera image could not be augmented (counted in `errors`, the newest kept as
+/// `last_error`).
+#[derive(Debug, thiserror::Error)]
+pub enum DrawError {
+    /// The camera entry holds another message type.
+    #[error("camera entry is a {0} message")]
+    NotAnImage(&'static str),
+    /// The camera entry does not decode.
+    #[error("camera entry does not decode: {0}")]
+    Decode(#[from] wire::DecodeError),
+    /// The entry comes from another sensor than the camera's description.
+    #[error("camera entry from sensor {got}, expected {expected}")]
+    WrongSensor {
+        /// The entry's sensor id.
+        got: u32,
+        /// The camera's sensor id.
+        expected: u32,
+    },
+    /// The model could not be drawn into the image (wrong size, pose not finite, ...).
+    #[error(transparent)]
+    Render(#[from] syncscan_apps::surface::SurfaceError),
+    /// The augmented image could not be written to its stream.
+    #[error("{topic}: {detail}")]
+    Publish {
+        /// The output topic.
+        topic: String,
+        /// What failed.
+        detail: String,
+    },
+}
 
 /// What to augment: the camera stream, the pose stream, where to write the PNG frame.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,6 +105,8 @@ pub(crate) struct Augment {
     images: u64,
     published: u64,
     without_pose: u64,
+    skipped_busy: u64,
+    culled_chunks: u64,
     errors: u64,
     last_error: Option<String>,
     render_ns: Histogram,
@@ -142,6 +178,8 @@ impl Augment {
             images: 0,
             published: 0,
             without_pose: 0,
+            skipped_busy: 0,
+            culled_chunks: 0,
             errors: 0,
             last_error: None,
             render_ns: Histogram::default(),
@@ -175,8 +213,10 @@ impl Augment {
                 Ok(Some(l)) => {
                     self.images += 1;
                     if self.pending.len() == MAX_PENDING {
+                        // The node is behind (drawing is slower than the camera): the oldest
+                        // waiting image is given up, counted apart from those without a pose.
                         self.pending.pop_front();
-                        self.without_pose += 1;
+                        self.skipped_busy += 1;
                     }
                     self.pending.push_back((l.stamp(), l.bytes().to_vec()));
                 }
@@ -213,7 +253,7 @@ impl Augment {
                 if self.errors <= 3 {
                     tracing::warn!("augmented image: {m}");
                 }
-                self.last_error = Some(m);
+                self.last_error = Some(m.to_string());
             }
         }
         if self.png_written.is_none_or(|t| t.elapsed() >= PNG_EVERY) {
@@ -222,26 +262,24 @@ impl Augment {
         Ok(())
     }
 
-    fn draw(&mut self, entry: &[u8], world_t_camera: &Pose, model: &ChunkModel) -> Result<(), String> {
+    fn draw(&mut self, entry: &[u8], world_t_camera: &Pose, model: &ChunkModel) -> Result<(), DrawError> {
         let b = aligned(entry);
         let (h, img) = match wire::decode(b.bytes()) {
             Ok((h, Message::Image(img))) => (h, img),
-            Ok((h, _)) => return Err(format!("camera entry is a {} message", h.msg_type.name())),
-            Err(e) => return Err(format!("camera entry does not decode: {e}")),
+            Ok((h, _)) => return Err(DrawError::NotAnImage(h.msg_type.name())),
+            Err(e) => return Err(DrawError::Decode(e)),
         };
         if h.meta.sensor_id != self.camera_id {
-            return Err(format!(
-                "camera entry from sensor {}, expected {}",
-                h.meta.sensor_id, self.camera_id
-            ));
+            return Err(DrawError::WrongSensor {
+                got: h.meta.sensor_id,
+                expected: self.camera_id,
+            });
         }
         let t0 = Instant::now();
-        let st = self
-            .augmenter
-            .render(&img, world_t_camera, model, &mut self.out)
-            .map_err(|e| e.to_string())?;
+        let st = self.augmenter.render(&img, world_t_camera, model, &mut self.out)?;
         self.render_ns.record(t0.elapsed().as_nanos() as u64);
         self.pixels_last = st.pixels;
+        self.culled_chunks += st.culled_chunks as u64;
         let cam = self.augmenter.camera();
         let view = ImageView {
             width: cam.width,
@@ -251,11 +289,13 @@ impl Augment {
             data: &self.out,
         };
         let meta = Meta { ..h.meta };
-        let mut loan = self.writer.loan().map_err(|e| format!("{}: {e}", self.topic))?;
-        let n =
-            wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| format!("{}: {e}", self.topic))?;
-        loan.publish(n, meta.stamp)
-            .map_err(|e| format!("{}: {e}", self.topic))?;
+        let publish = |detail: String| DrawError::Publish {
+            topic: self.topic.clone(),
+            detail,
+        };
+        let mut loan = self.writer.loan().map_err(|e| publish(e.to_string()))?;
+        let n = wire::encode(&Message::Image(view), &meta, loan.buf_mut()).map_err(|e| publish(e.to_string()))?;
+        loan.publish(n, meta.stamp).map_err(|e| publish(e.to_string()))?;
         self.published += 1;
         match &mut self.newest {
             Some((s, buf)) => {
@@ -289,6 +329,8 @@ impl Augment {
             "images": self.images,
             "published": self.published,
             "without_pose": self.without_pose,
+            "skipped_busy": self.skipped_busy,
+            "culled_chunks": self.culled_chunks,
             "errors": self.errors,
             "last_error": self.last_error,
             "render_p50_ms": ms(self.render_ns.quantile(0.5)),
