@@ -242,3 +242,198 @@ def test_tf_static_reaches_a_late_joiner(syncscan_bin, test_data):
             late.close()
         router.close()
         clean_segments(prefix)
+
+
+def rmw_attachment(seq, ts, gid):
+    """rmw_zenoh's attachment: sequence number, source timestamp (i64 LE each), the GID's
+    length (16) and the GID."""
+    return struct.pack("<qqB", seq, ts, 16) + gid
+
+
+def test_python_publisher_through_bridge_ros_in_and_out(syncscan_bin):
+    """An rmw_zenoh publisher written here (eclipse-zenoh: tokens, keys, attachments; rosbags:
+    CDR payloads and type hashes) feeds `bridge ros in`; its streams are published again by
+    `bridge ros out` and decoded by rosbags: sensor_msgs/Imu and NavSatFix keep every field,
+    PointCloud2 keeps its points and intensities. A cloud larger than the stream's slots
+    (`--max-points`) is dropped whole and counted as `too_large`, never truncated."""
+    T = TYPESTORE.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Quat, Vec3 = T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    PointField = T["sensor_msgs/msg/PointField"]
+    np = pytest.importorskip("numpy")
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    prefix = f"test-rosecho-{os.getpid()}"
+    lock = threading.Lock()
+    tokens = set()
+    echoes = collections.defaultdict(list)
+    topics = {
+        "/py_imu": "sensor_msgs/msg/Imu",
+        "/py_fix": "sensor_msgs/msg/NavSatFix",
+        "/py_cloud": "sensor_msgs/msg/PointCloud2",
+    }
+
+    base_ns = time.time_ns()  # the publisher's clock is this machine's
+
+    def header(k, frame):
+        ns = base_ns + k * 50_000_000
+        return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame)
+
+    def imu(k):
+        return T["sensor_msgs/msg/Imu"](
+            header=header(k, "imu_link"), orientation=Quat(x=0.0, y=0.0, z=0.6, w=0.8),
+            orientation_covariance=np.full(9, 0.01), angular_velocity=Vec3(x=float(k), y=0.5, z=0.25),
+            angular_velocity_covariance=np.arange(9, dtype=np.float64),
+            linear_acceleration=Vec3(x=0.125, y=-0.5, z=9.81),
+            linear_acceleration_covariance=np.full(9, 0.03))
+
+    def fix(k):
+        return T["sensor_msgs/msg/NavSatFix"](
+            header=header(k, "gps_link"), status=T["sensor_msgs/msg/NavSatStatus"](status=1, service=5),
+            latitude=48.1 + k * 1e-6, longitude=11.5, altitude=520.25,
+            position_covariance=np.array([0.5, 0, 0, 0, 0.5, 0, 0, 0, 2.0]), position_covariance_type=2)
+
+    def cloud(k, n):
+        pts = np.array([[k, i, 1.5, 10.0 + i] for i in range(n)], dtype="<f4")
+        fields = [PointField(name=c, offset=4 * i, datatype=7, count=1) for i, c in enumerate("xyz")]
+        fields.append(PointField(name="intensity", offset=12, datatype=7, count=1))
+        return T["sensor_msgs/msg/PointCloud2"](
+            header=header(k, "lidar_link"), height=1, width=n, fields=fields, is_bigendian=False,
+            point_step=16, row_step=16 * n, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=True)
+
+    def on_token(s):
+        with lock:
+            (tokens.add if s.kind == zenoh.SampleKind.PUT else tokens.discard)(str(s.key_expr))
+
+    def on_echo(s):
+        name = str(s.key_expr).split("/")[1]
+        if name.startswith("echo_"):
+            with lock:
+                echoes[name].append(s.payload.to_bytes())
+
+    session = zenoh.open(peer_config(listen=endpoint))
+    procs = []
+    try:
+        zid = str(session.info.zid())
+        liv = session.liveliness().declare_subscriber("@ros2_lv/0/**", on_token, history=True)
+        echo_sub = session.declare_subscriber("0/**", on_echo)
+        held = [session.liveliness().declare_token(f"@ros2_lv/0/{zid}/0/0/NN/%/%/py_talker")]
+        pubs = {}
+        for i, (topic, ty) in enumerate(topics.items()):
+            h = TYPESTORE.hash_rihs01(ty)
+            token = f"@ros2_lv/0/{zid}/0/{i + 1}/MP/%/%/py_talker/{topic.replace('/', '%')}/{dds(ty)}/{h}/::,10:,:,:,,"
+            held.append(session.liveliness().declare_token(token))
+            gid = xxhash.xxh3_128_intdigest(token.encode()).to_bytes(16, "little")
+            pubs[topic] = (session.declare_publisher(f"0{topic}/{dds(ty)}/{h}"), gid, ty)
+        seqs = collections.Counter()
+
+        def send(topic, msg):
+            pub, gid, ty = pubs[topic]
+            seqs[topic] += 1
+            pub.put(bytes(TYPESTORE.serialize_cdr(msg, ty)),
+                    attachment=rmw_attachment(seqs[topic], time.time_ns(), gid))
+
+        bridge_in = subprocess.Popen(
+            [str(syncscan_bin), "bridge", "ros", "in", "--connect", endpoint, "--node", "in_bridge",
+             "--max-points", "4", "--json", f"/py_imu={prefix}.imu", f"/py_fix={prefix}.fix",
+             f"/py_cloud={prefix}.cloud"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(bridge_in)
+        bridge_out = subprocess.Popen(
+            [str(syncscan_bin), "bridge", "ros", "out", "--connect", endpoint, "--node", "out_bridge",
+             "--epoch-ns", "0", "--json", f"{prefix}.imu:/echo_imu", f"{prefix}.fix:/echo_fix",
+             f"{prefix}.cloud:/echo_cloud"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(bridge_out)
+        # bridge ros in subscribes (its MS tokens) once it has seen the publishers' types.
+        wait_for(lambda: sum("/MS/" in t and "/in_bridge/" in t for t in tokens) == 3, 30,
+                 "bridge ros in's subscriptions")
+        sent_clouds = []
+        k = 0
+        end = time.time() + 60
+        while True:
+            with lock:
+                n = {t: len(echoes[t]) for t in ("echo_imu", "echo_fix", "echo_cloud")}
+            if min(n.values()) >= 5 and k >= 12:
+                break
+            assert time.time() < end, f"echoes after 60 s: {n}"
+            send("/py_imu", imu(k))
+            send("/py_fix", fix(k))
+            # Clouds of 1..4 points fit the slots (--max-points 4); entry 10 has 10 points.
+            size = 10 if k == 10 else k % 4 + 1
+            send("/py_cloud", cloud(k, size))
+            sent_clouds.append(size)
+            k += 1
+            time.sleep(0.05)
+        time.sleep(1.0)
+        reports = []
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=60)
+            assert p.returncode == 0, err
+            reports.append(json.loads(out))
+        liv.undeclare()
+        echo_sub.undeclare()
+        for t in held:
+            t.undeclare()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        session.close()
+        clean_segments(prefix)
+
+    rin, rout = reports
+    by_in = {t["ros_topic"]: t for t in rin["topics"]}
+    for topic, ty in topics.items():
+        t = by_in[topic]
+        assert t["type"] == ty and t["received"] == seqs[topic] and t["gaps"] == 0, t
+    assert by_in["/py_imu"]["published"] == seqs["/py_imu"] and not by_in["/py_imu"]["rejected"]
+    assert by_in["/py_fix"]["published"] == seqs["/py_fix"] and not by_in["/py_fix"]["rejected"]
+    c = by_in["/py_cloud"]
+    assert c["rejected"] == {"too_large": 1}, c
+    assert c["published"] == seqs["/py_cloud"] - 1
+    assert "10 points" in c["last_error"] and "4 points" in c["last_error"], c["last_error"]
+
+    # Every echo is a message that was sent, decoded by rosbags, each field as sent.
+    imus = [TYPESTORE.deserialize_cdr(b, "sensor_msgs/msg/Imu") for b in echoes["echo_imu"]]
+    for m in imus:
+        k = int(m.angular_velocity.x)
+        want = imu(k)
+        assert m.header.frame_id == "imu_link"
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        want_ns = want.header.stamp.sec * 10**9 + want.header.stamp.nanosec
+        assert abs(stamp - want_ns) < 10**9  # through the sync layer's clock correction
+        o = m.orientation
+        assert (o.x, o.y, o.z, o.w) == (0.0, 0.0, 0.6, 0.8)
+        assert list(m.orientation_covariance) == list(want.orientation_covariance)
+        assert list(m.angular_velocity_covariance) == list(range(9))
+        a = m.linear_acceleration
+        assert (a.x, a.y, a.z) == (0.125, -0.5, 9.81)
+        assert list(m.linear_acceleration_covariance) == list(want.linear_acceleration_covariance)
+    assert len({int(m.angular_velocity.x) for m in imus}) == len(imus) >= 5
+    fixes = [TYPESTORE.deserialize_cdr(b, "sensor_msgs/msg/NavSatFix") for b in echoes["echo_fix"]]
+    for m in fixes:
+        k = round((m.latitude - 48.1) / 1e-6)
+        want = fix(k)
+        assert m.header.frame_id == "gps_link"
+        assert (m.status.status, m.status.service) == (1, 5)
+        assert (m.latitude, m.longitude, m.altitude) == (want.latitude, 11.5, 520.25)
+        assert list(m.position_covariance) == list(want.position_covariance)
+        assert m.position_covariance_type == 2
+    assert len(fixes) >= 5
+    clouds = [TYPESTORE.deserialize_cdr(b, "sensor_msgs/msg/PointCloud2") for b in echoes["echo_cloud"]]
+    for m in clouds:
+        assert [f.name for f in m.fields] == ["x", "y", "z", "intensity"] and m.point_step == 16
+        pts = np.frombuffer(bytes(m.data), dtype="<f4").reshape(-1, 4)
+        k = int(pts[0, 0])
+        assert k != 10 and m.width == sent_clouds[k], (k, m.width)  # never a truncated cloud
+        assert pts.tolist() == [[k, i, 1.5, 10.0 + i] for i in range(m.width)]
+        assert m.header.frame_id == "world"
+    assert len(clouds) >= 5
+    out_rows = {t["ros_name"]: t for t in rout["topics"]}
+    assert out_rows["/echo_imu"]["type"] == "sensor_msgs/msg/Imu"
+    assert out_rows["/echo_fix"]["type"] == "sensor_msgs/msg/NavSatFix"
+    assert out_rows["/echo_imu"]["key"] == f"0/echo_imu/{dds('sensor_msgs/msg/Imu')}/{TYPESTORE.hash_rihs01('sensor_msgs/msg/Imu')}"
+    assert out_rows["/echo_imu"]["published"] == len(imus)

@@ -60,8 +60,10 @@ use std::fmt::Write as _;
 use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
 
-use syncscan_core::wire::{self, AlignedBuf, Message, MsgType};
-use syncscan_core::{range, PixelFormat, Pose as CorePose, SensorInfo, SensorKind, SensorModel};
+use syncscan_core::wire::{self, AlignedBuf, GnssFixMsg, ImuMsg, MeshChunkView, Message, MsgType};
+use syncscan_core::{
+    range, CameraModel, ImageView, PixelFormat, PointBatchView, Pose as CorePose, SensorInfo, SensorKind, SensorModel,
+};
 use syncscan_rosmsg::{
     defs, CameraInfo, ColorRgba, Encoding, Header, Image, Imu, Marker, MsgWriter, NavSatFix, NavSatStatus, Point,
     PointCloud2, PointField, Pose, PoseStamped, Quaternion, RegionOfInterest, RosMessage, TfMessage, Time, Transform,
@@ -316,6 +318,27 @@ struct StreamScan {
     has_pose: bool,
 }
 
+/// The ROS name of stream `stream` (without a run prefix): `/` then each dotted part,
+/// characters other than `[A-Za-z0-9_]` as `_`, a leading digit prefixed with `_` (`/_` for
+/// an empty name). Also the live bridge's default name (`bridge ros out`, `[[ros]]`).
+pub fn default_ros_name(stream: &str) -> String {
+    let mut name = String::new();
+    for part in stream.split(['.', '/']).filter(|p| !p.is_empty()) {
+        name.push('/');
+        if part.starts_with(|c: char| c.is_ascii_digit()) {
+            name.push('_');
+        }
+        name.extend(
+            part.chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
+        );
+    }
+    if name.is_empty() {
+        name.push_str("/_");
+    }
+    name
+}
+
 /// The ROS name of each stream (see the module docs).
 fn ros_names(streams: &[&str]) -> HashMap<String, String> {
     let first = |s: &str| s.split_once('.').map(|(a, _)| a.to_string());
@@ -330,20 +353,7 @@ fn ros_names(streams: &[&str]) -> HashMap<String, String> {
             Some(p) => &s[p.len() + 1..],
             None => s,
         };
-        let mut name = String::new();
-        for part in rest.split(['.', '/']).filter(|p| !p.is_empty()) {
-            name.push('/');
-            if part.starts_with(|c: char| c.is_ascii_digit()) {
-                name.push('_');
-            }
-            name.extend(
-                part.chars()
-                    .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
-            );
-        }
-        if name.is_empty() {
-            name.push_str("/_");
-        }
+        let mut name = default_ros_name(rest);
         let n = used.entry(name.clone()).or_insert(0);
         *n += 1;
         if *n > 1 {
@@ -498,7 +508,12 @@ fn ros_time(ns: i64) -> Time {
     Time::from_nanos(ns)
 }
 
-fn header(stamp: Time, frame: &str) -> Header<'_> {
+// Message builders: one syncscan entry as the ROS message `export` writes, shared with the live
+// bridge (`syncscan-roszenoh`'s `map`, `bridge ros out`), so a bag and a live topic carry the same
+// messages.
+
+/// A header stamped `stamp` in `frame` (`seq` 0: ROS 2 has none).
+pub fn header(stamp: Time, frame: &str) -> Header<'_> {
     Header {
         seq: 0,
         stamp,
@@ -506,7 +521,8 @@ fn header(stamp: Time, frame: &str) -> Header<'_> {
     }
 }
 
-fn transform(p: &CorePose) -> Transform {
+/// A syncscan pose as a ROS transform (translation, unit quaternion).
+pub fn transform(p: &CorePose) -> Transform {
     let t = p.translation();
     let q = p.rotation();
     Transform {
@@ -520,7 +536,8 @@ fn transform(p: &CorePose) -> Transform {
     }
 }
 
-fn pose(p: &CorePose) -> Pose {
+/// A syncscan pose as a ROS pose.
+pub fn pose(p: &CorePose) -> Pose {
     let t = transform(p);
     Pose {
         position: Point {
@@ -532,7 +549,8 @@ fn pose(p: &CorePose) -> Pose {
     }
 }
 
-fn encoding_of(f: PixelFormat) -> &'static str {
+/// The `sensor_msgs/Image` encoding of a pixel format.
+pub fn encoding_of(f: PixelFormat) -> &'static str {
     match f {
         PixelFormat::Mono8 => "mono8",
         PixelFormat::Mono16 => "mono16",
@@ -542,7 +560,7 @@ fn encoding_of(f: PixelFormat) -> &'static str {
 }
 
 /// The fields of an `x y z` float32 cloud.
-fn xyz_fields() -> Vec<PointField<'static>> {
+pub fn xyz_fields() -> Vec<PointField<'static>> {
     ["x", "y", "z"]
         .iter()
         .enumerate()
@@ -556,7 +574,7 @@ fn xyz_fields() -> Vec<PointField<'static>> {
 }
 
 /// The fields of an `x y z intensity` float32 cloud.
-fn xyzi_fields() -> Vec<PointField<'static>> {
+pub fn xyzi_fields() -> Vec<PointField<'static>> {
     let mut f = xyz_fields();
     f.push(PointField {
         name: Cow::Borrowed("intensity"),
@@ -567,8 +585,8 @@ fn xyzi_fields() -> Vec<PointField<'static>> {
     f
 }
 
-/// A cloud of points with one intensity each (`points.len() == intensity.len()`).
-fn cloud_bytes_i(stamp: Time, frame: &str, points: &[[f32; 3]], intensity: &[f32]) -> Vec<u8> {
+/// A cloud of points with one intensity each (`points.len() == intensity.len()`), as CDR.
+pub fn cloud_bytes_i(stamp: Time, frame: &str, points: &[[f32; 3]], intensity: &[f32]) -> Vec<u8> {
     let n = points.len() as u32;
     let mut data = Vec::with_capacity(16 * points.len());
     for (p, i) in points.iter().zip(intensity) {
@@ -590,13 +608,15 @@ fn cloud_bytes_i(stamp: Time, frame: &str, points: &[[f32; 3]], intensity: &[f32
     encode(&msg, points.len() * 16 + 320)
 }
 
-fn encode<'a, M: RosMessage<'a>>(m: &M, cap: usize) -> Vec<u8> {
+/// `m` as CDR (little endian, with the 4-byte encapsulation header); `cap` is a size hint.
+pub fn encode<'a, M: RosMessage<'a>>(m: &M, cap: usize) -> Vec<u8> {
     let mut w = MsgWriter::with_capacity(Encoding::Cdr, cap);
     m.write(&mut w);
     w.finish()
 }
 
-fn cloud_bytes(stamp: Time, frame: &str, points: &[[f32; 3]], fields: &[PointField<'static>]) -> Vec<u8> {
+/// A cloud of `x y z` float32 points (`fields`: [`xyz_fields`]), as CDR.
+pub fn cloud_bytes(stamp: Time, frame: &str, points: &[[f32; 3]], fields: &[PointField<'static>]) -> Vec<u8> {
     let n = points.len() as u32;
     let msg = PointCloud2 {
         header: header(stamp, frame),
@@ -614,12 +634,14 @@ fn cloud_bytes(stamp: Time, frame: &str, points: &[[f32; 3]], fields: &[PointFie
 
 /// The marker id of a mesh chunk: the key packed into 30 bits when every coordinate is in
 /// `[-512, 511]`, else `2^30 + n` for the `n`-th such chunk met (collision-free either way).
-struct MeshIds {
+#[derive(Debug, Default)]
+pub struct MeshIds {
     far: HashMap<[i32; 3], i32>,
 }
 
 impl MeshIds {
-    fn id(&mut self, key: [i32; 3]) -> i32 {
+    /// The id of chunk `key`.
+    pub fn id(&mut self, key: [i32; 3]) -> i32 {
         if key.iter().all(|c| (-512..512).contains(c)) {
             let [x, y, z] = key.map(|c| c + 512);
             return (x << 20) | (y << 10) | z;
@@ -635,6 +657,142 @@ pub fn mesh_marker_id(key: [i32; 3]) -> Option<i32> {
     key.iter()
         .all(|c| (-512..512).contains(c))
         .then(|| MeshIds { far: HashMap::new() }.id(key))
+}
+
+/// A point batch as a cloud in `frame`: `x y z`, plus `intensity` when the batch has one per
+/// point.
+pub fn point_batch_cloud(stamp: Time, frame: &str, b: &PointBatchView<'_>) -> Vec<u8> {
+    if !b.intensity.is_empty() && b.intensity.len() == b.points.len() {
+        cloud_bytes_i(stamp, frame, b.points, b.intensity)
+    } else {
+        cloud_bytes(stamp, frame, b.points, &xyz_fields())
+    }
+}
+
+/// An image entry as `sensor_msgs/Image`.
+pub fn image_msg<'a>(stamp: Time, frame: &'a str, img: &ImageView<'a>) -> Image<'a> {
+    Image {
+        header: header(stamp, frame),
+        height: img.height,
+        width: img.width,
+        encoding: Cow::Borrowed(encoding_of(img.format)),
+        is_bigendian: 0,
+        step: img.stride,
+        data: Cow::Borrowed(img.data),
+    }
+}
+
+/// A camera model as `sensor_msgs/CameraInfo` (pinhole, `plumb_bob` with no distortion).
+pub fn camera_info<'a>(stamp: Time, frame: &'a str, c: &CameraModel) -> CameraInfo<'a> {
+    CameraInfo {
+        header: header(stamp, frame),
+        height: c.height,
+        width: c.width,
+        distortion_model: Cow::Borrowed("plumb_bob"),
+        d: vec![0.0; 5],
+        k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        binning_x: 0,
+        binning_y: 0,
+        roi: RegionOfInterest::default(),
+    }
+}
+
+/// An IMU entry as `sensor_msgs/Imu`, every field as recorded.
+pub fn imu_msg<'a>(stamp: Time, frame: &'a str, m: &ImuMsg) -> Imu<'a> {
+    let [qx, qy, qz, qw] = m.orientation_xyzw;
+    let v = |a: [f64; 3]| Vector3 {
+        x: a[0],
+        y: a[1],
+        z: a[2],
+    };
+    Imu {
+        header: header(stamp, frame),
+        orientation: Quaternion {
+            x: qx,
+            y: qy,
+            z: qz,
+            w: qw,
+        },
+        orientation_covariance: m.orientation_covariance,
+        angular_velocity: v(m.angular_velocity),
+        angular_velocity_covariance: m.angular_velocity_covariance,
+        linear_acceleration: v(m.linear_acceleration),
+        linear_acceleration_covariance: m.linear_acceleration_covariance,
+    }
+}
+
+/// A GNSS fix entry as `sensor_msgs/NavSatFix`, every field as recorded.
+pub fn nav_sat_fix_msg<'a>(stamp: Time, frame: &'a str, g: &GnssFixMsg) -> NavSatFix<'a> {
+    NavSatFix {
+        header: header(stamp, frame),
+        status: NavSatStatus {
+            status: g.status,
+            service: g.service,
+        },
+        latitude: g.latitude_deg,
+        longitude: g.longitude_deg,
+        altitude: g.altitude_m,
+        position_covariance: g.position_covariance,
+        position_covariance_type: g.covariance_type,
+    }
+}
+
+/// A mesh chunk as a `visualization_msgs/Marker` `TRIANGLE_LIST` in `world`, ns [`MESH_NS`],
+/// `DELETE` for a removal (a triangle corner without a position or colour is left out).
+pub fn mesh_marker(stamp: Time, id: i32, c: &MeshChunkView<'_>) -> Marker<'static> {
+    let removal = c.is_removal();
+    let mut points = Vec::with_capacity(3 * c.triangles.len());
+    let mut colors = Vec::with_capacity(3 * c.triangles.len());
+    for t in c.triangles {
+        for &i in t {
+            // The wire decoder checked every index against the positions.
+            let (Some(p), Some(col)) = (c.positions.get(i as usize), c.colors.get(i as usize)) else {
+                continue;
+            };
+            points.push(Point {
+                x: f64::from(p[0]),
+                y: f64::from(p[1]),
+                z: f64::from(p[2]),
+            });
+            colors.push(ColorRgba {
+                r: f32::from(col[0]) / 255.0,
+                g: f32::from(col[1]) / 255.0,
+                b: f32::from(col[2]) / 255.0,
+                a: 1.0,
+            });
+        }
+    }
+    Marker {
+        header: header(stamp, WORLD_FRAME),
+        ns: Cow::Borrowed(MESH_NS),
+        id,
+        marker_type: Marker::TRIANGLE_LIST,
+        action: if removal { Marker::DELETE } else { Marker::ADD },
+        pose: Pose {
+            orientation: Quaternion {
+                w: 1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        scale: Vector3 { x: 1.0, y: 1.0, z: 1.0 },
+        color: ColorRgba {
+            r: 1.0,
+            g: 1.0,
+            b: 1.0,
+            a: 1.0,
+        },
+        points,
+        colors,
+        ..Default::default()
+    }
+}
+
+/// The CDR size hint of a mesh chunk's marker.
+pub fn mesh_marker_cap(c: &MeshChunkView<'_>) -> usize {
+    40 * 3 * c.triangles.len() + 512
 }
 
 fn sanitize_file_stem(s: &str) -> String {
@@ -858,7 +1016,7 @@ pub fn export(
     let mut skip = |why: &str| *skipped.entry(why.to_string()).or_insert(0) += 1;
     let mut scratch: Vec<[f32; 3]> = Vec::new();
     let mut aligned: Vec<u64> = Vec::new();
-    let mut mesh_ids = MeshIds { far: HashMap::new() };
+    let mut mesh_ids = MeshIds::default();
     let fields = xyz_fields();
     let mut done = 0u64;
     for path in inputs {
@@ -968,15 +1126,7 @@ pub fn export(
                 }
                 Message::Image(img) => {
                     let topic = &topic_of(stream, MsgType::Image);
-                    let m = Image {
-                        header: header(stamp, &frame),
-                        height: img.height,
-                        width: img.width,
-                        encoding: Cow::Borrowed(encoding_of(img.format)),
-                        is_bigendian: 0,
-                        step: img.stride,
-                        data: Cow::Borrowed(img.data),
-                    };
+                    let m = image_msg(stamp, &frame, &img);
                     bag.write(
                         topic,
                         Image::TYPE,
@@ -985,19 +1135,7 @@ pub fn export(
                         &encode(&m, img.data.len() + 128),
                     )?;
                     if let Some(SensorModel::Camera(c)) = infos.get(stream).map(|i| &i.model) {
-                        let ci = CameraInfo {
-                            header: header(stamp, &frame),
-                            height: c.height,
-                            width: c.width,
-                            distortion_model: Cow::Borrowed("plumb_bob"),
-                            d: vec![0.0; 5],
-                            k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-                            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                            p: [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-                            binning_x: 0,
-                            binning_y: 0,
-                            roi: RegionOfInterest::default(),
-                        };
+                        let ci = camera_info(stamp, &frame, c);
                         let base = topic.strip_suffix("/image").unwrap_or(topic);
                         bag.write(
                             &format!("{base}/camera_info"),
@@ -1010,99 +1148,28 @@ pub fn export(
                 }
                 Message::PointBatch(b) => {
                     let topic = &topic_of(stream, MsgType::PointBatch);
-                    let bytes = if !b.intensity.is_empty() && b.intensity.len() == b.points.len() {
-                        cloud_bytes_i(stamp, WORLD_FRAME, b.points, b.intensity)
-                    } else {
-                        cloud_bytes(stamp, WORLD_FRAME, b.points, &fields)
-                    };
+                    let bytes = point_batch_cloud(stamp, WORLD_FRAME, &b);
                     bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
                 }
                 Message::MeshChunk(c) => {
                     let topic = &topic_of(stream, MsgType::MeshChunk);
-                    let removal = c.is_removal();
-                    let mut points = Vec::with_capacity(3 * c.triangles.len());
-                    let mut colors = Vec::with_capacity(3 * c.triangles.len());
-                    for t in c.triangles {
-                        for &i in t {
-                            let (p, col) = (c.positions[i as usize], c.colors[i as usize]);
-                            points.push(Point {
-                                x: p[0] as f64,
-                                y: p[1] as f64,
-                                z: p[2] as f64,
-                            });
-                            colors.push(ColorRgba {
-                                r: col[0] as f32 / 255.0,
-                                g: col[1] as f32 / 255.0,
-                                b: col[2] as f32 / 255.0,
-                                a: 1.0,
-                            });
-                        }
-                    }
-                    let m = Marker {
-                        header: header(stamp, WORLD_FRAME),
-                        ns: Cow::Borrowed(MESH_NS),
-                        id: mesh_ids.id(c.key),
-                        marker_type: Marker::TRIANGLE_LIST,
-                        action: if removal { Marker::DELETE } else { Marker::ADD },
-                        pose: Pose {
-                            orientation: Quaternion {
-                                w: 1.0,
-                                ..Default::default()
-                            },
-                            ..Default::default()
-                        },
-                        scale: Vector3 { x: 1.0, y: 1.0, z: 1.0 },
-                        color: ColorRgba {
-                            r: 1.0,
-                            g: 1.0,
-                            b: 1.0,
-                            a: 1.0,
-                        },
-                        points,
-                        colors,
-                        ..Default::default()
-                    };
-                    let cap = 40 * 3 * c.triangles.len() + 512;
-                    bag.write(topic, Marker::TYPE, stream, e.log_time, &encode(&m, cap))?;
+                    let m = mesh_marker(stamp, mesh_ids.id(c.key), &c);
+                    bag.write(
+                        topic,
+                        Marker::TYPE,
+                        stream,
+                        e.log_time,
+                        &encode(&m, mesh_marker_cap(&c)),
+                    )?;
                 }
                 Message::Imu(m) => {
                     let topic = &topic_of(stream, MsgType::Imu);
-                    let [qx, qy, qz, qw] = m.orientation_xyzw;
-                    let v = |a: [f64; 3]| Vector3 {
-                        x: a[0],
-                        y: a[1],
-                        z: a[2],
-                    };
-                    let msg = Imu {
-                        header: header(stamp, &frame),
-                        orientation: Quaternion {
-                            x: qx,
-                            y: qy,
-                            z: qz,
-                            w: qw,
-                        },
-                        orientation_covariance: m.orientation_covariance,
-                        angular_velocity: v(m.angular_velocity),
-                        angular_velocity_covariance: m.angular_velocity_covariance,
-                        linear_acceleration: v(m.linear_acceleration),
-                        linear_acceleration_covariance: m.linear_acceleration_covariance,
-                    };
+                    let msg = imu_msg(stamp, &frame, &m);
                     bag.write(topic, Imu::TYPE, stream, e.log_time, &encode(&msg, 384))?;
                 }
                 Message::GnssFix(g) => {
                     let topic = &topic_of(stream, MsgType::GnssFix);
-                    let msg = NavSatFix {
-                        header: header(stamp, &frame),
-                        status: NavSatStatus {
-                            status: g.status,
-                            service: g.service,
-                        },
-                        latitude: g.latitude_deg,
-                        longitude: g.longitude_deg,
-                        altitude: g.altitude_m,
-                        position_covariance: g.position_covariance,
-                        position_covariance_type: g.covariance_type,
-                    };
+                    let msg = nav_sat_fix_msg(stamp, &frame, &g);
                     bag.write(topic, NavSatFix::TYPE, stream, e.log_time, &encode(&msg, 192))?;
                 }
                 Message::SyncPulse(_) => skip("sync_pulse"),

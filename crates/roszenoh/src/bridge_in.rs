@@ -7,8 +7,15 @@
 //! seen and rejected (counted as `type_hash_mismatch`) instead of silently missed. Mapped
 //! types: `geometry_msgs/PoseStamped` (pose stream), `sensor_msgs/PointCloud2` (point batches
 //! in the cloud's frame), `sensor_msgs/LaserScan` (a `1 x N` polar range image), colour and grey
-//! `sensor_msgs/Image` (images). The stream's `SensorInfo` goes to `<topic>.info` before the
-//! first entry (built from the first message). Stamps are `header.stamp` through a
+//! `sensor_msgs/Image` (images), `sensor_msgs/Imu` and `sensor_msgs/NavSatFix` (IMU and GNSS
+//! entries, every field kept). The stream's `SensorInfo` goes to `<topic>.info` before the
+//! first entry (built from the first message).
+//!
+//! A Multi-Buffer's slots have a fixed size, made when the stream opens: a point cloud stream's
+//! slots hold the larger of [`RosInOptions::max_points`] and twice the first cloud's points
+//! (with intensities). A later cloud that does not fit is rejected whole and counted as
+//! `too_large`, its warning naming the points it had, the points the slots hold and the option
+//! that raises it: a cloud is never truncated. Stamps are `header.stamp` through a
 //! [`ClockStamper`] against the arrival on the global clock (the Unix clock less
 //! [`RosInOptions::epoch_ns`]; a standalone bridge's global clock is the Unix clock), so a
 //! publisher with a skewed clock is corrected.
@@ -16,7 +23,8 @@
 //! Rejected, counted per reason and warned about at a rate-limited pace (the 1st, 2nd, 4th,
 //! 8th, ... of each reason): a sample whose key's type hash is not the definition's, a CDR
 //! payload that does not decode (truncated, wrong encapsulation), a missing or malformed
-//! attachment, a message that does not fit the stream (image size changed). Gaps in the
+//! attachment, a message that does not fit the stream (image size changed: `unmappable`; a cloud
+//! larger than the slots: `too_large`). Gaps in the
 //! publishers' sequence numbers are counted (`gaps`), e.g. across a router restart.
 
 use std::collections::{BTreeMap, HashMap};
@@ -25,7 +33,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, Message, Meta, PoseMsg};
+use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, Message, Meta, PoseMsg, HEADER_LEN};
 use syncscan_core::{CameraModel, PixelFormat, PointBatchView, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
 use syncscan_rosmsg::{normalize_type, AnyMessage, Encoding};
 use syncscan_sensors::ros::map as rmap;
@@ -72,6 +80,9 @@ pub struct RosInOptions {
     pub first_id: u32,
     /// Unix ns of global time 0 (0: the global clock is the Unix clock).
     pub epoch_ns: i64,
+    /// Points a cloud stream's slots hold at least (they hold twice the first cloud's points
+    /// when that is more); a larger cloud is rejected as `too_large`. 0: from the first cloud.
+    pub max_points: u32,
 }
 
 impl Default for RosInOptions {
@@ -82,6 +93,7 @@ impl Default for RosInOptions {
             slots: 16,
             first_id: 1,
             epoch_ns: 0,
+            max_points: 0,
         }
     }
 }
@@ -144,9 +156,20 @@ impl TopicLive {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Conv {
     Pose,
-    Cloud,
-    Scan { n: u32 },
-    Color { format: PixelFormat, w: u32, h: u32 },
+    /// Point clouds; the slots hold `max_points` points with intensities.
+    Cloud {
+        max_points: usize,
+    },
+    Imu,
+    Gnss,
+    Scan {
+        n: u32,
+    },
+    Color {
+        format: PixelFormat,
+        w: u32,
+        h: u32,
+    },
 }
 
 /// The stream of one topic, made from its first message.
@@ -173,6 +196,7 @@ struct Shared {
     node: RosNode,
     graph: Graph,
     epoch_ns: i64,
+    max_points: u32,
     stop: AtomicBool,
 }
 
@@ -199,6 +223,7 @@ impl RosBridgeIn {
             node,
             graph,
             epoch_ns: opts.epoch_ns,
+            max_points: opts.max_points,
             stop: AtomicBool::new(false),
         });
         let mut topics = Vec::new();
@@ -278,6 +303,8 @@ const MAPPED: &[&str] = &[
     "sensor_msgs/msg/PointCloud2",
     "sensor_msgs/msg/LaserScan",
     "sensor_msgs/msg/Image",
+    "sensor_msgs/msg/Imu",
+    "sensor_msgs/msg/NavSatFix",
 ];
 
 fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: u32, id: u32) {
@@ -325,6 +352,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         scratch_i: Vec::new(),
     }));
     let epoch = sh.epoch_ns;
+    let max_points = sh.max_points;
     let (st, lv, topic, stream_name, ty) = (
         Arc::clone(&state),
         Arc::clone(live),
@@ -347,7 +375,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
                 &topic,
                 &stream_name,
                 &ty,
-                (slots, id),
+                (slots, id, max_points),
                 arrival,
                 key,
                 payload,
@@ -374,7 +402,7 @@ fn on_sample(
     topic: &str,
     stream_name: &str,
     ros_type: &str,
-    (slots, id): (u32, u32),
+    (slots, id, max_points): (u32, u32, u32),
     arrival: Stamp,
     key: &str,
     payload: &[u8],
@@ -398,8 +426,10 @@ fn on_sample(
     match att.map(Attachment::decode) {
         Some(Ok(a)) => {
             if let Some(last) = s.last_seq.insert(a.source_gid, a.sequence_number) {
-                if a.sequence_number > last + 1 {
-                    live.gaps.fetch_add((a.sequence_number - last - 1) as u64, Relaxed);
+                // Foreign numbers: any i64, so the difference is taken in i128.
+                let missing = i128::from(a.sequence_number) - i128::from(last) - 1;
+                if missing > 0 {
+                    live.gaps.fetch_add(u64::try_from(missing).unwrap_or(u64::MAX), Relaxed);
                 }
             }
         }
@@ -411,8 +441,11 @@ fn on_sample(
         Ok(None) => return live.reject(topic, "unmapped_type", format!("{ros_type} is not decoded")),
         Err(e) => return live.reject(topic, "undecodable", format!("{ros_type}: {e}")),
     };
+    if let Err(e) = check_sizes(&msg) {
+        return live.reject(topic, "unmappable", e);
+    }
     if s.stream.is_none() {
-        match open_stream(&msg, stream_name, slots, id) {
+        match open_stream(&msg, stream_name, slots, id, max_points) {
             Ok(st) => s.stream = Some(st),
             Err(e) => return live.reject(topic, "unmappable", e),
         }
@@ -421,24 +454,97 @@ fn on_sample(
         Ok(()) => {
             live.published.fetch_add(1, Relaxed);
         }
-        Err(e) => live.reject(topic, "unmappable", e),
+        Err(WriteError::TooLarge(e)) => live.reject(topic, "too_large", e),
+        Err(WriteError::Unmappable(e)) => live.reject(topic, "unmappable", e),
     }
 }
 
-fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result<Stream, String> {
+/// Why an entry was not written.
+enum WriteError {
+    /// A cloud with more points than the stream's slots hold.
+    TooLarge(String),
+    /// Anything else that does not fit the stream.
+    Unmappable(String),
+}
+
+impl From<String> for WriteError {
+    fn from(e: String) -> WriteError {
+        WriteError::Unmappable(e)
+    }
+}
+
+/// The bytes a message's sizes claim are there, before anything is allocated or opened for it
+/// (a small foreign message must not make a large buffer).
+fn check_sizes(msg: &AnyMessage<'_>) -> Result<(), String> {
+    match msg {
+        AnyMessage::PointCloud2(c) => {
+            let need = u64::from(c.row_step) * u64::from(c.height);
+            let row = u64::from(c.width) * u64::from(c.point_step);
+            if c.point_step == 0 || row > u64::from(c.row_step) || (c.data.len() as u64) < need {
+                return Err(format!(
+                    "cloud {} x {} (point_step {}, row_step {}) claims more than its {} data bytes",
+                    c.width,
+                    c.height,
+                    c.point_step,
+                    c.row_step,
+                    c.data.len()
+                ));
+            }
+        }
+        AnyMessage::Image(img) => {
+            let need = u64::from(img.step) * u64::from(img.height);
+            let row =
+                rmap::pixel_format(&img.encoding).map_or(0, |f| u64::from(img.width) * f.bytes_per_pixel() as u64);
+            if (img.data.len() as u64) < need || u64::from(img.step) < row {
+                return Err(format!(
+                    "image {} x {} (step {}) claims more than its {} data bytes",
+                    img.width,
+                    img.height,
+                    img.step,
+                    img.data.len()
+                ));
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// The slot size of a cloud stream holding `points` points with intensities.
+fn cloud_capacity(points: usize) -> usize {
+    points.saturating_mul(16).saturating_add(HEADER_LEN + 32 + 8)
+}
+
+fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32, max_points: u32) -> Result<Stream, String> {
     let frame = msg.header().map(|h| h.frame_id.to_string()).unwrap_or_default();
     let name = if frame.is_empty() { topic.to_string() } else { frame };
     let (conv, kind, model, capacity) = match msg {
         AnyMessage::PoseStamped(_) => (Conv::Pose, SensorKind::Pose, SensorModel::None, 256),
         AnyMessage::PointCloud2(c) => {
-            let n = c.width as usize * c.height as usize;
+            // check_sizes bounded width x height by the data bytes.
+            let n = (c.width as usize * c.height as usize)
+                .saturating_mul(2)
+                .max(max_points as usize)
+                .max(1);
             (
-                Conv::Cloud,
+                Conv::Cloud { max_points: n },
                 SensorKind::Range,
                 SensorModel::None,
-                (64 + 32 + 12 * n) * 2 + 4096,
+                cloud_capacity(n),
             )
         }
+        AnyMessage::Imu(_) => (
+            Conv::Imu,
+            SensorKind::Imu,
+            SensorModel::None,
+            Message::Imu(Default::default()).encoded_len(),
+        ),
+        AnyMessage::NavSatFix(_) => (
+            Conv::Gnss,
+            SensorKind::Gnss,
+            SensorModel::None,
+            Message::GnssFix(Default::default()).encoded_len(),
+        ),
         AnyMessage::LaserScan(sc) => {
             let (nu, nv, model) = rmap::laser_scan_model(sc);
             (
@@ -467,7 +573,7 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32) -> Result
                     cx: 0.0,
                     cy: 0.0,
                 }),
-                64 + 16 + (w * h) as usize * format.bytes_per_pixel(),
+                64 + 16 + w as usize * h as usize * format.bytes_per_pixel(),
             )
         }
         other => return Err(format!("{} has no mapping", other.type_name())),
@@ -519,9 +625,9 @@ fn m_len(info: &SensorInfo) -> usize {
         .max(64)
 }
 
-fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), String> {
+fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), WriteError> {
     let Some(st) = s.stream.as_mut() else {
-        return Err("no stream".into());
+        return Err("no stream".to_string().into());
     };
     // header.stamp is Unix time; the stamper maps it onto the global clock of `arrival`.
     let device_ns = msg.header().map_or(arrival.0, |h| h.stamp.as_nanos());
@@ -533,6 +639,22 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
         sync: st.info.sync,
     };
     let (sf, sb, sp, si) = (&mut s.scratch_f, &mut s.scratch_b, &mut s.scratch_p, &mut s.scratch_i);
+    // A cloud is decoded before a slot is loaned, to check that it fits.
+    let mut has_intensity = false;
+    if let (Conv::Cloud { max_points }, AnyMessage::PointCloud2(c)) = (st.conv, msg) {
+        sp.clear();
+        si.clear();
+        has_intensity = rmap::cloud_points(c, sp, si)?;
+        let need = cloud_capacity(sp.len());
+        if need > st.writer.capacity() {
+            return Err(WriteError::TooLarge(format!(
+                "a cloud of {} points does not fit the stream's slots of {max_points} points \
+                 ({} B; set by twice the first cloud or max_points / --max-points): dropped whole",
+                sp.len(),
+                st.writer.capacity()
+            )));
+        }
+    }
     let mut loan = st.writer.loan().map_err(|e| e.to_string())?;
     let buf = loan.buf_mut();
     let n = match (st.conv, msg) {
@@ -547,23 +669,20 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
                 buf,
             )
         }
-        (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
-            sp.clear();
-            si.clear();
-            let has_intensity = rmap::cloud_points(c, sp, si)?;
-            encode(
-                &Message::PointBatch(PointBatchView {
-                    origin: [0.0; 3],
-                    points: sp,
-                    intensity: if has_intensity { si } else { &[] },
-                }),
-                &meta,
-                buf,
-            )
-        }
+        (Conv::Cloud { .. }, AnyMessage::PointCloud2(_)) => encode(
+            &Message::PointBatch(PointBatchView {
+                origin: [0.0; 3],
+                points: sp,
+                intensity: if has_intensity { si } else { &[] },
+            }),
+            &meta,
+            buf,
+        ),
+        (Conv::Imu, AnyMessage::Imu(m)) => encode(&Message::Imu(rmap::imu(m)), &meta, buf),
+        (Conv::Gnss, AnyMessage::NavSatFix(g)) => encode(&Message::GnssFix(rmap::gnss_fix(g)), &meta, buf),
         (Conv::Scan { n }, AnyMessage::LaserScan(x)) => {
             if x.ranges.len() != n as usize {
-                return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()));
+                return Err(format!("scan has {} ranges, the stream {n}", x.ranges.len()).into());
             }
             sf.resize(n as usize, 0.0);
             rmap::laser_scan_cells(x, sf);
@@ -574,15 +693,16 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
                 return Err(format!(
                     "image {} x {} {} differs from the stream's first",
                     img.width, img.height, img.encoding
-                ));
+                )
+                .into());
             }
-            sb.resize((w * h) as usize * format.bytes_per_pixel(), 0);
+            sb.resize(w as usize * h as usize * format.bytes_per_pixel(), 0);
             rmap::image_pixels(img, format, sb)?;
             encode_image_with(&meta, w, h, w * format.bytes_per_pixel() as u32, format, buf, |d| {
                 d.copy_from_slice(sb)
             })
         }
-        (_, other) => return Err(format!("unexpected {} on the stream", other.type_name())),
+        (_, other) => return Err(format!("unexpected {} on the stream", other.type_name()).into()),
     }
     .map_err(|e| e.to_string())?;
     loan.publish(n, stamp).map_err(|e| e.to_string())?;

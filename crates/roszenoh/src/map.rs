@@ -6,21 +6,30 @@
 //! | range image | `/S` | `sensor_msgs/PointCloud2`: the valid cells in the sensor frame (x y z float32), `frame_id` the sensor |
 //! | image | `/S/image`, `/S/camera_info` | `sensor_msgs/Image`, `sensor_msgs/CameraInfo` (pinhole, no distortion; only with a camera model) |
 //! | pose (quality > 0) | `/S`, `/tf` | `geometry_msgs/PoseStamped` in `world`; `tf2_msgs/TFMessage` `world` → the local frame |
-//! | point batch | `/S` | `sensor_msgs/PointCloud2` in `world` |
+//! | point batch | `/S` | `sensor_msgs/PointCloud2` in `world` (x y z float32, and intensity float32 when the batch has intensities) |
+//! | imu | `/S` | `sensor_msgs/Imu`, `frame_id` the sensor, every field as recorded |
+//! | gnss fix | `/S` | `sensor_msgs/NavSatFix`, `frame_id` the sensor, every field as recorded |
 //! | mesh chunk | `/S` | `visualization_msgs/Marker` `TRIANGLE_LIST` in `world`, ns `mesh`, `DELETE` for a removal |
-//! | sensor info (range, image) | `/tf_static` | `tf2_msgs/TFMessage`: every sensor's `local_T_sensor` known so far ([`StaticFrames`]) |
+//! | sensor info (range, image, imu, gnss) | `/tf_static` | `tf2_msgs/TFMessage`: every sensor's `local_T_sensor` known so far ([`StaticFrames`]) |
+//!
+//! The messages are built by `syncscan_rosbag::export`'s builders, so a live topic carries what
+//! the bag would.
 //!
 //! Entries without a ROS counterpart (sync pulses, opaque bytes, invalid poses, range images
 //! without a fitting model) are [`Skip`]ped with a reason the caller counts.
 
 use std::borrow::Cow;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use syncscan_core::wire::Message;
-use syncscan_core::{range, PixelFormat, Pose as CorePose, SensorInfo, SensorKind, SensorModel};
+use syncscan_core::{range, Pose as CorePose, SensorInfo, SensorKind, SensorModel};
+pub use syncscan_rosbag::export::encode;
+use syncscan_rosbag::export::{
+    camera_info, cloud_bytes, header, image_msg, imu_msg, mesh_marker, mesh_marker_cap, nav_sat_fix_msg,
+    point_batch_cloud, pose, transform, xyz_fields, MeshIds,
+};
 use syncscan_rosmsg::{
-    CameraInfo, ColorRgba, Encoding, Header, Image, Marker, MsgWriter, Point, PointCloud2, PointField, Pose,
-    PoseStamped, Quaternion, RegionOfInterest, RosMessage, TfMessage, Time, Transform, TransformStamped, Vector3,
+    CameraInfo, Image, Imu, Marker, NavSatFix, PointCloud2, PoseStamped, RosMessage, TfMessage, Time, TransformStamped,
 };
 
 /// The world frame.
@@ -103,110 +112,13 @@ pub fn topics_of(base: &str, kind: SensorKind) -> Vec<(String, &'static str)> {
             (format!("{base}/image"), Image::TYPE),
             (format!("{base}/camera_info"), CameraInfo::TYPE),
         ],
-        // IMU and GNSS entries are written to bags (`rosbag export`) but not yet published live:
-        // the live mapping skips them.
-        SensorKind::Imu | SensorKind::Gnss => Vec::new(),
+        SensorKind::Imu => vec![(base.into(), Imu::TYPE)],
+        SensorKind::Gnss => vec![(base.into(), NavSatFix::TYPE)],
     }
 }
 
-/// The ROS name `rosbag export` gives stream `stream` (without a run prefix): `/` then each
-/// dotted part, characters other than `[A-Za-z0-9_]` as `_`, a leading digit prefixed with `_`.
-pub fn default_ros_name(stream: &str) -> String {
-    let mut name = String::new();
-    for part in stream.split(['.', '/']).filter(|p| !p.is_empty()) {
-        name.push('/');
-        if part.starts_with(|c: char| c.is_ascii_digit()) {
-            name.push('_');
-        }
-        name.extend(
-            part.chars()
-                .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
-        );
-    }
-    if name.is_empty() {
-        name.push_str("/_");
-    }
-    name
-}
-
-fn header(stamp: Time, frame: &str) -> Header<'_> {
-    Header {
-        seq: 0,
-        stamp,
-        frame_id: Cow::Borrowed(frame),
-    }
-}
-
-fn transform(p: &CorePose) -> Transform {
-    let t = p.translation();
-    let q = p.rotation();
-    Transform {
-        translation: Vector3 { x: t.x, y: t.y, z: t.z },
-        rotation: Quaternion {
-            x: q.i,
-            y: q.j,
-            z: q.k,
-            w: q.w,
-        },
-    }
-}
-
-fn pose(p: &CorePose) -> Pose {
-    let t = transform(p);
-    Pose {
-        position: Point {
-            x: t.translation.x,
-            y: t.translation.y,
-            z: t.translation.z,
-        },
-        orientation: t.rotation,
-    }
-}
-
-fn encoding_of(f: PixelFormat) -> &'static str {
-    match f {
-        PixelFormat::Mono8 => "mono8",
-        PixelFormat::Mono16 => "mono16",
-        PixelFormat::Rgb8 => "rgb8",
-        PixelFormat::Bgr8 => "bgr8",
-    }
-}
-
-/// Encodes `m` as CDR (little endian, with the encapsulation header).
-pub fn encode<'a, M: RosMessage<'a>>(m: &M, cap: usize) -> Vec<u8> {
-    let mut w = MsgWriter::with_capacity(Encoding::Cdr, cap);
-    m.write(&mut w);
-    w.finish()
-}
-
-fn xyz_fields() -> Vec<PointField<'static>> {
-    ["x", "y", "z"]
-        .iter()
-        .enumerate()
-        .map(|(i, n)| PointField {
-            name: Cow::Borrowed(n),
-            offset: 4 * i as u32,
-            datatype: PointField::FLOAT32,
-            count: 1,
-        })
-        .collect()
-}
-
-fn cloud_bytes(stamp: Time, frame: &str, points: &[[f32; 3]]) -> Vec<u8> {
-    let n = points.len() as u32;
-    let msg = PointCloud2 {
-        header: header(stamp, frame),
-        height: 1,
-        width: n,
-        fields: xyz_fields(),
-        is_bigendian: false,
-        point_step: 12,
-        row_step: 12 * n,
-        data: Cow::Borrowed(bytemuck::cast_slice(points)),
-        is_dense: true,
-    };
-    encode(&msg, points.len() * 12 + 256)
-}
+/// The ROS name `rosbag export` gives stream `stream` (without a run prefix).
+pub use syncscan_rosbag::export::default_ros_name;
 
 /// The mapping state of one stream.
 #[derive(Debug)]
@@ -214,7 +126,7 @@ pub struct StreamMapper {
     ros_name: String,
     info: Option<SensorInfo>,
     scratch: Vec<[f32; 3]>,
-    far_ids: HashMap<[i32; 3], i32>,
+    mesh_ids: MeshIds,
 }
 
 impl StreamMapper {
@@ -224,7 +136,7 @@ impl StreamMapper {
             ros_name: ros_name.into(),
             info: None,
             scratch: Vec::new(),
-            far_ids: HashMap::new(),
+            mesh_ids: MeshIds::default(),
         }
     }
 
@@ -246,16 +158,6 @@ impl StreamMapper {
             .map(|i| i.name.clone())
             .filter(|n| !n.is_empty())
             .unwrap_or_else(|| self.ros_name.trim_start_matches('/').replace('/', "_"))
-    }
-
-    /// The marker id of a mesh chunk, as `rosbag export` gives it.
-    fn mesh_id(&mut self, key: [i32; 3]) -> i32 {
-        if key.iter().all(|c| (-512..512).contains(c)) {
-            let [x, y, z] = key.map(|c| c + 512);
-            return (x << 20) | (y << 10) | z;
-        }
-        let n = self.far_ids.len() as i32;
-        *self.far_ids.entry(key).or_insert((1 << 30) + n)
     }
 
     /// Converts one decoded entry stamped `unix_ns` (its global stamp on the Unix clock).
@@ -289,7 +191,11 @@ impl StreamMapper {
                 self.scratch.clear();
                 self.scratch.resize(view.data().len(), [0.0; 3]);
                 match range::map_to_sensor(&model, *view, &mut self.scratch) {
-                    Ok(n) => one(base, PointCloud2::TYPE, cloud_bytes(stamp, &frame, &self.scratch[..n])),
+                    Ok(n) => one(
+                        base,
+                        PointCloud2::TYPE,
+                        cloud_bytes(stamp, &frame, &self.scratch[..n], &xyz_fields()),
+                    ),
                     Err(_) => Converted::Skipped(Skip::RangeNotFittingModel),
                 }
             }
@@ -322,93 +228,28 @@ impl StreamMapper {
                 ])
             }
             Message::Image(img) => {
-                let m = Image {
-                    header: header(stamp, &frame),
-                    height: img.height,
-                    width: img.width,
-                    encoding: Cow::Borrowed(encoding_of(img.format)),
-                    is_bigendian: 0,
-                    step: img.stride,
-                    data: Cow::Borrowed(img.data),
-                };
+                let m = image_msg(stamp, &frame, img);
                 let mut out = vec![RosOut {
                     topic: format!("{base}/image"),
                     msg_type: Image::TYPE,
                     cdr: encode(&m, img.data.len() + 128),
                 }];
                 if let Some(SensorModel::Camera(c)) = self.info.as_ref().map(|i| &i.model) {
-                    let ci = CameraInfo {
-                        header: header(stamp, &frame),
-                        height: c.height,
-                        width: c.width,
-                        distortion_model: Cow::Borrowed("plumb_bob"),
-                        d: vec![0.0; 5],
-                        k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-                        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                        p: [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-                        binning_x: 0,
-                        binning_y: 0,
-                        roi: RegionOfInterest::default(),
-                    };
                     out.push(RosOut {
                         topic: format!("{base}/camera_info"),
                         msg_type: CameraInfo::TYPE,
-                        cdr: encode(&ci, 512),
+                        cdr: encode(&camera_info(stamp, &frame, c), 512),
                     });
                 }
                 Converted::Messages(out)
             }
-            Message::PointBatch(b) => one(base, PointCloud2::TYPE, cloud_bytes(stamp, WORLD_FRAME, b.points)),
+            Message::PointBatch(b) => one(base, PointCloud2::TYPE, point_batch_cloud(stamp, WORLD_FRAME, b)),
             Message::MeshChunk(c) => {
-                let removal = c.is_removal();
-                let mut points = Vec::with_capacity(3 * c.triangles.len());
-                let mut colors = Vec::with_capacity(3 * c.triangles.len());
-                for t in c.triangles {
-                    for &i in t {
-                        // The wire decoder checked every index against the positions.
-                        let (Some(p), Some(col)) = (c.positions.get(i as usize), c.colors.get(i as usize)) else {
-                            continue;
-                        };
-                        points.push(Point {
-                            x: f64::from(p[0]),
-                            y: f64::from(p[1]),
-                            z: f64::from(p[2]),
-                        });
-                        colors.push(ColorRgba {
-                            r: f32::from(col[0]) / 255.0,
-                            g: f32::from(col[1]) / 255.0,
-                            b: f32::from(col[2]) / 255.0,
-                            a: 1.0,
-                        });
-                    }
-                }
-                let m = Marker {
-                    header: header(stamp, WORLD_FRAME),
-                    ns: Cow::Borrowed(MESH_NS),
-                    id: self.mesh_id(c.key),
-                    marker_type: Marker::TRIANGLE_LIST,
-                    action: if removal { Marker::DELETE } else { Marker::ADD },
-                    pose: Pose {
-                        orientation: Quaternion {
-                            w: 1.0,
-                            ..Default::default()
-                        },
-                        ..Default::default()
-                    },
-                    scale: Vector3 { x: 1.0, y: 1.0, z: 1.0 },
-                    color: ColorRgba {
-                        r: 1.0,
-                        g: 1.0,
-                        b: 1.0,
-                        a: 1.0,
-                    },
-                    points,
-                    colors,
-                    ..Default::default()
-                };
-                let cap = 40 * 3 * c.triangles.len() + 512;
-                one(base, Marker::TYPE, encode(&m, cap))
+                let m = mesh_marker(stamp, self.mesh_ids.id(c.key), c);
+                one(base, Marker::TYPE, encode(&m, mesh_marker_cap(c)))
             }
+            Message::Imu(m) => one(base, Imu::TYPE, encode(&imu_msg(stamp, &frame, m), 384)),
+            Message::GnssFix(g) => one(base, NavSatFix::TYPE, encode(&nav_sat_fix_msg(stamp, &frame, g), 192)),
             Message::SyncPulse(_) => Converted::Skipped(Skip::SyncPulse),
             Message::Bytes(_) => Converted::Skipped(Skip::Bytes),
             _ => Converted::Skipped(Skip::UnknownKind),
@@ -468,7 +309,7 @@ mod tests {
     use super::*;
     use syncscan_core::wire::{self, Meta};
     use syncscan_core::{Stamp, SyncKind};
-    use syncscan_rosmsg::AnyMessage;
+    use syncscan_rosmsg::{AnyMessage, Encoding};
 
     fn pose_entry(q: f32) -> wire::AlignedBuf {
         let meta = Meta {

@@ -27,10 +27,11 @@ pub struct Args {
 #[derive(Debug, clap::Subcommand)]
 pub enum Side {
     /// Publish Multi-Buffer streams as ROS 2 topics (PointCloud2, Image, CameraInfo,
-    /// PoseStamped, /tf, /tf_static, the mesh as Marker).
+    /// PoseStamped, /tf, /tf_static, Imu, NavSatFix, the mesh as Marker).
     Out(OutArgs),
     /// Write ROS 2 topics into Multi-Buffer streams with their SensorInfo (PoseStamped,
-    /// PointCloud2, LaserScan, Image); the type is discovered from the publishers' tokens.
+    /// PointCloud2, LaserScan, Image, Imu, NavSatFix); the type is discovered from the
+    /// publishers' tokens.
     In(InArgs),
 }
 
@@ -99,6 +100,10 @@ pub struct InArgs {
     /// Slots of each stream's buffer.
     #[arg(long, default_value_t = 16)]
     pub slots: u32,
+    /// Points a point cloud stream's slots hold at least (default: twice the first cloud's);
+    /// a larger cloud is dropped whole and counted as `too_large`.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub max_points: u32,
 }
 
 /// The JSON document of `bridge ros in --json`.
@@ -222,6 +227,7 @@ fn run_in(a: InArgs) -> anyhow::Result<()> {
             topics,
             slots: a.slots,
             epoch_ns: a.common.epoch_ns.unwrap_or(0),
+            max_points: a.max_points,
             ..RosInOptions::default()
         },
     )

@@ -67,6 +67,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             connect: vec![endpoint],
             domain: 0,
             node: "syncscan_demo".into(),
+            max_points: 0,
         });
     }
     crate::commands::run::execute(&p, &a.out, a.in_process, a.json, a.instance.as_deref())

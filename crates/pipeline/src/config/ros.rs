@@ -12,10 +12,12 @@
 //! [[ros]]
 //! direction = "in"                  # ROS 2 topics as streams
 //! topics = ["/odom_pose=robot"]     # ROS_TOPIC=STREAM
-//! kinds = ["pose"]                  # one kind per topic (range, pose, image)
+//! kinds = ["pose"]                  # one kind per topic (range, pose, image, imu, gnss)
+//! max_points = 200000               # optional: points a cloud stream's slots hold at least
 //! ```
 
 use serde::Deserialize;
+use syncscan_rosbag::export::default_ros_name;
 
 use super::errors::{valid_name, ConfigError, Ctx, S};
 use super::SensorKind;
@@ -31,6 +33,7 @@ pub(super) struct RawRos {
     connect: Option<Vec<String>>,
     domain: Option<S<i64>>,
     node: Option<S<String>>,
+    max_points: Option<S<i64>>,
 }
 
 /// A ROS 2 bridge of the pipeline.
@@ -51,6 +54,8 @@ pub struct Ros {
     pub domain: u32,
     /// The node name.
     pub node: String,
+    /// `in`: points a cloud stream's slots hold at least (0: twice the first cloud's).
+    pub max_points: u32,
 }
 
 impl Ros {
@@ -86,27 +91,11 @@ impl Ros {
         for l in &self.latest {
             a.extend(["--latest".into(), format!("{prefix}.{l}")]);
         }
+        if self.max_points > 0 {
+            a.extend(["--max-points".into(), self.max_points.to_string()]);
+        }
         a
     }
-}
-
-/// The ROS name `rosbag export` gives a stream (`/` + dotted parts, other characters `_`).
-fn default_ros_name(stream: &str) -> String {
-    let mut name = String::new();
-    for part in stream.split(['.', '/']).filter(|p| !p.is_empty()) {
-        name.push('/');
-        if part.starts_with(|c: char| c.is_ascii_digit()) {
-            name.push('_');
-        }
-        name.extend(
-            part.chars()
-                .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }),
-        );
-    }
-    if name.is_empty() {
-        name.push_str("/_");
-    }
-    name
 }
 
 fn ros_name_ok(n: &str) -> bool {
@@ -199,7 +188,7 @@ pub(super) fn validate(
                         cx.err(
                             kk.span(),
                             format!("ros[{i}].kinds[{j}]"),
-                            format!("unknown kind {:?} (range, pose or image)", kk.get_ref()),
+                            format!("unknown kind {:?} (range, pose, image, imu or gnss)", kk.get_ref()),
                         )
                     })?);
                 }
@@ -234,8 +223,17 @@ pub(super) fn validate(
             }
             None => "syncscan".into(),
         };
+        let max_points = match &r.max_points {
+            Some(m) if outbound => return Err(cx.err(m.span(), f("max_points"), "only `in` bridges size clouds")),
+            Some(m) => u32::try_from(*m.get_ref())
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| cx.err(m.span(), f("max_points"), "a point count 1..=4294967295"))?,
+            None => 0,
+        };
         out.push(Ros {
             outbound,
+            max_points,
             topics,
             kinds,
             latest,
@@ -269,7 +267,8 @@ mod tests {
     fn out_and_in() {
         let r = parse(
             "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\", \"tracker:/robot/pose\"]\nlatest = [\"lsp\"]\n\n\
-             [[ros]]\ndirection = \"in\"\ntopics = [\"/odom=robot\"]\nkinds = [\"pose\"]\ndomain = 3\nnode = \"n1\"\n",
+             [[ros]]\ndirection = \"in\"\ntopics = [\"/odom=robot\"]\nkinds = [\"pose\"]\ndomain = 3\nnode = \"n1\"\n\
+             max_points = 5000\n",
         )
         .unwrap();
         assert!(r[0].outbound);
@@ -290,6 +289,8 @@ mod tests {
         assert_eq!(a[a.len() - 2..], ["--latest".to_string(), "p.lsp".to_string()]);
         let a = r[1].bridge_args("p", "5", 10.0);
         assert!(a.contains(&"/odom=p.robot".to_string()), "{a:?}");
+        assert_eq!(a[a.len() - 2..], ["--max-points".to_string(), "5000".to_string()]);
+        assert_eq!(r[0].max_points, 0);
     }
 
     #[test]
@@ -324,6 +325,14 @@ mod tests {
             (
                 "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nnode = \"a/b\"\n",
                 "ros[0].node",
+            ),
+            (
+                "[[ros]]\ndirection = \"out\"\ntopics = [\"lsp\"]\nmax_points = 10\n",
+                "ros[0].max_points",
+            ),
+            (
+                "[[ros]]\ndirection = \"in\"\ntopics = [\"/a=b\"]\nkinds = [\"range\"]\nmax_points = 0\n",
+                "ros[0].max_points",
             ),
         ];
         for (text, field) in cases {
