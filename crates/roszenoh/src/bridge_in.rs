@@ -645,13 +645,12 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
         sp.clear();
         si.clear();
         has_intensity = rmap::cloud_points(c, sp, si)?;
-        let need = cloud_capacity(sp.len());
-        if need > st.writer.capacity() {
+        // The limit is the documented one (the slots may be a little larger).
+        if sp.len() > max_points {
             return Err(WriteError::TooLarge(format!(
-                "a cloud of {} points does not fit the stream's slots of {max_points} points \
-                 ({} B; set by twice the first cloud or max_points / --max-points): dropped whole",
-                sp.len(),
-                st.writer.capacity()
+                "a cloud of {} points does not fit the stream's slots of {max_points} points (the larger of \
+                 twice the first cloud's and max_points / --max-points): dropped whole",
+                sp.len()
             )));
         }
     }
