@@ -819,9 +819,22 @@ struct Progress {
     stop: AtomicBool,
 }
 
-/// Reads `reader` on a thread until stopped, recording every message; wakes the producer
-/// `producer` when half its `window` arrived.
+/// Reads `reader` on a thread until stopped, recording every message (phase and send stamp
+/// from the wire header); wakes the producer `producer` when half its `window` arrived.
 fn consume(reader: FifoReader, progress: Arc<Progress>, window: u64) -> Res<JoinHandle<Res<Records>>> {
+    consume_with(reader, progress, window, |bytes| {
+        let h = wire::decode_header(bytes)?;
+        Ok((h.meta.sensor_id, h.meta.stamp.nanos()))
+    })
+}
+
+/// [`consume`] with the phase and send stamp of an entry read by `mark`.
+fn consume_with(
+    reader: FifoReader,
+    progress: Arc<Progress>,
+    window: u64,
+    mark: fn(&[u8]) -> Res<(u32, i64)>,
+) -> Res<JoinHandle<Res<Records>>> {
     let producer = std::thread::current();
     let mut reader = reader;
     Ok(std::thread::Builder::new()
@@ -834,10 +847,10 @@ fn consume(reader: FifoReader, progress: Arc<Progress>, window: u64) -> Res<Join
                     continue;
                 };
                 let now = now_ns();
-                let h = wire::decode_header(e.bytes())?;
+                let (phase, stamp) = mark(e.bytes())?;
                 drop(e);
-                records.add(h.meta.sensor_id, h.meta.stamp.nanos(), now);
-                match h.meta.sensor_id {
+                records.add(phase, stamp, now);
+                match phase {
                     PROBE => {
                         progress.probes.fetch_add(1, Ordering::SeqCst);
                     }
@@ -934,7 +947,34 @@ fn bench_syncscan(size: usize, p: Plan) -> Res<Row> {
     let reader = FifoReader::open(&dst, FifoOptions::default())?;
     let progress = Arc::new(Progress::default());
     let consumer = consume(reader, Arc::clone(&progress), p.window)?;
-    let result = drive_syncscan(&mut writer, size, p, &progress, &consumer, &mut out, &mut inn);
+    let payload = vec![0x5au8; size];
+    let mut send = |w: &mut Writer, phase, seq| publish(w, &payload, phase, seq);
+    let result = drive_with(
+        &mut writer,
+        size,
+        p,
+        &progress,
+        &consumer,
+        &mut out,
+        &mut inn,
+        &mut send,
+    );
+    finish(result, consumer, &progress, &mut out, &mut inn, p, "syncscan", size)
+}
+
+/// Stops the reader thread of a bridged row and makes the row `imp` of its records, or the
+/// error with both bridges' statistics.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    result: Res<()>,
+    consumer: JoinHandle<Res<Records>>,
+    progress: &Progress,
+    out: &mut ChildProc,
+    inn: &mut ChildProc,
+    p: Plan,
+    imp: &str,
+    size: usize,
+) -> Res<Row> {
     progress.stop.store(true, Ordering::Relaxed);
     let joined = consumer.join().map_err(|_| "the reader thread panicked");
     let failed = |e: &dyn std::fmt::Display,
@@ -942,11 +982,11 @@ fn bench_syncscan(size: usize, p: Plan) -> Res<Row> {
                   inn: &mut ChildProc|
      -> Box<dyn Error + Send + Sync> { format!("{e}\n  {}\n  {}", out.stats(), inn.stats()).into() };
     if let Err(e) = result {
-        return Err(failed(&e, &mut out, &mut inn));
+        return Err(failed(&e, out, inn));
     }
     let records = match joined? {
         Ok(r) => r,
-        Err(e) => return Err(failed(&e, &mut out, &mut inn)),
+        Err(e) => return Err(failed(&e, out, inn)),
     };
     if records.lat.len() < p.lat_count || records.thr_n < p.thr_count {
         let e = format!(
@@ -956,12 +996,15 @@ fn bench_syncscan(size: usize, p: Plan) -> Res<Row> {
             records.thr_n,
             p.thr_count
         );
-        return Err(failed(&e, &mut out, &mut inn));
+        return Err(failed(&e, out, inn));
     }
-    Ok(records.row("syncscan", size))
+    Ok(records.row(imp, size))
 }
 
-fn drive_syncscan(
+/// Probes until the whole path is up, then sends the latency messages at their pace and the
+/// throughput burst within its window, each with `send(writer, phase, seq)`.
+#[allow(clippy::too_many_arguments)]
+fn drive_with(
     writer: &mut Writer,
     size: usize,
     p: Plan,
@@ -969,8 +1012,8 @@ fn drive_syncscan(
     consumer: &JoinHandle<Res<Records>>,
     out: &mut ChildProc,
     inn: &mut ChildProc,
+    send: &mut dyn FnMut(&mut Writer, u32, u64) -> Res<()>,
 ) -> Res<()> {
-    let payload = vec![0x5au8; size];
     let consumer_alive = || !consumer.is_finished();
     // Probe until the whole path is up.
     let deadline = Instant::now() + START;
@@ -983,13 +1026,13 @@ fn drive_syncscan(
         }
         out.alive()?;
         inn.alive()?;
-        publish(writer, &payload, PROBE, 0)?;
+        send(writer, PROBE, 0)?;
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(200));
     let mut seq = 1;
     for _ in 0..p.lat_count {
-        publish(writer, &payload, LATENCY, seq)?;
+        send(writer, LATENCY, seq)?;
         seq += 1;
         std::thread::sleep(p.lat_interval);
     }
@@ -1017,7 +1060,7 @@ fn drive_syncscan(
                 return Err("the reader thread stopped".into());
             }
         }
-        publish(writer, &payload, THROUGHPUT, seq)?;
+        send(writer, THROUGHPUT, seq)?;
         progress.sent.store(i + 1, Ordering::SeqCst);
         seq += 1;
     }

@@ -59,8 +59,8 @@ fn publish_image(writer: &mut Writer, size: usize, phase: u32, seq: u64) -> Res<
     Ok(())
 }
 
-/// The send stamp and phase an image entry carries.
-fn stamp_of(bytes: &[u8]) -> Res<(i64, u32)> {
+/// The phase and send stamp an image entry carries.
+fn stamp_of(bytes: &[u8]) -> Res<(u32, i64)> {
     let (_, msg) = wire::decode(bytes)?;
     let Message::Image(img) = msg else {
         return Err(format!("a {} entry on the bridged stream", msg.msg_type().name()).into());
@@ -68,8 +68,8 @@ fn stamp_of(bytes: &[u8]) -> Res<(i64, u32)> {
     let (s, p) = (img.data.get(..8), img.data.get(8..12));
     match (s, p) {
         (Some(s), Some(p)) => Ok((
-            i64::from_le_bytes(s.try_into().map_err(|_| "stamp")?),
             u32::from_le_bytes(p.try_into().map_err(|_| "phase")?),
+            i64::from_le_bytes(s.try_into().map_err(|_| "stamp")?),
         )),
         _ => Err(format!("an image of {} bytes carries no stamp", img.data.len()).into()),
     }
@@ -118,48 +118,6 @@ pub(super) fn role_in(endpoint: &str, stream: &str, slots: u32) -> Res<()> {
     b.shutdown();
     let _ = session.close().wait();
     Ok(())
-}
-
-/// Like [`super::consume`], with the stamp and phase read from the image's pixels.
-fn consume_images(reader: FifoReader, progress: Arc<Progress>, window: u64) -> Res<JoinHandle<Res<Records>>> {
-    let producer = std::thread::current();
-    let mut reader = reader;
-    Ok(std::thread::Builder::new()
-        .name("bench-ros-consumer".into())
-        .spawn(move || -> Res<Records> {
-            let mut records = Records::default();
-            let mut base = 0u64;
-            while !progress.stop.load(Ordering::Relaxed) {
-                let Some(e) = reader.next_timeout(Duration::from_millis(20))? else {
-                    continue;
-                };
-                let now = now_ns();
-                let (stamp, phase) = stamp_of(e.bytes())?;
-                drop(e);
-                records.add(phase, stamp, now);
-                match phase {
-                    PROBE => {
-                        progress.probes.fetch_add(1, Ordering::SeqCst);
-                    }
-                    LATENCY => {
-                        progress.received.fetch_add(1, Ordering::SeqCst);
-                        base += 1;
-                    }
-                    _ => {
-                        let got = progress.received.fetch_add(1, Ordering::SeqCst) + 1 - base;
-                        if progress.waiting.load(Ordering::SeqCst)
-                            && progress.sent.load(Ordering::SeqCst).saturating_sub(got) <= window / 2
-                        {
-                            producer.unpark();
-                        }
-                    }
-                }
-            }
-            if reader.dropped() > 0 {
-                return Err(format!("the reader of the bridged stream lost {} entries", reader.dropped()).into());
-            }
-            Ok(records)
-        })?)
 }
 
 /// One `syncscan-ros` row.
@@ -212,96 +170,19 @@ pub(super) fn bench(size: usize, p: Plan) -> Res<Row> {
         }
     };
     let progress = Arc::new(Progress::default());
-    let consumer = consume_images(reader, Arc::clone(&progress), p.window)?;
-    let result = drive(&mut writer, size, p, &progress, &consumer, &mut out, &mut inn);
-    progress.stop.store(true, Ordering::Relaxed);
-    let joined = consumer.join().map_err(|_| "the reader thread panicked");
-    let failed = |e: &dyn std::fmt::Display,
-                  out: &mut ChildProc,
-                  inn: &mut ChildProc|
-     -> Box<dyn Error + Send + Sync> { format!("{e}\n  {}\n  {}", out.stats(), inn.stats()).into() };
-    if let Err(e) = result {
-        return Err(failed(&e, &mut out, &mut inn));
-    }
-    let records = match joined? {
-        Ok(r) => r,
-        Err(e) => return Err(failed(&e, &mut out, &mut inn)),
-    };
-    if records.lat.len() < p.lat_count || records.thr_n < p.thr_count {
-        let e = format!(
-            "only {} of {} latency and {} of {} throughput messages arrived",
-            records.lat.len(),
-            p.lat_count,
-            records.thr_n,
-            p.thr_count
-        );
-        return Err(failed(&e, &mut out, &mut inn));
-    }
-    Ok(records.row(IMPL, size))
-}
-
-/// [`super::drive_syncscan`] with image entries.
-fn drive(
-    writer: &mut Writer,
-    size: usize,
-    p: Plan,
-    progress: &Progress,
-    consumer: &JoinHandle<Res<Records>>,
-    out: &mut ChildProc,
-    inn: &mut ChildProc,
-) -> Res<()> {
-    let consumer_alive = || !consumer.is_finished();
-    let deadline = Instant::now() + START;
-    while progress.probes.load(Ordering::SeqCst) == 0 {
-        if Instant::now() > deadline {
-            return Err(format!("no probe came through the ROS bridges within {START:?}").into());
-        }
-        if !consumer_alive() {
-            return Err("the reader thread stopped".into());
-        }
-        out.alive()?;
-        inn.alive()?;
-        publish_image(writer, size, PROBE, 0)?;
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(200));
-    let mut seq = 1;
-    for _ in 0..p.lat_count {
-        publish_image(writer, size, LATENCY, seq)?;
-        seq += 1;
-        std::thread::sleep(p.lat_interval);
-    }
-    let lat = p.lat_count as u64;
-    wait_until("the latency messages", Instant::now() + SLACK, &mut [out, inn], || {
-        progress.received.load(Ordering::SeqCst) >= lat || !consumer_alive()
-    })?;
-    if !consumer_alive() {
-        return Err("the reader thread stopped".into());
-    }
-    let deadline = Instant::now() + SLACK + Duration::from_secs(p.thr_count as u64 * size as u64 / 50_000_000);
-    for i in 0..p.thr_count as u64 {
-        while i >= progress.received.load(Ordering::SeqCst) - lat + p.window {
-            progress.waiting.store(true, Ordering::SeqCst);
-            let in_flight = i - (progress.received.load(Ordering::SeqCst) - lat);
-            if in_flight > p.window / 2 {
-                std::thread::park_timeout(Duration::from_millis(2));
-            }
-            progress.waiting.store(false, Ordering::SeqCst);
-            if Instant::now() > deadline {
-                return Err(format!("the throughput burst is stuck after {i} of {} messages", p.thr_count).into());
-            }
-            if !consumer_alive() {
-                return Err("the reader thread stopped".into());
-            }
-        }
-        publish_image(writer, size, THROUGHPUT, seq)?;
-        progress.sent.store(i + 1, Ordering::SeqCst);
-        seq += 1;
-    }
-    let all = lat + p.thr_count as u64;
-    wait_until("the throughput messages", deadline, &mut [out, inn], || {
-        progress.received.load(Ordering::SeqCst) >= all || !consumer_alive()
-    })
+    let consumer = consume_with(reader, Arc::clone(&progress), p.window, stamp_of)?;
+    let mut send = |w: &mut Writer, phase, seq| publish_image(w, size, phase, seq);
+    let result = drive_with(
+        &mut writer,
+        size,
+        p,
+        &progress,
+        &consumer,
+        &mut out,
+        &mut inn,
+        &mut send,
+    );
+    finish(result, consumer, &progress, &mut out, &mut inn, p, IMPL, size)
 }
 
 /// The ratios of the `syncscan-ros` rows against the `syncscan` rows of the same payload
@@ -354,7 +235,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(n, buf.as_slice().len());
-        assert_eq!(stamp_of(buf.as_slice()).unwrap(), (77, THROUGHPUT));
+        assert_eq!(stamp_of(buf.as_slice()).unwrap(), (THROUGHPUT, 77));
         let bytes = wire::encode_to_buf(&Message::Bytes(&[1, 2, 3]), &meta(LATENCY, 1)).unwrap();
         assert!(stamp_of(bytes.as_slice()).is_err());
     }

@@ -30,7 +30,6 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, Message, Meta, PoseMsg, HEADER_LEN};
@@ -44,6 +43,7 @@ use zenoh::Session;
 use crate::attachment::Attachment;
 use crate::names::{self, QosProfile};
 use crate::node::{type_hash, unix_now_ns, Graph, NodeOptions, RosError, RosNode, RosSubscription};
+use crate::workers::{lock, Workers};
 
 /// One ROS topic to read.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -133,10 +133,6 @@ struct TopicLive {
     last_error: Mutex<Option<String>>,
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
 impl TopicLive {
     fn reject(&self, topic: &str, reason: &'static str, detail: String) {
         let n = {
@@ -204,7 +200,7 @@ struct Shared {
 pub struct RosBridgeIn {
     shared: Arc<Shared>,
     topics: Vec<(InTopic, String, Arc<TopicLive>)>,
-    threads: Vec<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl std::fmt::Debug for RosBridgeIn {
@@ -227,27 +223,22 @@ impl RosBridgeIn {
             stop: AtomicBool::new(false),
         });
         let mut topics = Vec::new();
-        let mut threads = Vec::new();
+        let mut workers = Workers::default();
         for (i, t) in opts.topics.into_iter().enumerate() {
             let fq = shared.node.qualify(&t.ros_topic);
             names::check_ros_name(&fq)?;
             let live = Arc::new(TopicLive::default());
             let (sh, lv, fq2, stream) = (Arc::clone(&shared), Arc::clone(&live), fq.clone(), t.stream.clone());
             let (slots, id) = (opts.slots, opts.first_id + i as u32);
-            let h = std::thread::Builder::new()
-                .name(format!("ros-in-{}", t.stream))
-                .spawn(move || run_topic(&sh, &lv, &fq2, &stream, slots, id))
-                .map_err(|e| RosError::Zenoh {
-                    what: format!("spawn the thread of {fq}"),
-                    detail: e.to_string(),
-                })?;
+            workers.spawn(format!("ros-in-{}", t.stream), &fq, move || {
+                run_topic(&sh, &lv, &fq2, &stream, slots, id)
+            })?;
             topics.push((t, fq, live));
-            threads.push(h);
         }
         Ok(RosBridgeIn {
             shared,
             topics,
-            threads,
+            workers,
         })
     }
 
@@ -285,10 +276,7 @@ impl RosBridgeIn {
     }
 
     fn stop(&mut self) {
-        self.shared.stop.store(true, Relaxed);
-        for h in self.threads.drain(..) {
-            let _ = h.join();
-        }
+        self.workers.stop(&self.shared.stop);
     }
 }
 

@@ -20,7 +20,6 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use syncscan_core::wire::{self, AlignedBuf};
@@ -33,6 +32,7 @@ use zenoh::Session;
 use crate::map::{self, Converted, StaticFrames, StreamMapper, WORLD_FRAME};
 use crate::names::QosProfile;
 use crate::node::{unix_now_ns, NodeOptions, RosError, RosNode, RosPublisher};
+use crate::workers::{lock, Workers};
 
 const POLL: Duration = Duration::from_millis(100);
 
@@ -141,10 +141,6 @@ struct Shared {
     stop: AtomicBool,
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
 impl Shared {
     /// The publisher of `ros_topic`, declared on first use.
     fn publisher(
@@ -184,7 +180,7 @@ impl Shared {
 pub struct RosBridgeOut {
     shared: Arc<Shared>,
     streams: Vec<(OutStream, Arc<StreamLive>)>,
-    threads: Vec<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl std::fmt::Debug for RosBridgeOut {
@@ -210,24 +206,19 @@ impl RosBridgeOut {
             stop: AtomicBool::new(false),
         });
         let mut streams = Vec::new();
-        let mut threads = Vec::new();
+        let mut workers = Workers::default();
         for s in opts.streams {
             let live = Arc::new(StreamLive::default());
             let (sh, lv, spec, trust) = (Arc::clone(&shared), Arc::clone(&live), s.clone(), opts.trust);
-            let h = std::thread::Builder::new()
-                .name(format!("ros-out-{}", s.topic))
-                .spawn(move || run_stream(&sh, &lv, &spec, trust))
-                .map_err(|e| RosError::Zenoh {
-                    what: format!("spawn the thread of {}", s.topic),
-                    detail: e.to_string(),
-                })?;
+            workers.spawn(format!("ros-out-{}", s.topic), &s.topic, move || {
+                run_stream(&sh, &lv, &spec, trust)
+            })?;
             streams.push((s, live));
-            threads.push(h);
         }
         Ok(RosBridgeOut {
             shared,
             streams,
-            threads,
+            workers,
         })
     }
 
@@ -276,10 +267,7 @@ impl RosBridgeOut {
     }
 
     fn stop(&mut self) {
-        self.shared.stop.store(true, Relaxed);
-        for h in self.threads.drain(..) {
-            let _ = h.join();
-        }
+        self.workers.stop(&self.shared.stop);
     }
 }
 

@@ -24,6 +24,7 @@ pub mod bridge_out;
 pub mod map;
 pub mod names;
 pub mod node;
+mod workers;
 
 pub use attachment::{Attachment, AttachmentError};
 pub use bridge_in::{InReport, InTopic, RosBridgeIn, RosInOptions};

@@ -128,6 +128,31 @@ pub(super) fn field_of_toml_error(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
+/// The `direction` of a bridge table (`[[remote]]`, `[[ros]]`) named `table` (`remote[3]`):
+/// `true` for `"out"`, `false` for `"in"`; and its `topics`, which must not be empty.
+pub(super) fn direction_and_topics<T>(
+    cx: &Ctx<'_>,
+    table: &str,
+    direction: &S<String>,
+    topics: &S<Vec<T>>,
+) -> Result<bool, ConfigError> {
+    let outbound = match direction.get_ref().as_str() {
+        "out" => true,
+        "in" => false,
+        other => {
+            return Err(cx.err(
+                direction.span(),
+                format!("{table}.direction"),
+                format!("{other:?}: use \"out\" or \"in\""),
+            ))
+        }
+    };
+    if topics.get_ref().is_empty() {
+        return Err(cx.err(topics.span(), format!("{table}.topics"), "list at least one topic"));
+    }
+    Ok(outbound)
+}
+
 /// The integer `v` of `field`, which must lie in `[1, max]`.
 pub(super) fn positive_int(cx: &Ctx<'_>, v: &S<i64>, field: &str, max: i64) -> Result<u32, ConfigError> {
     let x = *v.get_ref();

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::errors::{valid_name, ConfigError, Ctx, S};
+use super::errors::{direction_and_topics, valid_name, ConfigError, Ctx, S};
 use super::{Remote, Sensor, SensorKind};
 
 /// One `[[remote]]`.
@@ -32,20 +32,7 @@ pub(super) fn validate(
     let mut remote = Vec::new();
     for (i, r) in raw.iter().enumerate() {
         let f = |k: &str| format!("remote[{i}].{k}");
-        let outbound = match r.direction.get_ref().as_str() {
-            "out" => true,
-            "in" => false,
-            other => {
-                return Err(cx.err(
-                    r.direction.span(),
-                    f("direction"),
-                    format!("{other:?}: use \"out\" or \"in\""),
-                ))
-            }
-        };
-        if r.topics.get_ref().is_empty() {
-            return Err(cx.err(r.topics.span(), f("topics"), "list at least one topic"));
-        }
+        let outbound = direction_and_topics(cx, &format!("remote[{i}]"), &r.direction, &r.topics)?;
         let mut kinds = Vec::new();
         if outbound {
             if let Some(k) = &r.kinds {

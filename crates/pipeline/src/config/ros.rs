@@ -19,7 +19,7 @@
 use serde::Deserialize;
 use syncscan_rosbag::export::default_ros_name;
 
-use super::errors::{valid_name, ConfigError, Ctx, S};
+use super::errors::{direction_and_topics, positive_int, valid_name, ConfigError, Ctx, S};
 use super::SensorKind;
 
 /// One `[[ros]]` as written.
@@ -119,20 +119,7 @@ pub(super) fn validate(
     let mut out = Vec::new();
     for (i, r) in raw.iter().enumerate() {
         let f = |k: &str| format!("ros[{i}].{k}");
-        let outbound = match r.direction.get_ref().as_str() {
-            "out" => true,
-            "in" => false,
-            other => {
-                return Err(cx.err(
-                    r.direction.span(),
-                    f("direction"),
-                    format!("{other:?}: use \"out\" or \"in\""),
-                ))
-            }
-        };
-        if r.topics.get_ref().is_empty() {
-            return Err(cx.err(r.topics.span(), f("topics"), "list at least one topic"));
-        }
+        let outbound = direction_and_topics(cx, &format!("ros[{i}]"), &r.direction, &r.topics)?;
         let mut topics = Vec::new();
         for (j, t) in r.topics.get_ref().iter().enumerate() {
             let field = format!("ros[{i}].topics[{j}]");
@@ -225,10 +212,7 @@ pub(super) fn validate(
         };
         let max_points = match &r.max_points {
             Some(m) if outbound => return Err(cx.err(m.span(), f("max_points"), "only `in` bridges size clouds")),
-            Some(m) => u32::try_from(*m.get_ref())
-                .ok()
-                .filter(|n| *n > 0)
-                .ok_or_else(|| cx.err(m.span(), f("max_points"), "a point count 1..=4294967295"))?,
+            Some(m) => positive_int(cx, m, &f("max_points"), i64::from(u32::MAX))?,
             None => 0,
         };
         out.push(Ros {
