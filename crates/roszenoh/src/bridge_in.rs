@@ -701,3 +701,58 @@ fn write_entry(s: &mut Sub, msg: &AnyMessage<'_>, arrival: Stamp) -> Result<(), 
 pub fn is_mapped(ros_type: &str) -> bool {
     MAPPED.contains(&normalize_type(ros_type).as_str())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::borrow::Cow;
+    use syncscan_rosmsg::{Header, Image, PointCloud2, Time};
+
+    fn header() -> Header<'static> {
+        Header {
+            seq: 0,
+            stamp: Time::from_nanos(0),
+            frame_id: Cow::Borrowed("f"),
+        }
+    }
+
+    fn cloud(width: u32, height: u32, point_step: u32, row_step: u32, data: usize) -> AnyMessage<'static> {
+        AnyMessage::PointCloud2(PointCloud2 {
+            header: header(),
+            height,
+            width,
+            fields: Vec::new(),
+            is_bigendian: false,
+            point_step,
+            row_step,
+            data: Cow::Owned(vec![0; data]),
+            is_dense: true,
+        })
+    }
+
+    fn image(width: u32, height: u32, step: u32, data: usize) -> AnyMessage<'static> {
+        AnyMessage::Image(Image {
+            header: header(),
+            height,
+            width,
+            encoding: Cow::Borrowed("rgb8"),
+            is_bigendian: 0,
+            step,
+            data: Cow::Owned(vec![0; data]),
+        })
+    }
+
+    #[test]
+    fn sizes_a_foreign_message_claims_are_checked_against_its_bytes() {
+        assert!(check_sizes(&cloud(2, 1, 12, 24, 24)).is_ok());
+        // A cloud of 4 billion x 4 billion points in 0 bytes: no buffer is made for it.
+        let e = check_sizes(&cloud(u32::MAX, u32::MAX, 0, 0, 0)).unwrap_err();
+        assert!(e.contains("claims more than its 0 data bytes"), "{e}");
+        assert!(check_sizes(&cloud(u32::MAX, 1, 16, u32::MAX, 64)).is_err());
+        assert!(check_sizes(&cloud(10, 1, 16, 100, 1000)).is_err()); // width x point_step > row_step
+        assert!(check_sizes(&image(2, 2, 6, 12)).is_ok());
+        assert!(check_sizes(&image(u32::MAX, u32::MAX, 3, 12)).is_err());
+        assert!(check_sizes(&image(1 << 30, 1, 4, 4)).is_err()); // step < width x 3
+        assert_eq!(cloud_capacity(usize::MAX), usize::MAX);
+    }
+}
