@@ -1,0 +1,1 @@
+//! Nothing here: the interop test is `tests/interop.rs`.
