@@ -415,18 +415,19 @@ fn handle(
             }
         }
         Converted::Static { frame, local_t_sensor } => {
-            let doc = {
-                let mut st = lock(&sh.statics);
-                let (frames, poses) = &mut *st;
-                let parent = if poses.len() == 1 {
-                    poses.values().next().cloned().unwrap_or_else(|| WORLD_FRAME.into())
-                } else {
-                    WORLD_FRAME.into()
-                };
-                frames.set_parent(&parent);
-                frames.set(&frame, local_t_sensor);
-                frames.message(unix)
+            // Built and put under the lock: two streams' descriptions arriving together must
+            // reach `/tf_static` in the order they were merged, or the newest message (the one
+            // a late joiner gets) could be the smaller.
+            let mut st = lock(&sh.statics);
+            let (frames, poses) = &mut *st;
+            let parent = if poses.len() == 1 {
+                poses.values().next().cloned().unwrap_or_else(|| WORLD_FRAME.into())
+            } else {
+                WORLD_FRAME.into()
             };
+            frames.set_parent(&parent);
+            frames.set(&frame, local_t_sensor);
+            let doc = frames.message(unix);
             let r = sh
                 .publisher(
                     source,
@@ -435,6 +436,7 @@ fn handle(
                     false,
                 )
                 .and_then(|p| p.put(doc));
+            drop(st);
             if let Err(e) = r {
                 live.errors.fetch_add(1, Relaxed);
                 *lock(&live.last_error) = Some(e.to_string());
