@@ -58,6 +58,10 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                         model_path(p, files, &app.name).display().to_string(),
                         "--publish-ms".into(),
                         app.interval_ms.to_string(),
+                        "--checkpoint".into(),
+                        syncscan_apps::surface::checkpoint::path_for(&model_path(p, files, &app.name))
+                            .display()
+                            .to_string(),
                     ]);
                 }
                 NodeKind::Explore | NodeKind::Recognize => {
@@ -70,6 +74,7 @@ pub(super) fn apps(plan: &Plan<'_>) -> Vec<ComponentSpec> {
                     a.extend(["--interval-ms".into(), app.interval_ms.to_string()]);
                     if app.node == NodeKind::Explore {
                         a.extend(["--resolution-mm".into(), app.resolution_mm.to_string()]);
+                        a.extend(["--max-points".into(), app.max_points.to_string()]);
                         if let Some(g) = &app.goal {
                             a.extend(["--goal".into(), g.clone()]);
                         }
@@ -143,6 +148,7 @@ fn run_app_in_process(
                 out: Some(model.to_owned()),
                 publish_interval: Duration::from_millis(app.interval_ms),
                 drain: Duration::from_secs(5),
+                checkpoint: Some(syncscan_apps::surface::checkpoint::path_for(model)),
             },
             c,
         )
@@ -153,7 +159,7 @@ fn run_app_in_process(
                 pose: first(SensorKind::Pose)?,
                 resolution: app.resolution_mm * 1e-3,
                 interval,
-                max_points: 5000,
+                max_points: app.max_points,
                 candidates: 16,
                 goal: app.goal.clone(),
             },
