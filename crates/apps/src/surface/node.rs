@@ -313,8 +313,10 @@ impl SurfaceNode {
         std::mem::take(&mut self.delivered)
     }
 
-    /// One turn of the loop: waits up to `timeout` for range data, integrates every range frame
-    /// available, the newest camera image if it is new, and publishes the changed chunks if the
+    /// One turn of the loop: waits up to `timeout` for range data, integrates the range frames
+    /// available (for at most the publication interval, at least one frame: a node that is
+    /// behind still publishes its mesh and sees a stop, and the rest stays queued in its fifo
+    /// reader), the newest camera image if it is new, and publishes the changed chunks if the
     /// interval has passed and the model changed (and re-sends some unchanged ones). Returns
     /// whether a delta was published.
     pub fn step(&mut self, timeout: Duration) -> Result<bool, NodeError> {
@@ -326,8 +328,13 @@ impl SurfaceNode {
             .points
             .next_timeout(timeout)
             .map_err(|e| recv(&self.cfg.points_topic, e))?;
+        let started = Instant::now();
+        let budget = self.cfg.publish_interval.max(Duration::from_millis(20));
         while let Some(e) = entry {
             self.integrate_entry(e.bytes());
+            if started.elapsed() >= budget {
+                break;
+            }
             entry = self.points.try_next().map_err(|e| recv(&self.cfg.points_topic, e))?;
         }
         if let Some((reader, cam, poses)) = &mut self.camera {
