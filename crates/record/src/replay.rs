@@ -134,21 +134,43 @@ struct Scan {
 /// whose every sensor is replayed from it takes as its own, so that what it records shows the
 /// session's original times. `Ok(None)` when the recording has no such metadata.
 pub fn recorded_wall_clock_offset(path: &Path) -> Result<Option<i64>, ReplayError> {
+    use std::io::Read;
+    /// The recorder writes the metadata record first, so a prefix almost always holds it; only
+    /// when it does not is the whole file read.
+    const PREFIX: u64 = 8 << 20;
     let path = path.to_owned();
-    let data = std::fs::read(&path).map_err(|source| ReplayError::Io {
+    let io = |source| ReplayError::Io {
         path: path.clone(),
         source,
-    })?;
+    };
+    let mut prefix = Vec::new();
+    std::fs::File::open(&path)
+        .and_then(|f| f.take(PREFIX).read_to_end(&mut prefix))
+        .map_err(io)?;
+    let whole = (prefix.len() as u64) < PREFIX;
+    match offset_in(&path, &prefix) {
+        Ok(Some(o)) => return Ok(Some(o)),
+        Ok(None) if whole => return Ok(None),
+        Err(e) if whole => return Err(e),
+        // Not in the prefix (or the prefix ends inside a record): read it all.
+        _ => {}
+    }
+    let data = std::fs::read(&path).map_err(io)?;
+    offset_in(&path, &data)
+}
+
+/// The `syncscan`/`wall_clock_offset_ns` metadata of the MCAP bytes `data` of `path`.
+fn offset_in(path: &Path, data: &[u8]) -> Result<Option<i64>, ReplayError> {
     // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
-    crate::check::check_chunk_sizes(&data).map_err(|e| ReplayError::Corrupt {
-        path: path.clone(),
+    crate::check::check_chunk_sizes(data).map_err(|e| ReplayError::Corrupt {
+        path: path.to_owned(),
         detail: e.detail,
     })?;
     // The `mcap` crate can panic on some malformed inputs (see `Replayer::scan`).
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     let found = std::panic::catch_unwind(|| -> Result<Option<i64>, mcap::McapError> {
-        for rec in mcap::read::LinearReader::new(&data)? {
+        for rec in mcap::read::LinearReader::new(data)? {
             if let mcap::records::Record::Metadata(md) = rec? {
                 if md.name == METADATA_NAME {
                     return Ok(md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse().ok()));
@@ -159,9 +181,12 @@ pub fn recorded_wall_clock_offset(path: &Path) -> Result<Option<i64>, ReplayErro
     });
     std::panic::set_hook(hook);
     match found {
-        Ok(r) => r.map_err(|source| ReplayError::Mcap { path, source }),
+        Ok(r) => r.map_err(|source| ReplayError::Mcap {
+            path: path.to_owned(),
+            source,
+        }),
         Err(_) => Err(ReplayError::Corrupt {
-            path,
+            path: path.to_owned(),
             detail: "the MCAP reader failed on malformed data".into(),
         }),
     }
