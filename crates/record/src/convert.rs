@@ -123,7 +123,38 @@ pub struct LoggerOptions {
     /// name of the recording's pose sensor (the first by topic if there are several), or
     /// `world` when there is none.
     pub local_frame: Option<String>,
+    /// Keep every entry whole on its raw channel. By default (`false`) an entry whose
+    /// payload a Foxglove message beside it carries losslessly (images, range images, mesh
+    /// deltas) is stored once: the raw channel keeps the entry's first bytes only (see
+    /// [`PAYLOAD_KEY`]), and [`crate::entries::Entries`] rebuilds the entry from the two. A
+    /// live view serving the raw channels ([`crate::LiveOptions::raw`]) needs whole entries.
+    pub whole_raw: bool,
+    /// Write range-image point clouds with full `f32` precision. By default (`false`) their
+    /// coordinates are rounded to multiples of [`CLOUD_QUANTUM_M`] (at most 0.12 mm off): the
+    /// clouds are for viewers, the range image itself is kept exactly, and the rounded clouds
+    /// compress 2.4 times better.
+    pub exact_clouds: bool,
 }
+
+/// The grid a range-image point cloud's coordinates are rounded to (2^-12 m, 0.244 mm)
+/// unless [`LoggerOptions::exact_clouds`] is set.
+pub const CLOUD_QUANTUM_M: f32 = 1.0 / 4096.0;
+
+/// The metadata key of a raw `syncscan/<topic>` channel whose entries may be stored once
+/// ([`LoggerOptions::whole_raw`] off); its value is [`PAYLOAD_FOXGLOVE`].
+///
+/// On such a channel, a message shorter than its wire header says (48 bytes plus the
+/// header's payload length, padding aside) is the entry's first bytes; the rest of its payload
+/// is the next message of the Foxglove channel named by its type:
+/// - `Image`: the first 48 bytes; the payload (width, height, stride, format, pixels) is the
+///   `foxglove.RawImage` on `/<topic>`;
+/// - `RangeImage`: the first 48 bytes; `nu`, `nv` and the distances are the `32FC1`
+///   `foxglove.RawImage` on `/<topic>/range` (`height` = nu, `width` = nv);
+/// - `MeshChunk` (not a removal): the first 48 + 24 + 8 V bytes (key, flags, counts, weld
+///   keys); positions, triangles and colours are the `foxglove.SceneUpdate` on `/<topic>`.
+pub const PAYLOAD_KEY: &str = "syncscan.payload";
+/// The value of [`PAYLOAD_KEY`].
+pub const PAYLOAD_FOXGLOVE: &str = "foxglove";
 
 struct TopicChannels {
     raw: Arc<RawChannel>,
@@ -341,6 +372,13 @@ impl Logger {
         out.into_values().collect()
     }
 
+    /// Runs `f` while no entry is being logged: every message of an entry (its raw and
+    /// Foxglove messages) is logged before `f` or after it, never some on each side.
+    pub(crate) fn between_entries<R>(&self, f: impl FnOnce() -> R) -> R {
+        let _order = self.order.lock().unwrap_or_else(|p| p.into_inner());
+        f()
+    }
+
     /// Logs the static transforms (`foxglove.FrameTransforms` on [`TF_STATIC_TOPIC`], stamped
     /// at global time 0) and keeps them for late subscribers.
     fn publish_static_transforms(&self, log_time: Option<u64>) -> Result<(), RecordError> {
@@ -398,6 +436,10 @@ impl Logger {
         let mut without_info = 0;
         let mut pending: Vec<Pending<'_>> = Vec::new();
         let mut new_info = None;
+        // What the raw channel keeps: the whole entry, or its first bytes when a Foxglove
+        // message logged with it carries the rest losslessly (see [`PAYLOAD_KEY`]).
+        let mut stored = bytes.len();
+        let once = !self.options.whole_raw;
         match wire::decode(bytes) {
             Ok((header, msg)) => {
                 if !matches!(msg, Message::SensorInfo(_)) {
@@ -423,6 +465,9 @@ impl Logger {
                         };
                         let rc = ch.range_image.get_or_init(|| self.typed(&range_name(topic)));
                         pending.push(Box::new(move |m| rc.log_with_meta(&img, m)));
+                        if once {
+                            stored = wire::HEADER_LEN;
+                        }
                         match info.as_ref().map(|i| &i.model) {
                             Some(SensorModel::Range { model, .. }) => {
                                 let mut scratch = ch.scratch.lock().unwrap_or_else(|p| p.into_inner());
@@ -430,6 +475,9 @@ impl Logger {
                                 scratch.resize(view.data().len(), [0.0; 3]);
                                 match range::map_to_sensor(model, view, &mut scratch) {
                                     Ok(n) => {
+                                        if !self.options.exact_clouds {
+                                            quantise(&mut scratch[..n]);
+                                        }
                                         let cloud = point_cloud(stamp, frame, None, &scratch[..n]);
                                         let cc = ch.cloud.get_or_init(|| self.typed(&main_name(topic)));
                                         pending.push(Box::new(move |m| cc.log_with_meta(&cloud, m)));
@@ -482,6 +530,9 @@ impl Logger {
                         };
                         let ic = ch.image.get_or_init(|| self.typed(&main_name(topic)));
                         pending.push(Box::new(move |m| ic.log_with_meta(&img, m)));
+                        if once {
+                            stored = wire::HEADER_LEN;
+                        }
                     }
                     Message::PointBatch(batch) => {
                         let origin = FxPose {
@@ -498,6 +549,9 @@ impl Logger {
                         pending.push(Box::new(move |m| cc.log_with_meta(&cloud, m)));
                     }
                     Message::MeshChunk(chunk) => {
+                        if once && !chunk.is_removal() {
+                            stored = wire::HEADER_LEN + MESH_FIXED + 8 * chunk.weld_keys.len();
+                        }
                         let update = scene_update(stamp, &chunk);
                         let sc = ch.scene.get_or_init(|| self.typed(&main_name(topic)));
                         pending.push(Box::new(move |m| sc.log_with_meta(&update, m)));
@@ -516,7 +570,7 @@ impl Logger {
             let t = (*order).max(log_time_ns);
             *order = t;
             let meta = PartialMetadata::with_log_time(t);
-            ch.raw.log_with_meta(bytes, meta);
+            ch.raw.log_with_meta(&bytes[..stored.min(bytes.len())], meta);
             for p in pending {
                 p(meta);
             }
@@ -608,6 +662,8 @@ impl Logger {
             .add_metadata("syncscan.topic", topic);
         if syncscan_core::info_parent(topic).is_some() {
             b = b.add_metadata("latched", "true");
+        } else if !self.options.whole_raw {
+            b = b.add_metadata(PAYLOAD_KEY, PAYLOAD_FOXGLOVE);
         }
         if shape.slots > 0 {
             b = b.add_metadata("syncscan.slots", &shape.slots.to_string());
@@ -637,11 +693,25 @@ impl Default for Logger {
     }
 }
 
-fn range_name(topic: &str) -> String {
+/// The fixed part of a `MeshChunk` payload (key, flags, vertex and triangle counts).
+pub(crate) const MESH_FIXED: usize = 24;
+
+/// Rounds every coordinate to a multiple of [`CLOUD_QUANTUM_M`] (exact in `f32` below 2048 m;
+/// farther ones are kept as they are).
+fn quantise(points: &mut [[f32; 3]]) {
+    for c in points.iter_mut().flatten() {
+        let q = (*c / CLOUD_QUANTUM_M).round() * CLOUD_QUANTUM_M;
+        if q.is_finite() && c.abs() < 2048.0 {
+            *c = q;
+        }
+    }
+}
+
+pub(crate) fn range_name(topic: &str) -> String {
     format!("/{}/range", topic.trim_start_matches('/'))
 }
 
-fn main_name(topic: &str) -> String {
+pub(crate) fn main_name(topic: &str) -> String {
     format!("/{}", topic.trim_start_matches('/'))
 }
 
@@ -664,6 +734,19 @@ fn vec_quat(p: &Pose) -> (Vector3, Quaternion) {
             w: q.w,
         },
     )
+}
+
+/// The pixel format of a `foxglove.RawImage` encoding the logger writes (`mono8`, `mono16`,
+/// `rgb8`, `bgr8`).
+pub(crate) fn pixel_format_of(encoding: &str) -> Option<PixelFormat> {
+    [
+        PixelFormat::Mono8,
+        PixelFormat::Mono16,
+        PixelFormat::Rgb8,
+        PixelFormat::Bgr8,
+    ]
+    .into_iter()
+    .find(|f| pixel_encoding(*f) == encoding)
 }
 
 fn pixel_encoding(f: PixelFormat) -> &'static str {

@@ -63,6 +63,7 @@
 pub mod capture;
 pub mod check;
 pub mod convert;
+pub mod entries;
 mod error;
 pub mod front;
 mod live;
@@ -72,9 +73,11 @@ pub mod split;
 
 pub use capture::{unix_nanos_now, Capture, CaptureOptions, CaptureStats, CommitPoints};
 pub use convert::{
-    BufferShape, Logger, LoggerOptions, TopicStats, METADATA_NAME, OFFSET_KEY, TF_STATIC_TOPIC, TF_TOPIC,
-    WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WIRE_SCHEMA_NAME, WIRE_SCHEMA_TEXT, WORLD_FRAME,
+    BufferShape, Logger, LoggerOptions, TopicStats, CLOUD_QUANTUM_M, METADATA_NAME, OFFSET_KEY, PAYLOAD_FOXGLOVE,
+    PAYLOAD_KEY, TF_STATIC_TOPIC, TF_TOPIC, WIRE_CHANNEL_PREFIX, WIRE_ENCODING, WIRE_SCHEMA_NAME, WIRE_SCHEMA_TEXT,
+    WORLD_FRAME,
 };
+pub use entries::{Entries, EntryError, WireEntry};
 pub use error::{RecordError, ReplayError};
 pub use live::{LiveOptions, LiveView};
 pub use recorder::{Compression, PendingCommit, RecordSummary, Recorder, RecorderOptions, TopicSummary};

@@ -157,6 +157,11 @@ impl LiveView {
         live: &LiveOptions,
         logger: LoggerOptions,
     ) -> Result<LiveView, RecordError> {
+        // Whole entries on the raw channels (served only with `live.raw`).
+        let logger = LoggerOptions {
+            whole_raw: true,
+            ..logger
+        };
         let logger = Arc::new(Logger::with_options(foxglove::Context::new(), logger));
         let mut v = LiveView::bind_with(addr, logger, live)?;
         v.capture = Some(Capture::start(v.logger.clone(), topics, capture)?);
@@ -165,7 +170,11 @@ impl LiveView {
 
     /// Binds `addr` without capturing: feed it with [`LiveView::log`] (in-process pipelines).
     pub fn bind(addr: &str) -> Result<LiveView, RecordError> {
-        LiveView::bind_with(addr, Arc::new(Logger::new()), &LiveOptions::default())
+        let options = LoggerOptions {
+            whole_raw: true,
+            ..Default::default()
+        };
+        LiveView::bind_with(addr, Arc::new(Logger::configured(options)), &LiveOptions::default())
     }
 
     /// [`LiveView::bind`] with a given logger (its options place messages in time and space)

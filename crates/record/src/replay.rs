@@ -24,7 +24,8 @@ use std::time::{Duration, Instant};
 use syncscan_core::{wire, Stamp};
 use syncscan_shm::{Writer, WriterOptions};
 
-use crate::convert::{METADATA_NAME, OFFSET_KEY, WIRE_CHANNEL_PREFIX, WIRE_ENCODING};
+use crate::convert::{METADATA_NAME, OFFSET_KEY, WIRE_ENCODING};
+use crate::entries::Entries;
 use crate::ReplayError;
 
 /// Options of a replay.
@@ -201,16 +202,6 @@ impl std::fmt::Debug for Replayer {
     }
 }
 
-fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
-    if ch.message_encoding != WIRE_ENCODING {
-        return None;
-    }
-    ch.metadata
-        .get("syncscan.topic")
-        .cloned()
-        .or_else(|| ch.topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
-}
-
 impl Replayer {
     /// Reads and checks `path` and creates a Multi-Buffer for each recorded topic.
     pub fn open(path: impl AsRef<Path>, options: &ReplayOptions) -> Result<Replayer, ReplayError> {
@@ -333,11 +324,18 @@ impl Replayer {
                 }
             }
         }
+        // Entries stored once are rebuilt from their Foxglove message (`crate::entries`).
+        let mut entries = Entries::new();
         for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
             let m = m.map_err(mcap_err)?;
-            let Some(topic) = wire_topic(&m.channel) else {
+            let Some(m) = entries.push(m).map_err(|e| ReplayError::Corrupt {
+                path: path.clone(),
+                detail: e.to_string(),
+            })?
+            else {
                 continue;
             };
+            let topic = m.topic.to_string();
             *origin_ns = (*origin_ns).min(m.log_time);
             if let Ok(h) = wire::decode_header(&m.data) {
                 if syncscan_core::info_parent(&topic).is_none() {
@@ -371,6 +369,13 @@ impl Replayer {
             plan.capacity = plan.capacity.max(m.data.len());
             *first_ns = (*first_ns).min(m.log_time);
             *last_ns = (*last_ns).max(m.log_time);
+        }
+        if entries.pending() > 0 {
+            tracing::warn!(
+                path = %path.display(),
+                entries = entries.pending(),
+                "entries stored once whose Foxglove message is missing (a torn end) are not replayed"
+            );
         }
         Ok(())
     }
@@ -473,11 +478,18 @@ impl Replayer {
             .map(|d| mcap::MessageStream::new(d))
             .collect::<Result<Vec<_>, _>>()
             .map_err(mcap_err)?;
+        let mut entries = Entries::new();
         'messages: for m in streams.into_iter().flatten() {
             let m = m.map_err(mcap_err)?;
-            let Some(topic) = wire_topic(&m.channel) else {
+            // `open` rebuilt every entry once already.
+            let Some(m) = entries.push(m).map_err(|e| ReplayError::Corrupt {
+                path: self.path.clone(),
+                detail: e.to_string(),
+            })?
+            else {
                 continue;
             };
+            let topic = m.topic.to_string();
             let Some(writer) = self.writers.get_mut(&topic) else {
                 continue;
             };

@@ -242,6 +242,7 @@ fn a_late_client_gets_every_channel_and_the_latched_messages_with_either_subprot
         LoggerOptions {
             wall_clock_offset_ns: Some(1_700_000_000_000_000_000),
             local_frame: None,
+            ..Default::default()
         },
     )
     .unwrap();

@@ -199,7 +199,13 @@ fn recording_has_foxglove_schemas_and_round_trips_through_replay() {
             .chunks_exact(12)
             .map(|c| [0, 4, 8].map(|o| f32::from_le_bytes(c[o..o + 4].try_into().unwrap())))
             .collect();
-        assert_eq!(got, expect[..k].to_vec());
+        // Rounded to the quantum (the clouds are for viewers; the range image is kept exactly).
+        assert_eq!(got.len(), k);
+        let q = syncscan_record::CLOUD_QUANTUM_M;
+        for (g, e) in got.iter().flatten().zip(expect[..k].iter().flatten()) {
+            assert!((g - e).abs() <= q / 2.0, "{g} vs {e}");
+            assert_eq!((g / q).fract(), 0.0, "{g} is not on the grid");
+        }
     }
     let range_imgs = &by_topic[&format!("/{}/range", r.range_topic)];
     let ri = RawImage::decode(range_imgs[0].2.as_slice()).unwrap();
@@ -226,14 +232,38 @@ fn recording_has_foxglove_schemas_and_round_trips_through_replay() {
     );
     assert_eq!(im.data[0], 2);
 
-    // The raw wire channels hold exactly the published entries.
+    // The raw wire channels hold the published entries: poses whole, range images and images
+    // stored once (their 48-byte header; the rest is in the Foxglove message).
     for (topic, orig) in &r.originals {
         let raw: Vec<Vec<u8>> = by_topic[&format!("syncscan/{topic}")]
             .iter()
             .map(|m| m.2.clone())
             .collect();
-        assert_eq!(&raw, orig, "{topic}");
+        let once = topic == &r.range_topic || topic == &r.image_topic;
+        let expect: Vec<Vec<u8>> = orig
+            .iter()
+            .map(|o| {
+                if once {
+                    o[..wire::HEADER_LEN].to_vec()
+                } else {
+                    o.clone()
+                }
+            })
+            .collect();
+        assert_eq!(raw, expect, "{topic}");
         assert_eq!(by_topic[&format!("syncscan/{topic}")][0].1, "syncscan-wire-v1");
+    }
+    // `Entries` rebuilds every entry byte for byte.
+    let mut rebuilt: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    let mut entries = syncscan_record::Entries::new();
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        if let Some(e) = entries.push(m.unwrap()).unwrap() {
+            rebuilt.entry(e.topic.to_string()).or_default().push(e.data.to_vec());
+        }
+    }
+    assert_eq!(entries.pending(), 0);
+    for (topic, orig) in &r.originals {
+        assert_eq!(&rebuilt[topic], orig, "{topic}");
     }
     assert_eq!(by_topic[&format!("syncscan/{}.info", r.range_topic)].len(), 1);
 

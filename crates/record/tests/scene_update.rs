@@ -49,9 +49,14 @@ fn mesh_deltas_become_scene_updates_with_deletions() {
 
     let data = std::fs::read(&path).unwrap();
     let mut scene = Vec::new();
-    let mut raw = 0;
+    let mut raw = Vec::new();
+    let mut rebuild = syncscan_record::Entries::new();
+    let mut rebuilt = Vec::new();
     for m in mcap::MessageStream::new(&data).unwrap() {
         let m = m.unwrap();
+        if let Some(e) = rebuild.push(m.clone()).unwrap() {
+            rebuilt.push(e.data.to_vec());
+        }
         let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
         match m.channel.topic.as_str() {
             "/run.mesh" => {
@@ -61,11 +66,42 @@ fn mesh_deltas_become_scene_updates_with_deletions() {
                 );
                 scene.push(SceneUpdate::decode(&m.data[..]).unwrap());
             }
-            "syncscan/run.mesh" => raw += 1,
+            "syncscan/run.mesh" => raw.push(m.data.to_vec()),
             t => panic!("unexpected channel {t}"),
         }
     }
-    assert_eq!((scene.len(), raw), (2, 2));
+    assert_eq!((scene.len(), raw.len()), (2, 2));
+    // The delta is stored once: the raw channel keeps its header, key, flags, counts and weld
+    // keys (48 + 24 + 8 x 4 bytes), the scene update the rest; a removal is kept whole.
+    let orig: Vec<Vec<u8>> = entries.iter().map(|e| e.as_slice().to_vec()).collect();
+    assert_eq!(raw[0], orig[0][..48 + 24 + 8 * 4].to_vec());
+    assert_eq!(raw[1], orig[1]);
+    // Rebuilt byte for byte from the two.
+    assert_eq!(rebuilt, orig);
+    assert_eq!(rebuild.pending(), 0);
+
+    // With `whole_raw` the raw channel keeps every entry whole.
+    let whole = dir.join("whole.mcap");
+    let options = syncscan_record::RecorderOptions {
+        logger: syncscan_record::LoggerOptions {
+            whole_raw: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let rec = Recorder::create_with(&whole, &options).unwrap();
+    for (k, e) in entries.iter().enumerate() {
+        rec.log("run.mesh", e.as_slice(), 2_000_000_000 + k as u64).unwrap();
+    }
+    rec.finish().unwrap();
+    let data = std::fs::read(&whole).unwrap();
+    let raw: Vec<Vec<u8>> = mcap::MessageStream::new(&data)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "syncscan/run.mesh")
+        .map(|m| m.data.to_vec())
+        .collect();
+    assert_eq!(raw, orig);
     let add = &scene[0];
     assert!(add.deletions.is_empty());
     let e = &add.entities[0];

@@ -5,7 +5,8 @@
 //! The raw channels `syncscan/<topic>` (message encoding `syncscan-wire-v1`) of the recording:
 //! every Multi-Buffer entry unchanged as a `syncscan_core::wire` message, and each stream's
 //! `SensorInfo` on `<topic>.info` (or on the stream itself). The Foxglove channels beside them
-//! are ignored. Several files (`recording.mcap`, `recording_1.mcap`, ...) are read in the order
+//! are read only for the entries the recorder stored once (images, range images, mesh deltas:
+//! the rest of their bytes; see `syncscan_record::entries`). Several files (`recording.mcap`, `recording_1.mcap`, ...) are read in the order
 //! given, as one recording.
 //!
 //! # Output
@@ -231,16 +232,6 @@ fn io_err(path: &Path, e: std::io::Error) -> ExportError {
     }
 }
 
-fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
-    if ch.message_encoding != WIRE_ENCODING {
-        return None;
-    }
-    ch.metadata
-        .get("syncscan.topic")
-        .cloned()
-        .or_else(|| ch.topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
-}
-
 /// Calls `f` with every wire entry of `data` (the file `path`), then returns the file's
 /// `syncscan` metadata offset if it has one. `checked`: `data` already passed
 /// [`check_chunk_sizes`](syncscan_record::check::check_chunk_sizes) (which decompresses every
@@ -275,15 +266,20 @@ fn for_each_entry(
                 }
             }
         }
-        let mut topics: HashMap<u16, Option<String>> = HashMap::new();
+        // The recorder stores an image, range image or mesh delta once: the raw channel keeps
+        // its first bytes, the Foxglove message beside it the rest; `Entries` rebuilds it.
+        let mut entries = syncscan_record::Entries::new();
         for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
             let m = m.map_err(mcap_err)?;
-            let topic = topics.entry(m.channel.id).or_insert_with(|| wire_topic(&m.channel));
-            if let Some(topic) = topic {
+            let e = entries.push(m).map_err(|e| ExportError::Mcap {
+                path: path.to_path_buf(),
+                detail: e.to_string(),
+            })?;
+            if let Some(e) = e {
                 f(Entry {
-                    topic,
-                    log_time: m.log_time,
-                    data: &m.data,
+                    topic: &e.topic,
+                    log_time: e.log_time,
+                    data: &e.data,
                 })?;
             }
         }

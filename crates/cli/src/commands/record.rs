@@ -223,6 +223,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         logger: syncscan_record::LoggerOptions {
             wall_clock_offset_ns: args.wall_clock_offset_ns,
             local_frame: args.local_frame.clone(),
+            ..Default::default()
         },
         live: syncscan_record::LiveOptions { raw: args.live_raw },
     };

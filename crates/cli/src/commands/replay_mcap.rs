@@ -287,6 +287,9 @@ fn serve_live(replayer: &Replayer, addr: &str, offset: Option<i64>, shift: i64) 
         // Without a known offset the stamps are shown as recorded (global clock from 0).
         wall_clock_offset_ns: Some(offset.unwrap_or(0).saturating_add(shift)),
         local_frame: None,
+        // A live view: whole entries on the raw channels (served only when asked for).
+        whole_raw: true,
+        ..Default::default()
     }));
     let view = LiveView::bind_with(addr, logger.clone(), &LiveOptions::default())
         .with_context(|| format!("serve the live view on {addr}"))?;

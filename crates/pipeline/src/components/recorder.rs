@@ -42,6 +42,7 @@ pub(super) fn recorder(plan: &Plan<'_>) -> Option<ComponentSpec> {
             logger: syncscan_record::LoggerOptions {
                 wall_clock_offset_ns: Some(wall),
                 local_frame: None,
+                ..Default::default()
             },
             live: syncscan_record::LiveOptions { raw: rec.live_raw },
         };
