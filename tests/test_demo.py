@@ -103,29 +103,43 @@ def test_recording_holds_every_stream(demo):
         assert numbers == list(range(numbers[0], numbers[0] + len(numbers))), stream
 
 
-def wire_image(data):
-    """(stamp, sequence, width, height, format, pixels) of a wire `Image` entry (see
-    crates/core/src/wire/mod.rs: 48-byte header, then width, height, stride, format)."""
-    seq, stamp = struct.unpack_from("<Qq", data, 16)
-    w, h, stride, fmt = struct.unpack_from("<4I", data, 48)
-    rows = [data[64 + y * stride: 64 + y * stride + 3 * w] for y in range(h)]
-    return stamp, seq, w, h, fmt, b"".join(rows)
+def wire_image(head, image):
+    """(stamp, sequence, width, height, format, pixels) of a wire `Image` entry the recorder
+    stored once: its 48-byte header `head` (sequence at 16, stamp at 24; see
+    crates/core/src/wire/mod.rs) and the `foxglove.RawImage` `image` logged with it."""
+    assert len(head) == 48, len(head)
+    seq, stamp = struct.unpack_from("<Qq", head, 16)
+    formats = {"mono8": 1, "mono16": 2, "rgb8": 3, "bgr8": 4}
+    w, h, stride = image.width, image.height, image.step
+    rows = [image.data[y * stride: y * stride + 3 * w] for y in range(h)]
+    return stamp, seq, w, h, formats[image.encoding], b"".join(rows)
 
 
 def test_the_augmented_image_is_recorded_at_the_camera_rate(demo):
     out, summary, _ = demo
     prefix = summary["prefix"]
+    protobuf = pytest.importorskip("mcap_protobuf.decoder")
     schemas, raw = {}, {}
     with open(out / "recording.mcap", "rb") as f:
-        for schema, channel, message in mcap_reader.make_reader(f).iter_messages():
+        reader = mcap_reader.make_reader(f, decoder_factories=[protobuf.DecoderFactory()])
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             schemas.setdefault(channel.topic, set()).add(schema.name if schema else None)
-            if channel.topic in (f"syncscan/{prefix}.augmented", f"syncscan/{prefix}.rgb"):
-                raw.setdefault(channel.topic, []).append(message.data)
+            if channel.topic in (f"syncscan/{prefix}.augmented", f"syncscan/{prefix}.rgb",
+                                 f"/{prefix}.augmented", f"/{prefix}.rgb"):
+                raw.setdefault(channel.topic, []).append((schema, channel, message))
+    # Each image entry is stored once: its header on the raw channel, its pixels in the
+    # foxglove.RawImage logged with it (the same order on both channels).
+    decode = protobuf.DecoderFactory().decoder_for("protobuf", raw[f"/{prefix}.rgb"][0][0])
+
+    def images(stream):
+        heads, fox = raw[f"syncscan/{prefix}.{stream}"], raw[f"/{prefix}.{stream}"]
+        assert len(heads) == len(fox), (stream, len(heads), len(fox))
+        return [wire_image(h[2].data, decode(x[2].data)) for h, x in zip(heads, fox)]
     # A foxglove.RawImage channel (live and recorded: the same logger feeds both sinks) with at
     # least 90 % as many messages as the camera's.
     assert schemas.get(f"/{prefix}.augmented") == {"foxglove.RawImage"}, sorted(schemas)
-    cams = [wire_image(d) for d in raw[f"syncscan/{prefix}.rgb"]]
-    augs = [wire_image(d) for d in raw[f"syncscan/{prefix}.augmented"]]
+    cams = images("rgb")
+    augs = images("augmented")
     stats = summary["apps"]["view"]["augmented"]
     assert len(augs) >= 0.9 * len(cams), (len(augs), len(cams), stats)
     assert stats["published"] == len(augs) and stats["errors"] == 0, stats

@@ -114,3 +114,20 @@ def test_a_whole_recording_decodes_with_the_factory_and_protobuf(tmp_path):
                 assert decoded["sequence"] >= 0 and "type" in decoded
                 assert decoded["unix_ns"] == decoded["stamp_ns"] + offset
     assert counts.get(WIRE_ENCODING, 0) > 100 and counts.get("protobuf", 0) > 100, counts
+
+
+def test_an_entry_stored_once_decodes_to_its_header():
+    # The recorder keeps an image's or range image's first 48 bytes on the raw channel (the rest
+    # is in the Foxglove message beside it): the factory gives its header fields.
+    decode = DecoderFactory(OFFSET).decoder_for(WIRE_ENCODING, None)
+    whole = bytes(syncscan.encode_range_image(np.full((2, 3), 1.5, dtype=np.float32), sensor_id=4,
+                                              sequence=17, stamp_ns=99))
+    d = decode(whole[:48])
+    assert d["stored_once"] is True and d["type"] == "range_image"
+    assert (d["sensor_id"], d["sequence"], d["stamp_ns"], d["payload_len"]) == (4, 17, 99, 8 + 2 * 3 * 4)
+    assert d["unix_ns"] == 99 + OFFSET
+    assert "stored_once" not in decode(whole)
+    bad = bytearray(whole[:48])
+    bad[16] ^= 1  # the sequence: the header checksum no longer holds
+    with pytest.raises(syncscan.DecodeError, match="checksum"):
+        decode(bytes(bad))

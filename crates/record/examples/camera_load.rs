@@ -7,7 +7,9 @@
 //! The pixels are a moving gradient with noise (a real camera's content compresses less than
 //! zeros and more than random bytes), eight frames made up front and cycled, so that the
 //! publisher keeps 30 Hz even in a debug build. This is a measurement, not a test: nothing is
-//! asserted. The elapsed time printed shows whether the publisher kept the rate.
+//! asserted. The elapsed time printed shows whether the publisher kept the rate; the CPU
+//! printed is this process's (user + system, from `/proc/self/stat`): the recorder's capture,
+//! conversion, compression and writing, plus one copy per frame for the publisher.
 
 use std::borrow::Cow;
 use std::time::{Duration, Instant};
@@ -111,18 +113,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let summary = rec.finish()?;
     let elapsed = start.elapsed().as_secs_f64();
+    let cpu = cpu_seconds();
     let t = summary
         .topics
         .iter()
         .find(|t| t.topic == topic)
         .ok_or("camera topic missing")?;
     println!(
-        "camera {w}x{h} rgb8 ({} B) at 30 Hz for {elapsed:.1} s, {}: published {n}, recorded {}, dropped {}, file {:.1} MB",
+        "camera {w}x{h} rgb8 ({} B) at 30 Hz for {elapsed:.1} s, {}: published {n}, recorded {}, dropped {}, file {:.1} MB, process CPU {:.2} s ({:.0}% of one core)",
         w * h * 3,
         compression.name(),
         t.stats.entries,
         t.dropped,
         summary.file_bytes as f64 / 1e6,
+        cpu.unwrap_or(f64::NAN),
+        cpu.map_or(f64::NAN, |c| 100.0 * c / elapsed),
     );
     drop(cam);
     drop(info_w);
@@ -131,4 +136,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     std::fs::remove_dir_all(&dir)?;
     Ok(())
+}
+
+/// User + system CPU seconds of this process so far (Linux `/proc/self/stat`, 100 ticks/s).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may contain spaces).
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((utime + stime) / 100.0)
 }

@@ -478,11 +478,16 @@ impl Replayer {
             .map(|d| mcap::MessageStream::new(d))
             .collect::<Result<Vec<_>, _>>()
             .map_err(mcap_err)?;
-        let mut entries = Entries::new();
-        'messages: for m in streams.into_iter().flatten() {
+        // One rebuilder per part: channel ids are the part's own.
+        let mut entries: Vec<Entries<'_>> = streams.iter().map(|_| Entries::new()).collect();
+        let streams = streams
+            .into_iter()
+            .enumerate()
+            .flat_map(|(part, s)| s.map(move |m| (part, m)));
+        'messages: for (part, m) in streams {
             let m = m.map_err(mcap_err)?;
             // `open` rebuilt every entry once already.
-            let Some(m) = entries.push(m).map_err(|e| ReplayError::Corrupt {
+            let Some(m) = entries[part].push(m).map_err(|e| ReplayError::Corrupt {
                 path: self.path.clone(),
                 detail: e.to_string(),
             })?
