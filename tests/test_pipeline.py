@@ -386,3 +386,71 @@ def test_the_laserscan_bag_example_meshes_the_scanned_surfaces(run, tmp_path):
     assert xs[len(xs) // 50] < 0.5 and xs[-len(xs) // 50] > 2.5, (xs[0], xs[-1])
     assert (out / "report.html").stat().st_size > 0
     assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []
+
+
+def _run_and_kill_surface_after_checkpoint(syncscan_bin, out, damage=None):
+    """Runs the modeller, waits for the surface node's first checkpoint, optionally damages it
+    (with the node stopped, so it cannot write a fresh one), then kills the node hard. Returns
+    (summary, stderr, pid of the killed node)."""
+    proc = subprocess.Popen([str(syncscan_bin), "run", str(EXAMPLES / "modeller.toml"), "--out", str(out),
+                             "--seconds", "24", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "RUST_LOG": "warn,syncscan_pipeline::nodes::surface=info"})
+    try:
+        ckpt = out / ".model.ply.checkpoint"
+        wait_for("the surface node writes a checkpoint", lambda: ckpt.exists() and ckpt.stat().st_size > 0)
+        st = read_status(out / "status.json")
+        victim = {c["name"]: c for c in st["components"]}["surface"]
+        os.kill(victim["pid"], signal.SIGSTOP)
+        if damage:
+            damage(ckpt)
+        os.kill(victim["pid"], signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    st = read_status(out / "status.json")
+    surface = {c["name"]: c for c in st["components"]}["surface"]
+    assert surface["restarts"] == 1 and surface["pids"][0] == victim["pid"], surface
+    return json.loads(stdout), stderr, victim["pid"]
+
+
+def test_a_killed_surface_node_continues_the_model_of_its_checkpoint(syncscan_bin, tmp_path):
+    """#21: the restarted surface node restores its predecessor's model (what it had integrated
+    up to its last checkpoint) instead of starting empty, so the final model holds it."""
+    out = tmp_path / "ckpt"
+    summary, _, _ = _run_and_kill_surface_after_checkpoint(syncscan_bin, out)
+    surface = summary["apps"]["surface"]
+    restored = surface["restored_from_checkpoint"]
+    assert restored and restored["frames"] > 0 and restored["blocks"] > 0, surface
+    # The restored frames are in the model besides the ones the successor integrated itself, and
+    # no block of the restored model was lost.
+    assert surface["model_frames"] == restored["frames"] + surface["frames"], surface
+    assert surface["blocks"] >= restored["blocks"], surface
+    log = (out / "logs" / "surface.log").read_text()
+    assert "restored the model of the previous surface node" in log, log[-2000:]
+    assert (out / "model.ply").stat().st_size > 0
+    # A clean stop removes the checkpoint; nothing is left in /dev/shm.
+    assert not (out / ".model.ply.checkpoint").exists()
+    assert list(pathlib.Path("/dev/shm").glob(f"syncscan.{summary['prefix']}.*")) == []
+
+
+def test_a_damaged_checkpoint_is_reported_and_the_model_restarts_empty(syncscan_bin, tmp_path):
+    """A checkpoint damaged while the node was down is refused with a warning naming the file;
+    the successor builds a new model and the run still succeeds."""
+    out = tmp_path / "damaged"
+
+    def damage(path):
+        data = bytearray(path.read_bytes())
+        data[len(data) // 2:len(data) // 2 + 64] = b"\xff" * 64
+        path.write_bytes(bytes(data[: len(data) - 7]))
+
+    summary, _, _ = _run_and_kill_surface_after_checkpoint(syncscan_bin, out, damage)
+    surface = summary["apps"]["surface"]
+    assert surface["restored_from_checkpoint"] is None, surface
+    assert surface["model_frames"] == surface["frames"] > 0, surface
+    log = (out / "logs" / "surface.log").read_text()
+    assert "cannot restore the model" in log and str(out / ".model.ply.checkpoint") in log, log[-2000:]
+    assert "panicked" not in log
+    assert (out / "model.ply").stat().st_size > 0

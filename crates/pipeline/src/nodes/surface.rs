@@ -156,6 +156,7 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     cfg.camera_topic = args.camera.as_ref().map(|c| ctx.topic(c));
     let recon_cfg = cfg.recon.clone();
     let mut node = SurfaceNode::open(cfg).map_err(|e| NodeError::App(e.to_string()))?;
+    let mut restored = None;
     if let Some(path) = &args.checkpoint {
         // A restart: the model of the crashed node. A checkpoint that cannot be used is
         // reported, and the model starts empty.
@@ -167,6 +168,10 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
                     frames = rec.frames(),
                     "restored the model of the previous surface node"
                 );
+                restored = Some(Restored {
+                    frames: rec.frames(),
+                    blocks: rec.grid().block_count(),
+                });
                 node.restore(rec);
             }
             Ok(None) => {}
@@ -207,7 +212,10 @@ pub fn run(args: &SurfaceArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     // as they arrive while a frame is integrated or a mesh is published.
     let published = Arc::new(AtomicU64::new(0));
     let done = Arc::new(AtomicBool::new(false));
-    let shared = Arc::new(Mutex::new(RecState::default()));
+    let shared = Arc::new(Mutex::new(RecState {
+        restored,
+        ..RecState::default()
+    }));
     // When each range frame arrived here (global ns), for the node's part of the mesh lag.
     let arrivals: Arc<Mutex<Arrivals>> = Arc::default();
     let recon = {
@@ -400,6 +408,19 @@ struct RecState {
     node_lag_by_sensor: BTreeMap<u32, Histogram>,
     delta_bytes_p99: Option<u64>,
     delta_bytes_max: Option<u64>,
+    /// The model's TSDF blocks (restored ones included).
+    blocks: usize,
+    /// Range frames in the model (restored ones included).
+    model_frames: u64,
+    /// What this node restored from the checkpoint of a crashed predecessor.
+    restored: Option<Restored>,
+}
+
+/// The model a restarted node took over from its predecessor's checkpoint.
+#[derive(Clone, Copy, Debug)]
+struct Restored {
+    frames: u64,
+    blocks: usize,
 }
 
 /// The process's resident memory every 10 s (at most [`RssSeries::MAX`] points: the spacing
@@ -480,6 +501,8 @@ fn reconstruct(
         st.stats = node.stats();
         st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
         st.delta_bytes_max = node.delta_sizes().max();
+        st.blocks = node.reconstructor().grid().block_count();
+        st.model_frames = node.reconstructor().frames();
     };
     let mut saved = (Instant::now(), node.reconstructor().frames());
     loop {
@@ -576,6 +599,9 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "mesh_lag_by_stream": by_stream,
         "mesh_node_lag_p50_ms": ms(rec.node_lag.quantile(0.5)),
         "mesh_node_lag_p99_ms": ms(rec.node_lag.quantile(0.99)),
+        "blocks": rec.blocks,
+        "model_frames": rec.model_frames,
+        "restored_from_checkpoint": rec.restored.map(|r| json!({"frames": r.frames, "blocks": r.blocks})),
         "rss_mb": rss.points.last().map(|p| p.1),
         "rss_mb_over_time": rss.points,
     })
