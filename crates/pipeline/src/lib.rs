@@ -10,6 +10,7 @@
 //!   from acquisition to consumption) as JSON for the supervisor.
 //! - [`supervisor`]: child processes (or threads), restarts with backoff, ordered shutdown,
 //!   a status file.
+//! - [`tabletop`]: the table-top recognition task across processes (`syncscan recognize`).
 //! - [`run`]: a pipeline's components, a whole run and its clean-up (no stale segments);
 //!   [`files`]: the paths of a run's files (stats, logs, model) and the rosbag2 export;
 //!   [`summary`]: the per-stream table, `summary.json` and the HTML report.
@@ -27,6 +28,7 @@ pub mod nodes;
 pub mod run;
 pub mod summary;
 pub mod supervisor;
+pub mod tabletop;
 pub mod wallclock;
 
 pub use config::{ConfigError, Pipeline};

@@ -208,6 +208,97 @@ pub struct ViewArgs {
     pub augment_png: Option<PathBuf>,
 }
 
+impl SurfaceArgs {
+    /// The node's arguments, checked.
+    pub fn node_args(&self) -> anyhow::Result<nodes::surface::SurfaceArgs> {
+        let a = self;
+        // Checked as the f32 metres the node uses: a run passes those at full precision, which
+        // may put 100 mm a hair above 100 in millimetres.
+        let (voxel, max_range) = ((a.voxel_mm * 1e-3) as f32, a.max_range_m as f32);
+        anyhow::ensure!(
+            a.voxel_mm.is_finite() && (0.0005..=0.1).contains(&voxel),
+            "--voxel-mm must lie in [0.5, 100]"
+        );
+        anyhow::ensure!(
+            a.max_range_m.is_finite() && (0.2..=1000.0).contains(&max_range),
+            "--max-range-m must lie in [0.2, 1000]"
+        );
+        anyhow::ensure!(
+            a.drain.is_finite() && a.drain >= 0.0,
+            "--drain must be a non-negative number of seconds"
+        );
+        anyhow::ensure!(
+            (1..=1024).contains(&a.mesh_capacity_mib),
+            "--mesh-capacity-mib must lie in [1, 1024]"
+        );
+        Ok(nodes::surface::SurfaceArgs {
+            name: a.name.clone(),
+            range: a.range.clone(),
+            pose: a.pose.clone(),
+            camera: a.camera.clone(),
+            voxel,
+            max_range,
+            mesh_capacity: a.mesh_capacity_mib << 20,
+            out: a.out.clone(),
+            publish_interval: Duration::from_millis(a.publish_ms),
+            drain: Duration::from_secs_f64(a.drain.clamp(0.0, 600.0)),
+            checkpoint: a.checkpoint.clone(),
+        })
+    }
+}
+
+impl ExploreArgs {
+    /// The node's arguments, checked.
+    pub fn node_args(&self) -> anyhow::Result<nodes::explore::ExploreArgs> {
+        let a = self;
+        anyhow::ensure!(
+            a.resolution_mm.is_finite() && (5.0..=500.0).contains(&a.resolution_mm),
+            "--resolution-mm must lie in [5, 500]"
+        );
+        Ok(nodes::explore::ExploreArgs {
+            range: a.range.clone(),
+            pose: a.pose.clone(),
+            resolution_mm: a.resolution_mm,
+            interval: Duration::from_millis(a.interval_ms),
+            max_points: a.max_points.max(1),
+            candidates: a.candidates.max(1),
+            goal: a.goal.clone(),
+        })
+    }
+}
+
+impl RecognizeArgs {
+    /// The node's arguments.
+    pub fn node_args(&self) -> nodes::recognize::RecognizeArgs {
+        nodes::recognize::RecognizeArgs {
+            range: self.range.clone(),
+            pose: self.pose.clone(),
+            interval: Duration::from_millis(self.interval_ms),
+            frames: self.frames.max(1),
+        }
+    }
+}
+
+impl ViewArgs {
+    /// The node's arguments.
+    pub fn node_args(&self) -> nodes::view::ViewArgs {
+        nodes::view::ViewArgs {
+            inputs: self.inputs.clone(),
+            mesh: self.mesh,
+            interval: Duration::from_millis(self.interval_ms.max(1)),
+            status: !self.quiet,
+            augment: match (&self.augment, &self.augment_pose) {
+                (Some(camera), Some(pose)) => Some(nodes::augment::AugmentArgs {
+                    camera: camera.clone(),
+                    pose: pose.clone(),
+                    png: self.augment_png.clone(),
+                }),
+                _ => None,
+            },
+        }
+    }
+}
+
 fn ctx(c: &Common) -> anyhow::Result<NodeCtx> {
     anyhow::ensure!(
         c.wait.is_finite() && c.wait >= 0.0,
@@ -252,85 +343,133 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         NodeCommand::Surface(a) => {
             let c = ctx(&a.common)?;
-            anyhow::ensure!(
-                a.voxel_mm.is_finite() && (0.5..=100.0).contains(&a.voxel_mm),
-                "--voxel-mm must lie in [0.5, 100]"
-            );
-            anyhow::ensure!(
-                a.max_range_m.is_finite() && (0.2..=1000.0).contains(&a.max_range_m),
-                "--max-range-m must lie in [0.2, 1000]"
-            );
-            anyhow::ensure!(
-                a.drain.is_finite() && a.drain >= 0.0,
-                "--drain must be a non-negative number of seconds"
-            );
-            anyhow::ensure!(
-                (1..=1024).contains(&a.mesh_capacity_mib),
-                "--mesh-capacity-mib must lie in [1, 1024]"
-            );
-            let args = nodes::surface::SurfaceArgs {
-                name: a.name,
-                range: a.range,
-                pose: a.pose,
-                camera: a.camera,
-                voxel: (a.voxel_mm * 1e-3) as f32,
-                max_range: a.max_range_m as f32,
-                mesh_capacity: a.mesh_capacity_mib << 20,
-                out: a.out,
-                publish_interval: Duration::from_millis(a.publish_ms),
-                drain: Duration::from_secs_f64(a.drain.clamp(0.0, 600.0)),
-                checkpoint: a.checkpoint,
-            };
-            let r = nodes::surface::run(&args, &c).context("surface")?;
+            let r = nodes::surface::run(&a.node_args()?, &c).context("surface")?;
             print(a.common.json, &r)
         }
         NodeCommand::Explore(a) => {
             let c = ctx(&a.common)?;
-            anyhow::ensure!(
-                a.resolution_mm.is_finite() && (5.0..=500.0).contains(&a.resolution_mm),
-                "--resolution-mm must lie in [5, 500]"
-            );
-            let args = nodes::explore::ExploreArgs {
-                range: a.range,
-                pose: a.pose,
-                resolution: a.resolution_mm * 1e-3,
-                interval: Duration::from_millis(a.interval_ms),
-                max_points: a.max_points.max(1),
-                candidates: a.candidates.max(1),
-                goal: a.goal,
-            };
-            let r = nodes::explore::run(&args, &c).context("explore")?;
+            let r = nodes::explore::run(&a.node_args()?, &c).context("explore")?;
             print(a.common.json, &r)
         }
         NodeCommand::Recognize(a) => {
             let c = ctx(&a.common)?;
-            let args = nodes::recognize::RecognizeArgs {
-                range: a.range,
-                pose: a.pose,
-                interval: Duration::from_millis(a.interval_ms),
-                frames: a.frames.max(1),
-            };
-            let r = nodes::recognize::run(&args, &c).context("recognize")?;
+            let r = nodes::recognize::run(&a.node_args(), &c).context("recognize")?;
             print(a.common.json, &r)
         }
         NodeCommand::View(a) => {
             let c = ctx(&a.common)?;
-            let args = nodes::view::ViewArgs {
-                inputs: a.inputs,
-                mesh: a.mesh,
-                interval: Duration::from_millis(a.interval_ms.max(1)),
-                status: !a.quiet,
-                augment: match (a.augment, a.augment_pose) {
-                    (Some(camera), Some(pose)) => Some(nodes::augment::AugmentArgs {
-                        camera,
-                        pose,
-                        png: a.augment_png,
-                    }),
-                    _ => None,
-                },
-            };
-            let r = nodes::view::run(&args, &c).context("view")?;
+            let r = nodes::view::run(&a.node_args(), &c).context("view")?;
             print(a.common.json, &r)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use std::path::PathBuf;
+    use syncscan_pipeline::config::Pattern;
+    use syncscan_pipeline::nodes::invocation::NodeInvocation;
+
+    impl NodeCommand {
+        /// The application node these arguments start, as a run builds it
+        /// ([`NodeInvocation::to_args`] gives them back); `None` for the bridge, which a run starts
+        /// from the pipeline file. (The tests round-trip a run's invocations through it.)
+        fn invocation(&self) -> anyhow::Result<Option<NodeInvocation>> {
+            Ok(Some(match self {
+                Self::Bridge(_) => return Ok(None),
+                Self::Surface(a) => NodeInvocation::Surface(a.node_args()?),
+                Self::Explore(a) => NodeInvocation::Explore(a.node_args()?),
+                Self::Recognize(a) => NodeInvocation::Recognize(a.node_args()),
+                Self::View(a) => NodeInvocation::View(a.node_args()),
+            }))
+        }
+    }
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        node: NodeCommand,
+    }
+
+    /// What `syncscan run` passes a child, parsed by this command's clap parser.
+    fn parse(inv: &NodeInvocation) -> NodeInvocation {
+        let mut argv = vec!["node".to_string(), inv.name().into(), "--prefix".into(), "run-1".into()];
+        argv.extend(inv.to_args());
+        let cli = Cli::try_parse_from(&argv).unwrap_or_else(|e| panic!("{argv:?}: {e}"));
+        cli.node.invocation().unwrap().unwrap()
+    }
+
+    fn surface(voxel_mm: f64, max_range_m: f64) -> nodes::surface::SurfaceArgs {
+        nodes::surface::SurfaceArgs {
+            name: "model".into(),
+            range: vec!["lsp".into(), "stereo".into()],
+            pose: "tracker".into(),
+            camera: Some("rgb".into()),
+            voxel: (voxel_mm * 1e-3) as f32,
+            max_range: max_range_m as f32,
+            mesh_capacity: 64 << 20,
+            out: Some(PathBuf::from("/tmp/a run/model.ply")),
+            publish_interval: Duration::from_millis(50),
+            drain: Duration::from_millis(2500),
+            checkpoint: Some(PathBuf::from("/tmp/a run/.model.ply.checkpoint")),
+        }
+    }
+
+    #[test]
+    fn every_node_invocation_round_trips_through_the_command_line() {
+        let mut cases = Vec::new();
+        // Every voxel a config can give (0.5 mm steps) and odd ranges: the f32 metres survive
+        // the millimetre flag exactly.
+        for k in 1..=200 {
+            cases.push(NodeInvocation::Surface(surface(k as f64 * 0.5, 0.2 + k as f64 * 0.37)));
+        }
+        let mut bare = surface(4.0, 3.0);
+        (bare.camera, bare.out, bare.checkpoint, bare.range) = (None, None, None, vec!["lidar".into()]);
+        cases.push(NodeInvocation::Surface(bare));
+        for (resolution_mm, goal) in [(20.0, Some("robot.goal".to_string())), (7.3, None), (499.9, None)] {
+            cases.push(NodeInvocation::Explore(nodes::explore::ExploreArgs {
+                range: "tof".into(),
+                pose: "robot".into(),
+                resolution_mm,
+                interval: Duration::from_millis(500),
+                max_points: 50_000,
+                candidates: 16,
+                goal,
+            }));
+        }
+        cases.push(NodeInvocation::Recognize(nodes::recognize::RecognizeArgs {
+            range: "stereo".into(),
+            pose: "head".into(),
+            interval: Duration::from_millis(1000),
+            frames: 3,
+        }));
+        for (augment, status, mesh) in [(true, true, true), (false, false, false)] {
+            cases.push(NodeInvocation::View(nodes::view::ViewArgs {
+                inputs: vec![
+                    ("lsp".into(), Pattern::Latest),
+                    ("tracker".into(), Pattern::Fifo),
+                    ("rgb".into(), Pattern::Sync),
+                ],
+                mesh,
+                interval: Duration::from_millis(50),
+                status,
+                augment: augment.then(|| nodes::augment::AugmentArgs {
+                    camera: "rgb".into(),
+                    pose: "tracker".into(),
+                    png: Some(PathBuf::from("/tmp/run/augmented.png")),
+                }),
+            }));
+        }
+        for inv in &cases {
+            assert_eq!(&parse(inv), inv, "{:?}", inv.to_args());
+        }
+    }
+
+    #[test]
+    fn the_bridge_is_not_an_application_invocation() {
+        let cli = Cli::try_parse_from(["node", "bridge", "--prefix", "p", "--pipeline", "x.toml"]).unwrap();
+        assert!(cli.node.invocation().unwrap().is_none());
     }
 }

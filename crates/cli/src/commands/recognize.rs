@@ -3,12 +3,12 @@
 //! published in real time into Multi-Buffers, where a separate `syncscan node recognize`
 //! process reads the newest frame and pose (latest pattern), fuses them into the robot frame and
 //! recognizes bottles and glasses; this process scores its detections against the scene's
-//! ground truth. `--in-process` recognizes on the fused frames directly instead.
+//! ground truth (the processes and buffers: [`syncscan_pipeline::tabletop`]). `--in-process`
+//! recognizes on the fused frames directly instead.
 
 use anyhow::{bail, Context};
 use serde::Serialize;
-use syncscan_apps::recognize::{tabletop, Detection, ObjectClass, Recognizer, RecognizerConfig, TabletopRig};
-use syncscan_fusion::FusedFrame;
+use syncscan_apps::recognize::{tabletop, Detection, Recognizer, RecognizerConfig, TabletopRig};
 use syncscan_scene::Scene;
 
 /// Arguments of `syncscan recognize`.
@@ -101,7 +101,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let found = recognizer.recognize(&points)?;
         (found.detections, points.len(), found.table_points)
     } else {
-        recognize_in_node(&rig, &fused).context("recognition in a separate process")?
+        let exe = std::env::current_exe().context("locating the syncscan binary")?;
+        let r = syncscan_pipeline::tabletop::recognize_in_node(&exe, &rig, &fused)
+            .context("recognition in a separate process")?;
+        (r.detections, r.points, r.table_points)
     };
     let found = Found {
         detections: detections_found,
@@ -173,194 +176,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 struct Found {
     detections: Vec<Detection>,
     table_points: usize,
-}
-
-/// Publishes the sweep in real time into Multi-Buffers (the stereo frames with their
-/// `SensorInfo`, the head's poses every 10 ms) while a child `syncscan node recognize` reads the
-/// newest frame and pose with the latest pattern, fuses them itself and recognizes; returns the
-/// child's final detections (robot frame), the points it used and the table's inlier count.
-fn recognize_in_node(rig: &TabletopRig, fused: &[FusedFrame]) -> anyhow::Result<(Vec<Detection>, usize, usize)> {
-    use std::time::{Duration, Instant};
-    use syncscan_core::wire::{encode, Message, Meta, PoseMsg};
-    use syncscan_core::{Pose, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
-
-    let first = fused.first().context("no fused frames")?;
-    let (nu, nv) = (first.image.nu(), first.image.nv());
-    let prefix = format!("recognize-{}", std::process::id());
-    let range_info = SensorInfo {
-        id: 1,
-        name: "stereo".into(),
-        kind: SensorKind::Range,
-        sync: SyncKind::HSynced,
-        latency_ns: 0,
-        local_t_sensor: TabletopRig::head_t_sensor(),
-        model: SensorModel::Range {
-            nu,
-            nv,
-            model: rig.camera.model(),
-        },
-    };
-    let pose_info = SensorInfo {
-        id: 2,
-        name: "head".into(),
-        kind: SensorKind::Pose,
-        sync: SyncKind::SSynced,
-        latency_ns: 0,
-        local_t_sensor: Pose::identity(),
-        model: SensorModel::None,
-    };
-    let writer = |topic: String, bytes: usize| {
-        syncscan_shm::WriterOptions::new(&topic)
-            .slots(8)
-            .capacity(bytes)
-            .create()
-            .with_context(|| format!("creating {topic}"))
-    };
-    let publish = |w: &mut syncscan_shm::Writer, msg: &Message<'_>, meta: &Meta| -> anyhow::Result<()> {
-        let mut loan = w.loan()?;
-        let n = encode(msg, meta, loan.buf_mut())?;
-        loan.publish(n, meta.stamp)?;
-        Ok(())
-    };
-    let meta = |sensor_id, sequence, stamp: Stamp| Meta {
-        sensor_id,
-        sequence,
-        stamp,
-        sync: SyncKind::HSynced,
-    };
-    let mut infos = Vec::new();
-    for info in [&range_info, &pose_info] {
-        let msg = Message::SensorInfo(std::borrow::Cow::Borrowed(info));
-        let mut w = writer(
-            syncscan_core::info_topic(&format!("{prefix}.{}", info.name)),
-            msg.encoded_len(),
-        )?;
-        publish(&mut w, &msg, &meta(info.id, 0, Stamp::from_nanos(0)))?;
-        infos.push(w);
-    }
-    let frame_bytes = Message::RangeImage(first.image.view()).encoded_len();
-    let mut range_w = writer(format!("{prefix}.stereo"), frame_bytes)?;
-    let pose_msg = |p: Pose| {
-        Message::Pose(PoseMsg {
-            quality: 1.0,
-            world_t_local: p,
-        })
-    };
-    let mut pose_w = writer(format!("{prefix}.head"), pose_msg(Pose::identity()).encoded_len())?;
-
-    let exe = std::env::current_exe().context("locating the syncscan binary")?;
-    let child = std::process::Command::new(exe)
-        .args([
-            "node",
-            "recognize",
-            "--prefix",
-            &prefix,
-            "--range",
-            "stereo",
-            "--pose",
-            "head",
-        ])
-        .args([
-            "--frames",
-            &fused.len().to_string(),
-            "--interval-ms",
-            "3600000",
-            "--json",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .context("starting `syncscan node recognize`")?;
-    let kill = |child: &std::process::Child, sig| {
-        // SAFETY: kill(2) on our own child's pid with a valid signal number.
-        unsafe { libc::kill(child.id() as libc::pid_t, sig) };
-    };
-    // Let the child attach (it waits for the buffers and reads the SensorInfos first).
-    let attach = Instant::now() + Duration::from_secs(20);
-    let attached = |topic: &str| syncscan_shm::admin::inspect(topic).is_ok_and(|i| !i.readers.is_empty());
-    while !attached(&format!("{prefix}.stereo")) || !attached(&format!("{prefix}.head")) {
-        if Instant::now() > attach {
-            kill(&child, libc::SIGKILL);
-            anyhow::bail!("`syncscan node recognize` did not attach to {prefix}.stereo within 20 s");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    // The sweep in real time, in the order the sensors would deliver it; the stamps are the
-    // acquisition's (global clock), the poses come every `pose_period_ns`.
-    let t0 = first.stamp.nanos() - rig.pose_period_ns;
-    let last = fused.last().map_or(t0, |f| f.stamp.nanos()) + 3 * rig.pose_period_ns;
-    let start = Instant::now();
-    let (mut next, mut t, mut seq) = (0usize, t0, 0u64);
-    while t <= last {
-        let due = start + Duration::from_nanos((t - t0) as u64);
-        if let Some(d) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(d);
-        }
-        while next < fused.len() && fused[next].stamp.nanos() <= t {
-            let f = &fused[next];
-            publish(
-                &mut range_w,
-                &Message::RangeImage(f.image.view()),
-                &meta(1, next as u64, f.stamp),
-            )?;
-            next += 1;
-        }
-        // `TabletopRig::robot_t_head` takes time from the start of the sweep.
-        let head = rig.robot_t_head(t - (first.stamp.nanos() - rig.pose_period_ns / 3));
-        publish(&mut pose_w, &pose_msg(head), &meta(2, seq, Stamp::from_nanos(t)))?;
-        seq += 1;
-        t += rig.pose_period_ns;
-    }
-    // Give the reader a moment to take the last pose, then ask it to finish.
-    std::thread::sleep(Duration::from_millis(300));
-    kill(&child, libc::SIGTERM);
-    let out = child
-        .wait_with_output()
-        .context("waiting for `syncscan node recognize`")?;
-    drop((range_w, pose_w, infos));
-    if !out.status.success() {
-        anyhow::bail!(
-            "`syncscan node recognize` failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let doc: serde_json::Value =
-        serde_json::from_slice(&out.stdout).context("reading the recognize node's JSON report")?;
-    let last = find_key(&doc, "last").context("the recognize node reported no recognition")?;
-    if let Some(e) = last.get("error") {
-        anyhow::bail!("the recognize node failed: {e}");
-    }
-    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-    let mut detections = Vec::new();
-    for o in last["objects"].as_array().cloned().unwrap_or_default() {
-        let class = match o["class"].as_str() {
-            Some("bottle") => ObjectClass::Bottle,
-            Some("glass") => ObjectClass::Glass,
-            other => anyhow::bail!("unknown object class {other:?} from the recognize node"),
-        };
-        let p = &o["position_m"];
-        detections.push(Detection {
-            class,
-            position: [num(&p[0]), num(&p[1]), num(&p[2])],
-            axis: [0.0, 0.0, 1.0],
-            radius: num(&o["radius_mm"]) / 1e3,
-            height: num(&o["height_mm"]) / 1e3,
-            points: o["points"].as_u64().unwrap_or(0) as usize,
-            circle_points: 0,
-            rms: 0.0,
-        });
-    }
-    let points = last["points"].as_u64().unwrap_or(0) as usize;
-    let table = last["table_points"].as_u64().unwrap_or(0) as usize;
-    Ok((detections, points, table))
-}
-
-/// The first value under `key` anywhere in `v` (depth first).
-fn find_key<'a>(v: &'a serde_json::Value, key: &str) -> Option<&'a serde_json::Value> {
-    match v {
-        serde_json::Value::Object(m) => m.get(key).or_else(|| m.values().find_map(|x| find_key(x, key))),
-        serde_json::Value::Array(a) => a.iter().find_map(|x| find_key(x, key)),
-        _ => None,
-    }
 }

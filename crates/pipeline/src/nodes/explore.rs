@@ -213,8 +213,8 @@ pub struct ExploreArgs {
     pub range: String,
     /// The pose stream.
     pub pose: String,
-    /// Map resolution, m.
-    pub resolution: f64,
+    /// Map resolution, mm.
+    pub resolution_mm: f64,
     /// Least time between two map updates.
     pub interval: Duration,
     /// At most this many points of a frame are inserted (evenly thinned above it;
@@ -242,7 +242,7 @@ pub fn run(args: &ExploreArgs, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
         return super::explore_loop::run(args, goal, ctx);
     }
     let mut live = LiveFrames::open(ctx, &args.range, &args.pose)?;
-    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution)
+    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution_mm * 1e-3)
         .map_err(|e| NodeError::Config(e.to_string()))?;
     let map = OccupancyMap::new(spec, OccupancyParams::default()).map_err(|e| NodeError::Config(e.to_string()))?;
     let (model, nu, nv) = live.model();

@@ -142,7 +142,7 @@ fn app_err(e: impl std::fmt::Display) -> NodeError {
 pub fn run(args: &ExploreArgs, goal: &str, ctx: &NodeCtx) -> Result<NodeReport, NodeError> {
     let mut live = LiveFrames::open(ctx, &args.range, &args.pose)?;
     let sensor_t_local = live.local_t_sensor().inverse();
-    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution).map_err(app_err)?;
+    let spec = GridSpec::covering([-2.0, -2.0, 0.0], [2.0, 2.0, 2.0], args.resolution_mm * 1e-3).map_err(app_err)?;
     let map = OccupancyMap::new(spec, OccupancyParams::default()).map_err(app_err)?;
     let (model, nu, nv) = live.model();
     let stride = (nu.max(nv) / 40).max(1);

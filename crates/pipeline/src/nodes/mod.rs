@@ -11,6 +11,7 @@ pub mod augment;
 pub mod bridge;
 pub mod explore;
 pub mod explore_loop;
+pub mod invocation;
 pub mod recognize;
 pub mod surface;
 pub mod view;
