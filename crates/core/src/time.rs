@@ -251,12 +251,18 @@ impl Pace {
 pub struct Clock {
     pace: Pace,
     now: Stamp,
+    /// The last arrival [`Clock::wait_for_arrival`] returned.
+    last_arrival: Stamp,
 }
 
 impl Clock {
     /// A clock at global time 0 with the given pace.
     pub fn new(pace: Pace) -> Clock {
-        Clock { pace, now: Stamp(0) }
+        Clock {
+            pace,
+            now: Stamp(0),
+            last_arrival: Stamp(i64::MIN),
+        }
     }
 
     /// A virtual-time clock at global time 0.
@@ -335,6 +341,25 @@ impl Clock {
                 self.now()
             }
         }
+    }
+
+    /// Waits until a reading that reaches the host at global time `t` has arrived, and returns
+    /// its arrival as the host's network stack stamps it on receipt (a kernel receive
+    /// timestamp): `t` itself, however late this thread woke on a loaded machine, but never
+    /// before an arrival returned earlier (a host receives in order). In virtual time this is
+    /// [`Clock::wait_until`].
+    ///
+    /// Stampers match readings to pulses and clocks by their arrival: the instant a thread
+    /// gets to a reading is late by however long it was not scheduled, and on a loaded machine
+    /// that lag (hundreds of ms) made h-synced readings match pulses many periods after theirs.
+    pub fn wait_for_arrival(&mut self, t: Stamp) -> Stamp {
+        let woke = self.wait_until(t);
+        let at = match self.pace {
+            Pace::Virtual => woke,
+            Pace::RealTime { .. } => t.max(self.last_arrival),
+        };
+        self.last_arrival = at;
+        at
     }
 }
 

@@ -231,6 +231,10 @@ fn open_source(p: &SourceParams, driver: &str) -> Result<Source, DriverError> {
                     .join_multicast_v4(&g, &iface)
                     .map_err(|e| io(format!("joining multicast group {g} on {iface}"), e))?;
             }
+            // Best effort: without it, datagrams are stamped when read.
+            if let Err(e) = crate::decode::udp::enable_kernel_timestamps(&socket) {
+                tracing::warn!(driver, error = %e, "no kernel receive timestamps: datagrams are stamped when read");
+            }
             socket
                 .set_read_timeout(Some(POLL))
                 .map_err(|e| io("setting the socket's read timeout".into(), e))?;
@@ -340,17 +344,21 @@ impl<D: DatagramDevice + 'static> UdpDriver<D> {
                 return Ok(None);
             }
             match &mut self.source {
-                Source::Live { socket, buf } => match socket.recv_from(buf) {
+                Source::Live { socket, buf } => match crate::decode::udp::recv_stamped(socket, buf) {
                     // A live socket receives only what was sent to its port: the destination
                     // port filters of capture replay (Ouster IMU packets) do not apply.
-                    Ok((n, from)) => {
+                    Ok((n, from, age)) => {
                         let d = Datagram {
                             capture_time_ns: None,
                             src: Some(from),
                             dst: None,
                             payload: buf[..n].to_vec(),
                         };
-                        return Ok(Some((d, clock.now())));
+                        // The kernel's receive time: a bridge thread that reads late (a loaded
+                        // machine) would otherwise stamp arrival-based devices late, and match
+                        // readings to the wrong pulse or clock sample.
+                        let now = clock.now();
+                        return Ok(Some((d, Stamp(now.0.saturating_sub(age.unwrap_or(0))))));
                     }
                     Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
                         if self.end.is_some_and(|end| clock.now() > end) {
@@ -403,7 +411,8 @@ impl<D: DatagramDevice + 'static> UdpDriver<D> {
                             loop {
                                 let now = clock.now();
                                 if now >= target || self.stopped() {
-                                    break clock.wait_until(target).max(target);
+                                    // The capture's time of arrival, however late this thread woke.
+                                    break clock.wait_for_arrival(target);
                                 }
                                 clock.wait_until(Stamp(target.0.min(now.0.saturating_add(POLL.as_nanos() as i64))));
                             }

@@ -81,7 +81,9 @@ impl FrameSchedule {
 }
 
 /// A reading taken at `truth` that leaves the device at `leaves` over `link`: `None` when the
-/// link loses it, else the reading once it has arrived on `clock`.
+/// link loses it, else the reading once it has arrived on `clock`, with the arrival the link
+/// delivered it at (what a kernel receive timestamp says), not when this thread got to it
+/// ([`Clock::wait_for_arrival`]).
 fn arrive(
     link: &Transport,
     leaves: Stamp,
@@ -92,7 +94,7 @@ fn arrive(
 ) -> Option<Reading> {
     let arrival = link.deliver(leaves, rng)?;
     Some(Reading {
-        arrival: clock.wait_until(arrival),
+        arrival: clock.wait_for_arrival(arrival),
         device_time,
         truth: Some(truth),
     })
@@ -415,6 +417,37 @@ mod tests {
 
     fn p99(v: &[i64]) -> i64 {
         v[(v.len() * 99 / 100).min(v.len() - 1)]
+    }
+
+    /// A bridge thread that falls behind in real time (a loaded machine: it was not scheduled
+    /// for 400 ms, then each reading costs it a period, so it stays 400 ms late) still stamps
+    /// every h-synced reading with its own pulse. When the arrival was the moment the thread got
+    /// to a reading, the stamper took the steady lag for missed pulses and moved the match 20
+    /// pulses later (the demo's 0.5-3.6 s rgb and lsp stamp errors under load).
+    #[test]
+    fn a_bridge_running_late_in_real_time_still_matches_each_reading_to_its_pulse() {
+        let w = world();
+        let mut h = HSyncedTiming::new(&w, 0, 2_000_000, Transport::default(), 16, 65_000, 1).unwrap();
+        let period = std::time::Duration::from_secs_f64(1.0 / h.rate_hz());
+        let mut clock = Clock::new(Pace::real_time_now());
+        let mut worst = 0i64;
+        let mut stamped = 0;
+        for k in 0..60 {
+            if k == 10 {
+                std::thread::sleep(std::time::Duration::from_millis(400));
+            }
+            let r = h.next(&mut clock);
+            if let Some(s) = h.stamp(&r) {
+                worst = worst.max((s - r.truth.unwrap()).abs());
+                stamped += 1;
+            }
+            if k >= 10 {
+                // The reading's work takes the thread a period: the lag does not shrink.
+                std::thread::sleep(period);
+            }
+        }
+        assert!(stamped >= 55, "{stamped} of 60 stamped");
+        assert!(worst <= 200, "a reading matched to another pulse: {worst} ns off");
     }
 
     #[test]

@@ -802,7 +802,8 @@ impl SickColaDriver {
                             loop {
                                 let now = clock.now();
                                 if now >= target || self.stopped() {
-                                    break clock.wait_until(target).max(target);
+                                    // The capture's time of arrival, however late this thread woke.
+                                    break clock.wait_for_arrival(target);
                                 }
                                 clock.wait_until(Stamp(target.0.min(now.0.saturating_add(POLL.as_nanos() as i64))));
                             }
