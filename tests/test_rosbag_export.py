@@ -54,14 +54,25 @@ def ros_name(stream, prefix):
 def expected_counts(recording):
     """Per ROS topic, what the export must hold (module docs of crates/rosbag/src/export.rs)."""
     entries = []  # (stream, type, payload)
+    # The recorder stores a range image once: its 48-byte header on the raw channel, its cells
+    # in the `32FC1` foxglove.RawImage on `/<topic>/range` logged right after it.
+    protobuf = pytest.importorskip("mcap_protobuf.decoder").DecoderFactory()
+    stored_once = {}  # `/<topic>/range` -> index in entries waiting for its cells
     with open(recording, "rb") as f:
-        for _schema, channel, message in mcap_reader.make_reader(f).iter_messages():
+        for schema, channel, message in mcap_reader.make_reader(f).iter_messages(log_time_order=False):
+            if channel.topic in stored_once:
+                img = protobuf.decoder_for("protobuf", schema)(message.data)
+                k = stored_once.pop(channel.topic)
+                entries[k] = (entries[k][0], entries[k][1], struct.pack("<II", img.height, img.width) + img.data)
+                continue
             if channel.message_encoding != WIRE:
                 continue
             topic = channel.metadata.get("syncscan.topic") or channel.topic[len("syncscan/"):]
             (mtype,) = struct.unpack_from("<H", message.data, 6)
             stream = topic[: -len(".info")] if topic.endswith(".info") else topic
             entries.append((stream, mtype, bytes(message.data[HEADER:])))
+            if mtype == RANGE and len(message.data) == HEADER:
+                stored_once[f"/{topic}/range"] = len(entries) - 1
     streams = list(dict.fromkeys(s for s, _, _ in entries))
     firsts = {s.split(".")[0] if "." in s else None for s in streams}
     prefix = firsts.pop() if len(firsts) == 1 else None
