@@ -1135,8 +1135,10 @@ fn bench_zenoh(size: usize, p: Plan) -> Res<Row> {
         ],
     )?;
     sub.expect_ready()?;
+    // Declared, as `bridge out` and `bridge ros out` declare theirs (samples carry its id).
+    let ke = session.declare_keyexpr(key.clone()).wait()?;
     let publisher = session
-        .declare_publisher(key.clone())
+        .declare_publisher(ke)
         .congestion_control(CongestionControl::Block)
         .reliability(Reliability::Reliable)
         .priority(Priority::Data)

@@ -180,7 +180,13 @@ impl BridgeOutOptions {
                 sensor_info: Mutex::new(infos.iter().find(|(t, _)| *t == spec.name).map(|(_, b)| b.clone())),
             });
             let key = self.keys.data(&spec.name);
-            let builder = session.declare_publisher(key.clone());
+            // Declared once: samples carry the key's numeric id, not its string, and receivers
+            // route them through a resource with cached routes.
+            let ke = session
+                .declare_keyexpr(key.clone())
+                .wait()
+                .map_err(|e| NetError::zenoh(format!("declare key expression {key}"), e))?;
+            let builder = session.declare_publisher(ke);
             let publisher = match spec.qos {
                 Qos::Fifo => builder
                     .congestion_control(CongestionControl::Block)

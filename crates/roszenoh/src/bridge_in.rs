@@ -180,6 +180,8 @@ struct Stream {
 
 struct Sub {
     expected_hash: String,
+    /// The last data key that passed the type hash check (empty: none yet).
+    key_ok: String,
     last_seq: HashMap<[u8; 16], i64>,
     stream: Option<Stream>,
     scratch_f: Vec<f32>,
@@ -332,6 +334,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
     *lock(&live.msg_type) = ros_type.clone();
     let state = Arc::new(Mutex::new(Sub {
         expected_hash: hash,
+        key_ok: String::new(),
         last_seq: HashMap::new(),
         stream: None,
         scratch_f: Vec::new(),
@@ -397,19 +400,22 @@ fn on_sample(
     att: Option<&[u8]>,
 ) {
     live.received.fetch_add(1, Relaxed);
-    match names::parse_data_key(key) {
-        Ok(k) if k.type_hash == s.expected_hash => {}
-        Ok(k) => {
-            return live.reject(
-                topic,
-                "type_hash_mismatch",
-                format!(
-                    "key {key}: hash {} is not {}'s {}",
-                    k.type_hash, ros_type, s.expected_hash
-                ),
-            )
+    // A publisher's samples all carry the same key: parsed once, then compared.
+    if key != s.key_ok {
+        match names::parse_data_key(key) {
+            Ok(k) if k.type_hash == s.expected_hash => key.clone_into(&mut s.key_ok),
+            Ok(k) => {
+                return live.reject(
+                    topic,
+                    "type_hash_mismatch",
+                    format!(
+                        "key {key}: hash {} is not {}'s {}",
+                        k.type_hash, ros_type, s.expected_hash
+                    ),
+                )
+            }
+            Err(e) => return live.reject(topic, "bad_key", e.to_string()),
         }
-        Err(e) => return live.reject(topic, "bad_key", e.to_string()),
     }
     match att.map(Attachment::decode) {
         Some(Ok(a)) => {

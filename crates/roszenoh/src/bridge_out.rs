@@ -20,12 +20,12 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use syncscan_core::wire::{self, AlignedBuf};
 use syncscan_core::SensorKind;
 use syncscan_shm::{
-    FifoOptions, FifoReader, LatestReader, ReaderOpenError, ReaderOptions, RecvError, SegmentOpenError, TrustUids,
+    Entry, FifoOptions, FifoReader, LatestReader, ReaderOpenError, ReaderOptions, RecvError, SegmentOpenError, TrustUids,
 };
 use zenoh::Session;
 
@@ -35,6 +35,11 @@ use crate::node::{unix_now_ns, NodeOptions, RosError, RosNode, RosPublisher};
 use crate::workers::{lock, Workers};
 
 const POLL: Duration = Duration::from_millis(100);
+/// How long a stream thread keeps polling its busy fifo input after an entry before it sleeps on
+/// the futex (a paced or idle input is not polled; as `bridge out`).
+const SPIN: Duration = Duration::from_micros(50);
+/// Spin-loop hints between two polls while spinning.
+const SPIN_HINTS: u32 = 64;
 
 /// One stream to publish.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -340,17 +345,25 @@ fn run_stream(sh: &Shared, live: &StreamLive, spec: &OutStream, trust: TrustUids
                 handle(sh, live, spec, &mut mapper, &mut aligned, l.bytes(), &mut warned);
             }
         }
+        // Whether the input is busy: its last entry came within `SPIN` of the one before.
+        let mut last: Option<Instant> = None;
+        let mut busy = false;
         while !sh.stop.load(Relaxed) {
             let r = match &mut src {
-                Source::Fifo(r) => r
-                    .next_timeout(POLL)
-                    .map(|o| o.map(|e| handle(sh, live, spec, &mut mapper, &mut aligned, e.bytes(), &mut warned))),
+                Source::Fifo(r) => next_fifo(r, if busy { SPIN } else { Duration::ZERO }).map(|o| {
+                    o.map(|e| {
+                        busy = last.is_some_and(|t| t.elapsed() <= SPIN);
+                        handle(sh, live, spec, &mut mapper, &mut aligned, e.bytes(), &mut warned);
+                        last = Some(Instant::now());
+                    })
+                }),
                 Source::Latest(r) => r
                     .wait_newer(POLL)
                     .map(|o| o.map(|l| handle(sh, live, spec, &mut mapper, &mut aligned, l.bytes(), &mut warned))),
             };
             match r {
-                Ok(_) => {}
+                Ok(Some(())) => {}
+                Ok(None) => busy = false,
                 Err(RecvError::WriterDead { .. } | RecvError::WriterClosed { .. }) => {
                     std::thread::sleep(Duration::from_millis(50));
                     break;
@@ -369,6 +382,28 @@ fn run_stream(sh: &Shared, live: &StreamLive, spec: &OutStream, trust: TrustUids
         }
         live.attached.store(false, Relaxed);
     }
+}
+
+/// The next entry of a fifo input: polled (busy, with spin-loop hints) for up to `spin` first,
+/// then waited for on the futex for up to [`POLL`]. An entry that comes within `spin` is taken
+/// without a wake-up, and the producer's publish makes no `FUTEX_WAKE` call (`bridge out`'s
+/// rule, `syncscan_net::DEFAULT_SPIN`).
+fn next_fifo(r: &mut FifoReader, spin: Duration) -> Result<Option<Entry>, RecvError> {
+    if !spin.is_zero() {
+        let until = Instant::now() + spin;
+        loop {
+            if let Some(e) = r.try_next()? {
+                return Ok(Some(e));
+            }
+            if Instant::now() >= until {
+                break;
+            }
+            for _ in 0..SPIN_HINTS {
+                std::hint::spin_loop();
+            }
+        }
+    }
+    r.next_timeout(POLL)
 }
 
 fn handle(

@@ -181,13 +181,22 @@ impl RosNode {
             Reliability::Reliable => (CongestionControl::Block, ZReliability::Reliable),
             Reliability::BestEffort => (CongestionControl::Drop, ZReliability::BestEffort),
         };
+        // Declared once, so every sample carries the key's numeric id instead of its ~100-byte
+        // string, and the receivers route it through a resource whose routes they cache instead
+        // of matching the string against every subscription per sample (a subscriber with a
+        // wildcard type hash, as `bridge ros in`'s, has no resource of its own for the key).
+        let ke = self
+            .session
+            .declare_keyexpr(key.clone())
+            .wait()
+            .map_err(|e| zerr(format!("declare key expression {key}"), e))?;
         let inner = if qos.durability == Durability::TransientLocal {
             // As rmw_zenoh: a cache of `depth` samples, detectable through liveliness, and for
             // a reliable topic sample-miss detection with a sporadic heartbeat every 500 ms (a
             // subscriber that missed samples gets them from the cache).
             let b = self
                 .session
-                .declare_publisher(key.clone())
+                .declare_publisher(ke)
                 .congestion_control(cc)
                 .reliability(rel)
                 .cache(CacheConfig::default().max_samples(qos.depth().max(1) as usize))
@@ -204,7 +213,7 @@ impl RosNode {
         } else {
             let p = self
                 .session
-                .declare_publisher(key.clone())
+                .declare_publisher(ke)
                 .congestion_control(cc)
                 .reliability(rel)
                 .express(qos.reliability == Reliability::BestEffort)
