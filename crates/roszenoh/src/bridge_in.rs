@@ -20,6 +20,15 @@
 //! [`RosInOptions::epoch_ns`]; a standalone bridge's global clock is the Unix clock), so a
 //! publisher with a skewed clock is corrected.
 //!
+//! `/tf_static` is subscribed transient local (zenoh-ext's advanced subscriber, as rmw_zenoh's
+//! transient-local subscriptions: it queries the caches of the static broadcasters, also of
+//! those that appear later, so a bridge started after them still gets their transforms). A
+//! stream's `SensorInfo.local_t_sensor` is its frame (the messages' `frame_id`) relative to the
+//! top of that frame's static chain (`base_link` for `base_link -> lidar_link`), reported as
+//! `mount_parent`; a mounting that arrives or changes after the stream opened is written to
+//! `<topic>.info` and into the stream before its next entry. A topic whose publisher is
+//! transient local is subscribed the same way, so its cached messages reach a late joiner.
+//!
 //! Rejected, counted per reason and warned about at a rate-limited pace (the 1st, 2nd, 4th,
 //! 8th, ... of each reason): a sample whose key's type hash is not the definition's, a CDR
 //! payload that does not decode (truncated, wrong encapsulation), a missing or malformed
@@ -35,13 +44,14 @@ use std::time::{Duration, Instant};
 use syncscan_core::wire::{encode, encode_image_with, encode_range_image_with, Message, Meta, PoseMsg, HEADER_LEN};
 use syncscan_core::{CameraModel, PixelFormat, PointBatchView, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
 use syncscan_rosmsg::{normalize_type, AnyMessage, Encoding};
-use syncscan_sensors::ros::map as rmap;
+use syncscan_sensors::ros::map::{self as rmap, TfTree};
 use syncscan_shm::{Writer, WriterOptions};
 use syncscan_sync::{ClockStamper, HullEstimator};
 use zenoh::Session;
 
 use crate::attachment::Attachment;
-use crate::names::{self, QosProfile};
+use crate::map::TF_STATIC;
+use crate::names::{self, Durability, QosProfile};
 use crate::node::{type_hash, unix_now_ns, Graph, NodeOptions, RosError, RosNode, RosSubscription};
 use crate::workers::{lock, Workers};
 
@@ -120,10 +130,14 @@ pub struct InReport {
     pub gaps: u64,
     /// The last rejection's message.
     pub last_error: Option<String>,
+    /// The frame the stream's `SensorInfo` mounting (`local_t_sensor`) is relative to, when
+    /// `/tf_static` gave one for the messages' frame: the top of its static chain.
+    pub mount_parent: Option<String>,
 }
 
 #[derive(Default)]
 struct TopicLive {
+    mount_parent: Mutex<Option<String>>,
     msg_type: Mutex<String>,
     key: Mutex<String>,
     received: AtomicU64,
@@ -173,16 +187,19 @@ struct Stream {
     conv: Conv,
     info: SensorInfo,
     writer: Writer,
-    _info_writer: Writer,
+    info_writer: Writer,
     seq: u64,
     stamper: ClockStamper<HullEstimator>,
+    /// The `/tf_static` generation the mounting was last looked up at.
+    tf_gen: u64,
+    /// The frame `info.local_t_sensor` is relative to (the top of the frame's `/tf_static`
+    /// chain), once `/tf_static` has one.
+    mount_parent: Option<String>,
 }
 
 struct Sub {
     expected_hash: String,
-    /// The last data key that passed the type hash check (empty: none yet).
-    key_ok: String,
-    last_seq: HashMap<[u8; 16], i64>,
+    admission: Admission,
     stream: Option<Stream>,
     scratch_f: Vec<f32>,
     scratch_b: Vec<u8>,
@@ -195,7 +212,72 @@ struct Shared {
     graph: Graph,
     epoch_ns: i64,
     max_points: u32,
+    tf: Arc<TfStatic>,
     stop: AtomicBool,
+}
+
+/// What `/tf_static` gave: the static transforms known so far.
+#[derive(Default)]
+struct TfStatic {
+    tree: Mutex<TfTree>,
+    /// Bumped at every message: a topic sees cheaply that its mounting may have changed.
+    generation: AtomicU64,
+    live: TopicLive,
+}
+
+/// What a subscription checks on every sample before it decodes the payload.
+#[derive(Default)]
+struct Admission {
+    /// The last data key that passed the type hash check (empty: none yet).
+    key_ok: String,
+    /// Each publisher's last sequence number (by GID).
+    last_seq: HashMap<[u8; 16], i64>,
+}
+
+impl Admission {
+    /// Whether a sample on `key` with attachment `att` is of the expected type hash and
+    /// carries rmw_zenoh's attachment (else it is rejected and counted); counts the gaps in
+    /// its publisher's sequence numbers.
+    fn admit(&mut self, live: &TopicLive, topic: &str, ros_type: &str, hash: &str, key: &str, att: Option<&[u8]>) -> bool {
+        // A publisher's samples all carry the same key: parsed once, then compared.
+        if key != self.key_ok {
+            match names::parse_data_key(key) {
+                Ok(k) if k.type_hash == hash => key.clone_into(&mut self.key_ok),
+                Ok(k) => {
+                    live.reject(
+                        topic,
+                        "type_hash_mismatch",
+                        format!("key {key}: hash {} is not {ros_type}'s {hash}", k.type_hash),
+                    );
+                    return false;
+                }
+                Err(e) => {
+                    live.reject(topic, "bad_key", e.to_string());
+                    return false;
+                }
+            }
+        }
+        match att.map(Attachment::decode) {
+            Some(Ok(a)) => {
+                if let Some(last) = self.last_seq.insert(a.source_gid, a.sequence_number) {
+                    // Foreign numbers: any i64, so the difference is taken in i128.
+                    let missing = i128::from(a.sequence_number) - i128::from(last) - 1;
+                    if missing > 0 {
+                        live.gaps.fetch_add(u64::try_from(missing).unwrap_or(u64::MAX), Relaxed);
+                    }
+                }
+                true
+            }
+            Some(Err(e)) => {
+                live.reject(topic, "bad_attachment", e.to_string());
+                false
+            }
+            None => {
+                live.reject(topic, "no_attachment", "a sample without rmw_zenoh's attachment".into());
+                false
+            }
+        }
+    }
 }
 
 /// A running `bridge ros in`.
@@ -203,6 +285,7 @@ pub struct RosBridgeIn {
     shared: Arc<Shared>,
     topics: Vec<(InTopic, String, Arc<TopicLive>)>,
     workers: Workers,
+    _tf_sub: RosSubscription,
 }
 
 impl std::fmt::Debug for RosBridgeIn {
@@ -217,11 +300,14 @@ impl RosBridgeIn {
     pub fn start(session: Session, opts: RosInOptions) -> Result<RosBridgeIn, RosError> {
         let node = RosNode::new(session, &opts.node)?;
         let graph = node.graph()?;
+        let tf = Arc::new(TfStatic::default());
+        let tf_sub = subscribe_tf_static(&node, &tf)?;
         let shared = Arc::new(Shared {
             node,
             graph,
             epoch_ns: opts.epoch_ns,
             max_points: opts.max_points,
+            tf,
             stop: AtomicBool::new(false),
         });
         let mut topics = Vec::new();
@@ -241,6 +327,7 @@ impl RosBridgeIn {
             shared,
             topics,
             workers,
+            _tf_sub: tf_sub,
         })
     }
 
@@ -268,8 +355,27 @@ impl RosBridgeIn {
                 rejected: lock(&l.rejected).clone(),
                 gaps: l.gaps.load(Relaxed),
                 last_error: lock(&l.last_error).clone(),
+                mount_parent: lock(&l.mount_parent).clone(),
             })
             .collect()
+    }
+
+    /// The `/tf_static` subscription's counters (`published`: the messages taken into the tree
+    /// of static transforms).
+    pub fn tf_static(&self) -> InReport {
+        let l = &self.shared.tf.live;
+        InReport {
+            ros_topic: TF_STATIC.into(),
+            stream: String::new(),
+            msg_type: lock(&l.msg_type).clone(),
+            key: lock(&l.key).clone(),
+            received: l.received.load(Relaxed),
+            published: l.published.load(Relaxed),
+            rejected: lock(&l.rejected).clone(),
+            gaps: l.gaps.load(Relaxed),
+            last_error: lock(&l.last_error).clone(),
+            mount_parent: None,
+        }
     }
 
     /// Stops and undeclares everything (the streams' writers close their buffers).
@@ -297,10 +403,51 @@ const MAPPED: &[&str] = &[
     "sensor_msgs/msg/NavSatFix",
 ];
 
+/// The depth of the `/tf_static` subscription (tf2's static listener QoS: reliable,
+/// transient local, keep last 100).
+const TF_STATIC_DEPTH: u32 = 100;
+
+/// Subscribes to `/tf_static` as a transient-local subscription (an advanced subscriber that
+/// queries the publishers' caches, so a bridge started after the static broadcasters still
+/// gets their transforms), feeding `tf`'s tree. Samples of another type hash, without the
+/// attachment or that do not decode are rejected and counted like a topic's.
+fn subscribe_tf_static(node: &RosNode, tf: &Arc<TfStatic>) -> Result<RosSubscription, RosError> {
+    let ros_type = <syncscan_rosmsg::TfMessage<'_> as syncscan_rosmsg::RosMessage<'_>>::TYPE;
+    let hash = type_hash(ros_type)?;
+    *lock(&tf.live.msg_type) = ros_type.to_string();
+    let t = Arc::clone(tf);
+    let admission = Mutex::new(Admission::default());
+    let domain = node.name().domain;
+    let sub = node.subscribe_key(
+        TF_STATIC,
+        ros_type,
+        QosProfile::transient_local(TF_STATIC_DEPTH),
+        |tn| names::topic_key(domain, &tn.name, &tn.dds_type, "*"),
+        move |key, payload, att| {
+            let live = &t.live;
+            live.received.fetch_add(1, Relaxed);
+            if !lock(&admission).admit(live, TF_STATIC, ros_type, &hash, key, att) {
+                return;
+            }
+            match AnyMessage::decode(ros_type, payload, Encoding::Cdr) {
+                Ok(Some(AnyMessage::TfMessage(m))) => {
+                    lock(&t.tree).update(&m);
+                    t.generation.fetch_add(1, Relaxed);
+                    live.published.fetch_add(1, Relaxed);
+                }
+                Ok(_) => live.reject(TF_STATIC, "undecodable", format!("{ros_type}: not decoded as one")),
+                Err(e) => live.reject(TF_STATIC, "undecodable", format!("{ros_type}: {e}")),
+            }
+        },
+    )?;
+    *lock(&tf.live.key) = sub.key().to_string();
+    Ok(sub)
+}
+
 fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: u32, id: u32) {
     // Discover the type.
     let mut noted: Option<Instant> = None;
-    let ros_type = loop {
+    let (ros_type, pub_qos) = loop {
         if sh.stop.load(Relaxed) {
             return;
         }
@@ -308,7 +455,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         let found = pubs.iter().find_map(|e| {
             let t = e.topic.as_ref()?;
             let ty = names::ros_type_name(&t.dds_type).ok()?;
-            MAPPED.contains(&ty.as_str()).then_some(ty)
+            MAPPED.contains(&ty.as_str()).then_some((ty, t.qos))
         });
         if let Some(t) = found {
             break t;
@@ -334,8 +481,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
     *lock(&live.msg_type) = ros_type.clone();
     let state = Arc::new(Mutex::new(Sub {
         expected_hash: hash,
-        key_ok: String::new(),
-        last_seq: HashMap::new(),
+        admission: Admission::default(),
         stream: None,
         scratch_f: Vec::new(),
         scratch_b: Vec::new(),
@@ -344,6 +490,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
     }));
     let epoch = sh.epoch_ns;
     let max_points = sh.max_points;
+    let tf = Arc::clone(&sh.tf);
     let (st, lv, topic, stream_name, ty) = (
         Arc::clone(&state),
         Arc::clone(live),
@@ -351,11 +498,18 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
         stream.to_string(),
         ros_type.clone(),
     );
+    // A transient-local publisher (a latched topic) is subscribed transient local, so that its
+    // cached messages reach this late joiner; else reliable, keep last 10.
+    let qos = if pub_qos.durability == Durability::TransientLocal {
+        QosProfile::transient_local(pub_qos.depth().max(1))
+    } else {
+        QosProfile::reliable(10)
+    };
     // The data key with a wildcard hash: mismatching publishers are seen and rejected.
     let sub: Result<RosSubscription, RosError> = sh.node.subscribe_key(
         fq,
         &ros_type,
-        QosProfile::reliable(10),
+        qos,
         |t| names::topic_key(sh.node.name().domain, &t.name, &t.dds_type, "*"),
         move |key, payload, att| {
             let mut s = lock(&st);
@@ -367,6 +521,7 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
                 &stream_name,
                 &ty,
                 (slots, id, max_points),
+                &tf,
                 arrival,
                 key,
                 payload,
@@ -394,41 +549,15 @@ fn on_sample(
     stream_name: &str,
     ros_type: &str,
     (slots, id, max_points): (u32, u32, u32),
+    tf: &TfStatic,
     arrival: Stamp,
     key: &str,
     payload: &[u8],
     att: Option<&[u8]>,
 ) {
     live.received.fetch_add(1, Relaxed);
-    // A publisher's samples all carry the same key: parsed once, then compared.
-    if key != s.key_ok {
-        match names::parse_data_key(key) {
-            Ok(k) if k.type_hash == s.expected_hash => key.clone_into(&mut s.key_ok),
-            Ok(k) => {
-                return live.reject(
-                    topic,
-                    "type_hash_mismatch",
-                    format!(
-                        "key {key}: hash {} is not {}'s {}",
-                        k.type_hash, ros_type, s.expected_hash
-                    ),
-                )
-            }
-            Err(e) => return live.reject(topic, "bad_key", e.to_string()),
-        }
-    }
-    match att.map(Attachment::decode) {
-        Some(Ok(a)) => {
-            if let Some(last) = s.last_seq.insert(a.source_gid, a.sequence_number) {
-                // Foreign numbers: any i64, so the difference is taken in i128.
-                let missing = i128::from(a.sequence_number) - i128::from(last) - 1;
-                if missing > 0 {
-                    live.gaps.fetch_add(u64::try_from(missing).unwrap_or(u64::MAX), Relaxed);
-                }
-            }
-        }
-        Some(Err(e)) => return live.reject(topic, "bad_attachment", e.to_string()),
-        None => return live.reject(topic, "no_attachment", "a sample without rmw_zenoh's attachment".into()),
+    if !s.admission.admit(live, topic, ros_type, &s.expected_hash, key, att) {
+        return;
     }
     let msg = match AnyMessage::decode(ros_type, payload, Encoding::Cdr) {
         Ok(Some(m)) => m,
@@ -442,6 +571,16 @@ fn on_sample(
         match open_stream(&msg, stream_name, slots, id, max_points) {
             Ok(st) => s.stream = Some(st),
             Err(e) => return live.reject(topic, "unmappable", e),
+        }
+    }
+    if let Some(st) = s.stream.as_mut() {
+        if let Err(e) = refresh_mount(st, tf) {
+            *lock(&live.last_error) = Some(format!("sensor info with the /tf_static mounting: {e}"));
+        }
+        if let Some(p) = &st.mount_parent {
+            if lock(&live.mount_parent).as_deref() != Some(p.as_str()) {
+                *lock(&live.mount_parent) = Some(p.clone());
+            }
         }
     }
     match write_entry(s, &msg, arrival) {
@@ -588,16 +727,7 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32, max_point
         .capacity(m_len(&info))
         .create()
         .map_err(|e| err(&info_topic, e.to_string()))?;
-    let meta = Meta {
-        sensor_id: id,
-        sequence: 0,
-        stamp: Stamp(0),
-        sync: info.sync,
-    };
-    let m = Message::SensorInfo(std::borrow::Cow::Borrowed(&info));
-    let mut loan = info_writer.loan().map_err(|e| err(&info_topic, e.to_string()))?;
-    let n = encode(&m, &meta, loan.buf_mut()).map_err(|e| err(&info_topic, e.to_string()))?;
-    loan.publish(n, Stamp(0)).map_err(|e| err(&info_topic, e.to_string()))?;
+    publish_info(&mut info_writer, &info, 0).map_err(|e| err(&info_topic, e))?;
     let writer = WriterOptions::new(topic)
         .slots(slots)
         .capacity(capacity.max(256))
@@ -607,10 +737,59 @@ fn open_stream(msg: &AnyMessage<'_>, topic: &str, slots: u32, id: u32, max_point
         conv,
         info,
         writer,
-        _info_writer: info_writer,
+        info_writer,
         seq: 0,
         stamper: ClockStamper::new(HullEstimator::default(), 0),
+        tf_gen: u64::MAX,
+        mount_parent: None,
     })
+}
+
+/// Writes `info` as entry `sequence` of `writer` (stamped 0, as a description is).
+fn publish_info(writer: &mut Writer, info: &SensorInfo, sequence: u64) -> Result<(), String> {
+    let meta = Meta {
+        sensor_id: info.id,
+        sequence,
+        stamp: Stamp(0),
+        sync: info.sync,
+    };
+    let m = Message::SensorInfo(std::borrow::Cow::Borrowed(info));
+    let mut loan = writer.loan().map_err(|e| e.to_string())?;
+    let n = encode(&m, &meta, loan.buf_mut()).map_err(|e| e.to_string())?;
+    loan.publish(n, Stamp(0)).map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// Takes the stream's mounting from `/tf_static` when it changed since the last look: the
+/// sensor's frame (`info.name`, the messages' `frame_id`) relative to the top of its static
+/// chain (`base_link` for a `base_link -> lidar` broadcaster). A new mounting goes to
+/// `<topic>.info` and, before the next entry, into the stream itself (where a reader already
+/// attached, such as `bridge ros out`, sees it).
+fn refresh_mount(st: &mut Stream, tf: &TfStatic) -> Result<(), String> {
+    let generation = tf.generation.load(Relaxed);
+    if generation == st.tf_gen {
+        return Ok(());
+    }
+    st.tf_gen = generation;
+    let found = {
+        let tree = lock(&tf.tree);
+        tree.root(&st.info.name)
+            .and_then(|root| tree.lookup(&root, &st.info.name).map(|(pose, _)| (root, pose)))
+    };
+    let Some((root, pose)) = found else {
+        return Ok(());
+    };
+    if st.mount_parent.as_deref() == Some(root.as_str()) && st.info.local_t_sensor == pose {
+        return Ok(());
+    }
+    st.info.local_t_sensor = pose;
+    st.mount_parent = Some(root);
+    publish_info(&mut st.info_writer, &st.info, 0)?;
+    if m_len(&st.info) <= st.writer.capacity() {
+        publish_info(&mut st.writer, &st.info, st.seq)?;
+        st.seq += 1;
+    }
+    Ok(())
 }
 
 fn m_len(info: &SensorInfo) -> usize {

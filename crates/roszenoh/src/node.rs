@@ -2,7 +2,9 @@
 //! node, an `MP` token and a Zenoh publisher per topic (an advanced publisher with a cache of
 //! `depth` samples for transient-local topics, so late joiners get them), each sample carrying
 //! the CDR payload and the rmw_zenoh attachment; an `MS` token and a subscriber per subscribed
-//! topic; and a graph of the tokens others declare.
+//! topic (an advanced subscriber that queries the publishers' caches for transient-local
+//! subscriptions, so a late joiner gets latched topics such as `/tf_static`); and a graph of the
+//! tokens others declare.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering::Relaxed};
@@ -12,11 +14,18 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::qos::{CongestionControl, Reliability as ZReliability};
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
-use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+use zenoh_ext::{
+    AdvancedPublisher, AdvancedPublisherBuilderExt, AdvancedSubscriber, AdvancedSubscriberBuilderExt, CacheConfig,
+    HistoryConfig, MissDetectionConfig, RecoveryConfig,
+};
 
 /// The sample-miss heartbeat period of reliable transient-local publishers (rmw_zenoh's
 /// `SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD`).
 const MISS_HEARTBEAT: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// How long a transient-local subscription waits for the replies of a publisher's cache
+/// (rmw_zenoh waits without a limit; an hour is as good, and keeps timer arithmetic finite).
+const HISTORY_QUERY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(3600);
 
 use crate::attachment::Attachment;
 use crate::names::{self, Durability, Entity, EntityKind, NameError, NodeName, QosProfile, Reliability, TopicName};
@@ -242,7 +251,11 @@ impl RosNode {
     }
 
     /// Declares a subscription of `ros_type` on `topic` (its `MS` token and a subscriber on the
-    /// data key); `on_sample` gets each sample's payload and attachment bytes.
+    /// data key); `on_sample` gets each sample's payload and attachment bytes. With a
+    /// transient-local `qos` the subscriber is zenoh-ext's advanced subscriber configured as
+    /// rmw_zenoh configures it: it gets the last `depth` samples of every publisher with a cache
+    /// (a transient-local publisher), also of those that join later, before or between the live
+    /// samples.
     pub fn subscribe<F>(
         &self,
         topic: &str,
@@ -282,16 +295,40 @@ impl RosNode {
             unreachable!("an endpoint has a topic")
         };
         let key = key(t);
-        let sub = self
-            .session
-            .declare_subscriber(key.clone())
-            .callback(move |s| {
-                let payload = s.payload().to_bytes();
-                let att = s.attachment().map(|a| a.to_bytes());
-                on_sample(s.key_expr().as_str(), &payload, att.as_deref());
-            })
-            .wait()
-            .map_err(|e| zerr(format!("declare subscriber on {key}"), e))?;
+        let builder = self.session.declare_subscriber(key.clone()).callback(move |s| {
+            let payload = s.payload().to_bytes();
+            let att = s.attachment().map(|a| a.to_bytes());
+            on_sample(s.key_expr().as_str(), &payload, att.as_deref());
+        });
+        let sub = if qos.durability == Durability::TransientLocal {
+            // As rmw_zenoh's transient-local subscriptions: an advanced subscriber, detectable
+            // through liveliness, that queries the caches of the publishers it finds (also of
+            // those that appear later) for their last `depth` samples, and for a reliable topic
+            // recovers missed samples on the publishers' heartbeats.
+            let b = builder
+                .subscriber_detection()
+                .query_timeout(HISTORY_QUERY_TIMEOUT)
+                .history(
+                    HistoryConfig::default()
+                        .detect_late_publishers()
+                        .max_samples(qos.depth().max(1) as usize),
+                );
+            let b = if qos.reliability == Reliability::Reliable {
+                b.recovery(RecoveryConfig::default().heartbeat())
+            } else {
+                b
+            };
+            SubKind::Advanced(
+                b.wait()
+                    .map_err(|e| zerr(format!("declare advanced subscriber on {key}"), e))?,
+            )
+        } else {
+            SubKind::Plain(
+                builder
+                    .wait()
+                    .map_err(|e| zerr(format!("declare subscriber on {key}"), e))?,
+            )
+        };
         let token_key = entity.token();
         let token = self
             .session
@@ -429,10 +466,16 @@ impl RosPublisher {
     }
 }
 
+/// The Zenoh side of a subscription (held until dropped).
+enum SubKind {
+    Plain(#[allow(dead_code)] zenoh::pubsub::Subscriber<()>),
+    Advanced(#[allow(dead_code)] AdvancedSubscriber<()>),
+}
+
 /// A ROS 2 subscription (undeclared when dropped).
 pub struct RosSubscription {
     key: String,
-    _sub: zenoh::pubsub::Subscriber<()>,
+    _sub: SubKind,
     _token: LivelinessToken,
 }
 

@@ -113,6 +113,7 @@ struct InReportDoc {
     node: String,
     malformed_tokens: u64,
     topics: Vec<syncscan_roszenoh::InReport>,
+    tf_static: syncscan_roszenoh::InReport,
 }
 
 /// The JSON document of `bridge ros out --json`.
@@ -244,6 +245,7 @@ fn run_in(a: InArgs) -> anyhow::Result<()> {
         node: bridge.node().qualify(&a.common.node),
         malformed_tokens: bridge.malformed_tokens(),
         topics: bridge.topics(),
+        tf_static: bridge.tf_static(),
     };
     bridge.shutdown();
     let _ = session.close().wait();

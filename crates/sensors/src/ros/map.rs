@@ -415,6 +415,19 @@ impl TfTree {
         out
     }
 
+    /// The top of `frame`'s chain: its first ancestor that has no parent itself; `None` when
+    /// `frame` has no parent (or its chain loops).
+    pub fn root(&self, frame: &str) -> Option<String> {
+        let mut cur = self.edges.get(self::frame(frame))?.0.as_str();
+        for _ in 0..256 {
+            match self.edges.get(cur) {
+                Some((p, _)) => cur = p,
+                None => return Some(cur.to_string()),
+            }
+        }
+        None
+    }
+
     /// `parent_T_child` composed along the chain from `child` up to `parent`, and the frames of
     /// the chain (child first); `None` while a link is missing.
     pub fn lookup(&self, parent: &str, child: &str) -> Option<(Pose, Vec<String>)> {
