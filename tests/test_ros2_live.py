@@ -437,3 +437,155 @@ def test_python_publisher_through_bridge_ros_in_and_out(syncscan_bin):
     assert out_rows["/echo_fix"]["type"] == "sensor_msgs/msg/NavSatFix"
     assert out_rows["/echo_imu"]["key"] == f"0/echo_imu/{dds('sensor_msgs/msg/Imu')}/{TYPESTORE.hash_rihs01('sensor_msgs/msg/Imu')}"
     assert out_rows["/echo_imu"]["published"] == len(imus)
+
+
+def test_late_bridge_ros_in_gets_tf_static_from_a_transient_local_publisher(syncscan_bin):
+    """A static transform broadcaster written here (eclipse-zenoh's advanced publisher with a
+    cache of 1, its MP token transient local as rmw_zenoh declares a tf2 static broadcaster;
+    rosbags: the CDR) publishes /tf_static once, *before* `bridge ros in` starts. The bridge,
+    joining late, gets it from the cache (rmw_zenoh's transient-local subscription): the IMU
+    stream it makes is mounted at base_link_T_imu_link composed from the two static links, the
+    report names base_link as the mounting's parent, and `bridge ros out`, republishing the
+    stream, puts that mounting on its own /tf_static (decoded by rosbags)."""
+    T = TYPESTORE.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Quat, Vec3 = T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    np = pytest.importorskip("numpy")
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    prefix = f"test-rostfs-{os.getpid()}"
+    lock = threading.Lock()
+    tokens = set()
+    statics = []
+    echoed_imus = []
+    now_ns = time.time_ns()
+
+    def stamp(ns):
+        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def link(parent, child, t, q):
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=Header(stamp=stamp(now_ns), frame_id=parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=Vec3(x=t[0], y=t[1], z=t[2]), rotation=Quat(x=q[0], y=q[1], z=q[2], w=q[3])))
+
+    # base_link -> mast (1 m up), mast -> imu_link (0.5 m forward, turned about z).
+    tf_static = T["tf2_msgs/msg/TFMessage"](transforms=[
+        link("base_link", "mast", (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)),
+        link("mast", "imu_link", (0.5, 0.0, 0.0), (0.0, 0.0, 0.6, 0.8)),
+    ])
+
+    def imu(k):
+        return T["sensor_msgs/msg/Imu"](
+            header=Header(stamp=stamp(now_ns + k * 50_000_000), frame_id="imu_link"),
+            orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=np.zeros(9),
+            angular_velocity=Vec3(x=float(k), y=0.0, z=0.0), angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=Vec3(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=np.zeros(9))
+
+    def on_token(s):
+        with lock:
+            (tokens.add if s.kind == zenoh.SampleKind.PUT else tokens.discard)(str(s.key_expr))
+
+    tf_type, imu_type = "tf2_msgs/msg/TFMessage", "sensor_msgs/msg/Imu"
+    tf_hash, imu_hash = TYPESTORE.hash_rihs01(tf_type), TYPESTORE.hash_rihs01(imu_type)
+
+    def on_echo(s):
+        key = str(s.key_expr)
+        with lock:
+            if key == f"0/tf_static/{dds(tf_type)}/{tf_hash}":
+                statics.append(s.payload.to_bytes())
+            elif key.startswith("0/echo_imu/"):
+                echoed_imus.append(s.payload.to_bytes())
+
+    session = zenoh.open(peer_config(listen=endpoint))
+    procs = []
+    held = []
+    try:
+        zid = str(session.info.zid())
+        liv = session.liveliness().declare_subscriber("@ros2_lv/0/**", on_token, history=True)
+        held.append(session.liveliness().declare_token(f"@ros2_lv/0/{zid}/0/0/NN/%/%/py_static"))
+        # rmw_zenoh's tf2 static broadcaster: reliable, transient local, keep last 1.
+        tf_token = (f"@ros2_lv/0/{zid}/0/1/MP/%/%/py_static/%tf_static/{dds(tf_type)}/{tf_hash}"
+                    "/:1:,1:,:,:,,")
+        imu_token = f"@ros2_lv/0/{zid}/0/2/MP/%/%/py_static/%py_imu/{dds(imu_type)}/{imu_hash}/::,10:,:,:,,"
+        held += [session.liveliness().declare_token(t) for t in (tf_token, imu_token)]
+        tf_gid = xxhash.xxh3_128_intdigest(tf_token.encode()).to_bytes(16, "little")
+        imu_gid = xxhash.xxh3_128_intdigest(imu_token.encode()).to_bytes(16, "little")
+        tf_pub = zenoh_ext.declare_advanced_publisher(
+            session, f"0/tf_static/{dds(tf_type)}/{tf_hash}", cache=zenoh_ext.CacheConfig(max_samples=1),
+            publisher_detection=True, sample_miss_detection=zenoh_ext.MissDetectionConfig(sporadic_heartbeat=0.5))
+        imu_pub = session.declare_publisher(f"0/py_imu/{dds(imu_type)}/{imu_hash}")
+        tf_pub.put(bytes(TYPESTORE.serialize_cdr(tf_static, tf_type)),
+                   attachment=rmw_attachment(1, time.time_ns(), tf_gid))
+        echo_sub = session.declare_subscriber("0/**", on_echo)
+        time.sleep(0.5)
+        # Joins after /tf_static was published.
+        bridge_in = subprocess.Popen(
+            [str(syncscan_bin), "bridge", "ros", "in", "--connect", endpoint, "--node", "in_bridge", "--json",
+             f"/py_imu={prefix}.imu"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(bridge_in)
+        bridge_out = subprocess.Popen(
+            [str(syncscan_bin), "bridge", "ros", "out", "--connect", endpoint, "--node", "out_bridge",
+             "--epoch-ns", "0", "--json", f"{prefix}.imu:/echo_imu"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(bridge_out)
+        wait_for(lambda: sum("/MS/" in t and "/in_bridge/" in t for t in tokens) == 2, 30,
+                 "bridge ros in's subscriptions of /tf_static and /py_imu")
+        ms_static = [t for t in tokens if "/MS/" in t and "/in_bridge/%tf_static/" in t]
+        k = 0
+        end = time.time() + 60
+        while True:
+            with lock:
+                done = len(echoed_imus) >= 3 and any(
+                    "imu_link" in [t.child_frame_id for t in TYPESTORE.deserialize_cdr(b, tf_type).transforms]
+                    for b in statics)
+            if done:
+                break
+            assert time.time() < end, f"after 60 s: {len(echoed_imus)} echoed imus, {len(statics)} /tf_static"
+            k += 1
+            imu_pub.put(bytes(TYPESTORE.serialize_cdr(imu(k), imu_type)),
+                        attachment=rmw_attachment(k, time.time_ns(), imu_gid))
+            time.sleep(0.05)
+        reports = []
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=60)
+            assert p.returncode == 0, err
+            reports.append(json.loads(out))
+        liv.undeclare()
+        echo_sub.undeclare()
+        tf_pub.undeclare()
+        imu_pub.undeclare()
+    finally:
+        for t in held:
+            t.undeclare()
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        session.close()
+        clean_segments(prefix)
+
+    rin, _ = reports
+    # The subscription is transient local as tf2's static listener's (depth 100).
+    assert len(ms_static) == 1 and ms_static[0].endswith("/:1:,100:,:,:,,"), ms_static
+    tfs = rin["tf_static"]
+    assert tfs["type"] == tf_type and tfs["received"] == tfs["published"] >= 1, tfs
+    assert not tfs["rejected"] and tfs["gaps"] == 0, tfs
+    imu_row = rin["topics"][0]
+    assert imu_row["mount_parent"] == "base_link" and not imu_row["rejected"], imu_row
+    # bridge ros out's /tf_static (its parent is world: no pose stream) mounts imu_link where
+    # base_link_T_mast * mast_T_imu_link puts it.
+    mounts = []
+    for b in statics:
+        for t in TYPESTORE.deserialize_cdr(b, tf_type).transforms:
+            if t.child_frame_id == "imu_link":
+                mounts.append(t)
+    m = mounts[-1]
+    assert m.header.frame_id == "world"
+    tr, q = m.transform.translation, m.transform.rotation
+    assert np.allclose([tr.x, tr.y, tr.z], [0.5, 0.0, 1.0], atol=1e-9), tr
+    # q and -q are the same rotation.
+    assert min(np.abs(np.array([q.x, q.y, q.z, q.w]) - s * np.array([0.0, 0.0, 0.6, 0.8])).max()
+               for s in (1, -1)) < 1e-9, q

@@ -2,9 +2,11 @@
 //! (`syncscan_sensors::ros::map`).
 //!
 //! Each topic's type is discovered from the publishers' liveliness tokens (the node's
-//! [`Graph`]); then a subscription is declared (with its `MS` token) on the data key with a
-//! wildcard type hash, so samples of a publisher whose hash differs from the definition's are
-//! seen and rejected (counted as `type_hash_mismatch`) instead of silently missed. Mapped
+//! [`Graph`]); then a subscription is declared (with its `MS` token) on the exact data key (the
+//! definition's type hash, as rmw_zenoh subscribes), and a second subscriber without a token on
+//! the key with a wildcard type hash, so samples of a publisher whose hash differs from the
+//! definition's are seen and rejected (counted as `type_hash_mismatch`) instead of silently
+//! missed (it ignores the exact key's samples, which the first one takes). Mapped
 //! types: `geometry_msgs/PoseStamped` (pose stream), `sensor_msgs/PointCloud2` (point batches
 //! in the cloud's frame), `sensor_msgs/LaserScan` (a `1 x N` polar range image), colour and grey
 //! `sensor_msgs/Image` (images), `sensor_msgs/Imu` and `sensor_msgs/NavSatFix` (IMU and GNSS
@@ -47,7 +49,7 @@ use syncscan_rosmsg::{normalize_type, AnyMessage, Encoding};
 use syncscan_sensors::ros::map::{self as rmap, TfTree};
 use syncscan_shm::{Writer, WriterOptions};
 use syncscan_sync::{ClockStamper, HullEstimator};
-use zenoh::Session;
+use zenoh::{Session, Wait};
 
 use crate::attachment::Attachment;
 use crate::map::TF_STATIC;
@@ -118,7 +120,8 @@ pub struct InReport {
     /// The discovered ROS 2 type (empty until a publisher is seen).
     #[serde(rename = "type")]
     pub msg_type: String,
-    /// The subscribed key expression (empty until subscribed).
+    /// The key expression watched, with a wildcard type hash (empty until subscribed); the
+    /// data arrive on its exact key.
     pub key: String,
     /// Samples received.
     pub received: u64,
@@ -505,39 +508,75 @@ fn run_topic(sh: &Shared, live: &Arc<TopicLive>, fq: &str, stream: &str, slots: 
     } else {
         QosProfile::reliable(10)
     };
-    // The data key with a wildcard hash: mismatching publishers are seen and rejected.
-    let sub: Result<RosSubscription, RosError> = sh.node.subscribe_key(
+    let handler = Arc::new(move |key: &str, payload: &[u8], att: Option<&[u8]>| {
+        let mut s = lock(&st);
+        let arrival = Stamp(unix_now_ns().saturating_sub(epoch));
+        on_sample(
+            &mut s,
+            &lv,
+            &topic,
+            &stream_name,
+            &ty,
+            (slots, id, max_points),
+            &tf,
+            arrival,
+            key,
+            payload,
+            att,
+        );
+    });
+    // The data arrive on the exact key (the definition's type hash), as rmw_zenoh subscribes:
+    // Zenoh then routes each sample through the key's resource and its cached subscriber list.
+    // A second subscriber, with a wildcard hash and without a token, sees the samples of
+    // publishers whose hash differs (they are rejected and counted, not silently missed) and
+    // ignores those of the exact key. (The wildcard alone made Zenoh match every sample's key
+    // string against every subscription: ~40% of the receive thread at 16 B.)
+    let domain = sh.node.name().domain;
+    let mut exact_key = String::new();
+    let h = Arc::clone(&handler);
+    let sub = sh.node.subscribe_key(
         fq,
         &ros_type,
         qos,
-        |t| names::topic_key(sh.node.name().domain, &t.name, &t.dds_type, "*"),
-        move |key, payload, att| {
-            let mut s = lock(&st);
-            let arrival = Stamp(unix_now_ns().saturating_sub(epoch));
-            on_sample(
-                &mut s,
-                &lv,
-                &topic,
-                &stream_name,
-                &ty,
-                (slots, id, max_points),
-                &tf,
-                arrival,
-                key,
-                payload,
-                att,
-            );
+        |t| {
+            exact_key = names::topic_key(domain, &t.name, &t.dds_type, &t.type_hash);
+            exact_key.clone()
         },
+        move |key, payload, att| h(key, payload, att),
     );
-    match sub {
-        Ok(sub) => {
-            *lock(&live.key) = sub.key().to_string();
+    let wild_key = names::dds_type_name(&ros_type)
+        .map(|dds| names::topic_key(domain, fq, &dds, "*"))
+        .map_err(RosError::from);
+    let detector = wild_key.and_then(|wild| {
+        let exact = exact_key.clone();
+        sh.node
+            .session()
+            .declare_subscriber(wild.clone())
+            .callback(move |s| {
+                if s.key_expr().as_str() == exact {
+                    return;
+                }
+                let payload = s.payload().to_bytes();
+                let att = s.attachment().map(|a| a.to_bytes());
+                handler(s.key_expr().as_str(), &payload, att.as_deref());
+            })
+            .wait()
+            .map(|d| (wild, d))
+            .map_err(|e| RosError::Zenoh {
+                what: format!("declare subscriber on {fq}"),
+                detail: e.to_string(),
+            })
+    });
+    match (sub, detector) {
+        (Ok(sub), Ok((wild, detector))) => {
+            *lock(&live.key) = wild;
             while !sh.stop.load(Relaxed) {
                 std::thread::sleep(Duration::from_millis(50));
             }
+            drop(detector);
             drop(sub);
         }
-        Err(e) => *lock(&live.last_error) = Some(e.to_string()),
+        (Err(e), _) | (_, Err(e)) => *lock(&live.last_error) = Some(e.to_string()),
     }
 }
 
