@@ -241,7 +241,15 @@ impl Admission {
     /// Whether a sample on `key` with attachment `att` is of the expected type hash and
     /// carries rmw_zenoh's attachment (else it is rejected and counted); counts the gaps in
     /// its publisher's sequence numbers.
-    fn admit(&mut self, live: &TopicLive, topic: &str, ros_type: &str, hash: &str, key: &str, att: Option<&[u8]>) -> bool {
+    fn admit(
+        &mut self,
+        live: &TopicLive,
+        topic: &str,
+        ros_type: &str,
+        hash: &str,
+        key: &str,
+        att: Option<&[u8]>,
+    ) -> bool {
         // A publisher's samples all carry the same key: parsed once, then compared.
         if key != self.key_ok {
             match names::parse_data_key(key) {

@@ -25,7 +25,8 @@ use std::time::{Duration, Instant};
 use syncscan_core::wire::{self, AlignedBuf};
 use syncscan_core::SensorKind;
 use syncscan_shm::{
-    Entry, FifoOptions, FifoReader, LatestReader, ReaderOpenError, ReaderOptions, RecvError, SegmentOpenError, TrustUids,
+    Entry, FifoOptions, FifoReader, LatestReader, ReaderOpenError, ReaderOptions, RecvError, SegmentOpenError,
+    TrustUids,
 };
 use zenoh::Session;
 
