@@ -345,9 +345,10 @@ def test_python_publisher_through_bridge_ros_in_and_out(syncscan_bin):
              f"{prefix}.cloud:/echo_cloud"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(bridge_out)
-        # bridge ros in subscribes (its MS tokens) once it has seen the publishers' types.
-        wait_for(lambda: sum("/MS/" in t and "/in_bridge/" in t for t in tokens) == 3, 30,
-                 "bridge ros in's subscriptions")
+        # bridge ros in subscribes (its MS tokens) once it has seen the publishers' types (and
+        # to /tf_static from the start).
+        wait_for(lambda: sum("/MS/" in t and "/in_bridge/" in t and "/%tf_static/" not in t for t in tokens) == 3,
+                 30, "bridge ros in's subscriptions")
         sent_clouds = []
         k = 0
         end = time.time() + 60
@@ -492,9 +493,9 @@ def test_late_bridge_ros_in_gets_tf_static_from_a_transient_local_publisher(sync
     def on_echo(s):
         key = str(s.key_expr)
         with lock:
-            if key == f"0/tf_static/{dds(tf_type)}/{tf_hash}":
+            if key == f"1/tf_static/{dds(tf_type)}/{tf_hash}":
                 statics.append(s.payload.to_bytes())
-            elif key.startswith("0/echo_imu/"):
+            elif key.startswith("1/echo_imu/"):
                 echoed_imus.append(s.payload.to_bytes())
 
     session = zenoh.open(peer_config(listen=endpoint))
@@ -517,7 +518,9 @@ def test_late_bridge_ros_in_gets_tf_static_from_a_transient_local_publisher(sync
         imu_pub = session.declare_publisher(f"0/py_imu/{dds(imu_type)}/{imu_hash}")
         tf_pub.put(bytes(TYPESTORE.serialize_cdr(tf_static, tf_type)),
                    attachment=rmw_attachment(1, time.time_ns(), tf_gid))
-        echo_sub = session.declare_subscriber("0/**", on_echo)
+        # bridge ros out publishes on domain 1, so that bridge ros in (domain 0) does not take
+        # its /tf_static (world -> imu_link) as a newer claim on imu_link's parent.
+        echo_sub = session.declare_subscriber("1/**", on_echo)
         time.sleep(0.5)
         # Joins after /tf_static was published.
         bridge_in = subprocess.Popen(
@@ -527,7 +530,7 @@ def test_late_bridge_ros_in_gets_tf_static_from_a_transient_local_publisher(sync
         procs.append(bridge_in)
         bridge_out = subprocess.Popen(
             [str(syncscan_bin), "bridge", "ros", "out", "--connect", endpoint, "--node", "out_bridge",
-             "--epoch-ns", "0", "--json", f"{prefix}.imu:/echo_imu"],
+             "--domain", "1", "--epoch-ns", "0", "--json", f"{prefix}.imu:/echo_imu"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(bridge_out)
         wait_for(lambda: sum("/MS/" in t and "/in_bridge/" in t for t in tokens) == 2, 30,
