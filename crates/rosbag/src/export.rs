@@ -70,6 +70,8 @@ use syncscan_rosmsg::{
     TransformStamped, Vector3,
 };
 
+mod read;
+
 /// The message encoding of the raw wire channels (`syncscan_record::WIRE_ENCODING`).
 pub const WIRE_ENCODING: &str = "syncscan-wire-v1";
 /// The prefix of the raw wire channels (`syncscan_record::WIRE_CHANNEL_PREFIX`).
@@ -231,7 +233,7 @@ fn io_err(path: &Path, e: std::io::Error) -> ExportError {
     }
 }
 
-fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
+fn wire_topic(ch: &mcap::records::Channel) -> Option<String> {
     if ch.message_encoding != WIRE_ENCODING {
         return None;
     }
@@ -241,69 +243,55 @@ fn wire_topic(ch: &mcap::Channel<'_>) -> Option<String> {
         .or_else(|| ch.topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
 }
 
-/// Calls `f` with every wire entry of `data` (the file `path`), then returns the file's
-/// `syncscan` metadata offset if it has one. `checked`: `data` already passed
-/// [`check_chunk_sizes`](syncscan_record::check::check_chunk_sizes) (which decompresses every
-/// chunk: done once per file read, not once per pass). The `mcap` crate can panic on some malformed
-/// inputs: the iteration runs under `catch_unwind` (panic message silenced) so a bad file is
-/// an error.
+/// Calls `f` with every wire entry of the file `path`, in file order, then returns the file's
+/// `syncscan` metadata offset if it has one. The file is streamed: each chunk is decompressed
+/// once, on a reader thread ahead of `f` ([`read`]). The `mcap` crate can panic on some malformed
+/// inputs: the reader thread's panic is an error (the panic message silenced while reading).
 fn for_each_entry(
     path: &Path,
-    data: &[u8],
-    checked: bool,
     f: &mut dyn FnMut(Entry<'_>) -> Result<(), ExportError>,
 ) -> Result<Option<i64>, ExportError> {
-    let mcap_err = |e: mcap::McapError| ExportError::Mcap {
-        path: path.to_path_buf(),
-        detail: e.to_string(),
-    };
-    // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
-    if !checked {
-        syncscan_record::check::check_chunk_sizes(data).map_err(|bad| ExportError::Mcap {
-            path: path.to_path_buf(),
-            detail: bad.detail,
-        })?;
-    }
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Option<i64>, ExportError> {
+    let result = (|| {
+        let mut blocks = read::Blocks::open(path)?;
+        let mut topics: HashMap<u16, Option<String>> = HashMap::new();
         let mut offset = None;
-        for rec in mcap::read::LinearReader::new(data).map_err(mcap_err)? {
-            if let mcap::records::Record::Metadata(m) = rec.map_err(mcap_err)? {
-                if m.name == OFFSET_METADATA {
-                    offset = m.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
+        while let Some(block) = blocks.next_block() {
+            let block = block?;
+            for item in read::items(path, &block) {
+                match item? {
+                    read::Item::Channel(c) => {
+                        topics.insert(c.id, wire_topic(&c));
+                    }
+                    read::Item::Metadata(m) => {
+                        if m.name == OFFSET_METADATA {
+                            offset = m.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
+                        }
+                    }
+                    read::Item::Message {
+                        channel,
+                        log_time,
+                        data,
+                    } => match topics.get(&channel) {
+                        Some(Some(topic)) => f(Entry { topic, log_time, data })?,
+                        Some(None) => {}
+                        None => return Err(ExportError::Mcap {
+                            path: path.to_path_buf(),
+                            detail: format!(
+                                "record {}: a message on channel {channel}, which no channel record before it defines",
+                                block.index
+                            ),
+                        }),
+                    },
                 }
             }
-        }
-        let mut topics: HashMap<u16, Option<String>> = HashMap::new();
-        for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
-            let m = m.map_err(mcap_err)?;
-            let topic = topics.entry(m.channel.id).or_insert_with(|| wire_topic(&m.channel));
-            if let Some(topic) = topic {
-                f(Entry {
-                    topic,
-                    log_time: m.log_time,
-                    data: &m.data,
-                })?;
-            }
+            blocks.recycle(block);
         }
         Ok(offset)
-    }));
+    })();
     std::panic::set_hook(hook);
-    match result {
-        Ok(r) => r,
-        Err(panic) => {
-            let detail = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "malformed file".into());
-            Err(ExportError::Mcap {
-                path: path.to_path_buf(),
-                detail: format!("the MCAP reader failed: {detail}"),
-            })
-        }
-    }
+    result
 }
 
 /// The stream an entry's topic belongs to, and whether it is the stream's `.info` companion.
@@ -424,15 +412,73 @@ struct OutTopic {
     topic: String,
     msgtype: &'static str,
     stream: String,
-    channel: u16,
     messages: u64,
 }
 
-/// The MCAP writer with lazily registered schemas and channels.
+/// The output file's writer.
+type McapOut = mcap::Writer<BufWriter<std::fs::File>>;
+
+/// What the converter hands the writer thread.
+enum WriteCmd {
+    /// Register the next channel (its index is the number registered before it).
+    Channel {
+        msgtype: &'static str,
+        definition: String,
+        topic: String,
+        metadata: BTreeMap<String, String>,
+    },
+    /// A message of channel `index` (the header's `channel_id` is set by the thread).
+    Message {
+        index: usize,
+        header: mcap::records::MessageHeader,
+        data: Vec<u8>,
+    },
+}
+
+/// Messages queued for the writer thread.
+const WRITE_AHEAD: usize = 32;
+
+/// The writer thread: registers schemas and channels and writes messages (chunking and zstd
+/// compression happen here, beside the conversion); returns the writer to be finished.
+fn write_thread(mut w: McapOut, rx: std::sync::mpsc::Receiver<WriteCmd>) -> Result<McapOut, mcap::McapError> {
+    let mut schemas: HashMap<&'static str, u16> = HashMap::new();
+    let mut channels: Vec<u16> = Vec::new();
+    for cmd in rx {
+        match cmd {
+            WriteCmd::Channel {
+                msgtype,
+                definition,
+                topic,
+                metadata,
+            } => {
+                let schema = match schemas.get(msgtype) {
+                    Some(&id) => id,
+                    None => {
+                        let id = w.add_schema(msgtype, "ros2msg", definition.as_bytes())?;
+                        schemas.insert(msgtype, id);
+                        id
+                    }
+                };
+                channels.push(w.add_channel(schema, &topic, "cdr", &metadata)?);
+            }
+            WriteCmd::Message {
+                index,
+                mut header,
+                data,
+            } => {
+                header.channel_id = channels[index];
+                w.write_to_known_channel(&header, &data)?;
+            }
+        }
+    }
+    Ok(w)
+}
+
+/// The bag being written: topics and counts here, the MCAP writer on its own thread.
 struct BagWriter {
     path: PathBuf,
-    w: mcap::Writer<BufWriter<std::fs::File>>,
-    schemas: HashMap<&'static str, (u16, String)>,
+    tx: Option<std::sync::mpsc::SyncSender<WriteCmd>>,
+    thread: Option<std::thread::JoinHandle<Result<McapOut, mcap::McapError>>>,
     topics: Vec<OutTopic>,
     by_name: HashMap<String, usize>,
     first_log: u64,
@@ -440,42 +486,75 @@ struct BagWriter {
 }
 
 impl BagWriter {
-    fn werr(&self, e: mcap::McapError) -> ExportError {
-        ExportError::Write {
+    fn new(path: PathBuf, w: McapOut) -> Result<BagWriter, ExportError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
+        let thread = std::thread::Builder::new()
+            .name("export write".into())
+            .spawn(move || write_thread(w, rx))
+            .map_err(|e| io_err(&path, e))?;
+        Ok(BagWriter {
+            path,
+            tx: Some(tx),
+            thread: Some(thread),
+            topics: Vec::new(),
+            by_name: HashMap::new(),
+            first_log: u64::MAX,
+            last_log: 0,
+        })
+    }
+
+    /// Stops the writer thread and returns its writer, or why it failed.
+    fn join(&mut self) -> Result<McapOut, ExportError> {
+        self.tx = None;
+        let werr = |detail: String| ExportError::Write {
             path: self.path.clone(),
-            detail: e.to_string(),
+            detail,
+        };
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Ok(w))) => Ok(w),
+            Some(Ok(Err(e))) => Err(werr(e.to_string())),
+            Some(Err(_)) => Err(werr("the writer thread panicked".into())),
+            None => Err(werr("the writer was already stopped".into())),
         }
+    }
+
+    fn send(&mut self, cmd: WriteCmd) -> Result<(), ExportError> {
+        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(cmd).is_ok());
+        if sent {
+            return Ok(());
+        }
+        // The thread stopped: its error.
+        Err(match self.join() {
+            Ok(_) => ExportError::Write {
+                path: self.path.clone(),
+                detail: "the writer thread stopped early".into(),
+            },
+            Err(e) => e,
+        })
     }
 
     fn topic_index(&mut self, topic: &str, msgtype: &'static str, stream: &str) -> Result<usize, ExportError> {
         if let Some(&i) = self.by_name.get(topic) {
             return Ok(i);
         }
-        if !self.schemas.contains_key(msgtype) {
-            let def = defs::full_definition(msgtype)?;
-            let hash = defs::rihs01(msgtype)?;
-            let id = self
-                .w
-                .add_schema(msgtype, "ros2msg", def.as_bytes())
-                .map_err(|e| self.werr(e))?;
-            self.schemas.insert(msgtype, (id, hash));
-        }
-        let (schema, hash) = self.schemas[msgtype].clone();
-        let mut md = BTreeMap::new();
-        md.insert(
+        let definition = defs::full_definition(msgtype)?;
+        let hash = defs::rihs01(msgtype)?;
+        let mut metadata = BTreeMap::new();
+        metadata.insert(
             "offered_qos_profiles".to_string(),
             Qos::for_topic(topic).yaml("").trim_end().to_string(),
         );
-        md.insert("topic_type_hash".to_string(), hash);
-        let channel = self
-            .w
-            .add_channel(schema, topic, "cdr", &md)
-            .map_err(|e| self.werr(e))?;
+        metadata.insert("topic_type_hash".to_string(), hash);
+        self.send(WriteCmd::Channel {
+            msgtype,
+            definition,
+            topic: topic.to_string(),
+            metadata,
+        })?;
         self.topics.push(OutTopic {
             topic: topic.to_string(),
             msgtype,
             stream: stream.to_string(),
-            channel,
             messages: 0,
         });
         self.by_name.insert(topic.to_string(), self.topics.len() - 1);
@@ -488,12 +567,12 @@ impl BagWriter {
         msgtype: &'static str,
         stream: &str,
         log_time: u64,
-        data: &[u8],
+        data: Vec<u8>,
     ) -> Result<(), ExportError> {
-        let i = self.topic_index(topic, msgtype, stream)?;
-        let t = &mut self.topics[i];
+        let index = self.topic_index(topic, msgtype, stream)?;
+        let t = &mut self.topics[index];
         let header = mcap::records::MessageHeader {
-            channel_id: t.channel,
+            channel_id: 0,
             sequence: t.messages as u32,
             log_time,
             publish_time: log_time,
@@ -501,11 +580,19 @@ impl BagWriter {
         t.messages += 1;
         self.first_log = self.first_log.min(log_time);
         self.last_log = self.last_log.max(log_time);
-        self.w.write_to_known_channel(&header, data).map_err(|e| self.werr(e))
+        self.send(WriteCmd::Message { index, header, data })
     }
 
     fn count(&self) -> u64 {
         self.topics.iter().map(|t| t.messages).sum()
+    }
+}
+
+impl Drop for BagWriter {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            let _ = self.join();
+        }
     }
 }
 
@@ -836,11 +923,8 @@ pub fn export(
     let mut total = 0u64;
     let mut min_offset: Option<i64> = None;
     let mut meta_offset: Option<i64> = None;
-    // A single file is read once for both passes.
-    let mut kept: Option<Vec<u8>> = None;
     for path in inputs {
-        let data = std::fs::read(path).map_err(|e| io_err(path, e))?;
-        let off = for_each_entry(path, &data, false, &mut |e| {
+        let off = for_each_entry(path, &mut |e| {
             total += 1;
             let (stream, _) = stream_of(e.topic);
             let s = match scans.entry(stream.to_string()) {
@@ -880,9 +964,6 @@ pub fn export(
         })?;
         if off.is_some() {
             meta_offset = off;
-        }
-        if inputs.len() == 1 {
-            kept = Some(data);
         }
     }
     if order.is_empty() {
@@ -996,14 +1077,12 @@ pub fn export(
             path: storage.clone(),
             detail: e.to_string(),
         })?;
-    let mut bag = BagWriter {
-        path: storage.clone(),
-        w,
-        schemas: HashMap::new(),
-        topics: Vec::new(),
-        by_name: HashMap::new(),
-        first_log: u64::MAX,
-        last_log: 0,
+    let mut bag = match BagWriter::new(storage.clone(), w) {
+        Ok(b) => b,
+        Err(e) => {
+            let _ = std::fs::remove_file(&storage);
+            return Err(e);
+        }
     };
 
     // A kind first met in pass 2 (the file changed in between) gets its `/S/<kind>` topic.
@@ -1029,18 +1108,7 @@ pub fn export(
     let fields = xyz_fields();
     let mut done = 0u64;
     for path in inputs {
-        let (data, checked) = match kept.take() {
-            Some(d) => (d, true),
-            None => match std::fs::read(path) {
-                Ok(d) => (d, false),
-                Err(e) => {
-                    drop(bag);
-                    let _ = std::fs::remove_file(&storage);
-                    return Err(io_err(path, e));
-                }
-            },
-        };
-        let r = for_each_entry(path, &data, checked, &mut |e| {
+        let r = for_each_entry(path, &mut |e| {
             done += 1;
             if done % 256 == 0 {
                 progress(done, total);
@@ -1091,7 +1159,7 @@ pub fn export(
                             })
                             .collect(),
                     };
-                    bag.write("/tf_static", TfMessage::TYPE, "", e.log_time, &encode(&msg, 512))?;
+                    bag.write("/tf_static", TfMessage::TYPE, "", e.log_time, encode(&msg, 512))?;
                 }
                 Message::RangeImage(view) => {
                     let topic = &topic_of(stream, MsgType::RangeImage);
@@ -1108,7 +1176,7 @@ pub fn export(
                     match range::map_to_sensor(model, view, &mut scratch) {
                         Ok(n) => {
                             let bytes = cloud_bytes(stamp, &frame, &scratch[..n], &fields);
-                            bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
+                            bag.write(topic, PointCloud2::TYPE, stream, e.log_time, bytes)?;
                         }
                         Err(_) => skip("range_not_fitting_model"),
                     }
@@ -1123,7 +1191,7 @@ pub fn export(
                         header: header(stamp, WORLD_FRAME),
                         pose: pose(&p.world_t_local),
                     };
-                    bag.write(topic, PoseStamped::TYPE, stream, e.log_time, &encode(&ps, 128))?;
+                    bag.write(topic, PoseStamped::TYPE, stream, e.log_time, encode(&ps, 128))?;
                     let tf = TfMessage {
                         transforms: vec![TransformStamped {
                             header: header(stamp, WORLD_FRAME),
@@ -1131,18 +1199,12 @@ pub fn export(
                             transform: transform(&p.world_t_local),
                         }],
                     };
-                    bag.write("/tf", TfMessage::TYPE, "", e.log_time, &encode(&tf, 160))?;
+                    bag.write("/tf", TfMessage::TYPE, "", e.log_time, encode(&tf, 160))?;
                 }
                 Message::Image(img) => {
                     let topic = &topic_of(stream, MsgType::Image);
                     let m = image_msg(stamp, &frame, &img);
-                    bag.write(
-                        topic,
-                        Image::TYPE,
-                        stream,
-                        e.log_time,
-                        &encode(&m, img.data.len() + 128),
-                    )?;
+                    bag.write(topic, Image::TYPE, stream, e.log_time, encode(&m, img.data.len() + 128))?;
                     if let Some(SensorModel::Camera(c)) = infos.get(stream).map(|i| &i.model) {
                         let ci = camera_info(stamp, &frame, c);
                         let base = topic.strip_suffix("/image").unwrap_or(topic);
@@ -1151,35 +1213,29 @@ pub fn export(
                             CameraInfo::TYPE,
                             stream,
                             e.log_time,
-                            &encode(&ci, 512),
+                            encode(&ci, 512),
                         )?;
                     }
                 }
                 Message::PointBatch(b) => {
                     let topic = &topic_of(stream, MsgType::PointBatch);
                     let bytes = point_batch_cloud(stamp, WORLD_FRAME, &b);
-                    bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
+                    bag.write(topic, PointCloud2::TYPE, stream, e.log_time, bytes)?;
                 }
                 Message::MeshChunk(c) => {
                     let topic = &topic_of(stream, MsgType::MeshChunk);
                     let m = mesh_marker(stamp, mesh_ids.id(c.key), &c);
-                    bag.write(
-                        topic,
-                        Marker::TYPE,
-                        stream,
-                        e.log_time,
-                        &encode(&m, mesh_marker_cap(&c)),
-                    )?;
+                    bag.write(topic, Marker::TYPE, stream, e.log_time, encode(&m, mesh_marker_cap(&c)))?;
                 }
                 Message::Imu(m) => {
                     let topic = &topic_of(stream, MsgType::Imu);
                     let msg = imu_msg(stamp, &frame, &m);
-                    bag.write(topic, Imu::TYPE, stream, e.log_time, &encode(&msg, 384))?;
+                    bag.write(topic, Imu::TYPE, stream, e.log_time, encode(&msg, 384))?;
                 }
                 Message::GnssFix(g) => {
                     let topic = &topic_of(stream, MsgType::GnssFix);
                     let msg = nav_sat_fix_msg(stamp, &frame, &g);
-                    bag.write(topic, NavSatFix::TYPE, stream, e.log_time, &encode(&msg, 192))?;
+                    bag.write(topic, NavSatFix::TYPE, stream, e.log_time, encode(&msg, 192))?;
                 }
                 Message::SyncPulse(_) => skip("sync_pulse"),
                 Message::Bytes(_) => skip("bytes"),
@@ -1221,15 +1277,19 @@ pub fn export(
             metadata_body(&bag, &file_name, start_ns, duration_ns, messages, "")?,
         )]),
     };
-    let finish = bag.w.write_metadata(&md).and_then(|_| bag.w.finish().map(|_| ()));
+    let finish = bag.join().and_then(|mut w| {
+        w.write_metadata(&md)
+            .and_then(|_| w.finish().map(|_| ()))
+            .map_err(|e| ExportError::Write {
+                path: storage.clone(),
+                detail: e.to_string(),
+            })
+    });
+    drop(bag);
     if let Err(e) = finish {
         let _ = std::fs::remove_file(&storage);
-        return Err(ExportError::Write {
-            path: storage,
-            detail: e.to_string(),
-        });
+        return Err(e);
     }
-    drop(bag);
     let yaml = format!("rosbag2_bagfile_information:\n{info}");
     let meta_path = out_dir.join("metadata.yaml");
     let tmp = out_dir.join(".metadata.yaml.tmp");
