@@ -234,13 +234,19 @@ fn io_err(path: &Path, e: std::io::Error) -> ExportError {
 }
 
 fn wire_topic(ch: &mcap::records::Channel) -> Option<String> {
-    if ch.message_encoding != WIRE_ENCODING {
+    wire_topic_of(&ch.message_encoding, &ch.metadata, &ch.topic)
+}
+
+/// The recorded topic of a channel with this encoding, metadata and MCAP topic (`None`: not a
+/// wire channel).
+fn wire_topic_of(encoding: &str, metadata: &BTreeMap<String, String>, topic: &str) -> Option<String> {
+    if encoding != WIRE_ENCODING {
         return None;
     }
-    ch.metadata
+    metadata
         .get("syncscan.topic")
         .cloned()
-        .or_else(|| ch.topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
+        .or_else(|| topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
 }
 
 /// Calls `f` with every wire entry of the file `path`, in file order, then returns the file's
@@ -276,13 +282,15 @@ fn for_each_entry(
                     } => match topics.get(&channel) {
                         Some(Some(topic)) => f(Entry { topic, log_time, data })?,
                         Some(None) => {}
-                        None => return Err(ExportError::Mcap {
-                            path: path.to_path_buf(),
-                            detail: format!(
+                        None => {
+                            return Err(ExportError::Mcap {
+                                path: path.to_path_buf(),
+                                detail: format!(
                                 "record {}: a message on channel {channel}, which no channel record before it defines",
                                 block.index
                             ),
-                        }),
+                            })
+                        }
                     },
                 }
             }
@@ -303,7 +311,7 @@ fn stream_of(topic: &str) -> (&str, bool) {
 }
 
 /// What the first pass learns about one stream.
-#[derive(Default)]
+#[derive(Clone, Default, PartialEq)]
 struct StreamScan {
     /// Convertible kinds, in order of first appearance.
     kinds: Vec<MsgType>,
@@ -905,67 +913,282 @@ fn sanitize_file_stem(s: &str) -> String {
     }
 }
 
-/// Exports the recording `inputs` (one file, or the parts of a split recording in order) as a
-/// rosbag2 directory `out_dir` (created; it must not exist or be empty). `progress` is called
-/// with (entries done, entries in all) every few hundred entries and at the end.
-pub fn export(
-    inputs: &[PathBuf],
-    out_dir: &Path,
-    options: &ExportOptions,
-    progress: &mut dyn FnMut(u64, u64),
-) -> Result<ExportSummary, ExportError> {
-    if inputs.is_empty() {
-        return Err(ExportError::NoInput);
-    }
-    // Pass 1: streams, kinds, sensor descriptions, time offset, entry count.
-    let mut scans: BTreeMap<String, StreamScan> = BTreeMap::new();
-    let mut order: Vec<String> = Vec::new();
-    let mut total = 0u64;
-    let mut min_offset: Option<i64> = None;
-    let mut meta_offset: Option<i64> = None;
-    for path in inputs {
-        let off = for_each_entry(path, &mut |e| {
-            total += 1;
-            let (stream, _) = stream_of(e.topic);
-            let s = match scans.entry(stream.to_string()) {
-                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
-                std::collections::btree_map::Entry::Vacant(v) => {
-                    order.push(stream.to_string());
-                    v.insert(StreamScan::default())
-                }
-            };
-            let Ok(h) = wire::decode_header(e.data) else {
-                return Ok(());
-            };
-            match h.msg_type {
-                MsgType::SensorInfo if s.first_info.is_none() => {
-                    let buf = AlignedBuf::from_bytes(e.data);
-                    if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
-                        s.first_info = Some(info.into_owned());
-                    }
-                }
-                k @ (MsgType::RangeImage
-                | MsgType::Pose
-                | MsgType::Image
-                | MsgType::PointBatch
-                | MsgType::MeshChunk
-                | MsgType::Imu
-                | MsgType::GnssFix) => {
-                    if !s.kinds.contains(&k) {
-                        s.kinds.push(k);
-                    }
-                    s.has_pose |= k == MsgType::Pose;
-                    let d = (e.log_time as i64).saturating_sub(h.meta.stamp.nanos());
-                    min_offset = Some(min_offset.map_or(d, |m| m.min(d)));
-                }
-                _ => {}
+/// What the first pass learns: everything [`convert`] decides before its first message.
+#[derive(Default)]
+struct Facts {
+    scans: BTreeMap<String, StreamScan>,
+    /// Streams in order of first appearance.
+    order: Vec<String>,
+    /// Wire entries.
+    total: u64,
+    /// The smallest `log_time - stamp` of the data entries.
+    min_offset: Option<i64>,
+    /// The `syncscan` metadata offset.
+    meta_offset: Option<i64>,
+}
+
+impl Facts {
+    /// Learns from one entry (entries are seen in file order).
+    fn see(&mut self, e: &Entry<'_>) {
+        self.total += 1;
+        let (stream, _) = stream_of(e.topic);
+        let s = match self.scans.entry(stream.to_string()) {
+            std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+            std::collections::btree_map::Entry::Vacant(v) => {
+                self.order.push(stream.to_string());
+                v.insert(StreamScan::default())
             }
-            Ok(())
-        })?;
-        if off.is_some() {
-            meta_offset = off;
+        };
+        let Ok(h) = wire::decode_header(e.data) else {
+            return;
+        };
+        match h.msg_type {
+            MsgType::SensorInfo if s.first_info.is_none() => {
+                let buf = AlignedBuf::from_bytes(e.data);
+                if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
+                    s.first_info = Some(info.into_owned());
+                }
+            }
+            k @ (MsgType::RangeImage
+            | MsgType::Pose
+            | MsgType::Image
+            | MsgType::PointBatch
+            | MsgType::MeshChunk
+            | MsgType::Imu
+            | MsgType::GnssFix) => {
+                if !s.kinds.contains(&k) {
+                    s.kinds.push(k);
+                }
+                s.has_pose |= k == MsgType::Pose;
+                let d = (e.log_time as i64).saturating_sub(h.meta.stamp.nanos());
+                self.min_offset = Some(self.min_offset.map_or(d, |m| m.min(d)));
+            }
+            _ => {}
         }
     }
+
+    /// Learns a file's metadata offset (a later file's replaces an earlier one's).
+    fn see_offset(&mut self, offset: Option<i64>) {
+        if offset.is_some() {
+            self.meta_offset = offset;
+        }
+    }
+
+    /// The facts of files read one after the other.
+    fn joined(parts: Vec<Facts>) -> Facts {
+        let mut all = Facts::default();
+        for p in parts {
+            for name in p.order {
+                let Some(s) = p.scans.get(&name) else { continue };
+                match all.scans.get_mut(&name) {
+                    Some(a) => {
+                        for k in &s.kinds {
+                            if !a.kinds.contains(k) {
+                                a.kinds.push(*k);
+                            }
+                        }
+                        if a.first_info.is_none() {
+                            a.first_info = s.first_info.clone();
+                        }
+                        a.has_pose |= s.has_pose;
+                    }
+                    None => {
+                        all.scans.insert(name.clone(), s.clone());
+                        all.order.push(name);
+                    }
+                }
+            }
+            all.total += p.total;
+            all.min_offset = match (all.min_offset, p.min_offset) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            all.see_offset(p.meta_offset);
+        }
+        all
+    }
+
+    /// Whether a conversion by `other` is the one by these facts: the same streams in the same
+    /// order, with the same kinds, first sensor infos and pose-ness, and the same time offset.
+    fn decides_as(&self, other: &Facts) -> bool {
+        self.order == other.order
+            && self.scans == other.scans
+            && self.meta_offset == other.meta_offset
+            && (self.meta_offset.is_some() || self.min_offset == other.min_offset)
+    }
+}
+
+/// Pass 1 over every entry of `inputs`.
+fn scan_all(inputs: &[PathBuf]) -> Result<Facts, ExportError> {
+    let mut facts = Facts::default();
+    for path in inputs {
+        let off = for_each_entry(path, &mut |e| {
+            facts.see(&e);
+            Ok(())
+        })?;
+        facts.see_offset(off);
+    }
+    Ok(facts)
+}
+
+/// Pass 1 without reading every chunk: when `path` has a summary (channels, statistics, chunk
+/// indexes) and a `syncscan` metadata record with the wall-clock offset, the facts of the
+/// chunks holding each wire channel's first messages, which give every stream in order of first
+/// appearance and, as a rule, its kinds and first sensor info (`None`: read every entry).
+/// [`export`] checks the prediction against every entry while converting, and converts again
+/// when a later entry changes a decision.
+fn predict(path: &Path) -> Result<Option<Facts>, ExportError> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let Some((mut file, summary)) = file_summary(path)? else {
+        return Ok(None);
+    };
+    let Some(stats) = summary.stats.as_ref() else {
+        return Ok(None);
+    };
+    let mut read_record = |offset: u64, length: u64| -> Option<Vec<u8>> {
+        let n = usize::try_from(length)
+            .ok()
+            .filter(|&n| (9..=read::RECORD_LIMIT).contains(&n))?;
+        let mut buf = vec![0u8; n];
+        file.seek(SeekFrom::Start(offset)).ok()?;
+        file.read_exact(&mut buf).ok()?;
+        Some(buf)
+    };
+    let mut facts = Facts::default();
+    let mut metas: Vec<&mcap::records::MetadataIndex> = summary
+        .metadata_indexes
+        .iter()
+        .filter(|m| m.name == OFFSET_METADATA)
+        .collect();
+    metas.sort_by_key(|m| m.offset);
+    for m in metas {
+        let Some(rec) = read_record(m.offset, m.length) else {
+            return Ok(None);
+        };
+        let Ok(mcap::records::Record::Metadata(md)) = mcap::parse_record(rec[0], &rec[9..]) else {
+            return Ok(None);
+        };
+        facts.meta_offset = md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
+    }
+    if facts.meta_offset.is_none() {
+        return Ok(None);
+    }
+    let topics: HashMap<u16, String> = summary
+        .channels
+        .iter()
+        .filter_map(|(id, ch)| wire_topic_of(&ch.message_encoding, &ch.metadata, &ch.topic).map(|t| (*id, t)))
+        .collect();
+    let mut chunks: Vec<&mcap::records::ChunkIndex> = summary.chunk_indexes.iter().collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    // The first chunk of each wire channel with messages.
+    let mut wanted = std::collections::BTreeSet::new();
+    for id in topics.keys() {
+        if stats.channel_message_counts.get(id).copied().unwrap_or(0) == 0 {
+            continue;
+        }
+        match chunks.iter().position(|c| c.message_index_offsets.contains_key(id)) {
+            Some(i) => {
+                wanted.insert(i);
+            }
+            // Messages outside chunks.
+            None => return Ok(None),
+        }
+    }
+    let mut zstd = None;
+    for i in wanted {
+        let c = chunks[i];
+        let Some(rec) = read_record(c.chunk_start_offset, c.chunk_length) else {
+            return Ok(None);
+        };
+        let mut block = read::Block {
+            records: Vec::new(),
+            index: 0,
+        };
+        if rec[0] != mcap::records::op::CHUNK
+            || read::decompress(rec[0], &rec[9..], &mut block.records, &mut zstd).is_err()
+        {
+            return Ok(None);
+        }
+        for item in read::items(path, &block) {
+            if let read::Item::Message {
+                channel,
+                log_time,
+                data,
+            } = item?
+            {
+                if let Some(topic) = topics.get(&channel) {
+                    facts.see(&Entry { topic, log_time, data });
+                }
+            }
+        }
+    }
+    facts.total = topics
+        .keys()
+        .map(|id| stats.channel_message_counts.get(id).copied().unwrap_or(0))
+        .sum();
+    Ok(Some(facts))
+}
+
+/// The summary section of the MCAP file `path` and the open file (`None`: it has no readable
+/// summary); only the footer and the summary are read.
+fn file_summary(path: &Path) -> Result<Option<(std::fs::File, mcap::Summary)>, ExportError> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read as _, Seek as _};
+    let mut file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
+    let len = file.metadata().map_err(|e| io_err(path, e))?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(len)
+            .with_record_length_limit(read::RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        let Ok(event) = event else {
+            return Ok(None);
+        };
+        match event {
+            SummaryReadEvent::ReadRequest(n) => {
+                let got = file.read(reader.insert(n)).map_err(|e| io_err(path, e))?;
+                reader.notify_read(got);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to).map_err(|e| io_err(path, e))?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok(reader.finish().map(|s| (file, s)))
+}
+
+/// What [`convert`] wrote.
+struct Converted {
+    bag: BagWriter,
+    file_name: String,
+    storage: PathBuf,
+    skipped: BTreeMap<String, u64>,
+    skipped_total: u64,
+    time_offset_ns: i64,
+    time_source: TimeSource,
+    sensor_parent: String,
+}
+
+/// Pass 2: the output directory (checked, created), its storage file, every entry of `inputs`
+/// converted as `facts` decide; `exact` learns the facts of what is read on the way.
+fn convert(
+    inputs: &[PathBuf],
+    facts: &Facts,
+    out_dir: &Path,
+    options: &ExportOptions,
+    exact: &mut Facts,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Converted, ExportError> {
+    let Facts {
+        scans,
+        order,
+        total,
+        min_offset,
+        meta_offset,
+    } = facts;
+    let (min_offset, meta_offset) = (*min_offset, *meta_offset);
     if order.is_empty() {
         return Err(ExportError::NotARecording {
             paths: inputs
@@ -1025,7 +1248,7 @@ pub fn export(
         .map_or_else(|| WORLD_FRAME.to_string(), |s| frame_of(s, &scans[s]));
     // The topic of each (stream, kind).
     let mut kind_topic: HashMap<(String, MsgType), String> = HashMap::new();
-    for s in &order {
+    for s in order {
         let base = &names[s];
         let mut first = true;
         for &k in &scans[s].kinds {
@@ -1109,9 +1332,10 @@ pub fn export(
     let mut done = 0u64;
     for path in inputs {
         let r = for_each_entry(path, &mut |e| {
+            exact.see(&e);
             done += 1;
             if done % 256 == 0 {
-                progress(done, total);
+                progress(done, *total);
             }
             let (stream, _) = stream_of(e.topic);
             // Decode from an 8-aligned copy (MCAP message data has no alignment).
@@ -1243,13 +1467,73 @@ pub fn export(
             }
             Ok(())
         });
-        if let Err(e) = r {
-            drop(bag);
-            let _ = std::fs::remove_file(&storage);
-            return Err(e);
+        match r {
+            Ok(off) => exact.see_offset(off),
+            Err(e) => {
+                drop(bag);
+                let _ = std::fs::remove_file(&storage);
+                return Err(e);
+            }
         }
     }
-    progress(done, total);
+    progress(done, *total);
+    let skipped_total = skipped.values().sum();
+    Ok(Converted {
+        bag,
+        file_name,
+        storage,
+        skipped,
+        skipped_total,
+        time_offset_ns,
+        time_source,
+        sensor_parent,
+    })
+}
+
+/// Exports the recording `inputs` (one file, or the parts of a split recording in order) as a
+/// rosbag2 directory `out_dir` (created; it must not exist or be empty). `progress` is called
+/// with (entries done, entries in all) every few hundred entries and at the end.
+pub fn export(
+    inputs: &[PathBuf],
+    out_dir: &Path,
+    options: &ExportOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ExportSummary, ExportError> {
+    if inputs.is_empty() {
+        return Err(ExportError::NoInput);
+    }
+    // Pass 1: streams, kinds, sensor descriptions, time offset, entry count. From the summary
+    // and the chunks holding each channel's first messages when the files have them
+    // (`predict`), else from every entry.
+    let predicted = inputs
+        .iter()
+        .map(|p| predict(p))
+        .collect::<Result<Option<Vec<Facts>>, _>>()?;
+    let (facts, predicted) = match predicted {
+        Some(parts) => (Facts::joined(parts), true),
+        None => (scan_all(inputs)?, false),
+    };
+    let mut exact = Facts::default();
+    let mut c = convert(inputs, &facts, out_dir, options, &mut exact, progress)?;
+    if predicted && !exact.decides_as(&facts) {
+        // A later entry changed a decision (a stream's kinds, its first sensor info): convert
+        // again with what every entry says.
+        drop(c.bag);
+        let _ = std::fs::remove_file(&c.storage);
+        let mut again = Facts::default();
+        c = convert(inputs, &exact, out_dir, options, &mut again, progress)?;
+    }
+    let Converted {
+        mut bag,
+        file_name,
+        storage,
+        skipped,
+        skipped_total,
+        time_offset_ns,
+        time_source,
+        sensor_parent,
+    } = c;
+    let total = exact.total;
 
     // The summary, metadata.yaml and the storage file's own copy of it.
     let messages = bag.count();
@@ -1297,7 +1581,6 @@ pub fn export(
         .and_then(|mut f| f.write_all(yaml.as_bytes()).and_then(|_| f.sync_all()))
         .and_then(|_| std::fs::rename(&tmp, &meta_path))
         .map_err(|e| io_err(&meta_path, e))?;
-    let skipped_total = skipped.values().sum();
     Ok(ExportSummary {
         out_dir: out_dir.to_path_buf(),
         storage_file: storage,

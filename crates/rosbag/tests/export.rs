@@ -808,3 +808,95 @@ fn imu_gnss_fix_and_point_intensities_export_as_their_ros_messages() {
     assert_eq!((k_imu, k_fix), (3, 3));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Every message of an exported bag: (topic, log time, CDR bytes), in the bag's order.
+fn bag_messages(dir: &Path) -> Vec<(String, i64, Vec<u8>)> {
+    let bag = Bag::open(dir).unwrap();
+    let topics: Vec<String> = bag.connections().iter().map(|c| c.topic.clone()).collect();
+    bag.messages()
+        .map(|m| {
+            let m = m.unwrap();
+            (topics[m.conn].clone(), m.log_time, m.data.bytes().to_vec())
+        })
+        .collect()
+}
+
+/// Export plans from the chunks holding each channel's first messages. Here a stream's
+/// later chunk brings poses its first chunk had not (which makes it the pose stream the
+/// sensors are mounted on, and its sensor info a pose stream's): export sees that while
+/// converting and converts again, so the bag equals the export of the same entries in one
+/// chunk, whose plan saw every entry.
+#[test]
+fn a_decision_changed_by_a_later_chunk_converts_again() {
+    let dir = tmp("later");
+    let mut log: Log = Vec::new();
+    let mut push = |topic: &str, msg: &Message<'_>, m: Meta| {
+        let b = wire::encode_to_buf(msg, &m).unwrap();
+        let t = EPOCH_UNIX + MIN_LATENCY + m.stamp.nanos().max(0) as u64;
+        log.push((topic.to_string(), b.as_slice().to_vec(), t));
+    };
+    let rig = info(7, "rig", SensorKind::Range, mount(0.2), polar());
+    push("run.rig.info", &Message::SensorInfo(Cow::Owned(rig)), meta(7, 0, 0));
+    push(
+        "run.lsp.info",
+        &Message::SensorInfo(Cow::Owned(info(8, "lsp", SensorKind::Range, mount(0.4), polar()))),
+        meta(8, 0, 0),
+    );
+    let ranges = [1.0f32, 1.5, 2.0, 0.0, 2.5, 3.0, 3.5, 4.0];
+    for k in 0..3i64 {
+        let view = RangeImageView::new(1, 8, &ranges).unwrap();
+        push(
+            "run.rig",
+            &Message::RangeImage(view),
+            meta(7, k as u64, 1_000_000 * (k + 1)),
+        );
+        push(
+            "run.lsp",
+            &Message::RangeImage(view),
+            meta(8, k as u64, 1_000_000 * (k + 1)),
+        );
+    }
+    // The first chunk ends after the 2 infos and 6 range images.
+    let first_chunk = 8;
+    for k in 0..4i64 {
+        let pose = Pose::from_translation_quaternion([k as f64, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]).unwrap();
+        let p = PoseMsg {
+            world_t_local: pose,
+            quality: 1.0,
+        };
+        push(
+            "run.rig",
+            &Message::Pose(p),
+            meta(7, 3 + k as u64, 10_000_000 * (k + 1)),
+        );
+    }
+    let write = |name: &str, flush_after: Option<usize>| -> PathBuf {
+        let path = dir.join(name);
+        let mut options = syncscan_record::RecorderOptions::default();
+        options.logger.wall_clock_offset_ns = Some(EPOCH_UNIX as i64);
+        let rec = syncscan_record::Recorder::create_with(&path, &options).unwrap();
+        for (i, (topic, bytes, t)) in log.iter().enumerate() {
+            rec.log(topic, bytes, *t).unwrap();
+            if Some(i + 1) == flush_after {
+                rec.flush().unwrap();
+            }
+        }
+        rec.finish().unwrap();
+        path
+    };
+    let one = write("one.mcap", None);
+    let two = write("two.mcap", Some(first_chunk));
+    let a = export::export(&[one], &dir.join("a"), &ExportOptions::default(), &mut |_, _| {}).unwrap();
+    let b = export::export(&[two], &dir.join("b"), &ExportOptions::default(), &mut |_, _| {}).unwrap();
+    // The rig is the only pose stream: the sensors' parent, its sensor info skipped.
+    assert_eq!(a.sensor_parent_frame, "rig");
+    assert_eq!(b.sensor_parent_frame, "rig");
+    assert_eq!(b.skipped_by_reason, a.skipped_by_reason);
+    assert_eq!(a.skipped_by_reason.get("pose_sensor_info"), Some(&1));
+    assert_eq!(b.topics, a.topics);
+    assert_eq!(b.entries, log.len() as u64);
+    let (ma, mb) = (bag_messages(&dir.join("a")), bag_messages(&dir.join("b")));
+    assert_eq!(ma.len() as u64, a.messages);
+    assert_eq!(mb, ma);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -254,7 +254,7 @@ fn read_blocks(
 
 /// Decompresses the chunk record `data` into `out` (cleared): its size checked for
 /// plausibility before allocating, its CRC checked when it has one.
-fn decompress(
+pub(super) fn decompress(
     opcode: u8,
     data: &[u8],
     out: &mut Vec<u8>,
