@@ -383,6 +383,34 @@ impl MsgWriter {
         self.u64(v.to_bits());
     }
 
+    /// `float64` values one after the other (the elements of a sequence of structs of
+    /// `float64`s, such as `geometry_msgs/Point[]`): the same bytes as [`MsgWriter::f64`] for
+    /// each, aligned once (after one aligned `float64`, the next is aligned).
+    pub fn f64s(&mut self, values: impl IntoIterator<Item = f64>) {
+        let mut values = values.into_iter();
+        let Some(first) = values.next() else {
+            return;
+        };
+        self.f64(first);
+        self.buf.reserve(8 * values.size_hint().0);
+        for v in values {
+            self.buf.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    /// `float32` values one after the other, aligned once (see [`MsgWriter::f64s`]).
+    pub fn f32s(&mut self, values: impl IntoIterator<Item = f32>) {
+        let mut values = values.into_iter();
+        let Some(first) = values.next() else {
+            return;
+        };
+        self.f32(first);
+        self.buf.reserve(4 * values.size_hint().0);
+        for v in values {
+            self.buf.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
     /// A `string`.
     ///
     /// # Panics
@@ -437,5 +465,42 @@ impl MsgWriter {
     pub fn f64_seq(&mut self, v: &[f64]) {
         self.seq_len(v.len());
         self.f64_array(v);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `f64s` / `f32s` write what one `f64` / `f32` call per value writes, from any offset and
+    /// for no values, in both encodings.
+    #[test]
+    fn bulk_floats_are_the_single_writes() {
+        for encoding in [Encoding::Cdr, Encoding::Ros1] {
+            for lead in 0..8usize {
+                for n in [0usize, 1, 2, 7] {
+                    let vals: Vec<f64> = (0..n).map(|i| i as f64 * 1.5 - 2.0).collect();
+                    let (mut a, mut b) = (MsgWriter::new(encoding), MsgWriter::new(encoding));
+                    for w in [&mut a, &mut b] {
+                        for _ in 0..lead {
+                            w.u8(7);
+                        }
+                    }
+                    a.f64s(vals.iter().copied());
+                    a.u8(1);
+                    a.f32s(vals.iter().map(|&v| v as f32));
+                    a.u32(9);
+                    for &v in &vals {
+                        b.f64(v);
+                    }
+                    b.u8(1);
+                    for &v in &vals {
+                        b.f32(v as f32);
+                    }
+                    b.u32(9);
+                    assert_eq!(a.finish(), b.finish(), "{encoding:?} lead {lead} n {n}");
+                }
+            }
+        }
     }
 }

@@ -263,13 +263,9 @@ impl<'a> RosMessage<'a> for Marker<'a> {
         self.lifetime.write(w);
         w.bool(self.frame_locked);
         w.seq_len(self.points.len());
-        for p in &self.points {
-            p.write(w);
-        }
+        w.f64s(self.points.iter().flat_map(|p| [p.x, p.y, p.z]));
         w.seq_len(self.colors.len());
-        for c in &self.colors {
-            c.write(w);
-        }
+        w.f32s(self.colors.iter().flat_map(|c| [c.r, c.g, c.b, c.a]));
         w.string(&self.texture_resource);
         self.texture.write(w);
         w.seq_len(self.uv_coordinates.len());
