@@ -505,3 +505,39 @@ fn plays_into_multi_buffers_read_by_fifo_readers() {
         std::panic::resume_unwind(p);
     }
 }
+
+/// The read-ahead keeps what it read for the streams' first messages up to
+/// `read_ahead_bytes` (256 MiB by default); past that it drops it and playing reads the bag
+/// again from the start. Small limits take that path here (0: at the first message; the others
+/// part way, after the camera info and some scans): every stream plays the same entries as
+/// with everything kept, none lost or played twice.
+#[test]
+fn a_read_ahead_past_its_limit_plays_the_bag_from_the_start() {
+    let f = bag_file("ahead");
+    let bag = Bag::open(&f.0).unwrap();
+    let play = |keep: usize| {
+        let mut o = opts(PlaySink::Memory, StampMode::Header);
+        o.read_ahead_bytes = keep;
+        let (reports, err) = Player::open(&bag, o).unwrap().run(None);
+        assert!(err.is_none(), "{err:?}");
+        reports
+            .into_iter()
+            .map(|r| {
+                let kept: Vec<Vec<u8>> = r.kept.iter().map(|b| b.as_slice().to_vec()).collect();
+                (r.topic, r.published, r.skipped, r.points, kept)
+            })
+            .collect::<Vec<_>>()
+    };
+    let all = play(syncscan_sensors::ros::READ_AHEAD_KEEP);
+    assert!(all.iter().map(|r| r.1).sum::<u64>() > 20, "{all:?}");
+    let counts = |r: &[(String, u64, u64, u64, Vec<Vec<u8>>)]| {
+        r.iter()
+            .map(|(t, p, s, n, _)| (t.clone(), *p, *s, *n))
+            .collect::<Vec<_>>()
+    };
+    for keep in [0, 200, 1000, 3000] {
+        let got = play(keep);
+        assert_eq!(counts(&got), counts(&all), "read_ahead_bytes {keep}");
+        assert!(got == all, "read_ahead_bytes {keep}: the entries differ");
+    }
+}

@@ -267,6 +267,7 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
             prefix: a.prefix.clone(),
             slots: a.slots,
         },
+        ..PlayOptions::default()
     };
     let player = Player::open(&bag, opts).context("rosbag play")?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -5,4 +5,6 @@
 pub mod map;
 pub mod play;
 
-pub use play::{Converted, PlayEntry, PlayError, PlayOptions, PlaySink, Player, StampMode, StreamReport};
+pub use play::{
+    Converted, PlayEntry, PlayError, PlayOptions, PlaySink, Player, StampMode, StreamReport, READ_AHEAD_KEEP,
+};

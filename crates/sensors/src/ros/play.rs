@@ -81,6 +81,10 @@ pub struct PlayOptions {
     pub first_id: u32,
     /// Where entries go.
     pub sink: PlaySink,
+    /// Payload bytes [`Player::open`] keeps of what it reads ahead for the streams' first
+    /// messages, so playing continues that pass (default 256 MiB). A bag that needs more before
+    /// every stream has shown a model is read again from the start to play.
+    pub read_ahead_bytes: usize,
 }
 
 impl Default for PlayOptions {
@@ -97,6 +101,7 @@ impl Default for PlayOptions {
                 prefix: "bag".into(),
                 slots: 16,
             },
+            read_ahead_bytes: READ_AHEAD_KEEP,
         }
     }
 }
@@ -263,13 +268,14 @@ enum Ahead<'b> {
     ),
 }
 
-/// Payload bytes the read-ahead keeps for playing; past this it drops them and playing reads
-/// the bag again from the start (a topic whose first message comes late in a big bag).
-const READ_AHEAD_KEEP: usize = 256 << 20;
+/// Payload bytes the read-ahead keeps for playing by default ([`PlayOptions::read_ahead_bytes`]);
+/// past this it drops them and playing reads the bag again from the start (a topic whose first
+/// message comes late in a big bag).
+pub const READ_AHEAD_KEEP: usize = 256 << 20;
 
 /// Reads ahead for the first decoded message of each wanted connection, keeping what it read
-/// (up to [`READ_AHEAD_KEEP`] bytes) so playing continues the same pass.
-fn first_messages<'b>(bag: &'b Bag, wanted: &[usize]) -> (HashMap<usize, RawMessage>, Ahead<'b>) {
+/// (up to `keep_bytes` payload bytes) so playing continues the same pass.
+fn first_messages<'b>(bag: &'b Bag, wanted: &[usize], keep_bytes: usize) -> (HashMap<usize, RawMessage>, Ahead<'b>) {
     let mut found = HashMap::new();
     if wanted.is_empty() {
         return (found, Ahead::Fresh);
@@ -295,7 +301,7 @@ fn first_messages<'b>(bag: &'b Bag, wanted: &[usize]) -> (HashMap<usize, RawMess
         }
         if keep {
             bytes = bytes.saturating_add(m.data.bytes().len());
-            if bytes > READ_AHEAD_KEEP {
+            if bytes > keep_bytes {
                 keep = false;
                 kept.clear();
             } else {
@@ -381,7 +387,7 @@ impl<'b> Player<'b> {
         }
         need.sort_unstable();
         need.dedup();
-        let (firsts, ahead) = first_messages(bag, &need);
+        let (firsts, ahead) = first_messages(bag, &need, opts.read_ahead_bytes);
         player.ahead = ahead;
         let mut next_id = opts.first_id;
         for (topic, stream) in wanted {

@@ -195,6 +195,7 @@ fn create(args: &DriverArgs<'_>) -> Result<Box<dyn Driver>, DriverError> {
         velodyne_columns: p.velodyne_columns,
         first_id: args.id,
         sink: PlaySink::Memory,
+        ..PlayOptions::default()
     };
     let (mut info, capacity, messages) = {
         let player = Player::open(&bag, opts.clone()).map_err(|e| bad(format!("{}: {e}", p.path.display())))?;
