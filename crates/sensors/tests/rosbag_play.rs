@@ -506,6 +506,9 @@ fn plays_into_multi_buffers_read_by_fifo_readers() {
     }
 }
 
+/// A stream's report: topic, published, skipped, points, the entries.
+type Played = (String, u64, u64, u64, Vec<Vec<u8>>);
+
 /// The read-ahead keeps what it read for the streams' first messages up to
 /// `read_ahead_bytes` (256 MiB by default); past that it drops it and playing reads the bag
 /// again from the start. Small limits take that path here (0: at the first message; the others
@@ -530,7 +533,7 @@ fn a_read_ahead_past_its_limit_plays_the_bag_from_the_start() {
     };
     let all = play(syncscan_sensors::ros::READ_AHEAD_KEEP);
     assert!(all.iter().map(|r| r.1).sum::<u64>() > 20, "{all:?}");
-    let counts = |r: &[(String, u64, u64, u64, Vec<Vec<u8>>)]| {
+    let counts = |r: &[Played]| {
         r.iter()
             .map(|(t, p, s, n, _)| (t.clone(), *p, *s, *n))
             .collect::<Vec<_>>()

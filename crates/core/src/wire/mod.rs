@@ -534,6 +534,60 @@ pub fn encode_range_image_with(
     Ok(w.finish())
 }
 
+/// Encodes a point batch whose points the caller writes in place (a converter writing straight
+/// into a Multi-Buffer slot, without building the batch first): `fill` gets room for `max`
+/// points and, with `intensity`, `max` intensities inside `out`, writes the first `k` of each
+/// and returns `k`. The entry is the batch of those `k` (the bytes [`encode`] gives for it: no
+/// intensity flag when `k` is 0). `k` above `max` is an error. Returns the bytes written.
+pub fn encode_point_batch_with(
+    meta: &Meta,
+    origin: [f64; 3],
+    max: usize,
+    intensity: bool,
+    out: &mut [u8],
+    fill: impl FnOnce(&mut [[f32; 3]], &mut [f32]) -> usize,
+) -> Result<usize, EncodeError> {
+    let per = if intensity { 16 } else { 12 };
+    let payload = |n: usize| {
+        n.checked_mul(per)
+            .and_then(|b| b.checked_add(32))
+            .filter(|_| u32::try_from(n).is_ok())
+            .ok_or_else(|| EncodeError::Unrepresentable {
+                what: "point count",
+                detail: n.to_string(),
+            })
+    };
+    // Checks the room and the alignment (the header is written again below).
+    begin(MsgType::PointBatch, meta, payload(max)?, out)?;
+    let at = HEADER_LEN + 32;
+    let k = {
+        let (pts, ints) = out[at..at + per * max].split_at_mut(12 * max);
+        let pts: &mut [[f32; 3]] = bytemuck::try_cast_slice_mut(pts).map_err(|_| EncodeError::Misaligned)?;
+        let ints: &mut [f32] = bytemuck::try_cast_slice_mut(ints).map_err(|_| EncodeError::Misaligned)?;
+        fill(pts, ints)
+    };
+    if k > max {
+        return Err(EncodeError::Unrepresentable {
+            what: "point batch",
+            detail: format!("{k} points written into room for {max}"),
+        });
+    }
+    let with_intensity = intensity && k > 0;
+    if with_intensity && k < max {
+        // The intensities follow the points that were written.
+        let from = at + 12 * max;
+        out.copy_within(from..from + 4 * k, at + 12 * k);
+    }
+    let mut w = begin(MsgType::PointBatch, meta, payload(k)?, out)?;
+    w.u32(k as u32);
+    w.u32(if with_intensity { POINT_BATCH_INTENSITY } else { 0 });
+    for v in origin {
+        w.f64(v);
+    }
+    w.reserve(if with_intensity { 16 * k } else { 12 * k });
+    Ok(w.finish())
+}
+
 /// Encodes an image whose pixels the caller writes in place: `fill` gets the
 /// `stride * height` bytes (zeroed) inside `out`. Returns the bytes written.
 pub fn encode_image_with(

@@ -614,3 +614,40 @@ fn imu_and_gnss_fix_payloads_are_laid_out_as_documented() {
     b.as_mut_slice()[44..48].copy_from_slice(&crc.to_le_bytes());
     assert!(matches!(decode(b.as_slice()), Err(DecodeError::PayloadLength { .. })));
 }
+
+/// A point batch written in place is, byte for byte, the one `encode` gives for the points
+/// written (all of the room, part of it, none; with and without intensities), in a slot
+/// holding an earlier entry's bytes; writing more than the room is an error.
+#[test]
+fn a_point_batch_written_in_place_is_the_encoded_batch() {
+    let all: Vec<[f32; 3]> = (0..7).map(|i| [i as f32, 2.0 * i as f32, -1.5]).collect();
+    let inten: Vec<f32> = (0..7).map(|i| 100.0 + i as f32).collect();
+    let m = meta(SyncKind::HSynced);
+    for intensity in [false, true] {
+        for k in [0usize, 1, 4, 7] {
+            let view = PointBatchView {
+                origin: [0.25, -1.0, 2.0],
+                points: &all[..k],
+                intensity: if intensity { &inten[..k] } else { &[] },
+            };
+            let want = encode_to_buf(&Message::PointBatch(view), &m).unwrap();
+            let mut slot = AlignedBuf::zeroed(4096);
+            slot.as_mut_slice().fill(0xAB);
+            let n = encode_point_batch_with(&m, [0.25, -1.0, 2.0], 7, intensity, slot.as_mut_slice(), |p, i| {
+                p[..k].copy_from_slice(&all[..k]);
+                if intensity {
+                    i[..k].copy_from_slice(&inten[..k]);
+                }
+                k
+            })
+            .unwrap();
+            assert_eq!(&slot.as_slice()[..n], want.as_slice(), "intensity {intensity} k {k}");
+        }
+    }
+    let mut slot = AlignedBuf::zeroed(4096);
+    let e = encode_point_batch_with(&m, [0.0; 3], 2, false, slot.as_mut_slice(), |_, _| 3).unwrap_err();
+    assert!(matches!(e, EncodeError::Unrepresentable { .. }), "{e}");
+    let mut small = AlignedBuf::zeroed(64);
+    let e = encode_point_batch_with(&m, [0.0; 3], 100, true, small.as_mut_slice(), |_, _| 0).unwrap_err();
+    assert!(matches!(e, EncodeError::BufferTooSmall { .. }), "{e}");
+}

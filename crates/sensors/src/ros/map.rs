@@ -138,90 +138,161 @@ fn read_f(b: &[u8], off: usize, dt: u8, big: bool) -> f32 {
     }
 }
 
-/// Appends the finite points of a cloud to `out` (its frame, metres) and, when the cloud has an
-/// `intensity` field, each one's intensity to `intensity` (else `intensity` is left as is).
-/// Returns whether the cloud has intensities.
-pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mut Vec<f32>) -> Result<bool, String> {
-    let (x, y, z) = (field_reader(c, "x")?, field_reader(c, "y")?, field_reader(c, "z")?);
-    let inten = intensity_reader(c)?;
-    let step = c.point_step as usize;
-    let width = c.width as usize;
-    if step == 0 {
-        return Err("point_step is 0".into());
-    }
-    let row_bytes = width.checked_mul(step).ok_or("width x point_step overflows")?;
-    if (c.row_step as usize) < row_bytes {
-        return Err(format!(
-            "row_step {} is less than width x point_step {row_bytes}",
-            c.row_step
-        ));
-    }
-    let need = (c.row_step as usize)
-        .checked_mul(c.height as usize)
-        .ok_or("row_step x height overflows")?;
-    if c.data.len() < need {
-        return Err(format!("data has {} bytes, row_step x height is {need}", c.data.len()));
-    }
-    let n = width * c.height as usize;
-    out.reserve(n);
-    if inten.is_some() {
-        intensity.reserve(n);
-    }
-    let big = c.is_bigendian;
-    // The common layout (little-endian float32 x, y, z, a float32 intensity or none): written
-    // into place without per-field dispatch, then cut to the finite points.
-    let f32_xyz = !big && [x.1, y.1, z.1].iter().all(|&d| d == PointField::FLOAT32);
-    if f32_xyz && inten.is_none_or(|(_, dt)| dt == PointField::FLOAT32) {
-        let (ox, oy, oz) = (x.0, y.0, z.0);
-        let base = out.len();
-        out.resize(base + n, [0.0; 3]);
-        let ibase = intensity.len();
-        if inten.is_some() {
-            intensity.resize(ibase + n, 0.0);
+/// A `PointCloud2`'s point layout, checked against its data: where x, y, z (and an intensity)
+/// are, so that its points can be written anywhere ([`CloudLayout::write`]), a Multi-Buffer
+/// slot included.
+#[derive(Clone, Copy, Debug)]
+pub struct CloudLayout {
+    x: (usize, u8),
+    y: (usize, u8),
+    z: (usize, u8),
+    intensity: Option<(usize, u8)>,
+    step: usize,
+    width: usize,
+    height: usize,
+    row_step: usize,
+    row_bytes: usize,
+    big: bool,
+}
+
+impl CloudLayout {
+    /// The layout of `c`, or what is wrong with it (a missing field, a field beyond the point
+    /// step, data shorter than its rows).
+    pub fn new(c: &PointCloud2<'_>) -> Result<CloudLayout, String> {
+        let (x, y, z) = (field_reader(c, "x")?, field_reader(c, "y")?, field_reader(c, "z")?);
+        let intensity = intensity_reader(c)?;
+        let step = c.point_step as usize;
+        let width = c.width as usize;
+        if step == 0 {
+            return Err("point_step is 0".into());
         }
-        let (pts, ints) = (&mut out[base..], &mut intensity[ibase..]);
-        let mut k = 0;
-        // Offsets were checked against the point step, and every `p` is one step long.
-        let at = |p: &[u8], o: usize| {
-            p.get(o..o + 4)
-                .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        let row_bytes = width.checked_mul(step).ok_or("width x point_step overflows")?;
+        if (c.row_step as usize) < row_bytes {
+            return Err(format!(
+                "row_step {} is less than width x point_step {row_bytes}",
+                c.row_step
+            ));
+        }
+        let need = (c.row_step as usize)
+            .checked_mul(c.height as usize)
+            .ok_or("row_step x height overflows")?;
+        if c.data.len() < need {
+            return Err(format!("data has {} bytes, row_step x height is {need}", c.data.len()));
+        }
+        width.checked_mul(c.height as usize).ok_or("width x height overflows")?;
+        Ok(CloudLayout {
+            x,
+            y,
+            z,
+            intensity,
+            step,
+            width,
+            height: c.height as usize,
+            row_step: c.row_step as usize,
+            row_bytes,
+            big: c.is_bigendian,
+        })
+    }
+
+    /// Points in the cloud (finite or not): the room [`CloudLayout::write`] may fill.
+    pub fn points(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// Whether the cloud has an `intensity` field.
+    pub fn has_intensity(&self) -> bool {
+        self.intensity.is_some()
+    }
+
+    /// Writes the finite points of `c` (whose layout this is) to the start of `pts` (its frame,
+    /// metres) and, when it has intensities, each one's intensity to the start of `ints`;
+    /// returns how many. Stops when `pts` (or `ints`, with intensities) is full.
+    pub fn write(&self, c: &PointCloud2<'_>, pts: &mut [[f32; 3]], ints: &mut [f32]) -> usize {
+        let (x, y, z) = (self.x, self.y, self.z);
+        let inten = self.intensity;
+        let room = if inten.is_some() {
+            pts.len().min(ints.len())
+        } else {
+            pts.len()
         };
-        for row in 0..c.height as usize {
-            let r = &c.data[row * c.row_step as usize..][..row_bytes];
-            for p in r.chunks_exact(step) {
-                let v = [at(p, ox), at(p, oy), at(p, oz)];
-                if v[0].is_finite() & v[1].is_finite() & v[2].is_finite() {
-                    if let (Some(slot), Some((oi, _))) = (ints.get_mut(k), inten) {
-                        *slot = at(p, oi);
+        let mut k = 0;
+        let rows = (0..self.height).map(|row| &c.data[row * self.row_step..][..self.row_bytes]);
+        let f32_xyz = !self.big && [x.1, y.1, z.1].iter().all(|&d| d == PointField::FLOAT32);
+        if f32_xyz && inten.is_none_or(|(_, dt)| dt == PointField::FLOAT32) {
+            // The common layout (little-endian float32 x, y, z, a float32 intensity or none),
+            // without per-field dispatch; x y z next to each other read as one [f32; 3].
+            let packed = (x.0 + 4, x.0 + 8) == (y.0, z.0);
+            // Offsets were checked against the point step, and every `p` is one step long.
+            let at = |p: &[u8], o: usize| {
+                p.get(o..o + 4)
+                    .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            };
+            for r in rows {
+                for p in r.chunks_exact(self.step) {
+                    if k == room {
+                        return k;
                     }
+                    let v: [f32; 3] = match p.get(x.0..x.0 + 12) {
+                        Some(&[a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3]) if packed => [
+                            f32::from_le_bytes([a0, a1, a2, a3]),
+                            f32::from_le_bytes([b0, b1, b2, b3]),
+                            f32::from_le_bytes([c0, c1, c2, c3]),
+                        ],
+                        _ => [at(p, x.0), at(p, y.0), at(p, z.0)],
+                    };
+                    if v[0].is_finite() & v[1].is_finite() & v[2].is_finite() {
+                        pts[k] = v;
+                        if let Some((oi, _)) = inten {
+                            ints[k] = at(p, oi);
+                        }
+                        k += 1;
+                    }
+                }
+            }
+            return k;
+        }
+        let big = self.big;
+        for r in rows {
+            for p in r.chunks_exact(self.step) {
+                if k == room {
+                    return k;
+                }
+                let v = [
+                    read_f(p, x.0, x.1, big),
+                    read_f(p, y.0, y.1, big),
+                    read_f(p, z.0, z.1, big),
+                ];
+                if v.iter().all(|c| c.is_finite()) {
                     pts[k] = v;
+                    if let Some((o, dt)) = inten {
+                        ints[k] = read_num(p, o, dt, big);
+                    }
                     k += 1;
                 }
             }
         }
-        out.truncate(base + k);
-        if inten.is_some() {
-            intensity.truncate(ibase + k);
-        }
-        return Ok(inten.is_some());
+        k
     }
-    for row in 0..c.height as usize {
-        let r = &c.data[row * c.row_step as usize..][..row_bytes];
-        for p in r.chunks_exact(step) {
-            let v = [
-                read_f(p, x.0, x.1, big),
-                read_f(p, y.0, y.1, big),
-                read_f(p, z.0, z.1, big),
-            ];
-            if v.iter().all(|c| c.is_finite()) {
-                out.push(v);
-                if let Some((o, dt)) = inten {
-                    intensity.push(read_num(p, o, dt, big));
-                }
-            }
-        }
+}
+
+/// Appends the finite points of a cloud to `out` (its frame, metres) and, when the cloud has an
+/// `intensity` field, each one's intensity to `intensity` (else `intensity` is left as is).
+/// Returns whether the cloud has intensities.
+pub fn cloud_points(c: &PointCloud2<'_>, out: &mut Vec<[f32; 3]>, intensity: &mut Vec<f32>) -> Result<bool, String> {
+    let layout = CloudLayout::new(c)?;
+    let n = layout.points();
+    let with = layout.has_intensity();
+    let (base, ibase) = (out.len(), intensity.len());
+    out.resize(base + n, [0.0; 3]);
+    if with {
+        intensity.resize(ibase + n, 0.0);
     }
-    Ok(inten.is_some())
+    let k = layout.write(c, &mut out[base..], &mut intensity[ibase..]);
+    out.truncate(base + k);
+    if with {
+        intensity.truncate(ibase + k);
+    }
+    Ok(with)
 }
 
 /// The typed entry of an `Imu` message (every field as is).

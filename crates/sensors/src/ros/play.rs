@@ -15,11 +15,11 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use syncscan_core::wire::{
-    encode, encode_image_with, encode_range_image_with, AlignedBuf, EncodeError, GnssFixMsg, ImuMsg, Message, Meta,
-    PoseMsg,
+    encode, encode_image_with, encode_point_batch_with, encode_range_image_with, AlignedBuf, EncodeError, GnssFixMsg,
+    ImuMsg, Message, Meta, PoseMsg,
 };
 use syncscan_core::{PointBatchView, Pose, SensorInfo, SensorKind, SensorModel, Stamp, SyncKind};
-use syncscan_rosbag::msg::{normalize_type, AnyMessage};
+use syncscan_rosbag::msg::{normalize_type, AnyMessage, PointCloud2};
 use syncscan_rosbag::{Bag, BagError, RawMessage};
 use syncscan_sync::{ClockStamper, HullEstimator};
 
@@ -614,42 +614,49 @@ impl<'b> Player<'b> {
         let mut t0: Option<i64> = None;
         let rate = self.opts.rate;
         let stamps = self.opts.stamps;
-        let error = self.each(stop, |s, e| {
-            if let Some(rate) = rate {
-                let t0 = *t0.get_or_insert(e.log_time);
-                let due = Duration::from_nanos(((e.log_time - t0).max(0) as f64 / rate) as u64);
-                if let Some(wait) = due.checked_sub(wall0.elapsed()) {
-                    std::thread::sleep(wait);
+        let error = self.each(
+            stop,
+            |s, e| {
+                if let Some(rate) = rate {
+                    let t0 = *t0.get_or_insert(e.log_time);
+                    let due = Duration::from_nanos(((e.log_time - t0).max(0) as f64 / rate) as u64);
+                    if let Some(wait) = due.checked_sub(wall0.elapsed()) {
+                        std::thread::sleep(wait);
+                    }
                 }
-            }
-            let stamp = match stamps {
-                StampMode::Record => Stamp(e.log_time),
-                StampMode::Header => Stamp(e.device_ns),
-                StampMode::Clock => s.stamper.stamp_ns(e.device_ns, Stamp(e.log_time)),
-            };
-            let meta = Meta {
-                sensor_id: s.info.id,
-                sequence: s.seq,
-                stamp,
-                sync: s.info.sync,
-            };
-            match &mut s.out {
-                Out::Shm { writer, .. } => {
-                    let mut loan = writer.loan().map_err(|e| e.to_string())?;
-                    let n = e.data.encode(&meta, loan.buf_mut()).map_err(|e| e.to_string())?;
-                    loan.publish(n, stamp).map_err(|e| e.to_string())?;
-                }
-                Out::Memory => {
-                    let mut buf = AlignedBuf::zeroed(s.capacity);
-                    let n = e.data.encode(&meta, buf.as_mut_slice()).map_err(|e| e.to_string())?;
-                    s.report.kept.push(AlignedBuf::from_bytes(&buf.as_slice()[..n]));
-                }
-            }
-            s.seq += 1;
-            s.report.published += 1;
-            s.report.points += e.data.valid;
-            Ok(true)
-        });
+                let stamp = match stamps {
+                    StampMode::Record => Stamp(e.log_time),
+                    StampMode::Header => Stamp(e.device_ns),
+                    StampMode::Clock => s.stamper.stamp_ns(e.device_ns, Stamp(e.log_time)),
+                };
+                let meta = Meta {
+                    sensor_id: s.info.id,
+                    sequence: s.seq,
+                    stamp,
+                    sync: s.info.sync,
+                };
+                // A cloud is converted straight into the slot.
+                let valid = match &mut s.out {
+                    Out::Shm { writer, .. } => {
+                        let mut loan = writer.loan().map_err(|e| e.to_string())?;
+                        let (n, valid) = e.encode(&meta, loan.buf_mut()).map_err(|e| e.to_string())?;
+                        loan.publish(n, stamp).map_err(|e| e.to_string())?;
+                        valid
+                    }
+                    Out::Memory => {
+                        let mut buf = AlignedBuf::zeroed(s.capacity);
+                        let (n, valid) = e.encode(&meta, buf.as_mut_slice()).map_err(|e| e.to_string())?;
+                        s.report.kept.push(AlignedBuf::from_bytes(&buf.as_slice()[..n]));
+                        valid
+                    }
+                };
+                s.seq += 1;
+                s.report.published += 1;
+                s.report.points += valid;
+                Ok(true)
+            },
+            true,
+        );
         let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
         out.extend(self.skipped);
         (out, error)
@@ -666,11 +673,15 @@ impl<'b> Player<'b> {
         stop: Option<&std::sync::atomic::AtomicBool>,
         mut f: impl FnMut(&PlayEntry<'_>) -> bool,
     ) -> (Vec<StreamReport>, Option<BagError>) {
-        let error = self.each(stop, |s, e| {
-            s.report.published += 1;
-            s.report.points += e.data.valid;
-            Ok(f(e))
-        });
+        let error = self.each(
+            stop,
+            |s, e| {
+                s.report.published += 1;
+                s.report.points += e.data.valid;
+                Ok(f(e))
+            },
+            false,
+        );
         let mut out: Vec<StreamReport> = self.streams.into_iter().map(|s| s.report).collect();
         out.extend(self.skipped);
         (out, error)
@@ -678,11 +689,13 @@ impl<'b> Player<'b> {
 
     /// The shared loop of [`Player::run`] and [`Player::convert_all`]: routes, decodes and
     /// converts each message, then calls `f`; an error of either counts the message skipped,
-    /// `Ok(false)` from `f` ends the pass.
+    /// `Ok(false)` from `f` ends the pass. `direct`: a point cloud is only checked here and
+    /// converted by [`PlayEntry::encode`], into the entry's destination.
     fn each(
         &mut self,
         stop: Option<&std::sync::atomic::AtomicBool>,
         mut f: impl FnMut(&mut Stream, &PlayEntry<'_>) -> Result<bool, String>,
+        direct: bool,
     ) -> Option<BagError> {
         let bag = self.bag;
         let tf_stream = self.streams.iter().position(|s| matches!(s.conv, Conv::Tf { .. }));
@@ -718,16 +731,21 @@ impl<'b> Player<'b> {
                     }
                     _ => m.log_time,
                 };
-                convert(&s.conv, &mut self.tf, &msg, &mut self.converted)?;
+                convert(&s.conv, &mut self.tf, &msg, &mut self.converted, direct)?;
                 if self.converted.is_empty() {
                     return Ok(true);
                 }
+                let cloud = match (&self.converted.shape, &msg) {
+                    (Shape::Cloud(_), AnyMessage::PointCloud2(c)) => Some(c),
+                    _ => None,
+                };
                 let e = PlayEntry {
                     stream: si,
                     log_time: m.log_time,
                     device_ns,
                     index: m.index,
                     data: &self.converted,
+                    cloud,
                 };
                 f(s, &e)
             })();
@@ -764,6 +782,44 @@ pub struct PlayEntry<'a> {
     pub index: u64,
     /// The converted payload.
     pub data: &'a Converted,
+    /// A point cloud left to [`PlayEntry::encode`] (the conversion checked its layout).
+    cloud: Option<&'a PointCloud2<'a>>,
+}
+
+impl PlayEntry<'_> {
+    /// Encodes the entry with `meta` into `buf` (8-aligned; a point cloud is converted straight
+    /// into it); returns the bytes written and the points or valid cells of the entry.
+    pub fn encode(&self, meta: &Meta, buf: &mut [u8]) -> Result<(usize, u64), EncodeError> {
+        match (&self.data.shape, self.cloud) {
+            (Shape::Cloud(layout), Some(c)) => {
+                let mut k = 0;
+                let direct =
+                    encode_point_batch_with(meta, [0.0; 3], layout.points(), layout.has_intensity(), buf, |p, i| {
+                        k = layout.write(c, p, i);
+                        k
+                    });
+                match direct {
+                    Ok(n) => Ok((n, k as u64)),
+                    // No room for every point of the cloud: its finite ones may fit.
+                    Err(EncodeError::BufferTooSmall { .. }) => {
+                        let (mut pts, mut ints) = (Vec::new(), Vec::new());
+                        map::cloud_points(c, &mut pts, &mut ints).map_err(|detail| EncodeError::Unrepresentable {
+                            what: "point cloud",
+                            detail,
+                        })?;
+                        let batch = Message::PointBatch(PointBatchView {
+                            origin: [0.0; 3],
+                            points: &pts,
+                            intensity: &ints,
+                        });
+                        Ok((encode(&batch, meta, buf)?, pts.len() as u64))
+                    }
+                    Err(e) => Err(e),
+                }
+            }
+            _ => Ok((self.data.encode(meta, buf)?, self.data.valid)),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default)]
@@ -772,6 +828,8 @@ enum Shape {
     Nothing,
     Range(u32, u32),
     Points,
+    /// A point cloud with this layout, converted at encoding ([`PlayEntry::encode`]).
+    Cloud(Box<map::CloudLayout>),
     Image(u32, u32, syncscan_core::PixelFormat),
     Pose(Pose),
     // Boxed: the shape travels by value through the driver's queue.
@@ -842,13 +900,23 @@ impl Converted {
             ),
             Shape::Imu(m) => encode(&Message::Imu(**m), meta, buf),
             Shape::Gnss(g) => encode(&Message::GnssFix(**g), meta, buf),
+            Shape::Cloud(_) => Err(EncodeError::Unrepresentable {
+                what: "point cloud",
+                detail: "converted only by PlayEntry::encode".into(),
+            }),
             Shape::Nothing => Ok(0),
         }
     }
 }
 
 /// Converts one decoded message for a stream into `out` (`Shape::Nothing`: nothing to publish).
-fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Converted) -> Result<(), String> {
+fn convert(
+    conv: &Conv,
+    tf: &mut map::TfTree,
+    msg: &AnyMessage<'_>,
+    out: &mut Converted,
+    direct: bool,
+) -> Result<(), String> {
     out.shape = Shape::Nothing;
     out.valid = 0;
     let (sf, sb, sp, si) = (&mut out.cells, &mut out.pixels, &mut out.points, &mut out.intensity);
@@ -861,6 +929,7 @@ fn convert(conv: &Conv, tf: &mut map::TfTree, msg: &AnyMessage<'_>, out: &mut Co
             out.valid = map::laser_scan_cells(x, sf);
             Shape::Range(1, *n)
         }
+        (Conv::Cloud, AnyMessage::PointCloud2(c)) if direct => Shape::Cloud(Box::new(map::CloudLayout::new(c)?)),
         (Conv::Cloud, AnyMessage::PointCloud2(c)) => {
             sp.clear();
             si.clear();
