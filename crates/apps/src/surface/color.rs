@@ -10,7 +10,15 @@
 use syncscan_core::{CameraModel, ImageView, PixelFormat, Pose};
 
 use super::error::SurfaceError;
-use super::grid::{Frame, VoxelBlockGrid, VoxelColor, BLOCK, BLOCK_VOXELS};
+use super::grid::{Frame, VoxelBlockGrid, VoxelColor, BAND_NO, BAND_UNKNOWN, BAND_YES, BLOCK, BLOCK_VOXELS};
+
+/// What one thread of the colour search found: candidates, its z-buffer, and the surface flags
+/// it learnt.
+struct Found {
+    cand: Vec<(u32, u16, u32, u32, f32)>,
+    zbuf: Vec<f32>,
+    band: Vec<(u32, u8)>,
+}
 
 /// What one [`VoxelBlockGrid::integrate_color`] call did.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
@@ -49,43 +57,125 @@ impl VoxelBlockGrid {
         let min_w = 1.0;
         let (fx, fy, cx, cy) = (camera.fx as f32, camera.fy as f32, camera.cx as f32, camera.cy as f32);
         let (zw, zh) = (iw.div_ceil(ZBUF_CELL), ih.div_ceil(ZBUF_CELL));
-        let mut zbuf = vec![f32::INFINITY; zw * zh];
+        let mut zbuf: Vec<f32> = Vec::new();
         let mut stats = ColorStats::default();
 
-        // Surface voxels in view: (block id, voxel index, pixel, depth).
-        let mut cand: Vec<(u32, u16, u32, u32, f32)> = Vec::new();
-        for (id, key) in self.keys.iter().enumerate() {
-            let block = &self.blocks[id];
-            for (k, v) in block.voxels.iter().enumerate() {
-                if v.weight < min_w || v.tsdf.abs() > band {
+        // Surface voxels in view: (block id, voxel index, pixel, depth), found in parallel over
+        // ranges of block ids, each with its own z-buffer (merged by minimum: the same as one).
+        let threads = self.config().threads.clamp(1, 64);
+        let n = self.blocks.len();
+        let per = n.div_ceil(threads).max(1);
+        let (keys, blocks, band_of) = (&self.keys, &self.blocks, &self.band);
+        let find = |ids: std::ops::Range<usize>| -> Found {
+            let mut f = Found {
+                cand: Vec::new(),
+                zbuf: vec![f32::INFINITY; zw * zh],
+                band: Vec::new(),
+            };
+            let block_len = vs * BLOCK as f32;
+            for id in ids {
+                if band_of[id] == BAND_NO {
                     continue;
                 }
-                let (x, y, z) = (k % BLOCK, (k / BLOCK) % BLOCK, k / (BLOCK * BLOCK));
-                let w = [
-                    ((key[0] * BLOCK as i32 + x as i32) as f32 + 0.5) * vs,
-                    ((key[1] * BLOCK as i32 + y as i32) as f32 + 0.5) * vs,
-                    ((key[2] * BLOCK as i32 + z as i32) as f32 + 0.5) * vs,
+                let key = keys[id];
+                // A block wholly outside the image is skipped: its voxel centres lie in the box
+                // of these 8 corners, whose projection (all in front) bounds theirs.
+                let o = [
+                    (key[0] * BLOCK as i32) as f32 * vs + 0.5 * vs,
+                    (key[1] * BLOCK as i32) as f32 * vs + 0.5 * vs,
+                    (key[2] * BLOCK as i32) as f32 * vs + 0.5 * vs,
                 ];
-                let c = inv.apply(w);
-                if c[2] <= 1e-3 {
-                    continue;
-                }
-                let u = fx * c[0] / c[2] + cx;
-                let vv = fy * c[1] / c[2] + cy;
-                if !(u >= -0.5 && u < iw as f32 - 0.5 && vv >= -0.5 && vv < ih as f32 - 0.5) {
-                    continue;
-                }
-                let (ui, vi) = ((u + 0.5) as usize, (vv + 0.5) as usize);
-                // Splat over the voxel's footprint in z-buffer cells.
-                let r = ((0.5 * fx * vs / c[2]) / ZBUF_CELL as f32).ceil() as isize;
-                let (zx, zy) = ((ui / ZBUF_CELL) as isize, (vi / ZBUF_CELL) as isize);
-                for yy in (zy - r).max(0)..=(zy + r).min(zh as isize - 1) {
-                    for xx in (zx - r).max(0)..=(zx + r).min(zw as isize - 1) {
-                        let cell = &mut zbuf[yy as usize * zw + xx as usize];
-                        *cell = cell.min(c[2]);
+                let span = block_len - vs;
+                let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+                let mut bounded = true;
+                for c in 0..8 {
+                    let q = inv.apply([
+                        o[0] + (c & 1) as f32 * span,
+                        o[1] + ((c >> 1) & 1) as f32 * span,
+                        o[2] + ((c >> 2) & 1) as f32 * span,
+                    ]);
+                    if q[2] <= 1e-3 {
+                        bounded = false;
+                        break;
                     }
+                    let (u, v) = (fx * q[0] / q[2] + cx, fy * q[1] / q[2] + cy);
+                    u0 = u0.min(u);
+                    u1 = u1.max(u);
+                    v0 = v0.min(v);
+                    v1 = v1.max(v);
                 }
-                cand.push((id as u32, k as u16, ui as u32, vi as u32, c[2]));
+                if bounded && (u1 < -0.5 || u0 >= iw as f32 - 0.5 || v1 < -0.5 || v0 >= ih as f32 - 0.5) {
+                    continue;
+                }
+                let block = &blocks[id];
+                let mut has_band = false;
+                for (k, v) in block.voxels.iter().enumerate() {
+                    if v.weight < min_w || v.tsdf.abs() > band {
+                        continue;
+                    }
+                    has_band = true;
+                    let (x, y, z) = (k % BLOCK, (k / BLOCK) % BLOCK, k / (BLOCK * BLOCK));
+                    let w = [
+                        ((key[0] * BLOCK as i32 + x as i32) as f32 + 0.5) * vs,
+                        ((key[1] * BLOCK as i32 + y as i32) as f32 + 0.5) * vs,
+                        ((key[2] * BLOCK as i32 + z as i32) as f32 + 0.5) * vs,
+                    ];
+                    let c = inv.apply(w);
+                    if c[2] <= 1e-3 {
+                        continue;
+                    }
+                    let u = fx * c[0] / c[2] + cx;
+                    let vv = fy * c[1] / c[2] + cy;
+                    if !(u >= -0.5 && u < iw as f32 - 0.5 && vv >= -0.5 && vv < ih as f32 - 0.5) {
+                        continue;
+                    }
+                    let (ui, vi) = ((u + 0.5) as usize, (vv + 0.5) as usize);
+                    // Splat over the voxel's footprint in z-buffer cells.
+                    let r = ((0.5 * fx * vs / c[2]) / ZBUF_CELL as f32).ceil() as isize;
+                    let (zx, zy) = ((ui / ZBUF_CELL) as isize, (vi / ZBUF_CELL) as isize);
+                    for yy in (zy - r).max(0)..=(zy + r).min(zh as isize - 1) {
+                        for xx in (zx - r).max(0)..=(zx + r).min(zw as isize - 1) {
+                            let cell = &mut f.zbuf[yy as usize * zw + xx as usize];
+                            *cell = cell.min(c[2]);
+                        }
+                    }
+                    f.cand.push((id as u32, k as u16, ui as u32, vi as u32, c[2]));
+                }
+                if band_of[id] == BAND_UNKNOWN {
+                    f.band.push((id as u32, if has_band { BAND_YES } else { BAND_NO }));
+                }
+            }
+            f
+        };
+        let found: Vec<Found> = if threads == 1 || n < 64 {
+            vec![find(0..n)]
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|t| {
+                        let find = &find;
+                        let ids = (t * per).min(n)..((t + 1) * per).min(n);
+                        s.spawn(move || find(ids))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("colour search thread panicked"))
+                    .collect()
+            })
+        };
+        let mut cand = Vec::new();
+        for f in found {
+            if zbuf.is_empty() {
+                zbuf = f.zbuf;
+            } else {
+                for (a, b) in zbuf.iter_mut().zip(&f.zbuf) {
+                    *a = a.min(*b);
+                }
+            }
+            cand.extend(f.cand);
+            for (id, b) in f.band {
+                self.band[id as usize] = b;
             }
         }
         stats.candidates = cand.len();
@@ -109,7 +199,7 @@ impl VoxelBlockGrid {
             }
             c.weight = nw.min(MAX_COLOR_WEIGHT);
             stats.colored += 1;
-            self.mark_modified(id as usize);
+            self.mark_recolored(id as usize);
         }
         Ok(stats)
     }

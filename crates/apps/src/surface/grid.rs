@@ -218,8 +218,19 @@ pub struct VoxelBlockGrid {
     pub(crate) keys: Vec<BlockKey>,
     modified: Vec<bool>,
     modified_list: Vec<u32>,
+    recolored: Vec<bool>,
+    recolored_list: Vec<u32>,
+    /// Whether each block holds surface voxels for colouring ([`BAND_UNKNOWN`] after its voxels
+    /// changed; see `integrate_color`).
+    pub(crate) band: Vec<u8>,
     zbuf: Vec<f32>,
     scratch_points: Vec<[f32; 3]>,
+    /// The round of the line-of-sight path that last touched each block (see `integrate_points`).
+    touch: Vec<u32>,
+    round: u32,
+    scratch_rays: Vec<Ray>,
+    scratch_updates: Vec<Vec<Update>>,
+    scratch_ids: Vec<u32>,
 }
 
 impl VoxelBlockGrid {
@@ -233,8 +244,16 @@ impl VoxelBlockGrid {
             keys: Vec::new(),
             modified: Vec::new(),
             modified_list: Vec::new(),
+            recolored: Vec::new(),
+            recolored_list: Vec::new(),
+            band: Vec::new(),
             zbuf: Vec::new(),
             scratch_points: Vec::new(),
+            touch: Vec::new(),
+            round: 0,
+            scratch_rays: Vec::new(),
+            scratch_updates: Vec::new(),
+            scratch_ids: Vec::new(),
         })
     }
 
@@ -270,7 +289,7 @@ impl VoxelBlockGrid {
         self.index.get(key).map(|&b| b as usize)
     }
 
-    /// The blocks changed since the last call (voxels or colours), and forgets them.
+    /// The blocks whose voxels changed since the last call, and forgets them.
     pub fn take_modified(&mut self) -> Vec<BlockKey> {
         let out = self.modified_list.iter().map(|&b| self.keys[b as usize]).collect();
         for &b in &self.modified_list {
@@ -278,6 +297,29 @@ impl VoxelBlockGrid {
         }
         self.modified_list.clear();
         out
+    }
+
+    /// The blocks whose colours (only) changed since the last call, and forgets them. A block
+    /// whose voxels changed too is in [`take_modified`](Self::take_modified) as well.
+    pub fn take_recolored(&mut self) -> Vec<BlockKey> {
+        let out = self.recolored_list.iter().map(|&b| self.keys[b as usize]).collect();
+        for &b in &self.recolored_list {
+            self.recolored[b as usize] = false;
+        }
+        self.recolored_list.clear();
+        out
+    }
+
+    /// Whether some blocks' colours changed since the last [`take_recolored`](Self::take_recolored).
+    pub fn has_recolored(&self) -> bool {
+        !self.recolored_list.is_empty()
+    }
+
+    pub(crate) fn mark_recolored(&mut self, id: usize) {
+        if !self.recolored[id] {
+            self.recolored[id] = true;
+            self.recolored_list.push(id as u32);
+        }
     }
 
     /// Sets a block from a checkpoint ([`super::checkpoint`]), allocating it if needed, and
@@ -294,6 +336,8 @@ impl VoxelBlockGrid {
     }
 
     pub(crate) fn mark_modified(&mut self, id: usize) {
+        // Its surface voxels are to be found again by the next colour image.
+        self.band[id] = BAND_UNKNOWN;
         if !self.modified[id] {
             self.modified[id] = true;
             self.modified_list.push(id as u32);
@@ -308,6 +352,9 @@ impl VoxelBlockGrid {
         self.blocks.push(Block::new());
         self.keys.push(key);
         self.modified.push(false);
+        self.recolored.push(false);
+        self.band.push(BAND_UNKNOWN);
+        self.touch.push(0);
         self.index.insert(key, id as u32);
         *allocated += 1;
         id
@@ -722,23 +769,25 @@ impl VoxelBlockGrid {
 
     /// Integrates world points measured from `batch.origin`, each along its own line of sight;
     /// see the [module docs](self). Non-finite points are skipped.
+    ///
+    /// With [`TsdfConfig::threads`] above 1, a batch of more than [`PARALLEL_MIN_POINTS`] kept
+    /// points is integrated in rounds of at most [`POINTS_PER_ROUND`] points on that many
+    /// threads: each thread finds the voxel updates of a contiguous part of the points (the
+    /// grid read-only), the blocks that are missing are then allocated in point order, and each
+    /// thread applies the updates that fall into its own range of blocks, in point order. Every
+    /// voxel so sees the same updates in the same order as on one thread: the result is bit for
+    /// bit the same for any thread count.
     pub fn integrate_points(&mut self, batch: PointBatchView<'_>) -> IntegrationStats {
         let cfg = self.cfg.clone();
         let vs = cfg.voxel_size;
-        let inv_vs = 1.0 / vs;
         let trunc = cfg.trunc();
         let o = batch.origin.map(|v| v as f32);
         let spacing_sq = cfg.min_point_spacing * cfg.min_point_spacing;
         let mut stats = IntegrationStats::default();
+        // 1. Density limitation and the range limit, in batch order: the rays kept.
+        let mut rays = std::mem::take(&mut self.scratch_rays);
+        rays.clear();
         let mut last_kept = [f32::INFINITY; 3];
-        // The voxels this point already updated (its tube's samples overlap): an open-addressing
-        // set stamped with the point's number, so it needs no clearing between points.
-        let steps = (2.0 * trunc / vs).ceil() as usize;
-        let tube_slots = TUBE_SLOTS.max((16 * (steps + 1)).next_power_of_two());
-        let mut done = vec![([0i32; 3], 0u32); tube_slots];
-        let mut point_no = 0u32;
-        let mut cached: (BlockKey, usize) = ([i32::MIN; 3], 0);
-        let mut touched_blocks: KeyMap<BlockKey, ()> = KeyMap::default();
         for p in batch.points {
             if !p.iter().all(|v| v.is_finite()) {
                 continue;
@@ -754,8 +803,181 @@ impl VoxelBlockGrid {
                 continue;
             }
             last_kept = *p;
-            stats.points_used += 1;
-            let dir = ray.map(|v| v / dist);
+            rays.push(Ray {
+                dir: ray.map(|v| v / dist),
+                dist,
+            });
+        }
+        stats.points_used = rays.len();
+        let tube = Tube {
+            o,
+            vs,
+            trunc,
+            steps: (2.0 * trunc / vs).ceil() as usize,
+        };
+        let threads = if rays.len() >= PARALLEL_MIN_POINTS { cfg.threads.max(1) } else { 1 };
+        let mut parts = std::mem::take(&mut self.scratch_updates);
+        parts.resize_with(threads, Vec::new);
+        // Blocks first touched by an earlier call than this one carry an older round number.
+        let call_start = self.round.wrapping_add(1);
+        for round in rays.chunks(POINTS_PER_ROUND) {
+            self.next_round();
+            let round_no = self.round;
+            let first = if round_no < call_start { 0 } else { call_start };
+            // 2. The voxel updates of each point, a contiguous part of the round per thread.
+            let per = round.len().div_ceil(threads);
+            let index = &self.index;
+            for p in parts.iter_mut() {
+                p.clear();
+            }
+            if threads == 1 {
+                tube.updates(index, round, &mut parts[0]);
+            } else {
+                std::thread::scope(|s| {
+                    let mut work = round.chunks(per).zip(parts.iter_mut()).peekable();
+                    while let Some((rs, out)) = work.next() {
+                        let tube = &tube;
+                        if work.peek().is_none() {
+                            // The last part on this thread.
+                            tube.updates(index, rs, out);
+                        } else {
+                            s.spawn(move || tube.updates(index, rs, out));
+                        }
+                    }
+                });
+            }
+            // 3. Missing blocks allocated, and touched blocks marked, in point order.
+            let mut touched = std::mem::take(&mut self.scratch_ids);
+            touched.clear();
+            let mut cached: (BlockKey, u32) = ([i32::MIN; 3], 0);
+            for part in parts.iter_mut() {
+                for u in part.iter_mut() {
+                    if u.id == MISSING {
+                        let key = u.g.map(|v| v.div_euclid(BLOCK as i32));
+                        if cached.0 != key {
+                            cached = (key, self.get_or_alloc(key, &mut stats.blocks_allocated) as u32);
+                        }
+                        u.id = cached.1;
+                    }
+                    let id = u.id as usize;
+                    if self.touch[id] != round_no {
+                        stats.blocks_touched += usize::from(self.touch[id] < first);
+                        self.touch[id] = round_no;
+                        self.mark_modified(id);
+                        touched.push(u.id);
+                    }
+                }
+                stats.voxel_updates += part.len();
+            }
+            // 4. The updates applied, each thread those of its own range of blocks (split at
+            //    the quantiles of the round's touched block ids), in point order.
+            let max_weight = cfg.max_weight;
+            let apply = |blocks: &mut [Block], lo: u32, parts: &[Vec<Update>]| {
+                let hi = lo + blocks.len() as u32;
+                for u in parts.iter().flatten() {
+                    if (lo..hi).contains(&u.id) {
+                        let l = u.g.map(|v| v.rem_euclid(BLOCK as i32) as usize);
+                        let v = &mut blocks[(u.id - lo) as usize].voxels[l[0] + BLOCK * l[1] + BLOCK * BLOCK * l[2]];
+                        update(v, u.val, max_weight);
+                    }
+                }
+            };
+            if threads == 1 || touched.len() < 2 {
+                apply(&mut self.blocks, 0, &parts);
+            } else {
+                touched.sort_unstable();
+                let mut cuts: Vec<u32> = (1..threads).map(|t| touched[touched.len() * t / threads]).collect();
+                cuts.dedup();
+                let parts = &parts;
+                let apply = &apply;
+                std::thread::scope(|s| {
+                    let mut rest: &mut [Block] = &mut self.blocks;
+                    let mut lo = 0u32;
+                    for &cut in &cuts {
+                        let (head, tail) = std::mem::take(&mut rest).split_at_mut((cut - lo) as usize);
+                        s.spawn(move || apply(head, lo, parts));
+                        rest = tail;
+                        lo = cut;
+                    }
+                    apply(rest, lo, parts);
+                });
+            }
+            self.scratch_ids = touched;
+        }
+        self.scratch_updates = parts;
+        self.scratch_rays = rays;
+        stats
+    }
+
+    /// Starts a round of [`integrate_points`](Self::integrate_points) (its touch marks).
+    fn next_round(&mut self) {
+        if self.round == u32::MAX {
+            self.touch.fill(0);
+            self.round = 0;
+        }
+        self.round += 1;
+    }
+}
+
+/// Batches with fewer kept points than this are integrated on the calling thread only.
+pub const PARALLEL_MIN_POINTS: usize = 1024;
+/// Points per round of the parallel line-of-sight path (bounds its scratch memory: at most
+/// `8 (steps + 1)` updates of 20 bytes per point).
+pub const POINTS_PER_ROUND: usize = 8192;
+
+/// [`VoxelBlockGrid::band`]: not known since the block's voxels last changed.
+pub(crate) const BAND_UNKNOWN: u8 = 0;
+/// [`VoxelBlockGrid::band`]: the block has surface voxels.
+pub(crate) const BAND_YES: u8 = 1;
+/// [`VoxelBlockGrid::band`]: the block has none.
+pub(crate) const BAND_NO: u8 = 2;
+
+/// A block id not allocated yet (in an [`Update`] of the line-of-sight path).
+const MISSING: u32 = u32::MAX;
+
+/// One kept measurement of the line-of-sight path: its unit direction from the origin and its
+/// distance.
+#[derive(Copy, Clone, Debug)]
+pub(crate) struct Ray {
+    dir: [f32; 3],
+    dist: f32,
+}
+
+/// One voxel update of the line-of-sight path: the voxel, its new observation (signed distance
+/// over truncation) and its block id ([`MISSING`] until allocated).
+#[derive(Copy, Clone, Debug)]
+pub(crate) struct Update {
+    g: [i32; 3],
+    val: f32,
+    id: u32,
+}
+
+/// The per-batch constants of the line-of-sight path.
+struct Tube {
+    o: [f32; 3],
+    vs: f32,
+    trunc: f32,
+    steps: usize,
+}
+
+impl Tube {
+    /// The voxel updates of `rays` in order (appended to a cleared `out`): for each ray, the
+    /// voxels of a thin tube (the 8 voxel centres around each of `steps + 1` samples along the
+    /// ray within the truncation band), each once, whose signed distance is inside the band.
+    fn updates(&self, index: &KeyMap<BlockKey, u32>, rays: &[Ray], out: &mut Vec<Update>) {
+        out.clear();
+        let (o, vs, trunc, steps) = (self.o, self.vs, self.trunc, self.steps);
+        let inv_vs = 1.0 / vs;
+        // The voxels this point already updated (its tube's samples overlap): an open-addressing
+        // set stamped with the point's number, so it needs no clearing between points.
+        let tube_slots = TUBE_SLOTS.max((16 * (steps + 1)).next_power_of_two());
+        let mut done = vec![([0i32; 3], 0u32); tube_slots];
+        let mut point_no = 0u32;
+        // A direct-mapped cache of block ids: most voxels of a tube are in a few blocks, and
+        // the hash map lookup costs more than the voxel work.
+        let mut ids = [([i32::MIN; 3], 0u32); BLOCK_CACHE_SLOTS];
+        for r in rays {
+            let (dir, dist) = (r.dir, r.dist);
             if point_no == u32::MAX {
                 done.fill(([0; 3], 0));
                 point_no = 0;
@@ -796,27 +1018,34 @@ impl VoxelBlockGrid {
                     if !(-trunc..=trunc).contains(&sdf) {
                         continue;
                     }
-                    let (key, local) = split(g);
-                    let id = if cached.0 == key {
-                        cached.1
+                    let key = g.map(|v| v.div_euclid(BLOCK as i32));
+                    let h = ((key[0] as u32).wrapping_mul(0x9E37_79B1)
+                        ^ (key[1] as u32).wrapping_mul(0x85EB_CA77)
+                        ^ (key[2] as u32).wrapping_mul(0xC2B2_AE3D))
+                        >> (32 - BLOCK_CACHE_BITS);
+                    let e = &mut ids[h as usize];
+                    let id = if e.0 == key {
+                        e.1
+                    } else if let Some(&b) = index.get(&key) {
+                        *e = (key, b);
+                        b
                     } else {
-                        let id = self.get_or_alloc(key, &mut stats.blocks_allocated);
-                        cached = (key, id);
-                        if touched_blocks.insert(key, ()).is_none() {
-                            self.mark_modified(id);
-                        }
-                        id
+                        MISSING
                     };
-                    let v = &mut self.blocks[id].voxels[local];
-                    update(v, sdf / trunc, cfg.max_weight);
-                    stats.voxel_updates += 1;
+                    out.push(Update {
+                        g,
+                        val: sdf / trunc,
+                        id,
+                    });
                 }
             }
         }
-        stats.blocks_touched = touched_blocks.len();
-        stats
     }
 }
+
+/// Slots (2^BLOCK_CACHE_BITS) of the block id cache of the line-of-sight path.
+const BLOCK_CACHE_BITS: u32 = 6;
+const BLOCK_CACHE_SLOTS: usize = 1 << BLOCK_CACHE_BITS;
 
 /// `floor(v)` as an integer without a libm call (the baseline x86-64 target has no `roundss`);
 /// exact for `|v| < 2^31`, saturating beyond.
@@ -1213,6 +1442,53 @@ mod tests {
             }
         }
         assert!(found > 30, "{found}");
+    }
+
+    /// The parallel line-of-sight path gives bit for bit the grid of one thread: the same blocks
+    /// in the same order (ids), the same voxels, the same modified list and statistics, over
+    /// batches of several rounds that both allocate blocks and update existing ones.
+    #[test]
+    fn line_of_sight_path_is_the_same_on_any_thread_count() {
+        // A wavy wall 1 m away, 30,000 points in a raster (more than three rounds), seen from
+        // two origins in turn.
+        let wall = |shift: f32| -> Vec<[f32; 3]> {
+            (0..30_000)
+                .map(|k| {
+                    let (i, j) = ((k / 200) as f32, (k % 200) as f32);
+                    let (y, z) = (-0.5 + j * 0.005 + shift, -0.375 + i * 0.005);
+                    [1.0 + 0.03 * (9.0 * y).sin() * (7.0 * z).cos(), y, z]
+                })
+                .collect()
+        };
+        let run = |threads: usize| {
+            let mut cfg = TsdfConfig::new(0.01);
+            cfg.threads = threads;
+            let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+            let mut stats = Vec::new();
+            let mut modified = Vec::new();
+            for (origin, shift) in [([0.0, 0.0, 0.0], 0.0), ([0.1, 0.2, -0.05], 0.13), ([0.0, 0.0, 0.0], 0.002)] {
+                let pts = wall(shift);
+                stats.push(grid.integrate_points(PointBatchView {
+                    origin,
+                    points: &pts,
+                    intensity: &[],
+                }));
+                modified.push(grid.take_modified());
+            }
+            (grid, stats, modified)
+        };
+        let (one, one_stats, one_modified) = run(1);
+        assert!(one_stats[0].points_used > POINTS_PER_ROUND * 2, "{one_stats:?}");
+        assert!(one_stats[1].blocks_allocated > 0 && one_stats[1].blocks_allocated < one_stats[1].blocks_touched);
+        for threads in [2, 3] {
+            let (many, stats, modified) = run(threads);
+            assert_eq!(stats, one_stats, "{threads} threads");
+            assert_eq!(modified, one_modified, "{threads} threads");
+            assert_eq!(many.block_keys(), one.block_keys(), "{threads} threads");
+            for (a, b) in many.blocks.iter().zip(&one.blocks) {
+                assert!(a.voxels[..] == b.voxels[..], "{threads} threads");
+            }
+        }
     }
 
     #[test]

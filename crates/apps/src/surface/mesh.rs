@@ -39,6 +39,9 @@ use syncscan_core::wire::MeshChunkView;
 
 use super::grid::{BlockKey, KeyMap, VoxelBlockGrid, BLOCK};
 
+/// Updates that re-mesh fewer blocks than this run on the calling thread only.
+pub const PARALLEL_MIN_BLOCKS: usize = 32;
+
 /// Blocks per chunk edge: a chunk spans `CHUNK_BLOCKS * 8` voxels per axis.
 pub const CHUNK_BLOCKS: i32 = 2;
 
@@ -282,8 +285,9 @@ pub struct MeshCache {
     dirty: KeyMap<ChunkKey, ()>,
     /// Chunks whose vertex colours (only) changed since the last `take_recolored_chunks`.
     recolored: KeyMap<ChunkKey, ()>,
-    /// Sign summaries by block id, valid for one update (kept to reuse the allocation).
-    signs: Vec<u8>,
+    /// Sign summaries by block id, one per meshing thread, valid for one update (kept to reuse
+    /// the allocation).
+    signs: Vec<Vec<u8>>,
 }
 
 const GREY: [u8; 3] = [160, 160, 160];
@@ -413,11 +417,34 @@ impl MeshCache {
         self.triangles
     }
 
-    /// Re-meshes the blocks that the grid changed since the last update, and their neighbours.
+    /// Re-meshes the blocks whose voxels or colours the grid changed since the last update, and
+    /// their neighbours.
     pub fn update(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
+        let mut changed = grid.take_modified();
+        changed.extend(grid.take_recolored());
+        self.remesh(grid, &changed)
+    }
+
+    /// Re-meshes the blocks whose voxels the grid changed since the last update, and their
+    /// neighbours (their vertex colours as well); blocks whose colours only changed wait for
+    /// [`update_colors`](Self::update_colors). A camera image recolours everything it sees:
+    /// re-meshing that at the camera's rate would cost more than the geometry.
+    pub fn update_geometry(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
         let modified = grid.take_modified();
+        self.remesh(grid, &modified)
+    }
+
+    /// Re-meshes the blocks whose colours changed since the last call, and their neighbours
+    /// (a vertex's colour reads the voxels of its cube). [`update_geometry`](Self::update_geometry)
+    /// and then this one give the mesh of [`update`](Self::update).
+    pub fn update_colors(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
+        let recolored = grid.take_recolored();
+        self.remesh(grid, &recolored)
+    }
+
+    fn remesh(&mut self, grid: &VoxelBlockGrid, modified: &[BlockKey]) -> MeshUpdate {
         let mut todo: KeyMap<BlockKey, ()> = KeyMap::default();
-        for k in &modified {
+        for k in modified {
             for dz in -1..=1 {
                 for dy in -1..=1 {
                     for dx in -1..=1 {
@@ -429,46 +456,81 @@ impl MeshCache {
                 }
             }
         }
-        let mut window = Window::new();
-        // The summaries of the blocks this update reads, reset afterwards: the cost follows the
-        // update, not the grid.
-        let mut signs = std::mem::take(&mut self.signs);
-        signs.resize(grid.block_count(), SIGNS_UNKNOWN);
-        let mut touched_ids = Vec::new();
         // In key order (z, then y, then x): consecutive blocks share most of their neighbours, so
         // the voxels that `mesh_block` reads are mostly still in cache.
         let mut todo: Vec<BlockKey> = todo.into_keys().collect();
         todo.sort_unstable_by_key(|k| [k[2], k[1], k[0]]);
-        for key in &todo {
-            let mesh =
-                mesh_block_if_signs_tracked(grid, *key, self.min_weight, &mut window, &mut signs, &mut touched_ids);
-            let has = !mesh.triangles.is_empty();
-            let (had, changed, geometry) = match self.blocks.get(key) {
-                Some(old) => (
-                    true,
-                    *old != mesh,
-                    old.keys != mesh.keys || old.positions != mesh.positions || old.triangles != mesh.triangles,
-                ),
-                None => (false, has, has),
-            };
-            if !changed {
-                continue;
+        // Each thread meshes a contiguous part of the list (the grid and the old meshes
+        // read-only) with its own window and sign summaries; the results are applied in list
+        // order, so the outcome does not depend on the thread count.
+        let threads = if todo.len() >= PARALLEL_MIN_BLOCKS {
+            grid.config().threads.clamp(1, 64)
+        } else {
+            1
+        };
+        let mut scratch = std::mem::take(&mut self.signs);
+        scratch.resize_with(threads, Vec::new);
+        let (blocks, min_weight) = (&self.blocks, self.min_weight);
+        let run = |keys: &[BlockKey], signs: &mut Vec<u8>| -> Vec<(BlockKey, BlockMesh, bool, bool)> {
+            let mut window = Window::new();
+            // The summaries of the blocks this update reads, reset afterwards: the cost follows
+            // the update, not the grid.
+            signs.resize(grid.block_count(), SIGNS_UNKNOWN);
+            let mut touched_ids = Vec::new();
+            let mut out = Vec::new();
+            for key in keys {
+                let mesh = mesh_block_if_signs_tracked(grid, *key, min_weight, &mut window, signs, &mut touched_ids);
+                let has = !mesh.triangles.is_empty();
+                let (had, changed, geometry) = match blocks.get(key) {
+                    Some(old) => (
+                        true,
+                        *old != mesh,
+                        old.keys != mesh.keys || old.positions != mesh.positions || old.triangles != mesh.triangles,
+                    ),
+                    None => (false, has, has),
+                };
+                if changed {
+                    out.push((*key, mesh, had, geometry));
+                }
             }
+            for id in touched_ids {
+                signs[id] = SIGNS_UNKNOWN;
+            }
+            out
+        };
+        let results: Vec<Vec<(BlockKey, BlockMesh, bool, bool)>> = if threads == 1 {
+            vec![run(&todo, &mut scratch[0])]
+        } else {
+            let per = todo.len().div_ceil(threads);
+            std::thread::scope(|s| {
+                let handles: Vec<_> = todo
+                    .chunks(per)
+                    .zip(scratch.iter_mut())
+                    .map(|(keys, signs)| {
+                        let run = &run;
+                        s.spawn(move || run(keys, signs))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("meshing thread panicked"))
+                    .collect()
+            })
+        };
+        self.signs = scratch;
+        for (key, mesh, had, geometry) in results.into_iter().flatten() {
+            let has = !mesh.triangles.is_empty();
             let old = if has {
                 self.triangles += mesh.triangles.len();
-                self.blocks.insert(*key, mesh)
+                self.blocks.insert(key, mesh)
             } else {
-                self.blocks.remove(key)
+                self.blocks.remove(&key)
             };
             if let Some(old) = old {
                 self.triangles -= old.triangles.len();
             }
-            self.account(*key, had, has, geometry);
+            self.account(key, had, has, geometry);
         }
-        for id in touched_ids {
-            signs[id] = SIGNS_UNKNOWN;
-        }
-        self.signs = signs;
         if !todo.is_empty() {
             self.version += 1;
         }
@@ -482,6 +544,7 @@ impl MeshCache {
     /// Re-meshes every block (after changing the grid wholesale).
     pub fn rebuild(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
         grid.take_modified();
+        grid.take_recolored();
         for c in self.chunks.keys() {
             self.dirty.insert(*c, ());
         }

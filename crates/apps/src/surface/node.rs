@@ -186,6 +186,8 @@ pub struct SurfaceNode {
     last_image_seq: Option<u64>,
     mesh: Writer,
     last_publish: Option<Instant>,
+    /// When colour-only changes were last re-meshed.
+    last_recolor: Option<Instant>,
     newest_stamp: Option<Stamp>,
     dirty: bool,
     stats: NodeStats,
@@ -247,6 +249,7 @@ impl SurfaceNode {
             last_image_seq: None,
             mesh,
             last_publish: None,
+            last_recolor: None,
             newest_stamp: None,
             dirty: false,
             warned_range: false,
@@ -357,7 +360,9 @@ impl SurfaceNode {
         let due = self
             .last_publish
             .is_none_or(|t| t.elapsed() >= self.cfg.publish_interval);
-        if due && (self.dirty || !self.pending.is_empty() || self.cfg.refresh_per_second > 0.0) {
+        if due
+            && (self.dirty || !self.pending.is_empty() || self.rec.colors_pending() || self.cfg.refresh_per_second > 0.0)
+        {
             return self.publish();
         }
         Ok(false)
@@ -401,9 +406,24 @@ impl SurfaceNode {
         let now = Instant::now();
         let dt = self.last_publish.map_or(0.0, |t| now.duration_since(t).as_secs_f64());
         self.last_publish = Some(now);
+        let mut remeshed = false;
         if self.dirty {
             self.dirty = false;
-            self.rec.update_mesh();
+            self.rec.update_mesh_geometry();
+            remeshed = true;
+        }
+        // Colour-only changes are re-meshed at most once per recolour interval: a camera image
+        // recolours every block it sees, and re-meshing all of them at the camera's rate would
+        // cost more than the geometry.
+        let colors_due = self
+            .last_recolor
+            .is_none_or(|t| now.duration_since(t) >= self.cfg.recolor_interval);
+        if colors_due && self.rec.colors_pending() {
+            self.last_recolor = Some(now);
+            self.rec.update_mesh_colors();
+            remeshed = true;
+        }
+        if remeshed {
             let changed = self.rec.take_dirty_chunks();
             let frames = std::mem::take(&mut self.integrated);
             if changed.is_empty() && self.pending.is_empty() {

@@ -89,6 +89,25 @@ impl Reconstructor {
         self.cache.update(&mut self.grid)
     }
 
+    /// Re-meshes where the model's geometry changed since the last call (their vertex colours
+    /// included); where only colours changed waits for
+    /// [`update_mesh_colors`](Self::update_mesh_colors) (see [`MeshCache::update_geometry`]).
+    pub fn update_mesh_geometry(&mut self) -> MeshUpdate {
+        self.cache.update_geometry(&mut self.grid)
+    }
+
+    /// Re-meshes where only colours changed since the last call: call it less often than
+    /// [`update_mesh_geometry`](Self::update_mesh_geometry), e.g. once a second, and once
+    /// before taking the final mesh.
+    pub fn update_mesh_colors(&mut self) -> MeshUpdate {
+        self.cache.update_colors(&mut self.grid)
+    }
+
+    /// Whether colours changed since the last [`update_mesh_colors`](Self::update_mesh_colors).
+    pub fn colors_pending(&self) -> bool {
+        self.grid.has_recolored()
+    }
+
     /// The chunks whose mesh changed since the last call (see
     /// [`MeshCache::take_dirty_chunks`]).
     pub fn take_dirty_chunks(&mut self) -> Vec<super::mesh::ChunkKey> {
