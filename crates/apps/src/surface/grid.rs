@@ -102,8 +102,15 @@ pub struct TsdfConfig {
     /// Density limitation of the line-of-sight path: a point closer than this to the last point
     /// kept (in batch order) is dropped, metres. 0 keeps every point.
     pub min_point_spacing: f32,
-    /// Worker threads of the projective path (1 = the calling thread only).
+    /// Worker threads of integration, colouring and meshing (1 = the calling thread only).
     pub threads: usize,
+    /// The line-of-sight path marks a block for re-meshing once its voxels' changes since it was
+    /// last marked add up to this (the largest change of each batch, in voxels of signed
+    /// distance, of the voxels within half the truncation band of the surface; a voxel there
+    /// observed for the first time always marks it). 0 marks it on every change that can move
+    /// the mesh. A converged surface changes by little per frame, so most frames of a long session
+    /// then re-mesh nothing; [`VoxelBlockGrid::settle`] marks what was held back.
+    pub remesh_drift_voxels: f32,
 }
 
 impl TsdfConfig {
@@ -118,6 +125,7 @@ impl TsdfConfig {
             depth_max: 3.0,
             min_point_spacing: voxel_size / 3.0,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            remesh_drift_voxels: DEFAULT_REMESH_DRIFT_VOXELS,
         }
     }
 
@@ -149,6 +157,12 @@ impl TsdfConfig {
             return Err(ConfigError::NotPositive {
                 name: "min_point_spacing",
                 value: self.min_point_spacing as f64,
+            });
+        }
+        if !(self.remesh_drift_voxels.is_finite() && self.remesh_drift_voxels >= 0.0) {
+            return Err(ConfigError::NotPositive {
+                name: "remesh_drift_voxels",
+                value: self.remesh_drift_voxels as f64,
             });
         }
         if self.threads == 0 {
@@ -227,6 +241,13 @@ pub struct VoxelBlockGrid {
     scratch_points: Vec<[f32; 3]>,
     /// The round of the line-of-sight path that last touched each block (see `integrate_points`).
     touch: Vec<u32>,
+    /// The largest change of a voxel of each block in the current round (0 outside a round).
+    round_change: Vec<f32>,
+    /// The changes of each block (sum of its rounds' largest) since it was last marked modified.
+    drift: Vec<f32>,
+    /// Blocks with changes not marked yet (`in_drifting` flags them), for `settle`.
+    drifting: Vec<u32>,
+    in_drifting: Vec<bool>,
     round: u32,
     scratch_rays: Vec<Ray>,
     scratch_updates: Vec<Vec<Update>>,
@@ -250,6 +271,10 @@ impl VoxelBlockGrid {
             zbuf: Vec::new(),
             scratch_points: Vec::new(),
             touch: Vec::new(),
+            round_change: Vec::new(),
+            drift: Vec::new(),
+            drifting: Vec::new(),
+            in_drifting: Vec::new(),
             round: 0,
             scratch_rays: Vec::new(),
             scratch_updates: Vec::new(),
@@ -310,6 +335,22 @@ impl VoxelBlockGrid {
         out
     }
 
+    /// Marks modified every block whose changes the line-of-sight path held back (below
+    /// [`TsdfConfig::remesh_drift_voxels`]), so that the next re-mesh is exact; returns how
+    /// many. Costs what is held back, not the grid.
+    pub fn settle(&mut self) -> usize {
+        let mut n = 0;
+        for id in std::mem::take(&mut self.drifting) {
+            let id = id as usize;
+            if std::mem::take(&mut self.in_drifting[id]) {
+                self.drift[id] = 0.0;
+                self.mark_modified(id);
+                n += 1;
+            }
+        }
+        n
+    }
+
     /// Whether some blocks' colours changed since the last [`take_recolored`](Self::take_recolored).
     pub fn has_recolored(&self) -> bool {
         !self.recolored_list.is_empty()
@@ -355,6 +396,9 @@ impl VoxelBlockGrid {
         self.recolored.push(false);
         self.band.push(BAND_UNKNOWN);
         self.touch.push(0);
+        self.round_change.push(0.0);
+        self.drift.push(0.0);
+        self.in_drifting.push(false);
         self.index.insert(key, id as u32);
         *allocated += 1;
         id
@@ -863,44 +907,83 @@ impl VoxelBlockGrid {
                     if self.touch[id] != round_no {
                         stats.blocks_touched += usize::from(self.touch[id] < first);
                         self.touch[id] = round_no;
-                        self.mark_modified(id);
+                        // Its surface voxels are to be found again by the next colour image.
+                        self.band[id] = BAND_UNKNOWN;
                         touched.push(u.id);
                     }
                 }
                 stats.voxel_updates += part.len();
             }
             // 4. The updates applied, each thread those of its own range of blocks (split at
-            //    the quantiles of the round's touched block ids), in point order.
+            //    the quantiles of the round's touched block ids), in point order; each block's
+            //    largest change is kept in `round_change`.
             let max_weight = cfg.max_weight;
-            let apply = |blocks: &mut [Block], lo: u32, parts: &[Vec<Update>]| {
+            let apply = |blocks: &mut [Block], change: &mut [f32], lo: u32, parts: &[Vec<Update>]| {
                 let hi = lo + blocks.len() as u32;
                 for u in parts.iter().flatten() {
                     if (lo..hi).contains(&u.id) {
                         let l = u.g.map(|v| v.rem_euclid(BLOCK as i32) as usize);
-                        let v = &mut blocks[(u.id - lo) as usize].voxels[l[0] + BLOCK * l[1] + BLOCK * BLOCK * l[2]];
+                        let b = (u.id - lo) as usize;
+                        let v = &mut blocks[b].voxels[l[0] + BLOCK * l[1] + BLOCK * BLOCK * l[2]];
+                        let (old, seen) = (v.tsdf, v.weight > 0.0);
                         update(v, u.val, max_weight);
+                        // A voxel observed for the first time near the surface always counts;
+                        // one farther than half the band from the surface before and after (on
+                        // the same side) is not read by a smooth field's zero crossing and does
+                        // not.
+                        let d = if !seen {
+                            if v.tsdf.abs() < NEAR_SURFACE {
+                                f32::INFINITY
+                            } else {
+                                0.0
+                            }
+                        } else if old.abs().min(v.tsdf.abs()) < NEAR_SURFACE || (old < 0.0) != (v.tsdf < 0.0) {
+                            (v.tsdf - old).abs()
+                        } else {
+                            0.0
+                        };
+                        change[b] = change[b].max(d);
                     }
                 }
             };
+            touched.sort_unstable();
             if threads == 1 || touched.len() < 2 {
-                apply(&mut self.blocks, 0, &parts);
+                apply(&mut self.blocks, &mut self.round_change, 0, &parts);
             } else {
-                touched.sort_unstable();
                 let mut cuts: Vec<u32> = (1..threads).map(|t| touched[touched.len() * t / threads]).collect();
                 cuts.dedup();
                 let parts = &parts;
                 let apply = &apply;
                 std::thread::scope(|s| {
                     let mut rest: &mut [Block] = &mut self.blocks;
+                    let mut rest_change: &mut [f32] = &mut self.round_change;
                     let mut lo = 0u32;
                     for &cut in &cuts {
                         let (head, tail) = std::mem::take(&mut rest).split_at_mut((cut - lo) as usize);
-                        s.spawn(move || apply(head, lo, parts));
+                        let (chead, ctail) = std::mem::take(&mut rest_change).split_at_mut((cut - lo) as usize);
+                        s.spawn(move || apply(head, chead, lo, parts));
                         rest = tail;
+                        rest_change = ctail;
                         lo = cut;
                     }
-                    apply(rest, lo, parts);
+                    apply(rest, rest_change, lo, parts);
                 });
+            }
+            // 5. A block is re-meshed once its changes since it was last marked add up to the
+            //    drift bound; until then it waits in `drifting` (see `settle`).
+            let bound = cfg.remesh_drift_voxels / cfg.trunc_voxels;
+            for &id in &touched {
+                let id = id as usize;
+                let d = std::mem::take(&mut self.round_change[id]);
+                self.drift[id] += d;
+                if self.drift[id] > bound || d == f32::INFINITY {
+                    self.drift[id] = 0.0;
+                    self.in_drifting[id] = false;
+                    self.mark_modified(id);
+                } else if !self.in_drifting[id] {
+                    self.in_drifting[id] = true;
+                    self.drifting.push(id as u32);
+                }
             }
             self.scratch_ids = touched;
         }
@@ -918,6 +1001,13 @@ impl VoxelBlockGrid {
         self.round += 1;
     }
 }
+
+/// The default [`TsdfConfig::remesh_drift_voxels`]: a quarter of a voxel.
+pub const DEFAULT_REMESH_DRIFT_VOXELS: f32 = 0.25;
+
+/// Voxels nearer than this to the surface (signed distance over truncation) count for
+/// [`TsdfConfig::remesh_drift_voxels`].
+const NEAR_SURFACE: f32 = 0.5;
 
 /// Batches with fewer kept points than this are integrated on the calling thread only.
 pub const PARALLEL_MIN_POINTS: usize = 1024;

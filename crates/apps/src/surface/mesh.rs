@@ -417,16 +417,19 @@ impl MeshCache {
         self.triangles
     }
 
-    /// Re-meshes the blocks whose voxels or colours the grid changed since the last update, and
-    /// their neighbours.
+    /// Re-meshes the blocks whose voxels or colours the grid changed since the last update
+    /// (including changes held back below [`TsdfConfig::remesh_drift_voxels`](super::TsdfConfig::remesh_drift_voxels)),
+    /// and their neighbours.
     pub fn update(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
+        grid.settle();
         let mut changed = grid.take_modified();
         changed.extend(grid.take_recolored());
         self.remesh(grid, &changed)
     }
 
-    /// Re-meshes the blocks whose voxels the grid changed since the last update, and their
-    /// neighbours (their vertex colours as well); blocks whose colours only changed wait for
+    /// Re-meshes the blocks the grid marked modified since the last update (changes below
+    /// [`TsdfConfig::remesh_drift_voxels`](super::TsdfConfig::remesh_drift_voxels) wait), and
+    /// their neighbours (their vertex colours as well); blocks whose colours only changed wait for
     /// [`update_colors`](Self::update_colors). A camera image recolours everything it sees:
     /// re-meshing that at the camera's rate would cost more than the geometry.
     pub fn update_geometry(&mut self, grid: &mut VoxelBlockGrid) -> MeshUpdate {
@@ -899,7 +902,7 @@ fn mesh_block(grid: &VoxelBlockGrid, key: BlockKey, min_weight: f32, win: &mut W
 
 #[cfg(test)]
 mod tests {
-    use super::super::grid::TsdfConfig;
+    use super::super::grid::{TsdfConfig, DEFAULT_REMESH_DRIFT_VOXELS as DEFAULT_DRIFT};
     use super::*;
     use syncscan_core::PointBatchView;
 
@@ -1043,6 +1046,55 @@ mod tests {
             surface += !full.triangles.is_empty() as usize;
         }
         assert!(surface > 0 && skipped > 0, "{surface} with surface, {skipped} without");
+    }
+
+    /// Re-observing a converged surface re-meshes nothing until the changes add up to the
+    /// drift bound, and `update` (which settles) then gives exactly the mesh of a grid that
+    /// re-meshes on every change.
+    #[test]
+    fn converged_surfaces_wait_for_the_drift_bound() {
+        // A slightly wavy wall 0.6 m in front of the origin, seen 80 times with a little noise.
+        let wall = |k: u32| -> Vec<[f32; 3]> {
+            (0..4000)
+                .map(|i| {
+                    let (y, z) = (-0.2 + (i % 80) as f32 * 0.005, -0.125 + (i / 80) as f32 * 0.005);
+                    let noise = 0.0004 * (((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0 - 0.5);
+                    [0.6 + 0.01 * (20.0 * y).sin() + noise, y, z]
+                })
+                .collect()
+        };
+        let grids = [0.0, DEFAULT_DRIFT].map(|drift| {
+            let mut cfg = TsdfConfig::new(0.01);
+            cfg.remesh_drift_voxels = drift;
+            VoxelBlockGrid::new(cfg).unwrap()
+        });
+        let [mut exact, mut held] = grids;
+        let (mut exact_cache, mut held_cache) = (MeshCache::new(1.0), MeshCache::new(1.0));
+        let (mut late_exact, mut late_held) = (0usize, 0usize);
+        for k in 0..80 {
+            for (grid, cache, late) in [
+                (&mut exact, &mut exact_cache, &mut late_exact),
+                (&mut held, &mut held_cache, &mut late_held),
+            ] {
+                grid.integrate_points(PointBatchView {
+                    origin: [0.0; 3],
+                    points: &wall(k),
+                    intensity: &[],
+                });
+                let up = cache.update_geometry(grid);
+                if k >= 40 {
+                    *late += up.blocks_remeshed;
+                }
+            }
+        }
+        // Late in the session the exact grid re-meshes the wall on every frame, the held one
+        // far less often.
+        assert!(late_exact > 0 && late_held * 4 < late_exact, "{late_exact} vs {late_held}");
+        assert!(held_cache.assemble() != exact_cache.assemble());
+        held_cache.update(&mut held);
+        exact_cache.update(&mut exact);
+        assert_eq!(held_cache.assemble(), exact_cache.assemble());
+        assert!(!held_cache.assemble().triangles.is_empty());
     }
 
     #[test]

@@ -36,6 +36,9 @@ use super::hist::Histogram;
 use super::mesh::{ChunkKey, ChunkModel, MAX_CHUNK_TRIANGLES, MAX_CHUNK_VERTICES};
 use super::recon::{Reconstructor, ReconstructorConfig};
 
+/// Frames kept waiting for a publication at most (see [`SurfaceNode::take_delivered`]).
+const MAX_AWAITING: usize = 100_000;
+
 /// The encoded length of the largest possible chunk message: the least slot capacity of the
 /// mesh buffer.
 pub fn max_chunk_message() -> usize {
@@ -199,7 +202,7 @@ pub struct SurfaceNode {
     refresh_budget: f64,
     /// Sensor ids and stamps of range frames integrated since the last mesh update.
     integrated: Vec<(u32, Stamp)>,
-    /// Frames whose update has deltas not published yet.
+    /// Frames integrated and re-meshed, waiting for the next delta.
     awaiting: Vec<(u32, Stamp)>,
     /// Frames whose first delta has been published (drained by the caller).
     delivered: Vec<(u32, Stamp)>,
@@ -309,9 +312,11 @@ impl SurfaceNode {
         &self.delta_sizes
     }
 
-    /// The sensor ids and acquisition stamps of the range frames whose first delta was
-    /// published since the last call (for the mesh lag: publication time minus stamp). A frame
-    /// that changed no chunk has no delta and never appears.
+    /// The sensor ids and acquisition stamps of the range frames for which a delta was
+    /// published since the last call, the first after their integration (for the mesh lag:
+    /// publication time minus stamp). A frame whose changes the grid held back below
+    /// [`TsdfConfig::remesh_drift_voxels`](super::TsdfConfig::remesh_drift_voxels) (or that
+    /// changed nothing) counts at that publication too: the mesh holds it within the bound.
     pub fn take_delivered(&mut self) -> Vec<(u32, Stamp)> {
         std::mem::take(&mut self.delivered)
     }
@@ -425,11 +430,15 @@ impl SurfaceNode {
         }
         if remeshed {
             let changed = self.rec.take_dirty_chunks();
-            let frames = std::mem::take(&mut self.integrated);
-            if changed.is_empty() && self.pending.is_empty() {
-                // Nothing visible changed: these frames have no delta.
-            } else {
-                self.awaiting.extend(frames);
+            // Each frame waits for the next delta published after its integration, whether or
+            // not its changes made one: a change held back below the drift bound (see
+            // `TsdfConfig::remesh_drift_voxels`) is in the mesh only within that bound.
+            self.awaiting.append(&mut self.integrated);
+            if self.awaiting.len() > MAX_AWAITING {
+                // Nothing published for that long (no change, no refresh): the oldest frames'
+                // lag is not measured.
+                let extra = self.awaiting.len() - MAX_AWAITING;
+                self.awaiting.drain(..extra);
             }
             self.pending.extend(changed);
             for c in self.rec.take_recolored_chunks() {
@@ -478,7 +487,10 @@ impl SurfaceNode {
             for c in keys {
                 match self.send(c, true)? {
                     Sent::Ok => {
-                        sent_any = true;
+                        if !sent_any {
+                            sent_any = true;
+                            self.delivered.append(&mut self.awaiting);
+                        }
                         self.refresh_budget -= 1.0;
                         self.refresh_cursor = Some(c);
                     }
@@ -497,7 +509,9 @@ impl SurfaceNode {
     /// most `timeout`. Returns whether nothing is left pending.
     pub fn flush(&mut self, timeout: Duration) -> Result<bool, NodeError> {
         let until = Instant::now() + timeout;
-        self.dirty |= !self.integrated.is_empty();
+        // The exit mesh is exact: changes held back below the drift bound are re-meshed now.
+        let settled = self.rec.settle();
+        self.dirty |= !self.integrated.is_empty() || settled > 0;
         self.cfg.recolor_interval = Duration::ZERO;
         loop {
             self.publish()?;

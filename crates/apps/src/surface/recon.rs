@@ -103,6 +103,14 @@ impl Reconstructor {
         self.cache.update_colors(&mut self.grid)
     }
 
+    /// Marks for re-meshing the changes that integration held back below
+    /// [`TsdfConfig::remesh_drift_voxels`](super::TsdfConfig::remesh_drift_voxels) (see
+    /// [`VoxelBlockGrid::settle`]); [`update_mesh`](Self::update_mesh) does this itself.
+    /// Returns how many blocks.
+    pub fn settle(&mut self) -> usize {
+        self.grid.settle()
+    }
+
     /// Whether colours changed since the last [`update_mesh_colors`](Self::update_mesh_colors).
     pub fn colors_pending(&self) -> bool {
         self.grid.has_recolored()
