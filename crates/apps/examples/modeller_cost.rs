@@ -3,7 +3,8 @@
 //!
 //! The simulated 3D-Modeller of `syncscan demo` (scene `object`, the rig swept by hand) is
 //! rendered without its timing: the laser stripe profiler (1 x 256, 50 Hz), the stereo scanner
-//! (320 x 240, 3 Hz) and the RGB camera (320 x 240, 10 Hz) at their true poses, mapped to world
+//! (320 x 240, 3 Hz) and the RGB camera (320 x 240, 10 Hz; integrated at 4 Hz, the node's
+//! `color_interval`) at their true poses, mapped to world
 //! points as the fusion stage does, and fed to a [`Reconstructor`] in stamp order as fast as it
 //! goes. Every 50 ms of data the mesh is updated where the geometry changed and every changed
 //! chunk encoded as the node's `MeshChunk` delta; colour-only changes are re-meshed once per
@@ -109,7 +110,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         stamp: Stamp::from_nanos(0),
         sync: SyncKind::Unsynced,
     };
-    // Events in 10 ms ticks: lsp every 2, rgb every 10, stereo every 33 or 34, publication every 5.
+    // Events in 10 ms ticks: lsp every 2, rgb integrated every 25, stereo every 33 or 34, publication every 5.
     let ticks = (seconds * 100.0).round() as u64;
     for tick in 1..=ticks {
         let t = tick as f64 * 0.01;
@@ -140,7 +141,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if (tick * 3) % 100 < 3 {
             ph.integrate += integrate(&mut rec, &stereo_model, &stereo_t, stereo.height, stereo.width, false);
         }
-        if tick % 10 == 0 {
+        if tick % 25 == 0 {
             let pose = rig.compose(&rgb_t);
             render_rgb(&world.scene, &pose, &camera, rgb.noise_dn, &mut rng, &mut pixels);
             let view = ImageView::new(rgb.width, rgb.height, rgb.width * 3, PixelFormat::Rgb8, &pixels)?;

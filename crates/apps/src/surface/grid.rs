@@ -111,6 +111,11 @@ pub struct TsdfConfig {
     /// the mesh. A converged surface changes by little per frame, so most frames of a long session
     /// then re-mesh nothing; [`VoxelBlockGrid::settle`] marks what was held back.
     pub remesh_drift_voxels: f32,
+    /// Most blocks the grid allocates (each holds 4 KiB of voxels, 8 KiB more once coloured):
+    /// a bound on the model's memory whatever the input (a run fed mis-posed frames would
+    /// otherwise grow without end). Measurements that would need more are counted
+    /// ([`IntegrationStats::blocks_refused`]), not integrated.
+    pub max_blocks: usize,
 }
 
 impl TsdfConfig {
@@ -126,6 +131,7 @@ impl TsdfConfig {
             min_point_spacing: voxel_size / 3.0,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             remesh_drift_voxels: DEFAULT_REMESH_DRIFT_VOXELS,
+            max_blocks: DEFAULT_MAX_BLOCKS,
         }
     }
 
@@ -163,6 +169,12 @@ impl TsdfConfig {
             return Err(ConfigError::NotPositive {
                 name: "remesh_drift_voxels",
                 value: self.remesh_drift_voxels as f64,
+            });
+        }
+        if self.max_blocks == 0 || self.max_blocks > u32::MAX as usize - 1 {
+            return Err(ConfigError::NotPositive {
+                name: "max_blocks",
+                value: self.max_blocks as f64,
             });
         }
         if self.threads == 0 {
@@ -217,6 +229,9 @@ pub struct IntegrationStats {
     pub beyond_range: usize,
     /// Blocks allocated by this call.
     pub blocks_allocated: usize,
+    /// Blocks this call would have allocated beyond [`TsdfConfig::max_blocks`] (their
+    /// measurements are not integrated).
+    pub blocks_refused: usize,
     /// Blocks whose voxels this call visited.
     pub blocks_touched: usize,
     /// Voxel updates.
@@ -383,6 +398,19 @@ impl VoxelBlockGrid {
             self.modified[id] = true;
             self.modified_list.push(id as u32);
         }
+    }
+
+    /// The block `key`, allocated if missing and the grid holds fewer than
+    /// [`TsdfConfig::max_blocks`]; `None` (counted in `blocks_refused`) beyond.
+    fn try_alloc(&mut self, key: BlockKey, stats: &mut IntegrationStats) -> Option<usize> {
+        if let Some(&b) = self.index.get(&key) {
+            return Some(b as usize);
+        }
+        if self.blocks.len() >= self.cfg.max_blocks {
+            stats.blocks_refused += 1;
+            return None;
+        }
+        Some(self.get_or_alloc(key, &mut stats.blocks_allocated))
     }
 
     fn get_or_alloc(&mut self, key: BlockKey, allocated: &mut usize) -> usize {
@@ -735,8 +763,9 @@ impl VoxelBlockGrid {
         for keys in found {
             for key in keys {
                 if seen.insert(key, ()).is_none() {
-                    let id = self.get_or_alloc(key, &mut stats.blocks_allocated);
-                    touched.push(id as u32);
+                    if let Some(id) = self.try_alloc(key, &mut stats) {
+                        touched.push(id as u32);
+                    }
                 }
             }
         }
@@ -895,13 +924,19 @@ impl VoxelBlockGrid {
             touched.clear();
             let mut cached: (BlockKey, u32) = ([i32::MIN; 3], 0);
             for part in parts.iter_mut() {
+                let mut refused = 0;
                 for u in part.iter_mut() {
                     if u.id == MISSING {
                         let key = u.g.map(|v| v.div_euclid(BLOCK as i32));
                         if cached.0 != key {
-                            cached = (key, self.get_or_alloc(key, &mut stats.blocks_allocated) as u32);
+                            cached = (key, self.try_alloc(key, &mut stats).map_or(MISSING, |id| id as u32));
                         }
                         u.id = cached.1;
+                        if u.id == MISSING {
+                            // Beyond `max_blocks`: not applied (no block has that id).
+                            refused += 1;
+                            continue;
+                        }
                     }
                     let id = u.id as usize;
                     if self.touch[id] != round_no {
@@ -912,7 +947,7 @@ impl VoxelBlockGrid {
                         touched.push(u.id);
                     }
                 }
-                stats.voxel_updates += part.len();
+                stats.voxel_updates += part.len() - refused;
             }
             // 4. The updates applied, each thread those of its own range of blocks (split at
             //    the quantiles of the round's touched block ids), in point order; each block's
@@ -1001,6 +1036,9 @@ impl VoxelBlockGrid {
         self.round += 1;
     }
 }
+
+/// The default [`TsdfConfig::max_blocks`]: 2^17 blocks, at most 1.5 GiB of voxels and colours.
+pub const DEFAULT_MAX_BLOCKS: usize = 1 << 17;
 
 /// The default [`TsdfConfig::remesh_drift_voxels`]: a quarter of a voxel.
 pub const DEFAULT_REMESH_DRIFT_VOXELS: f32 = 0.25;
@@ -1579,6 +1617,30 @@ mod tests {
                 assert!(a.voxels[..] == b.voxels[..], "{threads} threads");
             }
         }
+    }
+
+    /// Beyond `max_blocks` no block is allocated: those measurements are counted, not
+    /// integrated, and the blocks there keep being updated.
+    #[test]
+    fn the_grid_stops_allocating_at_max_blocks() {
+        let mut cfg = TsdfConfig::new(0.01);
+        cfg.max_blocks = 5;
+        let mut grid = VoxelBlockGrid::new(cfg).unwrap();
+        let points: Vec<[f32; 3]> = (0..200).map(|k| [1.0, -1.0 + k as f32 * 0.01, 0.0]).collect();
+        let batch = PointBatchView {
+            origin: [0.0; 3],
+            points: &points,
+            intensity: &[],
+        };
+        let first = grid.integrate_points(batch);
+        assert_eq!(grid.block_count(), 5);
+        assert!(first.blocks_refused > 0 && first.voxel_updates > 0, "{first:?}");
+        let again = grid.integrate_points(batch);
+        assert_eq!((grid.block_count(), again.blocks_allocated), (5, 0));
+        assert_eq!(again.voxel_updates, first.voxel_updates, "{again:?}");
+        let mut bad = TsdfConfig::new(0.01);
+        bad.max_blocks = 0;
+        assert!(VoxelBlockGrid::new(bad).is_err());
     }
 
     #[test]

@@ -6,7 +6,8 @@
 //!   [`FifoReader`], so nothing is lost while meshing is slow; losses beyond the reader's spill
 //!   bound are counted ([`NodeStats::dropped`]), never silent.
 //! - **Camera in, latest pattern**: camera images (`Image` messages) are read with a
-//!   [`LatestReader`], skipping images when the node is busy. An image's pose comes from a
+//!   [`LatestReader`], skipping images when the node is busy, and at most one every
+//!   [`SurfaceNodeConfig::color_interval`]. An image's pose comes from a
 //!   [`CameraPoses`] lookup by stamp (local synchronization is the fusion stage's job).
 //! - **Mesh out, deltas, fifo pattern**: every [`SurfaceNodeConfig::publish_interval`] (after
 //!   an integration step) the node re-meshes the changed blocks and publishes each chunk whose
@@ -113,8 +114,13 @@ pub struct SurfaceNodeConfig {
     pub publish_interval: Duration,
     /// Unchanged chunks re-sent per second for late joiners (0: none).
     pub refresh_per_second: f64,
-    /// Least time from a chunk's colour-only change to its delta (coalesces recolouring).
+    /// Least time from a chunk's colour-only change to its delta (coalesces recolouring); also
+    /// the least time between two re-meshings of colour-only changes.
     pub recolor_interval: Duration,
+    /// Least time between two camera images integrated (images in between are skipped: a
+    /// voxel's colour is the running mean of its last 16 observations, so 4 images a second
+    /// colour as well as 10 at less than half the cost).
+    pub color_interval: Duration,
     /// The reconstruction.
     pub recon: ReconstructorConfig,
 }
@@ -132,6 +138,7 @@ impl SurfaceNodeConfig {
             publish_interval: Duration::from_millis(50),
             refresh_per_second: 20.0,
             recolor_interval: Duration::from_secs(1),
+            color_interval: Duration::from_millis(250),
             recon: ReconstructorConfig::new(voxel_size),
         }
     }
@@ -149,6 +156,10 @@ pub struct NodeStats {
     /// Measurements farther than the reconstruction's range limit (`depth_max`), not
     /// integrated; the node warns once when most of a frame is.
     pub beyond_range: u64,
+    /// Blocks not allocated because the model held
+    /// [`TsdfConfig::max_blocks`](super::TsdfConfig::max_blocks) (their measurements were not
+    /// integrated; the node warns once).
+    pub blocks_refused: u64,
     /// Camera images integrated.
     pub images: u64,
     /// Publications (turns that sent at least one delta).
@@ -191,6 +202,8 @@ pub struct SurfaceNode {
     last_publish: Option<Instant>,
     /// When colour-only changes were last re-meshed.
     last_recolor: Option<Instant>,
+    /// When the last camera image was integrated.
+    last_color: Option<Instant>,
     newest_stamp: Option<Stamp>,
     dirty: bool,
     stats: NodeStats,
@@ -253,6 +266,7 @@ impl SurfaceNode {
             mesh,
             last_publish: None,
             last_recolor: None,
+            last_color: None,
             newest_stamp: None,
             dirty: false,
             warned_range: false,
@@ -345,7 +359,10 @@ impl SurfaceNode {
             }
             entry = self.points.try_next().map_err(|e| recv(&self.cfg.points_topic, e))?;
         }
-        if let Some((reader, cam, poses)) = &mut self.camera {
+        let color_due = self
+            .last_color
+            .is_none_or(|t| t.elapsed() >= self.cfg.color_interval);
+        if let (true, Some((reader, cam, poses))) = (color_due, &mut self.camera) {
             let topic = self.cfg.camera_topic.as_deref().unwrap_or("");
             if let Some(lease) = reader.latest().map_err(|e| recv(topic, e))? {
                 if self.last_image_seq != Some(lease.seq()) {
@@ -354,6 +371,7 @@ impl SurfaceNode {
                     if let Ok((h, Message::Image(img))) = wire::decode(aligned.as_slice()) {
                         if let Some(pose) = poses.pose_at(h.meta.stamp) {
                             if self.rec.integrate_camera(img, cam, &pose).is_ok() {
+                                self.last_color = Some(Instant::now());
                                 self.stats.images += 1;
                                 self.dirty = true;
                             }
@@ -386,6 +404,13 @@ impl SurfaceNode {
             Ok((h, Message::PointBatch(batch))) => {
                 let s = self.rec.integrate_points(batch);
                 self.stats.beyond_range += s.beyond_range as u64;
+                if s.blocks_refused > 0 && self.stats.blocks_refused == 0 {
+                    tracing::warn!(
+                        max_blocks = self.cfg.recon.tsdf.max_blocks,
+                        "the model reached its block limit: measurements needing new blocks are not integrated"
+                    );
+                }
+                self.stats.blocks_refused += s.blocks_refused as u64;
                 if s.beyond_range > s.points_used && !self.warned_range {
                     self.warned_range = true;
                     tracing::warn!(

@@ -400,6 +400,8 @@ struct RecState {
     node_lag_by_sensor: BTreeMap<u32, Histogram>,
     delta_bytes_p99: Option<u64>,
     delta_bytes_max: Option<u64>,
+    /// Blocks of the model's grid.
+    blocks: usize,
 }
 
 /// The process's resident memory every 10 s (at most [`RssSeries::MAX`] points: the spacing
@@ -480,6 +482,7 @@ fn reconstruct(
         st.stats = node.stats();
         st.delta_bytes_p99 = node.delta_sizes().quantile(0.99);
         st.delta_bytes_max = node.delta_sizes().max();
+        st.blocks = node.reconstructor().grid().block_count();
     };
     let mut saved = (Instant::now(), node.reconstructor().frames());
     loop {
@@ -560,6 +563,8 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "chunks": st.chunks,
         "points_dropped": st.dropped,
         "points_beyond_range": st.beyond_range,
+        "blocks": rec.blocks,
+        "blocks_refused": st.blocks_refused,
         "deltas": st.deltas,
         "delta_removals": st.removals,
         "delta_refreshes": st.refreshes,
