@@ -25,7 +25,9 @@ use rand::rngs::SmallRng;
 use rand::SeedableRng;
 use syncscan_apps::surface::{ChunkKey, Reconstructor, ReconstructorConfig};
 use syncscan_core::wire::{self, Message, Meta};
-use syncscan_core::{CameraModel, ImageView, PixelFormat, PointBatchView, Pose, RangeImage, RangeModel, Stamp, SyncKind};
+use syncscan_core::{
+    CameraModel, ImageView, PixelFormat, PointBatchView, Pose, RangeImage, RangeModel, Stamp, SyncKind,
+};
 use syncscan_sensors::bridge::drivers::{sim_lsp, sim_rgb, sim_stereo};
 use syncscan_sensors::sim::render::{render_light_plane, render_pinhole, render_rgb};
 use syncscan_sensors::sim::{Motion, SimWorld};
@@ -65,7 +67,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let world = SimWorld::builtin("object", Motion::Sweep, 1)?;
     let lsp = sim_lsp::Params::default();
     let (lsp_model, laser) = lsp.geometry();
-    let lsp_t = Pose::new(Vector3::new(0.0, 0.02, 0.0), UnitQuaternion::from_euler_angles(-0.087, 0.0, 0.0));
+    let lsp_t = Pose::new(
+        Vector3::new(0.0, 0.02, 0.0),
+        UnitQuaternion::from_euler_angles(-0.087, 0.0, 0.0),
+    );
     let stereo = sim_stereo::Params {
         width: 320,
         height: 240,
@@ -116,25 +121,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = tick as f64 * 0.01;
         let stamp = Stamp::from_nanos((t * 1e9) as i64);
         let rig = world.rig_pose(stamp);
-        let mut integrate = |rec: &mut Reconstructor, model: &RangeModel, local: &Pose, nu: u32, nv: u32, stripe: bool| {
-            let pose = rig.compose(local);
-            let cells = &mut cells[..(nu * nv) as usize];
-            if stripe {
-                render_light_plane(&world.scene, &pose, model, nv, laser, &lsp.noise, &mut rng, cells);
-            } else {
-                render_pinhole(&world.scene, &pose, model, nu, nv, &stereo.noise, &mut rng, cells);
-            }
-            let img = RangeImage::from_vec(nu, nv, cells.to_vec()).expect("frame size");
-            let n = syncscan_core::range::map_to_world(model, img.view(), &pose, &mut pts).expect("mapping");
-            let tr = pose.translation();
-            let c0 = cpu_s();
-            rec.integrate_points(PointBatchView {
-                origin: [tr.x, tr.y, tr.z],
-                points: &pts[..n],
-                intensity: &[],
-            });
-            cpu_s() - c0
-        };
+        let mut integrate =
+            |rec: &mut Reconstructor, model: &RangeModel, local: &Pose, nu: u32, nv: u32, stripe: bool| {
+                let pose = rig.compose(local);
+                let cells = &mut cells[..(nu * nv) as usize];
+                if stripe {
+                    render_light_plane(&world.scene, &pose, model, nv, laser, &lsp.noise, &mut rng, cells);
+                } else {
+                    render_pinhole(&world.scene, &pose, model, nu, nv, &stereo.noise, &mut rng, cells);
+                }
+                let img = RangeImage::from_vec(nu, nv, cells.to_vec()).expect("frame size");
+                let n = syncscan_core::range::map_to_world(model, img.view(), &pose, &mut pts).expect("mapping");
+                let tr = pose.translation();
+                let c0 = cpu_s();
+                rec.integrate_points(PointBatchView {
+                    origin: [tr.x, tr.y, tr.z],
+                    points: &pts[..n],
+                    intensity: &[],
+                });
+                cpu_s() - c0
+            };
         if tick % 2 == 0 {
             ph.integrate += integrate(&mut rec, &lsp_model, &lsp_t, 1, lsp.columns, true);
         }
@@ -161,7 +167,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let c1 = cpu_s();
             ph.mesh += c1 - c0;
-            let due: Vec<ChunkKey> = recolored.iter().filter(|(_, &t0)| t - t0 >= 1.0).map(|(k, _)| *k).collect();
+            let due: Vec<ChunkKey> = recolored
+                .iter()
+                .filter(|(_, &t0)| t - t0 >= 1.0)
+                .map(|(k, _)| *k)
+                .collect();
             for c in due {
                 recolored.remove(&c);
                 send.push(c);

@@ -86,7 +86,8 @@ impl VoxelBlockGrid {
                     (key[2] * BLOCK as i32) as f32 * vs + 0.5 * vs,
                 ];
                 let span = block_len - vs;
-                let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+                let (mut u0, mut u1, mut v0, mut v1) =
+                    (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
                 let mut bounded = true;
                 for c in 0..8 {
                     let q = inv.apply([

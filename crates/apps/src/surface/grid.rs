@@ -888,7 +888,11 @@ impl VoxelBlockGrid {
             trunc,
             steps: (2.0 * trunc / vs).ceil() as usize,
         };
-        let threads = if rays.len() >= PARALLEL_MIN_POINTS { cfg.threads.max(1) } else { 1 };
+        let threads = if rays.len() >= PARALLEL_MIN_POINTS {
+            cfg.threads.max(1)
+        } else {
+            1
+        };
         let mut parts = std::mem::take(&mut self.scratch_updates);
         parts.resize_with(threads, Vec::new);
         // Blocks first touched by an earlier call than this one carry an older round number.
@@ -1594,7 +1598,11 @@ mod tests {
             let mut grid = VoxelBlockGrid::new(cfg).unwrap();
             let mut stats = Vec::new();
             let mut modified = Vec::new();
-            for (origin, shift) in [([0.0, 0.0, 0.0], 0.0), ([0.1, 0.2, -0.05], 0.13), ([0.0, 0.0, 0.0], 0.002)] {
+            for (origin, shift) in [
+                ([0.0, 0.0, 0.0], 0.0),
+                ([0.1, 0.2, -0.05], 0.13),
+                ([0.0, 0.0, 0.0], 0.002),
+            ] {
                 let pts = wall(shift);
                 stats.push(grid.integrate_points(PointBatchView {
                     origin,

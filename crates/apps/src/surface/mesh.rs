@@ -1089,7 +1089,10 @@ mod tests {
         }
         // Late in the session the exact grid re-meshes the wall on every frame, the held one
         // far less often.
-        assert!(late_exact > 0 && late_held * 4 < late_exact, "{late_exact} vs {late_held}");
+        assert!(
+            late_exact > 0 && late_held * 4 < late_exact,
+            "{late_exact} vs {late_held}"
+        );
         assert!(held_cache.assemble() != exact_cache.assemble());
         held_cache.update(&mut held);
         exact_cache.update(&mut exact);

@@ -359,9 +359,7 @@ impl SurfaceNode {
             }
             entry = self.points.try_next().map_err(|e| recv(&self.cfg.points_topic, e))?;
         }
-        let color_due = self
-            .last_color
-            .is_none_or(|t| t.elapsed() >= self.cfg.color_interval);
+        let color_due = self.last_color.is_none_or(|t| t.elapsed() >= self.cfg.color_interval);
         if let (true, Some((reader, cam, poses))) = (color_due, &mut self.camera) {
             let topic = self.cfg.camera_topic.as_deref().unwrap_or("");
             if let Some(lease) = reader.latest().map_err(|e| recv(topic, e))? {
@@ -384,7 +382,10 @@ impl SurfaceNode {
             .last_publish
             .is_none_or(|t| t.elapsed() >= self.cfg.publish_interval);
         if due
-            && (self.dirty || !self.pending.is_empty() || self.rec.colors_pending() || self.cfg.refresh_per_second > 0.0)
+            && (self.dirty
+                || !self.pending.is_empty()
+                || self.rec.colors_pending()
+                || self.cfg.refresh_per_second > 0.0)
         {
             return self.publish();
         }
