@@ -6,7 +6,8 @@
 //!   [`FifoReader`], so nothing is lost while meshing is slow; losses beyond the reader's spill
 //!   bound are counted ([`NodeStats::dropped`]), never silent.
 //! - **Camera in, latest pattern**: camera images (`Image` messages) are read with a
-//!   [`LatestReader`], skipping images when the node is busy. An image's pose comes from a
+//!   [`LatestReader`], skipping images when the node is busy, and at most one every
+//!   [`SurfaceNodeConfig::color_interval`]. An image's pose comes from a
 //!   [`CameraPoses`] lookup by stamp (local synchronization is the fusion stage's job).
 //! - **Mesh out, deltas, fifo pattern**: every [`SurfaceNodeConfig::publish_interval`] (after
 //!   an integration step) the node re-meshes the changed blocks and publishes each chunk whose
@@ -35,6 +36,9 @@ use syncscan_shm::{FifoOptions, FifoReader, LatestReader, LoanError, ReaderOptio
 use super::hist::Histogram;
 use super::mesh::{ChunkKey, ChunkModel, MAX_CHUNK_TRIANGLES, MAX_CHUNK_VERTICES};
 use super::recon::{Reconstructor, ReconstructorConfig};
+
+/// Frames kept waiting for a publication at most (see [`SurfaceNode::take_delivered`]).
+const MAX_AWAITING: usize = 100_000;
 
 /// The encoded length of the largest possible chunk message: the least slot capacity of the
 /// mesh buffer.
@@ -110,8 +114,13 @@ pub struct SurfaceNodeConfig {
     pub publish_interval: Duration,
     /// Unchanged chunks re-sent per second for late joiners (0: none).
     pub refresh_per_second: f64,
-    /// Least time from a chunk's colour-only change to its delta (coalesces recolouring).
+    /// Least time from a chunk's colour-only change to its delta (coalesces recolouring); also
+    /// the least time between two re-meshings of colour-only changes.
     pub recolor_interval: Duration,
+    /// Least time between two camera images integrated (images in between are skipped: a
+    /// voxel's colour is the running mean of its last 16 observations, so 4 images a second
+    /// colour as well as 10 at less than half the cost).
+    pub color_interval: Duration,
     /// The reconstruction.
     pub recon: ReconstructorConfig,
 }
@@ -129,6 +138,7 @@ impl SurfaceNodeConfig {
             publish_interval: Duration::from_millis(50),
             refresh_per_second: 20.0,
             recolor_interval: Duration::from_secs(1),
+            color_interval: Duration::from_millis(250),
             recon: ReconstructorConfig::new(voxel_size),
         }
     }
@@ -146,6 +156,10 @@ pub struct NodeStats {
     /// Measurements farther than the reconstruction's range limit (`depth_max`), not
     /// integrated; the node warns once when most of a frame is.
     pub beyond_range: u64,
+    /// Blocks not allocated because the model held
+    /// [`TsdfConfig::max_blocks`](super::TsdfConfig::max_blocks) (their measurements were not
+    /// integrated; the node warns once).
+    pub blocks_refused: u64,
     /// Camera images integrated.
     pub images: u64,
     /// Publications (turns that sent at least one delta).
@@ -186,6 +200,10 @@ pub struct SurfaceNode {
     last_image_seq: Option<u64>,
     mesh: Writer,
     last_publish: Option<Instant>,
+    /// When colour-only changes were last re-meshed.
+    last_recolor: Option<Instant>,
+    /// When the last camera image was integrated.
+    last_color: Option<Instant>,
     newest_stamp: Option<Stamp>,
     dirty: bool,
     stats: NodeStats,
@@ -197,7 +215,7 @@ pub struct SurfaceNode {
     refresh_budget: f64,
     /// Sensor ids and stamps of range frames integrated since the last mesh update.
     integrated: Vec<(u32, Stamp)>,
-    /// Frames whose update has deltas not published yet.
+    /// Frames integrated and re-meshed, waiting for the next delta.
     awaiting: Vec<(u32, Stamp)>,
     /// Frames whose first delta has been published (drained by the caller).
     delivered: Vec<(u32, Stamp)>,
@@ -247,6 +265,8 @@ impl SurfaceNode {
             last_image_seq: None,
             mesh,
             last_publish: None,
+            last_recolor: None,
+            last_color: None,
             newest_stamp: None,
             dirty: false,
             warned_range: false,
@@ -306,9 +326,11 @@ impl SurfaceNode {
         &self.delta_sizes
     }
 
-    /// The sensor ids and acquisition stamps of the range frames whose first delta was
-    /// published since the last call (for the mesh lag: publication time minus stamp). A frame
-    /// that changed no chunk has no delta and never appears.
+    /// The sensor ids and acquisition stamps of the range frames for which a delta was
+    /// published since the last call, the first after their integration (for the mesh lag:
+    /// publication time minus stamp). A frame whose changes the grid held back below
+    /// [`TsdfConfig::remesh_drift_voxels`](super::TsdfConfig::remesh_drift_voxels) (or that
+    /// changed nothing) counts at that publication too: the mesh holds it within the bound.
     pub fn take_delivered(&mut self) -> Vec<(u32, Stamp)> {
         std::mem::take(&mut self.delivered)
     }
@@ -337,7 +359,8 @@ impl SurfaceNode {
             }
             entry = self.points.try_next().map_err(|e| recv(&self.cfg.points_topic, e))?;
         }
-        if let Some((reader, cam, poses)) = &mut self.camera {
+        let color_due = self.last_color.is_none_or(|t| t.elapsed() >= self.cfg.color_interval);
+        if let (true, Some((reader, cam, poses))) = (color_due, &mut self.camera) {
             let topic = self.cfg.camera_topic.as_deref().unwrap_or("");
             if let Some(lease) = reader.latest().map_err(|e| recv(topic, e))? {
                 if self.last_image_seq != Some(lease.seq()) {
@@ -346,6 +369,7 @@ impl SurfaceNode {
                     if let Ok((h, Message::Image(img))) = wire::decode(aligned.as_slice()) {
                         if let Some(pose) = poses.pose_at(h.meta.stamp) {
                             if self.rec.integrate_camera(img, cam, &pose).is_ok() {
+                                self.last_color = Some(Instant::now());
                                 self.stats.images += 1;
                                 self.dirty = true;
                             }
@@ -357,7 +381,12 @@ impl SurfaceNode {
         let due = self
             .last_publish
             .is_none_or(|t| t.elapsed() >= self.cfg.publish_interval);
-        if due && (self.dirty || !self.pending.is_empty() || self.cfg.refresh_per_second > 0.0) {
+        if due
+            && (self.dirty
+                || !self.pending.is_empty()
+                || self.rec.colors_pending()
+                || self.cfg.refresh_per_second > 0.0)
+        {
             return self.publish();
         }
         Ok(false)
@@ -376,6 +405,13 @@ impl SurfaceNode {
             Ok((h, Message::PointBatch(batch))) => {
                 let s = self.rec.integrate_points(batch);
                 self.stats.beyond_range += s.beyond_range as u64;
+                if s.blocks_refused > 0 && self.stats.blocks_refused == 0 {
+                    tracing::warn!(
+                        max_blocks = self.cfg.recon.tsdf.max_blocks,
+                        "the model reached its block limit: measurements needing new blocks are not integrated"
+                    );
+                }
+                self.stats.blocks_refused += s.blocks_refused as u64;
                 if s.beyond_range > s.points_used && !self.warned_range {
                     self.warned_range = true;
                     tracing::warn!(
@@ -401,15 +437,34 @@ impl SurfaceNode {
         let now = Instant::now();
         let dt = self.last_publish.map_or(0.0, |t| now.duration_since(t).as_secs_f64());
         self.last_publish = Some(now);
+        let mut remeshed = false;
         if self.dirty {
             self.dirty = false;
-            self.rec.update_mesh();
+            self.rec.update_mesh_geometry();
+            remeshed = true;
+        }
+        // Colour-only changes are re-meshed at most once per recolour interval: a camera image
+        // recolours every block it sees, and re-meshing all of them at the camera's rate would
+        // cost more than the geometry.
+        let colors_due = self
+            .last_recolor
+            .is_none_or(|t| now.duration_since(t) >= self.cfg.recolor_interval);
+        if colors_due && self.rec.colors_pending() {
+            self.last_recolor = Some(now);
+            self.rec.update_mesh_colors();
+            remeshed = true;
+        }
+        if remeshed {
             let changed = self.rec.take_dirty_chunks();
-            let frames = std::mem::take(&mut self.integrated);
-            if changed.is_empty() && self.pending.is_empty() {
-                // Nothing visible changed: these frames have no delta.
-            } else {
-                self.awaiting.extend(frames);
+            // Each frame waits for the next delta published after its integration, whether or
+            // not its changes made one: a change held back below the drift bound (see
+            // `TsdfConfig::remesh_drift_voxels`) is in the mesh only within that bound.
+            self.awaiting.append(&mut self.integrated);
+            if self.awaiting.len() > MAX_AWAITING {
+                // Nothing published for that long (no change, no refresh): the oldest frames'
+                // lag is not measured.
+                let extra = self.awaiting.len() - MAX_AWAITING;
+                self.awaiting.drain(..extra);
             }
             self.pending.extend(changed);
             for c in self.rec.take_recolored_chunks() {
@@ -458,7 +513,10 @@ impl SurfaceNode {
             for c in keys {
                 match self.send(c, true)? {
                     Sent::Ok => {
-                        sent_any = true;
+                        if !sent_any {
+                            sent_any = true;
+                            self.delivered.append(&mut self.awaiting);
+                        }
                         self.refresh_budget -= 1.0;
                         self.refresh_cursor = Some(c);
                     }
@@ -477,7 +535,9 @@ impl SurfaceNode {
     /// most `timeout`. Returns whether nothing is left pending.
     pub fn flush(&mut self, timeout: Duration) -> Result<bool, NodeError> {
         let until = Instant::now() + timeout;
-        self.dirty |= !self.integrated.is_empty();
+        // The exit mesh is exact: changes held back below the drift bound are re-meshed now.
+        let settled = self.rec.settle();
+        self.dirty |= !self.integrated.is_empty() || settled > 0;
         self.cfg.recolor_interval = Duration::ZERO;
         loop {
             self.publish()?;

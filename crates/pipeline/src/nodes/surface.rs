@@ -583,6 +583,7 @@ fn extra(rec: &RecState, ranges: &[RangeIn], rss: &RssSeries) -> serde_json::Val
         "chunks": st.chunks,
         "points_dropped": st.dropped,
         "points_beyond_range": st.beyond_range,
+        "blocks_refused": st.blocks_refused,
         "deltas": st.deltas,
         "delta_removals": st.removals,
         "delta_refreshes": st.refreshes,
