@@ -60,6 +60,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
 use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use syncscan_core::wire::{self, AlignedBuf, GnssFixMsg, ImuMsg, MeshChunkView, Message, MsgType};
 use syncscan_core::{
@@ -70,6 +71,8 @@ use syncscan_rosmsg::{
     PointCloud2, PointField, Pose, PoseStamped, Quaternion, RegionOfInterest, RosMessage, TfMessage, Time, Transform,
     TransformStamped, Vector3,
 };
+
+mod read;
 
 /// The message encoding of the raw wire channels (`syncscan_record::WIRE_ENCODING`).
 pub const WIRE_ENCODING: &str = "syncscan-wire-v1";
@@ -232,74 +235,108 @@ fn io_err(path: &Path, e: std::io::Error) -> ExportError {
     }
 }
 
-/// Calls `f` with every wire entry of `data` (the file `path`), then returns the file's
-/// `syncscan` metadata offset if it has one. `checked`: `data` already passed
-/// [`check_chunk_sizes`](syncscan_record::check::check_chunk_sizes) (which decompresses every
-/// chunk: done once per file read, not once per pass). The `mcap` crate can panic on some malformed
-/// inputs: the iteration runs under `catch_unwind` (panic message silenced) so a bad file is
-/// an error.
+fn wire_topic(ch: &mcap::records::Channel) -> Option<String> {
+    wire_topic_of(&ch.message_encoding, &ch.metadata, &ch.topic)
+}
+
+/// The recorded topic of a channel with this encoding, metadata and MCAP topic (`None`: not a
+/// wire channel).
+fn wire_topic_of(encoding: &str, metadata: &BTreeMap<String, String>, topic: &str) -> Option<String> {
+    if encoding != WIRE_ENCODING {
+        return None;
+    }
+    metadata
+        .get("syncscan.topic")
+        .cloned()
+        .or_else(|| topic.strip_prefix(WIRE_CHANNEL_PREFIX).map(str::to_owned))
+}
+
+/// Calls `f` with every wire entry of the file `path`, in file order, then returns the file's
+/// `syncscan` metadata offset if it has one. The file is streamed: each chunk is decompressed
+/// once, on a reader thread ahead of `f` ([`read`]). The `mcap` crate can panic on some malformed
+/// inputs: the reader thread's panic is an error (the panic message silenced while reading).
 fn for_each_entry(
     path: &Path,
-    data: &[u8],
-    checked: bool,
     f: &mut dyn FnMut(Entry<'_>) -> Result<(), ExportError>,
 ) -> Result<Option<i64>, ExportError> {
-    let mcap_err = |e: mcap::McapError| ExportError::Mcap {
-        path: path.to_path_buf(),
-        detail: e.to_string(),
-    };
-    // A corrupt chunk size would abort the process in the `mcap` crate's allocation.
-    if !checked {
-        syncscan_record::check::check_chunk_sizes(data).map_err(|bad| ExportError::Mcap {
-            path: path.to_path_buf(),
-            detail: bad.detail,
-        })?;
-    }
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Option<i64>, ExportError> {
-        let mut offset = None;
-        for rec in mcap::read::LinearReader::new(data).map_err(mcap_err)? {
-            if let mcap::records::Record::Metadata(m) = rec.map_err(mcap_err)? {
-                if m.name == OFFSET_METADATA {
-                    offset = m.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
-                }
-            }
-        }
+    let result = (|| {
+        let mut blocks = read::Blocks::open(path)?;
+        let mut topics: HashMap<u16, Option<String>> = HashMap::new();
         // The recorder stores an image, range image or mesh delta once: the raw channel keeps
         // its first bytes, the Foxglove message beside it the rest; `Entries` rebuilds it.
+        let mut channels: HashMap<u16, Arc<mcap::Channel<'static>>> = HashMap::new();
         let mut entries = syncscan_record::Entries::new();
-        for m in mcap::MessageStream::new(data).map_err(mcap_err)? {
-            let m = m.map_err(mcap_err)?;
-            let e = entries.push(m).map_err(|e| ExportError::Mcap {
-                path: path.to_path_buf(),
-                detail: e.to_string(),
-            })?;
-            if let Some(e) = e {
-                f(Entry {
-                    topic: &e.topic,
-                    log_time: e.log_time,
-                    data: &e.data,
-                })?;
+        let mut offset = None;
+        while let Some(block) = blocks.next_block() {
+            let block = block?;
+            for item in read::items(path, &block) {
+                match item? {
+                    read::Item::Channel(c) => {
+                        topics.insert(c.id, wire_topic(&c));
+                        channels.insert(
+                            c.id,
+                            Arc::new(mcap::Channel {
+                                id: c.id,
+                                topic: c.topic.clone(),
+                                schema: None,
+                                message_encoding: c.message_encoding.clone(),
+                                metadata: c.metadata.clone(),
+                            }),
+                        );
+                    }
+                    read::Item::Metadata(m) => {
+                        if m.name == OFFSET_METADATA {
+                            offset = m.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
+                        }
+                    }
+                    read::Item::Message {
+                        channel,
+                        log_time,
+                        data,
+                    } => match (topics.get(&channel), channels.get(&channel)) {
+                        (Some(wire), Some(ch)) if wire.is_some() || entries.pending() > 0 => {
+                            // Owned: an entry stored once outlives the block (its first bytes are
+                            // small; only its Foxglove message is copied once).
+                            let m = mcap::Message {
+                                channel: ch.clone(),
+                                sequence: 0,
+                                log_time,
+                                publish_time: log_time,
+                                data: Cow::Owned(data.to_vec()),
+                            };
+                            let e = entries.push(m).map_err(|e| ExportError::Mcap {
+                                path: path.to_path_buf(),
+                                detail: e.to_string(),
+                            })?;
+                            if let Some(e) = e {
+                                f(Entry {
+                                    topic: &e.topic,
+                                    log_time: e.log_time,
+                                    data: &e.data,
+                                })?;
+                            }
+                        }
+                        (Some(_), _) => {}
+                        _ => {
+                            return Err(ExportError::Mcap {
+                                path: path.to_path_buf(),
+                                detail: format!(
+                                "record {}: a message on channel {channel}, which no channel record before it defines",
+                                block.index
+                            ),
+                            })
+                        }
+                    },
+                }
             }
+            blocks.recycle(block);
         }
         Ok(offset)
-    }));
+    })();
     std::panic::set_hook(hook);
-    match result {
-        Ok(r) => r,
-        Err(panic) => {
-            let detail = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "malformed file".into());
-            Err(ExportError::Mcap {
-                path: path.to_path_buf(),
-                detail: format!("the MCAP reader failed: {detail}"),
-            })
-        }
-    }
+    result
 }
 
 /// The stream an entry's topic belongs to, and whether it is the stream's `.info` companion.
@@ -311,7 +348,7 @@ fn stream_of(topic: &str) -> (&str, bool) {
 }
 
 /// What the first pass learns about one stream.
-#[derive(Default)]
+#[derive(Clone, Default, PartialEq)]
 struct StreamScan {
     /// Convertible kinds, in order of first appearance.
     kinds: Vec<MsgType>,
@@ -420,15 +457,73 @@ struct OutTopic {
     topic: String,
     msgtype: &'static str,
     stream: String,
-    channel: u16,
     messages: u64,
 }
 
-/// The MCAP writer with lazily registered schemas and channels.
+/// The output file's writer.
+type McapOut = mcap::Writer<BufWriter<std::fs::File>>;
+
+/// What the converter hands the writer thread.
+enum WriteCmd {
+    /// Register the next channel (its index is the number registered before it).
+    Channel {
+        msgtype: &'static str,
+        definition: String,
+        topic: String,
+        metadata: BTreeMap<String, String>,
+    },
+    /// A message of channel `index` (the header's `channel_id` is set by the thread).
+    Message {
+        index: usize,
+        header: mcap::records::MessageHeader,
+        data: Vec<u8>,
+    },
+}
+
+/// Messages queued for the writer thread.
+const WRITE_AHEAD: usize = 32;
+
+/// The writer thread: registers schemas and channels and writes messages (chunking and zstd
+/// compression happen here, beside the conversion); returns the writer to be finished.
+fn write_thread(mut w: McapOut, rx: std::sync::mpsc::Receiver<WriteCmd>) -> Result<McapOut, mcap::McapError> {
+    let mut schemas: HashMap<&'static str, u16> = HashMap::new();
+    let mut channels: Vec<u16> = Vec::new();
+    for cmd in rx {
+        match cmd {
+            WriteCmd::Channel {
+                msgtype,
+                definition,
+                topic,
+                metadata,
+            } => {
+                let schema = match schemas.get(msgtype) {
+                    Some(&id) => id,
+                    None => {
+                        let id = w.add_schema(msgtype, "ros2msg", definition.as_bytes())?;
+                        schemas.insert(msgtype, id);
+                        id
+                    }
+                };
+                channels.push(w.add_channel(schema, &topic, "cdr", &metadata)?);
+            }
+            WriteCmd::Message {
+                index,
+                mut header,
+                data,
+            } => {
+                header.channel_id = channels[index];
+                w.write_to_known_channel(&header, &data)?;
+            }
+        }
+    }
+    Ok(w)
+}
+
+/// The bag being written: topics and counts here, the MCAP writer on its own thread.
 struct BagWriter {
     path: PathBuf,
-    w: mcap::Writer<BufWriter<std::fs::File>>,
-    schemas: HashMap<&'static str, (u16, String)>,
+    tx: Option<std::sync::mpsc::SyncSender<WriteCmd>>,
+    thread: Option<std::thread::JoinHandle<Result<McapOut, mcap::McapError>>>,
     topics: Vec<OutTopic>,
     by_name: HashMap<String, usize>,
     first_log: u64,
@@ -436,42 +531,75 @@ struct BagWriter {
 }
 
 impl BagWriter {
-    fn werr(&self, e: mcap::McapError) -> ExportError {
-        ExportError::Write {
+    fn new(path: PathBuf, w: McapOut) -> Result<BagWriter, ExportError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
+        let thread = std::thread::Builder::new()
+            .name("export write".into())
+            .spawn(move || write_thread(w, rx))
+            .map_err(|e| io_err(&path, e))?;
+        Ok(BagWriter {
+            path,
+            tx: Some(tx),
+            thread: Some(thread),
+            topics: Vec::new(),
+            by_name: HashMap::new(),
+            first_log: u64::MAX,
+            last_log: 0,
+        })
+    }
+
+    /// Stops the writer thread and returns its writer, or why it failed.
+    fn join(&mut self) -> Result<McapOut, ExportError> {
+        self.tx = None;
+        let werr = |detail: String| ExportError::Write {
             path: self.path.clone(),
-            detail: e.to_string(),
+            detail,
+        };
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Ok(w))) => Ok(w),
+            Some(Ok(Err(e))) => Err(werr(e.to_string())),
+            Some(Err(_)) => Err(werr("the writer thread panicked".into())),
+            None => Err(werr("the writer was already stopped".into())),
         }
+    }
+
+    fn send(&mut self, cmd: WriteCmd) -> Result<(), ExportError> {
+        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(cmd).is_ok());
+        if sent {
+            return Ok(());
+        }
+        // The thread stopped: its error.
+        Err(match self.join() {
+            Ok(_) => ExportError::Write {
+                path: self.path.clone(),
+                detail: "the writer thread stopped early".into(),
+            },
+            Err(e) => e,
+        })
     }
 
     fn topic_index(&mut self, topic: &str, msgtype: &'static str, stream: &str) -> Result<usize, ExportError> {
         if let Some(&i) = self.by_name.get(topic) {
             return Ok(i);
         }
-        if !self.schemas.contains_key(msgtype) {
-            let def = defs::full_definition(msgtype)?;
-            let hash = defs::rihs01(msgtype)?;
-            let id = self
-                .w
-                .add_schema(msgtype, "ros2msg", def.as_bytes())
-                .map_err(|e| self.werr(e))?;
-            self.schemas.insert(msgtype, (id, hash));
-        }
-        let (schema, hash) = self.schemas[msgtype].clone();
-        let mut md = BTreeMap::new();
-        md.insert(
+        let definition = defs::full_definition(msgtype)?;
+        let hash = defs::rihs01(msgtype)?;
+        let mut metadata = BTreeMap::new();
+        metadata.insert(
             "offered_qos_profiles".to_string(),
             Qos::for_topic(topic).yaml("").trim_end().to_string(),
         );
-        md.insert("topic_type_hash".to_string(), hash);
-        let channel = self
-            .w
-            .add_channel(schema, topic, "cdr", &md)
-            .map_err(|e| self.werr(e))?;
+        metadata.insert("topic_type_hash".to_string(), hash);
+        self.send(WriteCmd::Channel {
+            msgtype,
+            definition,
+            topic: topic.to_string(),
+            metadata,
+        })?;
         self.topics.push(OutTopic {
             topic: topic.to_string(),
             msgtype,
             stream: stream.to_string(),
-            channel,
             messages: 0,
         });
         self.by_name.insert(topic.to_string(), self.topics.len() - 1);
@@ -484,12 +612,12 @@ impl BagWriter {
         msgtype: &'static str,
         stream: &str,
         log_time: u64,
-        data: &[u8],
+        data: Vec<u8>,
     ) -> Result<(), ExportError> {
-        let i = self.topic_index(topic, msgtype, stream)?;
-        let t = &mut self.topics[i];
+        let index = self.topic_index(topic, msgtype, stream)?;
+        let t = &mut self.topics[index];
         let header = mcap::records::MessageHeader {
-            channel_id: t.channel,
+            channel_id: 0,
             sequence: t.messages as u32,
             log_time,
             publish_time: log_time,
@@ -497,11 +625,19 @@ impl BagWriter {
         t.messages += 1;
         self.first_log = self.first_log.min(log_time);
         self.last_log = self.last_log.max(log_time);
-        self.w.write_to_known_channel(&header, data).map_err(|e| self.werr(e))
+        self.send(WriteCmd::Message { index, header, data })
     }
 
     fn count(&self) -> u64 {
         self.topics.iter().map(|t| t.messages).sum()
+    }
+}
+
+impl Drop for BagWriter {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            let _ = self.join();
+        }
     }
 }
 
@@ -814,73 +950,282 @@ fn sanitize_file_stem(s: &str) -> String {
     }
 }
 
-/// Exports the recording `inputs` (one file, or the parts of a split recording in order) as a
-/// rosbag2 directory `out_dir` (created; it must not exist or be empty). `progress` is called
-/// with (entries done, entries in all) every few hundred entries and at the end.
-pub fn export(
-    inputs: &[PathBuf],
-    out_dir: &Path,
-    options: &ExportOptions,
-    progress: &mut dyn FnMut(u64, u64),
-) -> Result<ExportSummary, ExportError> {
-    if inputs.is_empty() {
-        return Err(ExportError::NoInput);
-    }
-    // Pass 1: streams, kinds, sensor descriptions, time offset, entry count.
-    let mut scans: BTreeMap<String, StreamScan> = BTreeMap::new();
-    let mut order: Vec<String> = Vec::new();
-    let mut total = 0u64;
-    let mut min_offset: Option<i64> = None;
-    let mut meta_offset: Option<i64> = None;
-    // A single file is read once for both passes.
-    let mut kept: Option<Vec<u8>> = None;
-    for path in inputs {
-        let data = std::fs::read(path).map_err(|e| io_err(path, e))?;
-        let off = for_each_entry(path, &data, false, &mut |e| {
-            total += 1;
-            let (stream, _) = stream_of(e.topic);
-            let s = match scans.entry(stream.to_string()) {
-                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
-                std::collections::btree_map::Entry::Vacant(v) => {
-                    order.push(stream.to_string());
-                    v.insert(StreamScan::default())
-                }
-            };
-            let Ok(h) = wire::decode_header(e.data) else {
-                return Ok(());
-            };
-            match h.msg_type {
-                MsgType::SensorInfo if s.first_info.is_none() => {
-                    let buf = AlignedBuf::from_bytes(e.data);
-                    if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
-                        s.first_info = Some(info.into_owned());
-                    }
-                }
-                k @ (MsgType::RangeImage
-                | MsgType::Pose
-                | MsgType::Image
-                | MsgType::PointBatch
-                | MsgType::MeshChunk
-                | MsgType::Imu
-                | MsgType::GnssFix) => {
-                    if !s.kinds.contains(&k) {
-                        s.kinds.push(k);
-                    }
-                    s.has_pose |= k == MsgType::Pose;
-                    let d = (e.log_time as i64).saturating_sub(h.meta.stamp.nanos());
-                    min_offset = Some(min_offset.map_or(d, |m| m.min(d)));
-                }
-                _ => {}
+/// What the first pass learns: everything [`convert`] decides before its first message.
+#[derive(Default)]
+struct Facts {
+    scans: BTreeMap<String, StreamScan>,
+    /// Streams in order of first appearance.
+    order: Vec<String>,
+    /// Wire entries.
+    total: u64,
+    /// The smallest `log_time - stamp` of the data entries.
+    min_offset: Option<i64>,
+    /// The `syncscan` metadata offset.
+    meta_offset: Option<i64>,
+}
+
+impl Facts {
+    /// Learns from one entry (entries are seen in file order).
+    fn see(&mut self, e: &Entry<'_>) {
+        self.total += 1;
+        let (stream, _) = stream_of(e.topic);
+        let s = match self.scans.entry(stream.to_string()) {
+            std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+            std::collections::btree_map::Entry::Vacant(v) => {
+                self.order.push(stream.to_string());
+                v.insert(StreamScan::default())
             }
+        };
+        let Ok(h) = wire::decode_header(e.data) else {
+            return;
+        };
+        match h.msg_type {
+            MsgType::SensorInfo if s.first_info.is_none() => {
+                let buf = AlignedBuf::from_bytes(e.data);
+                if let Ok((_, Message::SensorInfo(info))) = wire::decode(buf.as_slice()) {
+                    s.first_info = Some(info.into_owned());
+                }
+            }
+            k @ (MsgType::RangeImage
+            | MsgType::Pose
+            | MsgType::Image
+            | MsgType::PointBatch
+            | MsgType::MeshChunk
+            | MsgType::Imu
+            | MsgType::GnssFix) => {
+                if !s.kinds.contains(&k) {
+                    s.kinds.push(k);
+                }
+                s.has_pose |= k == MsgType::Pose;
+                let d = (e.log_time as i64).saturating_sub(h.meta.stamp.nanos());
+                self.min_offset = Some(self.min_offset.map_or(d, |m| m.min(d)));
+            }
+            _ => {}
+        }
+    }
+
+    /// Learns a file's metadata offset (a later file's replaces an earlier one's).
+    fn see_offset(&mut self, offset: Option<i64>) {
+        if offset.is_some() {
+            self.meta_offset = offset;
+        }
+    }
+
+    /// The facts of files read one after the other.
+    fn joined(parts: Vec<Facts>) -> Facts {
+        let mut all = Facts::default();
+        for p in parts {
+            for name in p.order {
+                let Some(s) = p.scans.get(&name) else { continue };
+                match all.scans.get_mut(&name) {
+                    Some(a) => {
+                        for k in &s.kinds {
+                            if !a.kinds.contains(k) {
+                                a.kinds.push(*k);
+                            }
+                        }
+                        if a.first_info.is_none() {
+                            a.first_info = s.first_info.clone();
+                        }
+                        a.has_pose |= s.has_pose;
+                    }
+                    None => {
+                        all.scans.insert(name.clone(), s.clone());
+                        all.order.push(name);
+                    }
+                }
+            }
+            all.total += p.total;
+            all.min_offset = match (all.min_offset, p.min_offset) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            all.see_offset(p.meta_offset);
+        }
+        all
+    }
+
+    /// Whether a conversion by `other` is the one by these facts: the same streams in the same
+    /// order, with the same kinds, first sensor infos and pose-ness, and the same time offset.
+    fn decides_as(&self, other: &Facts) -> bool {
+        self.order == other.order
+            && self.scans == other.scans
+            && self.meta_offset == other.meta_offset
+            && (self.meta_offset.is_some() || self.min_offset == other.min_offset)
+    }
+}
+
+/// Pass 1 over every entry of `inputs`.
+fn scan_all(inputs: &[PathBuf]) -> Result<Facts, ExportError> {
+    let mut facts = Facts::default();
+    for path in inputs {
+        let off = for_each_entry(path, &mut |e| {
+            facts.see(&e);
             Ok(())
         })?;
-        if off.is_some() {
-            meta_offset = off;
+        facts.see_offset(off);
+    }
+    Ok(facts)
+}
+
+/// Pass 1 without reading every chunk: when `path` has a summary (channels, statistics, chunk
+/// indexes) and a `syncscan` metadata record with the wall-clock offset, the facts of the
+/// chunks holding each wire channel's first messages, which give every stream in order of first
+/// appearance and, as a rule, its kinds and first sensor info (`None`: read every entry).
+/// [`export`] checks the prediction against every entry while converting, and converts again
+/// when a later entry changes a decision.
+fn predict(path: &Path) -> Result<Option<Facts>, ExportError> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let Some((mut file, summary)) = file_summary(path)? else {
+        return Ok(None);
+    };
+    let Some(stats) = summary.stats.as_ref() else {
+        return Ok(None);
+    };
+    let mut read_record = |offset: u64, length: u64| -> Option<Vec<u8>> {
+        let n = usize::try_from(length)
+            .ok()
+            .filter(|&n| (9..=read::RECORD_LIMIT).contains(&n))?;
+        let mut buf = vec![0u8; n];
+        file.seek(SeekFrom::Start(offset)).ok()?;
+        file.read_exact(&mut buf).ok()?;
+        Some(buf)
+    };
+    let mut facts = Facts::default();
+    let mut metas: Vec<&mcap::records::MetadataIndex> = summary
+        .metadata_indexes
+        .iter()
+        .filter(|m| m.name == OFFSET_METADATA)
+        .collect();
+    metas.sort_by_key(|m| m.offset);
+    for m in metas {
+        let Some(rec) = read_record(m.offset, m.length) else {
+            return Ok(None);
+        };
+        let Ok(mcap::records::Record::Metadata(md)) = mcap::parse_record(rec[0], &rec[9..]) else {
+            return Ok(None);
+        };
+        facts.meta_offset = md.metadata.get(OFFSET_KEY).and_then(|v| v.trim().parse::<i64>().ok());
+    }
+    if facts.meta_offset.is_none() {
+        return Ok(None);
+    }
+    let topics: HashMap<u16, String> = summary
+        .channels
+        .iter()
+        .filter_map(|(id, ch)| wire_topic_of(&ch.message_encoding, &ch.metadata, &ch.topic).map(|t| (*id, t)))
+        .collect();
+    let mut chunks: Vec<&mcap::records::ChunkIndex> = summary.chunk_indexes.iter().collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    // The first chunk of each wire channel with messages.
+    let mut wanted = std::collections::BTreeSet::new();
+    for id in topics.keys() {
+        if stats.channel_message_counts.get(id).copied().unwrap_or(0) == 0 {
+            continue;
         }
-        if inputs.len() == 1 {
-            kept = Some(data);
+        match chunks.iter().position(|c| c.message_index_offsets.contains_key(id)) {
+            Some(i) => {
+                wanted.insert(i);
+            }
+            // Messages outside chunks.
+            None => return Ok(None),
         }
     }
+    let mut zstd = None;
+    for i in wanted {
+        let c = chunks[i];
+        let Some(rec) = read_record(c.chunk_start_offset, c.chunk_length) else {
+            return Ok(None);
+        };
+        let mut block = read::Block {
+            records: Vec::new(),
+            index: 0,
+        };
+        if rec[0] != mcap::records::op::CHUNK
+            || read::decompress(rec[0], &rec[9..], &mut block.records, &mut zstd).is_err()
+        {
+            return Ok(None);
+        }
+        for item in read::items(path, &block) {
+            if let read::Item::Message {
+                channel,
+                log_time,
+                data,
+            } = item?
+            {
+                if let Some(topic) = topics.get(&channel) {
+                    facts.see(&Entry { topic, log_time, data });
+                }
+            }
+        }
+    }
+    facts.total = topics
+        .keys()
+        .map(|id| stats.channel_message_counts.get(id).copied().unwrap_or(0))
+        .sum();
+    Ok(Some(facts))
+}
+
+/// The summary section of the MCAP file `path` and the open file (`None`: it has no readable
+/// summary); only the footer and the summary are read.
+fn file_summary(path: &Path) -> Result<Option<(std::fs::File, mcap::Summary)>, ExportError> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read as _, Seek as _};
+    let mut file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
+    let len = file.metadata().map_err(|e| io_err(path, e))?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(len)
+            .with_record_length_limit(read::RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        let Ok(event) = event else {
+            return Ok(None);
+        };
+        match event {
+            SummaryReadEvent::ReadRequest(n) => {
+                let got = file.read(reader.insert(n)).map_err(|e| io_err(path, e))?;
+                reader.notify_read(got);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to).map_err(|e| io_err(path, e))?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok(reader.finish().map(|s| (file, s)))
+}
+
+/// What [`convert`] wrote.
+struct Converted {
+    bag: BagWriter,
+    file_name: String,
+    storage: PathBuf,
+    skipped: BTreeMap<String, u64>,
+    skipped_total: u64,
+    time_offset_ns: i64,
+    time_source: TimeSource,
+    sensor_parent: String,
+}
+
+/// Pass 2: the output directory (checked, created), its storage file, every entry of `inputs`
+/// converted as `facts` decide; `exact` learns the facts of what is read on the way.
+fn convert(
+    inputs: &[PathBuf],
+    facts: &Facts,
+    out_dir: &Path,
+    options: &ExportOptions,
+    exact: &mut Facts,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Converted, ExportError> {
+    let Facts {
+        scans,
+        order,
+        total,
+        min_offset,
+        meta_offset,
+    } = facts;
+    let (min_offset, meta_offset) = (*min_offset, *meta_offset);
     if order.is_empty() {
         return Err(ExportError::NotARecording {
             paths: inputs
@@ -940,7 +1285,7 @@ pub fn export(
         .map_or_else(|| WORLD_FRAME.to_string(), |s| frame_of(s, &scans[s]));
     // The topic of each (stream, kind).
     let mut kind_topic: HashMap<(String, MsgType), String> = HashMap::new();
-    for s in &order {
+    for s in order {
         let base = &names[s];
         let mut first = true;
         for &k in &scans[s].kinds {
@@ -992,14 +1337,12 @@ pub fn export(
             path: storage.clone(),
             detail: e.to_string(),
         })?;
-    let mut bag = BagWriter {
-        path: storage.clone(),
-        w,
-        schemas: HashMap::new(),
-        topics: Vec::new(),
-        by_name: HashMap::new(),
-        first_log: u64::MAX,
-        last_log: 0,
+    let mut bag = match BagWriter::new(storage.clone(), w) {
+        Ok(b) => b,
+        Err(e) => {
+            let _ = std::fs::remove_file(&storage);
+            return Err(e);
+        }
     };
 
     // A kind first met in pass 2 (the file changed in between) gets its `/S/<kind>` topic.
@@ -1025,21 +1368,11 @@ pub fn export(
     let fields = xyz_fields();
     let mut done = 0u64;
     for path in inputs {
-        let (data, checked) = match kept.take() {
-            Some(d) => (d, true),
-            None => match std::fs::read(path) {
-                Ok(d) => (d, false),
-                Err(e) => {
-                    drop(bag);
-                    let _ = std::fs::remove_file(&storage);
-                    return Err(io_err(path, e));
-                }
-            },
-        };
-        let r = for_each_entry(path, &data, checked, &mut |e| {
+        let r = for_each_entry(path, &mut |e| {
+            exact.see(&e);
             done += 1;
             if done % 256 == 0 {
-                progress(done, total);
+                progress(done, *total);
             }
             let (stream, _) = stream_of(e.topic);
             // Decode from an 8-aligned copy (MCAP message data has no alignment).
@@ -1087,7 +1420,7 @@ pub fn export(
                             })
                             .collect(),
                     };
-                    bag.write("/tf_static", TfMessage::TYPE, "", e.log_time, &encode(&msg, 512))?;
+                    bag.write("/tf_static", TfMessage::TYPE, "", e.log_time, encode(&msg, 512))?;
                 }
                 Message::RangeImage(view) => {
                     let topic = &topic_of(stream, MsgType::RangeImage);
@@ -1104,7 +1437,7 @@ pub fn export(
                     match range::map_to_sensor(model, view, &mut scratch) {
                         Ok(n) => {
                             let bytes = cloud_bytes(stamp, &frame, &scratch[..n], &fields);
-                            bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
+                            bag.write(topic, PointCloud2::TYPE, stream, e.log_time, bytes)?;
                         }
                         Err(_) => skip("range_not_fitting_model"),
                     }
@@ -1119,7 +1452,7 @@ pub fn export(
                         header: header(stamp, WORLD_FRAME),
                         pose: pose(&p.world_t_local),
                     };
-                    bag.write(topic, PoseStamped::TYPE, stream, e.log_time, &encode(&ps, 128))?;
+                    bag.write(topic, PoseStamped::TYPE, stream, e.log_time, encode(&ps, 128))?;
                     let tf = TfMessage {
                         transforms: vec![TransformStamped {
                             header: header(stamp, WORLD_FRAME),
@@ -1127,18 +1460,12 @@ pub fn export(
                             transform: transform(&p.world_t_local),
                         }],
                     };
-                    bag.write("/tf", TfMessage::TYPE, "", e.log_time, &encode(&tf, 160))?;
+                    bag.write("/tf", TfMessage::TYPE, "", e.log_time, encode(&tf, 160))?;
                 }
                 Message::Image(img) => {
                     let topic = &topic_of(stream, MsgType::Image);
                     let m = image_msg(stamp, &frame, &img);
-                    bag.write(
-                        topic,
-                        Image::TYPE,
-                        stream,
-                        e.log_time,
-                        &encode(&m, img.data.len() + 128),
-                    )?;
+                    bag.write(topic, Image::TYPE, stream, e.log_time, encode(&m, img.data.len() + 128))?;
                     if let Some(SensorModel::Camera(c)) = infos.get(stream).map(|i| &i.model) {
                         let ci = camera_info(stamp, &frame, c);
                         let base = topic.strip_suffix("/image").unwrap_or(topic);
@@ -1147,35 +1474,29 @@ pub fn export(
                             CameraInfo::TYPE,
                             stream,
                             e.log_time,
-                            &encode(&ci, 512),
+                            encode(&ci, 512),
                         )?;
                     }
                 }
                 Message::PointBatch(b) => {
                     let topic = &topic_of(stream, MsgType::PointBatch);
                     let bytes = point_batch_cloud(stamp, WORLD_FRAME, &b);
-                    bag.write(topic, PointCloud2::TYPE, stream, e.log_time, &bytes)?;
+                    bag.write(topic, PointCloud2::TYPE, stream, e.log_time, bytes)?;
                 }
                 Message::MeshChunk(c) => {
                     let topic = &topic_of(stream, MsgType::MeshChunk);
                     let m = mesh_marker(stamp, mesh_ids.id(c.key), &c);
-                    bag.write(
-                        topic,
-                        Marker::TYPE,
-                        stream,
-                        e.log_time,
-                        &encode(&m, mesh_marker_cap(&c)),
-                    )?;
+                    bag.write(topic, Marker::TYPE, stream, e.log_time, encode(&m, mesh_marker_cap(&c)))?;
                 }
                 Message::Imu(m) => {
                     let topic = &topic_of(stream, MsgType::Imu);
                     let msg = imu_msg(stamp, &frame, &m);
-                    bag.write(topic, Imu::TYPE, stream, e.log_time, &encode(&msg, 384))?;
+                    bag.write(topic, Imu::TYPE, stream, e.log_time, encode(&msg, 384))?;
                 }
                 Message::GnssFix(g) => {
                     let topic = &topic_of(stream, MsgType::GnssFix);
                     let msg = nav_sat_fix_msg(stamp, &frame, &g);
-                    bag.write(topic, NavSatFix::TYPE, stream, e.log_time, &encode(&msg, 192))?;
+                    bag.write(topic, NavSatFix::TYPE, stream, e.log_time, encode(&msg, 192))?;
                 }
                 Message::SyncPulse(_) => skip("sync_pulse"),
                 Message::Bytes(_) => skip("bytes"),
@@ -1183,13 +1504,73 @@ pub fn export(
             }
             Ok(())
         });
-        if let Err(e) = r {
-            drop(bag);
-            let _ = std::fs::remove_file(&storage);
-            return Err(e);
+        match r {
+            Ok(off) => exact.see_offset(off),
+            Err(e) => {
+                drop(bag);
+                let _ = std::fs::remove_file(&storage);
+                return Err(e);
+            }
         }
     }
-    progress(done, total);
+    progress(done, *total);
+    let skipped_total = skipped.values().sum();
+    Ok(Converted {
+        bag,
+        file_name,
+        storage,
+        skipped,
+        skipped_total,
+        time_offset_ns,
+        time_source,
+        sensor_parent,
+    })
+}
+
+/// Exports the recording `inputs` (one file, or the parts of a split recording in order) as a
+/// rosbag2 directory `out_dir` (created; it must not exist or be empty). `progress` is called
+/// with (entries done, entries in all) every few hundred entries and at the end.
+pub fn export(
+    inputs: &[PathBuf],
+    out_dir: &Path,
+    options: &ExportOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ExportSummary, ExportError> {
+    if inputs.is_empty() {
+        return Err(ExportError::NoInput);
+    }
+    // Pass 1: streams, kinds, sensor descriptions, time offset, entry count. From the summary
+    // and the chunks holding each channel's first messages when the files have them
+    // (`predict`), else from every entry.
+    let predicted = inputs
+        .iter()
+        .map(|p| predict(p))
+        .collect::<Result<Option<Vec<Facts>>, _>>()?;
+    let (facts, predicted) = match predicted {
+        Some(parts) => (Facts::joined(parts), true),
+        None => (scan_all(inputs)?, false),
+    };
+    let mut exact = Facts::default();
+    let mut c = convert(inputs, &facts, out_dir, options, &mut exact, progress)?;
+    if predicted && !exact.decides_as(&facts) {
+        // A later entry changed a decision (a stream's kinds, its first sensor info): convert
+        // again with what every entry says.
+        drop(c.bag);
+        let _ = std::fs::remove_file(&c.storage);
+        let mut again = Facts::default();
+        c = convert(inputs, &exact, out_dir, options, &mut again, progress)?;
+    }
+    let Converted {
+        mut bag,
+        file_name,
+        storage,
+        skipped,
+        skipped_total,
+        time_offset_ns,
+        time_source,
+        sensor_parent,
+    } = c;
+    let total = exact.total;
 
     // The summary, metadata.yaml and the storage file's own copy of it.
     let messages = bag.count();
@@ -1217,15 +1598,19 @@ pub fn export(
             metadata_body(&bag, &file_name, start_ns, duration_ns, messages, "")?,
         )]),
     };
-    let finish = bag.w.write_metadata(&md).and_then(|_| bag.w.finish().map(|_| ()));
+    let finish = bag.join().and_then(|mut w| {
+        w.write_metadata(&md)
+            .and_then(|_| w.finish().map(|_| ()))
+            .map_err(|e| ExportError::Write {
+                path: storage.clone(),
+                detail: e.to_string(),
+            })
+    });
+    drop(bag);
     if let Err(e) = finish {
         let _ = std::fs::remove_file(&storage);
-        return Err(ExportError::Write {
-            path: storage,
-            detail: e.to_string(),
-        });
+        return Err(e);
     }
-    drop(bag);
     let yaml = format!("rosbag2_bagfile_information:\n{info}");
     let meta_path = out_dir.join("metadata.yaml");
     let tmp = out_dir.join(".metadata.yaml.tmp");
@@ -1233,7 +1618,6 @@ pub fn export(
         .and_then(|mut f| f.write_all(yaml.as_bytes()).and_then(|_| f.sync_all()))
         .and_then(|_| std::fs::rename(&tmp, &meta_path))
         .map_err(|e| io_err(&meta_path, e))?;
-    let skipped_total = skipped.values().sum();
     Ok(ExportSummary {
         out_dir: out_dir.to_path_buf(),
         storage_file: storage,
