@@ -22,14 +22,15 @@ fn bin() -> &'static str {
 fn wire_entries(path: &Path) -> Vec<(String, AlignedBuf)> {
     let data = std::fs::read(path).unwrap();
     let mut out = Vec::new();
+    // Images, range images and mesh deltas are stored once (the raw channel keeps their first
+    // bytes, the Foxglove message the rest): the recorder's own reader puts them together.
+    let mut entries = syncscan_record::Entries::new();
     for m in mcap::MessageStream::new(&data).unwrap() {
-        let m = m.unwrap();
-        if m.channel.message_encoding != "syncscan-wire-v1" {
-            continue;
+        if let Some(e) = entries.push(m.unwrap()).unwrap() {
+            out.push((e.topic.to_string(), AlignedBuf::from_bytes(&e.data)));
         }
-        let topic = m.channel.topic.strip_prefix("syncscan/").unwrap().to_string();
-        out.push((topic, AlignedBuf::from_bytes(&m.data)));
     }
+    assert_eq!(entries.pending(), 0, "entries without their stored-once payload");
     out
 }
 
