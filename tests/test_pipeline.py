@@ -313,8 +313,10 @@ def test_a_killed_bridge_is_restarted_and_resumes_on_the_same_clock(syncscan_bin
     """The bridge crashes: the restarted one fast-forwards its devices in virtual time to the
     present and goes on publishing into the same buffers; the apps keep their readers."""
     out = tmp_path / "bridge"
+    # 15 s: on a loaded machine the components may take most of 8 s to all be running (the run
+    # then ended before the bridge could be killed, and the watchdog fired).
     proc = subprocess.Popen([str(syncscan_bin), "run", str(EXAMPLES / "modeller.toml"), "--out", str(out),
-                             "--seconds", "8", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--seconds", "15", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         status = out / "status.json"
 
